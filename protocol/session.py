@@ -32,9 +32,11 @@ Keep a reference to a LivelinessToken: zenoh-python undeclares it as soon as it 
 collected. Several processes may hold ``alive/<role>`` at once (two panels): subscribers see
 one PUT and the DELETE only when the last of them goes.
 
-With ``config_file`` (a zenoh JSON5 file), the file is the base and supplies everything this
-function does not set (TLS certificates, user/password, access control, ...); the keys this
-function sets always come from its arguments, so no file can turn multicast on by accident.
+With ``config_file`` (a zenoh JSON5 file, ``--config``), the file is merged over these
+defaults: what it sets wins over them (endpoints, lease, interfaces, its own TLS or user and
+password), and the arguments given to make_config win over the file. It may not change the
+mode, turn multicast scouting on, or, with ``secure`` (``--secure``, protocol.security),
+touch the TLS and access-control keys: each is refused with the reason.
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ import zenoh
 
 from protocol.errors import SessionError, ZenohConfigError
 from protocol.roles import ROLES
+from protocol.security import secure_files, secure_settings
 
 __all__ = [
     "CONFIG_ROLES",
@@ -63,6 +66,7 @@ __all__ = [
     "DEFAULT_ROUTER_PORT",
     "EPHEMERAL_LISTEN_ENDPOINT",
     "Mode",
+    "as_tls",
     "default_connect",
     "default_listen",
     "make_config",
@@ -126,20 +130,28 @@ def validate_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def default_listen(role: str, mode: Mode = "peer") -> tuple[str, ...]:
-    """The endpoints a process of ``role`` listens on when none are given."""
+def default_listen(role: str, mode: Mode = "peer", *, secure: bool = False) -> tuple[str, ...]:
+    """The endpoints a process of ``role`` listens on when none are given (TLS ones if ``secure``)."""
     if mode == "client":
         return ()  # a zenoh client accepts no connections
     if role == "router":
-        return (DEFAULT_ROUTER_ENDPOINT,)
-    if role == "controller":
-        return (DEFAULT_CONTROLLER_ENDPOINT,)
-    return (EPHEMERAL_LISTEN_ENDPOINT,)
+        endpoints: tuple[str, ...] = (DEFAULT_ROUTER_ENDPOINT,)
+    elif role == "controller":
+        endpoints = (DEFAULT_CONTROLLER_ENDPOINT,)
+    else:
+        endpoints = (EPHEMERAL_LISTEN_ENDPOINT,)
+    return tuple(map(as_tls, endpoints)) if secure else endpoints
 
 
-def default_connect(role: str) -> tuple[str, ...]:
-    """The endpoints a process of ``role`` connects to when none are given."""
-    return () if role in ("controller", "router") else (DEFAULT_CONTROLLER_ENDPOINT,)
+def default_connect(role: str, *, secure: bool = False) -> tuple[str, ...]:
+    """The endpoints a process of ``role`` connects to when none are given (TLS ones if ``secure``)."""
+    endpoints = () if role in ("controller", "router") else (DEFAULT_CONTROLLER_ENDPOINT,)
+    return tuple(map(as_tls, endpoints)) if secure else endpoints
+
+
+def as_tls(endpoint: str) -> str:
+    """``endpoint`` with the protocol tls: where a default tcp endpoint stands in secure mode."""
+    return "tls/" + endpoint.partition("/")[2]
 
 
 def make_config(
@@ -148,61 +160,139 @@ def make_config(
     listen: Sequence[str] | None = None,
     connect: Sequence[str] | None = None,
     mode: Mode = "peer",
-    lease_ms: int = DEFAULT_LEASE_MS,
-    keep_alive: int = DEFAULT_KEEP_ALIVE,
+    lease_ms: int | None = None,
+    keep_alive: int | None = None,
     config_file: str | Path | None = None,
+    secure: str | Path | None = None,
 ) -> zenoh.Config:
     """The zenoh configuration of a bench process.
 
+    Precedence, lowest first: this module's defaults, then ``config_file``, then the
+    arguments given here (not None). A few keys no file may change: the mode, multicast
+    scouting (always off), and in secure mode the TLS and access-control settings.
+
     Args:
-        role: operator, plant, controller, logger or router; picks the default endpoints.
+        role: operator, plant, controller, logger or router; picks the default endpoints
+            and, in secure mode, the certificate.
         listen: endpoints to listen on; None for the role's default (default_listen), ``()``
             for none.
         connect: endpoints to connect to; None for the role's default (the controller's
             endpoint, or none for the controller and the router), ``()`` for none.
         mode: zenoh mode: peer (default), client (connects only) or router.
-        lease_ms: link lease (ms): a peer silent for this long is dropped.
-        keep_alive: keep-alive messages per lease.
-        config_file: optional zenoh JSON5 file to start from (TLS, auth, access control).
+        lease_ms: link lease (ms): a peer silent for this long is dropped; None for 1000.
+        keep_alive: keep-alive messages per lease; None for 4.
+        config_file: a zenoh JSON5 file merged over the defaults (a site's own network).
+        secure: a directory made by ``hil-bench make-certs``: TLS with mutual
+            authentication and access control by certificate (protocol.security).
 
     Returns:
         A zenoh.Config ready for open_session.
 
     Raises:
-        ZenohConfigError: an unknown role or mode, an invalid endpoint, a lease out of
-            range, a listening client, or a config file that zenoh cannot read.
+        ZenohConfigError: an unknown role or mode, an invalid endpoint (a non-TLS one in
+            secure mode), a lease out of range, a listening client, a missing certificate,
+            or a config file that zenoh cannot read or that sets a key it may not.
     """
     if role not in CONFIG_ROLES:
         raise ZenohConfigError(f"unknown role {role!r}: expected one of {', '.join(CONFIG_ROLES)}")
     if mode not in _MODES:
         raise ZenohConfigError(f"unknown zenoh mode {mode!r}: expected peer, client or router")
-    listen_endpoints = _endpoints(default_listen(role, mode) if listen is None else listen)
-    connect_endpoints = _endpoints(default_connect(role) if connect is None else connect)
-    if mode == "client" and listen_endpoints:
-        raise ZenohConfigError("a zenoh client cannot listen: give no listen endpoints in client mode")
-    if any(endpoint.endswith(":0") for endpoint in connect_endpoints):
-        raise ZenohConfigError("cannot connect to port 0: give the port the peer listens on")
-    _check_lease(lease_ms, keep_alive)
-    config = _base_config(config_file)
-    settings: dict[str, object] = {
-        "mode": mode,
-        "listen/endpoints": list(listen_endpoints),
-        "connect/endpoints": list(connect_endpoints),
+    is_secure = secure is not None
+    defaults: dict[str, object] = {
+        "listen/endpoints": list(default_listen(role, mode, secure=is_secure)),
+        "connect/endpoints": list(default_connect(role, secure=is_secure)),
         "connect/retry": {
             "period_init_ms": _RETRY_INIT_MS,
             "period_max_ms": _RETRY_MAX_MS,
             "period_increase_factor": _RETRY_FACTOR,
         },
-        "scouting/multicast/enabled": False,
         "scouting/gossip/enabled": True,
-        "transport/link/tx/lease": lease_ms,
-        "transport/link/tx/keep_alive": keep_alive,
+        "transport/link/tx/lease": DEFAULT_LEASE_MS,
+        "transport/link/tx/keep_alive": DEFAULT_KEEP_ALIVE,
         "transport/shared_memory/enabled": False,
         "timestamping/enabled": False,
     }
-    for key, value in settings.items():
-        _insert(config, key, value)
+    _check_lease(
+        DEFAULT_LEASE_MS if lease_ms is None else lease_ms, DEFAULT_KEEP_ALIVE if keep_alive is None else keep_alive
+    )
+    given: dict[str, object] = {}
+    if listen is not None:
+        given["listen/endpoints"] = list(_endpoints(listen))
+    if connect is not None:
+        given["connect/endpoints"] = list(_endpoints(connect))
+    if lease_ms is not None:
+        given["transport/link/tx/lease"] = lease_ms
+    if keep_alive is not None:
+        given["transport/link/tx/keep_alive"] = keep_alive
+    fixed: dict[str, object] = {"mode": mode, "scouting/multicast/enabled": False}
+    if secure is not None:
+        fixed |= secure_settings(secure_files(secure, role))
+    config = _base_config(config_file)
+    _merge(config, defaults, given, fixed, from_file=config_file is not None)
+    _check_merged(config, mode, is_secure)
     return config
+
+
+def _merge(
+    config: zenoh.Config,
+    defaults: dict[str, object],
+    given: dict[str, object],
+    fixed: dict[str, object],
+    *,
+    from_file: bool,
+) -> None:
+    """Insert the defaults the file left alone, then the given arguments, then the fixed keys."""
+    pristine = zenoh.Config()
+    set_by_file = {key for key in (*defaults, *fixed) if from_file and _json(config, key) != _json(pristine, key)}
+    for key in set_by_file & fixed.keys():
+        if json.loads(_json(config, key)) != fixed[key]:
+            raise ZenohConfigError(f"the zenoh config file may not set {key}: {_FIXED_WHY.get(key, _SECURE_WHY)}")
+    for key, value in defaults.items():
+        if key not in set_by_file:
+            _insert(config, key, value)
+    for settings in (given, fixed):
+        for key, value in settings.items():
+            _insert(config, key, value)
+
+
+_FIXED_WHY: Final = {
+    "mode": "the command decides whether it runs as a peer, client or router",
+    "scouting/multicast/enabled": "the bench keeps multicast scouting off; give endpoints instead",
+}
+_SECURE_WHY: Final = "--secure sets it (TLS and access control); drop it from the file or drop --secure"
+
+
+def _check_merged(config: zenoh.Config, mode: Mode, secure: bool) -> None:
+    """Refuse merged endpoints that cannot work: a listening client, port 0 to dial, plain links when secure."""
+    listen = _mode_endpoints(json.loads(_json(config, "listen/endpoints")), mode)
+    connect = _mode_endpoints(json.loads(_json(config, "connect/endpoints")), mode)
+    if mode == "client" and listen:
+        raise ZenohConfigError("a zenoh client cannot listen: give no listen endpoints in client mode")
+    if any(endpoint.endswith(":0") for endpoint in connect):
+        raise ZenohConfigError("cannot connect to port 0: give the port the peer listens on")
+    plain = [endpoint for endpoint in (*listen, *connect) if not endpoint.startswith("tls/")]
+    if secure and plain:
+        raise ZenohConfigError(
+            f"secure mode speaks TLS only: {plain[0]} is not a tls/ endpoint (use {as_tls(plain[0])})"
+        )
+    _check_lease(
+        json.loads(_json(config, "transport/link/tx/lease")), json.loads(_json(config, "transport/link/tx/keep_alive"))
+    )
+
+
+def _mode_endpoints(value: object, mode: Mode) -> list[str]:
+    """Endpoints of a config value: a list, or zenoh's per-mode object {"router": [...], "peer": [...]}."""
+    if isinstance(value, dict):
+        value = value.get(mode) or []
+    return [str(endpoint) for endpoint in value] if isinstance(value, list) else []
+
+
+def _json(config: zenoh.Config, key: str) -> str:
+    """The JSON text of one configuration key ("null" when unset)."""
+    try:
+        return str(config.get_json(key))
+    except zenoh.ZError:
+        return "null"
 
 
 @contextmanager

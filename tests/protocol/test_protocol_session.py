@@ -108,10 +108,54 @@ def test_client_mode_listens_nowhere() -> None:
 
 def test_config_file_supplies_what_make_config_does_not_set(tmp_path: Path) -> None:
     path = tmp_path / "zenoh.json5"
-    path.write_text("{ queries_default_timeout: 1234, scouting: { multicast: { enabled: true } } }")
+    path.write_text("{ queries_default_timeout: 1234 }")
     config = make_config("plant", config_file=path)
     assert _setting(config, "queries_default_timeout") == 1234
     assert _setting(config, "scouting/multicast/enabled") is False
+    assert _setting(config, "transport/link/tx/lease") == 1000
+
+
+def test_config_file_wins_over_the_defaults_and_arguments_win_over_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "site.json5"
+    path.write_text(
+        '{ listen: { endpoints: ["tcp/127.0.0.1:17001"] }, connect: { endpoints: ["tcp/127.0.0.1:17002"] },'
+        " transport: { link: { tx: { lease: 3000 } } } }"
+    )
+    from_file = make_config("plant", config_file=path)
+    assert _setting(from_file, "listen/endpoints") == ["tcp/127.0.0.1:17001"]
+    assert _setting(from_file, "connect/endpoints") == ["tcp/127.0.0.1:17002"]
+    assert _setting(from_file, "transport/link/tx/lease") == 3000
+    given = make_config("plant", config_file=path, connect=["tcp/127.0.0.1:17003"], lease_ms=2000)
+    assert _setting(given, "connect/endpoints") == ["tcp/127.0.0.1:17003"]
+    assert _setting(given, "transport/link/tx/lease") == 2000
+    assert _setting(given, "listen/endpoints") == ["tcp/127.0.0.1:17001"]
+
+
+@pytest.mark.parametrize(
+    ("text", "named"),
+    [
+        ("{ scouting: { multicast: { enabled: true } } }", "scouting/multicast/enabled"),
+        ('{ mode: "router" }', "mode"),
+        ("{ transport: { link: { tx: { lease: 5 } } } }", "lease_ms"),
+        ('{ connect: { endpoints: ["tcp/127.0.0.1:0"] } }', "port 0"),
+    ],
+)
+def test_config_file_that_breaks_the_bench_rules_is_refused_naming_the_key(
+    tmp_path: Path, text: str, named: str
+) -> None:
+    path = tmp_path / "site.json5"
+    path.write_text(text)
+    with pytest.raises(ZenohConfigError, match=named):
+        make_config("plant", config_file=path)
+
+
+def test_config_file_that_zenoh_cannot_read_is_refused_naming_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "broken.json5"
+    path.write_text("{ listen: ")
+    with pytest.raises(ZenohConfigError, match="broken.json5"):
+        make_config("plant", config_file=path)
+    with pytest.raises(ZenohConfigError, match="does not exist"):
+        make_config("plant", config_file=tmp_path / "absent.json5")
 
 
 @pytest.mark.parametrize(

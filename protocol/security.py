@@ -1,0 +1,165 @@
+"""Secure mode: TLS with mutual authentication, and each process's rights taken from its certificate.
+
+A secure directory (``hil-bench make-certs DIR``) holds the bench's own certificate authority
+and one certificate per process kind, its common name (CN) saying what it is:
+
+=======================  ==============================================================
+file                     what
+=======================  ==============================================================
+``ca.pem``               the bench's CA certificate, the one trust anchor of every process
+``<name>.pem`` / ``.key``  certificate and private key of ``controller``, ``plant``,
+                         ``panel`` (the operator's panel and tools), ``logger``, ``router``
+``ca.key``               the CA's private key, only to issue more certificates; keep it
+                         off the bench hosts
+=======================  ==============================================================
+
+With ``secure`` given, :func:`protocol.session.make_config` makes every link TLS 1.3 with
+mutual authentication (zenoh's rustls; a peer without a certificate of this CA is refused
+at the handshake) and adds zenoh access control, the same on every process: each node
+checks what arrives on each link against the CN of the certificate at its other end.
+
+- ``controller`` and ``router``: everything under ``hil/**`` (the router passes on what it
+  has already checked at its own ingress);
+- ``plant``: puts on exactly the write keys of the tags the catalogue lets the plant write
+  (field/* and diag/plant/*), and its liveliness token ``alive/plant``;
+- ``panel``: puts and acknowledged-write queries on the operator's write keys (op/*), reads
+  (queries on ``tag/**`` and ``browse``), its token ``alive/operator``;
+- ``logger``: reads and subscriptions only, its token ``alive/logger``;
+- everyone: subscriptions and liveliness subscriptions and queries (all tags are readable).
+
+So a panel that writes field/*, or that publishes a forged ctrl/* value to the plant, is
+dropped at the receiving node whatever its write's attachment claims; the role in the
+attachment can only narrow what the certificate allows, since the server still checks the
+claimed role against the catalogue. Measured with zenoh 1.10.2: a denied acknowledged
+write returns at once with no reply (the querier's router drops it), so the tools report
+it as refused by access control.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Final
+
+from protocol.catalogue import ACCESS_WRITERS, Catalogue, default_catalogue
+from protocol.errors import ZenohConfigError
+from protocol.keys import KEY_ROOT
+
+__all__ = [
+    "CA_CERTIFICATE",
+    "CA_KEY",
+    "CERT_NAMES",
+    "SecureFiles",
+    "access_control",
+    "secure_files",
+    "secure_settings",
+]
+
+CA_CERTIFICATE: Final = "ca.pem"
+CA_KEY: Final = "ca.key"
+
+# The configuration role of each process -> the name (CN and file stem) of its certificate.
+CERT_NAMES: Final[Mapping[str, str]] = MappingProxyType(
+    {"controller": "controller", "plant": "plant", "operator": "panel", "logger": "logger", "router": "router"}
+)
+
+_ANY_BENCH: Final = f"{KEY_ROOT}/*"
+_ALL: Final = (
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "declare_queryable",
+    "reply",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+)
+_LISTENING: Final = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query")
+
+
+@dataclass(frozen=True)
+class SecureFiles:
+    """The files one process uses in secure mode."""
+
+    ca: Path  # the bench CA's certificate (PEM)
+    certificate: Path  # this process's certificate (PEM), CN = common_name
+    key: Path  # its private key (PEM)
+    common_name: str  # what the certificate says this process is
+
+
+def secure_files(directory: str | Path, role: str) -> SecureFiles:
+    """The CA, certificate and key of ``role`` in a secure directory.
+
+    Raises:
+        ZenohConfigError: an unknown role, or a file missing (naming it and how to make it).
+    """
+    name = CERT_NAMES.get(role)
+    if name is None:
+        raise ZenohConfigError(f"no certificate for role {role!r}: expected one of {', '.join(CERT_NAMES)}")
+    folder = Path(directory)
+    if not folder.is_dir():
+        raise ZenohConfigError(
+            f"secure directory {str(folder)!r} does not exist: create it with `hil-bench make-certs {folder}`"
+        )
+    files = SecureFiles(folder / CA_CERTIFICATE, folder / f"{name}.pem", folder / f"{name}.key", name)
+    for path in (files.ca, files.certificate, files.key):
+        if not path.is_file():
+            raise ZenohConfigError(
+                f"secure directory {str(folder)!r} has no {path.name}: copy it from the directory "
+                "`hil-bench make-certs` wrote"
+            )
+    return files
+
+
+def secure_settings(files: SecureFiles, catalogue: Catalogue | None = None) -> dict[str, object]:
+    """The zenoh settings of secure mode: TLS with mutual authentication, and access control."""
+    ca, cert, key = (str(p.resolve()) for p in (files.ca, files.certificate, files.key))
+    return {
+        "transport/link/tls/root_ca_certificate": ca,
+        "transport/link/tls/listen_certificate": cert,
+        "transport/link/tls/listen_private_key": key,
+        "transport/link/tls/connect_certificate": cert,
+        "transport/link/tls/connect_private_key": key,
+        "transport/link/tls/enable_mtls": True,
+        # The certificates name the hosts they serve (make-certs --host): the name is checked.
+        "transport/link/tls/verify_name_on_connect": True,
+        "access_control": access_control(catalogue or default_catalogue()),
+    }
+
+
+def access_control(catalogue: Catalogue) -> dict[str, object]:
+    """Zenoh access-control rules giving each certificate CN the rights of its role (module docstring)."""
+    rules = [
+        _rule("egress", _ALL, [f"{KEY_ROOT}/**"], flow="egress"),
+        _rule("trusted", _ALL, [f"{KEY_ROOT}/**"]),
+        _rule("listen", _LISTENING, [f"{KEY_ROOT}/**"]),
+        _rule("read", ("query",), [f"{_ANY_BENCH}/tag/**", f"{_ANY_BENCH}/browse"]),
+    ]
+    subjects = [{"id": name, "cert_common_names": [name]} for name in CERT_NAMES.values()]
+    policies = [
+        {"rules": ["egress"], "subjects": list(CERT_NAMES.values())},
+        {"rules": ["trusted"], "subjects": ["controller", "router"]},
+        {"rules": ["listen", "read"], "subjects": ["plant", "panel", "logger"]},
+    ]
+    for role, name in (("plant", "plant"), ("operator", "panel"), ("logger", "logger")):
+        writes = _write_keys(catalogue, role)
+        messages = ("put", "query") if role == "operator" else ("put",)
+        own = [_rule(f"{name}-token", ("liveliness_token",), [f"{_ANY_BENCH}/alive/{role}"])]
+        if writes:
+            own.append(_rule(f"{name}-write", messages, writes))
+        rules += own
+        policies.append({"rules": [r["id"] for r in own], "subjects": [name]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
+def _write_keys(catalogue: Catalogue, role: str) -> list[str]:
+    """The write keys (any bench) of the tags that ``role`` may write."""
+    return [f"{_ANY_BENCH}/write/{path}" for path, d in catalogue.items() if role in ACCESS_WRITERS[d.access]]
+
+
+def _rule(rule_id: str, messages: tuple[str, ...], key_exprs: list[str], flow: str = "ingress") -> dict[str, object]:
+    """One allow rule of zenoh's access control."""
+    return {"id": rule_id, "messages": list(messages), "flows": [flow], "permission": "allow", "key_exprs": key_exprs}
