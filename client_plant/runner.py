@@ -57,7 +57,7 @@ from protocol.datavalue import JSON_ENCODING, decode, encode_write_request
 from protocol.errors import DecodeError, ProtocolError
 from protocol.keys import DEFAULT_BENCH, alive_key, tag_key, tag_pattern, validate_bench_id, write_key
 from protocol.roles import encode_identity
-from protocol.session import default_connect, make_config, open_session, validate_endpoint
+from protocol.session import Network, default_connect, endpoints_of, open_session, validate_endpoint
 from ships import ShipFileError, read_ship_data
 
 __all__ = [
@@ -86,11 +86,15 @@ class PlantRunnerConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     bench: str = Field(default=DEFAULT_BENCH, description="Bench id, the second chunk of every key (no unit).")
-    connect: tuple[str, ...] = Field(
-        default=default_connect("plant"), description="Zenoh endpoints to connect to: the controller's (no unit)."
+    connect: tuple[str, ...] | None = Field(
+        default=None,
+        description=f"Zenoh endpoints to connect to; None for the controller's, {default_connect('plant')[0]} (no unit).",
     )
     listen: tuple[str, ...] | None = Field(
         default=None, description="Zenoh endpoints to listen on; None for a loopback port the OS picks (no unit)."
+    )
+    network: Network = Field(
+        default=Network(), description="Zenoh mode, secure directory (make-certs) and site zenoh file (no unit)."
     )
     ship: Path | None = Field(default=None, description="Ship file (TOML); None for the packaged frigate (no unit).")
     step_s: float | None = Field(
@@ -311,12 +315,12 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event) -> RunnerStats:
     """
     params = PlantParams.from_configs([load_plant_config(config.ship, config.step_s)])
     try:
-        zenoh_config = make_config("plant", listen=config.listen, connect=config.connect)
+        zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect)
         with open_session(zenoh_config) as session, PlantRunner(session, config, params) as runner:
             _log.info(
                 "bench %r via %s: step %.4g ms, time scale %g (wall period %.4g ms)",
                 config.bench,
-                ", ".join(config.connect) or "gossip",
+                ", ".join(endpoints_of(zenoh_config, "connect")) or "gossip",
                 params.step * 1e3,
                 config.time_scale,
                 params.step * 1e3 / config.time_scale,

@@ -23,22 +23,32 @@ from pydantic import ValidationError
 from dashboard_tui.taglog import LoggerConfig, LoggerStats, TagLogger
 from hil_bench.errors import UserError, describe_validation_error
 from protocol.errors import ProtocolError
-from protocol.session import default_connect, make_config, open_session
+from protocol.session import Network, endpoints_of, open_session
 
 __all__ = ["run_logger", "run_logger_command"]
 
 _log = logging.getLogger(__name__)
 
 
-def run_logger(config: LoggerConfig, stop: threading.Event, duration_s: float | None = None) -> LoggerStats:
+def run_logger(
+    config: LoggerConfig,
+    stop: threading.Event,
+    duration_s: float | None = None,
+    *,
+    network: Network | None = None,
+) -> LoggerStats:
     """Log until ``stop`` is set or ``duration_s`` (s) has passed; the final statistics.
 
+    ``network``: zenoh mode, secure directory and site file (protocol.session.Network).
+
     Raises:
-        UserError: a session zenoh refuses to open.
+        UserError: a session zenoh refuses to open, or a bad secure directory or zenoh file.
     """
-    endpoints = list(config.connect) or list(default_connect("logger"))
     try:
-        with open_session(make_config("logger", connect=endpoints)) as session:
+        zenoh_config = (network or Network()).config("logger", connect=config.connect or None)
+        endpoints = endpoints_of(zenoh_config, "connect")
+        config = config.model_copy(update={"connect": endpoints})  # the side file records what was dialled
+        with open_session(zenoh_config) as session:
             with TagLogger(session, config) as logger:
                 _log.info("logging bench %r (%s) to %s", config.bench, ", ".join(endpoints), config.out)
                 stop.wait(duration_s)
@@ -56,6 +66,7 @@ def run_logger_command(
     duration_s: float | None = None,
     max_bytes: int | None = None,
     events: bool = True,
+    network: Network | None = None,
 ) -> int:
     """The ``hil-bench log`` command: validate, log until the duration or a signal, report; the exit code.
 
@@ -63,7 +74,7 @@ def run_logger_command(
         UserError: an invalid option (bench id, pattern, endpoint) or an unwritable output.
     """
     logging.basicConfig(level=logging.INFO, format="hil-bench log: %(message)s", stream=sys.stderr)
-    endpoints = tuple(connect) if connect else tuple(default_connect("logger"))
+    endpoints = tuple(connect) if connect else ()  # none given: the default, or the zenoh file's
     try:
         config = LoggerConfig(
             out=out, bench=bench, pattern=pattern, events=events, max_bytes=max_bytes, connect=endpoints
@@ -79,7 +90,7 @@ def run_logger_command(
 
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
-        stats = run_logger(config, stop, duration_s)
+        stats = run_logger(config, stop, duration_s, network=network)
     except OSError as error:
         raise UserError(f"--out {out}: {error.strerror}") from None
     finally:

@@ -70,7 +70,7 @@ from hil_bench.errors import UserError
 from protocol.datavalue import Scalar
 from protocol.errors import ProtocolError
 from protocol.keys import DEFAULT_BENCH, validate_bench_id
-from protocol.session import default_connect, make_config, open_session
+from protocol.session import Network, endpoints_of, open_session
 from protocol.status import severity
 
 __all__ = [
@@ -403,6 +403,7 @@ def run_panel(
     *,
     log_max_bytes: int | None = None,
     refresh_hz: float = DEFAULT_REFRESH_HZ,
+    network: Network | None = None,
 ) -> int:
     """Run the operator panel on a live bench until the operator quits; the exit code.
 
@@ -412,14 +413,16 @@ def run_panel(
         log_file: if given, every exchanged tag and event is logged to this CSV meanwhile.
         log_max_bytes: rotate the log past this size (bytes).
         refresh_hz: screen refresh rate (Hz).
+        network: zenoh mode, secure directory (the panel's certificate) and site file.
 
     Raises:
-        UserError: a bad bench id or endpoint, or a session zenoh refuses to open.
+        UserError: a bad bench id, endpoint, secure directory or zenoh file, or a session
+            zenoh refuses to open.
     """
-    endpoints = list(connect) if connect else list(default_connect("operator"))
     try:
         validate_bench_id(bench)
-        config = make_config("operator", connect=endpoints)
+        config = (network or Network()).config("operator", connect=connect or None)
+        endpoints = list(endpoints_of(config, "connect"))
         log_config = None
         if log_file is not None:
             log_config = LoggerConfig(out=log_file, bench=bench, max_bytes=log_max_bytes, connect=tuple(endpoints))

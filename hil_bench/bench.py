@@ -42,15 +42,9 @@ from pydantic import BaseModel, ValidationError
 from hil_bench.errors import UnreachableError, UserError, describe_validation_error
 from protocol.catalogue import Catalogue, TagDescriptor, decode_browse
 from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
-from protocol.errors import DecodeError, ProtocolError
+from protocol.errors import DecodeError, ProtocolError, SessionError
 from protocol.keys import DEFAULT_BENCH, browse_key, tag_path_from_key, tag_pattern, write_key
-from protocol.session import (
-    DEFAULT_CONTROLLER_ENDPOINT,
-    DEFAULT_ROUTER_ENDPOINT,
-    make_config,
-    open_session,
-    validate_endpoint,
-)
+from protocol.session import Network, endpoints_of, open_session, validate_endpoint
 from protocol.status import StatusCode, is_good
 
 __all__ = [
@@ -58,6 +52,7 @@ __all__ = [
     "controller_main",
     "default_log_path",
     "format_table",
+    "make_certs_main",
     "parse_value",
     "plant_main",
     "read_main",
@@ -80,23 +75,30 @@ _WATCH_POLL_S: Final = 0.005  # watch's pause between empty polls (s), so Ctrl-C
 def controller_main(
     *,
     bench: str = DEFAULT_BENCH,
-    listen: str = DEFAULT_CONTROLLER_ENDPOINT,
+    listen: str | None = None,
     connect: Sequence[str] = (),
     ship: Path | None = None,
     time_scale: float = 1.0,
     cycle: float | None = None,
+    network: Network | None = None,
 ) -> int:
-    """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop."""
+    """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop.
+
+    ``listen`` None: the default endpoint (tcp/127.0.0.1:7447, tls/ in secure mode) or the
+    zenoh file's; ``connect`` empty: none, or the zenoh file's.
+    """
     from server_controller.tag_server import TagServerConfig, describe_stats, run_tag_server
 
+    net = network or Network()
     config = _validated(
         TagServerConfig,
         bench=bench,
-        listen=(listen,),
-        connect=tuple(connect),
+        listen=(listen,) if listen else None,
+        connect=tuple(connect) or None,
         ship=ship,
         time_scale=time_scale,
         cycle_time_s=cycle,
+        network=net,
     )
     log = _role_logging("controller")
     with _stop_on_signals() as stop:
@@ -105,42 +107,79 @@ def controller_main(
     return 0
 
 
-def router_main(*, listen: Sequence[str] = (DEFAULT_ROUTER_ENDPOINT,), connect: Sequence[str] = ()) -> int:
+def router_main(
+    *, listen: Sequence[str] = (), connect: Sequence[str] = (), network: Network | None = None
+) -> int:
     """Run a zenoh router (a Python session in router mode) until SIGINT/SIGTERM; 0 on a clean stop.
 
     Benches, panels and loggers on several hosts meet through it: each connects to the router,
-    and the router forwards between them. ``connect`` links it to other routers.
+    and the router forwards between them. ``connect`` links it to other routers. ``listen``
+    empty: tcp/127.0.0.1:7448 (tls/ in secure mode) or the zenoh file's.
     """
+    net = network or Network()
+    shown = ", ".join(listen) or "the default endpoint"
     try:
-        config = make_config("router", mode="router", listen=tuple(listen), connect=tuple(connect))
+        config = net.config("router", mode="router", listen=tuple(listen) or None, connect=tuple(connect) or None)
+        shown = ", ".join(endpoints_of(config, "listen")) or "no endpoint"
         with _stop_on_signals() as stop, open_session(config):
-            print(f"hil-bench router: listening on {', '.join(listen)}; Ctrl-C stops it", file=sys.stderr, flush=True)
+            secure = " (secure: TLS, mutual authentication)" if net.secure else ""
+            print(f"hil-bench router: listening on {shown}{secure}; Ctrl-C stops it", file=sys.stderr, flush=True)
             stop.wait()
     except ProtocolError as error:
         raise UserError(str(error)) from None
     except zenoh.ZError as error:
-        raise UserError(f"cannot start the router on {', '.join(listen)}: {error}") from None
+        raise UserError(f"cannot start the router on {shown}: {error}") from None
     return 0
 
 
 def plant_main(
     *,
     bench: str = DEFAULT_BENCH,
-    connect: str = DEFAULT_CONTROLLER_ENDPOINT,
+    connect: str | None = None,
     ship: Path | None = None,
     time_scale: float = 1.0,
     step: float | None = None,
+    network: Network | None = None,
 ) -> int:
-    """Run the real-time plant until SIGINT/SIGTERM; 0 on a clean stop."""
+    """Run the real-time plant until SIGINT/SIGTERM; 0 on a clean stop.
+
+    ``connect`` None: the controller's default endpoint (tls/ in secure mode) or the zenoh file's.
+    """
     from client_plant.runner import PlantRunnerConfig, describe_stats, run_plant
 
+    net = network or Network()
     config = _validated(
-        PlantRunnerConfig, bench=bench, connect=(connect,), ship=ship, time_scale=time_scale, step_s=step
+        PlantRunnerConfig,
+        bench=bench,
+        connect=(connect,) if connect else None,
+        ship=ship,
+        time_scale=time_scale,
+        step_s=step,
+        network=net,
     )
     log = _role_logging("plant")
     with _stop_on_signals() as stop:
         stats = run_plant(config, stop)
     log.info("stopped: %s", describe_stats(stats))
+    return 0
+
+
+def make_certs_main(
+    directory: Path, *, hosts: Sequence[str] | None = None, days: int = 825, force: bool = False
+) -> int:
+    """Create the bench's CA and a certificate per role in ``directory``; say what to copy where."""
+    from protocol.certs import DEFAULT_HOSTS, make_certs
+
+    try:
+        issued = make_certs(directory, list(dict.fromkeys([*DEFAULT_HOSTS, *(hosts or ())])), valid_days=days, force=force)
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+    except OSError as error:
+        raise UserError(f"cannot write to {directory}: {error.strerror}") from None
+    names = ", ".join(path.name for path in issued.files)
+    print(f"hil-bench make-certs: wrote {names} to {issued.directory}")
+    print(f"  hosts named in every certificate: {', '.join(issued.hosts)}; valid until {issued.not_after:%Y-%m-%d}")
+    print(f"  copy {issued.directory} without ca.key to each bench host and add --secure {issued.directory}")
     return 0
 
 
@@ -154,10 +193,11 @@ def up_main(
     *,
     panel: bool = True,
     bench: str = DEFAULT_BENCH,
-    listen: str = DEFAULT_CONTROLLER_ENDPOINT,
+    listen: str | None = None,
     ship: Path | None = None,
     time_scale: float = 1.0,
     log: Path | None = None,
+    network: Network | None = None,
 ) -> int:
     """Controller and plant as child processes, the panel in the foreground; stop all on exit.
 
@@ -167,14 +207,18 @@ def up_main(
     Returns:
         0 after a stop by signal or by quitting the panel, 1 if a role ended by itself.
     """
+    net = network or Network()
+    listen = listen or net.default_listen("controller")[0]
     connect = _loopback_of(listen)
+    _check_network(net)
     common = ["--bench", bench, "--time-scale", repr(float(time_scale))]
+    net_args = _network_args(net)
     if ship is not None:
         common += ["--ship", str(ship)]
     cli = [sys.executable, "-m", "hil_bench.cli"]
     commands = {
-        "controller": [*cli, "controller", "--listen", listen, *common],
-        "plant": [*cli, "plant", "--connect", connect, *common],
+        "controller": [*cli, "controller", "--listen", listen, *common, *net_args],
+        "plant": [*cli, "plant", "--connect", connect, *common, *net_args],
     }
     log_args: list[str] = []
     if log is not None:
@@ -190,9 +234,9 @@ def up_main(
     children: dict[str, subprocess.Popen[bytes]] = {}
     foreground = None
     if panel:
-        foreground = ("panel", [*cli, "panel", "--bench", bench, "--connect", connect, *log_args])
+        foreground = ("panel", [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *net_args])
     elif log is not None:
-        foreground = ("logger", [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect])
+        foreground = ("logger", [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *net_args])
     with _stop_on_signals() as stop:
         try:
             for role, command in commands.items():
@@ -235,6 +279,25 @@ def _stop_children(children: dict[str, subprocess.Popen[bytes]]) -> None:
             child.wait()
 
 
+def _network_args(net: Network) -> list[str]:
+    """The command-line flags that give a child process the same network settings."""
+    args: list[str] = []
+    if net.secure is not None:
+        args += ["--secure", str(net.secure)]
+    if net.config_file is not None:
+        args += ["--config", str(net.config_file)]
+    return args
+
+
+def _check_network(net: Network) -> None:
+    """Refuse a bad secure directory or zenoh file before any child starts (one line, not four)."""
+    try:
+        for role in ("controller", "plant", "operator"):
+            net.config(role, listen=(), connect=())
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+
+
 def _loopback_of(listen: str) -> str:
     """The endpoint the plant dials for a controller listening on ``listen`` (0.0.0.0 -> 127.0.0.1)."""
     try:
@@ -257,13 +320,14 @@ def tags_main(
     pattern: str = "**",
     *,
     bench: str = DEFAULT_BENCH,
-    connect: str = DEFAULT_CONTROLLER_ENDPOINT,
+    connect: str | None = None,
     timeout: float = DEFAULT_TIMEOUT_S,
+    network: Network | None = None,
     out: TextIO | None = None,
 ) -> int:
     """Browse: print a table of the tags matching ``pattern`` (path, type, access, unit, range)."""
-    with _tool_session(connect) as session:
-        catalogue = _browse(session, bench, connect, timeout)
+    with _tool_session(connect, network) as (session, where):
+        catalogue = _browse(session, bench, where, timeout)
     descriptors = _match(catalogue, pattern)
     if not descriptors:
         raise UserError(f"no tag matches {pattern!r}")
@@ -275,8 +339,9 @@ def read_main(
     pattern: str,
     *,
     bench: str = DEFAULT_BENCH,
-    connect: str = DEFAULT_CONTROLLER_ENDPOINT,
+    connect: str | None = None,
     timeout: float = DEFAULT_TIMEOUT_S,
+    network: Network | None = None,
     out: TextIO | None = None,
 ) -> int:
     """Read: one line per tag matching ``pattern``: path, value and unit, status, source time.
@@ -285,8 +350,8 @@ def read_main(
         0, or 1 if the server refused the read (no such tag).
     """
     key = _checked(tag_pattern, pattern, bench)
-    with _tool_session(connect) as session:
-        catalogue = _browse(session, bench, connect, timeout)
+    with _tool_session(connect, network) as (session, where):
+        catalogue = _browse(session, bench, where, timeout)
         replies = list(session.get(key, timeout=timeout))
     code = 0
     lines: list[tuple[int, str]] = []
@@ -312,16 +377,21 @@ def write_main(
     value: str,
     *,
     bench: str = DEFAULT_BENCH,
-    connect: str = DEFAULT_CONTROLLER_ENDPOINT,
+    connect: str | None = None,
     timeout: float = DEFAULT_TIMEOUT_S,
+    network: Network | None = None,
     out: TextIO | None = None,
 ) -> int:
     """Acknowledged write of ``value`` to ``tag``: print the StatusCode (and why); 1 if it is Bad."""
     key = _checked(write_key, tag, bench)
-    with _tool_session(connect) as session:
-        catalogue = _browse(session, bench, connect, timeout)
+    with _tool_session(connect, network) as (session, where):
+        catalogue = _browse(session, bench, where, timeout)
         payload = encode_write_request(parse_value(value, catalogue.get(tag)))
         replies = list(session.get(key, payload=payload, timeout=timeout))
+    if not replies and network is not None and network.secure is not None:
+        # the server answered the browse a moment ago: in secure mode, silence is access control
+        print(f"BadUserAccessDenied: the network refused the write: the panel certificate may not write {tag}")
+        return 1
     if not replies:
         raise UnreachableError(f"no reply to the write of {tag} within {timeout:g} s")
     reply = replies[0]
@@ -339,15 +409,16 @@ def watch_main(
     pattern: str = "**",
     *,
     bench: str = DEFAULT_BENCH,
-    connect: str = DEFAULT_CONTROLLER_ENDPOINT,
+    connect: str | None = None,
     timeout: float = DEFAULT_TIMEOUT_S,
+    network: Network | None = None,
     count: int | None = None,
     out: TextIO | None = None,
 ) -> int:
     """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples."""
     key = _checked(tag_pattern, pattern, bench)
-    with _stop_on_signals() as stop, _tool_session(connect) as session:
-        catalogue = _browse(session, bench, connect, timeout)
+    with _stop_on_signals() as stop, _tool_session(connect, network) as (session, where):
+        catalogue = _browse(session, bench, where, timeout)
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(4096))
         try:
             seen = 0
@@ -446,12 +517,16 @@ def _checked(build: object, path: str, bench: str) -> str:
 
 
 @contextmanager
-def _tool_session(connect: str) -> Iterator[zenoh.Session]:
-    """An operator's session that connects to ``connect`` and listens on nothing."""
+def _tool_session(connect: str | None, network: Network | None) -> Iterator[tuple[zenoh.Session, str]]:
+    """An operator's session that dials ``connect`` (None: the default) and listens on nothing; and where."""
+    net = network or Network()
     try:
-        config = make_config("operator", listen=(), connect=(connect,))
+        config = net.config("operator", listen=(), connect=(connect,) if connect else None)
+        where = ", ".join(endpoints_of(config, "connect")) or "no endpoint"
         with open_session(config) as session:
-            yield session
+            yield session, where
+    except SessionError as error:  # a client whose router is not up fails at once
+        raise UnreachableError(str(error)) from None
     except ProtocolError as error:
         raise UserError(str(error)) from None
 

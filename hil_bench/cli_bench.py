@@ -11,9 +11,9 @@ from pathlib import Path
 
 from hil_bench.bench import default_log_path
 from protocol.keys import DEFAULT_BENCH
-from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOINT
+from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOINT, Network
 
-__all__ = ["add_bench_commands"]
+__all__ = ["add_bench_commands", "add_network", "network_of"]
 
 _DEFAULT_TIMEOUT_S = 3.0  # the tools' wait for the server (s); hil_bench.bench.DEFAULT_TIMEOUT_S
 
@@ -28,6 +28,7 @@ def _controller(args: argparse.Namespace) -> int:
         ship=args.ship,
         time_scale=args.time_scale,
         cycle=args.cycle,
+        network=network_of(args),
     )
 
 
@@ -35,7 +36,12 @@ def _plant(args: argparse.Namespace) -> int:
     from hil_bench.bench import plant_main
 
     return plant_main(
-        bench=args.bench, connect=args.connect, ship=args.ship, time_scale=args.time_scale, step=args.step
+        bench=args.bench,
+        connect=args.connect,
+        ship=args.ship,
+        time_scale=args.time_scale,
+        step=args.step,
+        network=network_of(args),
     )
 
 
@@ -50,37 +56,88 @@ def _up(args: argparse.Namespace) -> int:
         ship=args.ship,
         time_scale=args.time_scale,
         log=log,
+        network=network_of(args),
     )
 
 
 def _router(args: argparse.Namespace) -> int:
     from hil_bench.bench import router_main
 
-    return router_main(listen=args.listen or [DEFAULT_ROUTER_ENDPOINT], connect=args.connect or [])
+    return router_main(listen=args.listen or (), connect=args.connect or (), network=network_of(args))
 
 
 def _tags(args: argparse.Namespace) -> int:
     from hil_bench.bench import tags_main
 
-    return tags_main(args.pattern, bench=args.bench, connect=args.connect, timeout=args.timeout)
+    return tags_main(
+        args.pattern, bench=args.bench, connect=args.connect, timeout=args.timeout, network=network_of(args)
+    )
 
 
 def _read(args: argparse.Namespace) -> int:
     from hil_bench.bench import read_main
 
-    return read_main(args.pattern, bench=args.bench, connect=args.connect, timeout=args.timeout)
+    return read_main(
+        args.pattern, bench=args.bench, connect=args.connect, timeout=args.timeout, network=network_of(args)
+    )
 
 
 def _write(args: argparse.Namespace) -> int:
     from hil_bench.bench import write_main
 
-    return write_main(args.tag, args.value, bench=args.bench, connect=args.connect, timeout=args.timeout)
+    return write_main(
+        args.tag, args.value, bench=args.bench, connect=args.connect, timeout=args.timeout, network=network_of(args)
+    )
 
 
 def _watch(args: argparse.Namespace) -> int:
     from hil_bench.bench import watch_main
 
-    return watch_main(args.pattern, bench=args.bench, connect=args.connect, timeout=args.timeout, count=args.count)
+    return watch_main(
+        args.pattern,
+        bench=args.bench,
+        connect=args.connect,
+        timeout=args.timeout,
+        count=args.count,
+        network=network_of(args),
+    )
+
+
+def _make_certs(args: argparse.Namespace) -> int:
+    from hil_bench.bench import make_certs_main
+
+    return make_certs_main(args.directory, hosts=args.host or None, days=args.days, force=args.force)
+
+
+def network_of(args: argparse.Namespace) -> Network:
+    """The --mode, --secure and --config of a command."""
+    return Network(secure=args.secure, config_file=args.config, mode=getattr(args, "mode", "peer"))
+
+
+def add_network(p: argparse.ArgumentParser, *, client: bool = True) -> None:
+    """--secure and --config (and --mode unless ``client`` is False), for commands that join a bench's network."""
+    if client:
+        p.add_argument(
+            "--mode",
+            choices=("peer", "client"),
+            default="peer",
+            help="zenoh mode: peer (default), or client to reach the bench through a router (routers forward "
+            "for clients, not between peers)",
+        )
+    p.add_argument(
+        "--secure",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="secure mode: TLS with mutual authentication and rights by certificate, from a make-certs DIR",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a zenoh JSON5 configuration merged over the bench's defaults (a site's own network)",
+    )
 
 
 def _add_bench(p: argparse.ArgumentParser) -> None:
@@ -92,10 +149,11 @@ def _add_connect(p: argparse.ArgumentParser) -> None:
     """--connect and --timeout, shared by the plant and the client tools."""
     p.add_argument(
         "--connect",
-        default=DEFAULT_CONTROLLER_ENDPOINT,
+        default=None,
         metavar="ENDPOINT",
-        help=f"the controller's zenoh endpoint (default {DEFAULT_CONTROLLER_ENDPOINT})",
+        help=f"the controller's zenoh endpoint (default {DEFAULT_CONTROLLER_ENDPOINT}, tls/ with --secure)",
     )
+    add_network(p)
 
 
 def _add_timeout(p: argparse.ArgumentParser) -> None:
@@ -127,13 +185,14 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     _add_bench(p)
     p.add_argument(
         "--listen",
-        default=DEFAULT_CONTROLLER_ENDPOINT,
+        default=None,
         metavar="ENDPOINT",
-        help=f"zenoh endpoint to listen on (default {DEFAULT_CONTROLLER_ENDPOINT})",
+        help=f"zenoh endpoint to listen on (default {DEFAULT_CONTROLLER_ENDPOINT}, tls/ with --secure)",
     )
     p.add_argument(
         "--connect", action="append", metavar="ENDPOINT", help="zenoh endpoint to connect to, e.g. a router"
     )
+    add_network(p)
     _add_run(p)
     p.add_argument("--cycle", type=float, default=None, metavar="S", help="control cycle time (s); default: ship file")
     p.set_defaults(handler=_controller)
@@ -150,10 +209,29 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "--listen",
         action="append",
         metavar="ENDPOINT",
-        help=f"endpoint to listen on, repeatable (default {DEFAULT_ROUTER_ENDPOINT})",
+        help=f"endpoint to listen on, repeatable (default {DEFAULT_ROUTER_ENDPOINT}, tls/ with --secure)",
     )
     p.add_argument("--connect", action="append", metavar="ENDPOINT", help="another router to link to, repeatable")
+    add_network(p, client=False)
     p.set_defaults(handler=_router)
+
+    p = sub.add_parser(
+        "make-certs",
+        help="create a CA and a certificate per role (controller, plant, panel, logger, router) for --secure",
+        description="Write DIR/ca.pem, DIR/ca.key and DIR/<role>.pem|.key. Copy DIR without ca.key to every "
+        "host of the bench and give --secure DIR to every command there. Every --host the bench is reached at "
+        "must be named (the dialling side checks it).",
+    )
+    p.add_argument("directory", type=Path, metavar="DIR", help="directory to write the files to")
+    p.add_argument(
+        "--host",
+        action="append",
+        metavar="HOST",
+        help="an IP address or DNS name a bench process is reached at, repeatable (loopback is always named)",
+    )
+    p.add_argument("--days", type=int, default=825, metavar="N", help="validity in days (default 825)")
+    p.add_argument("--force", action="store_true", help="replace the certificates already in DIR")
+    p.set_defaults(handler=_make_certs)
 
     p = sub.add_parser("up", help="controller and real-time plant as child processes on loopback")
     _add_bench(p)
@@ -168,10 +246,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-log", action="store_true", help="do not log the exchanged tags")
     p.add_argument(
         "--listen",
-        default=DEFAULT_CONTROLLER_ENDPOINT,
+        default=None,
         metavar="ENDPOINT",
-        help=f"the controller's endpoint (default {DEFAULT_CONTROLLER_ENDPOINT})",
+        help=f"the controller's endpoint (default {DEFAULT_CONTROLLER_ENDPOINT}, tls/ with --secure)",
     )
+    add_network(p, client=False)
     _add_run(p)
     p.set_defaults(handler=_up)
 

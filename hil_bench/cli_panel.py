@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hil_bench.cli_bench import add_network, network_of
+
 __all__ = ["add_panel_commands"]
 
 
@@ -42,12 +44,20 @@ def _add_connection(p: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable; default: the controller's)",
     )
+    add_network(p)
 
 
 def _panel(args: argparse.Namespace) -> int:
     from dashboard_tui.panel import run_panel
 
-    return run_panel(args.bench, args.connect, args.log, log_max_bytes=args.log_max_bytes, refresh_hz=args.refresh)
+    return run_panel(
+        args.bench,
+        args.connect,
+        args.log,
+        log_max_bytes=args.log_max_bytes,
+        refresh_hz=args.refresh,
+        network=network_of(args),
+    )
 
 
 def _log(args: argparse.Namespace) -> int:
@@ -61,6 +71,7 @@ def _log(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         max_bytes=args.max_bytes,
         events=not args.no_events,
+        network=network_of(args),
     )
 
 

@@ -46,8 +46,9 @@ import json
 import re
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Final, Literal, get_args
+from typing import Any, Final, Literal, get_args
 
 import zenoh
 
@@ -66,9 +67,11 @@ __all__ = [
     "DEFAULT_ROUTER_PORT",
     "EPHEMERAL_LISTEN_ENDPOINT",
     "Mode",
+    "Network",
     "as_tls",
     "default_connect",
     "default_listen",
+    "endpoints_of",
     "make_config",
     "open_session",
     "validate_endpoint",
@@ -280,6 +283,12 @@ def _check_merged(config: zenoh.Config, mode: Mode, secure: bool) -> None:
     )
 
 
+def endpoints_of(config: zenoh.Config, which: Literal["listen", "connect"]) -> tuple[str, ...]:
+    """The endpoints a built configuration listens on or connects to (after any file's merge)."""
+    mode = json.loads(_json(config, "mode")) or "peer"
+    return tuple(_mode_endpoints(json.loads(_json(config, f"{which}/endpoints")), mode))
+
+
 def _mode_endpoints(value: object, mode: Mode) -> list[str]:
     """Endpoints of a config value: a list, or zenoh's per-mode object {"router": [...], "peer": [...]}."""
     if isinstance(value, dict):
@@ -295,6 +304,30 @@ def _json(config: zenoh.Config, key: str) -> str:
         return "null"
 
 
+@dataclass(frozen=True)
+class Network:
+    """What a process is told about its zenoh network beyond endpoints: secure mode and a site's file."""
+
+    secure: Path | None = None  # a `hil-bench make-certs` directory (protocol.security)
+    config_file: Path | None = None  # a zenoh JSON5 file merged over the defaults
+    # "client" for a process that reaches the others through a router: zenoh 1.10 routers
+    # forward for their clients, not between peers (seen across network namespaces)
+    mode: Mode = "peer"
+
+    def config(self, role: str, **kwargs: Any) -> zenoh.Config:
+        """make_config for ``role`` with this network's mode, secure directory and file."""
+        kwargs.setdefault("mode", self.mode)
+        return make_config(role, secure=self.secure, config_file=self.config_file, **kwargs)
+
+    def default_connect(self, role: str) -> tuple[str, ...]:
+        """The endpoints ``role`` dials when none are given (TLS ones in secure mode)."""
+        return default_connect(role, secure=self.secure is not None)
+
+    def default_listen(self, role: str) -> tuple[str, ...]:
+        """The endpoints ``role`` listens on when none are given (TLS ones in secure mode)."""
+        return default_listen(role, self.mode, secure=self.secure is not None)
+
+
 @contextmanager
 def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
     """Open a zenoh session and close it on every way out of the ``with`` block.
@@ -305,7 +338,9 @@ def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
     try:
         session = zenoh.open(config)
     except zenoh.ZError as error:
-        raise SessionError(f"cannot open a zenoh session: {error}") from None
+        # zenoh appends the Rust source location (" at /root/.cargo/...rs:447."): not for users
+        reason = re.sub(r"\s+at \S+\.rs:\d+\.?\s*$", "", str(error)).strip()
+        raise SessionError(f"cannot open a zenoh session: {reason}") from None
     try:
         yield session
     finally:

@@ -99,7 +99,7 @@ from protocol.keys import (
     write_pattern,
 )
 from protocol.roles import decode_identity
-from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, make_config, open_session, validate_endpoint
+from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, Network, endpoints_of, open_session, validate_endpoint
 from protocol.status import StatusCode
 from server_controller._server_control import ControlTask, measurements_from_tags, tuning_values
 from protocol.pacing import Pacer
@@ -145,10 +145,16 @@ class TagServerConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     bench: str = Field(default=DEFAULT_BENCH, description="Bench id, the second chunk of every key (no unit).")
-    listen: tuple[str, ...] = Field(
-        default=(DEFAULT_CONTROLLER_ENDPOINT,), description="Zenoh endpoints to listen on (no unit)."
+    listen: tuple[str, ...] | None = Field(
+        default=None,
+        description=f"Zenoh endpoints to listen on; None for {DEFAULT_CONTROLLER_ENDPOINT} (tls/ in secure mode) (no unit).",
     )
-    connect: tuple[str, ...] = Field(default=(), description="Zenoh endpoints to connect to, e.g. a router (no unit).")
+    connect: tuple[str, ...] | None = Field(
+        default=None, description="Zenoh endpoints to connect to, e.g. a router; None for none (no unit)."
+    )
+    network: Network = Field(
+        default=Network(), description="Zenoh mode, secure directory (make-certs) and site zenoh file (no unit)."
+    )
     ship: Path | None = Field(default=None, description="Ship file (TOML); None for the packaged frigate (no unit).")
     cycle_time_s: float | None = Field(
         default=None,
@@ -178,9 +184,9 @@ class TagServerConfig(BaseModel):
 
     @field_validator("listen", "connect")
     @classmethod
-    def _endpoints(cls, endpoints: tuple[str, ...]) -> tuple[str, ...]:
+    def _endpoints(cls, endpoints: tuple[str, ...] | None) -> tuple[str, ...] | None:
         """Zenoh locators."""
-        return tuple(validate_endpoint(e) for e in endpoints)
+        return None if endpoints is None else tuple(validate_endpoint(e) for e in endpoints)
 
 
 @dataclass(frozen=True)
@@ -497,13 +503,13 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event) -> ServerStat
     """
     automation = load_automation(config.ship, config.cycle_time_s)
     try:
-        zenoh_config = make_config("controller", listen=config.listen, connect=config.connect)
+        zenoh_config = config.network.config("controller", listen=config.listen, connect=config.connect)
         with open_session(zenoh_config) as session, TagServer(session, config, automation) as server:
             period_ms = automation.cycle_time_s * 1e3
             _log.info(
                 "bench %r on %s: cycle %.4g ms, time scale %g (wall period %.4g ms)",
                 config.bench,
-                ", ".join(config.listen) or "no endpoint",
+                ", ".join(endpoints_of(zenoh_config, "listen")) or "no endpoint",
                 period_ms,
                 config.time_scale,
                 period_ms / config.time_scale,
