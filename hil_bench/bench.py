@@ -1,4 +1,4 @@
-"""The HIL bench's commands: the two roles, ``up``, and the tag client tools (browse, read, write, watch).
+"""The HIL bench's commands: the two roles, the router, ``up``, make-certs, and the tag tools (browse, read, write, watch).
 
 Roles: ``controller_main`` runs the tag server, ``plant_main`` the real-time plant, each in
 the foreground until SIGINT or SIGTERM, after which it closes its session and logs a
@@ -7,8 +7,12 @@ one-line summary (cycles or steps, overruns, start-lateness percentiles).
 ``up_main`` starts both as child processes on loopback (each in a session of its own, so a
 terminal's Ctrl-C reaches only this parent), watches them, and on SIGINT, SIGTERM or the
 death of either child stops them by PID: SIGTERM, then SIGKILL after a grace period, and
-waits for each, so no child outlives it. The operator panel does not exist yet: ``up``
-without ``--no-panel`` says so and runs headless.
+waits for each, so no child outlives it. The operator panel (or, headless, the tag logger)
+runs as a third child in the foreground.
+
+Every command that joins the network takes a ``protocol.session.Network``: the zenoh mode
+(peer, or client of a router), a secure directory (``--secure``) and a site's zenoh file
+(``--config``); ``up`` hands the same flags to its children.
 
 The client tools act as an operator, in the manner of asyncua's uals / uaread / uawrite /
 uasubscribe. Each first browses the server (``hil/<bench>/browse``, waiting for a matching

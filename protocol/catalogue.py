@@ -14,8 +14,8 @@ Who may write (``access``):
 Writer roles are ``operator``, ``plant``, ``controller`` and ``logger`` (protocol.roles).
 A client says it is the plant in the zenoh attachment of its write (``put`` or ``get``):
 UTF-8 JSON ``{"role": "plant", "client": "<id>"}`` (``roles.encode_identity``); a write with
-no attachment is an operator's. The claim is trusted on plain TCP; a later secure mode
-authenticates it from the writer's TLS certificate.
+no attachment is an operator's. The claim is trusted on plain TCP; in secure mode the
+writer's certificate bounds it (protocol.security).
 
 :func:`check_write` answers, in this order: unknown path -> BadNodeIdUnknown; access
 ``"none"`` -> BadNotWritable; writer not allowed -> BadUserAccessDenied; wrong JSON type ->

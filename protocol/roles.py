@@ -6,9 +6,10 @@ client), ``controller`` (the tag server itself), ``logger`` (the CSV tag logger,
 A write carries its writer's identity in the zenoh attachment of the ``put`` (cyclic write)
 or of the ``get`` (acknowledged write): the UTF-8 JSON object
 ``{"role": "plant", "client": "<id>"}``. No attachment means ``operator``. On plain TCP the
-claim is trusted as sent (the bench runs on loopback by default); a later secure mode derives
-the role from the writer's TLS client certificate (zenoh reports its common name as
-``Link.auth_identifier``) instead of this claim.
+claim is trusted as sent (the bench runs on loopback by default). In secure mode
+(protocol.security) the writer's rights come from the common name of its TLS certificate,
+enforced by zenoh's access control on each receiving node; the claim can then only narrow
+them, since the server still checks the claimed role against the catalogue.
 """
 
 from __future__ import annotations
