@@ -7,6 +7,7 @@ import json
 import signal
 import subprocess
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -314,3 +315,44 @@ def test_the_log_command_stops_by_itself_after_its_duration(tui, endpoint: str, 
     )
     assert done.returncode == 0, done.stderr
     assert out.read_text().splitlines()[0] == ",".join(LOG_COLUMNS)
+
+
+def test_a_killed_logger_loses_at_most_its_flush_interval_and_its_log_still_converts(
+    tui, open_peer: OpenPeer, endpoint: str, tmp_path: Path
+) -> None:
+    from dashboard_tui.convert import convert_to_wide
+    from dashboard_tui.replay import iter_log_lines
+
+    out = tmp_path / "killed.csv"
+    server = open_peer("controller", listen=[endpoint])
+    err = tmp_path / "logger.err"
+    with err.open("wb") as stderr:
+        child = subprocess.Popen(
+            [*tui.PANEL_CLI, "log", "--out", str(out), "--bench", "lk", "--connect", endpoint],
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+            start_new_session=True,
+        )
+    sent_at: list[float] = []  # monotonic time of each seq's put
+    try:
+        publisher = _matched(tui, server, tag_key("field/ship/speed", bench="lk"))
+        pause = threading.Event()
+        while not (out.exists() and len(read_rows(out)) >= 200) and len(sent_at) < 200_000:
+            publisher.put(encode(data_value(len(sent_at))))
+            sent_at.append(time.monotonic())
+            pause.wait(0.0005)
+        for _ in range(1000):  # half a second more, so that rows wait in the queue and the file buffer
+            publisher.put(encode(data_value(len(sent_at))))
+            sent_at.append(time.monotonic())
+            pause.wait(0.0005)
+        killed_at = time.monotonic()
+        tui.stop_process(child, signal.SIGKILL)
+    finally:
+        tui.stop_process(child, signal.SIGKILL)
+    seqs = [int(r[6]) for r in iter_log_lines(out) if len(r) == 7 and r[1] == "hil/lk/tag/field/ship/speed"]
+    assert seqs == list(range(len(seqs)))  # what was written is complete and in order
+    lost_s = killed_at - sent_at[seqs[-1]]
+    print(f"\nSIGKILL: {len(sent_at) - len(seqs)} samples of the last {lost_s:.3f} s not on disk")
+    assert lost_s <= 0.5 + 0.25  # the flush interval at most, with room for a loaded machine's scheduling
+    wide = convert_to_wide([out], tmp_path / "wide.csv")
+    assert wide.rows_in == len(seqs) and wide.rows_out > 0
