@@ -27,9 +27,13 @@ state holding that speed against the propeller's torque; so the plant sits still
 controller commands it. Bringing the shafts to the lever-0 combinator point is the
 controller's business.
 
-Controller lost (its liveliness token ``hil/<bench>/alive/controller`` deleted): the plant
-holds its last commands, keeps stepping and writing (the writes go nowhere until a server
-is back), and logs the change. Its own token is ``hil/<bench>/alive/plant``.
+Controller lost (its liveliness token ``hil/<bench>/alive/controller`` deleted, or no ctrl/*
+command for ``command_timeout_s``): the plant holds its last commands (fail-as-set, the
+marine convention for a failed CPP control), keeps stepping and writing in real time (the
+writes go nowhere until a server is back), and raises the ``controller_lost`` alarm on
+``hil/<bench>/event/plant/alarm`` (protocol.watchdog), naming the held commands; the panel
+and the logger see it directly. Fresh commands clear it. Its own token is
+``hil/<bench>/alive/plant``.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import logging
 import math
 import os
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -48,6 +53,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from client_plant._runner_io import FieldMap, apply_command, idle_inputs
 from protocol.pacing import Pacer
+from protocol.watchdog import Watchdog, alarm_event
 from client_plant.config import PlantConfig
 from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state, step
 from client_plant.propeller import zero_thrust_pitch_ratio
@@ -55,7 +61,7 @@ from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import JSON_ENCODING, decode, encode_write_request
 from protocol.errors import DecodeError, ProtocolError
-from protocol.keys import DEFAULT_BENCH, alive_key, tag_key, tag_pattern, validate_bench_id, write_key
+from protocol.keys import DEFAULT_BENCH, alive_key, event_key, tag_key, tag_pattern, validate_bench_id, write_key
 from protocol.roles import encode_identity
 from protocol.session import Network, default_connect, endpoints_of, open_session, validate_endpoint
 from ships import ShipFileError, read_ship_data
@@ -77,6 +83,7 @@ _log = logging.getLogger(__name__)
 # to the field tags' own; sim time and step count go every step, with the field values.
 DIAG_EVERY: Final = 10
 _UINT32_MAX: Final = 2**32 - 1
+PLANT_ALARM_EVENT: Final = "plant/alarm"  # hil/<bench>/event/plant/alarm, the plant's alarms
 _COMMAND_RING: Final = 256  # ctrl/* is 17 tags a cycle: room for many cycles between two steps
 
 
@@ -110,6 +117,13 @@ class PlantRunnerConfig(BaseModel):
         description="Simulated seconds per wall-clock second (1); the wall period is h over it.",
     )
     jitter_window: int = Field(default=1000, ge=10, description="Steps in the jitter statistics' window (1).")
+    # 0.5 s: ten cycles of the default 50 ms controller; half the 1 s zenoh lease.
+    command_timeout_s: float = Field(
+        default=0.5, gt=0.0, description="Wall-clock age (s) beyond which the commands are stale (held)."
+    )
+    command_lost_s: float = Field(
+        default=3.0, gt=0.0, description="Wall-clock age (s) beyond which the commands count as lost (held)."
+    )
 
     @field_validator("bench")
     @classmethod
@@ -179,6 +193,8 @@ class PlantRunner:
         self._declared: list[object] = []
         self._declare()
         self._controller_present = False
+        self._last_command: float | None = None  # monotonic time of the newest ctrl/* sample
+        self._watchdog = Watchdog(config.command_timeout_s, max(config.command_lost_s, config.command_timeout_s))
 
     def _declare(self) -> None:
         """One publisher per written key, two ring subscribers, the token and the controller watch."""
@@ -219,6 +235,8 @@ class PlantRunner:
             self._helm,
             self._controller_events,
         ]
+        self._alarm_pub = s.declare_publisher(event_key(PLANT_ALARM_EVENT, bench=bench), encoding=JSON_ENCODING)
+        self._declared.append(self._alarm_pub)
         self._token = s.liveliness().declare_token(alive_key("plant", bench=bench))
 
     def close(self) -> None:
@@ -249,6 +267,7 @@ class PlantRunner:
         pacer.start()
         while pacer.wait(sleep):
             inputs = self._drain_commands(inputs)
+            self._watch_controller(inputs)
             state, out = step(h, state, inputs, params)
             sim_time = float(out.time[0])
             self._write(self._fields.values(out), sim_time, steps)
@@ -266,12 +285,30 @@ class PlantRunner:
             self._controller_present = present
         for ring in (self._commands, self._helm):
             while (sample := ring.try_recv()) is not None:
+                if ring is self._commands:
+                    self._last_command = time.monotonic()
                 path = str(sample.key_expr).split("/tag/", 1)[-1]
                 try:
                     inputs = apply_command(inputs, path, decode(sample.payload))
                 except DecodeError as error:
                     _log.warning("ignored a command on %s: %s", sample.key_expr, error)
         return inputs
+
+    def _watch_controller(self, inputs: PlantInputs) -> None:
+        """Announce a lost or recovered controller (protocol.watchdog); the commands are held meanwhile."""
+        change = self._watchdog.step(time.monotonic(), self._controller_present, self._last_command)
+        if change is None:
+            return
+        if change.active:
+            held = ", ".join(
+                f"{side} engine {100 * inputs.engine_signal[0, i]:.1f} % pitch {inputs.pitch_command[0, i]:.3f}"
+                for i, side in enumerate(("port", "stbd"))
+            )
+            message = f"controller lost: commands stale, held as set ({held})"
+        else:
+            message = "controller back: commands fresh again"
+        (_log.warning if change.active else _log.info)(message)
+        self._alarm_pub.put(alarm_event("controller_lost", change, message, time.time()))
 
     def _write(self, values: list[bool | int | float | str], sim_time: float, index: int) -> None:
         """Put this step's field values, time and, every DIAG_EVERY steps, the statistics."""

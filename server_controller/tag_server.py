@@ -51,13 +51,15 @@ puts is eight times the 2,000-put storm the bench is tested with).
 Read and Browse answer from callbacks, which only read the snapshot: an immutable mapping
 the cycle replaces whole, never a dict it changes.
 
-Plant presence: the server watches ``hil/<bench>/alive/plant``. The field data are fresh
-while the token is present and the newest field write is younger than ``field_timeout_s``
-(wall clock). While they are not, field/* and diag/plant/* read as
-UncertainLastUsableValue (or BadWaitingForInitialData before any value), the controller is
-not stepped and ctrl/* keep their last values as UncertainLastUsableValue (ours: a cycle on
-frozen measurements would wind the PIDs up against a plant that is not there; the reaction to
-a lost plant is the faults issue's).
+Plant presence: the server watches ``hil/<bench>/alive/plant`` and the age of the newest
+field write (protocol.watchdog). While the token is present and that write is younger than
+``field_timeout_s`` (0.5 s, wall clock), field/* and diag/plant/* are Good; after that they
+read UncertainLastUsableValue, and BadNoCommunication once older than ``field_lost_s``
+(3 s). While they are not Good the controller is not stepped: its integrators and ramps are
+frozen and ctrl/* keep their last values as UncertainLastUsableValue (a cycle on frozen
+measurements would wind the PIDs up against a plant that is not there). The change raises
+the ``plant_lost`` alarm on ``hil/<bench>/event/alarm`` at once, within a second of the
+plant's last data; fresh data clear it and the control resumes from the held state.
 
 Time scale K: the wall period is the cycle time divided by K; the controller still steps by
 the cycle time, so the bench runs K times faster than the wall clock. The diag/ctrl times
@@ -103,6 +105,7 @@ from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, Network, endpoints_of,
 from protocol.status import StatusCode
 from server_controller._server_control import ControlTask, measurements_from_tags, tuning_values
 from protocol.pacing import Pacer
+from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import AddressSpace, Group, source_quality
 from server_controller._server_writes import WriteVerdict, judge_write
 from server_controller.config import (
@@ -128,6 +131,7 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 REJECTION_EVENT: Final = "write_rejected"
+ALARM_EVENT: Final = "alarm"  # protocol.watchdog's alarm events
 # Every op/* tag of the catalogue is applied live (op/adaptive and op/tuning/* through
 # ShipController.set_tuning), so none is refused as not writable.
 LIVE_READ_ONLY: Final = frozenset[str]()
@@ -172,9 +176,20 @@ class TagServerConfig(BaseModel):
     field_timeout_s: float = Field(
         default=0.5, gt=0.0, description="Wall-clock age (s) beyond which field data are no longer fresh."
     )
+    # 3 s: six times the staleness limit, long enough for a plant restart (about 1-2 s) to
+    # come back as Uncertain data rather than lost ones.
+    field_lost_s: float = Field(
+        default=3.0, gt=0.0, description="Wall-clock age (s) beyond which field data are BadNoCommunication."
+    )
     jitter_window: int = Field(default=1000, ge=10, description="Cycles in the jitter statistics' window (1).")
     write_ring: int = Field(default=16_384, ge=1, description="Puts held between two cycles at most (1).")
     query_ring: int = Field(default=1024, ge=1, description="Acknowledged writes held between two cycles (1).")
+    # 0.3: judging a write costs about 14 us, so a 50 ms cycle judges about 1,000 writes and
+    # still has most of its period for the control step and the publication; a burst beyond
+    # that waits in the rings for the next cycles instead of stalling this one.
+    write_budget: float = Field(
+        default=0.3, gt=0.0, le=0.8, description="Share of the wall period a cycle may spend judging writes (1)."
+    )
 
     @field_validator("bench")
     @classmethod
@@ -240,6 +255,7 @@ class TagServer:
         self._space = AddressSpace(self._catalogue, initial, now)
         self._identity = functools.lru_cache(maxsize=64)(decode_identity)
         self._pacer = Pacer(self._control.cycle_time_s / config.time_scale, window=config.jitter_window)
+        self._write_budget_s = config.write_budget * self._control.cycle_time_s / config.time_scale
         self._tag_keys = tuple((path, tag_key(path, bench=self._bench)) for path in self._catalogue)
         self._tag_exprs = tuple((key, zenoh.KeyExpr(key)) for _, key in self._tag_keys)
         self._write_keys = {write_key(path, bench=self._bench): path for path in self._catalogue}
@@ -247,13 +263,15 @@ class TagServer:
         self._browse = encode_browse(self._catalogue)
         self._plant_present = False
         self._last_field_mono: float | None = None  # the cycle that last took a field write
+        self._plant_watchdog = Watchdog(config.field_timeout_s, max(config.field_lost_s, config.field_timeout_s))
+        self._plant_change: WatchdogChange | None = None  # this cycle's change of the plant_lost alarm
         self._last_field_source: float | None = None  # that write's source time (unix s)
         self._stepped = False
         self._write_rejects = 0
         self._jitter_p99 = 0.0  # s, refreshed every _STATS_EVERY cycles
         self._declared: list[object] = []
         self._declare()
-        self._snapshot = self._publish_snapshot(self._quality(fresh=False, stepped=False), publish=False)
+        self._snapshot = self._publish_snapshot(self._quality(stepped=False), publish=False)
 
     # ----------------------------------------------------------------- declarations
 
@@ -268,6 +286,7 @@ class TagServer:
         }
         self._publishers = [s.declare_publisher(key, **cyclic) for _, key in self._tag_keys]
         self._event_pub = s.declare_publisher(event_key(REJECTION_EVENT, bench=bench), **cyclic)
+        self._alarm_pub = s.declare_publisher(event_key(ALARM_EVENT, bench=bench), **cyclic)
         self._declared += [*self._publishers, self._event_pub]
         self._declared.append(s.declare_queryable(tag_pattern("**", bench=bench), self._on_read, complete=True))
         self._declared.append(s.declare_queryable(browse_key(bench=bench), self._on_browse, complete=True))
@@ -374,11 +393,13 @@ class TagServer:
             self._space.set_many(self._control.step(float(lever), int(mode), meas), now)  # type: ignore[arg-type]
             self._stepped = True
         self._space.set_many(self._diagnostics(index, mono, fresh), now)
-        self._snapshot = self._publish_snapshot(self._quality(fresh, meas is not None), publish=True)
+        self._snapshot = self._publish_snapshot(self._quality(meas is not None), publish=True)
         for query in acks:
             _reply_status(query, StatusCode.Good, "", ok=True)
         for event in events:
             self._event_pub.put(event)
+        if self._plant_change is not None:
+            self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
 
     def _apply_writes(self, now: float) -> tuple[list[zenoh.Query], list[bytes]]:
         """Judge and apply the writes of both channels; the queries to acknowledge and the events.
@@ -387,13 +408,21 @@ class TagServer:
         """
         acks: list[zenoh.Query] = []
         events: list[bytes] = []
+        deadline = time.monotonic() + self._write_budget_s
         while (query := self._write_queries.try_recv()) is not None:
             verdict = self._judge(str(query.key_expr), query.payload, query.attachment)
             if self._take(verdict, now, now, events):
                 acks.append(query)
             else:
                 _reply_status(query, verdict.status, verdict.message, ok=False)
-        while (sample := self._write_samples.try_recv()) is not None:
+            if time.monotonic() > deadline:
+                return acks, events  # the rest waits in the rings for the next cycle
+        count = 0
+        while not (count % 32 == 0 and time.monotonic() > deadline):  # the clock read every 32 puts
+            sample = self._write_samples.try_recv()
+            if sample is None:
+                break
+            count += 1
             stamp = sample.timestamp
             source_ts = stamp.get_time_as_ntp64().as_secs_f64() if stamp is not None else now
             self._take(self._judge(str(sample.key_expr), sample.payload, sample.attachment), source_ts, now, events)
@@ -420,8 +449,8 @@ class TagServer:
             if present != self._plant_present:
                 _log.info("plant %s", "present" if present else "lost")
             self._plant_present = present
-        last = self._last_field_mono
-        return self._plant_present and last is not None and mono - last < self._config.field_timeout_s
+        self._plant_change = self._plant_watchdog.step(mono, self._plant_present, self._last_field_mono)
+        return self._plant_watchdog.status is StatusCode.Good
 
     def _diagnostics(self, index: int, mono: float, fresh: bool) -> list[tuple[str, bool | int | float]]:
         """The diag/ctrl/* values of this cycle (times in wall-clock ms)."""
@@ -442,9 +471,9 @@ class TagServer:
             values.append(("diag/ctrl/field_age_ms", min(max(age_ms, 0.0), _FIELD_AGE_MAX_MS)))
         return values
 
-    def _quality(self, fresh: bool, stepped: bool) -> dict[Group, StatusCode]:
+    def _quality(self, stepped: bool) -> dict[Group, StatusCode]:
         """The quality of each group of tags this cycle (see the module docstring)."""
-        plant = source_quality(fresh, ever_received=True)
+        plant = self._plant_watchdog.status
         return {
             "op": StatusCode.Good,
             "ctrl": source_quality(stepped, ever_received=self._stepped),
@@ -462,6 +491,13 @@ class TagServer:
                 publisher.put(payload)
             snapshot[key] = payload
         return snapshot
+
+
+def _plant_message(change: WatchdogChange) -> str:
+    """What the plant's alarm means, and what the controller does."""
+    if change.active:
+        return "plant lost: field data stale, integrators frozen, ctrl/* held at their last values"
+    return "plant back: field data fresh, control resumed from the held state"
 
 
 def _sleep_unless(stop: threading.Event, seconds: float) -> bool:
