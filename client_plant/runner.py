@@ -52,7 +52,10 @@ import zenoh
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from client_plant._runner_io import FieldMap, apply_command, idle_inputs
+from client_plant.faults import FaultInjector
 from protocol.pacing import Pacer
+from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
+from protocol.status import StatusCode
 from protocol.watchdog import Watchdog, alarm_event
 from client_plant.config import PlantConfig
 from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state, step
@@ -61,7 +64,7 @@ from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import JSON_ENCODING, decode, encode_write_request
 from protocol.errors import DecodeError, ProtocolError
-from protocol.keys import DEFAULT_BENCH, alive_key, event_key, tag_key, tag_pattern, validate_bench_id, write_key
+from protocol.keys import DEFAULT_BENCH, alive_key, event_key, fault_key, tag_key, tag_pattern, validate_bench_id, write_key
 from protocol.roles import encode_identity
 from protocol.session import Network, default_connect, endpoints_of, open_session, validate_endpoint
 from ships import ShipFileError, read_ship_data
@@ -194,6 +197,8 @@ class PlantRunner:
         self._declare()
         self._controller_present = False
         self._last_command: float | None = None  # monotonic time of the newest ctrl/* sample
+        self._faults = FaultInjector(self._fields.paths)
+        self._values: list[bool | int | float | str] = []  # the last step's field values, before the faults
         self._watchdog = Watchdog(config.command_timeout_s, max(config.command_lost_s, config.command_timeout_s))
 
     def _declare(self) -> None:
@@ -236,7 +241,10 @@ class PlantRunner:
             self._controller_events,
         ]
         self._alarm_pub = s.declare_publisher(event_key(PLANT_ALARM_EVENT, bench=bench), encoding=JSON_ENCODING)
-        self._declared.append(self._alarm_pub)
+        self._fault_pub = s.declare_publisher(event_key(FAULT_EVENT, bench=bench), encoding=JSON_ENCODING)
+        # answered in the step loop, like the server's writes: no callback touches the model's state
+        self._fault_queries = s.declare_queryable(fault_key(bench=bench), zenoh.handlers.RingChannel(64))
+        self._declared += [self._alarm_pub, self._fault_pub, self._fault_queries]
         self._token = s.liveliness().declare_token(alive_key("plant", bench=bench))
 
     def close(self) -> None:
@@ -268,9 +276,11 @@ class PlantRunner:
         while pacer.wait(sleep):
             inputs = self._drain_commands(inputs)
             self._watch_controller(inputs)
+            self._serve_faults()
             state, out = step(h, state, inputs, params)
             sim_time = float(out.time[0])
-            self._write(self._fields.values(out), sim_time, steps)
+            self._values = self._fields.values(out)
+            self._write(self._values, sim_time, steps)
             steps += 1
             pacer.done()
         p50, p99, peak = pacer.jitter.stats()
@@ -283,16 +293,38 @@ class PlantRunner:
             if present != self._controller_present:
                 _log.info("controller %s", "present" if present else "lost: holding the last commands")
             self._controller_present = present
+        now = time.monotonic()
         for ring in (self._commands, self._helm):
             while (sample := ring.try_recv()) is not None:
                 if ring is self._commands:
-                    self._last_command = time.monotonic()
+                    self._last_command = now
                 path = str(sample.key_expr).split("/tag/", 1)[-1]
-                try:
-                    inputs = apply_command(inputs, path, decode(sample.payload))
-                except DecodeError as error:
-                    _log.warning("ignored a command on %s: %s", sample.key_expr, error)
+                for due_path, payload in self._faults.commands(now, path, sample.payload):
+                    inputs = _applied(inputs, due_path, payload)
+        for due_path, payload in self._faults.due_commands(now):  # delayed ones now due
+            inputs = _applied(inputs, due_path, payload)
         return inputs
+
+    def _serve_faults(self) -> None:
+        """Answer the fault requests waiting (protocol.faults); announce each change as an event."""
+        while (query := self._fault_queries.try_recv()) is not None:
+            request = None
+            with query:
+                try:
+                    request = decode_fault_request(query.payload) if query.payload is not None else None
+                except DecodeError as error:
+                    reply = FaultReply(status=error.status, message=str(error), active=self._faults.active)
+                else:
+                    if request is None:
+                        reply = FaultReply(status=StatusCode.BadDecodingError, message="a fault request needs a payload")
+                    elif not self._values:
+                        reply = FaultReply(status=StatusCode.BadWaitingForInitialData, message="no step yet")
+                    else:
+                        reply = self._faults.request(request, self._values)
+                query.reply(fault_key(bench=self._config.bench), reply.model_dump_json(), encoding=JSON_ENCODING)
+            if request is not None and request.action != "list" and reply.status is StatusCode.Good:
+                _log.warning("fault injection: %s; active: %s", reply.message, _described(reply.active))
+                self._fault_pub.put(reply.model_dump_json())
 
     def _watch_controller(self, inputs: PlantInputs) -> None:
         """Announce a lost or recovered controller (protocol.watchdog); the commands are held meanwhile."""
@@ -314,10 +346,14 @@ class PlantRunner:
         """Put this step's field values, time and, every DIAG_EVERY steps, the statistics."""
         attachment = self._attachment
         stamp = self._session.new_timestamp()
-        for publisher, value in zip(self._field_pubs, values, strict=True):
-            if isinstance(value, float) and not math.isfinite(value):
-                continue  # NaN is not JSON: the tag goes stale and the server reports it so
-            publisher.put(encode_write_request(value), attachment=attachment, timestamp=stamp)
+        publishers = self._field_pubs
+        for batch in self._faults.outputs(time.monotonic(), values):
+            for write in batch:
+                value = write.value
+                if isinstance(value, float) and not math.isfinite(value):
+                    continue  # NaN is not JSON: the tag goes stale and the server reports it so
+                payload = encode_write_request(value, write.status)
+                publishers[write.index].put(payload, attachment=attachment, timestamp=stamp)
         timing = (min(sim_time, 1.0e7), min(index + 1, _UINT32_MAX))
         for publisher, value in zip(self._time_pubs, timing, strict=True):
             publisher.put(encode_write_request(value), attachment=attachment, timestamp=stamp)
@@ -337,6 +373,20 @@ class PlantRunner:
             self._params.step * 1e3,
             self._config.time_scale,
         )
+
+
+def _applied(inputs: PlantInputs, path: str, payload: object) -> PlantInputs:
+    """The inputs with one received command applied; an undecodable one is logged and ignored."""
+    try:
+        return apply_command(inputs, path, decode(payload))  # type: ignore[arg-type]
+    except DecodeError as error:
+        _log.warning("ignored a command on %s: %s", path, error)
+        return inputs
+
+
+def _described(faults: tuple[Fault, ...]) -> str:
+    """The active faults, one phrase each."""
+    return "; ".join(f.describe() for f in faults) or "none"
 
 
 def _sleep_unless(stop: threading.Event, seconds: float) -> bool:

@@ -47,7 +47,8 @@ from hil_bench.errors import UnreachableError, UserError, describe_validation_er
 from protocol.catalogue import Catalogue, TagDescriptor, decode_browse
 from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, ProtocolError, SessionError
-from protocol.keys import DEFAULT_BENCH, browse_key, tag_path_from_key, tag_pattern, write_key
+from protocol.faults import decode_fault_reply, parse_fault_command
+from protocol.keys import DEFAULT_BENCH, browse_key, fault_key, tag_path_from_key, tag_pattern, write_key
 from protocol.session import Network, endpoints_of, open_session, validate_endpoint
 from protocol.status import StatusCode, is_good
 
@@ -55,6 +56,7 @@ __all__ = [
     "DEFAULT_TIMEOUT_S",
     "controller_main",
     "default_log_path",
+    "fault_main",
     "format_table",
     "make_certs_main",
     "parse_value",
@@ -442,6 +444,50 @@ def watch_main(
         finally:
             subscriber.undeclare()
     return 0
+
+
+def fault_main(
+    words: Sequence[str],
+    *,
+    bench: str = DEFAULT_BENCH,
+    connect: str | None = None,
+    timeout: float = DEFAULT_TIMEOUT_S,
+    network: Network | None = None,
+    out: TextIO | None = None,
+) -> int:
+    """Fault injection: send a fault command to the plant; print its StatusCode and the active faults.
+
+    Returns:
+        0 if the plant took it, 1 if it refused (the StatusCode says why).
+
+    Raises:
+        UserError: a malformed command (before any network).
+        UnreachableError: no plant answered within ``timeout``.
+    """
+    try:
+        request = parse_fault_command(words)
+        key = fault_key(bench=bench)
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+    with _tool_session(connect, network) as (session, where):
+        querier = session.declare_querier(key, timeout=timeout)
+        try:
+            if not _await(lambda: bool(querier.matching_status.matching), timeout):
+                raise UnreachableError(f"no plant of bench {bench!r} answers fault requests at {where}")
+            replies = [r.ok for r in querier.get(payload=request.model_dump_json()) if r.ok is not None]
+        finally:
+            querier.undeclare()
+    if not replies:
+        raise UnreachableError(f"no reply from the plant of bench {bench!r} within {timeout:g} s")
+    try:
+        reply = decode_fault_reply(replies[0].payload)
+    except DecodeError as error:
+        raise UserError(f"the plant's reply is not a fault reply: {error}") from None
+    stream = out or sys.stdout
+    print(f"{reply.status.name}: {reply.message}" if reply.message else reply.status.name, file=stream)
+    for fault in reply.active:
+        print(f"  active: {fault.describe()}", file=stream)
+    return 0 if is_good(reply.status) else 1
 
 
 def _silence_stdout() -> None:

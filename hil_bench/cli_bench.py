@@ -103,6 +103,14 @@ def _watch(args: argparse.Namespace) -> int:
     )
 
 
+def _fault(args: argparse.Namespace) -> int:
+    from hil_bench.bench import fault_main
+
+    return fault_main(
+        args.words, bench=args.bench, connect=args.connect, timeout=args.timeout, network=network_of(args)
+    )
+
+
 def _make_certs(args: argparse.Namespace) -> int:
     from hil_bench.bench import make_certs_main
 
@@ -271,6 +279,21 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         _add_connect(p)
         _add_timeout(p)
         p.set_defaults(handler=handler)
+
+    p = sub.add_parser(
+        "fault",
+        help="inject a fault at the plant's field I/O: freeze, bias, bad, cut, delay; clear; list",
+        description="Faults act in the plant, as a failing transmitter or link would. "
+        "freeze TAG: the value sticks. bias TAG X: X (in the tag's unit) is added. bad TAG: the tag reports "
+        "BadSensorFailure. cut SIDE: port or stbd stops writing its field tags and taking its commands. "
+        "delay MS: every field write and command is held MS ms. clear [KIND [TARGET]]: clear faults. "
+        "list: show them. TAG is a field/* path, e.g. field/port/shaft_speed.",
+    )
+    p.add_argument("words", nargs="+", metavar="FAULT", help="e.g. bias field/port/shaft_speed 5, or clear")
+    _add_bench(p)
+    _add_connect(p)
+    _add_timeout(p)
+    p.set_defaults(handler=_fault)
 
     p = sub.add_parser("write", help="acknowledged write of VALUE to TAG; prints the StatusCode")
     p.add_argument("tag", metavar="TAG", help="tag path, e.g. op/lever")

@@ -197,12 +197,27 @@ class WriteRequest(BaseModel):
             "are checked by catalogue.check_write, not here."
         )
     )
+    status: StatusCode | None = Field(
+        default=None,
+        description="The value's StatusCode as its source reports it, e.g. BadSensorFailure (plant only); None: Good.",
+    )
 
     @field_validator("value", mode="plain")
     @classmethod
     def _value_is_scalar(cls, value: object) -> Scalar | None:
         """A JSON scalar; non-finite floats pass so that check_write answers BadOutOfRange."""
         return _check_scalar(value, allow_non_finite=True)
+
+    @field_validator("status", mode="plain")
+    @classmethod
+    def _status_from_name(cls, value: object, info: ValidationInfo) -> StatusCode | None:
+        """A StatusCode name on the wire; a Bad one carries no value, as in a DataValue."""
+        if value is None:
+            return None
+        status = _check_status(value, info)
+        if info.data.get("value") is not None and is_bad(status):
+            raise ValueError(f"a {status.name} write must have a null value (OPC UA Part 4, 7.7.1)")
+        return status
 
 
 class WriteReply(BaseModel):
@@ -256,17 +271,21 @@ def decode(data: Payload) -> DataValue:
     return _decode(DataValue, data)
 
 
-def encode_write_request(value: Scalar | None) -> bytes:
-    """The JSON payload ``{"value": ...}`` of a write.
+def encode_write_request(value: Scalar | None, status: StatusCode | None = None) -> bytes:
+    """The JSON payload ``{"value": ...}`` of a write, with ``"status"`` when one is given.
 
     Raises:
-        EncodeError: ``value`` is not a JSON scalar, or is NaN or infinite.
+        EncodeError: ``value`` is not a JSON scalar, or is NaN or infinite, or has a Bad status.
     """
     try:
         checked = _check_scalar(value, allow_non_finite=False)
     except ValueError as error:
         raise EncodeError(str(error)) from None
-    return _to_json({"value": checked})
+    if status is None:
+        return _to_json({"value": checked})
+    if checked is not None and is_bad(status):
+        raise EncodeError(f"a {status.name} write must have a null value")
+    return _to_json({"value": checked, "status": status.name})
 
 
 def decode_write_request(data: Payload) -> WriteRequest:

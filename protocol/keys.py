@@ -10,6 +10,7 @@ key                                        what
 ``hil/<bench>/browse``                     queryable: the catalogue's node descriptors
 ``hil/<bench>/event/<kind>``               alarms, logic transitions, rejected writes, trips
 ``hil/<bench>/alive/<role>``               liveliness token of each process
+``hil/<bench>/fault``                      queryable of the plant: fault injection (protocol.faults)
 =========================================  ======================================================
 
 A bench id is one chunk of ``[A-Za-z0-9_.-]`` (1 to 64 characters, starting with a letter or
@@ -41,6 +42,7 @@ __all__ = [
     "browse_key",
     "event_key",
     "event_pattern",
+    "fault_key",
     "parse_key",
     "tag_key",
     "tag_path_from_key",
@@ -140,6 +142,11 @@ def write_pattern(pattern: str = "**", *, bench: str = DEFAULT_BENCH) -> str:
 def browse_key(*, bench: str = DEFAULT_BENCH) -> str:
     """``hil/<bench>/browse``: the queryable answering with the catalogue."""
     return f"{KEY_ROOT}/{validate_bench_id(bench)}/browse"
+
+
+def fault_key(*, bench: str = DEFAULT_BENCH) -> str:
+    """``hil/<bench>/fault``: the plant's queryable for fault injection (protocol.faults)."""
+    return f"{KEY_ROOT}/{validate_bench_id(bench)}/fault"
 
 
 def event_key(kind: str, *, bench: str = DEFAULT_BENCH) -> str:

@@ -21,10 +21,11 @@ checks what arrives on each link against the CN of the certificate at its other 
 - ``controller`` and ``router``: everything under ``hil/**`` (the router passes on what it
   has already checked at its own ingress);
 - ``plant``: puts on exactly the write keys of the tags the catalogue lets the plant write
-  (field/*, diag/plant/* and op/*), its alarms under ``event/plant/**`` and its liveliness
-  token ``alive/plant``;
+  (field/*, diag/plant/* and op/*), its alarms and fault events under ``event/plant/**``, the
+  fault service (``fault``) and its liveliness token ``alive/plant``;
 - ``panel``: puts and acknowledged-write queries on the operator's write keys (op/*), reads
-  (queries on ``tag/**`` and ``browse``), its token ``alive/operator``;
+  (queries on ``tag/**`` and ``browse``), fault requests to the plant (``fault``), its token
+  ``alive/operator``;
 - ``logger``: reads and subscriptions only, its token ``alive/logger``;
 - everyone: subscriptions and liveliness subscriptions and queries (all tags are readable).
 
@@ -149,8 +150,11 @@ def access_control(catalogue: Catalogue) -> dict[str, object]:
         writes = _write_keys(catalogue, role)
         messages = ("put", "query") if role == "operator" else ("put",)
         own = [_rule(f"{name}-token", ("liveliness_token",), [f"{_ANY_BENCH}/alive/{role}"])]
-        if role == "plant":  # its controller_lost alarm (protocol.watchdog), in a key space of its own
+        if role == "plant":  # its alarms and fault events, in a key space of its own; the fault service
             own.append(_rule("plant-events", ("put",), [f"{_ANY_BENCH}/event/plant/**"]))
+            own.append(_rule("plant-faults", ("declare_queryable", "reply"), [f"{_ANY_BENCH}/fault"]))
+        if role == "operator":  # fault injection is asked of the plant by an operator
+            own.append(_rule("panel-faults", ("query",), [f"{_ANY_BENCH}/fault"]))
         if writes:
             own.append(_rule(f"{name}-write", messages, writes))
         rules += own

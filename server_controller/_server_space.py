@@ -20,6 +20,7 @@ A Bad DataValue carries a null value (OPC UA Part 4, 7.7.1), whatever the tag la
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Final, Literal
@@ -68,6 +69,8 @@ class _Entry:
     source_ts: float
     server_ts: float
     seq: int = 0
+    reported: StatusCode | None = None  # a Bad status its source reported (failed sensor), until a new value
+    updated: float = 0.0  # monotonic time (s) of the last write or report
 
 
 class AddressSpace:
@@ -97,6 +100,21 @@ class AddressSpace:
         """Give the tag a new value (an accepted write, or the controller's own result)."""
         entry = self._entries[path]
         entry.value, entry.source_ts, entry.server_ts = value, source_ts, server_ts
+        entry.reported, entry.updated = None, time.monotonic()
+
+    def report(self, path: str, status: StatusCode, source_ts: float, server_ts: float) -> None:
+        """Mark the tag with the Bad status its source reports (its last value is kept, not shown)."""
+        entry = self._entries[path]
+        entry.reported, entry.source_ts, entry.server_ts = status, source_ts, server_ts
+        entry.updated = time.monotonic()
+
+    def reported(self, path: str) -> StatusCode | None:
+        """The Bad status the tag's source reported, None if it reports none."""
+        return self._entries[path].reported
+
+    def age(self, path: str, now: float) -> float:
+        """Seconds (monotonic) since the tag was last written or reported."""
+        return now - self._entries[path].updated
 
     def set_many(self, values: Iterable[tuple[str, Scalar]], timestamp: float) -> None:
         """Give several tags new values produced at ``timestamp`` (unix s)."""
@@ -105,17 +123,24 @@ class AddressSpace:
             entry = entries[path]
             entry.value, entry.source_ts, entry.server_ts = value, timestamp, timestamp
 
-    def publish(self, quality: Mapping[Group, StatusCode]) -> list[tuple[str, bytes]]:
+    def publish(self, quality: Mapping[Group, StatusCode], stale_before: float | None = None) -> list[tuple[str, bytes]]:
         """Every tag's DataValue, encoded, in catalogue order; each tag's ``seq`` advances by one.
 
         Args:
             quality: the quality of each group this cycle (see the module docstring); a tag
                 that never held a value is BadWaitingForInitialData whatever its group's.
+            stale_before: monotonic time (s); a field/* tag of a Good group not written since
+                then reads UncertainLastUsableValue (one shaftline's link cut, say).
         """
         encoded: list[tuple[str, bytes]] = []
         for path, entry in self._entries.items():
             entry.seq += 1
-            status = quality[self._groups[path]]
+            group = self._groups[path]
+            status = quality[group]
+            if entry.reported is not None:
+                status = entry.reported
+            elif stale_before is not None and group == "field" and entry.updated < stale_before and status is StatusCode.Good:
+                status = StatusCode.UncertainLastUsableValue
             value = entry.value
             if value is None:
                 status = StatusCode.BadWaitingForInitialData

@@ -42,6 +42,7 @@ class WriteVerdict:
     message: str
     value: Scalar | None  # canonical value (float for Double, int for Int32, ...) when Good
     writer: WriterIdentity | None  # None when the attachment could not be decoded
+    reported: StatusCode | None = None  # the status the plant reports with the value (faults), None: Good
 
     @property
     def accepted(self) -> bool:
@@ -96,15 +97,30 @@ def judge_write(
     if payload is None:
         return _rejected(key, path, StatusCode.BadDecodingError, 'a write needs the payload {"value": ...}', writer)
     try:
-        value = decode_write_request(payload).value
+        request = decode_write_request(payload)
     except DecodeError as error:
         return _rejected(key, path, error.status, str(error), writer)
+    value, reported = request.value, request.status
     if path in read_only:
         return _rejected(key, path, StatusCode.BadNotWritable, f"{path} cannot be changed while running", writer)
+    if reported is not None and reported is not StatusCode.Good:
+        return _reported(key, path, descriptor.access, value, reported, writer)
     status = check_write(descriptor, value, writer.role)
     if status is not StatusCode.Good:
         return _rejected(key, path, status, _why(status, path, value, writer.role), writer)
     return WriteVerdict(key, path, StatusCode.Good, "", coerce_value(descriptor, value), writer)
+
+
+def _reported(
+    key: str, path: str, access: str, value: Scalar | None, reported: StatusCode, writer: WriterIdentity
+) -> WriteVerdict:
+    """A write that reports a quality (a failed sensor): the plant's, on its own tags, with a null value if Bad."""
+    if writer.role != "plant" or access != "plant":
+        message = f"only the plant reports a status, and only on its own tags; {writer.role!r} wrote {path}"
+        return _rejected(key, path, StatusCode.BadUserAccessDenied, message, writer)
+    if value is not None:  # an Uncertain value with its quality: the value still has to fit the tag
+        return _rejected(key, path, StatusCode.BadTypeMismatch, f"{path}: a reported status takes a null value", writer)
+    return WriteVerdict(key, path, StatusCode.Good, "", None, writer, reported)
 
 
 def _rejected(

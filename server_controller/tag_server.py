@@ -103,7 +103,7 @@ from protocol.keys import (
 from protocol.roles import decode_identity
 from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, Network, endpoints_of, open_session, validate_endpoint
 from protocol.status import StatusCode
-from server_controller._server_control import ControlTask, measurements_from_tags, tuning_values
+from server_controller._server_control import MEASUREMENT_PATHS, ControlTask, measurements_from_tags, tuning_values
 from protocol.pacing import Pacer
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import AddressSpace, Group, source_quality
@@ -265,6 +265,7 @@ class TagServer:
         self._last_field_mono: float | None = None  # the cycle that last took a field write
         self._plant_watchdog = Watchdog(config.field_timeout_s, max(config.field_lost_s, config.field_timeout_s))
         self._plant_change: WatchdogChange | None = None  # this cycle's change of the plant_lost alarm
+        self._invalid: tuple[str, ...] = ()  # measurements the controller cannot use (measurement_invalid)
         self._last_field_source: float | None = None  # that write's source time (unix s)
         self._stepped = False
         self._write_rejects = 0
@@ -387,19 +388,24 @@ class TagServer:
         now, mono = time.time(), time.monotonic()
         acks, events = self._apply_writes(now)
         fresh = self._field_fresh(mono)
-        meas = measurements_from_tags(self._space.value) if fresh else None
+        invalid = self._invalid_measurements(mono) if fresh else self._invalid
+        meas = measurements_from_tags(self._space.value) if fresh and not invalid else None
         if meas is not None:
             lever, mode = self._space.value("op/lever"), self._space.value("op/mode")
             self._space.set_many(self._control.step(float(lever), int(mode), meas), now)  # type: ignore[arg-type]
             self._stepped = True
         self._space.set_many(self._diagnostics(index, mono, fresh), now)
-        self._snapshot = self._publish_snapshot(self._quality(meas is not None), publish=True)
+        stale_before = mono - self._config.field_timeout_s
+        self._snapshot = self._publish_snapshot(self._quality(meas is not None), publish=True, stale_before=stale_before)
         for query in acks:
             _reply_status(query, StatusCode.Good, "", ok=True)
         for event in events:
             self._event_pub.put(event)
         if self._plant_change is not None:
             self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
+        if invalid != self._invalid:
+            self._alarm_pub.put(_measurement_alarm(invalid, now))
+            self._invalid = invalid
 
     def _apply_writes(self, now: float) -> tuple[list[zenoh.Query], list[bytes]]:
         """Judge and apply the writes of both channels; the queries to acknowledge and the events.
@@ -434,13 +440,29 @@ class TagServer:
             self._write_rejects += 1
             events.append(_rejection_event(verdict, now))
             return False
-        assert verdict.path is not None and verdict.value is not None  # a Good verdict names its tag
-        self._space.set(verdict.path, verdict.value, source_ts, now)
+        assert verdict.path is not None  # a Good verdict names its tag
+        if verdict.reported is not None:  # the plant reports a failed sensor: the tag goes Bad, its value stays
+            self._space.report(verdict.path, verdict.reported, source_ts, now)
+        else:
+            assert verdict.value is not None  # a Good write carries a value
+            self._space.set(verdict.path, verdict.value, source_ts, now)
         self._control.apply_tuning(verdict.path, verdict.value)
         if verdict.path.startswith("field/"):
             self._last_field_mono = time.monotonic()
             self._last_field_source = source_ts
         return True
+
+    def _invalid_measurements(self, mono: float) -> tuple[str, ...]:
+        """The measurements the controller cannot use this cycle: reported Bad, or not written lately."""
+        space, timeout = self._space, self._config.field_timeout_s
+        invalid = []
+        for path in MEASUREMENT_PATHS:
+            reported = space.reported(path)
+            if reported is not None:
+                invalid.append(f"{path} {reported.name}")
+            elif space.age(path, mono) > timeout:
+                invalid.append(f"{path} stale")
+        return tuple(invalid)
 
     def _field_fresh(self, mono: float) -> bool:
         """Drain the plant's liveliness events; True if it is present and its field data recent."""
@@ -482,15 +504,27 @@ class TagServer:
             "diag/ctrl": StatusCode.Good,
         }
 
-    def _publish_snapshot(self, quality: dict[Group, StatusCode], *, publish: bool) -> dict[str, bytes]:
+    def _publish_snapshot(
+        self, quality: dict[Group, StatusCode], *, publish: bool, stale_before: float | None = None
+    ) -> dict[str, bytes]:
         """Encode every tag, publish it if asked, and return the new snapshot (key -> DataValue JSON)."""
-        encoded = self._space.publish(quality)
+        encoded = self._space.publish(quality, stale_before)
         snapshot: dict[str, bytes] = {}
         for (_, payload), (_, key), publisher in zip(encoded, self._tag_keys, self._publishers, strict=True):
             if publish:
                 publisher.put(payload)
             snapshot[key] = payload
         return snapshot
+
+
+def _measurement_alarm(invalid: tuple[str, ...], now: float) -> bytes:
+    """The measurement_invalid alarm: raised with the measurements at fault, cleared when all are valid again."""
+    if invalid:
+        change = WatchdogChange(True, StatusCode.BadSensorFailure if any(" Bad" in i for i in invalid) else StatusCode.UncertainLastUsableValue)
+        message = f"measurements invalid: {', '.join(invalid)}; integrators frozen, ctrl/* held at their last values"
+    else:
+        change, message = WatchdogChange(False, StatusCode.Good), "measurements valid again: control resumed"
+    return alarm_event("measurement_invalid", change, message, now)
 
 
 def _plant_message(change: WatchdogChange) -> str:

@@ -1,0 +1,102 @@
+"""Fault injection against a real bench: the hil-bench fault command, what the field tags show, what the controller does."""
+
+from __future__ import annotations
+
+import json
+import queue
+import subprocess
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+
+from protocol.keys import event_key
+from protocol.status import StatusCode
+
+
+@pytest.fixture(scope="module")
+def bench(hil, tmp_path_factory) -> Iterator:
+    with hil.running_bench(tmp_path_factory.mktemp("faults"), with_plant=True, time_scale=2.0) as running:
+        yield running
+
+
+@pytest.fixture
+def session(hil, bench) -> Iterator[zenoh.Session]:
+    with hil.operator_session(bench.endpoint) as s:
+        assert hil.wait_for_server(s, bench.bench)
+        assert hil.wait_until(lambda: hil.read(s, bench.bench, "diag/ctrl/plant_alive").value is True)
+        yield s
+        _fault(hil, bench, "clear")
+
+
+def _fault(hil, bench, *words: str) -> subprocess.CompletedProcess[str]:
+    command = [*hil.CLI, "fault", *words, "--bench", bench.bench, "--connect", bench.endpoint]
+    return subprocess.run(command, capture_output=True, text=True, timeout=30)
+
+
+def _status(hil, session, bench, path: str) -> StatusCode:
+    return hil.read(session, bench.bench, path).status  # bench: the RunningBench
+
+
+def test_a_bad_sensor_shows_bad_sensor_failure_and_the_controller_holds_its_outputs_until_it_is_back(
+    hil, bench, session
+) -> None:
+    inbox: queue.Queue[dict] = queue.Queue()
+    sub = session.declare_subscriber(event_key("alarm", bench=bench.bench), lambda s: inbox.put(json.loads(s.payload.to_bytes())))
+    try:
+        done = _fault(hil, bench, "bad", "field/port/shaft_speed")
+        assert done.returncode == 0 and done.stdout.startswith("Good") and "active: bad field/port/shaft_speed" in done.stdout
+        assert hil.wait_until(lambda: _status(hil, session, bench, "field/port/shaft_speed") is StatusCode.BadSensorFailure)
+        assert hil.wait_until(lambda: _status(hil, session, bench, "ctrl/port/engine_signal") is StatusCode.UncertainLastUsableValue)
+        raised = inbox.get(timeout=10)
+        assert raised["alarm"] == "measurement_invalid" and raised["active"] is True
+        assert "field/port/shaft_speed BadSensorFailure" in raised["message"]
+        assert _fault(hil, bench, "clear", "bad").returncode == 0
+        assert hil.wait_until(lambda: _status(hil, session, bench, "ctrl/port/engine_signal") is StatusCode.Good)
+        assert inbox.get(timeout=10)["active"] is False
+    finally:
+        sub.undeclare()
+
+
+def test_a_cut_shaftline_goes_uncertain_alone_and_the_other_stays_good(hil, bench, session) -> None:
+    assert _fault(hil, bench, "cut", "stbd").returncode == 0
+    assert hil.wait_until(lambda: _status(hil, session, bench, "field/stbd/shaft_speed") is StatusCode.UncertainLastUsableValue)
+    assert _status(hil, session, bench, "field/port/shaft_speed") is StatusCode.Good
+    assert hil.wait_until(lambda: _status(hil, session, bench, "ctrl/stbd/engine_signal") is StatusCode.UncertainLastUsableValue)
+    assert _fault(hil, bench, "clear").returncode == 0
+    assert hil.wait_until(lambda: _status(hil, session, bench, "field/stbd/shaft_speed") is StatusCode.Good)
+
+
+def test_a_bias_shifts_the_measured_value_by_its_amount(hil, bench, session) -> None:
+    def gap() -> float:
+        port = hil.read(session, bench.bench, "field/port/shaft_speed").value
+        stbd = hil.read(session, bench.bench, "field/stbd/shaft_speed").value
+        return float(port) - float(stbd)  # type: ignore[arg-type]
+
+    before = gap()  # the two shaftlines run alike on a straight course
+    assert _fault(hil, bench, "bias", "field/port/shaft_speed", "-30").returncode == 0
+    assert hil.wait_until(lambda: gap() < before - 25.0), f"gap {gap()} rpm, before {before}"
+
+
+def test_the_plant_refuses_a_fault_it_cannot_set_and_a_malformed_one_never_leaves(hil, bench) -> None:
+    refused = _fault(hil, bench, "bias", "field/port/governor_limit", "1")
+    assert refused.returncode == 1 and refused.stdout.startswith("BadTypeMismatch")
+    malformed = _fault(hil, bench, "cut", "centre")
+    assert malformed.returncode == 2 and "port or stbd" in malformed.stderr and malformed.stderr.count("\n") == 1
+    listed = _fault(hil, bench, "list")
+    assert listed.returncode == 0 and "active" not in listed.stdout.replace("0 active", "")
+
+
+def test_a_delay_longer_than_the_staleness_limit_makes_the_field_data_stale(hil, bench, session) -> None:
+    assert _fault(hil, bench, "delay", "50").returncode == 0
+    # a 50 ms delay is within the 0.5 s staleness limit: over 20 cycles (0.5 s at scale 2) the data stay Good
+    start = hil.read(session, bench.bench, "diag/ctrl/cycle_count").value
+    statuses = set()
+
+    def twenty_cycles() -> bool:
+        statuses.add(_status(hil, session, bench, "field/ship/speed"))
+        return hil.read(session, bench.bench, "diag/ctrl/cycle_count").value >= start + 20  # type: ignore[operator]
+
+    assert hil.wait_until(twenty_cycles) and statuses == {StatusCode.Good}
+    assert _fault(hil, bench, "delay", "2000").returncode == 0
+    assert hil.wait_until(lambda: _status(hil, session, bench, "field/ship/speed") is not StatusCode.Good)
