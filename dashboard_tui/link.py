@@ -34,7 +34,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Collection, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Final
 
 import zenoh
@@ -44,12 +44,14 @@ from dashboard_tui.taglog import browse_once
 from protocol.catalogue import Catalogue, default_catalogue
 from protocol.datavalue import JSON_ENCODING, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, EncodeError, KeyLayoutError
+from protocol.faults import FaultReply, FaultRequest, decode_fault_reply
 from protocol.keys import (
     DEFAULT_BENCH,
     alive_key,
     alive_pattern,
     browse_key,
     event_pattern,
+    fault_key,
     parse_key,
     tag_pattern,
     write_key,
@@ -244,6 +246,28 @@ class BenchLink:
                 return StatusCode.BadDecodingError, f"reply not understood: {error}"
             return decoded.status, decoded.message
         return StatusCode.BadTimeout, f"no reply within {self._write_timeout_s:g} s"
+
+    def fault(self, request: FaultRequest) -> Future[FaultReply]:
+        """Send a fault request to the plant (protocol.faults) on the write worker; its reply as a future."""
+        return self._writer.submit(self._fault, request)
+
+    def _fault(self, request: FaultRequest) -> FaultReply:
+        """The worker: one fault request, answered by the plant or said unanswered."""
+        try:
+            replies = list(
+                self._session.get(
+                    fault_key(bench=self._bench), payload=request.model_dump_json(), timeout=self._write_timeout_s
+                )
+            )
+        except zenoh.ZError as error:
+            return FaultReply(status=StatusCode.BadCommunicationError, message=str(error)[:1024])
+        for reply in replies:
+            if reply.ok is not None:
+                try:
+                    return decode_fault_reply(reply.ok.payload)
+                except DecodeError as error:
+                    return FaultReply(status=StatusCode.BadDecodingError, message=f"reply not understood: {error}")
+        return FaultReply(status=StatusCode.BadServerNotConnected, message="no plant answers fault requests")
 
     def _querier(self, path: str) -> Any:
         """The querier of a write key, declared once."""

@@ -50,7 +50,7 @@ from textual.widgets import Footer, Input, TabbedContent, TabPane
 from dashboard_tui.alarms import Level, annunciators
 from dashboard_tui.link import BenchLink
 from dashboard_tui.replay import LogReplay
-from dashboard_tui.screens import ConfirmCrashStop, TuningScreen
+from dashboard_tui.screens import ConfirmCrashStop, FaultScreen, TuningScreen
 from dashboard_tui.source import Source
 from dashboard_tui.state import EVERY_SAMPLE_PATHS, PanelState
 from dashboard_tui.taglog import LoggerConfig, TagLogger
@@ -69,6 +69,7 @@ from dashboard_tui.widgets import (
 from hil_bench.errors import UserError
 from protocol.datavalue import Scalar
 from protocol.errors import ProtocolError
+from protocol.faults import FaultRequest
 from protocol.keys import DEFAULT_BENCH, validate_bench_id
 from protocol.session import Network, endpoints_of, open_session
 from protocol.status import severity
@@ -127,6 +128,7 @@ class PanelScreen(Screen[None]):
         Binding("right_square_bracket", "app.helm(1)", "Helm stbd", show=False),
         Binding("backslash", "app.helm(0)", "Midships", show=False),
         Binding("t", "app.tuning", "Tuning"),
+        Binding("x", "app.faults", "Faults"),
         Binding("slash", "app.filter", "Filter"),
         Binding("w", "app.trend_window", "Window"),
         Binding("1", "app.tab('overview')", "Overview", show=False),
@@ -356,6 +358,19 @@ class OperatorPanel(App[int]):
     def action_tuning(self) -> None:
         """Open the tuning editor."""
         self.push_screen(TuningScreen(self.state, self.request_write, self.source.read_only))
+
+    def action_faults(self) -> None:
+        """Open fault injection (live benches only)."""
+        fault = getattr(self.source, "fault", None)
+        screen = FaultScreen(None if self.source.read_only or fault is None else self._send_fault)
+        self._fault_screen = screen
+        self.push_screen(screen)
+
+    def _send_fault(self, request: FaultRequest) -> None:
+        """Send on the link's worker; the reply lands on the fault screen through the event loop."""
+        future = self.source.fault(request)  # type: ignore[attr-defined]
+        screen = self._fault_screen
+        future.add_done_callback(lambda done: self.call_from_thread(screen.show_reply, done.result()))
 
     def action_filter(self) -> None:
         """Show the tag table and put the cursor in its filter."""

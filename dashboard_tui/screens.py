@@ -1,4 +1,4 @@
-"""The panel's modal screens: the crash stop confirmation and the tuning parameter editor.
+"""The panel's modal screens: the crash stop confirmation, the tuning parameter editor, fault injection.
 
 The tuning editor writes through the panel (acknowledged writes) and shows the StatusCode the
 server returned for the last of them; it parses what is typed and nothing more, the server
@@ -21,9 +21,10 @@ from dashboard_tui.source import WriteOutcome
 from dashboard_tui.state import PanelState
 from dashboard_tui.telegraph import LeverOrder
 from dashboard_tui.widgets import SEVERITY_STYLES, format_value
+from protocol.faults import FaultCommandError, FaultReply, FaultRequest, parse_fault_command
 from protocol.status import severity
 
-__all__ = ["TUNING_PATHS", "ConfirmCrashStop", "TuningScreen", "parse_number"]
+__all__ = ["TUNING_PATHS", "ConfirmCrashStop", "FaultScreen", "TuningScreen", "parse_number"]
 
 TUNING_PATHS: Final = ("op/tuning/delta_rpm", "op/tuning/n_th", "op/tuning/delta_phi")
 """The adaptive logics' tuning parameters (PAPER_NOTES.md sections 2-4): delta_rpm, n_th, delta_phi."""
@@ -166,6 +167,62 @@ class TuningScreen(ModalScreen[None]):
     def action_close(self) -> None:
         """Back to the panel."""
         self.dismiss(None)
+
+
+class FaultScreen(ModalScreen[None]):
+    """Fault injection: type a fault command (as ``hil-bench fault``), see the plant's answer and the active faults."""
+
+    BINDINGS = [Binding("escape", "close", "Back")]
+    DEFAULT_CSS = """
+    FaultScreen { align: center middle; }
+    FaultScreen > Vertical {
+        width: 90; height: auto; padding: 1 2; border: thick $warning; background: $surface;
+    }
+    FaultScreen Static { width: 100%; margin: 1 0 0 0; }
+    """
+
+    def __init__(self, send: Callable[[FaultRequest], None] | None) -> None:
+        """A fault editor sending requests with ``send`` (None: a replay, read-only)."""
+        super().__init__()
+        self._send = send
+
+    def compose(self) -> ComposeResult:
+        """The help, the command field and the answer."""
+        with Vertical():
+            yield Label("[b]Fault injection[/b] at the plant's field I/O (Esc: back)")
+            yield Static(FAULT_HELP, id="fault-help")
+            yield Input(placeholder="e.g. bad field/port/shaft_speed", id="fault-input", disabled=self._send is None)
+            yield Static("replay: read-only" if self._send is None else "no request yet", id="fault-answer")
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        """Parse the command; a malformed one is shown and never sent."""
+        answer = self.query_one("#fault-answer", Static)
+        try:
+            request = parse_fault_command(event.value.split())
+        except FaultCommandError as error:
+            answer.update(Text(str(error), style="bold red"))
+            return
+        if self._send is not None:
+            answer.update(Text(f"sent: {event.value}", style="dim"))
+            self._send(request)
+
+    def show_reply(self, reply: FaultReply) -> None:
+        """The plant's StatusCode, its message and the faults now active."""
+        text = Text.assemble((reply.status.name, SEVERITY_STYLES[severity(reply.status)]), f" {reply.message}")
+        for fault in reply.active:
+            text.append(f"\n  active: {fault.describe()}", style="yellow")
+        self.query_one("#fault-answer", Static).update(text)
+
+    def action_close(self) -> None:
+        """Back to the panel."""
+        self.dismiss(None)
+
+
+FAULT_HELP: Final = (
+    "freeze TAG | bias TAG X | bad TAG | cut port|stbd | delay MS | clear [KIND [TARGET]] | list\n"
+    "TAG: a field/* path. The controller holds its outputs on a Bad or stale measurement;\n"
+    "a frozen or biased one it cannot tell from a true one (README, Faults)."
+)
 
 
 def _widget_id(path: str) -> str:

@@ -158,3 +158,28 @@ def test_the_logger_records_every_tag_of_the_bench_and_converts_to_one_column_ea
         table = list(csv.reader(f))
     assert table[0] == ["time_s", "unix_time_s", *catalogue]  # catalogue order, from the side file
     assert len(table) > 2 and all(len(row) == len(table[0]) for row in table)
+
+
+def test_the_fault_screen_sets_a_fault_at_the_plant_and_shows_its_answer(tui, bench) -> None:
+    from dashboard_tui.screens import FaultScreen
+
+    async def scenario(app: OperatorPanel, pilot: Pilot[int], probe: zenoh.Session) -> None:
+        await pilot.press("x")
+        assert await until(pilot, lambda: isinstance(app.screen, FaultScreen), tui.DEADLINE_S)
+        field = app.screen.query_one("#fault-input", Input)
+        answer = app.screen.query_one("#fault-answer", Static)
+        field.value = "cut nowhere"
+        await pilot.press("enter")
+        assert await until(pilot, lambda: "port or stbd" in str(answer.render()), tui.DEADLINE_S)
+        field.value = "bad field/ship/heading"
+        await pilot.press("enter")
+        assert await until(pilot, lambda: "active: bad field/ship/heading" in str(answer.render()), tui.DEADLINE_S)
+        assert await until(
+            pilot, lambda: read(tui, probe, bench.bench, "field/ship/heading").status is StatusCode.BadSensorFailure, tui.DEADLINE_S
+        )
+        field.value = "clear"
+        await pilot.press("enter")
+        assert await until(pilot, lambda: "cleared 1" in str(answer.render()), tui.DEADLINE_S)
+        await pilot.press("escape")
+
+    run_panel_on(tui, bench, scenario)
