@@ -86,3 +86,46 @@ def test_a_killed_controller_is_announced_by_the_plant_within_a_second_and_its_r
             assert plant.poll() is None  # the plant was never restarted
         finally:
             sub.undeclare()
+
+
+def test_killing_and_restarting_either_process_during_a_crash_stop_leaves_the_other_running_and_the_log_whole(
+    hil, spawn, tmp_path
+) -> None:
+    from dashboard_tui.replay import iter_log_lines
+
+    endpoint, bench = hil.free_endpoint(), f"r{os.getpid()}"
+    fast = ("--bench", bench, "--time-scale", "4")
+    controller = spawn("controller", "--listen", endpoint, *fast)
+    plant = spawn("plant", "--connect", endpoint, *fast, "--step", "0.05")
+    log = tmp_path / "crash.csv"
+    logger = spawn("log", "--out", str(log), "--bench", bench, "--connect", endpoint)
+    with hil.operator_session(endpoint) as session:
+        assert hil.wait_for_server(session, bench)
+        assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
+        assert hil.write(session, bench, "op/lever", 100.0).status is StatusCode.Good
+        assert hil.wait_until(lambda: hil.read(session, bench, "field/ship/speed").value > 4.0, timeout=60.0)
+        assert hil.write(session, bench, "op/lever", -100.0).status is StatusCode.Good  # the crash stop
+        assert hil.wait_until(lambda: hil.read(session, bench, "ctrl/logic").value == 2)
+        plant.send_signal(signal.SIGKILL)
+        plant.wait()
+        assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is False)
+        plant = spawn("plant", "--connect", endpoint, *fast, "--step", "0.05")
+        assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
+        controller.send_signal(signal.SIGKILL)
+        controller.wait()
+        controller = spawn("controller", "--listen", endpoint, *fast)
+        assert hil.wait_for_server(session, bench)
+        # the bridge lever is still at full astern: a restarted controller is told it again
+        assert hil.wait_until(lambda: hil.write(session, bench, "op/lever", -100.0).status is StatusCode.Good)
+        assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
+        speed = hil.read(session, bench, "field/ship/speed").value
+        assert hil.wait_until(lambda: hil.read(session, bench, "field/ship/speed").value < speed - 0.2, timeout=60.0)
+    assert logger.poll() is None and plant.poll() is None and controller.poll() is None
+    hil.stop_process(logger)
+    rows = list(iter_log_lines(log))
+    events = "\n".join(row[2] for row in rows if "/event/" in row[1])
+    assert "plant_lost" in events and "controller_lost" in events
+    times = sorted(float(row[4]) for row in rows[1:] if "/tag/field/ship/speed" in row[1] and row[4])
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    print(f"\nlog: {len(rows)} rows; longest gap in field/ship/speed source times {max(gaps):.2f} s")
+    assert len(times) > 100
