@@ -135,6 +135,15 @@ def _write_until_good(hosts: Hosts, ns: str, *args: str) -> str:
         assert result.returncode == 3, result.stdout + result.stderr  # unreachable yet: retry
 
 
+def _until(predicate) -> bool:  # type: ignore[no-untyped-def]
+    """Poll ``predicate`` (each call a command on a host) until it holds or the deadline passes."""
+    deadline = time.monotonic() + DEADLINE_S
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+    return False
+
+
 def _speed_reaches(hosts: Hosts, ns: str, knots: float, *args: str) -> float:
     """Poll field/ship/speed from host ``ns`` until it exceeds ``knots``; the last value read."""
     deadline = time.monotonic() + DEADLINE_S
@@ -168,7 +177,7 @@ def test_controller_on_one_host_commands_a_plant_and_a_logger_on_another(
     endpoint = f"{'tls' if secure else 'tcp'}/10.199.1.1:7447"
     net = ("--bench", BENCH, "--connect", endpoint, *options)
     hosts.start(control, "controller", "--listen", endpoint, "--bench", BENCH, "--time-scale", "2", *options)
-    hosts.start(field, "plant", *net, "--time-scale", "2")
+    plant = hosts.start(field, "plant", *net, "--time-scale", "2")
     log = tmp_path / "field.csv"
     logger = hosts.start(field, "log", "--out", str(log), *net)
 
@@ -177,12 +186,20 @@ def test_controller_on_one_host_commands_a_plant_and_a_logger_on_another(
     assert speed > 0.05, f"the ship did not gather way: {speed} kn\n{hosts.log('ctl')}\n{hosts.log('fld')}"
     latency = hosts.probe(field, endpoint, secure=certs if secure else None)
     print(f"\n{'secure' if secure else 'plain'} across two hosts: {latency}")
-    assert latency["publish_ms"][1] < 100.0  # type: ignore[index]
+    assert latency["publish_ms"][0] < 100.0 and latency["read_ms"][0] < 20.0  # type: ignore[index]  # medians: loose, a loaded machine
     if secure:
         refused = hosts.run(field, "write", "field/ship/speed", "3", *net)
         assert refused.returncode == 1 and "BadUserAccessDenied" in refused.stdout
         plain = hosts.run(field, "read", "field/ship/speed", "--bench", BENCH, "--connect", endpoint.replace("tls/", "tcp/"))
         assert plain.returncode == 3, plain.stdout + plain.stderr
+
+    # the plant's host loses its plant and starts it again: the controller on the other host waits for it
+    plant.kill()
+    plant.wait()
+    alive = lambda: hosts.run(field, "read", "diag/ctrl/plant_alive", *net).stdout.split()[1:2]  # noqa: E731
+    assert _until(lambda: alive() == ["False"]), hosts.log("ctl")
+    hosts.start(field, "plant", *net, "--time-scale", "2")
+    assert _until(lambda: alive() == ["True"]), hosts.log("fld")
 
     _stop(logger)
     with log.open(newline="") as f:
@@ -207,7 +224,7 @@ def test_controller_plant_and_operator_on_three_hosts_meet_through_a_router(host
     assert speed > 0.05, f"the ship did not gather way: {speed} kn\n{hosts.log('ctl')}\n{hosts.log('fld')}"
     latency = hosts.probe(operator, "tcp/10.199.13.1:7448", mode="client")
     print(f"\nthrough a router, three hosts: {latency}")
-    assert latency["publish_ms"][1] < 100.0  # type: ignore[index]
+    assert latency["publish_ms"][0] < 100.0 and latency["read_ms"][0] < 20.0  # type: ignore[index]  # medians: loose, a loaded machine
     # the hosts have no route to one another (the router's host does not forward IP): only the router joins them
     unrouted = hosts.run(operator, "read", "field/ship/speed", *client, "--connect", "tcp/10.199.11.1:7448")
     assert unrouted.returncode == 3, unrouted.stdout + unrouted.stderr
