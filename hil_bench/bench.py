@@ -86,6 +86,7 @@ def controller_main(
     ship: Path | None = None,
     time_scale: float = 1.0,
     cycle: float | None = None,
+    retain: Path | None = None,
     network: Network | None = None,
 ) -> int:
     """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop.
@@ -104,6 +105,7 @@ def controller_main(
         ship=ship,
         time_scale=time_scale,
         cycle_time_s=cycle,
+        retain=retain,
         network=net,
     )
     log = _role_logging("controller")

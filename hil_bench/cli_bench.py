@@ -28,6 +28,7 @@ def _controller(args: argparse.Namespace) -> int:
         ship=args.ship,
         time_scale=args.time_scale,
         cycle=args.cycle,
+        retain=args.retain,
         network=network_of(args),
     )
 
@@ -203,6 +204,14 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     add_network(p)
     _add_run(p)
     p.add_argument("--cycle", type=float, default=None, metavar="S", help="control cycle time (s); default: ship file")
+    p.add_argument(
+        "--retain",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="retentive memory: keep op/* and the governor signals in FILE, and on a restart within 60 s take "
+        "over the commands the plant holds without a jump",
+    )
     p.set_defaults(handler=_controller)
 
     p = sub.add_parser("plant", help="the real-time plant, a client of the tag server")

@@ -33,7 +33,16 @@ from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements
 from server_controller.ship_controller import ShipController
 
-__all__ = ["MEASUREMENT_PATHS", "ControlTask", "ctrl_values", "measurements_from_tags", "tuning_values"]
+__all__ = [
+    "MEASUREMENT_PATHS",
+    "RETAINED_OP",
+    "RETAINED_SIGNALS",
+    "ControlTask",
+    "ctrl_values",
+    "measurements_from_tags",
+    "retained_values",
+    "tuning_values",
+]
 
 _RPM: Final = 60.0  # rpm per rev/s
 _KILO: Final = 1000.0  # N m per kN m
@@ -93,6 +102,25 @@ def tuning_values(config: AutomationConfig) -> dict[str, Scalar]:
     }
 
 
+RETAINED_OP: Final = (
+    "op/lever",
+    "op/mode",
+    "op/rudder",
+    "op/adaptive",
+    "op/tuning/delta_rpm",
+    "op/tuning/n_th",
+    "op/tuning/delta_phi",
+)
+RETAINED_SIGNALS: Final = tuple(f"ctrl/{side}/engine_signal" for side in SIDES)
+
+
+def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
+    """What a controller keeps across a restart (a PLC's retentive memory): the operator's
+    settings and the governor signals it last sent, by tag path in engineering units."""
+    kept = {path: value(path) for path in (*RETAINED_OP, *RETAINED_SIGNALS)}
+    return {path: v for path, v in kept.items() if v is not None}
+
+
 class ControlTask:
     """One ShipController of one ship, stepped from tag values (EU) at its cycle time."""
 
@@ -112,6 +140,16 @@ class ControlTask:
         }
         if path in names:
             self._controller.set_tuning(**{names[path]: value})  # type: ignore[arg-type]
+
+    def restart(self, lever_pct: float, mode: int, engine_signal_pct: tuple[float, float]) -> None:
+        """A bumpless warm start: lever and mode in force, each governor signal S (%) where it was held.
+
+        The ramps sit at the lever and the PIDs' integrals give S = ``engine_signal_pct`` with
+        zero errors, so the first commands equal the ones the plant holds; the standard logic
+        is in force (an adaptive logic under way is not re-entered).
+        """
+        signal = np.asarray([engine_signal_pct], dtype=np.float64) / _PCT
+        self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0))
 
     def step(self, lever_pct: float, mode: int, meas: ShaftMeasurements) -> list[tuple[str, Scalar]]:
         """One cycle of dt = the configured cycle time (s); returns the ctrl/* tag values."""

@@ -103,7 +103,16 @@ from protocol.keys import (
 from protocol.roles import decode_identity
 from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, Network, endpoints_of, open_session, validate_endpoint
 from protocol.status import StatusCode
-from server_controller._server_control import MEASUREMENT_PATHS, ControlTask, measurements_from_tags, tuning_values
+from server_controller._server_control import (
+    MEASUREMENT_PATHS,
+    RETAINED_OP,
+    RETAINED_SIGNALS,
+    ControlTask,
+    measurements_from_tags,
+    retained_values,
+    tuning_values,
+)
+from server_controller._server_retain import load_retained, save_retained
 from protocol.pacing import Pacer
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import AddressSpace, Group, source_quality
@@ -140,6 +149,7 @@ _UINT32_MAX: Final = 2**32 - 1
 # Ours: the percentile of a 1000-sample window costs ~50 us; every 10th cycle is enough for a
 # statistic over 50 s of cycles.
 _STATS_EVERY: Final = 10
+_RETAIN_EVERY: Final = 20  # cycles between two writes of the retain file: 1 s at the default 50 ms
 _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
 
 
@@ -182,6 +192,13 @@ class TagServerConfig(BaseModel):
         default=3.0, gt=0.0, description="Wall-clock age (s) beyond which field data are BadNoCommunication."
     )
     jitter_window: int = Field(default=1000, ge=10, description="Cycles in the jitter statistics' window (1).")
+    retain: Path | None = Field(
+        default=None, description="Retain file: op/* and the governor signals kept across a restart (no unit)."
+    )
+    # 60 s: a restart takes seconds; a lever remembered for longer is no longer the bridge's.
+    retain_max_age_s: float = Field(
+        default=60.0, gt=0.0, description="A retain file older than this (s, wall clock) is ignored."
+    )
     write_ring: int = Field(default=16_384, ge=1, description="Puts held between two cycles at most (1).")
     query_ring: int = Field(default=1024, ge=1, description="Acknowledged writes held between two cycles (1).")
     # 0.3: judging a write costs about 14 us, so a 50 ms cycle judges about 1,000 writes and
@@ -251,8 +268,17 @@ class TagServer:
         self._catalogue: Catalogue = default_catalogue()
         self._control = ControlTask(automation)
         now = time.time()
-        initial = {"op/lever": 0.0, "op/mode": 0, "op/rudder": 0.0, **tuning_values(automation)}
+        retained = {} if config.retain is None else load_retained(config.retain, self._catalogue, now, config.retain_max_age_s)
+        kept_op = {path: value for path, value in retained.items() if path in RETAINED_OP}
+        initial = {"op/lever": 0.0, "op/mode": 0, "op/rudder": 0.0, **tuning_values(automation), **kept_op}
         self._space = AddressSpace(self._catalogue, initial, now)
+        for path, value in kept_op.items():
+            self._control.apply_tuning(path, value)
+        signals = [retained.get(path) for path in RETAINED_SIGNALS]
+        # the governor signals to take over at the first step, when the plant holds them
+        self._warm: tuple[float, float] | None = (
+            (float(signals[0]), float(signals[1])) if None not in signals else None  # type: ignore[arg-type]
+        )
         self._identity = functools.lru_cache(maxsize=64)(decode_identity)
         self._pacer = Pacer(self._control.cycle_time_s / config.time_scale, window=config.jitter_window)
         self._write_budget_s = config.write_budget * self._control.cycle_time_s / config.time_scale
@@ -392,6 +418,9 @@ class TagServer:
         meas = measurements_from_tags(self._space.value) if fresh and not invalid else None
         if meas is not None:
             lever, mode = self._space.value("op/lever"), self._space.value("op/mode")
+            if self._warm is not None:  # a restart: take over the held commands without a jump
+                self._control.restart(float(lever), int(mode), self._warm)  # type: ignore[arg-type]
+                self._warm = None
             self._space.set_many(self._control.step(float(lever), int(mode), meas), now)  # type: ignore[arg-type]
             self._stepped = True
         self._space.set_many(self._diagnostics(index, mono, fresh), now)
@@ -403,6 +432,8 @@ class TagServer:
             self._event_pub.put(event)
         if self._plant_change is not None:
             self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
+        if self._config.retain is not None and index % _RETAIN_EVERY == 0 and self._stepped:
+            save_retained(self._config.retain, retained_values(self._space.value), now)
         if invalid != self._invalid:
             self._alarm_pub.put(_measurement_alarm(invalid, now))
             self._invalid = invalid

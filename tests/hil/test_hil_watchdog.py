@@ -95,7 +95,8 @@ def test_killing_and_restarting_either_process_during_a_crash_stop_leaves_the_ot
 
     endpoint, bench = hil.free_endpoint(), f"r{os.getpid()}"
     fast = ("--bench", bench, "--time-scale", "4")
-    controller = spawn("controller", "--listen", endpoint, *fast)
+    retain = ("--retain", str(tmp_path / "controller.retain.json"))
+    controller = spawn("controller", "--listen", endpoint, *fast, *retain)
     plant = spawn("plant", "--connect", endpoint, *fast, "--step", "0.05")
     log = tmp_path / "crash.csv"
     logger = spawn("log", "--out", str(log), "--bench", bench, "--connect", endpoint)
@@ -111,13 +112,27 @@ def test_killing_and_restarting_either_process_during_a_crash_stop_leaves_the_ot
         assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is False)
         plant = spawn("plant", "--connect", endpoint, *fast, "--step", "0.05")
         assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
-        controller.send_signal(signal.SIGKILL)
-        controller.wait()
-        controller = spawn("controller", "--listen", endpoint, *fast)
-        assert hil.wait_for_server(session, bench)
-        # the bridge lever is still at full astern: a restarted controller is told it again
-        assert hil.wait_until(lambda: hil.write(session, bench, "op/lever", -100.0).status is StatusCode.Good)
-        assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
+        held = hil.read(session, bench, "ctrl/port/engine_signal").value
+        signals: queue.Queue[float] = queue.Queue()
+        sub = session.declare_subscriber(
+            f"hil/{bench}/tag/ctrl/port/engine_signal",
+            lambda s: signals.put(v) if (v := json.loads(s.payload.to_bytes())["value"]) is not None else None,
+        )
+        try:
+            controller.send_signal(signal.SIGKILL)
+            controller.wait()
+            assert hil.wait_until(lambda: not hil.wait_for_server(session, bench, timeout=0.05))  # it is gone
+            while not signals.empty():
+                held = signals.get()  # the last command the killed controller sent: what the plant holds
+            controller = spawn("controller", "--listen", endpoint, *fast, *retain)
+            assert hil.wait_for_server(session, bench)
+            assert hil.read(session, bench, "op/lever").value == -100.0  # kept across the restart
+            assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
+            first = signals.get(timeout=15.0)
+        finally:
+            sub.undeclare()
+        # an adaptive logic under way is not re-entered: the standard one acts on from the held state
+        print(f"\nport engine signal held {held:.1f} %, first after the restart {first:.1f} %")
         speed = hil.read(session, bench, "field/ship/speed").value
         assert hil.wait_until(lambda: hil.read(session, bench, "field/ship/speed").value < speed - 0.2, timeout=60.0)
     assert logger.poll() is None and plant.poll() is None and controller.poll() is None
@@ -127,5 +142,40 @@ def test_killing_and_restarting_either_process_during_a_crash_stop_leaves_the_ot
     assert "plant_lost" in events and "controller_lost" in events
     times = sorted(float(row[4]) for row in rows[1:] if "/tag/field/ship/speed" in row[1] and row[4])
     gaps = [b - a for a, b in zip(times, times[1:])]
-    print(f"\nlog: {len(rows)} rows; longest gap in field/ship/speed source times {max(gaps):.2f} s")
+    print(f"log: {len(rows)} rows; longest gap in field/ship/speed source times {max(gaps):.2f} s")
     assert len(times) > 100
+
+
+def test_a_restarted_controller_takes_over_the_held_commands_without_a_jump(hil, spawn, tmp_path) -> None:
+    endpoint, bench = hil.free_endpoint(), f"b{os.getpid()}"
+    fast = ("--bench", bench, "--time-scale", "4")
+    retain = ("--retain", str(tmp_path / "controller.retain.json"))
+    controller = spawn("controller", "--listen", endpoint, *fast, *retain)
+    spawn("plant", "--connect", endpoint, *fast, "--step", "0.05")
+    with hil.operator_session(endpoint) as session:
+        assert hil.wait_for_server(session, bench)
+        assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
+        assert hil.write(session, bench, "op/lever", 50.0).status is StatusCode.Good
+        assert hil.wait_until(lambda: hil.read(session, bench, "ctrl/port/lever_ramped").value >= 49.9, timeout=60.0)
+        signals: queue.Queue[float] = queue.Queue()
+        sub = session.declare_subscriber(
+            f"hil/{bench}/tag/ctrl/port/engine_signal",
+            lambda s: signals.put(v) if (v := json.loads(s.payload.to_bytes())["value"]) is not None else None,
+        )
+        try:
+            assert hil.wait_until(lambda: signals.qsize() >= 3)  # the subscription runs
+            controller.send_signal(signal.SIGKILL)
+            controller.wait()
+            assert hil.wait_until(lambda: not hil.wait_for_server(session, bench, timeout=0.05))
+            held = None
+            while not signals.empty():
+                held = signals.get()
+            spawn("controller", "--listen", endpoint, *fast, *retain)
+            assert hil.wait_for_server(session, bench)
+            first = signals.get(timeout=15.0)
+            later = [signals.get(timeout=15.0) for _ in range(20)]
+        finally:
+            sub.undeclare()
+        assert hil.read(session, bench, "op/lever").value == 50.0
+    print(f"\nheld {held:.2f} %, first after the restart {first:.2f} %, then {min(later):.2f}..{max(later):.2f} %")
+    assert held is not None and abs(first - held) < 2.0 and max(abs(v - held) for v in later) < 5.0

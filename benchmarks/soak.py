@@ -1,0 +1,165 @@
+"""Soak: the bench at real time with the panel and the logger for a long run; overruns and memory over time.
+
+Starts ``hil-bench controller`` and ``plant`` on a free loopback port, the operator panel on a
+pseudo-terminal of its own (as a user's terminal would hold it) with ``--log``, and sails a
+sequence of lever orders (slam start, crash stop, ...) over and over. Every ``--every`` seconds
+it samples the resident memory of each process and the overrun counters the bench publishes
+(diag/ctrl/overruns, diag/plant/overruns). At the end it prints the figures and merges them
+into benchmarks/results.json. Not a test: CI does not run it.
+
+Run: python benchmarks/soak.py --duration 3600
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import os
+import platform
+import pty
+import struct
+import termios
+import signal
+import socket
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from protocol.datavalue import decode, encode_write_request
+from protocol.keys import tag_key, write_key
+from protocol.session import make_config, open_session
+
+RESULTS = Path(__file__).with_name("results.json")
+CLI = [sys.executable, "-m", "hil_bench.cli"]
+ORDERS = (100.0, -100.0, 0.0, 50.0, 0.0)  # slam start, crash stop, stop, half ahead, stop
+ORDER_EVERY_S = 120.0  # time for each manoeuvre to settle at real time
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _drain(fd: int) -> None:
+    """Read whatever the panel wrote to its terminal."""
+    try:
+        while os.read(fd, 65536):
+            pass
+    except OSError:  # BlockingIOError: nothing more for now; EIO: the panel closed its side
+        pass
+
+
+def _rss_mb(pid: int) -> float:
+    """Resident memory of a process (MB), 0 once it is gone."""
+    try:
+        with open(f"/proc/{pid}/status") as status:
+            for line in status:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except FileNotFoundError:
+        pass
+    return 0.0
+
+
+def _read(session, bench: str, path: str) -> object:
+    for reply in session.get(tag_key(path, bench=bench), timeout=2.0):
+        if reply.ok is not None:
+            return decode(reply.ok.payload).value
+    return None
+
+
+def main() -> None:
+    """Run the soak; print and record the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=3600.0, help="wall seconds (default 3600)")
+    parser.add_argument("--every", type=float, default=30.0, help="sampling period (s)")
+    parser.add_argument("--log", type=Path, default=Path("out/soak.csv"), help="the panel's tag log")
+    args = parser.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a SIGTERM ends the run through the cleanup below
+    port, bench = _free_port(), "soak"
+    endpoint = f"tcp/127.0.0.1:{port}"
+    args.log.parent.mkdir(parents=True, exist_ok=True)
+    err = open(args.log.with_suffix(".stderr"), "wb")  # noqa: SIM115  # closed at the end
+    procs = {
+        "controller": subprocess.Popen([*CLI, "controller", "--listen", endpoint, "--bench", bench], stderr=err),
+        "plant": subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench], stderr=err),
+    }
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 48, 160, 0, 0))  # a 160 x 48 terminal
+    os.set_blocking(master, False)
+    procs["panel"] = subprocess.Popen(
+        [*CLI, "panel", "--connect", endpoint, "--bench", bench, "--log", str(args.log)],
+        stdin=slave, stdout=slave, stderr=slave, start_new_session=True,
+        env={**os.environ, "TERM": "xterm-256color", "COLUMNS": "160", "LINES": "48"},
+    )
+    os.close(slave)
+    samples: list[dict[str, float]] = []
+    start = time.monotonic()
+    try:
+        with open_session(make_config("operator", listen=(), connect=(endpoint,))) as session:
+            lever = session.declare_publisher(write_key("op/lever", bench=bench))
+            next_order, order, next_sample = start + 10.0, 0, start + 10.0
+            while (now := time.monotonic()) < start + args.duration:
+                _drain(master)  # the panel's screen: read, not shown
+                if now >= next_order:
+                    lever.put(encode_write_request(ORDERS[order % len(ORDERS)]))
+                    order, next_order = order + 1, now + ORDER_EVERY_S
+                if now >= next_sample:
+                    sample = {"t_s": round(now - start, 1)}
+                    sample |= {f"{name}_rss_mb": round(_rss_mb(p.pid), 1) for name, p in procs.items()}
+                    sample["ctrl_overruns"] = float(_read(session, bench, "diag/ctrl/overruns") or -1)  # type: ignore[arg-type]
+                    sample["plant_overruns"] = float(_read(session, bench, "diag/plant/overruns") or -1)  # type: ignore[arg-type]
+                    sample["plant_jitter_p99_ms"] = float(_read(session, bench, "diag/plant/jitter_p99_ms") or -1)  # type: ignore[arg-type]
+                    samples.append(sample)
+                    print(json.dumps(sample), flush=True)
+                    next_sample = now + args.every
+                time.sleep(0.05)
+            lever.undeclare()
+    finally:
+        for p in reversed(list(procs.values())):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + 10.0
+        while any(p.poll() is None for p in procs.values()) and time.monotonic() < deadline:
+            _drain(master)  # the panel must be able to write its last screens to stop
+            time.sleep(0.05)
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+        os.close(master)
+        err.close()
+    _report(samples, args)
+
+
+def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
+    """Print the summary and merge it into results.json."""
+    if not samples:
+        print("no samples")
+        return
+    first, last = samples[0], samples[-1]
+    summary = {
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": f"{platform.machine()}, CPython {platform.python_version()}",
+        "command": f"python benchmarks/soak.py --duration {args.duration:g}",
+        "duration_s": last["t_s"],
+        "ctrl_overruns": last["ctrl_overruns"],
+        "plant_overruns": last["plant_overruns"],
+        "plant_jitter_p99_ms_max": max(s["plant_jitter_p99_ms"] for s in samples),
+        "rss_mb_first": {k: first[k] for k in first if k.endswith("_rss_mb")},
+        "rss_mb_last": {k: last[k] for k in last if k.endswith("_rss_mb")},
+        "rss_mb_max": {k: max(s[k] for s in samples) for k in first if k.endswith("_rss_mb")},
+        "log_bytes": args.log.stat().st_size if args.log.exists() else 0,
+    }
+    print(json.dumps(summary, indent=2))
+    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    results["soak"] = summary
+    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+"""The controller's retain file: what is kept, what is refused, and that a write never leaves half a file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from protocol.catalogue import default_catalogue
+from server_controller._server_retain import load_retained, save_retained
+
+CATALOGUE = default_catalogue()
+VALUES = {"op/lever": -100.0, "op/mode": 1, "ctrl/port/engine_signal": 43.0, "ctrl/stbd/engine_signal": 44.0}
+
+
+def test_saved_values_load_back_within_the_age_limit(tmp_path: Path) -> None:
+    path = tmp_path / "r.json"
+    save_retained(path, VALUES, now=1000.0)
+    assert load_retained(path, CATALOGUE, now=1030.0, max_age_s=60.0) == VALUES
+    assert not path.with_name("r.json.tmp").exists()
+
+
+@pytest.mark.parametrize("now", [1061.0, 999.0])
+def test_a_file_too_old_or_from_the_future_is_ignored(tmp_path: Path, now: float) -> None:
+    path = tmp_path / "r.json"
+    save_retained(path, VALUES, now=1000.0)
+    assert load_retained(path, CATALOGUE, now=now, max_age_s=60.0) == {}
+
+
+@pytest.mark.parametrize("text", ["", "{", "[]", '{"time": "x", "values": {}}', '{"values": {}}', "\\xff"])
+def test_a_file_that_cannot_be_read_is_ignored(tmp_path: Path, text: str) -> None:
+    path = tmp_path / "r.json"
+    path.write_text(text)
+    assert load_retained(path, CATALOGUE, now=0.0, max_age_s=60.0) == {}
+
+
+def test_values_that_do_not_fit_their_tags_and_tags_not_retained_are_dropped(tmp_path: Path) -> None:
+    path = tmp_path / "r.json"
+    bad = {"op/lever": 500.0, "op/mode": "fast", "field/ship/speed": 3.0, "op/rudder": 10.0}
+    path.write_text(json.dumps({"time": 0.0, "values": bad}))
+    assert load_retained(path, CATALOGUE, now=1.0, max_age_s=60.0) == {"op/rudder": 10.0}
+
+
+def test_no_file_is_nothing_retained(tmp_path: Path) -> None:
+    assert load_retained(tmp_path / "none.json", CATALOGUE, now=0.0, max_age_s=60.0) == {}
