@@ -87,6 +87,8 @@ def controller_main(
     time_scale: float = 1.0,
     cycle: float | None = None,
     retain: Path | None = None,
+    field_timeout: float | None = None,
+    field_lost: float | None = None,
     network: Network | None = None,
 ) -> int:
     """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop.
@@ -106,6 +108,8 @@ def controller_main(
         time_scale=time_scale,
         cycle_time_s=cycle,
         retain=retain,
+        field_timeout_s=field_timeout,
+        field_lost_s=field_lost,
         network=net,
     )
     log = _role_logging("controller")
@@ -147,6 +151,8 @@ def plant_main(
     ship: Path | None = None,
     time_scale: float = 1.0,
     step: float | None = None,
+    command_timeout: float | None = None,
+    command_lost: float | None = None,
     network: Network | None = None,
 ) -> int:
     """Run the real-time plant until SIGINT/SIGTERM; 0 on a clean stop.
@@ -163,6 +169,8 @@ def plant_main(
         ship=ship,
         time_scale=time_scale,
         step_s=step,
+        command_timeout_s=command_timeout,
+        command_lost_s=command_lost,
         network=net,
     )
     log = _role_logging("plant")

@@ -29,6 +29,8 @@ def _controller(args: argparse.Namespace) -> int:
         time_scale=args.time_scale,
         cycle=args.cycle,
         retain=args.retain,
+        field_timeout=args.field_timeout,
+        field_lost=args.field_lost,
         network=network_of(args),
     )
 
@@ -42,6 +44,8 @@ def _plant(args: argparse.Namespace) -> int:
         ship=args.ship,
         time_scale=args.time_scale,
         step=args.step,
+        command_timeout=args.command_timeout,
+        command_lost=args.command_lost,
         network=network_of(args),
     )
 
@@ -176,6 +180,24 @@ def _add_timeout(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_watchdog(p: argparse.ArgumentParser, name: str, what: str, stale: float, lost: float) -> None:
+    """The watchdog's two timeouts of a role (protocol.watchdog), wall-clock seconds."""
+    p.add_argument(
+        f"--{name}-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"{what} older than S are stale: alarm, outputs held (default {stale:g})",
+    )
+    p.add_argument(
+        f"--{name}-lost",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"{what} older than S are lost, BadNoCommunication (default {lost:g})",
+    )
+
+
 def _add_run(p: argparse.ArgumentParser) -> None:
     """--ship and --time-scale, shared by the roles and up."""
     p.add_argument("--ship", type=Path, default=None, help="ship file (TOML); default: the packaged reference frigate")
@@ -212,6 +234,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         help="retentive memory: keep op/* and the governor signals in FILE, and on a restart within 60 s take "
         "over the commands the plant holds without a jump",
     )
+    _add_watchdog(p, "field", "field data", 0.5, 3.0)
     p.set_defaults(handler=_controller)
 
     p = sub.add_parser("plant", help="the real-time plant, a client of the tag server")
@@ -219,6 +242,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     _add_connect(p)
     _add_run(p)
     p.add_argument("--step", type=float, default=None, metavar="S", help="fixed physics step (s); default: ship file")
+    _add_watchdog(p, "command", "commands", 0.5, 3.0)
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")

@@ -275,6 +275,7 @@ class TagServer:
         for path, value in kept_op.items():
             self._control.apply_tuning(path, value)
         signals = [retained.get(path) for path in RETAINED_SIGNALS]
+        self._retain_now = False  # an op/* write this cycle: write the retain file now, not in a second
         # the governor signals to take over at the first step, when the plant holds them
         self._warm: tuple[float, float] | None = (
             (float(signals[0]), float(signals[1])) if None not in signals else None  # type: ignore[arg-type]
@@ -432,7 +433,8 @@ class TagServer:
             self._event_pub.put(event)
         if self._plant_change is not None:
             self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
-        if self._config.retain is not None and index % _RETAIN_EVERY == 0 and self._stepped:
+        if self._config.retain is not None and (self._retain_now or (index % _RETAIN_EVERY == 0 and self._stepped)):
+            self._retain_now = False
             save_retained(self._config.retain, retained_values(self._space.value), now)
         if invalid != self._invalid:
             self._alarm_pub.put(_measurement_alarm(invalid, now))
@@ -478,6 +480,7 @@ class TagServer:
             assert verdict.value is not None  # a Good write carries a value
             self._space.set(verdict.path, verdict.value, source_ts, now)
         self._control.apply_tuning(verdict.path, verdict.value)
+        self._retain_now |= verdict.path in RETAINED_OP  # an operator's order is kept at once
         if verdict.path.startswith("field/"):
             self._last_field_mono = time.monotonic()
             self._last_field_source = source_ts

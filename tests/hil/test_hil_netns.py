@@ -176,7 +176,9 @@ def test_controller_on_one_host_commands_a_plant_and_a_logger_on_another(
         options = ("--secure", str(certs))
     endpoint = f"{'tls' if secure else 'tcp'}/10.199.1.1:7447"
     net = ("--bench", BENCH, "--connect", endpoint, *options)
-    hosts.start(control, "controller", "--listen", endpoint, "--bench", BENCH, "--time-scale", "2", *options)
+    retain = ("--retain", str(tmp_path / "controller.retain.json"))
+    controller_args = ("controller", "--listen", endpoint, "--bench", BENCH, "--time-scale", "2", *retain, *options)
+    controller = hosts.start(control, *controller_args)
     plant = hosts.start(field, "plant", *net, "--time-scale", "2")
     log = tmp_path / "field.csv"
     logger = hosts.start(field, "log", "--out", str(log), *net)
@@ -198,13 +200,23 @@ def test_controller_on_one_host_commands_a_plant_and_a_logger_on_another(
     plant.wait()
     alive = lambda: hosts.run(field, "read", "diag/ctrl/plant_alive", *net).stdout.split()[1:2]  # noqa: E731
     assert _until(lambda: alive() == ["False"]), hosts.log("ctl")
-    hosts.start(field, "plant", *net, "--time-scale", "2")
+    plant = hosts.start(field, "plant", *net, "--time-scale", "2")
     assert _until(lambda: alive() == ["True"]), hosts.log("fld")
+    # a crash stop is ordered, and the controller's host loses its controller and starts it again
+    assert _write_until_good(hosts, field, "op/lever", "-100", *net).startswith("Good")
+    controller.kill()
+    controller.wait()
+    hosts.start(control, *controller_args)
+    assert _until(lambda: alive() == ["True"]), hosts.log("ctl")
+    lever = hosts.run(field, "read", "op/lever", *net).stdout.split()
+    assert lever[1] == "-100.0", lever  # the retained order, not a lever at 0
+    assert plant.poll() is None and logger.poll() is None  # the other host ran on throughout
 
     _stop(logger)
     with log.open(newline="") as f:
-        keys = {row["key"].removeprefix(f"hil/{BENCH}/tag/") for row in csv.DictReader(f)}
+        keys = {row["key"].removeprefix(f"hil/{BENCH}/tag/") for row in csv.DictReader(f) if row["key"]}
     assert {"ctrl/port/engine_signal", "field/port/shaft_speed", "op/lever"} <= keys, sorted(keys)[:10]
+    assert {"hil/netns/event/alarm", "hil/netns/event/plant/alarm"} <= keys  # plant_lost, controller_lost
 
 
 def test_controller_plant_and_operator_on_three_hosts_meet_through_a_router(hosts: Hosts) -> None:

@@ -40,6 +40,8 @@ def test_up_secure_serves_certified_tools_and_refuses_the_rest(hil, tmp_path: Pa
             stranger = _tool(hil, "read", "op/lever", "--bench", bench, "--connect", endpoint, "--secure", str(stranger_certs))
             assert stranger.returncode == 3, stranger.stdout + stranger.stderr
             assert _tool(hil, "read", "op/lever", *secure).stdout.split()[1] == "30.0"
+            faults = _tool(hil, "fault", "bias", "field/port/pitch", "0.1", *secure)  # the panel's right, served by the plant
+            assert faults.returncode == 0 and faults.stdout.startswith("Good"), faults.stdout + faults.stderr
         finally:
             hil.stop_process(up)
     assert up.returncode == 0, log.read_text()
