@@ -33,8 +33,8 @@ So a panel that writes field/*, or that publishes a forged ctrl/* value to the p
 dropped at the receiving node whatever its write's attachment claims; the role in the
 attachment can only narrow what the certificate allows, since the server still checks the
 claimed role against the catalogue. Measured with zenoh 1.10.2: a denied acknowledged
-write returns at once with no reply (the querier's router drops it), so the tools report
-it as refused by access control.
+write returns at once with no reply (the receiving node drops the query), so the tools
+report it as refused by access control.
 """
 
 from __future__ import annotations

@@ -46,7 +46,9 @@ application/json), one per rejected write, cyclic or acknowledged::
 
 The channels hold ``write_ring`` puts and ``query_ring`` acknowledged writes between two
 cycles; beyond that the oldest are dropped by zenoh, unjudged and uncounted (ours: 16 384
-puts is eight times the 2,000-put storm the bench is tested with).
+puts is eight times the 2,000-put storm the bench is tested with). A cycle spends at most
+``write_budget`` (30 %) of its wall period judging writes; the rest wait in the rings for
+the next cycles, so a burst of 10,000 hostile writes stalls no cycle (tests/hil).
 
 Read and Browse answer from callbacks, which only read the snapshot: an immutable mapping
 the cycle replaces whole, never a dict it changes.
