@@ -35,7 +35,13 @@ from protocol.session import make_config, open_session
 RESULTS = Path(__file__).with_name("results.json")
 CLI = [sys.executable, "-m", "hil_bench.cli"]
 ORDERS = (100.0, -100.0, 0.0, 50.0, 0.0)  # slam start, crash stop, stop, half ahead, stop
-ORDER_EVERY_S = 120.0  # time for each manoeuvre to settle at real time
+ORDER_EVERY_S = 120.0
+_COUNTERS = {
+    "ctrl_overruns": "diag/ctrl/overruns",
+    "plant_overruns": "diag/plant/overruns",
+    "plant_jitter_p99_ms": "diag/plant/jitter_p99_ms",
+    "ctrl_jitter_p99_ms": "diag/ctrl/jitter_p99_ms",
+}  # time for each manoeuvre to settle at real time
 
 
 def _free_port() -> int:
@@ -111,9 +117,9 @@ def main() -> None:
                 if now >= next_sample:
                     sample = {"t_s": round(now - start, 1)}
                     sample |= {f"{name}_rss_mb": round(_rss_mb(p.pid), 1) for name, p in procs.items()}
-                    sample["ctrl_overruns"] = float(_read(session, bench, "diag/ctrl/overruns") or -1)  # type: ignore[arg-type]
-                    sample["plant_overruns"] = float(_read(session, bench, "diag/plant/overruns") or -1)  # type: ignore[arg-type]
-                    sample["plant_jitter_p99_ms"] = float(_read(session, bench, "diag/plant/jitter_p99_ms") or -1)  # type: ignore[arg-type]
+                    for name, path in _COUNTERS.items():
+                        value = _read(session, bench, path)
+                        sample[name] = float(value) if isinstance(value, (int, float)) else -1.0  # -1: no reading
                     samples.append(sample)
                     print(json.dumps(sample), flush=True)
                     next_sample = now + args.every
