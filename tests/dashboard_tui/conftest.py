@@ -134,17 +134,7 @@ def bench(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunningBench]:
         yield RunningBench(endpoint, bench_id, logs)
 
 
-# The panel commands run through hil_bench.cli_panel until the integrator registers them in hil_bench.cli.
-PANEL_CLI = (
-    sys.executable,
-    "-c",
-    "import argparse, sys\n"
-    "from hil_bench.cli_panel import add_panel_commands\n"
-    "parser = argparse.ArgumentParser(prog='hil-bench')\n"
-    "add_panel_commands(parser.add_subparsers(dest='command', required=True))\n"
-    "args = parser.parse_args(sys.argv[1:])\n"
-    "sys.exit(args.handler(args))\n",
-)
+PANEL_CLI = (sys.executable, "-m", "hil_bench.cli")  # the panel, log, log-convert and replay commands
 
 
 class Tui:

@@ -257,20 +257,24 @@ def test_a_logger_that_falls_behind_drops_the_oldest_and_counts_them(
     assert json.loads(meta_path(out).read_text())["dropped"] == stats.dropped
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_on_a_signal_the_logger_process_writes_every_row_it_received_and_exits_cleanly(
-    tui, open_peer: OpenPeer, endpoint: str, tmp_path: Path, sig: int
-) -> None:
-    out = tmp_path / "sig.csv"
-    server = open_peer("controller", listen=[endpoint])
-    err = tmp_path / "logger.err"
+def _logger_process(tui, out: Path, bench: str, endpoint: str, err: Path) -> subprocess.Popen[bytes]:
+    """``hil-bench log`` of ``bench`` to ``out`` as a process of its own, stderr to ``err``."""
     with err.open("wb") as stderr:
-        child = subprocess.Popen(
-            [*tui.PANEL_CLI, "log", "--out", str(out), "--bench", "lg", "--connect", endpoint],
+        return subprocess.Popen(
+            [*tui.PANEL_CLI, "log", "--out", str(out), "--bench", bench, "--connect", endpoint],
             stdout=subprocess.DEVNULL,
             stderr=stderr,
             start_new_session=True,
         )
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_on_a_signal_the_logger_process_writes_every_row_it_received_and_exits_cleanly(
+    tui, open_peer: OpenPeer, endpoint: str, tmp_path: Path, sig: int
+) -> None:
+    out, err = tmp_path / "sig.csv", tmp_path / "logger.err"
+    server = open_peer("controller", listen=[endpoint])
+    child = _logger_process(tui, out, "lg", endpoint, err)
     stop = threading.Event()
     published = [0]
     try:
@@ -323,16 +327,9 @@ def test_a_killed_logger_loses_at_most_its_flush_interval_and_its_log_still_conv
     from dashboard_tui.convert import convert_to_wide
     from dashboard_tui.replay import iter_log_lines
 
-    out = tmp_path / "killed.csv"
+    out, err = tmp_path / "killed.csv", tmp_path / "logger.err"
     server = open_peer("controller", listen=[endpoint])
-    err = tmp_path / "logger.err"
-    with err.open("wb") as stderr:
-        child = subprocess.Popen(
-            [*tui.PANEL_CLI, "log", "--out", str(out), "--bench", "lk", "--connect", endpoint],
-            stdout=subprocess.DEVNULL,
-            stderr=stderr,
-            start_new_session=True,
-        )
+    child = _logger_process(tui, out, "lk", endpoint, err)
     sent_at: list[float] = []  # monotonic time of each seq's put
     try:
         publisher = _matched(tui, server, tag_key("field/ship/speed", bench="lk"))

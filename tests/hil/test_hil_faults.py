@@ -35,7 +35,7 @@ def _fault(hil, bench, *words: str) -> subprocess.CompletedProcess[str]:
 
 
 def _status(hil, session, bench, path: str) -> StatusCode:
-    return hil.read(session, bench.bench, path).status  # bench: the RunningBench
+    return hil.read(session, bench.bench, path).status
 
 
 def test_a_bad_sensor_shows_bad_sensor_failure_and_the_controller_holds_its_outputs_until_it_is_back(
