@@ -49,7 +49,7 @@ from pathlib import Path
 from typing import Final
 
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError
 
 from client_plant._runner_io import FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
@@ -64,9 +64,9 @@ from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import JSON_ENCODING, decode, encode_write_request
 from protocol.errors import DecodeError, ProtocolError
-from protocol.keys import DEFAULT_BENCH, alive_key, event_key, fault_key, tag_key, tag_pattern, validate_bench_id, write_key
+from protocol.keys import alive_key, event_key, fault_key, tag_key, tag_pattern, write_key
 from protocol.roles import encode_identity
-from protocol.session import Network, default_connect, endpoints_of, open_session, validate_endpoint
+from protocol.session import ProcessConfig, endpoints_of, open_session
 from ships import ShipFileError, read_ship_data
 
 __all__ = [
@@ -90,22 +90,12 @@ PLANT_ALARM_EVENT: Final = "plant/alarm"  # hil/<bench>/event/plant/alarm, the p
 _COMMAND_RING: Final = 256  # ctrl/* is 17 tags a cycle: room for many cycles between two steps
 
 
-class PlantRunnerConfig(BaseModel):
-    """How to run the real-time plant: bench id, endpoints, ship file, step, time scale."""
+class PlantRunnerConfig(ProcessConfig):
+    """How to run the real-time plant: bench id, endpoints (ProcessConfig), ship file, step, time scale.
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    bench: str = Field(default=DEFAULT_BENCH, description="Bench id, the second chunk of every key (no unit).")
-    connect: tuple[str, ...] | None = Field(
-        default=None,
-        description=f"Zenoh endpoints to connect to; None for the controller's, {default_connect('plant')[0]} (no unit).",
-    )
-    listen: tuple[str, ...] | None = Field(
-        default=None, description="Zenoh endpoints to listen on; None for a loopback port the OS picks (no unit)."
-    )
-    network: Network = Field(
-        default=Network(), description="Zenoh mode, secure directory (make-certs) and site zenoh file (no unit)."
-    )
+    Default endpoints: it dials the controller's (tcp/127.0.0.1:7447, tls/ in secure mode) and
+    listens on a loopback port the OS picks.
+    """
     ship: Path | None = Field(default=None, description="Ship file (TOML); None for the packaged frigate (no unit).")
     step_s: float | None = Field(
         default=None,
@@ -127,18 +117,6 @@ class PlantRunnerConfig(BaseModel):
     command_lost_s: float = Field(
         default=3.0, gt=0.0, description="Wall-clock age (s) beyond which the commands count as lost (held)."
     )
-
-    @field_validator("bench")
-    @classmethod
-    def _bench_id(cls, bench: str) -> str:
-        """A bench id of the key layout."""
-        return validate_bench_id(bench)
-
-    @field_validator("connect", "listen")
-    @classmethod
-    def _endpoints(cls, endpoints: tuple[str, ...] | None) -> tuple[str, ...] | None:
-        """Zenoh locators."""
-        return None if endpoints is None else tuple(validate_endpoint(e) for e in endpoints)
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
@@ -98,7 +98,6 @@ def controller_main(
     """
     from server_controller.tag_server import TagServerConfig, describe_stats, run_tag_server
 
-    net = network or Network()
     config = _validated(
         TagServerConfig,
         bench=bench,
@@ -110,13 +109,9 @@ def controller_main(
         retain=retain,
         field_timeout_s=field_timeout,
         field_lost_s=field_lost,
-        network=net,
+        network=network,
     )
-    log = _role_logging("controller")
-    with _stop_on_signals() as stop:
-        stats = run_tag_server(config, stop)
-    log.info("stopped: %s", describe_stats(stats))
-    return 0
+    return _run_role("controller", lambda stop: describe_stats(run_tag_server(config, stop)))  # type: ignore[arg-type]
 
 
 def router_main(
@@ -161,7 +156,6 @@ def plant_main(
     """
     from client_plant.runner import PlantRunnerConfig, describe_stats, run_plant
 
-    net = network or Network()
     config = _validated(
         PlantRunnerConfig,
         bench=bench,
@@ -171,13 +165,9 @@ def plant_main(
         step_s=step,
         command_timeout_s=command_timeout,
         command_lost_s=command_lost,
-        network=net,
+        network=network,
     )
-    log = _role_logging("plant")
-    with _stop_on_signals() as stop:
-        stats = run_plant(config, stop)
-    log.info("stopped: %s", describe_stats(stats))
-    return 0
+    return _run_role("plant", lambda stop: describe_stats(run_plant(config, stop)))  # type: ignore[arg-type]
 
 
 def make_certs_main(
@@ -640,6 +630,15 @@ def _validated(model: type[BaseModel], **values: object) -> BaseModel:
         return model(**{k: v for k, v in values.items() if v is not None})
     except ValidationError as error:
         raise UserError(describe_validation_error(error)) from None
+
+
+def _run_role(role: str, run: Callable[[threading.Event], str]) -> int:
+    """Run a role until SIGINT/SIGTERM with its log lines prefixed; log the summary ``run`` returns; 0."""
+    log = _role_logging(role)
+    with _stop_on_signals() as stop:
+        summary = run(stop)
+    log.info("stopped: %s", summary)
+    return 0
 
 
 def _role_logging(role: str) -> logging.Logger:

@@ -52,7 +52,10 @@ from typing import Any, Final, Literal, get_args
 
 import zenoh
 
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
 from protocol.errors import SessionError, ZenohConfigError
+from protocol.keys import DEFAULT_BENCH, validate_bench_id
 from protocol.roles import ROLES
 from protocol.security import secure_files, secure_settings
 
@@ -68,6 +71,7 @@ __all__ = [
     "EPHEMERAL_LISTEN_ENDPOINT",
     "Mode",
     "Network",
+    "ProcessConfig",
     "as_tls",
     "default_connect",
     "default_listen",
@@ -326,6 +330,35 @@ class Network:
     def default_listen(self, role: str) -> tuple[str, ...]:
         """The endpoints ``role`` listens on when none are given (TLS ones in secure mode)."""
         return default_listen(role, self.mode, secure=self.secure is not None)
+
+
+class ProcessConfig(BaseModel):
+    """What every bench process is told about where it runs: bench id, endpoints, network."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    bench: str = Field(default=DEFAULT_BENCH, description="Bench id, the second chunk of every key (no unit).")
+    listen: tuple[str, ...] | None = Field(
+        default=None, description="Zenoh endpoints to listen on; None for the role's default (no unit)."
+    )
+    connect: tuple[str, ...] | None = Field(
+        default=None, description="Zenoh endpoints to connect to; None for the role's default (no unit)."
+    )
+    network: Network = Field(
+        default=Network(), description="Zenoh mode, secure directory (make-certs) and site zenoh file (no unit)."
+    )
+
+    @field_validator("bench")
+    @classmethod
+    def _bench_id(cls, bench: str) -> str:
+        """A bench id of the key layout."""
+        return validate_bench_id(bench)
+
+    @field_validator("listen", "connect")
+    @classmethod
+    def _endpoints(cls, endpoints: tuple[str, ...] | None) -> tuple[str, ...] | None:
+        """Zenoh locators."""
+        return None if endpoints is None else tuple(validate_endpoint(e) for e in endpoints)
 
 
 @contextmanager

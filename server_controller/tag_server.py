@@ -85,25 +85,23 @@ from typing import Final
 
 import pydantic_core
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError
 
 from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import Catalogue, default_catalogue, encode_browse
 from protocol.datavalue import JSON_ENCODING, DataValue, encode, encode_write_reply
 from protocol.errors import ProtocolError
 from protocol.keys import (
-    DEFAULT_BENCH,
     alive_key,
     browse_key,
     event_key,
     tag_key,
     tag_pattern,
-    validate_bench_id,
     write_key,
     write_pattern,
 )
 from protocol.roles import decode_identity
-from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, Network, endpoints_of, open_session, validate_endpoint
+from protocol.session import ProcessConfig, endpoints_of, open_session
 from protocol.status import StatusCode
 from server_controller._server_control import (
     MEASUREMENT_PATHS,
@@ -155,22 +153,11 @@ _RETAIN_EVERY: Final = 20  # cycles between two writes of the retain file: 1 s a
 _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
 
 
-class TagServerConfig(BaseModel):
-    """How to run the tag server: bench id, endpoints, ship file, cycle time, time scale."""
+class TagServerConfig(ProcessConfig):
+    """How to run the tag server: bench id, endpoints (ProcessConfig), ship file, cycle time, time scale.
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    bench: str = Field(default=DEFAULT_BENCH, description="Bench id, the second chunk of every key (no unit).")
-    listen: tuple[str, ...] | None = Field(
-        default=None,
-        description=f"Zenoh endpoints to listen on; None for {DEFAULT_CONTROLLER_ENDPOINT} (tls/ in secure mode) (no unit).",
-    )
-    connect: tuple[str, ...] | None = Field(
-        default=None, description="Zenoh endpoints to connect to, e.g. a router; None for none (no unit)."
-    )
-    network: Network = Field(
-        default=Network(), description="Zenoh mode, secure directory (make-certs) and site zenoh file (no unit)."
-    )
+    Default endpoints: it listens on tcp/127.0.0.1:7447 (tls/ in secure mode) and dials none.
+    """
     ship: Path | None = Field(default=None, description="Ship file (TOML); None for the packaged frigate (no unit).")
     cycle_time_s: float | None = Field(
         default=None,
@@ -209,18 +196,6 @@ class TagServerConfig(BaseModel):
     write_budget: float = Field(
         default=0.3, gt=0.0, le=0.8, description="Share of the wall period a cycle may spend judging writes (1)."
     )
-
-    @field_validator("bench")
-    @classmethod
-    def _bench_id(cls, bench: str) -> str:
-        """A bench id of the key layout."""
-        return validate_bench_id(bench)
-
-    @field_validator("listen", "connect")
-    @classmethod
-    def _endpoints(cls, endpoints: tuple[str, ...] | None) -> tuple[str, ...] | None:
-        """Zenoh locators."""
-        return None if endpoints is None else tuple(validate_endpoint(e) for e in endpoints)
 
 
 @dataclass(frozen=True)
