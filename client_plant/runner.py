@@ -5,8 +5,9 @@ Every step (default 10 ms, the ship file's ``plant.step``), paced to absolute de
 ``t_k = t_0 + k h / K`` on the monotonic clock (K the time scale; the model always steps by
 h, so the plant runs K times faster than the wall clock):
 
-1. drains the commands that arrived since the last step (``hil/<bench>/tag/ctrl/**`` and
-   the helm order ``hil/<bench>/tag/op/rudder``, RingChannel subscribers read with
+1. drains the commands that arrived since the last step (the controller's cycle frame
+   ``hil/<bench>/frame/ctrl``, protocol.frame: a cycle's commands in one message, and the
+   helm order ``hil/<bench>/tag/op/rudder``; RingChannel subscribers read with
    ``try_recv``) and applies the newest good ones; a Bad DataValue (a controller still
    waiting for data) changes nothing;
 2. steps ``client_plant.plant.step`` once;
@@ -51,7 +52,7 @@ from typing import Final
 import zenoh
 from pydantic import Field, ValidationError
 
-from client_plant._runner_io import FieldMap, apply_command, idle_inputs
+from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
 from protocol.pacing import Pacer
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
@@ -62,9 +63,10 @@ from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_sta
 from client_plant.propeller import zero_thrust_pitch_ratio
 from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
-from protocol.datavalue import JSON_ENCODING, decode, encode_write_request
+from protocol.datavalue import JSON_ENCODING, DataValue, decode, encode_write_request
 from protocol.errors import DecodeError, ProtocolError
-from protocol.keys import alive_key, event_key, fault_key, tag_key, tag_pattern, write_key
+from protocol.frame import decode_frame
+from protocol.keys import alive_key, event_key, fault_key, frame_key, tag_key, write_key
 from protocol.roles import encode_identity
 from protocol.session import ProcessConfig, endpoints_of, open_session
 from ships import ShipFileError, read_ship_data
@@ -87,7 +89,7 @@ _log = logging.getLogger(__name__)
 DIAG_EVERY: Final = 10
 _UINT32_MAX: Final = 2**32 - 1
 PLANT_ALARM_EVENT: Final = "plant/alarm"  # hil/<bench>/event/plant/alarm, the plant's alarms
-_COMMAND_RING: Final = 256  # ctrl/* is 17 tags a cycle: room for many cycles between two steps
+_COMMAND_RING: Final = 16  # one frame a controller cycle: room for many cycles between two steps
 
 
 class PlantRunnerConfig(ProcessConfig):
@@ -174,7 +176,7 @@ class PlantRunner:
         self._declared: list[object] = []
         self._declare()
         self._controller_present = False
-        self._last_command: float | None = None  # monotonic time of the newest ctrl/* sample
+        self._last_command: float | None = None  # monotonic time of the newest command frame
         self._faults = FaultInjector(self._fields.paths)
         self._values: list[bool | int | float | str] = []  # the last step's field values, before the faults
         self._watchdog = Watchdog(config.command_timeout_s, max(config.command_lost_s, config.command_timeout_s))
@@ -203,9 +205,7 @@ class PlantRunner:
             "diag/plant/time_scale",
         )
         self._stat_pubs = [publisher(path) for path in self._stat_paths]
-        self._commands = s.declare_subscriber(
-            tag_pattern("ctrl/**", bench=bench), zenoh.handlers.RingChannel(_COMMAND_RING)
-        )
+        self._commands = s.declare_subscriber(frame_key("ctrl", bench=bench), zenoh.handlers.RingChannel(_COMMAND_RING))
         self._helm = s.declare_subscriber(tag_key("op/rudder", bench=bench), zenoh.handlers.RingChannel(8))
         self._controller_events = s.liveliness().declare_subscriber(
             alive_key("controller", bench=bench), zenoh.handlers.RingChannel(16), history=True
@@ -272,15 +272,17 @@ class PlantRunner:
                 _log.info("controller %s", "present" if present else "lost: holding the last commands")
             self._controller_present = present
         now = time.monotonic()
-        for ring in (self._commands, self._helm):
-            while (sample := ring.try_recv()) is not None:
-                if ring is self._commands:
-                    self._last_command = now
-                path = str(sample.key_expr).split("/tag/", 1)[-1]
-                for due_path, payload in self._faults.commands(now, path, sample.payload):
-                    inputs = _applied(inputs, due_path, payload)
-        for due_path, payload in self._faults.due_commands(now):  # delayed ones now due
-            inputs = _applied(inputs, due_path, payload)
+        received: list[tuple[str, DataValue]] = []
+        while (sample := self._commands.try_recv()) is not None:
+            self._last_command = now
+            received += _frame_commands(sample.payload)
+        while (sample := self._helm.try_recv()) is not None:
+            received += _decoded("op/rudder", sample.payload)
+        for path, dv in received:
+            for due_path, due in self._faults.commands(now, path, dv):
+                inputs = apply_command(inputs, due_path, due)
+        for due_path, due in self._faults.due_commands(now):  # delayed ones now due
+            inputs = apply_command(inputs, due_path, due)  # type: ignore[arg-type]
         return inputs
 
     def _serve_faults(self) -> None:
@@ -353,13 +355,23 @@ class PlantRunner:
         )
 
 
-def _applied(inputs: PlantInputs, path: str, payload: object) -> PlantInputs:
-    """The inputs with one received command applied; an undecodable one is logged and ignored."""
+def _frame_commands(payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
+    """The commands of a cycle frame, in their order; an undecodable frame is logged and ignored."""
     try:
-        return apply_command(inputs, path, decode(payload))  # type: ignore[arg-type]
+        frame = decode_frame(payload)
+    except DecodeError as error:
+        _log.warning("ignored a command frame: %s", error)
+        return []
+    return [(path, frame[path]) for path in COMMAND_PATHS if path in frame]
+
+
+def _decoded(path: str, payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
+    """The DataValue of one received tag; an undecodable one is logged and ignored."""
+    try:
+        return [(path, decode(payload))]
     except DecodeError as error:
         _log.warning("ignored a command on %s: %s", path, error)
-        return inputs
+        return []
 
 
 def _described(faults: tuple[Fault, ...]) -> str:

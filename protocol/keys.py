@@ -11,6 +11,8 @@ key                                        what
 ``hil/<bench>/event/<kind>``               alarms, logic transitions, rejected writes, trips
 ``hil/<bench>/alive/<role>``               liveliness token of each process
 ``hil/<bench>/fault``                      queryable of the plant: fault injection (protocol.faults)
+``hil/<bench>/frame/<group>``              one cycle's DataValues of a group in one message
+                                           (protocol.frame; the server publishes ``ctrl``)
 =========================================  ======================================================
 
 A bench id is one chunk of ``[A-Za-z0-9_.-]`` (1 to 64 characters, starting with a letter or
@@ -43,6 +45,7 @@ __all__ = [
     "event_key",
     "event_pattern",
     "fault_key",
+    "frame_key",
     "parse_key",
     "tag_key",
     "tag_path_from_key",
@@ -60,7 +63,7 @@ DEFAULT_BENCH: Final = "bench"
 MAX_TAG_PATH_LENGTH: Final = 200
 _MAX_CHUNKS: Final = 16
 
-KeyKind = Literal["tag", "write", "browse", "event", "alive"]
+KeyKind = Literal["tag", "write", "browse", "event", "alive", "frame"]
 _KINDS: Final[frozenset[str]] = frozenset(get_args(KeyKind))
 
 _BENCH_RE: Final = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
@@ -149,6 +152,11 @@ def fault_key(*, bench: str = DEFAULT_BENCH) -> str:
     return f"{KEY_ROOT}/{validate_bench_id(bench)}/fault"
 
 
+def frame_key(group: str, *, bench: str = DEFAULT_BENCH) -> str:
+    """``hil/<bench>/frame/<group>``: the cycle frame of a group of tags (protocol.frame), e.g. ``ctrl``."""
+    return _key(bench, "frame", validate_tag_path(group))
+
+
 def event_key(kind: str, *, bench: str = DEFAULT_BENCH) -> str:
     """``hil/<bench>/event/<kind>``: where events of ``kind`` (a path, e.g. ``write_rejected``) go."""
     return _key(bench, "event", validate_tag_path(kind))
@@ -184,7 +192,7 @@ def parse_key(key: str | zenoh.KeyExpr) -> ParsedKey:
     text = str(key)
     parts = text.split("/", 3)
     if len(parts) < 3 or parts[0] != KEY_ROOT or parts[2] not in _KINDS:
-        raise KeyLayoutError(f"key {text!r} is not hil/<bench>/<tag|write|browse|event|alive>/...")
+        raise KeyLayoutError(f"key {text!r} is not hil/<bench>/<tag|write|browse|event|alive|frame>/...")
     bench, kind = validate_bench_id(parts[1]), parts[2]
     rest = parts[3] if len(parts) == 4 else ""
     if (kind == "browse") != (rest == ""):

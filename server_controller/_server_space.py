@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Final, Literal
 
@@ -85,8 +85,16 @@ class AddressSpace:
         unknown = sorted(set(initial) - set(catalogue))
         if unknown:
             raise KeyError(f"initial value for unknown tag {unknown[0]!r}")
-        self._entries = {path: _Entry(initial.get(path), start_time, start_time) for path in catalogue}
-        self._groups = {path: group_of(path) for path in catalogue}
+        # ctrl/* first: the plant's commands leave the server before the other 51 tags, so the
+        # command exchange does not wait for the whole cycle's publication (benchmarks/exchange.py).
+        order = sorted(catalogue, key=lambda path: group_of(path) != "ctrl")
+        self._entries = {path: _Entry(initial.get(path), start_time, start_time) for path in order}
+        self._groups = {path: group_of(path) for path in order}
+
+    @property
+    def paths(self) -> tuple[str, ...]:
+        """Every tag path in publication order: ctrl/* first, then the catalogue's order."""
+        return tuple(self._entries)
 
     def value(self, path: str) -> Scalar | None:
         """The tag's last value, None if it never had one."""
@@ -123,19 +131,30 @@ class AddressSpace:
             entry = entries[path]
             entry.value, entry.source_ts, entry.server_ts = value, timestamp, timestamp
 
-    def publish(self, quality: Mapping[Group, StatusCode], stale_before: float | None = None) -> list[tuple[str, bytes]]:
-        """Every tag's DataValue, encoded, in catalogue order; each tag's ``seq`` advances by one.
+    def publish(
+        self,
+        quality: Mapping[Group, StatusCode],
+        stale_before: float | None = None,
+        groups: Collection[Group] = GROUPS,
+    ) -> list[tuple[str, bytes]]:
+        """The DataValues of the tags of ``groups``, encoded, in publication order (``paths``); each one's ``seq`` advances by one.
+
+        A cycle publishes each group once, ctrl/* first (tag_server), so every tag's ``seq``
+        counts the cycles.
 
         Args:
             quality: the quality of each group this cycle (see the module docstring); a tag
                 that never held a value is BadWaitingForInitialData whatever its group's.
             stale_before: monotonic time (s); a field/* tag of a Good group not written since
                 then reads UncertainLastUsableValue (one shaftline's link cut, say).
+            groups: the groups to encode (default all).
         """
         encoded: list[tuple[str, bytes]] = []
         for path, entry in self._entries.items():
-            entry.seq += 1
             group = self._groups[path]
+            if group not in groups:
+                continue
+            entry.seq += 1
             status = quality[group]
             if entry.reported is not None:
                 status = entry.reported

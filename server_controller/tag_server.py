@@ -12,9 +12,11 @@ It owns the catalogue's tags and, every cycle (default 50 ms, the ship file's
 2. drains the plant's liveliness events and decides whether the field data are fresh;
 3. steps the ShipController (dt = the cycle time, whatever the time scale) with op/lever,
    op/mode and the field measurements, if they are fresh; else holds its outputs;
-4. publishes every tag's DataValue on ``hil/<bench>/tag/<path>`` (one publisher per tag,
-   declared once), swaps in the snapshot that Read answers from, acknowledges the accepted
-   acknowledged writes, and publishes the rejection events.
+4. publishes the ctrl/* DataValues as one frame on ``hil/<bench>/frame/ctrl``
+   (protocol.frame: the plant's commands in one message), then every tag's DataValue on
+   ``hil/<bench>/tag/<path>``, ctrl/* first (one publisher per tag, declared once); swaps
+   in the snapshot that Read answers from, acknowledges the accepted acknowledged writes,
+   and publishes the rejection events.
 
 Services (DESIGN.md, keys in ``protocol.keys``):
 
@@ -91,10 +93,12 @@ from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import Catalogue, default_catalogue, encode_browse
 from protocol.datavalue import JSON_ENCODING, DataValue, encode, encode_write_reply
 from protocol.errors import ProtocolError
+from protocol.frame import encode_frame
 from protocol.keys import (
     alive_key,
     browse_key,
     event_key,
+    frame_key,
     tag_key,
     tag_pattern,
     write_key,
@@ -115,7 +119,7 @@ from server_controller._server_control import (
 from server_controller._server_retain import load_retained, save_retained
 from protocol.pacing import Pacer
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
-from server_controller._server_space import AddressSpace, Group, source_quality
+from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
 from server_controller._server_writes import WriteVerdict, judge_write
 from server_controller.config import (
     AutomationConfig,
@@ -151,6 +155,7 @@ _UINT32_MAX: Final = 2**32 - 1
 _STATS_EVERY: Final = 10
 _RETAIN_EVERY: Final = 20  # cycles between two writes of the retain file: 1 s at the default 50 ms
 _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
+_NOT_CTRL: Final[tuple[Group, ...]] = tuple(g for g in GROUPS if g != "ctrl")
 
 
 class TagServerConfig(ProcessConfig):
@@ -260,7 +265,7 @@ class TagServer:
         self._identity = functools.lru_cache(maxsize=64)(decode_identity)
         self._pacer = Pacer(self._control.cycle_time_s / config.time_scale, window=config.jitter_window)
         self._write_budget_s = config.write_budget * self._control.cycle_time_s / config.time_scale
-        self._tag_keys = tuple((path, tag_key(path, bench=self._bench)) for path in self._catalogue)
+        self._tag_keys = tuple((path, tag_key(path, bench=self._bench)) for path in self._space.paths)
         self._tag_exprs = tuple((key, zenoh.KeyExpr(key)) for _, key in self._tag_keys)
         self._write_keys = {write_key(path, bench=self._bench): path for path in self._catalogue}
         self._snapshot: dict[str, bytes] = {}
@@ -290,9 +295,11 @@ class TagServer:
             "priority": zenoh.Priority.REAL_TIME,
         }
         self._publishers = [s.declare_publisher(key, **cyclic) for _, key in self._tag_keys]
+        # express: the frame leaves at once instead of waiting in a batch with the tags after it
+        self._frame_pub = s.declare_publisher(frame_key("ctrl", bench=bench), express=True, **cyclic)
         self._event_pub = s.declare_publisher(event_key(REJECTION_EVENT, bench=bench), **cyclic)
         self._alarm_pub = s.declare_publisher(event_key(ALARM_EVENT, bench=bench), **cyclic)
-        self._declared += [*self._publishers, self._event_pub]
+        self._declared += [*self._publishers, self._frame_pub, self._event_pub]
         self._declared.append(s.declare_queryable(tag_pattern("**", bench=bench), self._on_read, complete=True))
         self._declared.append(s.declare_queryable(browse_key(bench=bench), self._on_browse, complete=True))
         writes = write_pattern("**", bench=bench)
@@ -399,11 +406,14 @@ class TagServer:
             if self._warm is not None:  # a restart: take over the held commands without a jump
                 self._control.restart(float(lever), int(mode), self._warm)  # type: ignore[arg-type]
                 self._warm = None
-            self._space.set_many(self._control.step(float(lever), int(mode), meas), now)  # type: ignore[arg-type]
+            outputs = self._control.step(float(lever), int(mode), meas)  # type: ignore[arg-type]
+            self._space.set_many(outputs, time.time())  # stamped when produced: the exchange starts here
             self._stepped = True
+        quality = self._quality(meas is not None)
+        ctrl = self._publish_frame(quality)  # the plant's commands go before anything else is done
         self._space.set_many(self._diagnostics(index, mono, fresh), now)
         stale_before = mono - self._config.field_timeout_s
-        self._snapshot = self._publish_snapshot(self._quality(meas is not None), publish=True, stale_before=stale_before)
+        self._snapshot = self._publish_snapshot(quality, publish=True, stale_before=stale_before, ctrl=ctrl)
         for query in acks:
             _reply_status(query, StatusCode.Good, "", ok=True)
         for event in events:
@@ -515,11 +525,28 @@ class TagServer:
             "diag/ctrl": StatusCode.Good,
         }
 
+    def _publish_frame(self, quality: dict[Group, StatusCode]) -> list[tuple[str, bytes]]:
+        """Encode the ctrl/* tags and publish them at once as the cycle frame; the encoded tags.
+
+        Before the diagnostics and the other 51 tags are even encoded: the plant's commands
+        leave the server within about 0.1 ms of the control step (benchmarks/exchange.py).
+        """
+        ctrl = self._space.publish(quality, groups=("ctrl",))
+        self._frame_pub.put(encode_frame(ctrl))
+        return ctrl
+
     def _publish_snapshot(
-        self, quality: dict[Group, StatusCode], *, publish: bool, stale_before: float | None = None
+        self,
+        quality: dict[Group, StatusCode],
+        *,
+        publish: bool,
+        stale_before: float | None = None,
+        ctrl: list[tuple[str, bytes]] | None = None,
     ) -> dict[str, bytes]:
-        """Encode every tag, publish it if asked, and return the new snapshot (key -> DataValue JSON)."""
-        encoded = self._space.publish(quality, stale_before)
+        """Encode every tag (ctrl/* unless given, already encoded), publish it if asked; the new snapshot (key -> DataValue JSON)."""
+        if ctrl is None:
+            ctrl = self._space.publish(quality, stale_before, groups=("ctrl",))
+        encoded = ctrl + self._space.publish(quality, stale_before, groups=_NOT_CTRL)
         snapshot: dict[str, bytes] = {}
         for (_, payload), (_, key), publisher in zip(encoded, self._tag_keys, self._publishers, strict=True):
             if publish:

@@ -12,7 +12,8 @@ import zenoh
 
 from protocol.catalogue import decode_browse, default_catalogue
 from protocol.datavalue import decode, decode_write_reply, encode_write_request
-from protocol.keys import alive_key, browse_key, event_key, tag_key, tag_pattern, write_key
+from protocol.frame import decode_frame
+from protocol.keys import alive_key, browse_key, event_key, frame_key, tag_key, tag_path_from_key, tag_pattern, write_key
 from protocol.roles import encode_identity
 from protocol.status import StatusCode
 
@@ -245,3 +246,25 @@ def _next_event(hil, events, path: str) -> dict:
 def _value(hil, session: zenoh.Session, bench: str, path: str) -> object:
     """The tag's value as read (None if it has none or is no tag)."""
     return hil.read(session, bench, path).value
+
+
+def test_each_cycle_frame_carries_exactly_the_ctrl_datavalues_of_its_cycle(hil, server, session) -> None:
+    frames = session.declare_subscriber(frame_key("ctrl", bench=server.bench), zenoh.handlers.FifoChannel(64))
+    tags = session.declare_subscriber(tag_pattern("ctrl/**", bench=server.bench), zenoh.handlers.FifoChannel(4096))
+    time.sleep(0.5)  # about ten cycles
+    by_seq = {}
+    while (sample := frames.try_recv()) is not None:
+        frame = decode_frame(sample.payload)
+        assert list(frame) == [p for p in default_catalogue() if p.startswith("ctrl/")]
+        assert len({dv.seq for dv in frame.values()}) == 1  # one cycle's values
+        by_seq[next(iter(frame.values())).seq] = frame
+    assert len(by_seq) >= 5
+    matched = 0
+    while (sample := tags.try_recv()) is not None:
+        dv = decode(sample.payload)
+        if dv.seq in by_seq:
+            assert by_seq[dv.seq][tag_path_from_key(sample.key_expr, bench=server.bench)] == dv
+            matched += 1
+    frames.undeclare()
+    tags.undeclare()
+    assert matched >= 4 * 17

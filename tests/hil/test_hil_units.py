@@ -129,8 +129,23 @@ def published(space: AddressSpace, quality=QUALITY_GOOD) -> dict[str, DataValue]
 def test_every_tag_is_published_once_per_cycle_with_its_seq_advancing() -> None:
     space = AddressSpace(CATALOGUE, {"op/lever": 0.0}, 10.0)
     first, second = published(space), published(space)
-    assert list(first) == list(CATALOGUE)
+    assert sorted(first) == sorted(CATALOGUE)
     assert {dv.seq for dv in first.values()} == {1} and {dv.seq for dv in second.values()} == {2}
+
+
+def test_ctrl_tags_are_published_first_then_the_rest_in_catalogue_order() -> None:
+    order = list(published(AddressSpace(CATALOGUE, {}, 10.0)))
+    ctrl = [p for p in CATALOGUE if p.startswith("ctrl/")]
+    assert order == ctrl + [p for p in CATALOGUE if not p.startswith("ctrl/")]
+
+
+def test_publishing_one_group_advances_only_its_tags() -> None:
+    space = AddressSpace(CATALOGUE, {"op/lever": 0.0}, 10.0)
+    ctrl = {path: decode(payload) for path, payload in space.publish(QUALITY_GOOD, groups=("ctrl",))}
+    assert set(ctrl) == {p for p in CATALOGUE if p.startswith("ctrl/")}
+    rest = published(space)
+    assert {dv.seq for p, dv in rest.items() if p.startswith("ctrl/")} == {2}
+    assert {dv.seq for p, dv in rest.items() if not p.startswith("ctrl/")} == {1}
 
 
 def test_a_tag_without_a_value_is_waiting_for_initial_data_whatever_its_group() -> None:

@@ -13,6 +13,7 @@ PUBLIC_MODULES = [
     "protocol.catalogue",
     "protocol.datavalue",
     "protocol.errors",
+    "protocol.frame",
     "protocol.keys",
     "protocol.roles",
     "protocol.session",

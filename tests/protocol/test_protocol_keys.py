@@ -16,6 +16,7 @@ from protocol.keys import (
     browse_key,
     event_key,
     event_pattern,
+    frame_key,
     parse_key,
     tag_key,
     tag_path_from_key,
@@ -43,6 +44,7 @@ def test_builders_follow_the_design_layout() -> None:
     assert write_pattern("op/*") == "hil/bench/write/op/*"
     assert event_pattern() == "hil/bench/event/**"
     assert alive_pattern() == "hil/bench/alive/*"
+    assert frame_key("ctrl", bench="rig2") == "hil/rig2/frame/ctrl"
 
 
 @given(bench_ids, tag_paths)
@@ -62,6 +64,7 @@ def test_parse_key_reads_browse_event_and_alive_keys() -> None:
     assert parse_key("hil/bench/browse") == ParsedKey("bench", "browse", "")
     assert parse_key("hil/b1/event/alarm/port") == ParsedKey("b1", "event", "alarm/port")
     assert parse_key("hil/b1/alive/controller") == ParsedKey("b1", "alive", "controller")
+    assert parse_key("hil/b1/frame/ctrl") == ParsedKey("b1", "frame", "ctrl")
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,43 @@
+"""What the benchmarks share: a free loopback port, the CLI, percentiles and the results file."""
+
+from __future__ import annotations
+
+import json
+import platform
+import socket
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).with_name("results.json")
+CLI = [sys.executable, "-m", "hil_bench.cli"]
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def percentile(values: list[float], q: float) -> float:
+    """The q-quantile (0..1) of ``values``, nearest rank."""
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(int(q * len(ordered) + 0.5) - 1, 0))]
+
+
+def stamp(command: str) -> dict[str, str]:
+    """Date, machine and the reproducing command of a figure."""
+    return {
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
+        "command": command,
+    }
+
+
+def record(name: str, figures: dict[str, Any]) -> None:
+    """Merge ``figures`` into results.json under ``name``."""
+    data = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    data[name] = figures
+    RESULTS.write_text(json.dumps(data, indent=2) + "\n")
