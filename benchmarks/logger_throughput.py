@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -55,7 +56,7 @@ def main() -> None:
     endpoint, bench = f"tcp/127.0.0.1:{free_port()}", "logbench"
     paths = list(default_catalogue())
     total = int(args.rate * args.duration)
-    payloads = _payloads(total, paths)
+    payloads = [zenoh.ZBytes(p) for p in _payloads(total, paths)]  # converted before, not in the timed loop
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "log.csv"
         with open_session(make_config("controller", listen=(endpoint,), connect=())) as session:
@@ -83,6 +84,7 @@ def main() -> None:
             published_s = time.monotonic() - start
             rows = _wait_for_rows(out, total, timeout=30.0)
             written_s = time.monotonic() - start
+            cpu_s = _cpu_seconds(logger.pid)
             logger.send_signal(signal.SIGINT)
             _, err = logger.communicate(timeout=30)
         rows = _rows(out)
@@ -97,12 +99,20 @@ def main() -> None:
         "missing": len(expected - keys),
         "logger_dropped": meta.get("dropped"),
         "rows_per_s": round(len(rows) / written_s),
+        "logger_cpu_s": round(cpu_s, 2),
+        "rows_per_logger_cpu_s": round(len(rows) / cpu_s) if cpu_s > 0 else None,
         "logger_stderr": err.decode(errors="replace").strip()[-300:],
     }
     print(json.dumps(figures, indent=2))
     record("logger", {**stamp(f"python benchmarks/logger_throughput.py --rate {args.rate:g} --duration {args.duration:g}"), **figures})
     if figures["missing"] or len(rows) != total:
         sys.exit(1)
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User and system CPU time of a running process so far (s)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _rows(out: Path) -> list[list[str]]:

@@ -42,13 +42,12 @@ flushes every queued row before it returns; ``hil-bench log`` calls it on SIGTER
 
 from __future__ import annotations
 
-import csv
 import functools
-import io
 import json
 import logging
 import math
 import os
+import re
 import threading
 import time
 from collections import deque
@@ -56,7 +55,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Final, Generic, Literal, TypeVar
+from typing import Any, Final, Generic, Literal, NamedTuple, TypeVar
 
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -64,6 +63,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from protocol.catalogue import Catalogue, decode_browse
 from protocol.datavalue import Scalar, decode
 from protocol.errors import DecodeError
+from protocol.status import StatusCode, is_bad
 from protocol.keys import (
     DEFAULT_BENCH,
     alive_key,
@@ -86,6 +86,7 @@ __all__ = [
     "RecordKind",
     "TagLogger",
     "browse_once",
+    "format_line",
     "format_record",
     "iso_utc",
     "meta_path",
@@ -107,8 +108,7 @@ _DROP_REPORT_INTERVAL_S: Final = 1.0  # at most one "fell behind" line a second 
 _BROWSE_RETRY_S: Final = 1.0  # the server may come up after the logger: ask again this often
 
 
-@dataclass(frozen=True, slots=True)
-class LogRecord:
+class LogRecord(NamedTuple):
     """What a callback hands the writer: receive time, key, raw payload, and which kind of key."""
 
     recv_time: float  # unix s
@@ -206,6 +206,61 @@ def format_record(record: LogRecord) -> tuple[str, str, str, str, str, str, str]
         repr(dv.server_ts),
         str(dv.seq),
     )
+
+
+# A DataValue as our encoder writes it, with a value that is null, a boolean or a number in
+# plain notation: the fields are read off the text, 1-2 us a row instead of 5-10 for a decode
+# and a csv.writer line (benchmarks/logger_throughput.py). Anything else (strings, exponents,
+# other key orders, invalid payloads) takes the full decode; a test pins the two to the same line.
+_FAST_DATAVALUE: Final = re.compile(
+    rb'\{"value":(null|true|false|-?[0-9]{1,18}(?:\.[0-9]{1,17})?),"status":"([A-Za-z]{1,64})",'
+    rb'"source_ts":([0-9]{1,17}(?:\.[0-9]{1,17})?),"server_ts":([0-9]{1,17}(?:\.[0-9]{1,17})?),'
+    rb'"seq":([0-9]{1,18})\}'
+)
+_STATUS_NAMES: Final = {code.name.encode(): (code.name, is_bad(code)) for code in StatusCode}
+_CSV_SPECIAL: Final = frozenset(',"\r\n')
+
+
+def format_line(record: LogRecord) -> str:
+    """The record's CSV line (``format_record``'s fields, quoted as the csv module quotes them), ending in a newline."""
+    recv_time, key, payload, kind = record
+    if kind == "tag" and _plain_key(key):
+        match = _FAST_DATAVALUE.fullmatch(payload)
+        if match is not None:
+            raw_value, raw_status, source, server, seq = match.groups()
+            status = _STATUS_NAMES.get(raw_status)
+            if status is not None and not (status[1] and raw_value != b"null"):
+                return (
+                    f"{iso_utc(recv_time)},{key},{_fast_value(raw_value)},{status[0]},"
+                    f"{_timestamp_text(source)},{_timestamp_text(server)},{int(seq)}\n"
+                )
+    return _csv_line(format_record(record))
+
+
+@functools.lru_cache(maxsize=256)
+def _plain_key(key: str) -> bool:
+    """True if the key needs no CSV quoting (cached: a bench has a few hundred keys)."""
+    return not _CSV_SPECIAL.intersection(key)
+
+
+@functools.lru_cache(maxsize=256)
+def _timestamp_text(raw: bytes) -> str:
+    """A timestamp column from the number's text (cached: a cycle's tags share their timestamps)."""
+    return repr(float(raw))
+
+
+def _fast_value(raw: bytes) -> str:
+    """The value column of a null, boolean or plain-notation number, as ``value_text`` writes it."""
+    if raw == b"null":
+        return ""
+    if raw in (b"true", b"false"):
+        return raw.decode()
+    return repr(float(raw)) if b"." in raw else str(int(raw))
+
+
+def _csv_line(fields: Sequence[str]) -> str:
+    """One CSV line of ``fields``, quoted where the csv module would (minimal quoting)."""
+    return ",".join(f'"{f.replace(chr(34), chr(34) * 2)}"' if _CSV_SPECIAL.intersection(f) else f for f in fields) + "\n"
 
 
 def parse_row(fields: Sequence[str]) -> LogRow:
@@ -362,8 +417,6 @@ class _RotatingCsv:
         self._out = out
         self._max_bytes = max_bytes
         self._index = 0
-        self._buffer = io.StringIO()
-        self._writer = csv.writer(self._buffer, lineterminator="\n")
         self.parts: list[Path] = []
         self._open()
 
@@ -379,24 +432,30 @@ class _RotatingCsv:
 
     def _write_line(self, fields: Sequence[str]) -> int:
         """Write one CSV line; its size in bytes."""
-        self._buffer.seek(0)
-        self._buffer.truncate()
-        self._writer.writerow(fields)
-        data = self._buffer.getvalue().encode("utf-8")
+        data = _csv_line(fields).encode("utf-8")
         self._file.write(data)
         self._size += len(data)
         return len(data)
 
-    def write_rows(self, rows: Iterable[Sequence[str]]) -> bool:
-        """Write rows, switching to a new part whenever the current one passes max_bytes; True if it did."""
+    def write_lines(self, lines: Iterable[str]) -> bool:
+        """Write CSV lines, switching to a new part whenever the current one passes max_bytes; True if it did.
+
+        The lines go to the file in one write per part, not one per line.
+        """
         rotated = False
-        for row in rows:
-            self._write_line(row)
+        pending: list[bytes] = []
+        for line in lines:
+            data = line.encode("utf-8")
+            pending.append(data)
+            self._size += len(data)
             if self._max_bytes is not None and self._size > self._max_bytes:
+                self._file.write(b"".join(pending))
+                pending.clear()
                 self._file.close()
                 self._index += 1
                 self._open()
                 rotated = True
+        self._file.write(b"".join(pending))
         return rotated
 
     def flush(self) -> None:
@@ -558,7 +617,7 @@ class TagLogger:
                 counts.event += 1
             else:
                 counts.alive += 1
-        rotated = self._csv.write_rows(format_record(r) for r in records)
+        rotated = self._csv.write_lines(format_line(r) for r in records)
         self._csv.flush()
         if rotated or self._meta_dirty.is_set():
             self._meta_dirty.clear()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import signal
 import subprocess
@@ -22,6 +23,7 @@ from dashboard_tui.taglog import (
     LoggerConfig,
     LogRecord,
     TagLogger,
+    format_line,
     format_record,
     iso_utc,
     meta_path,
@@ -82,6 +84,53 @@ def test_a_tag_row_reads_back_to_the_exact_datavalue(
     assert type(json.loads(row.value) if row.value else None) is type(value)
     assert (row.status, row.source_ts, row.server_ts, row.seq) == ("Good", source_ts, server_ts, seq)
     assert abs(row.recv_time - received) < 1e-6  # ISO 8601 keeps microseconds
+
+
+def _same_line_as_the_csv_module(record: LogRecord) -> None:
+    """The record's line reads back to exactly its fields, and is the csv module's line when no field holds a CR."""
+    fields, line = format_record(record), format_line(record)
+    assert list(csv.reader(io.StringIO(line, newline=""))) == [list(fields)]
+    if not any("\r" in f for f in fields):  # the csv module leaves a CR unquoted with "\n" lines; we quote it
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerow(fields)
+        assert line == buffer.getvalue()
+
+
+statuses = st.sampled_from(list(StatusCode))
+keys = st.one_of(st.just("hil/b/tag/op/lever"), st.text(min_size=1, max_size=30))
+
+
+@given(scalars, statuses, st.floats(0.0, 4e9), st.floats(0.0, 4e9), st.integers(0, 2**63 - 1), st.floats(0.0, 4e9), keys)
+def test_a_line_is_the_csv_modules_line_of_the_records_fields(
+    value: Scalar | None, status: StatusCode, source_ts: float, server_ts: float, seq: int, received: float, key: str
+) -> None:
+    value = None if status.name.startswith("Bad") else value
+    record = LogRecord(received, key, encode(DataValue(value=value, status=status, source_ts=source_ts, server_ts=server_ts, seq=seq)), "tag")
+    _same_line_as_the_csv_module(record)
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        b'{"value":0.10000000000000000555,"status":"Good","source_ts":1.50,"server_ts":2,"seq":7}',  # not shortest
+        b'{"value":-0,"status":"Good","source_ts":1.0,"server_ts":2.0,"seq":7}',
+        b'{"value":1.5,"status":"BadTimeout","source_ts":1.0,"server_ts":2.0,"seq":7}',  # Bad with a value
+        b'{"value":1.5,"status":"Nonsense","source_ts":1.0,"server_ts":2.0,"seq":7}',
+        b'{"value":1.5,"status":"Good","source_ts":1.0,"server_ts":2.0,"seq":99999999999999999999}',
+        b'{"value":1e5,"status":"Good","source_ts":1.0,"server_ts":2.0,"seq":7}',
+        b'{"status":"Good","value":1.5,"source_ts":1.0,"server_ts":2.0,"seq":7}',
+        b'{"value":"a,\\"b","status":"Good","source_ts":1.0,"server_ts":2.0,"seq":7}',
+    ],
+)
+def test_a_line_of_any_payload_is_the_full_decodes_line(payload: bytes) -> None:
+    record = LogRecord(3.0, "hil/b/tag/op/lever", payload, "tag")
+    _same_line_as_the_csv_module(record)
+
+
+@given(st.binary(max_size=120), keys)
+def test_a_line_of_arbitrary_bytes_is_the_full_decodes_line(payload: bytes, key: str) -> None:
+    record = LogRecord(3.0, key, payload, "tag")
+    _same_line_as_the_csv_module(record)
 
 
 def test_a_bad_value_is_an_empty_value_field() -> None:
