@@ -54,7 +54,7 @@ from pydantic import Field, ValidationError
 
 from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
-from protocol.pacing import Pacer
+from protocol.pacing import Pacer, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode
 from protocol.watchdog import Watchdog, alarm_event
@@ -250,6 +250,7 @@ class PlantRunner:
         inputs = idle_inputs()
         steps, sim_time = 0, float(state.time[0])
         sleep = functools.partial(_sleep_unless, stop)
+        settle_garbage_collector()
         pacer.start()
         while pacer.wait(sleep):
             inputs = self._drain_commands(inputs)

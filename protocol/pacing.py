@@ -16,13 +16,14 @@ The clock and the sleep are injected, so the pacing is tested with a fake clock.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 from typing import Final
 
 import numpy as np
 
-__all__ = ["JitterWindow", "Pacer", "Sleep"]
+__all__ = ["JitterWindow", "Pacer", "Sleep", "settle_garbage_collector"]
 
 # sleep(seconds) -> False when the loop must stop (e.g. ``lambda s: not stop.wait(s)``).
 Sleep = Callable[[float], bool]
@@ -132,3 +133,17 @@ class Pacer:
         if behind > self._max_lag:
             self._t0, self._k = end, 0
             self.resyncs += 1
+
+
+def settle_garbage_collector() -> int:
+    """Collect once, then freeze every object alive into the collector's permanent generation; how many.
+
+    Called once before a cyclic loop starts: the objects of the start-up (modules, the
+    catalogue, the model's parameters, zenoh's declarations: some 10^5) are then never
+    traversed again, so a full collection during the loop walks only what the loop itself
+    made and no longer stalls a cycle by milliseconds (CPython's ``gc.freeze``, made for
+    this). Collections keep running as usual for the objects created after.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()

@@ -117,7 +117,7 @@ from server_controller._server_control import (
     tuning_values,
 )
 from server_controller._server_retain import load_retained, save_retained
-from protocol.pacing import Pacer
+from protocol.pacing import Pacer, settle_garbage_collector
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
 from server_controller._server_writes import WriteVerdict, judge_write
@@ -382,6 +382,7 @@ class TagServer:
     def run(self, stop: threading.Event) -> ServerStats:
         """Run the control cycle until ``stop`` is set; returns the run's statistics."""
         pacer = self._pacer
+        settle_garbage_collector()
         pacer.start()
         cycles = 0
         sleep = functools.partial(_sleep_unless, stop)

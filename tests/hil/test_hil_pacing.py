@@ -128,3 +128,23 @@ def test_a_loop_that_is_always_late_still_sees_a_stop(module) -> None:
 def test_a_period_must_be_positive(module) -> None:
     with pytest.raises(ValueError, match="positive"):
         module.Pacer(0.0)
+
+
+def test_settling_the_collector_freezes_what_lives_so_later_collections_skip_it() -> None:
+    import gc
+
+    from protocol.pacing import settle_garbage_collector
+
+    survivor = [[] for _ in range(1000)]  # lists: tracked by the collector
+    try:
+        frozen = settle_garbage_collector()
+        assert frozen == gc.get_freeze_count() and frozen >= len(survivor)
+        old = {id(x) for x in gc.get_objects(generation=2)}
+        assert not any(id(x) in old for x in survivor)  # frozen: no generation walks them any more
+        garbage = [[] for _ in range(10)]
+        for item in garbage:
+            item.append(item)  # cycles made after the freeze are still collected
+        del garbage, item
+        assert gc.collect() >= 10
+    finally:
+        gc.unfreeze()
