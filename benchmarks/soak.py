@@ -78,21 +78,34 @@ def _read(session, bench: str, path: str) -> object:
     return None
 
 
+def _sample(session, bench: str, procs: dict[str, subprocess.Popen[bytes]], t_s: float) -> dict[str, float]:
+    """Memory of every process and the bench's counters now; printed as a JSON line."""
+    sample = {"t_s": round(t_s, 1)}
+    sample |= {f"{name}_rss_mb": round(_rss_mb(p.pid), 1) for name, p in procs.items()}
+    for name, path in _COUNTERS.items():
+        value = _read(session, bench, path)
+        sample[name] = float(value) if isinstance(value, (int, float)) else -1.0  # -1: no reading
+    print(json.dumps(sample), flush=True)
+    return sample
+
+
 def main() -> None:
     """Run the soak; print and record the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=3600.0, help="wall seconds (default 3600)")
     parser.add_argument("--every", type=float, default=30.0, help="sampling period (s)")
+    parser.add_argument("--plant-step", type=float, default=None, metavar="S", help="plant step (s); default: ship file (10 ms)")
     parser.add_argument("--log", type=Path, default=Path("out/soak.csv"), help="the panel's tag log")
     args = parser.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a SIGTERM ends the run through the cleanup below
     port, bench = _free_port(), "soak"
     endpoint = f"tcp/127.0.0.1:{port}"
     args.log.parent.mkdir(parents=True, exist_ok=True)
+    step = ("--step", repr(args.plant_step)) if args.plant_step else ()
     err = open(args.log.with_suffix(".stderr"), "wb")  # noqa: SIM115  # closed at the end
     procs = {
         "controller": subprocess.Popen([*CLI, "controller", "--listen", endpoint, "--bench", bench], stderr=err),
-        "plant": subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench], stderr=err),
+        "plant": subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench, *step], stderr=err),
     }
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 48, 160, 0, 0))  # a 160 x 48 terminal
@@ -115,15 +128,10 @@ def main() -> None:
                     lever.put(encode_write_request(ORDERS[order % len(ORDERS)]))
                     order, next_order = order + 1, now + ORDER_EVERY_S
                 if now >= next_sample:
-                    sample = {"t_s": round(now - start, 1)}
-                    sample |= {f"{name}_rss_mb": round(_rss_mb(p.pid), 1) for name, p in procs.items()}
-                    for name, path in _COUNTERS.items():
-                        value = _read(session, bench, path)
-                        sample[name] = float(value) if isinstance(value, (int, float)) else -1.0  # -1: no reading
-                    samples.append(sample)
-                    print(json.dumps(sample), flush=True)
+                    samples.append(_sample(session, bench, procs, now - start))
                     next_sample = now + args.every
                 time.sleep(0.05)
+            samples.append(_sample(session, bench, procs, time.monotonic() - start))  # the end of the run counts too
             lever.undeclare()
     finally:
         for p in reversed(list(procs.values())):
@@ -151,7 +159,9 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
     summary = {
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "machine": f"{platform.machine()}, CPython {platform.python_version()}",
-        "command": f"python benchmarks/soak.py --duration {args.duration:g}",
+        "command": f"python benchmarks/soak.py --duration {args.duration:g}"
+        + (f" --plant-step {args.plant_step:g}" if args.plant_step else ""),
+        "plant_step_s": args.plant_step or 0.01,
         "duration_s": last["t_s"],
         "ctrl_overruns": last["ctrl_overruns"],
         "plant_overruns": last["plant_overruns"],
@@ -163,7 +173,7 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
     }
     print(json.dumps(summary, indent=2))
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["soak"] = summary
+    results["soak" if not args.plant_step else f"soak_step_{args.plant_step * 1e3:g}ms"] = summary
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
 
 

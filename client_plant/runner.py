@@ -11,15 +11,14 @@ h, so the plant runs K times faster than the wall clock):
    ``try_recv``) and applies the newest good ones; a Bad DataValue (a controller still
    waiting for data) changes nothing;
 2. steps ``client_plant.plant.step`` once;
-3. writes every field/* tag, diag/plant/sim_time_s and diag/plant/step_count, with ``put``
-   on ``hil/<bench>/write/<path>`` carrying the plant's identity attachment
-   (``{"role": "plant", ...}``) and one zenoh timestamp per step (the server takes it as the
-   values' source time); every ``DIAG_EVERY`` steps also the other diag/plant/* tags
-   (overruns, start-lateness percentiles over a sliding window, step time, time scale).
-   One publisher per key, declared once; the puts are not express, so zenoh may batch a
-   step's writes (measured on loopback: 10-14 us a put in a burst of 30, 4-6 us in a tight
-   loop, 50 us with express), and the values are converted for all tags at once with numpy:
-   a step's 38 writes cost about 0.5 ms, the model step itself about 0.9 ms.
+3. writes every field/* tag, diag/plant/sim_time_s and diag/plant/step_count in one write
+   batch (protocol.frame), a ``put`` on ``hil/<bench>/writes`` carrying the plant's identity
+   attachment (``{"role": "plant", ...}``) and one zenoh timestamp per step (the server takes
+   it as the values' source time); every ``DIAG_EVERY`` steps the batch also holds the other
+   diag/plant/* tags (overruns, start-lateness percentiles over a sliding window, step time,
+   time scale). One message a step instead of 40 puts: 0.1 ms a step instead of 0.5 on the
+   plant's side, and the server judges a batch in a quarter of the time of the single puts
+   (benchmarks/scale.py).
 
 Start state (ours): the ship at rest on heading 0, both engines at idle under their governor
 (S = 0: idle speed, shaft at idle speed / gear ratio) and both propellers at the zero-thrust
@@ -65,8 +64,8 @@ from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, decode, encode_write_request
 from protocol.errors import DecodeError, ProtocolError
-from protocol.frame import decode_frame
-from protocol.keys import alive_key, event_key, fault_key, frame_key, tag_key, write_key
+from protocol.frame import decode_frame, encode_write_batch
+from protocol.keys import alive_key, event_key, fault_key, frame_key, tag_key, writes_key
 from protocol.roles import encode_identity
 from protocol.session import ProcessConfig, endpoints_of, open_session
 from ships import ShipFileError, read_ship_data
@@ -89,6 +88,15 @@ _log = logging.getLogger(__name__)
 DIAG_EVERY: Final = 10
 _UINT32_MAX: Final = 2**32 - 1
 PLANT_ALARM_EVENT: Final = "plant/alarm"  # hil/<bench>/event/plant/alarm, the plant's alarms
+_TIME_PATHS: Final = ("diag/plant/sim_time_s", "diag/plant/step_count")
+_STAT_PATHS: Final = (
+    "diag/plant/overruns",
+    "diag/plant/jitter_p50_ms",
+    "diag/plant/jitter_p99_ms",
+    "diag/plant/jitter_max_ms",
+    "diag/plant/step_time_ms",
+    "diag/plant/time_scale",
+)  # in the order of _statistics
 _COMMAND_RING: Final = 16  # one frame a controller cycle: room for many cycles between two steps
 
 
@@ -182,7 +190,7 @@ class PlantRunner:
         self._watchdog = Watchdog(config.command_timeout_s, max(config.command_lost_s, config.command_timeout_s))
 
     def _declare(self) -> None:
-        """One publisher per written key, two ring subscribers, the token and the controller watch."""
+        """The write-batch publisher, two ring subscribers, the token and the controller watch."""
         s, bench = self._session, self._config.bench
         cyclic = {
             "encoding": JSON_ENCODING,
@@ -191,29 +199,14 @@ class PlantRunner:
             "priority": zenoh.Priority.REAL_TIME,
         }
 
-        def publisher(path: str) -> zenoh.Publisher:
-            return s.declare_publisher(write_key(path, bench=bench), **cyclic)
-
-        self._field_pubs = [publisher(path) for path in self._fields.paths]
-        self._time_pubs = [publisher("diag/plant/sim_time_s"), publisher("diag/plant/step_count")]
-        self._stat_paths = (
-            "diag/plant/overruns",
-            "diag/plant/jitter_p50_ms",
-            "diag/plant/jitter_p99_ms",
-            "diag/plant/jitter_max_ms",
-            "diag/plant/step_time_ms",
-            "diag/plant/time_scale",
-        )
-        self._stat_pubs = [publisher(path) for path in self._stat_paths]
+        self._batch_pub = s.declare_publisher(writes_key(bench=bench), **cyclic)
         self._commands = s.declare_subscriber(frame_key("ctrl", bench=bench), zenoh.handlers.RingChannel(_COMMAND_RING))
         self._helm = s.declare_subscriber(tag_key("op/rudder", bench=bench), zenoh.handlers.RingChannel(8))
         self._controller_events = s.liveliness().declare_subscriber(
             alive_key("controller", bench=bench), zenoh.handlers.RingChannel(16), history=True
         )
         self._declared += [
-            *self._field_pubs,
-            *self._time_pubs,
-            *self._stat_pubs,
+            self._batch_pub,
             self._commands,
             self._helm,
             self._controller_events,
@@ -324,24 +317,32 @@ class PlantRunner:
         self._alarm_pub.put(alarm_event("controller_lost", change, message, time.time()))
 
     def _write(self, values: list[bool | int | float | str], sim_time: float, index: int) -> None:
-        """Put this step's field values, time and, every DIAG_EVERY steps, the statistics."""
-        attachment = self._attachment
-        stamp = self._session.new_timestamp()
-        publishers = self._field_pubs
-        for batch in self._faults.outputs(time.monotonic(), values):
-            for write in batch:
-                value = write.value
-                if isinstance(value, float) and not math.isfinite(value):
-                    continue  # NaN is not JSON: the tag goes stale and the server reports it so
-                payload = encode_write_request(value, write.status)
-                publishers[write.index].put(payload, attachment=attachment, timestamp=stamp)
+        """Put this step's field values, time and, every DIAG_EVERY steps, the statistics, as one write batch.
+
+        A fault's delayed outputs due now go first, each step's in a batch of its own.
+        """
+        paths = self._fields.paths
+        batches = [
+            [
+                (paths[w.index], encode_write_request(w.value, w.status))
+                for w in batch
+                # NaN is not JSON: the tag goes stale and the server reports it so
+                if not (isinstance(w.value, float) and not math.isfinite(w.value))
+            ]
+            for batch in self._faults.outputs(time.monotonic(), values)
+        ]
         timing = (min(sim_time, 1.0e7), min(index + 1, _UINT32_MAX))
-        for publisher, value in zip(self._time_pubs, timing, strict=True):
-            publisher.put(encode_write_request(value), attachment=attachment, timestamp=stamp)
-        if index % DIAG_EVERY:
-            return
-        for publisher, value in zip(self._stat_pubs, self._statistics(), strict=True):
-            publisher.put(encode_write_request(value), attachment=attachment, timestamp=stamp)
+        diag = list(zip(_TIME_PATHS, timing))
+        if index % DIAG_EVERY == 0:
+            diag += zip(_STAT_PATHS, self._statistics())
+        own = [(path, encode_write_request(value)) for path, value in diag]
+        if batches:
+            batches[-1] += own  # this step's: its field values, then its time and statistics
+        else:
+            batches.append(own)  # the step's outputs are held back by a delay fault
+        stamp = self._session.new_timestamp()
+        for items in batches:
+            self._batch_pub.put(encode_write_batch(items), attachment=self._attachment, timestamp=stamp)
 
     def _statistics(self) -> tuple[int, float, float, float, float, float]:
         """diag/plant/* statistics in their catalogue order and units (ms of wall clock)."""

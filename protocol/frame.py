@@ -1,4 +1,4 @@
-"""The cycle frame: one group's DataValues of one control cycle in a single message.
+"""Frames: many tags in one message. The cycle frame (the server's DataValues) and the write batch (a client's writes).
 
 Published by the tag server on ``hil/<bench>/frame/<group>`` (``protocol.keys.frame_key``)
 each cycle, right after the control step and before the per-tag DataValues, so a client that
@@ -12,6 +12,14 @@ byte::
 
 The per-tag keys stay the source of truth for everything else (the panel, the logger, Read);
 a frame and the tag publications of the same cycle carry the same DataValues (same ``seq``).
+
+The write batch is the Write service for many tags in one ``put`` on ``hil/<bench>/writes``,
+as an OPC UA Write request carries many WriteValues: an object whose keys are tag paths and
+whose values are write requests, ``{"field/port/shaft_speed": {"value": 120.5}, ...}``. The
+server judges every entry as it judges a write on ``hil/<bench>/write/<path>`` (its own
+StatusCode, a rejection event each), in the batch's order. The plant writes its step's 40
+tags so: one message instead of 40, which costs the server a quarter of the judging time
+(benchmarks/scale.py).
 """
 
 from __future__ import annotations
@@ -22,13 +30,14 @@ import pydantic_core
 from pydantic import TypeAdapter, ValidationError
 
 from protocol._wire import Payload, first_error, payload_bytes
-from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue
+from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, WriteRequest
 from protocol.errors import DecodeError
 from protocol.keys import validate_tag_path
 
-__all__ = ["decode_frame", "encode_frame"]
+__all__ = ["decode_frame", "decode_write_batch", "encode_frame", "encode_write_batch"]
 
 _FRAME = TypeAdapter(dict[str, DataValue])
+_BATCH = TypeAdapter(dict[str, WriteRequest])
 
 
 def encode_frame(items: Sequence[tuple[str, bytes]]) -> bytes:
@@ -54,3 +63,28 @@ def decode_frame(data: Payload) -> dict[str, DataValue]:
         except ValueError as error:
             raise DecodeError(f"invalid frame: {error}") from None
     return frame
+
+
+def encode_write_batch(items: Sequence[tuple[str, bytes]]) -> bytes:
+    """The write batch of ``(path, encoded write request)`` pairs (``encode_write_request``), in their order."""
+    return encode_frame(items)
+
+
+def decode_write_batch(data: Payload) -> dict[str, WriteRequest]:
+    """The write requests of a batch by key, in the batch's order; the keys are checked by the judge, not here.
+
+    A number too large for a double decodes to infinity, for the judge to refuse as
+    BadOutOfRange, as in ``decode_write_request``.
+
+    Raises:
+        DecodeError: anything but an object of write requests, at most ``MAX_PAYLOAD_BYTES``.
+    """
+    raw = payload_bytes(data, MAX_PAYLOAD_BYTES)
+    try:
+        parsed = pydantic_core.from_json(raw, allow_inf_nan=False)
+    except ValueError as error:
+        raise DecodeError(f"invalid write batch: invalid JSON: {error}") from None
+    try:
+        return _BATCH.validate_python(parsed, strict=True)
+    except ValidationError as error:
+        raise DecodeError(f"invalid write batch: {first_error(error)}") from None

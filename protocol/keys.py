@@ -13,6 +13,8 @@ key                                        what
 ``hil/<bench>/fault``                      queryable of the plant: fault injection (protocol.faults)
 ``hil/<bench>/frame/<group>``              one cycle's DataValues of a group in one message
                                            (protocol.frame; the server publishes ``ctrl``)
+``hil/<bench>/writes``                     Write service for many tags in one ``put`` (the
+                                           plant's step; protocol.frame)
 =========================================  ======================================================
 
 A bench id is one chunk of ``[A-Za-z0-9_.-]`` (1 to 64 characters, starting with a letter or
@@ -56,6 +58,7 @@ __all__ = [
     "write_key",
     "write_path_from_key",
     "write_pattern",
+    "writes_key",
 ]
 
 KEY_ROOT: Final = "hil"
@@ -63,7 +66,8 @@ DEFAULT_BENCH: Final = "bench"
 MAX_TAG_PATH_LENGTH: Final = 200
 _MAX_CHUNKS: Final = 16
 
-KeyKind = Literal["tag", "write", "browse", "event", "alive", "frame"]
+KeyKind = Literal["tag", "write", "browse", "event", "alive", "frame", "writes"]
+_WITHOUT_PATH: Final = frozenset(("browse", "writes"))
 _KINDS: Final[frozenset[str]] = frozenset(get_args(KeyKind))
 
 _BENCH_RE: Final = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
@@ -152,6 +156,11 @@ def fault_key(*, bench: str = DEFAULT_BENCH) -> str:
     return f"{KEY_ROOT}/{validate_bench_id(bench)}/fault"
 
 
+def writes_key(*, bench: str = DEFAULT_BENCH) -> str:
+    """``hil/<bench>/writes``: a ``put`` of many tags' writes at once (protocol.frame.encode_write_batch)."""
+    return f"{KEY_ROOT}/{validate_bench_id(bench)}/writes"
+
+
 def frame_key(group: str, *, bench: str = DEFAULT_BENCH) -> str:
     """``hil/<bench>/frame/<group>``: the cycle frame of a group of tags (protocol.frame), e.g. ``ctrl``."""
     return _key(bench, "frame", validate_tag_path(group))
@@ -192,11 +201,11 @@ def parse_key(key: str | zenoh.KeyExpr) -> ParsedKey:
     text = str(key)
     parts = text.split("/", 3)
     if len(parts) < 3 or parts[0] != KEY_ROOT or parts[2] not in _KINDS:
-        raise KeyLayoutError(f"key {text!r} is not hil/<bench>/<tag|write|browse|event|alive|frame>/...")
+        raise KeyLayoutError(f"key {text!r} is not hil/<bench>/<tag|write|browse|event|alive|frame|writes>/...")
     bench, kind = validate_bench_id(parts[1]), parts[2]
     rest = parts[3] if len(parts) == 4 else ""
-    if (kind == "browse") != (rest == ""):
-        raise KeyLayoutError(f"key {text!r}: browse takes no path, every other kind needs one")
+    if (kind in _WITHOUT_PATH) != (rest == ""):
+        raise KeyLayoutError(f"key {text!r}: browse and writes take no path, every other kind needs one")
     if rest:
         validate_tag_path(rest)
     return ParsedKey(bench, kind, rest)  # type: ignore[arg-type]

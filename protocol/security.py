@@ -21,7 +21,8 @@ checks what arrives on each link against the CN of the certificate at its other 
 - ``controller`` and ``router``: everything under ``hil/**`` (the router passes on what it
   has already checked at its own ingress);
 - ``plant``: puts on exactly the write keys of the tags the catalogue lets the plant write
-  (field/*, diag/plant/* and op/*), its alarms and fault events under ``event/plant/**``, the
+  (field/*, diag/plant/* and op/*) and on ``writes`` (its step's write batch, whose entries
+  the server judges against the same rights), its alarms and fault events under ``event/plant/**``, the
   fault service (``fault``) and its liveliness token ``alive/plant``;
 - ``panel``: puts and acknowledged-write queries on the operator's write keys (op/*), reads
   (queries on ``tag/**`` and ``browse``), fault requests to the plant (``fault``), its token
@@ -152,6 +153,9 @@ def access_control(catalogue: Catalogue) -> dict[str, object]:
         own = [_rule(f"{name}-token", ("liveliness_token",), [f"{_ANY_BENCH}/alive/{role}"])]
         if role == "plant":  # its alarms and fault events, in a key space of its own; the fault service
             own.append(_rule("plant-events", ("put",), [f"{_ANY_BENCH}/event/plant/**"]))
+            # its step's write batch: only the plant's certificate may put one, and the server
+            # still judges each entry against the plant's rights in the catalogue
+            own.append(_rule("plant-batch", ("put",), [f"{_ANY_BENCH}/writes"]))
             own.append(_rule("plant-faults", ("declare_queryable", "reply"), [f"{_ANY_BENCH}/fault"]))
         if role == "operator":  # fault injection is asked of the plant by an operator
             own.append(_rule("panel-faults", ("query",), [f"{_ANY_BENCH}/fault"]))

@@ -20,14 +20,15 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Final
 
-from protocol.catalogue import Catalogue, check_write, coerce_value
-from protocol.datavalue import Payload, Scalar, decode_write_request
+from protocol.catalogue import Catalogue, TagDescriptor, check_write, coerce_value
+from protocol.datavalue import Payload, Scalar, WriteRequest, decode_write_request
+from protocol.frame import decode_write_batch
 from protocol.errors import DecodeError, KeyLayoutError
 from protocol.keys import write_path_from_key
 from protocol.roles import WriterIdentity
 from protocol.status import StatusCode
 
-__all__ = ["WriteVerdict", "judge_write"]
+__all__ = ["WriteVerdict", "judge_batch", "judge_write"]
 
 IdentityDecoder = Callable[[bytes | None], WriterIdentity]
 
@@ -100,6 +101,50 @@ def judge_write(
         request = decode_write_request(payload)
     except DecodeError as error:
         return _rejected(key, path, error.status, str(error), writer)
+    return _judge_request(key, path, descriptor, request, writer, read_only)
+
+
+def judge_batch(
+    catalogue: Catalogue,
+    key: str,
+    payload: Payload | None,
+    attachment: bytes | None,
+    *,
+    identity: IdentityDecoder,
+    read_only: frozenset[str] = frozenset(),
+) -> list[WriteVerdict]:
+    """The verdicts on a write batch (protocol.frame) put on ``key``, one per entry, in its order.
+
+    The batch as a whole is refused with one verdict (path None) when its attachment is not
+    a valid identity (BadIdentityTokenInvalid) or its payload not a batch (BadDecodingError,
+    BadEncodingLimitsExceeded); else each entry is judged as a write of its own, from step 2
+    of the module docstring on (an entry whose key is no tag path is BadNodeIdUnknown).
+    Never raises for anything a client can send.
+    """
+    try:
+        writer = identity(attachment)
+    except DecodeError as error:
+        return [WriteVerdict(key, None, StatusCode.BadIdentityTokenInvalid, str(error), None, None)]
+    if payload is None:
+        return [WriteVerdict(key, None, StatusCode.BadDecodingError, "a write batch needs a payload", None, writer)]
+    try:
+        batch = decode_write_batch(payload)
+    except DecodeError as error:
+        return [WriteVerdict(key, None, error.status, str(error), None, writer)]
+    verdicts = []
+    for path, request in batch.items():
+        descriptor = catalogue.get(path)
+        if descriptor is None:
+            verdicts.append(_rejected(key, path[:200], StatusCode.BadNodeIdUnknown, f"no tag {path[:200]!r} in the catalogue", writer))
+        else:
+            verdicts.append(_judge_request(key, path, descriptor, request, writer, read_only))
+    return verdicts
+
+
+def _judge_request(
+    key: str, path: str, descriptor: TagDescriptor, request: WriteRequest, writer: WriterIdentity, read_only: frozenset[str]
+) -> WriteVerdict:
+    """Steps 5 and 6 of the module docstring for a decoded request on a catalogue tag."""
     value, reported = request.value, request.status
     if path in read_only:
         return _rejected(key, path, StatusCode.BadNotWritable, f"{path} cannot be changed while running", writer)

@@ -103,6 +103,7 @@ from protocol.keys import (
     tag_pattern,
     write_key,
     write_pattern,
+    writes_key,
 )
 from protocol.roles import decode_identity
 from protocol.session import ProcessConfig, endpoints_of, open_session
@@ -120,7 +121,7 @@ from server_controller._server_retain import load_retained, save_retained
 from protocol.pacing import Pacer, settle_garbage_collector
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
-from server_controller._server_writes import WriteVerdict, judge_write
+from server_controller._server_writes import WriteVerdict, judge_batch, judge_write
 from server_controller.config import (
     AutomationConfig,
     ParameterNameError,
@@ -155,6 +156,9 @@ _UINT32_MAX: Final = 2**32 - 1
 _STATS_EVERY: Final = 10
 _RETAIN_EVERY: Final = 20  # cycles between two writes of the retain file: 1 s at the default 50 ms
 _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
+# Write batches held between two cycles: the plant's five steps a cycle, with room for a stall;
+# each holds its receive buffer (up to 64 KiB), so the ring bounds that memory too (4 MiB).
+_BATCH_RING: Final = 64
 _NOT_CTRL: Final[tuple[Group, ...]] = tuple(g for g in GROUPS if g != "ctrl")
 
 
@@ -305,7 +309,8 @@ class TagServer:
         writes = write_pattern("**", bench=bench)
         self._write_queries = s.declare_queryable(writes, zenoh.handlers.RingChannel(self._config.query_ring))
         self._write_samples = s.declare_subscriber(writes, zenoh.handlers.RingChannel(self._config.write_ring))
-        self._declared += [self._write_queries, self._write_samples]
+        self._write_batches = s.declare_subscriber(writes_key(bench=bench), zenoh.handlers.RingChannel(_BATCH_RING))
+        self._declared += [self._write_queries, self._write_samples, self._write_batches]
         self._plant_events = s.liveliness().declare_subscriber(
             alive_key("plant", bench=bench), zenoh.handlers.RingChannel(64), history=True
         )
@@ -429,9 +434,10 @@ class TagServer:
             self._invalid = invalid
 
     def _apply_writes(self, now: float) -> tuple[list[zenoh.Query], list[bytes]]:
-        """Judge and apply the writes of both channels; the queries to acknowledge and the events.
+        """Judge and apply the writes of the three channels; the queries to acknowledge and the events.
 
-        Acknowledged writes first, then the puts, each channel in arrival order.
+        Acknowledged writes first, then the write batches (the plant's steps), then the
+        single puts, each channel in arrival order.
         """
         acks: list[zenoh.Query] = []
         events: list[bytes] = []
@@ -444,6 +450,17 @@ class TagServer:
                 _reply_status(query, verdict.status, verdict.message, ok=False)
             if time.monotonic() > deadline:
                 return acks, events  # the rest waits in the rings for the next cycle
+        while (batch := self._write_batches.try_recv()) is not None:
+            stamp = batch.timestamp
+            source_ts = stamp.get_time_as_ntp64().as_secs_f64() if stamp is not None else now
+            attachment = batch.attachment.to_bytes() if batch.attachment is not None else None
+            verdicts = judge_batch(
+                self._catalogue, str(batch.key_expr), batch.payload, attachment, identity=self._identity, read_only=LIVE_READ_ONLY
+            )
+            for verdict in verdicts:
+                self._take(verdict, source_ts, now, events)
+            if time.monotonic() > deadline:
+                return acks, events
         count = 0
         while not (count % 32 == 0 and time.monotonic() > deadline):  # the clock read every 32 puts
             sample = self._write_samples.try_recv()

@@ -15,7 +15,6 @@ the machine's load rather than the bench.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -29,7 +28,8 @@ from client_plant.plant import PlantParams
 from client_plant.runner import load_plant_config, rest_state
 from offline.coupling import BridgeProgram, CoupledSystem, run
 from protocol.datavalue import decode
-from protocol.keys import tag_key, write_key
+from protocol.frame import decode_write_batch
+from protocol.keys import tag_key, writes_key
 from server_controller.ship_controller import ShipController
 from server_controller.tag_server import load_automation
 
@@ -148,9 +148,7 @@ def test_the_plant_keeps_running_when_the_controller_is_killed(hil, spawn) -> No
     with hil.operator_session(endpoint) as session:
         assert hil.wait_for_server(session, bench)
         # The plant's own writes, seen directly: they go on whether a server takes them or not.
-        counts = session.declare_subscriber(
-            write_key("diag/plant/step_count", bench=bench), zenoh.handlers.RingChannel(1)
-        )
+        counts = session.declare_subscriber(writes_key(bench=bench), zenoh.handlers.RingChannel(1))
         try:
             assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
             controller.send_signal(signal.SIGKILL)
@@ -171,13 +169,13 @@ def test_the_plant_keeps_running_when_the_controller_is_killed(hil, spawn) -> No
 
 
 def _step_count(hil, subscriber) -> int:
-    """The newest step count the plant wrote (waits for one)."""
+    """The newest step count the plant wrote in its write batch (waits for one)."""
     box: list[int] = []
 
     def got() -> bool:
         sample = subscriber.try_recv()
         if sample is not None:
-            box.append(int(json.loads(sample.payload.to_bytes())["value"]))
+            box.append(int(decode_write_batch(sample.payload)["diag/plant/step_count"].value))  # type: ignore[arg-type]
         return bool(box)
 
     assert hil.wait_until(got)

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import decode, decode_write_reply, encode_write_request
-from protocol.keys import browse_key, tag_key, write_key
+from protocol.keys import browse_key, tag_key, write_key, writes_key
 from protocol.status import StatusCode
 
 CATALOGUE = default_catalogue()
@@ -156,3 +156,34 @@ def test_a_burst_of_ten_thousand_hostile_writes_does_not_stall_the_cycle(hil, se
     print(f"\n10,000 hostile writes: {late} overruns")
     assert late <= 3  # a shared 2-core machine may delay a cycle or two; a stalled server would show many
     assert _read(hil, session, bench, "op/lever") == before
+
+
+BATCHES = st.one_of(
+    PAYLOADS,
+    st.dictionaries(st.sampled_from(OPERATOR_TAGS + OTHER_TAGS) | st.text(max_size=30), PAYLOADS.map(lambda b: b.decode("utf-8", "replace")), max_size=8).map(
+        lambda d: json.dumps({k: json.loads(v) if _is_json(v) else v for k, v in d.items()}).encode()
+    ),
+)
+
+
+def _is_json(text: str) -> bool:
+    try:
+        json.loads(text)
+    except ValueError:
+        return False
+    return True
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(payload=BATCHES)
+def test_a_hostile_write_batch_changes_no_tag_outside_its_rights_or_range(hil, server, session, payload: bytes) -> None:
+    bench = server.bench
+    cycles = _read(hil, session, bench, "diag/ctrl/cycle_count")
+    before = {p: _read(hil, session, bench, p) for p in ("field/ship/speed", "ctrl/logic")}
+    session.put(writes_key(bench=bench), payload)  # an operator's session: no field/* right, whatever it says
+    assert hil.wait_until(lambda: _read(hil, session, bench, "diag/ctrl/cycle_count") >= cycles + 2)  # type: ignore[operator]
+    assert {p: _read(hil, session, bench, p) for p in before} == before
+    for path in OPERATOR_TAGS:
+        value, descriptor = _read(hil, session, bench, path), CATALOGUE[path]
+        low, high = descriptor.eu_range or (-math.inf, math.inf)
+        assert not isinstance(value, float) or (math.isfinite(value) and low <= value <= high)

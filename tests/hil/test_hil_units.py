@@ -19,11 +19,12 @@ from hil_bench.bench import format_table, parse_value
 from hil_bench.errors import UserError
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import DataValue, decode, encode_write_request
+from protocol.frame import encode_write_batch
 from protocol.roles import decode_identity, encode_identity
 from protocol.status import StatusCode
 from server_controller._server_control import MEASUREMENT_PATHS, ControlTask, measurements_from_tags
 from server_controller._server_space import AddressSpace, group_of
-from server_controller._server_writes import judge_write
+from server_controller._server_writes import judge_batch, judge_write
 from server_controller.tag_server import LIVE_READ_ONLY, load_automation
 
 CATALOGUE = default_catalogue()
@@ -115,6 +116,52 @@ def test_the_known_key_shortcut_gives_the_same_verdicts() -> None:
             CATALOGUE, "bench", key, encode_write_request(value), attachment, identity=decode_identity, known_keys=known
         )
         assert (fast.status, fast.value, fast.path) == (slow.status, slow.value, slow.path)
+
+
+WRITE_CASES = [  # one entry a tag: a batch is a JSON object, a repeated key keeps its last entry
+    ("op/lever", 50.0),
+    ("field/ship/speed", 3.0),
+    ("op/nope", 1.0),
+    ("ctrl/port/engine_signal", 10.0),
+    ("op/mode", True),
+    ("op/rudder", 100.5),
+    ("field/port/shaft_speed", 1.0),
+    ("op/tuning/delta_rpm", 5.0),
+]
+
+
+@pytest.mark.parametrize("attachment", [PLANT, None])
+def test_each_entry_of_a_write_batch_gets_the_verdict_of_the_same_single_write(attachment) -> None:
+    cases = WRITE_CASES
+    batch = encode_write_batch([(path, encode_write_request(value)) for path, value in cases])  # type: ignore[arg-type]
+    identity = functools.lru_cache(8)(decode_identity)
+    verdicts = judge_batch(CATALOGUE, "hil/bench/writes", batch, attachment, identity=identity, read_only=LIVE_READ_ONLY)
+    singles = [judge(path, value, attachment) for path, value in cases]
+    assert [(v.path, v.status, v.value) for v in verdicts] == [(v.path, v.status, v.value) for v in singles]
+    assert any(v.accepted for v in verdicts) and any(not v.accepted for v in verdicts)
+
+
+@pytest.mark.parametrize(
+    ("payload", "attachment", "status"),
+    [
+        (b'{"op/lever": {"value": 1}', None, StatusCode.BadDecodingError),
+        (b'[{"value": 1}]', None, StatusCode.BadDecodingError),
+        (b'{"op/lever": {"val": 1}}', None, StatusCode.BadDecodingError),
+        (b'{"op/lever": {"value": 1}}', b'{"role": "captain"}', StatusCode.BadIdentityTokenInvalid),
+        (b"{" + b" " * 70_000 + b"}", None, StatusCode.BadEncodingLimitsExceeded),
+        (None, None, StatusCode.BadDecodingError),
+    ],
+)
+def test_a_malformed_write_batch_is_refused_whole_with_one_verdict(payload, attachment, status) -> None:
+    verdicts = judge_batch(CATALOGUE, "hil/bench/writes", payload, attachment, identity=decode_identity)
+    assert [(v.path, v.status, v.accepted) for v in verdicts] == [(None, status, False)]
+
+
+def test_a_batch_entry_whose_key_is_no_tag_is_unknown_and_the_others_still_count() -> None:
+    batch = b'{"op/*": {"value": 1}, "": {"value": 1}, "op/lever": {"value": 20.0}}'
+    verdicts = judge_batch(CATALOGUE, "hil/bench/writes", batch, None, identity=decode_identity)
+    assert [v.status for v in verdicts] == [StatusCode.BadNodeIdUnknown] * 2 + [StatusCode.Good]
+    assert verdicts[-1].value == 20.0
 
 
 # --- address space -------------------------------------------------------------------------

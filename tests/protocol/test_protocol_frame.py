@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 
 from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, encode
 from protocol.errors import DecodeError
-from protocol.frame import decode_frame, encode_frame
+from protocol.datavalue import encode_write_request
+from protocol.frame import decode_frame, decode_write_batch, encode_frame, encode_write_batch
 from protocol.status import StatusCode
 
 chunks = st.from_regex(r"[A-Za-z0-9_.-]{1,12}", fullmatch=True)
@@ -61,3 +62,15 @@ def test_an_oversized_frame_is_refused_before_parsing() -> None:
     with pytest.raises(DecodeError) as error:
         decode_frame(b"{" + b" " * MAX_PAYLOAD_BYTES + b"}")
     assert error.value.status is StatusCode.BadEncodingLimitsExceeded
+
+
+@given(st.dictionaries(paths, st.one_of(st.none(), st.booleans(), st.floats(allow_nan=False, allow_infinity=False), st.text(max_size=20)), max_size=40))
+def test_a_write_batch_decodes_to_its_requests_in_order(items: dict[str, object]) -> None:
+    batch = decode_write_batch(encode_write_batch([(path, encode_write_request(v)) for path, v in items.items()]))  # type: ignore[arg-type]
+    assert [(path, request.value) for path, request in batch.items()] == list(items.items())
+
+
+@pytest.mark.parametrize("payload", [b"[]", b'{"a": 1}', b'{"a": {"value": NaN}}', b'{"a": {"value": [1]}}', b"\xff"])
+def test_a_malformed_write_batch_is_refused(payload: bytes) -> None:
+    with pytest.raises(DecodeError, match="invalid write batch"):
+        decode_write_batch(payload)

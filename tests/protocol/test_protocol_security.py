@@ -19,7 +19,7 @@ from cryptography import x509
 from protocol.catalogue import check_write, default_catalogue
 from protocol.certs import make_certs
 from protocol.errors import ZenohConfigError
-from protocol.keys import alive_key, alive_pattern, tag_key, tag_pattern, write_key, write_pattern
+from protocol.keys import alive_key, alive_pattern, frame_key, tag_key, tag_pattern, write_key, write_pattern, writes_key
 from protocol.status import StatusCode
 from protocol.security import CERT_NAMES, access_control, secure_files
 from protocol.session import make_config, open_session
@@ -173,6 +173,20 @@ def test_each_role_writes_only_what_its_certificate_allows(mesh: Mesh) -> None:
     assert got == sorted([(lever, b"panel writes op"), (speed, b"plant writes field")])
 
 
+def test_only_the_plant_may_put_a_write_batch(mesh: Mesh) -> None:
+    batches: queue.Queue[bytes] = queue.Queue()
+    mesh._stack.callback(mesh.controller.declare_subscriber(writes_key(), lambda s: batches.put(s.payload.to_bytes())).undeclare)
+    panel, plant, logger = mesh.open("operator"), mesh.open("plant"), mesh.open("logger")
+    assert _wait_until(lambda: all(mesh.linked(name) for name in ("panel", "plant", "logger")))
+    panel.put(writes_key(), b"panel batch")
+    logger.put(writes_key(), b"logger batch")
+    plant.put(writes_key(), b"plant batch")
+    assert batches.get(timeout=DEADLINE_S) == b"plant batch"
+    assert [r.ok is not None for r in panel.get(tag_key("ctrl/logic"), timeout=DEADLINE_S)] == [True]
+    assert [r.ok is not None for r in logger.get(tag_key("ctrl/logic"), timeout=DEADLINE_S)] == [True]
+    assert batches.empty()  # the panel's and the logger's were dropped, both links judged by now
+
+
 def test_a_panel_acknowledged_write_to_field_gets_no_reply_while_one_to_op_is_answered(mesh: Mesh) -> None:
     mesh._stack.callback(mesh.controller.declare_queryable(write_pattern("**"), _answer, complete=True).undeclare)
     panel = mesh.open("operator")
@@ -183,13 +197,13 @@ def test_a_panel_acknowledged_write_to_field_gets_no_reply_while_one_to_op_is_an
     assert speed == []
 
 
-def test_the_plant_ignores_a_command_forged_by_a_panel_and_takes_the_controller_s(mesh: Mesh) -> None:
+@pytest.mark.parametrize("key", [tag_key("ctrl/port/pitch_command"), frame_key("ctrl")], ids=["tag", "frame"])
+def test_the_plant_ignores_a_command_forged_by_a_panel_and_takes_the_controller_s(mesh: Mesh, key: str) -> None:
     plant = mesh.open("plant")
     panel = mesh.open("operator")
     inbox: queue.Queue[bytes] = queue.Queue()
-    sub = plant.declare_subscriber(tag_key("ctrl/port/pitch_command"), lambda s: inbox.put(s.payload.to_bytes()))
+    sub = plant.declare_subscriber(key, lambda s: inbox.put(s.payload.to_bytes()))
     try:
-        key = tag_key("ctrl/port/pitch_command")
         # the panel's put would reach the plant over their direct link, where the plant's ACL drops it
         assert _wait_until(lambda: any(link.auth_identifier == "panel" for link in plant.info.links()))
         publisher = mesh.controller.declare_publisher(key)

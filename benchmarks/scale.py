@@ -1,0 +1,140 @@
+"""Scale: N benches (bench ids scale0 ... scaleN-1) on one machine and one zenoh network, at real time.
+
+One ``hil-bench router`` on loopback; every controller and plant is a zenoh client of it
+(``--mode client``), so all of them share one network, as benches on several hosts would share
+their site's routers. Each bench sails half ahead (lever 50) from 10 s on. After a warm-up the
+benchmark measures for ``--duration`` seconds: each process's CPU time (utime + stime from
+/proc) and resident memory, and at the end each bench's overruns and jitter as the bench
+itself publishes them (diag/ctrl/*, diag/plant/*), read through the router.
+
+Prints the figures and merges them into benchmarks/results.json under ``scale_<N>``. Not a
+test. Run: python benchmarks/scale.py --benches 10 --duration 120
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from _common import CLI, free_port, record, stamp
+from protocol.datavalue import decode, encode_write_request
+from protocol.keys import tag_key, write_key
+from protocol.session import make_config, open_session
+
+WARM_UP_S = 15.0
+_COUNTERS = (
+    "diag/ctrl/overruns",
+    "diag/ctrl/jitter_p99_ms",
+    "diag/ctrl/exec_time_ms",
+    "diag/plant/overruns",
+    "diag/plant/jitter_p99_ms",
+    "diag/plant/step_time_ms",
+)
+
+
+def _cpu_s(pid: int) -> float:
+    """User and system CPU time of a process so far (s)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _rss_mb(pid: int) -> float:
+    """Resident memory of a process (MB)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return 0.0
+
+
+def _read(session: zenoh.Session, bench: str, path: str) -> Any:
+    for reply in session.get(tag_key(path, bench=bench), timeout=3.0):
+        if reply.ok is not None:
+            return decode(reply.ok.payload).value
+    return None
+
+
+def main() -> None:
+    """Start the router and N benches, measure, stop them, print and record."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--benches", type=int, default=10)
+    parser.add_argument("--duration", type=float, default=120.0, help="measured wall seconds after the warm-up")
+    args = parser.parse_args()
+    router = f"tcp/127.0.0.1:{free_port()}"
+    client = ["--mode", "client", "--connect", router]
+    procs: dict[str, subprocess.Popen[bytes]] = {
+        "router": subprocess.Popen([*CLI, "router", "--listen", router], stderr=subprocess.DEVNULL)
+    }
+    benches = [f"scale{i}" for i in range(args.benches)]
+    try:
+        time.sleep(1.0)
+        for bench in benches:
+            procs[f"{bench}/controller"] = subprocess.Popen([*CLI, "controller", "--bench", bench, *client], stderr=subprocess.DEVNULL)
+            procs[f"{bench}/plant"] = subprocess.Popen([*CLI, "plant", "--bench", bench, *client], stderr=subprocess.DEVNULL)
+        with open_session(make_config("operator", listen=(), connect=(router,), mode="client")) as session:
+            time.sleep(10.0)
+            for bench in benches:
+                session.put(write_key("op/lever", bench=bench), encode_write_request(50.0))
+            time.sleep(WARM_UP_S - 10.0)
+            before = {name: _cpu_s(p.pid) for name, p in procs.items()}
+            counters_before = {b: {c: _read(session, b, c) for c in _COUNTERS} for b in benches}
+            start = time.monotonic()
+            time.sleep(args.duration)
+            wall = time.monotonic() - start
+            cpu = {name: _cpu_s(p.pid) - before[name] for name, p in procs.items()}
+            rss = {name: round(_rss_mb(p.pid), 1) for name, p in procs.items()}
+            counters = {b: {c: _read(session, b, c) for c in _COUNTERS} for b in benches}
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs.values():
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    per_bench = {}
+    for b in benches:
+        c, c0 = counters[b], counters_before[b]
+        per_bench[b] = {
+            "cpu_pct_controller": round(100 * cpu[f"{b}/controller"] / wall, 1),
+            "cpu_pct_plant": round(100 * cpu[f"{b}/plant"] / wall, 1),
+            "ctrl_overruns": _delta(c["diag/ctrl/overruns"], c0["diag/ctrl/overruns"]),
+            "plant_overruns": _delta(c["diag/plant/overruns"], c0["diag/plant/overruns"]),
+            "ctrl_jitter_p99_ms": c["diag/ctrl/jitter_p99_ms"],
+            "plant_jitter_p99_ms": c["diag/plant/jitter_p99_ms"],
+            "ctrl_exec_ms": c["diag/ctrl/exec_time_ms"],
+            "rss_mb": [rss[f"{b}/controller"], rss[f"{b}/plant"]],
+        }
+    figures = {
+        "benches": args.benches,
+        "measured_s": round(wall, 1),
+        "cpu_pct_router": round(100 * cpu["router"] / wall, 1),
+        "cpu_pct_per_bench_mean": round(sum(v["cpu_pct_controller"] + v["cpu_pct_plant"] for v in per_bench.values()) / len(benches), 1),
+        "cpu_pct_all": round(100 * sum(cpu.values()) / wall, 1),
+        "ctrl_overruns_total": sum(v["ctrl_overruns"] or 0 for v in per_bench.values()),
+        "plant_overruns_total": sum(v["plant_overruns"] or 0 for v in per_bench.values()),
+        "benches_without_overrun": sum(1 for v in per_bench.values() if v["ctrl_overruns"] == 0 and v["plant_overruns"] == 0),
+        "per_bench": per_bench,
+    }
+    print(json.dumps(figures, indent=2))
+    record(f"scale_{args.benches}", {**stamp(f"python benchmarks/scale.py --benches {args.benches} --duration {args.duration:g}"), **figures})
+
+
+def _delta(after: Any, before: Any) -> int | None:
+    """Overruns during the measurement, None if a reading is missing."""
+    if not isinstance(after, int) or not isinstance(before, int):
+        return None
+    return after - before
+
+
+if __name__ == "__main__":
+    main()
