@@ -17,6 +17,10 @@ and ``ctrl/<side>/pitch_command``: in zenoh the frame; also given for all 17 ctr
 their own keys) minus the time the controller produced them (their server timestamp in zenoh, their source timestamp in OPC UA;
 one machine clock). The control step itself is before that instant in both.
 
+Also measured, for the floor under both: a bare zenoh put of 2 kB every 50 ms from another
+process to a callback here, no bench code on either side (the machine's wake-up and
+loopback costs, which neither transport can go below).
+
 Needs asyncua (``pip install ".[bench]"``). Prints the figures and merges them into
 benchmarks/results.json. Not a test. Run: python benchmarks/exchange.py [--cycles 600]
 """
@@ -42,6 +46,7 @@ from protocol.catalogue import SIDES, default_catalogue
 from protocol.datavalue import decode, encode_write_request
 from protocol.frame import decode_frame
 from protocol.keys import frame_key, tag_pattern, write_key
+from protocol.pacing import enter_real_time
 from protocol.session import make_config, open_session
 from protocol.status import StatusCode
 
@@ -69,14 +74,14 @@ def _cycle_latencies(arrivals: dict[Any, dict[str, float]], produced: dict[Any, 
 # ------------------------------------------------------------------------------------------ zenoh
 
 
-def _zenoh(cycles: int) -> dict[str, Any]:
+def _zenoh(cycles: int, rt: tuple[str, ...]) -> dict[str, Any]:
     """Run the real controller and plant; measure ``cycles`` cycles at a probe subscribed like the plant."""
     endpoint, bench = f"tcp/127.0.0.1:{free_port()}", "exchange"
     procs = [
-        subprocess.Popen([*CLI, "controller", "--listen", endpoint, "--bench", bench], stderr=subprocess.DEVNULL),
+        subprocess.Popen([*CLI, "controller", "--listen", endpoint, "--bench", bench, *rt], stderr=subprocess.DEVNULL),
     ]
     time.sleep(1.0)
-    procs.append(subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench], stderr=subprocess.DEVNULL))
+    procs.append(subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench, *rt], stderr=subprocess.DEVNULL))
     frames: list[tuple[float, bytes]] = []
     tags: list[tuple[float, str, bytes]] = []
     done = threading.Event()
@@ -129,6 +134,33 @@ def _zenoh(cycles: int) -> dict[str, Any]:
 def _trimmed(arrivals: dict[Any, dict[str, float]]) -> dict[Any, dict[str, float]]:
     """Without the first 20 cycles (warm-up) and the last 5 (cut short at the end)."""
     return dict(list(arrivals.items())[20:-5])
+
+
+_FLOOR_PUBLISHER = """
+import sys, time, zenoh
+from protocol.session import make_config, open_session
+with open_session(make_config("controller", listen=(sys.argv[1],), connect=())) as s:
+    pub = s.declare_publisher("bench/floor", express=True, priority=zenoh.Priority.REAL_TIME)
+    time.sleep(2.0)
+    deadline = time.monotonic()
+    for _ in range(int(sys.argv[2])):
+        deadline += float(sys.argv[3])
+        time.sleep(max(deadline - time.monotonic(), 0.0))
+        pub.put(repr(time.time()).encode().ljust(2000))
+"""
+
+
+def _zenoh_floor(cycles: int) -> dict[str, float]:
+    """The bare transport at the same rate: one 2 kB put every 50 ms, from another process to a callback here."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    arrivals: list[float] = []
+    with subprocess.Popen([sys.executable, "-c", _FLOOR_PUBLISHER, endpoint, str(cycles + 40), str(CYCLE_S)]) as pub:
+        time.sleep(1.0)
+        with open_session(make_config("plant", listen=(), connect=(endpoint,))) as session:
+            sub = session.declare_subscriber("bench/floor", lambda s: arrivals.append(time.time() - float(s.payload.to_bytes())))
+            pub.wait(timeout=cycles * CYCLE_S * 2 + 30)
+            sub.undeclare()
+    return _figures(arrivals[20:])
 
 
 # ------------------------------------------------------------------------------------------ OPC UA
@@ -252,6 +284,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=600, help="cycles measured per transport (50 ms each)")
     parser.add_argument("--opcua-server", type=int, metavar="PORT", help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--rt-priority", type=int, default=None, metavar="N",
+        help="every process of both sides under SCHED_FIFO N (the OPC UA server and client inherit it from here)",
+    )
     args = parser.parse_args()
     if args.opcua_server is not None:
         try:
@@ -263,14 +299,23 @@ def main() -> None:
         import asyncua  # noqa: F401
     except ImportError:
         sys.exit('exchange: asyncua is not installed; pip install ".[bench]"')
-    figures = {"zenoh": _zenoh(args.cycles), "opcua_asyncua": _opcua(args.cycles)}
+    rt: tuple[str, ...] = ()
+    if args.rt_priority:
+        enter_real_time(args.rt_priority)  # the probe too, before its session
+        rt = ("--rt-priority", str(args.rt_priority))
+    figures = {"zenoh": _zenoh(args.cycles, rt), "opcua_asyncua": _opcua(args.cycles)}
+    floor = _zenoh_floor(args.cycles)
     ratio = figures["opcua_asyncua"]["commands"]["p99_ms"] / figures["zenoh"]["commands"]["p99_ms"]
     for name, f in figures.items():
         for what, g in f.items():
             print(f"{name:14s} {what:9s} {g['cycles']:5d} cycles: p50 {g['p50_ms']:7.3f} ms  p99 {g['p99_ms']:7.3f} ms  max {g['max_ms']:7.3f} ms")
     print(f"OPC UA p99 / zenoh p99 (commands): {ratio:.1f}x")
+    print(f"bare zenoh put -> callback, 2 kB every 50 ms: p50 {floor['p50_ms']:.3f} ms  p99 {floor['p99_ms']:.3f} ms")
+    figures["zenoh_floor_bare_put"] = floor
+    figures["p50_ratio_commands"] = round(figures["opcua_asyncua"]["commands"]["p50_ms"] / figures["zenoh"]["commands"]["p50_ms"], 1)
     figures["p99_ratio_commands"] = round(ratio, 1) if math.isfinite(ratio) else None
-    record("exchange", {**stamp(f"python benchmarks/exchange.py --cycles {args.cycles}"), **figures})
+    flag = f" --rt-priority {args.rt_priority}" if args.rt_priority else ""
+    record("exchange" + ("_rt" if args.rt_priority else ""), {**stamp(f"python benchmarks/exchange.py --cycles {args.cycles}{flag}"), **figures})
 
 
 if __name__ == "__main__":

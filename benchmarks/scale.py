@@ -66,9 +66,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--benches", type=int, default=10)
     parser.add_argument("--duration", type=float, default=120.0, help="measured wall seconds after the warm-up")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="N", help="run controllers and plants under SCHED_FIFO N")
     args = parser.parse_args()
     router = f"tcp/127.0.0.1:{free_port()}"
     client = ["--mode", "client", "--connect", router]
+    if args.rt_priority:
+        client += ["--rt-priority", str(args.rt_priority)]
     procs: dict[str, subprocess.Popen[bytes]] = {
         "router": subprocess.Popen([*CLI, "router", "--listen", router], stderr=subprocess.DEVNULL)
     }
@@ -126,7 +129,9 @@ def main() -> None:
         "per_bench": per_bench,
     }
     print(json.dumps(figures, indent=2))
-    record(f"scale_{args.benches}", {**stamp(f"python benchmarks/scale.py --benches {args.benches} --duration {args.duration:g}"), **figures})
+    rt = f" --rt-priority {args.rt_priority}" if args.rt_priority else ""
+    name = f"scale_{args.benches}" + ("_rt" if args.rt_priority else "")
+    record(name, {**stamp(f"python benchmarks/scale.py --benches {args.benches} --duration {args.duration:g}{rt}"), **figures})
 
 
 def _delta(after: Any, before: Any) -> int | None:

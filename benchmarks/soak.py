@@ -94,6 +94,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=3600.0, help="wall seconds (default 3600)")
     parser.add_argument("--every", type=float, default=30.0, help="sampling period (s)")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="N", help="controller and plant under SCHED_FIFO N")
     parser.add_argument("--plant-step", type=float, default=None, metavar="S", help="plant step (s); default: ship file (10 ms)")
     parser.add_argument("--log", type=Path, default=Path("out/soak.csv"), help="the panel's tag log")
     args = parser.parse_args()
@@ -102,10 +103,11 @@ def main() -> None:
     endpoint = f"tcp/127.0.0.1:{port}"
     args.log.parent.mkdir(parents=True, exist_ok=True)
     step = ("--step", repr(args.plant_step)) if args.plant_step else ()
+    rt = ("--rt-priority", str(args.rt_priority)) if args.rt_priority else ()
     err = open(args.log.with_suffix(".stderr"), "wb")  # noqa: SIM115  # closed at the end
     procs = {
-        "controller": subprocess.Popen([*CLI, "controller", "--listen", endpoint, "--bench", bench], stderr=err),
-        "plant": subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench, *step], stderr=err),
+        "controller": subprocess.Popen([*CLI, "controller", "--listen", endpoint, "--bench", bench, *rt], stderr=err),
+        "plant": subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench, *step, *rt], stderr=err),
     }
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 48, 160, 0, 0))  # a 160 x 48 terminal
@@ -160,7 +162,8 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "machine": f"{platform.machine()}, CPython {platform.python_version()}",
         "command": f"python benchmarks/soak.py --duration {args.duration:g}"
-        + (f" --plant-step {args.plant_step:g}" if args.plant_step else ""),
+        + (f" --plant-step {args.plant_step:g}" if args.plant_step else "")
+        + (f" --rt-priority {args.rt_priority}" if args.rt_priority else ""),
         "plant_step_s": args.plant_step or 0.01,
         "duration_s": last["t_s"],
         "ctrl_overruns": last["ctrl_overruns"],
@@ -173,7 +176,8 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
     }
     print(json.dumps(summary, indent=2))
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["soak" if not args.plant_step else f"soak_step_{args.plant_step * 1e3:g}ms"] = summary
+    name = "soak" if not args.plant_step else f"soak_step_{args.plant_step * 1e3:g}ms"
+    results[name + ("_rt" if args.rt_priority else "")] = summary
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
 
 

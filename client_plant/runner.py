@@ -53,7 +53,7 @@ from pydantic import Field, ValidationError
 
 from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
-from protocol.pacing import Pacer, settle_garbage_collector
+from protocol.pacing import Pacer, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode
 from protocol.watchdog import Watchdog, alarm_event
@@ -394,6 +394,9 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event) -> RunnerStats:
     """
     params = PlantParams.from_configs([load_plant_config(config.ship, config.step_s)])
     try:
+        if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
+            locked = enter_real_time(config.rt_priority)
+            _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
         zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect)
         with open_session(zenoh_config) as session, PlantRunner(session, config, params) as runner:
             _log.info(

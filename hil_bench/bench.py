@@ -89,6 +89,7 @@ def controller_main(
     retain: Path | None = None,
     field_timeout: float | None = None,
     field_lost: float | None = None,
+    rt_priority: int | None = None,
     network: Network | None = None,
 ) -> int:
     """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop.
@@ -109,6 +110,7 @@ def controller_main(
         retain=retain,
         field_timeout_s=field_timeout,
         field_lost_s=field_lost,
+        rt_priority=rt_priority,
         network=network,
     )
     return _run_role("controller", lambda stop: describe_stats(run_tag_server(config, stop)))  # type: ignore[arg-type]
@@ -148,6 +150,7 @@ def plant_main(
     step: float | None = None,
     command_timeout: float | None = None,
     command_lost: float | None = None,
+    rt_priority: int | None = None,
     network: Network | None = None,
 ) -> int:
     """Run the real-time plant until SIGINT/SIGTERM; 0 on a clean stop.
@@ -165,6 +168,7 @@ def plant_main(
         step_s=step,
         command_timeout_s=command_timeout,
         command_lost_s=command_lost,
+        rt_priority=rt_priority,
         network=network,
     )
     return _run_role("plant", lambda stop: describe_stats(run_plant(config, stop)))  # type: ignore[arg-type]

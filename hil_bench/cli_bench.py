@@ -31,6 +31,7 @@ def _controller(args: argparse.Namespace) -> int:
         retain=args.retain,
         field_timeout=args.field_timeout,
         field_lost=args.field_lost,
+        rt_priority=args.rt_priority,
         network=network_of(args),
     )
 
@@ -46,6 +47,7 @@ def _plant(args: argparse.Namespace) -> int:
         step=args.step,
         command_timeout=args.command_timeout,
         command_lost=args.command_lost,
+        rt_priority=args.rt_priority,
         network=network_of(args),
     )
 
@@ -210,6 +212,17 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_rt_priority(p: argparse.ArgumentParser) -> None:
+    """--rt-priority, for the two cyclic roles."""
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the loop under SCHED_FIFO at priority N (1-99) with memory locked; needs root or CAP_SYS_NICE",
+    )
+
+
 def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     """Register the bench commands on the top-level sub-parser."""
     p = sub.add_parser("controller", help="the tag server: address space, services and the control cycle")
@@ -235,6 +248,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "over the commands the plant holds without a jump",
     )
     _add_watchdog(p, "field", "field data", 0.5, 3.0)
+    _add_rt_priority(p)
     p.set_defaults(handler=_controller)
 
     p = sub.add_parser("plant", help="the real-time plant, a client of the tag server")
@@ -243,6 +257,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     _add_run(p)
     p.add_argument("--step", type=float, default=None, metavar="S", help="fixed physics step (s); default: ship file")
     _add_watchdog(p, "command", "commands", 0.5, 3.0)
+    _add_rt_priority(p)
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")

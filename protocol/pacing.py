@@ -16,14 +16,18 @@ The clock and the sleep are injected, so the pacing is tested with a fake clock.
 
 from __future__ import annotations
 
+import ctypes
 import gc
+import os
 import time
 from collections.abc import Callable
 from typing import Final
 
+from protocol.errors import ProtocolError
+
 import numpy as np
 
-__all__ = ["JitterWindow", "Pacer", "Sleep", "settle_garbage_collector"]
+__all__ = ["JitterWindow", "Pacer", "Sleep", "enter_real_time", "settle_garbage_collector"]
 
 # sleep(seconds) -> False when the loop must stop (e.g. ``lambda s: not stop.wait(s)``).
 Sleep = Callable[[float], bool]
@@ -147,3 +151,39 @@ def settle_garbage_collector() -> int:
     gc.collect()
     gc.freeze()
     return gc.get_freeze_count()
+
+
+_MCL_CURRENT_AND_FUTURE: Final = 1 | 2  # mlockall(2): the pages mapped now and every page mapped later
+
+
+def enter_real_time(priority: int) -> bool:
+    """Run the calling thread, and every thread it starts from now on, under SCHED_FIFO at ``priority``; lock the memory.
+
+    What a real-time Linux bench does for its cyclic tasks (as cyclictest -p does): the
+    cycle then pre-empts every ordinary process, and no page fault stalls it. Call it before
+    the zenoh session opens, so that zenoh's threads inherit the policy. The kernel's RT
+    throttling (by default 95 % of each second) keeps a runaway loop from locking the machine.
+
+    Returns:
+        True if the memory could be locked too (it needs a large enough RLIMIT_MEMLOCK).
+
+    Raises:
+        ProtocolError: the priority is outside 1-99, or SCHED_FIFO is refused (it needs root
+            or CAP_SYS_NICE).
+    """
+    if not 1 <= priority <= 99:
+        raise ProtocolError(f"a real-time priority is 1 to 99, got {priority}")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        raise ProtocolError(
+            f"real-time priority {priority} refused: SCHED_FIFO needs root or CAP_SYS_NICE "
+            "(e.g. sudo setcap cap_sys_nice+ep on the Python interpreter), or run without --rt-priority"
+        ) from None
+    except (AttributeError, OSError) as error:
+        raise ProtocolError(f"real-time priority {priority} refused: {error}") from None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.mlockall(_MCL_CURRENT_AND_FUTURE) == 0
+    except (OSError, AttributeError):
+        return False

@@ -347,6 +347,12 @@ class ProcessConfig(BaseModel):
     network: Network = Field(
         default=Network(), description="Zenoh mode, secure directory (make-certs) and site zenoh file (no unit)."
     )
+    rt_priority: int | None = Field(
+        default=None,
+        ge=1,
+        le=99,
+        description="SCHED_FIFO priority of the process's loop (protocol.pacing.enter_real_time); None: ordinary scheduling (no unit).",
+    )
 
     @field_validator("bench")
     @classmethod

@@ -118,7 +118,7 @@ from server_controller._server_control import (
     tuning_values,
 )
 from server_controller._server_retain import load_retained, save_retained
-from protocol.pacing import Pacer, settle_garbage_collector
+from protocol.pacing import Pacer, enter_real_time, settle_garbage_collector
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
 from server_controller._server_writes import WriteVerdict, judge_batch, judge_write
@@ -629,6 +629,9 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event) -> ServerStat
     """
     automation = load_automation(config.ship, config.cycle_time_s)
     try:
+        if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
+            locked = enter_real_time(config.rt_priority)
+            _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
         zenoh_config = config.network.config("controller", listen=config.listen, connect=config.connect)
         with open_session(zenoh_config) as session, TagServer(session, config, automation) as server:
             period_ms = automation.cycle_time_s * 1e3

@@ -56,6 +56,8 @@ def test_a_tool_says_in_one_line_that_the_bench_is_not_reachable(absent, tool: s
         (["read", "op lever"], "invalid chunk"),
         (["controller", "--listen", "tcp/nowhere"], "invalid endpoint"),
         (["plant", "--time-scale", "0"], "time_scale"),
+        (["plant", "--rt-priority", "0"], "rt_priority"),
+        (["controller", "--rt-priority", "100"], "rt_priority"),
     ],
 )
 def test_a_malformed_request_is_a_user_error_before_any_network(hil, args: list[str], message: str) -> None:

@@ -148,3 +148,35 @@ def test_settling_the_collector_freezes_what_lives_so_later_collections_skip_it(
         assert gc.collect() >= 10
     finally:
         gc.unfreeze()
+
+
+def test_entering_real_time_sets_sched_fifo_or_says_what_it_needs() -> None:
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import os\n"
+        "from protocol.errors import ProtocolError\n"
+        "from protocol.pacing import enter_real_time\n"
+        "try:\n"
+        "    enter_real_time(10)\n"
+        "except ProtocolError as error:\n"
+        "    print('refused', error)\n"
+        "else:\n"
+        "    print('policy', os.sched_getscheduler(0) == os.SCHED_FIFO, os.sched_getparam(0).sched_priority)\n"
+    )  # in a process of its own: the test runner's scheduling stays as it is
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30, check=True).stdout
+    if os.geteuid() == 0:
+        assert out.split() == ["policy", "True", "10"]
+    else:
+        assert out.startswith("refused") and "CAP_SYS_NICE" in out
+
+
+@pytest.mark.parametrize("priority", [0, 100, -5])
+def test_a_real_time_priority_outside_1_to_99_is_refused(priority: int) -> None:
+    from protocol.errors import ProtocolError
+    from protocol.pacing import enter_real_time
+
+    with pytest.raises(ProtocolError, match="1 to 99"):
+        enter_real_time(priority)
