@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from typing import Protocol, TypeAlias
 
+import pydantic_core
 from pydantic import ValidationError
 
 from protocol.errors import DecodeError
 from protocol.status import StatusCode
 
-__all__ = ["Payload", "first_error", "payload_bytes"]
+__all__ = ["Payload", "first_error", "parsed_json", "payload_bytes"]
 
 
 class _HasToBytes(Protocol):
@@ -38,3 +39,15 @@ def first_error(error: ValidationError) -> str:
     first = error.errors(include_url=False, include_input=False)[0]
     where = ".".join(str(part) for part in first["loc"]) or "payload"
     return f"{where}: {first['msg']}"
+
+
+def parsed_json(data: Payload, limit: int, what: str = "") -> object:
+    """The payload parsed as strict JSON (no NaN or Infinity tokens), or DecodeError ("<what>: invalid JSON: ...").
+
+    A number too large for a double parses to infinity, for the caller's checks to refuse.
+    """
+    raw = payload_bytes(data, limit)
+    try:
+        return pydantic_core.from_json(raw, allow_inf_nan=False)
+    except ValueError as error:
+        raise DecodeError(f"{what}{': ' if what else ''}invalid JSON: {error}") from None

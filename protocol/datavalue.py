@@ -45,7 +45,7 @@ from pydantic import (
     field_validator,
 )
 
-from protocol._wire import Payload, first_error, payload_bytes
+from protocol._wire import Payload, first_error, parsed_json, payload_bytes
 from protocol.errors import DecodeError, EncodeError
 from protocol.status import StatusCode, is_bad
 
@@ -297,11 +297,7 @@ def decode_write_request(data: Payload) -> WriteRequest:
     Raises:
         DecodeError: anything but ``{"value": <JSON scalar>}``.
     """
-    raw = payload_bytes(data, MAX_PAYLOAD_BYTES)
-    try:
-        parsed = pydantic_core.from_json(raw, allow_inf_nan=False)
-    except ValueError as error:
-        raise DecodeError(f"invalid JSON: {error}") from None
+    parsed = parsed_json(data, MAX_PAYLOAD_BYTES)
     try:
         return WriteRequest.model_validate(parsed, strict=True)
     except ValidationError as error:

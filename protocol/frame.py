@@ -29,7 +29,7 @@ from collections.abc import Sequence
 import pydantic_core
 from pydantic import TypeAdapter, ValidationError
 
-from protocol._wire import Payload, first_error, payload_bytes
+from protocol._wire import Payload, first_error, parsed_json, payload_bytes
 from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, WriteRequest
 from protocol.errors import DecodeError
 from protocol.keys import validate_tag_path
@@ -79,11 +79,7 @@ def decode_write_batch(data: Payload) -> dict[str, WriteRequest]:
     Raises:
         DecodeError: anything but an object of write requests, at most ``MAX_PAYLOAD_BYTES``.
     """
-    raw = payload_bytes(data, MAX_PAYLOAD_BYTES)
-    try:
-        parsed = pydantic_core.from_json(raw, allow_inf_nan=False)
-    except ValueError as error:
-        raise DecodeError(f"invalid write batch: invalid JSON: {error}") from None
+    parsed = parsed_json(data, MAX_PAYLOAD_BYTES, "invalid write batch")
     try:
         return _BATCH.validate_python(parsed, strict=True)
     except ValidationError as error:
