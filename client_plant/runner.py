@@ -53,7 +53,7 @@ from pydantic import Field, ValidationError
 
 from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
-from protocol.pacing import Pacer, enter_real_time, settle_garbage_collector
+from protocol.pacing import OverrunLog, Pacer, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode
 from protocol.watchdog import Watchdog, alarm_event
@@ -245,16 +245,32 @@ class PlantRunner:
         sleep = functools.partial(_sleep_unless, stop)
         settle_garbage_collector()
         pacer.start()
+        explain = OverrunLog()
+        clock = time.perf_counter
         while pacer.wait(sleep):
+            t0 = clock()
             inputs = self._drain_commands(inputs)
             self._watch_controller(inputs)
             self._serve_faults()
+            t1 = clock()
             state, out = step(h, state, inputs, params)
+            t2 = clock()
             sim_time = float(out.time[0])
             self._values = self._fields.values(out)
             self._write(self._values, sim_time, steps)
+            t3 = clock()
             steps += 1
+            overruns = pacer.overruns
             pacer.done()
+            if pacer.overruns > overruns:  # say where the time went, so an overrun can be traced
+                line = explain.note(
+                    time.monotonic(),
+                    f"overrun at step {steps}: started {pacer.last_lateness_s * 1e3:.2f} ms late, ran "
+                    f"{pacer.last_exec_s * 1e3:.2f} ms (commands {(t1 - t0) * 1e3:.2f}, model {(t2 - t1) * 1e3:.2f}, "
+                    f"field writes {(t3 - t2) * 1e3:.2f} ms) of a {pacer.period_s * 1e3:.4g} ms period",
+                )
+                if line is not None:
+                    _log.warning("%s", line)
         p50, p99, peak = pacer.jitter.stats()
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
 

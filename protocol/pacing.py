@@ -27,7 +27,7 @@ from protocol.errors import ProtocolError
 
 import numpy as np
 
-__all__ = ["JitterWindow", "Pacer", "Sleep", "enter_real_time", "settle_garbage_collector"]
+__all__ = ["JitterWindow", "OverrunLog", "Pacer", "Sleep", "enter_real_time", "settle_garbage_collector"]
 
 # sleep(seconds) -> False when the loop must stop (e.g. ``lambda s: not stop.wait(s)``).
 Sleep = Callable[[float], bool]
@@ -95,6 +95,7 @@ class Pacer:
         self.overruns = 0
         self.resyncs = 0
         self.last_exec_s = 0.0
+        self.last_lateness_s = 0.0
         self._began = 0.0
 
     @property
@@ -123,7 +124,8 @@ class Pacer:
         if not sleep(max(due - self._clock(), 0.0)):
             return False
         self._began = self._clock()
-        self.jitter.add(max(self._began - due, 0.0))
+        self.last_lateness_s = max(self._began - due, 0.0)
+        self.jitter.add(self.last_lateness_s)
         return True
 
     def done(self) -> None:
@@ -151,6 +153,25 @@ def settle_garbage_collector() -> int:
     gc.collect()
     gc.freeze()
     return gc.get_freeze_count()
+
+
+class OverrunLog:
+    """Rate limit for the lines that explain overruns: at most one every ``interval_s``, counting the ones held back."""
+
+    def __init__(self, interval_s: float = 1.0) -> None:
+        """Nothing said yet; lines at most every ``interval_s`` (s) of the clock passed to ``note``."""
+        self._interval = interval_s
+        self._last = -float("inf")
+        self._held = 0
+
+    def note(self, now: float, text: str) -> str | None:
+        """The line to log for an overrun described by ``text`` at ``now`` (s), or None to hold it back."""
+        if now - self._last < self._interval:
+            self._held += 1
+            return None
+        line = text if not self._held else f"{text} (and {self._held} more since the last line)"
+        self._last, self._held = now, 0
+        return line
 
 
 _MCL_CURRENT_AND_FUTURE: Final = 1 | 2  # mlockall(2): the pages mapped now and every page mapped later

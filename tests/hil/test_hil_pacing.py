@@ -180,3 +180,24 @@ def test_a_real_time_priority_outside_1_to_99_is_refused(priority: int) -> None:
 
     with pytest.raises(ProtocolError, match="1 to 99"):
         enter_real_time(priority)
+
+
+def test_overrun_lines_come_at_most_once_an_interval_and_count_the_ones_held_back() -> None:
+    log = pacing.OverrunLog(interval_s=1.0)
+    assert log.note(10.0, "a") == "a"
+    assert log.note(10.2, "b") is None
+    assert log.note(10.9, "c") is None
+    assert log.note(11.1, "d") == "d (and 2 more since the last line)"
+    assert log.note(13.0, "e") == "e"
+
+
+def test_the_pacer_keeps_the_last_cycle_starts_lateness() -> None:
+    clock = FakeClock()
+    pacer = pacing.Pacer(0.01, clock=clock)
+    pacer.start()
+    assert pacer.wait(lambda s: True)  # due now, on time
+    clock.now += 0.004
+    pacer.done()
+    clock.now += 0.009  # 3 ms past the next deadline
+    assert pacer.wait(lambda s: True)
+    assert pacer.last_lateness_s == pytest.approx(0.003)
