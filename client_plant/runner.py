@@ -263,14 +263,7 @@ class PlantRunner:
             overruns = pacer.overruns
             pacer.done()
             if pacer.overruns > overruns:  # say where the time went, so an overrun can be traced
-                line = explain.note(
-                    time.monotonic(),
-                    f"overrun at step {steps}: started {pacer.last_lateness_s * 1e3:.2f} ms late, ran "
-                    f"{pacer.last_exec_s * 1e3:.2f} ms (commands {(t1 - t0) * 1e3:.2f}, model {(t2 - t1) * 1e3:.2f}, "
-                    f"field writes {(t3 - t2) * 1e3:.2f} ms) of a {pacer.period_s * 1e3:.4g} ms period",
-                )
-                if line is not None:
-                    _log.warning("%s", line)
+                _explain_overrun(explain, pacer, steps, (t1 - t0, t2 - t1, t3 - t2))
         p50, p99, peak = pacer.jitter.stats()
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
 
@@ -371,6 +364,19 @@ class PlantRunner:
             self._params.step * 1e3,
             self._config.time_scale,
         )
+
+
+def _explain_overrun(explain: OverrunLog, pacer: Pacer, step_index: int, phases: tuple[float, float, float]) -> None:
+    """Log (rate-limited) how late an overrunning step started and how long its phases ran (s)."""
+    commands, model, writes = (x * 1e3 for x in phases)
+    line = explain.note(
+        time.monotonic(),
+        f"overrun at step {step_index}: started {pacer.last_lateness_s * 1e3:.2f} ms late, ran "
+        f"{pacer.last_exec_s * 1e3:.2f} ms (commands {commands:.2f}, model {model:.2f}, field writes {writes:.2f} ms) "
+        f"of a {pacer.period_s * 1e3:.4g} ms period",
+    )
+    if line is not None:
+        _log.warning("%s", line)
 
 
 def _frame_commands(payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
