@@ -17,8 +17,7 @@ h, so the plant runs K times faster than the wall clock):
    it as the values' source time); every ``DIAG_EVERY`` steps the batch also holds the other
    diag/plant/* tags (overruns, start-lateness percentiles over a sliding window, step time,
    time scale). One message a step instead of 40 puts: 0.1 ms a step instead of 0.5 on the
-   plant's side, and the server judges a batch in a quarter of the time of the single puts
-   (benchmarks/scale.py).
+   plant's side, and the server judges a batch in about half the time of the single puts.
 
 Start state (ours): the ship at rest on heading 0, both engines at idle under their governor
 (S = 0: idle speed, shaft at idle speed / gear ratio) and both propellers at the zero-thrust

@@ -18,8 +18,8 @@ as an OPC UA Write request carries many WriteValues: an object whose keys are ta
 whose values are write requests, ``{"field/port/shaft_speed": {"value": 120.5}, ...}``. The
 server judges every entry as it judges a write on ``hil/<bench>/write/<path>`` (its own
 StatusCode, a rejection event each), in the batch's order. The plant writes its step's 40
-tags so: one message instead of 40, which costs the server a quarter of the judging time
-(benchmarks/scale.py).
+tags so: one message instead of 40, and the server judges the 40 in about 0.3 ms instead of
+0.55 (measured, 2-core bench machine).
 """
 
 from __future__ import annotations

@@ -70,8 +70,8 @@ the cycle time, so the bench runs K times faster than the wall clock. The diag/c
 (exec, jitter, field age) are wall-clock milliseconds.
 
 Cost of a cycle, measured on the 2-core bench machine (Python 3.11): the ShipController step
-1.4-2 ms, judging a write about 14 us (the plant's 38 writes a step: about 2.7 ms a cycle at
-the default 10 ms step), publishing the 68 tags 1.2-1.8 ms. At time scale 1 that is 5-10 % of
+1.4-2 ms, judging a single write about 14 us, the plant's write batch of a step (36 entries)
+about 0.3 ms (1.4 ms a cycle at the default 10 ms step), publishing the 68 tags 1.2-1.8 ms. At time scale 1 that is 5-10 % of
 the 50 ms cycle; at time scale 10 the 5 ms wall period is not enough (see tests/hil).
 """
 
