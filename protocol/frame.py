@@ -19,7 +19,7 @@ whose values are write requests, ``{"field/port/shaft_speed": {"value": 120.5}, 
 server judges every entry as it judges a write on ``hil/<bench>/write/<path>`` (its own
 StatusCode, a rejection event each), in the batch's order. The plant writes its step's 40
 tags so: one message instead of 40, and the server judges the 40 in about 0.3 ms instead of
-0.55 (measured, 2-core bench machine).
+0.5 (14 us each; measured on the 2-core bench machine).
 """
 
 from __future__ import annotations
