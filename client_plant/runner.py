@@ -52,7 +52,7 @@ from pydantic import Field, ValidationError
 
 from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
-from protocol.pacing import OverrunLog, Pacer, enter_real_time, settle_garbage_collector
+from protocol.pacing import CollectorClock, OverrunLog, Pacer, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode
 from protocol.watchdog import Watchdog, alarm_event
@@ -237,34 +237,42 @@ class PlantRunner:
 
     def run(self, stop: threading.Event, state: PlantState | None = None) -> RunnerStats:
         """Step from ``state`` (default ``rest_state``) until ``stop`` is set; returns the run's statistics."""
-        h, params, pacer = self._params.step, self._params, self._pacer
-        state = rest_state(params) if state is None else state
+        pacer = self._pacer
+        state = rest_state(self._params) if state is None else state
         inputs = idle_inputs()
         steps, sim_time = 0, float(state.time[0])
         sleep = functools.partial(_sleep_unless, stop)
         settle_garbage_collector()
         pacer.start()
         explain = OverrunLog()
-        clock = time.perf_counter
-        while pacer.wait(sleep):
-            t0 = clock()
-            inputs = self._drain_commands(inputs)
-            self._watch_controller(inputs)
-            self._serve_faults()
-            t1 = clock()
-            state, out = step(h, state, inputs, params)
-            t2 = clock()
-            sim_time = float(out.time[0])
-            self._values = self._fields.values(out)
-            self._write(self._values, sim_time, steps)
-            t3 = clock()
-            steps += 1
-            overruns = pacer.overruns
-            pacer.done()
-            if pacer.overruns > overruns:  # say where the time went, so an overrun can be traced
-                _explain_overrun(explain, pacer, steps, (t1 - t0, t2 - t1, t3 - t2))
+        with CollectorClock() as collector:
+            while pacer.wait(sleep):
+                steps, sim_time, state, inputs = self._step(steps, state, inputs, pacer, explain, collector)
         p50, p99, peak = pacer.jitter.stats()
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
+
+    def _step(
+        self, steps: int, state: PlantState, inputs: PlantInputs, pacer: Pacer, explain: OverrunLog, collector: CollectorClock
+    ) -> tuple[int, float, PlantState, PlantInputs]:
+        """One paced step: commands, model, field writes; an overrun is explained in the log."""
+        clock = time.perf_counter
+        gc_before = collector.spent_s
+        t0 = clock()
+        inputs = self._drain_commands(inputs)
+        self._watch_controller(inputs)
+        self._serve_faults()
+        t1 = clock()
+        state, out = step(self._params.step, state, inputs, self._params)
+        t2 = clock()
+        sim_time = float(out.time[0])
+        self._values = self._fields.values(out)
+        self._write(self._values, sim_time, steps)
+        t3 = clock()
+        overruns = pacer.overruns
+        pacer.done()
+        if pacer.overruns > overruns:  # say where the time went, so an overrun can be traced
+            _explain_overrun(explain, pacer, steps + 1, (t1 - t0, t2 - t1, t3 - t2), collector.spent_s - gc_before)
+        return steps + 1, sim_time, state, inputs
 
     def _drain_commands(self, inputs: PlantInputs) -> PlantInputs:
         """Apply every command received since the last step, oldest first; note the controller's presence."""
@@ -365,14 +373,16 @@ class PlantRunner:
         )
 
 
-def _explain_overrun(explain: OverrunLog, pacer: Pacer, step_index: int, phases: tuple[float, float, float]) -> None:
-    """Log (rate-limited) how late an overrunning step started and how long its phases ran (s)."""
+def _explain_overrun(
+    explain: OverrunLog, pacer: Pacer, step_index: int, phases: tuple[float, float, float], collected_s: float
+) -> None:
+    """Log (rate-limited) how late an overrunning step started, how long its phases ran and the collector's share (s)."""
     commands, model, writes = (x * 1e3 for x in phases)
     line = explain.note(
         time.monotonic(),
         f"overrun at step {step_index}: started {pacer.last_lateness_s * 1e3:.2f} ms late, ran "
-        f"{pacer.last_exec_s * 1e3:.2f} ms (commands {commands:.2f}, model {model:.2f}, field writes {writes:.2f} ms) "
-        f"of a {pacer.period_s * 1e3:.4g} ms period",
+        f"{pacer.last_exec_s * 1e3:.2f} ms (commands {commands:.2f}, model {model:.2f}, field writes {writes:.2f} ms; "
+        f"garbage collector {collected_s * 1e3:.2f} ms of it) of a {pacer.period_s * 1e3:.4g} ms period",
     )
     if line is not None:
         _log.warning("%s", line)

@@ -27,7 +27,15 @@ from protocol.errors import ProtocolError
 
 import numpy as np
 
-__all__ = ["JitterWindow", "OverrunLog", "Pacer", "Sleep", "enter_real_time", "settle_garbage_collector"]
+__all__ = [
+    "CollectorClock",
+    "JitterWindow",
+    "OverrunLog",
+    "Pacer",
+    "Sleep",
+    "enter_real_time",
+    "settle_garbage_collector",
+]
 
 # sleep(seconds) -> False when the loop must stop (e.g. ``lambda s: not stop.wait(s)``).
 Sleep = Callable[[float], bool]
@@ -153,6 +161,40 @@ def settle_garbage_collector() -> int:
     gc.collect()
     gc.freeze()
     return gc.get_freeze_count()
+
+
+class CollectorClock:
+    """The time the cyclic garbage collector has spent, summed over its runs (a ``gc.callbacks`` hook).
+
+    Use ``with CollectorClock() as gc_clock:`` around a loop and read ``spent_s`` before and after
+    a cycle: the difference is what the collector took of it, which tells a stall of the
+    collector from one of the scheduler when a cycle overruns.
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        """Nothing spent yet; ``clock`` (s) times the runs."""
+        self._clock = clock
+        self._began = 0.0
+        self.spent_s = 0.0
+        self.longest_s = 0.0
+
+    def __call__(self, phase: str, _info: dict[str, int]) -> None:
+        """The hook: ``start`` and ``stop`` of each collection."""
+        if phase == "start":
+            self._began = self._clock()
+            return
+        took = self._clock() - self._began
+        self.spent_s += took
+        self.longest_s = max(self.longest_s, took)
+
+    def __enter__(self) -> CollectorClock:
+        """Hooked into the collector."""
+        gc.callbacks.append(self)
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        """Unhooked."""
+        gc.callbacks.remove(self)
 
 
 class OverrunLog:

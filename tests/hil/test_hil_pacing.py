@@ -201,3 +201,19 @@ def test_the_pacer_keeps_the_last_cycle_starts_lateness() -> None:
     clock.now += 0.009  # 3 ms past the next deadline
     assert pacer.wait(lambda s: True)
     assert pacer.last_lateness_s == pytest.approx(0.003)
+
+
+def test_the_collector_clock_sums_the_collections_it_sees_and_unhooks_itself() -> None:
+    import gc
+
+    ticks = iter(range(0, 1000, 1))
+    gc.disable()  # only the two collections asked for below
+    try:
+        with pacing.CollectorClock(clock=lambda: float(next(ticks))) as watch:
+            assert watch in gc.callbacks
+            gc.collect()
+            gc.collect()
+    finally:
+        gc.enable()
+    assert watch not in gc.callbacks
+    assert watch.spent_s == 2.0 and watch.longest_s == 1.0  # each collection: start at t, stop at t + 1
