@@ -78,9 +78,15 @@ def _read(session, bench: str, path: str) -> object:
     return None
 
 
+def _steal_s() -> float:
+    """CPU time the hypervisor has taken from this machine's virtual CPUs since boot (s; /proc/stat "steal")."""
+    fields = Path("/proc/stat").read_text().splitlines()[0].split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
+
+
 def _sample(session, bench: str, procs: dict[str, subprocess.Popen[bytes]], t_s: float) -> dict[str, float]:
-    """Memory of every process and the bench's counters now; printed as a JSON line."""
-    sample = {"t_s": round(t_s, 1)}
+    """Memory of every process, the bench's counters and the machine's stolen time now; printed as a JSON line."""
+    sample = {"t_s": round(t_s, 1), "steal_s": round(_steal_s(), 2)}
     sample |= {f"{name}_rss_mb": round(_rss_mb(p.pid), 1) for name, p in procs.items()}
     for name, path in _COUNTERS.items():
         value = _read(session, bench, path)
@@ -169,6 +175,9 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
         "ctrl_overruns": last["ctrl_overruns"],
         "plant_overruns": last["plant_overruns"],
         "plant_jitter_p99_ms_max": max(s["plant_jitter_p99_ms"] for s in samples),
+        # time the hypervisor took from the machine's CPUs during the run, and its worst sampling interval
+        "steal_s": round(last["steal_s"] - first["steal_s"], 2),
+        "steal_s_max_interval": round(max((b["steal_s"] - a["steal_s"] for a, b in zip(samples, samples[1:])), default=0.0), 2),
         "rss_mb_first": {k: first[k] for k in first if k.endswith("_rss_mb")},
         "rss_mb_last": {k: last[k] for k in last if k.endswith("_rss_mb")},
         "rss_mb_max": {k: max(s[k] for s in samples) for k in first if k.endswith("_rss_mb")},
