@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import platform
 import socket
 import sys
@@ -41,3 +42,31 @@ def record(name: str, figures: dict[str, Any]) -> None:
     data = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     data[name] = figures
     RESULTS.write_text(json.dumps(data, indent=2) + "\n")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User and system CPU time of a running process so far (s)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process (MB), 0 once it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except FileNotFoundError:
+        pass
+    return 0.0
+
+
+def read_value(session: Any, bench: str, path: str, timeout: float = 3.0) -> Any:
+    """The value of one tag read from the bench's server, None without an answer."""
+    from protocol.datavalue import decode
+    from protocol.keys import tag_key
+
+    for reply in session.get(tag_key(path, bench=bench), timeout=timeout):
+        if reply.ok is not None:
+            return decode(reply.ok.payload).value
+    return None

@@ -226,7 +226,7 @@ async def _ua_client(port: int, cycles: int) -> dict[str, Any]:
 
     catalogue = default_catalogue()
     client = Client(f"opc.tcp://127.0.0.1:{port}/bench/")
-    for attempt in range(50):
+    for _ in range(50):
         try:
             await client.connect()
             break

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -28,7 +27,7 @@ from pathlib import Path
 
 import zenoh
 
-from _common import CLI, free_port, record, stamp
+from _common import CLI, cpu_seconds, free_port, record, stamp
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import DataValue, encode
 from protocol.keys import tag_key
@@ -84,7 +83,7 @@ def main() -> None:
             published_s = time.monotonic() - start
             rows = _wait_for_rows(out, total, timeout=30.0)
             written_s = time.monotonic() - start
-            cpu_s = _cpu_seconds(logger.pid)
+            cpu_s = cpu_seconds(logger.pid)
             logger.send_signal(signal.SIGINT)
             _, err = logger.communicate(timeout=30)
         rows = _rows(out)
@@ -107,12 +106,6 @@ def main() -> None:
     record("logger", {**stamp(f"python benchmarks/logger_throughput.py --rate {args.rate:g} --duration {args.duration:g}"), **figures})
     if figures["missing"] or len(rows) != total:
         sys.exit(1)
-
-
-def _cpu_seconds(pid: int) -> float:
-    """User and system CPU time of a running process so far (s)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _rows(out: Path) -> list[list[str]]:

@@ -7,16 +7,12 @@ depend on the machine and its load. Run: python benchmarks/offline_speed.py [--b
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import time
-from datetime import datetime, timezone
-from pathlib import Path
 
+from _common import record, stamp
 from offline.manoeuvres import crash_stop, run_manoeuvres
 from offline.shipfile import load_ship
 
-RESULTS = Path(__file__).with_name("results.json")
 
 
 def _speed(batch: int, duration_s: float) -> dict[str, float]:
@@ -38,14 +34,7 @@ def main() -> None:
     for name, f in figures.items():
         print(f"{name:6s} B={f['batch']:4d}: {f['simulated_s']:9.0f} simulated s in {f['wall_s']:6.1f} s wall"
               f" = {f['sim_s_per_wall_s']:8.0f} simulated s per wall s")
-    data = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    data["offline_speed"] = {
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
-        "command": "python benchmarks/offline_speed.py --batch 200",
-        **figures,
-    }
-    RESULTS.write_text(json.dumps(data, indent=2) + "\n")
+    record("offline_speed", {**stamp(f"python benchmarks/offline_speed.py --batch {args.batch} --duration {args.duration:g}"), **figures})
 
 
 if __name__ == "__main__":

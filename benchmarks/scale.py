@@ -15,18 +15,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import signal
 import subprocess
 import time
-from pathlib import Path
 from typing import Any
 
-import zenoh
 
-from _common import CLI, free_port, record, stamp
-from protocol.datavalue import decode, encode_write_request
-from protocol.keys import tag_key, write_key
+from _common import CLI, cpu_seconds, free_port, read_value, record, rss_mb, stamp
+from protocol.datavalue import encode_write_request
+from protocol.keys import write_key
 from protocol.session import make_config, open_session
 
 WARM_UP_S = 15.0
@@ -38,27 +35,6 @@ _COUNTERS = (
     "diag/plant/jitter_p99_ms",
     "diag/plant/step_time_ms",
 )
-
-
-def _cpu_s(pid: int) -> float:
-    """User and system CPU time of a process so far (s)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _rss_mb(pid: int) -> float:
-    """Resident memory of a process (MB)."""
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
-    return 0.0
-
-
-def _read(session: zenoh.Session, bench: str, path: str) -> Any:
-    for reply in session.get(tag_key(path, bench=bench), timeout=3.0):
-        if reply.ok is not None:
-            return decode(reply.ok.payload).value
-    return None
 
 
 def main() -> None:
@@ -86,14 +62,14 @@ def main() -> None:
             for bench in benches:
                 session.put(write_key("op/lever", bench=bench), encode_write_request(50.0))
             time.sleep(WARM_UP_S - 10.0)
-            before = {name: _cpu_s(p.pid) for name, p in procs.items()}
-            counters_before = {b: {c: _read(session, b, c) for c in _COUNTERS} for b in benches}
+            before = {name: cpu_seconds(p.pid) for name, p in procs.items()}
+            counters_before = {b: {c: read_value(session, b, c) for c in _COUNTERS} for b in benches}
             start = time.monotonic()
             time.sleep(args.duration)
             wall = time.monotonic() - start
-            cpu = {name: _cpu_s(p.pid) - before[name] for name, p in procs.items()}
-            rss = {name: round(_rss_mb(p.pid), 1) for name, p in procs.items()}
-            counters = {b: {c: _read(session, b, c) for c in _COUNTERS} for b in benches}
+            cpu = {name: cpu_seconds(p.pid) - before[name] for name, p in procs.items()}
+            rss = {name: round(rss_mb(p.pid), 1) for name, p in procs.items()}
+            counters = {b: {c: read_value(session, b, c) for c in _COUNTERS} for b in benches}
     finally:
         for p in procs.values():
             if p.poll() is None:

@@ -16,24 +16,20 @@ import argparse
 import fcntl
 import json
 import os
-import platform
 import pty
 import struct
 import termios
 import signal
-import socket
 import subprocess
 import sys
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 
-from protocol.datavalue import decode, encode_write_request
-from protocol.keys import tag_key, write_key
+from _common import CLI, free_port, read_value, record, rss_mb, stamp
+from protocol.datavalue import encode_write_request
+from protocol.keys import write_key
 from protocol.session import make_config, open_session
 
-RESULTS = Path(__file__).with_name("results.json")
-CLI = [sys.executable, "-m", "hil_bench.cli"]
 ORDERS = (100.0, -100.0, 0.0, 50.0, 0.0)  # slam start, crash stop, stop, half ahead, stop
 ORDER_EVERY_S = 120.0
 _COUNTERS = {
@@ -42,12 +38,6 @@ _COUNTERS = {
     "plant_jitter_p99_ms": "diag/plant/jitter_p99_ms",
     "ctrl_jitter_p99_ms": "diag/ctrl/jitter_p99_ms",
 }  # time for each manoeuvre to settle at real time
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _drain(fd: int) -> None:
@@ -59,25 +49,6 @@ def _drain(fd: int) -> None:
         pass
 
 
-def _rss_mb(pid: int) -> float:
-    """Resident memory of a process (MB), 0 once it is gone."""
-    try:
-        with open(f"/proc/{pid}/status") as status:
-            for line in status:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024.0
-    except FileNotFoundError:
-        pass
-    return 0.0
-
-
-def _read(session, bench: str, path: str) -> object:
-    for reply in session.get(tag_key(path, bench=bench), timeout=2.0):
-        if reply.ok is not None:
-            return decode(reply.ok.payload).value
-    return None
-
-
 def _steal_s() -> float:
     """CPU time the hypervisor has taken from this machine's virtual CPUs since boot (s; /proc/stat "steal")."""
     fields = Path("/proc/stat").read_text().splitlines()[0].split()
@@ -87,9 +58,9 @@ def _steal_s() -> float:
 def _sample(session, bench: str, procs: dict[str, subprocess.Popen[bytes]], t_s: float) -> dict[str, float]:
     """Memory of every process, the bench's counters and the machine's stolen time now; printed as a JSON line."""
     sample = {"t_s": round(t_s, 1), "steal_s": round(_steal_s(), 2)}
-    sample |= {f"{name}_rss_mb": round(_rss_mb(p.pid), 1) for name, p in procs.items()}
+    sample |= {f"{name}_rss_mb": round(rss_mb(p.pid), 1) for name, p in procs.items()}
     for name, path in _COUNTERS.items():
-        value = _read(session, bench, path)
+        value = read_value(session, bench, path)
         sample[name] = float(value) if isinstance(value, (int, float)) else -1.0  # -1: no reading
     print(json.dumps(sample), flush=True)
     return sample
@@ -105,7 +76,7 @@ def main() -> None:
     parser.add_argument("--log", type=Path, default=Path("out/soak.csv"), help="the panel's tag log")
     args = parser.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a SIGTERM ends the run through the cleanup below
-    port, bench = _free_port(), "soak"
+    port, bench = free_port(), "soak"
     endpoint = f"tcp/127.0.0.1:{port}"
     args.log.parent.mkdir(parents=True, exist_ok=True)
     step = ("--step", repr(args.plant_step)) if args.plant_step else ()
@@ -164,12 +135,13 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
         print("no samples")
         return
     first, last = samples[0], samples[-1]
-    summary = {
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "machine": f"{platform.machine()}, CPython {platform.python_version()}",
-        "command": f"python benchmarks/soak.py --duration {args.duration:g}"
+    command = (
+        f"python benchmarks/soak.py --duration {args.duration:g}"
         + (f" --plant-step {args.plant_step:g}" if args.plant_step else "")
-        + (f" --rt-priority {args.rt_priority}" if args.rt_priority else ""),
+        + (f" --rt-priority {args.rt_priority}" if args.rt_priority else "")
+    )
+    summary = {
+        **stamp(command),
         "plant_step_s": args.plant_step or 0.01,
         "duration_s": last["t_s"],
         "ctrl_overruns": last["ctrl_overruns"],
@@ -184,10 +156,8 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
         "log_bytes": args.log.stat().st_size if args.log.exists() else 0,
     }
     print(json.dumps(summary, indent=2))
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     name = "soak" if not args.plant_step else f"soak_step_{args.plant_step * 1e3:g}ms"
-    results[name + ("_rt" if args.rt_priority else "")] = summary
-    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+    record(name + ("_rt" if args.rt_priority else ""), summary)
 
 
 if __name__ == "__main__":

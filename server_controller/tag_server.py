@@ -341,16 +341,26 @@ class TagServer:
 
     def _judge(self, key: str, payload: zenoh.ZBytes | None, attachment: zenoh.ZBytes | None) -> WriteVerdict:
         """The verdict on one write."""
-        raw_attachment = attachment.to_bytes() if attachment is not None else None
         return judge_write(
             self._catalogue,
             self._bench,
             key,
             payload,
-            raw_attachment,
+            _bytes_of(attachment),
             identity=self._identity,
             read_only=LIVE_READ_ONLY,
             known_keys=self._write_keys,
+        )
+
+    def _judge_batch(self, batch: zenoh.Sample) -> list[WriteVerdict]:
+        """The verdicts on a write batch (protocol.frame), one per entry."""
+        return judge_batch(
+            self._catalogue,
+            str(batch.key_expr),
+            batch.payload,
+            _bytes_of(batch.attachment),
+            identity=self._identity,
+            read_only=LIVE_READ_ONLY,
         )
 
     def _on_read(self, query: zenoh.Query) -> None:
@@ -451,13 +461,8 @@ class TagServer:
             if time.monotonic() > deadline:
                 return acks, events  # the rest waits in the rings for the next cycle
         while (batch := self._write_batches.try_recv()) is not None:
-            stamp = batch.timestamp
-            source_ts = stamp.get_time_as_ntp64().as_secs_f64() if stamp is not None else now
-            attachment = batch.attachment.to_bytes() if batch.attachment is not None else None
-            verdicts = judge_batch(
-                self._catalogue, str(batch.key_expr), batch.payload, attachment, identity=self._identity, read_only=LIVE_READ_ONLY
-            )
-            for verdict in verdicts:
+            source_ts = _source_time(batch, now)
+            for verdict in self._judge_batch(batch):
                 self._take(verdict, source_ts, now, events)
             if time.monotonic() > deadline:
                 return acks, events
@@ -467,9 +472,8 @@ class TagServer:
             if sample is None:
                 break
             count += 1
-            stamp = sample.timestamp
-            source_ts = stamp.get_time_as_ntp64().as_secs_f64() if stamp is not None else now
-            self._take(self._judge(str(sample.key_expr), sample.payload, sample.attachment), source_ts, now, events)
+            verdict = self._judge(str(sample.key_expr), sample.payload, sample.attachment)
+            self._take(verdict, _source_time(sample, now), now, events)
         return acks, events
 
     def _take(self, verdict: WriteVerdict, source_ts: float, now: float, events: list[bytes]) -> bool:
@@ -571,6 +575,17 @@ class TagServer:
                 publisher.put(payload)
             snapshot[key] = payload
         return snapshot
+
+
+def _source_time(sample: zenoh.Sample, now: float) -> float:
+    """The writer's zenoh timestamp of a sample (unix s), ``now`` if it carries none."""
+    stamp = sample.timestamp
+    return stamp.get_time_as_ntp64().as_secs_f64() if stamp is not None else now
+
+
+def _bytes_of(payload: zenoh.ZBytes | None) -> bytes | None:
+    """An attachment as bytes, None if there is none."""
+    return payload.to_bytes() if payload is not None else None
 
 
 def _measurement_alarm(invalid: tuple[str, ...], now: float) -> bytes:
