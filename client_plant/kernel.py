@@ -4,8 +4,10 @@ Scalar code over ONE ship, for the offline driver that loops over the batch itse
 ``prange``); the numpy models stay the readable reference and are not changed. Each kernel
 mirrors one reference function with the same operations in the same order (same products'
 association, the section table's node/frac/modulo arithmetic, numpy's pairwise summation of the
-20 cross-flow strips), so results agree to the bit but for libm ulps: numpy's SIMD exp, tanh,
-tan, arctan, arctan2 and arcsin differ from libm's in the last bit for a few % of arguments.
+20 cross-flow strips, numpy's complex product with its fused multiply-adds), so results agree to
+the bit but for libm ulps: numpy's SIMD exp, tanh, tan, arctan, arctan2 and arcsin differ from
+libm's in the last bit for a few % of arguments. Over a 60 s crash stop (6000 steps) those ulps
+stay below 1e-14 of each signal's scale (tests/client_plant/test_kernel_plant.py).
 
 Parameters: ``pack_params(PlantParams)`` gives one record per ship, dtype ``plant_dtype()``,
 with nested records ``hull``, ``rudder``, ``propeller``, ``shaftline``, ``pitch`` and

@@ -294,7 +294,7 @@ def test_steering_gear_matches_reference_to_the_bit(delta, order, dt):
 
 
 @st.composite
-def plant_states(draw: st.DrawFn, kind: str) -> P.PlantState:
+def plant_states(draw: st.DrawFn) -> P.PlantState:
     """Any state of one ship: ahead, astern, turning, shafts reversing, negative pitch, rudder over, latches set."""
     pair = lambda lo, hi: col(draw(floats(lo, hi)), draw(floats(lo, hi)))
     latch = lambda: col(draw(st.sampled_from([0.0, 1.0])), draw(st.sampled_from([0.0, 1.0])))
@@ -309,7 +309,9 @@ def plant_states(draw: st.DrawFn, kind: str) -> P.PlantState:
     return P.PlantState(
         nu=col(draw(floats(-8.0, 16.0)), draw(floats(-3.0, 3.0)), draw(floats(-0.05, 0.05))),
         eta=col(draw(floats(-5e3, 5e3)), draw(floats(-5e3, 5e3)), draw(floats(-7.0, 7.0))),
-        n=pair(-3.5, 4.0),  # to 4 rev/s: engine overspeed (cut-off, trip) for both kinds
+        # to 4 rev/s: engine overspeed (cut-off, trip) for both kinds; near 0: the shaft reversing
+        # through the smoothed Coulomb friction (0.01 rev/s)
+        n=col(*(draw(st.one_of(floats(-3.5, 4.0), floats(-0.03, 0.03))) for _ in range(2))),
         pitch_ratio=pair(-1.1, 1.5),
         rudder=pair(-0.7, 0.7),
         engine=engine,
@@ -360,7 +362,7 @@ def group_scale(rows: np.ndarray, groups: tuple[slice, ...]) -> np.ndarray:
 @settings(max_examples=80, deadline=None)
 @given(data=st.data(), kind=st.sampled_from(KINDS), dt=st.sampled_from([0.01, 0.05]))
 def test_plant_step_matches_reference_from_any_state(data, kind, dt):
-    state = data.draw(plant_states(kind))
+    state = data.draw(plant_states())
     inputs = data.draw(plant_inputs())
     p = reference(kind)
     new, out = P.step(dt, state, inputs, p)
@@ -378,7 +380,7 @@ def test_plant_step_matches_reference_from_any_state(data, kind, dt):
 @settings(max_examples=60, deadline=None)
 @given(data=st.data(), kind=st.sampled_from(KINDS))
 def test_measure_matches_coupling_measure_and_the_step_outputs(data, kind):
-    state = data.draw(plant_states(kind))
+    state = data.draw(plant_states())
     p = reference(kind)
     ref = coupling.measure(state, p)
     meas = np.empty(K.MEAS_SIZE)
@@ -466,7 +468,7 @@ def test_crash_stop_passes_the_overspeed_latches_and_reverses_the_shafts(crash_s
 @settings(max_examples=30, deadline=None)
 @given(data=st.data(), kind=st.sampled_from(KINDS))
 def test_state_round_trip_is_exact(data, kind):
-    state = data.draw(plant_states(kind))
+    state = data.draw(plant_states())
     back = K.unpack_state(K.pack_state(state))
     for f in fields(P.PlantState):
         if f.name == "engine":
