@@ -108,19 +108,19 @@ def test_section_lookup_is_the_reference_periodic_table_to_the_bit(alpha, kind):
 
 
 @EXAMPLES
-@given(beta=floats(-7.0, 7.0), pitch_ratio=floats(-1.2, 1.6))
-def test_open_water_coefficients_match_reference_over_the_whole_circle(beta, pitch_ratio):
-    ct, cq = prop_ref.open_water(col(beta), col(pitch_ratio), reference("diesel").propeller)
+@given(kind=st.sampled_from(KINDS), beta=floats(-7.0, 7.0), pitch_ratio=floats(-1.2, 1.6))
+def test_open_water_coefficients_match_reference_over_the_whole_circle(kind, beta, pitch_ratio):
+    ct, cq = prop_ref.open_water(col(beta), col(pitch_ratio), reference(kind).propeller)
     # CT*, CQ* are O(1): 1e-12 absolute where they pass through zero
-    close(K.open_water(beta, pitch_ratio, record("diesel", "propeller")), (ct[0, 0], cq[0, 0]), 1.0)
+    close(K.open_water(beta, pitch_ratio, record(kind, "propeller")), (ct[0, 0], cq[0, 0]), 1.0)
 
 
 @EXAMPLES
-@given(n=floats(-4.5, 4.5), va=floats(-12.0, 16.0), pitch_ratio=floats(-1.2, 1.6))
-def test_thrust_and_torque_match_reference_in_all_four_quadrants(n, va, pitch_ratio):
-    p = reference("diesel")
+@given(kind=st.sampled_from(KINDS), n=floats(-4.5, 4.5), va=floats(-12.0, 16.0), pitch_ratio=floats(-1.2, 1.6))
+def test_thrust_and_torque_match_reference_in_all_four_quadrants(kind, n, va, pitch_ratio):
+    p = reference(kind)
     thrust, torque = prop_ref.thrust_torque(col(n), col(va), col(pitch_ratio), p.propeller, p.rho)
-    t_k, q_k = K.thrust_torque(n, va, pitch_ratio, record("diesel", "propeller"), record("diesel")["rho"])
+    t_k, q_k = K.thrust_torque(n, va, pitch_ratio, record(kind, "propeller"), record(kind)["rho"])
     d = p.propeller.diameter[0, 0]
     force = 0.5 * p.rho[0, 0] * p.propeller.disc_area[0, 0] * (va**2 + (0.7 * np.pi * n * d) ** 2)
     close(t_k, thrust[0, 0], force)  # scale: 0.5 rho A0 Vr^2, the force of CT* = 1
@@ -148,42 +148,42 @@ velocities = {"u": floats(-12.0, 20.0), "v": floats(-4.0, 4.0), "r": floats(-0.0
 
 
 @EXAMPLES
-@given(u=floats(-25.0, 25.0))
-def test_resistance_is_the_reference_table_lookup_to_the_bit(u):
-    hull = reference("diesel").hull
-    assert K.resistance(u, record("diesel", "hull")) == resistance(np.array([u]), hull)[0]
+@given(kind=st.sampled_from(KINDS), u=floats(-25.0, 25.0))
+def test_resistance_is_the_reference_table_lookup_to_the_bit(kind, u):
+    hull = reference(kind).hull
+    assert K.resistance(u, record(kind, "hull")) == resistance(np.array([u]), hull)[0]
 
 
 @EXAMPLES
-@given(**velocities)
-def test_hull_forces_match_reference_to_the_bit(u, v, r):
-    forces = hull_forces(col(u, v, r), reference("diesel").hull)[0]
-    assert_array_equal(K.hull_forces(u, v, r, record("diesel", "hull")), forces)
+@given(kind=st.sampled_from(KINDS), **velocities)
+def test_hull_forces_match_reference_to_the_bit(kind, u, v, r):
+    forces = hull_forces(col(u, v, r), reference(kind).hull)[0]
+    assert_array_equal(K.hull_forces(u, v, r, record(kind, "hull")), forces)
 
 
 @EXAMPLES
-@given(**velocities)
-def test_wake_fraction_and_advance_speeds_match_reference(u, v, r):
-    hull = reference("diesel").hull
-    close(K.propeller_wake_fraction(u, v, r, record("diesel", "hull")), propeller_wake_fraction(col(u, v, r), hull)[0])
+@given(kind=st.sampled_from(KINDS), **velocities)
+def test_wake_fraction_and_advance_speeds_match_reference(kind, u, v, r):
+    hull = reference(kind).hull
+    close(K.propeller_wake_fraction(u, v, r, record(kind, "hull")), propeller_wake_fraction(col(u, v, r), hull)[0])
     va = motion_ref.advance_speeds(col(u, v, r), hull)[0]
-    close(K.advance_speeds(u, v, r, record("diesel", "hull")), va, abs(u) + abs(r) * hull.propeller_y[0])
+    close(K.advance_speeds(u, v, r, record(kind, "hull")), va, abs(u) + abs(r) * hull.propeller_y[0])
 
 
 @EXAMPLES
-@given(t_port=floats(-9e5, 9e5), t_stbd=floats(-9e5, 9e5))
-def test_propeller_forces_match_reference_to_the_bit(t_port, t_stbd):
-    forces = motion_ref.propeller_forces(col(t_port, t_stbd), reference("diesel").hull)[0]
-    assert_array_equal(K.propeller_forces(t_port, t_stbd, record("diesel", "hull")), forces)
+@given(kind=st.sampled_from(KINDS), t_port=floats(-9e5, 9e5), t_stbd=floats(-9e5, 9e5))
+def test_propeller_forces_match_reference_to_the_bit(kind, t_port, t_stbd):
+    forces = motion_ref.propeller_forces(col(t_port, t_stbd), reference(kind).hull)[0]
+    assert_array_equal(K.propeller_forces(t_port, t_stbd, record(kind, "hull")), forces)
 
 
 @EXAMPLES
-@given(
+@given(kind=st.sampled_from(KINDS), 
     va=floats(-12.0, 16.0), thrust=floats(-9e5, 9e5), v=floats(-4.0, 4.0), r=floats(-0.06, 0.06),
     delta=floats(-0.75, 0.75), side=st.sampled_from([0, 1]),
 )  # fmt: skip
-def test_rudder_inflow_and_forces_match_reference_on_each_side(va, thrust, v, r, delta, side):
-    p = reference("diesel")
+def test_rudder_inflow_and_forces_match_reference_on_each_side(kind, va, thrust, v, r, delta, side):
+    p = reference(kind)
     hull, rud = p.hull, p.rudder
     rho, d = hull.water_density[0], hull.propeller_diameter[0]
     sides = [0.0, 0.0]
@@ -191,12 +191,12 @@ def test_rudder_inflow_and_forces_match_reference_on_each_side(va, thrust, v, r,
     thrusts = [0.0, 0.0]
     thrusts[side] = thrust
     inflow = rudder_ref.rudder_inflow(col(*sides), col(*thrusts), col(v), col(r), rud, rho, d)
-    u_r, v_r = K.rudder_inflow(va, thrust, v, r, record("diesel", "rudder"), rho, d)
+    u_r, v_r = K.rudder_inflow(va, thrust, v, r, record(kind, "rudder"), rho, d)
     assert (u_r, v_r) == (inflow.u[0, side], inflow.v[0, side])  # sqrt only: to the bit
     angles = [0.0, 0.0]
     angles[side] = delta
     ref = rudder_ref.rudder_forces(col(*angles), inflow, rud, rho)
-    each = K.rudder_forces(delta, u_r, v_r, side, record("diesel", "rudder"), rho)
+    each = K.rudder_forces(delta, u_r, v_r, side, record(kind, "rudder"), rho)
     scale = 0.5 * rho * rud.area[0, 0] * (u_r**2 + v_r**2) * 2.0  # dynamic pressure times |C_N| <= 2
     lever = abs(rud.x[0, 0]) + rud.hull_force_factor[0, 0] * abs(rud.hull_force_x[0, 0]) + rud.y[0, 0]
     close([each[0], each[1], each[3]], [ref.x[0, side], ref.y[0, side], ref.normal_force[0, side]], scale)
@@ -205,21 +205,21 @@ def test_rudder_inflow_and_forces_match_reference_on_each_side(va, thrust, v, r,
 
 
 @EXAMPLES
-@given(alpha=floats(-3.2, 3.2))
-def test_normal_force_coefficient_matches_reference_through_the_stall(alpha):
-    ref = rudder_ref.normal_force_coefficient(col(alpha), reference("diesel").rudder)[0, 0]
-    close(K.normal_force_coefficient(alpha, record("diesel", "rudder")), ref, 1.0)
+@given(kind=st.sampled_from(KINDS), alpha=floats(-3.2, 3.2))
+def test_normal_force_coefficient_matches_reference_through_the_stall(kind, alpha):
+    ref = rudder_ref.normal_force_coefficient(col(alpha), reference(kind).rudder)[0, 0]
+    close(K.normal_force_coefficient(alpha, record(kind, "rudder")), ref, 1.0)
 
 
 @EXAMPLES
-@given(
+@given(kind=st.sampled_from(KINDS), 
     **velocities, psi=floats(-7.0, 7.0), t_port=floats(-9e5, 9e5), t_stbd=floats(-9e5, 9e5),
     delta_port=floats(-0.75, 0.75), delta_stbd=floats(-0.75, 0.75),
 )  # fmt: skip
-def test_motion_right_hand_side_matches_reference(u, v, r, psi, t_port, t_stbd, delta_port, delta_stbd):
-    hull, rud = reference("diesel").hull, reference("diesel").rudder
+def test_motion_right_hand_side_matches_reference(kind, u, v, r, psi, t_port, t_stbd, delta_port, delta_stbd):
+    hull, rud = reference(kind).hull, reference(kind).rudder
     nu_dot, eta_dot = motion_ref.rhs(col(u, v, r), col(0.0, 0.0, psi), col(t_port, t_stbd), col(delta_port, delta_stbd), hull, rud)
-    kernel = K.rhs(u, v, r, psi, t_port, t_stbd, delta_port, delta_stbd, record("diesel", "hull"), record("diesel", "rudder"))
+    kernel = K.rhs(u, v, r, psi, t_port, t_stbd, delta_port, delta_stbd, record(kind, "hull"), record(kind, "rudder"))
     # Scale of the accelerations: the largest force term over the mass (2e6 N is the order of the
     # hull's cross-flow and Coriolis terms in these ranges), times L for the yaw moment.
     forces = motion_ref.ship_forces(col(u, v, r), col(t_port, t_stbd), col(delta_port, delta_stbd), hull, rud)
@@ -237,15 +237,15 @@ def test_motion_right_hand_side_matches_reference(u, v, r, psi, t_port, t_stbd, 
 
 
 @EXAMPLES
-@given(
+@given(kind=st.sampled_from(KINDS), 
     u=floats(-1.5, 1.5), pitch_ratio=floats(-1.2, 1.6), n=floats(-4.5, 4.5), thrust=floats(-9e5, 9e5),
     dt=st.sampled_from([0.01, 0.05, 1.0]),
 )  # fmt: skip
-def test_pitch_rate_and_step_match_reference_with_negative_pitch_and_reversed_shafts(u, pitch_ratio, n, thrust, dt):
-    p = reference("diesel").pitch
+def test_pitch_rate_and_step_match_reference_with_negative_pitch_and_reversed_shafts(kind, u, pitch_ratio, n, thrust, dt):
+    p = reference(kind).pitch
     theta = np.arctan(pitch_ratio / (0.7 * np.pi))
     rate = pitch_ref.pitch_rate(col(u), col(theta), col(n), col(thrust), p)
-    theta_dot, load, stalled = K.pitch_rate(u, theta, n, thrust, record("diesel", "pitch"))
+    theta_dot, load, stalled = K.pitch_rate(u, theta, n, thrust, record(kind, "pitch"))
     # p_load scale: the loads' largest term over the yoke's lever, in Pa
     omega2 = (2 * np.pi * n) ** 2
     terms = max(
@@ -259,7 +259,7 @@ def test_pitch_rate_and_step_match_reference_with_negative_pitch_and_reversed_sh
     close(theta_dot, rate.theta_dot[0, 0], rate_scale)
     assert (stalled > 0.5) == bool(rate.stalled[0, 0]) or abs(rate.load_pressure[0, 0]) > 0.99 * p.supply_pressure[0, 0]
     new, _ = pitch_ref.step_pitch(dt, col(pitch_ratio), col(u), col(n), col(thrust), p)
-    close(K.step_pitch(dt, pitch_ratio, u, n, thrust, record("diesel", "pitch")), new[0, 0], 1.0)
+    close(K.step_pitch(dt, pitch_ratio, u, n, thrust, record(kind, "pitch")), new[0, 0], 1.0)
 
 
 @EXAMPLES
@@ -280,11 +280,11 @@ def test_shaft_torques_match_reference_through_shaft_reversal(qe, q_prop, n, kin
 
 
 @EXAMPLES
-@given(delta=floats(-0.8, 0.8), order=floats(-1.0, 1.0), dt=st.sampled_from([0.01, 0.5, 5.0]))
-def test_steering_gear_matches_reference_to_the_bit(delta, order, dt):
-    p = reference("diesel")
+@given(kind=st.sampled_from(KINDS), delta=floats(-0.8, 0.8), order=floats(-1.0, 1.0), dt=st.sampled_from([0.01, 0.5, 5.0]))
+def test_steering_gear_matches_reference_to_the_bit(kind, delta, order, dt):
+    p = reference(kind)
     ref = P._steer(dt, col(delta, delta), np.array([order]), p)
-    rec = record("diesel")
+    rec = record(kind)
     assert K.steer(dt, delta, order, rec["rudder_max"], rec["rudder_rate"]) == ref[0, 0]
 
 
