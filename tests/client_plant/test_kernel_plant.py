@@ -178,7 +178,8 @@ def test_propeller_forces_match_reference_to_the_bit(kind, t_port, t_stbd):
 
 
 @EXAMPLES
-@given(kind=st.sampled_from(KINDS), 
+@given(
+    kind=st.sampled_from(KINDS),
     va=floats(-12.0, 16.0), thrust=floats(-9e5, 9e5), v=floats(-4.0, 4.0), r=floats(-0.06, 0.06),
     delta=floats(-0.75, 0.75), side=st.sampled_from([0, 1]),
 )  # fmt: skip
@@ -212,7 +213,8 @@ def test_normal_force_coefficient_matches_reference_through_the_stall(kind, alph
 
 
 @EXAMPLES
-@given(kind=st.sampled_from(KINDS), 
+@given(
+    kind=st.sampled_from(KINDS),
     **velocities, psi=floats(-7.0, 7.0), t_port=floats(-9e5, 9e5), t_stbd=floats(-9e5, 9e5),
     delta_port=floats(-0.75, 0.75), delta_stbd=floats(-0.75, 0.75),
 )  # fmt: skip
@@ -237,7 +239,8 @@ def test_motion_right_hand_side_matches_reference(kind, u, v, r, psi, t_port, t_
 
 
 @EXAMPLES
-@given(kind=st.sampled_from(KINDS), 
+@given(
+    kind=st.sampled_from(KINDS),
     u=floats(-1.5, 1.5), pitch_ratio=floats(-1.2, 1.6), n=floats(-4.5, 4.5), thrust=floats(-9e5, 9e5),
     dt=st.sampled_from([0.01, 0.05, 1.0]),
 )  # fmt: skip
