@@ -282,10 +282,14 @@ def _gt_limit_ngg(nu, g):
 
 
 @numba.njit(cache=True)
-def _gt_torque(x, fuel, nu, g):
-    """Kernel of ``prime_mover._gt_torque``: QE = Q_rated g(N_gg) (k - (k - 1) nu), 0 flamed out (N m)."""
+def _gt_torque(power, fuel, nu, g):
+    """Kernel of ``prime_mover._gt_torque`` given g(N_gg): QE = Q_rated g (k - (k - 1) nu), 0 flamed out (N m).
+
+    Takes the gas power rather than N_gg so that the step, which needs g(N_gg) for phi_ss too,
+    evaluates the pow once (the same value: g is a pure function of N_gg).
+    """
     if fuel >= g.flameout_fuel * g.idle_fuel:
-        return g.rated_torque * _gt_gas_power(x, g) * _gt_line(nu, g)
+        return g.rated_torque * power * _gt_line(nu, g)
     return 0.0
 
 
@@ -293,8 +297,9 @@ def _gt_torque(x, fuel, nu, g):
 def _gt_kind(fuel, x, n, g, fuel_max):
     """Kernel of ``prime_mover._gt_kind``: the _Kind fields as a tuple, in its order."""
     nu = n / g.rated_speed
-    steady = _gt_steady_fuel(x, g)
-    torque = _gt_torque(x, fuel, nu, g)
+    power = _gt_gas_power(x, g)
+    steady = g.fuel_at_zero_power + (1.0 - g.fuel_at_zero_power) * power  # phi_ss(N_gg)
+    torque = _gt_torque(power, fuel, nu, g)
     flow = g.fuel_flow_rated * fuel
     u_hi = _minimum(_gt_steady_fuel(_gt_limit_ngg(nu, g), g), fuel_max)
     c_lo = _maximum(steady - g.decel_fuel_margin, g.idle_fuel)
@@ -314,7 +319,7 @@ def brake_torque(st, k, n_engine, p):
     fuel = st[k + PM_FUEL]
     if p.is_gas_turbine > 0.5:
         g = p.gas_turbine
-        return _gt_torque(st[k + PM_GAS_GENERATOR_SPEED], fuel, n_engine / g.rated_speed, g)
+        return _gt_torque(_gt_gas_power(st[k + PM_GAS_GENERATOR_SPEED], g), fuel, n_engine / g.rated_speed, g)
     d = p.diesel
     return _diesel_brake_torque(fuel, n_engine / d.rated_speed, d)
 

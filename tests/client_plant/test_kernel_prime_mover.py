@@ -36,7 +36,9 @@ def params(batch: str) -> pm.PrimeMoverParams:
     return pm.PrimeMoverParams.from_configs(CONFIGS[batch])
 
 
-@numba.njit(cache=True)
+# The drivers below are compiled afresh each session, not cached: numba's cache does not see
+# changes in functions of another file, so a cached driver would keep testing an old kernel.
+@numba.njit
 def _step_batch(dt, x, signal, n_engine, rec, out):
     """Both sides of every ship, the way the plant kernel calls the step (blocks side-major)."""
     for b in range(x.shape[0]):
@@ -46,7 +48,7 @@ def _step_batch(dt, x, signal, n_engine, rec, out):
                 out[b, i, j] = r[j]
 
 
-@numba.njit(cache=True)
+@numba.njit
 def _brake_batch(x, n_engine, rec, out):
     for b in range(x.shape[0]):
         for i in range(2):
@@ -75,7 +77,8 @@ def assert_outputs_equal(got: dict, ref: pm.PrimeMoverOutputs, p: pm.PrimeMoverP
             assert_array_equal(got[name], want, err_msg=f"{name} {where}")
         else:
             tol = atol.get(name, ATOL)
-            assert np.all(np.abs(got[name] - want) <= tol + RTOL * np.abs(want)), (name, where, got[name], want)
+            close = (np.abs(got[name] - want) <= tol + RTOL * np.abs(want)) | (np.isnan(got[name]) & np.isnan(want))
+            assert np.all(close), (name, where, got[name], want)
 
 
 def assert_states_equal(x: np.ndarray, ref: pm.PrimeMoverState, where: str = "") -> None:
@@ -244,6 +247,20 @@ def test_one_step_equals_the_reference_for_any_state_signal_and_speed(batch, dt,
 @given(dt=DT, sides=st.lists(SIDE, min_size=4, max_size=4))
 def test_one_step_of_a_mixed_batch_equals_the_reference_per_ship(dt, sides):
     check_single_step("mixed", dt, sides)
+
+
+def test_a_nan_signal_or_speed_propagates_as_in_the_reference():
+    """np.maximum / np.minimum pass a NaN on where Python's max / min would drop it: the kernel's
+    limiters must show a bad input the way the reference does, not hide it."""
+    p = params("mixed")
+    state = pm.PrimeMoverState.initial(p, (2, 2), 0.8 * p.rated_speed, 0.5 * p.rated_torque)
+    signal = np.array([[np.nan, 0.5], [np.nan, 0.5]])
+    speed = 0.8 * p.rated_speed * np.array([[1.0, np.nan]])
+    ref_state, ref_out = pm.step(0.01, state, signal, speed, p)
+    x, out = kernel_step(0.01, kpm.pack_prime_mover_state(state), signal, speed, kpm.pack_prime_mover(p))
+    assert np.isnan(ref_out.torque).any() and np.isnan(ref_state.fuel).all()  # the case is a real one
+    assert_outputs_equal(out, ref_out, p)
+    assert_states_equal(x, ref_state)
 
 
 @settings(max_examples=60, deadline=None)
