@@ -62,7 +62,8 @@ Kernels (``@njit(cache=True)``; ``p`` a record of the block's dtype)::
 
     mode_code(mode) -> int                                         blocks._mode_code
     move_toward(value, target, max_step) -> float                  blocks.move_toward
-    lookup_table(lever_pct, table) -> float                        blocks.lookup_table, table (21,)
+    lookup_table(lever_pct, table) -> float                        blocks.lookup_table, table (21,); NaN
+                                                                   at a NaN lever (the reference raises)
     nondecreasing_table_inverse(value, table, hint_pct) -> float   blocks.nondecreasing_table_inverse
 
     ramp_step(dt, st, k, p, target) -> y                           Ramp.step (returns the new output)
@@ -232,7 +233,9 @@ def move_toward(value: float, target: float, max_step: float) -> float:
 
 @njit
 def lookup_table(lever_pct: float, table: FloatArray) -> float:
-    """Kernel of ``blocks.lookup_table``: the 21-point lever table (21,) at ``lever_pct`` (%)."""
+    """Kernel of ``blocks.lookup_table``: the 21-point lever table (21,) at ``lever_pct`` (%); NaN at a NaN lever."""
+    if math.isnan(lever_pct):  # the reference raises IndexError here; an index from NaN would read anywhere
+        return math.nan
     lever = _clip(lever_pct, -100.0, 100.0)
     j = int(_clip(np.floor((lever + 100.0) / _LEVER_STEP_PCT), 0.0, 20.0))
     frac = (lever - _lever_point(j)) / _LEVER_STEP_PCT

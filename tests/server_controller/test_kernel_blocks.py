@@ -183,9 +183,17 @@ def test_table_inverse_matches_the_reference_on_the_ship_pitch_tables(j):
 def test_table_inverse_matches_the_reference_on_any_nondecreasing_table(table, frac, hint):
     values = inverse_values(table, frac)
     hints = np.append(HINTS, hint)
-    expected = nondecreasing_table_inverse(values[:, None], table, hints[None, :])
+    with np.errstate(over="ignore"):  # a subnormal rise overflows (v - y0) / rise to inf, clipped to 1: both do
+        expected = nondecreasing_table_inverse(values[:, None], table, hints[None, :])
     lever = np.array([[kb.nondecreasing_table_inverse(v, table, h) for h in hints] for v in values])
     assert_allclose(lever, expected, rtol=RTOL, atol=0.0)
+
+
+def test_lookup_table_gives_nan_at_a_nan_lever_where_the_reference_raises():
+    table = SHIP_TABLES[0]
+    assert np.isnan(kb.lookup_table(np.nan, table))
+    with pytest.raises(IndexError), np.errstate(invalid="ignore"):
+        lookup_table(np.nan, table)
 
 
 @FEW
