@@ -330,14 +330,19 @@ def test_controller_step_follows_the_reference_over_drawn_lever_programs(segment
 # --------------------------------------------------------------- single steps, drawn states
 
 @st.composite
-def controller_states(draw: st.DrawFn, qe_lim: float, qs_lim: float) -> np.ndarray:
-    """A state row of one ship with every slot drawn over a wide range (flags and codes valid)."""
+def controller_states(draw: st.DrawFn, qe_lim: float, qs_lim: float, lever_pct: float = 0.0) -> np.ndarray:
+    """A state row of one ship with every slot drawn over a wide range (flags and codes valid).
+
+    The ramps sit at ``lever_pct`` (clipped) half of the time, so that the hand-back conditions
+    (ramps at the lever, offsets zero) are met or missed by one slot at a time.
+    """
     x = np.empty(K.CTRL_STATE_SIZE)
     lever = st.one_of(st.sampled_from([-100.0, 100.0, 0.0, 50.0]), st.floats(-100.0, 100.0))
+    at_lever = st.one_of(st.just(float(np.clip(lever_pct, -100.0, 100.0))), lever)
     either_zero = lambda s: st.one_of(st.just(0.0), s)
     for i in range(2):
-        x[K.S_RAMP_N + i] = draw(lever)
-        x[K.S_RAMP_PHI + i] = draw(lever)
+        x[K.S_RAMP_N + i] = draw(at_lever)
+        x[K.S_RAMP_PHI + i] = draw(at_lever)
         kc = K.S_COMB + i * kb.COMBINATOR_STATE_SIZE
         x[kc + kb.COMBINATOR_MODE] = draw(st.sampled_from([0.0, 1.0]))
         x[kc + kb.COMBINATOR_O_N] = draw(either_zero(st.floats(-1.5, 1.5)))
@@ -390,9 +395,9 @@ def measurements(draw: st.DrawFn, qe_lim: float, qs_lim: float) -> np.ndarray:
 @given(data=st.data())
 def test_one_controller_step_from_a_drawn_state_equals_the_reference(config, data):
     qe_lim, qs_lim = config.limits.engine_torque_limit_nm, config.limits.shaft_torque_limit_nm
-    x = data.draw(controller_states(qe_lim, qs_lim))[None]
+    lever = data.draw(st.one_of(st.sampled_from([-100.0, 100.0]), LEVERS))
+    x = data.draw(controller_states(qe_lim, qs_lim, lever))[None]
     meas = data.draw(measurements(qe_lim, qs_lim))
-    lever = data.draw(LEVERS)
     mode = data.draw(st.sampled_from([0.0, 1.0, 0.49, 0.5]))
     dt = data.draw(st.sampled_from([DT, 0.01, 0.2]))
     ctrl = ShipController.from_configs([config])
@@ -402,6 +407,29 @@ def test_one_controller_step_from_a_drawn_state_equals_the_reference(config, dat
     K.controller_step(dt, lever, mode, meas, x[0], K.pack_params(ctrl.params)[0], out)
     assert_same_outputs(K.unpack_outputs(out[None]), want)
     assert_same_state(x, ctrl)
+
+
+@pytest.mark.parametrize("o_n", [0.0, 1e-3])
+@pytest.mark.parametrize("o_phi", [0.0, 1e-3])
+@pytest.mark.parametrize("ramp_phi", [-100.0, -99.0])
+def test_crash_stop_hands_back_in_phase_2_only_once_ramps_and_offsets_have_settled(o_n, o_phi, ramp_phi):
+    """One slot off the settled chain keeps the crash stop in force, in the kernel as in the reference."""
+    ctrl, p, x = start([DIESEL], -100.0, 0)
+    for i in range(2):
+        x[0, K.S_RAMP_PHI + i] = ramp_phi
+        kc = K.S_COMB + i * kb.COMBINATOR_STATE_SIZE
+        x[0, kc + kb.COMBINATOR_O_N], x[0, kc + kb.COMBINATOR_O_PHI] = o_n, o_phi
+        kcs = K.S_CRASH + i * K.CRASH_STATE_SIZE
+        x[0, kcs + K.CRASH_ACTIVE], x[0, kcs + K.CRASH_PHASE] = 1.0, 2.0
+    K.unpack_state(x, ctrl)
+    meas = np.array([2.0, 2.0, -0.8, -0.8, 4e4, 4e4, 3e5, 3e5, 13.0, 13.0])
+    want = ctrl.step(DT, [-100.0], [0], ShaftMeasurements(*(meas[None, k : k + 2] for k in range(0, K.MEAS_SIZE, 2))))
+    out = np.full(K.OUT_SIZE, np.nan)
+    K.controller_step(DT, -100.0, 0.0, meas, x[0], p[0], out)
+    assert_same_outputs(K.unpack_outputs(out[None]), want)
+    assert_same_state(x, ctrl)
+    settled = o_n == 0.0 and o_phi == 0.0 and ramp_phi == -100.0
+    assert_array_equal(want.logic, [[0, 0]] if settled else [[2, 2]])
 
 
 # ------------------------------------------------------------------------ pack / unpack
@@ -509,7 +537,7 @@ def _adaptive_params(kind: str, window: float, ki: float, kp: float, kd: float, 
 ADAPTIVE_STEPS = st.lists(
     st.tuples(
         LEVERS,
-        st.floats(0.5, 3.5),  # n (rev/s)
+        st.one_of(st.none(), st.floats(0.5, 3.5)),  # n (rev/s); None: exactly at the crash stop's n_th
         st.one_of(st.sampled_from([-0.07, -0.0700001, 1.4]), st.floats(-1.0, 1.5)),  # phi (P/D)
         st.floats(0.5, 3.5),  # n_sp in force (rev/s)
         st.floats(-1.0, 1.5),  # phi_sp in force (P/D)
@@ -537,7 +565,8 @@ def test_slam_start_step_equals_the_reference(steps, start, threshold, ramp, win
     p = K.pack_slam_start(prm)[0]
     x = K.pack_slam_start_state(ref)[0, 0].copy()
     n_max, design = 174.2 / 60.0, 1.4
-    for lever, n, phi, n_sp, _, _, on in steps:
+    for lever, n_drawn, phi, n_sp, _, _, on in steps:
+        n = 2.0 if n_drawn is None else n_drawn
         want = ref.step(DT, np.clip(lever, -100.0, 100.0), n, phi, n_sp, n_max, design, on)
         got = K.slam_start_step(DT, x, 0, p, np.clip(lever, -100.0, 100.0), n, phi, n_sp, n_max, design, on)
         names = ("active", "phase", "n_bar", "pitch_setpoint", "error", "triggered", "handed_back", "released")
@@ -559,7 +588,8 @@ def test_crash_stop_step_equals_the_reference(steps, start, threshold, window, k
     p = K.pack_crash_stop(prm)[0]
     x = K.pack_crash_stop_state(ref)[0, 0].copy()
     astern = -0.9
-    for lever, n, phi, _, phi_sp, settled, on in steps:
+    for lever, n_drawn, phi, _, phi_sp, settled, on in steps:
+        n = float(prm.threshold_speed[0, 0]) if n_drawn is None else n_drawn  # n = n_th: no idle, no decrement
         want = ref.step(DT, np.clip(lever, -100.0, 100.0), n, phi, phi_sp, astern, settled, on)
         got = K.crash_stop_step(DT, x, 0, p, np.clip(lever, -100.0, 100.0), n, phi, phi_sp, astern, settled, on)
         names = ("active", "phase", "pitch_setpoint", "idle", "error", "triggered", "handed_back", "released")
@@ -592,6 +622,20 @@ def test_lever_trigger_step_equals_the_reference(levers, start, direction, thres
         assert K.lever_trigger_at_stop(p, lv) == bool(ref.at_stop(lv)[0, 0])
         assert K.lever_trigger_step(dt, x, 0, p, lv) == bool(ref.step(dt, lv)[0, 0])
         assert_array_equal(x, K.pack_lever_trigger_state(ref)[0, 0])
+
+
+@pytest.mark.parametrize("window", [1.0 - 1e-6, 1.0 - 2e-6])
+def test_lever_trigger_window_bound_is_inclusive_as_in_the_reference(window):
+    """Arrival exactly max(window, dt) + slack after the last sample below the threshold fires (<=, not <)."""
+    prm = LeverTriggerParams(np.full((1, 1), 1.0), np.full((1, 1), 70.0), np.full((1, 1), window))
+    ref = LeverTrigger(prm, (1, 1))
+    p, x = K.pack_lever_trigger(prm)[0], K.pack_lever_trigger_state(ref)[0, 0].copy()
+    fired = []
+    for lever in (60.0, 80.0, 100.0):  # dt = 0.5 s: since = 1.0 s exactly at the arrival
+        want = bool(ref.step(0.5, lever)[0, 0])
+        assert K.lever_trigger_step(0.5, x, 0, p, lever) == want
+        fired.append(want)
+    assert fired == [False, False, window + 1e-6 >= 1.0]
 
 
 def test_adaptive_state_round_trips_keep_the_reference_dtypes():
