@@ -10,7 +10,7 @@ reference, so the results agree to the last bit but for libm ulps in exp (deriva
 The reference's sides are independent elementwise arrays (its two aggregate ``np.any`` tests only
 skip work that would change nothing), so the kernel runs the sides one after the other.
 
-Parameters: ``pack_params(ShaftlineParams)`` gives one record per ship, dtype ``params_dtype()``,
+Parameters: ``pack_params(ShaftlineParams)`` gives one record per ship, dtype ``params_dtype(params)``,
 with the ``ShaftlineParams`` field names; the blocks' parameters are the block module's records,
 the adaptive logics' are ``slam_start_dtype()`` / ``crash_stop_dtype()`` (each with a nested
 ``trigger`` and ``pid`` record). ``feedforward`` and ``adaptive`` are bool fields.
