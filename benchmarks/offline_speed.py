@@ -1,39 +1,106 @@
-"""Offline speed: simulated seconds per wall second of a crash stop, one ship and a batch.
+"""Offline speed: simulated seconds per wall second of crash stops, one ship and a batch of variants.
 
-Prints its figures and merges them into benchmarks/results.json. Not a test: the numbers
-depend on the machine and its load. Run: python benchmarks/offline_speed.py [--batch 200]
+Three figures, all through ``offline.manoeuvres.run_manoeuvres``:
+
+- one crash stop: the marginal cost of a simulated second (start-up excluded), from two runs of
+  different length, ``(T_long - T_short) / (wall_long - wall_short)``, compiled and numpy;
+- a batch: a sweep of ``--batch`` crash-stop variants (the crash-stop threshold n_th over a
+  range, standard and adaptive logic alternating), its simulated seconds (each variant's own
+  record, to where it ended) per wall second, the whole call included;
+- agreement: variants of the batch run alone must give the batch's KPIs exactly, and the
+  compiled run the numpy reference's KPIs to within rounding.
+
+The kernels are compiled (or loaded from numba's cache) by a warm-up run first. Prints its
+figures and merges them into benchmarks/results.json. Not a test: the numbers depend on the
+machine and its load. Run: python benchmarks/offline_speed.py [--batch 200] [--duration 120]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
+import numpy as np
 from _common import record, stamp
-from offline.manoeuvres import crash_stop, run_manoeuvres
-from offline.shipfile import load_ship
+from offline.manoeuvres import ManoeuvreResult, crash_stop, run_manoeuvres
+from offline.shipfile import ShipFile, load_ship
+from server_controller.config import AutomationConfig, set_by_dotted_name
+
+_SHORT_S, _LONG_S = 10.0, 60.0  # the two single runs of the marginal cost (s)
+_CHECKED = 5  # batch variants also run alone
 
 
-
-def _speed(batch: int, duration_s: float) -> dict[str, float]:
-    ship = load_ship()
+def _timed(ship: ShipFile, automations: list[AutomationConfig], duration_s: float, compiled: bool) -> tuple[float, list[ManoeuvreResult]]:
+    plants = [ship.plant] * len(automations)
+    m = crash_stop(max_duration_s=duration_s)
     start = time.perf_counter()
-    results = run_manoeuvres([ship.plant] * batch, [ship.automation] * batch, [crash_stop(max_duration_s=duration_s)] * batch)
-    wall = time.perf_counter() - start
-    simulated = sum(float(r.series.time_s[-1] - r.series.time_s[0]) for r in results)
-    return {"batch": batch, "wall_s": wall, "simulated_s": simulated, "sim_s_per_wall_s": simulated / wall}
+    results = run_manoeuvres(plants, automations, [m] * len(automations), compiled=compiled)
+    return time.perf_counter() - start, results
+
+
+def _simulated(results: list[ManoeuvreResult]) -> float:
+    return sum(float(r.series.time_s[-1] - r.series.time_s[0]) for r in results)
+
+
+def _marginal(ship: ShipFile, compiled: bool) -> dict[str, float]:
+    """Simulated s per wall s of one crash stop beyond its start-up."""
+    w_short, r_short = _timed(ship, [ship.automation], _SHORT_S, compiled)
+    w_long, r_long = _timed(ship, [ship.automation], _LONG_S, compiled)
+    extra = _simulated(r_long) - _simulated(r_short)
+    return {"wall_short_s": w_short, "wall_long_s": w_long, "marginal_sim_s_per_wall_s": extra / (w_long - w_short),
+            "whole_run_sim_s_per_wall_s": _simulated(r_long) / w_long}
+
+
+def _sweep(ship: ShipFile, batch: int) -> list[AutomationConfig]:
+    """``batch`` variants: n_th from 40 % to 160 % of the ship's, standard and adaptive alternating."""
+    base = float(ship.automation.crash_stop.threshold_rpm)
+    out = []
+    for k in range(batch):
+        a = set_by_dotted_name(ship.automation, "crash_stop.threshold_rpm", base * (0.4 + 1.2 * k / max(batch - 1, 1)))
+        out.append(a.model_copy(update={"adaptive": k % 2 == 1}))
+    return out
+
+
+def _kpi_difference(a: ManoeuvreResult, b: ManoeuvreResult) -> float:
+    """Largest relative difference of two runs' KPIs (0 when equal; not-reached on both counts as equal)."""
+    worst = 0.0
+    for k, x in a.kpis.items():
+        y = b.kpis[k]
+        if not (math.isfinite(x) or math.isfinite(y)):
+            continue
+        worst = max(worst, abs(x - y) / max(abs(x), abs(y), 1e-12))
+    return worst
 
 
 def main() -> None:
-    """Measure one crash stop and a batch, print and record the figures."""
+    """Measure one crash stop and a batch, check their agreement, print and record the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=200)
-    parser.add_argument("--duration", type=float, default=120.0, help="simulated seconds per run")
+    parser.add_argument("--duration", type=float, default=120.0, help="longest simulated seconds per batch variant")
     args = parser.parse_args()
-    figures = {"single": _speed(1, args.duration), "batch": _speed(args.batch, args.duration)}
-    for name, f in figures.items():
-        print(f"{name:6s} B={f['batch']:4d}: {f['simulated_s']:9.0f} simulated s in {f['wall_s']:6.1f} s wall"
-              f" = {f['sim_s_per_wall_s']:8.0f} simulated s per wall s")
+    ship = load_ship()
+    _timed(ship, [ship.automation], 1.0, True)  # compile or load the kernels
+    single = {"compiled": _marginal(ship, True), "numpy": _marginal(ship, False)}
+    variants = _sweep(ship, args.batch)
+    wall, results = _timed(ship, variants, args.duration, True)
+    simulated = _simulated(results)
+    picks = np.linspace(0, args.batch - 1, _CHECKED).round().astype(int)
+    alone = [_timed(ship, [variants[i]], args.duration, True)[1][0] for i in picks]
+    batch_vs_alone = max(_kpi_difference(results[i], r) for i, r in zip(picks, alone, strict=True))
+    reference = _timed(ship, [variants[picks[-1]]], args.duration, False)[1][0]
+    compiled_vs_numpy = _kpi_difference(alone[-1], reference)
+    figures = {
+        "single": single,
+        "batch": {"batch": args.batch, "wall_s": wall, "simulated_s": simulated, "sim_s_per_wall_s": simulated / wall},
+        "agreement": {"batch_vs_alone_kpi_rel": batch_vs_alone, "compiled_vs_numpy_kpi_rel": compiled_vs_numpy},
+    }
+    for name, f in single.items():
+        print(f"one crash stop, {name:8s}: {f['marginal_sim_s_per_wall_s']:8.0f}x real time beyond start-up"
+              f" ({f['whole_run_sim_s_per_wall_s']:.0f}x for the whole {_LONG_S:.0f} s call)")
+    print(f"batch of {args.batch}: {simulated:9.0f} simulated s in {wall:6.2f} s wall = {simulated / wall:8.0f} simulated s per wall s")
+    print(f"KPIs: batch against alone, largest relative difference {batch_vs_alone:.2e};"
+          f" compiled against numpy {compiled_vs_numpy:.2e}")
     record("offline_speed", {**stamp(f"python benchmarks/offline_speed.py --batch {args.batch} --duration {args.duration:g}"), **figures})
 
 

@@ -346,6 +346,7 @@ def run_manoeuvres(
     progress: Callable[[float], None] | None = None,
     progress_every_s: float = 1.0,
     stop: Callable[[References], StopCriterion] | None = None,
+    compiled: bool = True,
 ) -> list[ManoeuvreResult]:
     """Run B variants in one batch until each has ended; one result per variant, in order.
 
@@ -359,11 +360,19 @@ def run_manoeuvres(
         progress_every_s: simulated time between two progress calls (s).
         stop: makes, from the variants' references, a further per-variant stop criterion; a
             variant it ends first is ``ended_by`` "decided", its record cut there.
+        compiled: step through the compiled kernels (``offline.compiled``, the default, tens
+            of times faster) or through the numpy reference models (``offline.coupling.run``);
+            both give the same series to within rounding.
     """
     system, program, end, refs = prepare(plants, automations, manoeuvres, criteria)
     duration = max(m.max_duration_s for m in manoeuvres)
     either = _EitherEnd(end, stop(refs)) if stop is not None else None
-    series = run(system, program, duration, either or end, sample_interval_s, progress, progress_every_s)
+    runner = run
+    if compiled:
+        from offline.compiled import run_compiled  # numba's import and the kernels' load only where used
+
+        runner = run_compiled
+    series = runner(system, program, duration, either or end, sample_interval_s, progress, progress_every_s)
     results = []
     for b, m in enumerate(manoeuvres):
         one, r = series.variant(b), _one(refs, b)

@@ -1,0 +1,131 @@
+"""The compiled coupled run against the numpy reference run, and a batch against its variants alone."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from client_plant import kernel as plant_kernel
+from offline.compiled import PARALLEL_FROM_BATCH, run_compiled
+from offline.coupling import run
+from offline.manoeuvres import ManoeuvreResult, crash_stop, prepare, run_manoeuvres, slam_start
+from offline.shipfile import load_ship
+from server_controller import kernel as ctrl_kernel
+
+SHIPS = Path(__file__).resolve().parents[2] / "ships"
+
+
+def _same_series(a: ManoeuvreResult, b: ManoeuvreResult, rtol: float) -> None:
+    """Two results with the same samples, end and KPIs, floats to ``rtol``."""
+    assert a.ended_by == b.ended_by
+    sa, sb = a.series, b.series
+    np.testing.assert_array_equal(sa.time_s, sb.time_s)
+    for group in ("plant", "controller"):
+        ga, gb = getattr(sa, group), getattr(sb, group)
+        for f in fields(ga):
+            x, y = getattr(ga, f.name), getattr(gb, f.name)
+            assert x.dtype == y.dtype, f"{group}.{f.name}"
+            if x.dtype.kind == "f":
+                scale = max(float(np.max(np.abs(y))), 1e-300)
+                np.testing.assert_allclose(x, y, rtol=rtol, atol=rtol * scale, err_msg=f"{group}.{f.name}")
+            else:
+                np.testing.assert_array_equal(x, y, err_msg=f"{group}.{f.name}")
+    assert a.kpis.keys() == b.kpis.keys()
+    for k in a.kpis:
+        np.testing.assert_allclose(a.kpis[k], b.kpis[k], rtol=max(rtol, 1e-9), err_msg=k)
+
+
+@pytest.mark.parametrize("ship_file", ["frigate.toml", "frigate_gt.toml"])
+@pytest.mark.parametrize("adaptive", [False, True])
+@pytest.mark.parametrize("kind", ["crash-stop", "slam-start"])
+def test_compiled_run_gives_the_reference_run_to_rounding(ship_file: str, adaptive: bool, kind: str) -> None:
+    ship = load_ship(SHIPS / ship_file)
+    automation = ship.automation.model_copy(update={"adaptive": adaptive})
+    m = crash_stop(max_duration_s=30.0) if kind == "crash-stop" else slam_start(max_duration_s=30.0)
+    (fast,) = run_manoeuvres([ship.plant], [automation], [m], compiled=True)
+    (slow,) = run_manoeuvres([ship.plant], [automation], [m], compiled=False)
+    # The kernels do the reference's arithmetic in the same order; only libm's exp, sin, cos and
+    # atan may round differently from numpy's, by an ulp, and a 30 s run carries that to ~1e-9.
+    _same_series(fast, slow, rtol=1e-7)
+
+
+def test_a_batch_gives_each_variant_exactly_what_it_gives_alone() -> None:
+    ship = load_ship()
+    batch = PARALLEL_FROM_BATCH + 2  # stepped on threads
+    thresholds = np.linspace(60.0, 200.0, batch)
+    automations = [
+        ship.automation.model_copy(
+            update={"adaptive": k % 2 == 0, "crash_stop": ship.automation.crash_stop.model_copy(update={"threshold_rpm": float(t)})}
+        )
+        for k, t in enumerate(thresholds)
+    ]
+    m = crash_stop(max_duration_s=25.0)
+    together = run_manoeuvres([ship.plant] * batch, automations, [m] * batch)
+    for k in (0, 3, batch - 1):
+        (alone,) = run_manoeuvres([ship.plant], [automations[k]], [m])
+        _same_series(together[k], alone, rtol=0.0)
+
+
+def test_every_plant_step_is_recorded_as_the_reference_records_it() -> None:
+    ship = load_ship()
+    m = crash_stop(max_duration_s=3.0)
+    (fast,) = run_manoeuvres([ship.plant], [ship.automation], [m], sample_interval_s=ship.plant.step)
+    (slow,) = run_manoeuvres([ship.plant], [ship.automation], [m], sample_interval_s=ship.plant.step, compiled=False)
+    assert fast.series.time_s.size == slow.series.time_s.size > 250
+    _same_series(fast, slow, rtol=1e-9)
+
+
+class _StopAt:
+    """A caller's criterion: every variant decided at a given time."""
+
+    def __init__(self, at_s: float) -> None:
+        self.at_s = at_s
+
+    def update(self, time_s: float, lever_pct: np.ndarray, plant: object, controller: object) -> np.ndarray:
+        """True for every variant from ``at_s`` on."""
+        return np.full(lever_pct.shape, time_s >= self.at_s)
+
+
+def test_a_callers_stop_criterion_ends_the_compiled_run_where_it_ends_the_reference() -> None:
+    ship = load_ship()
+    m = crash_stop(max_duration_s=30.0)
+    (fast,) = run_manoeuvres([ship.plant], [ship.automation], [m], stop=lambda refs: _StopAt(4.0))
+    (slow,) = run_manoeuvres([ship.plant], [ship.automation], [m], stop=lambda refs: _StopAt(4.0), compiled=False)
+    assert fast.ended_by == "decided"
+    assert fast.series.time_s[-1] == pytest.approx(4.0)
+    _same_series(fast, slow, rtol=1e-9)
+
+
+def test_the_system_is_left_where_the_compiled_run_stopped() -> None:
+    ship = load_ship()
+    m = crash_stop(max_duration_s=5.0)
+    fast_system, program, _, _ = prepare([ship.plant], [ship.automation], [m])
+    slow_system, _, _, _ = prepare([ship.plant], [ship.automation], [m])
+    run_compiled(fast_system, program, 5.0)
+    run(slow_system, program, 5.0)
+    assert fast_system.plant_steps == slow_system.plant_steps
+    for system in (fast_system, slow_system):  # both go on with the reference step
+        system.cycle(np.array([-100.0]), np.array([0.0]), np.array([0.0]))
+    np.testing.assert_allclose(
+        plant_kernel.pack_state(fast_system.state), plant_kernel.pack_state(slow_system.state), rtol=1e-9, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        ctrl_kernel.pack_state(fast_system.controller), ctrl_kernel.pack_state(slow_system.controller), rtol=1e-9,
+        atol=1e-12,
+    )
+
+
+def test_the_plant_and_controller_kernels_agree_on_the_measurement_layout() -> None:
+    for name in ("M_SHAFT_SPEED", "M_PITCH", "M_ENGINE_TORQUE", "M_SHAFT_TORQUE", "M_ENGINE_SPEED", "MEAS_SIZE"):
+        assert getattr(plant_kernel, name) == getattr(ctrl_kernel, name), name
+
+
+def test_the_compiled_run_refuses_a_controller_it_has_no_kernel_for() -> None:
+    ship = load_ship()
+    system, program, _, _ = prepare([ship.plant], [ship.automation], [crash_stop(max_duration_s=1.0)])
+    system.controller = object()  # type: ignore[assignment]
+    with pytest.raises(TypeError, match="ShipController"):
+        run_compiled(system, program, 1.0)
