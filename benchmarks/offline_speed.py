@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 from _common import record, stamp
+from offline.compiled import PARALLEL_FROM_BATCH
 from offline.manoeuvres import ManoeuvreResult, crash_stop, run_manoeuvres
 from offline.shipfile import ShipFile, load_ship
 from server_controller.config import AutomationConfig, set_by_dotted_name
@@ -80,7 +81,8 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=120.0, help="longest simulated seconds per batch variant")
     args = parser.parse_args()
     ship = load_ship()
-    _timed(ship, [ship.automation], 1.0, True)  # compile or load the kernels
+    for warm_up in (1, PARALLEL_FROM_BATCH):  # compile or load the kernels, serial and threaded
+        _timed(ship, [ship.automation] * warm_up, 1.0, True)
     single = {"compiled": _marginal(ship, True), "numpy": _marginal(ship, False)}
     variants = _sweep(ship, args.batch)
     wall, results = _timed(ship, variants, args.duration, True)

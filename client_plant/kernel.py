@@ -121,6 +121,7 @@ __all__ = [
     "hull_forces",
     "normal_force_coefficient",
     "open_water",
+    "output_field",
     "pack_params",
     "pack_state",
     "pitch_rate",
@@ -193,6 +194,7 @@ _OUTPUT_LAYOUT = (
     ("nu", O_NU, 3), ("eta", O_ETA, 3), ("time", O_TIME, 1),
 )  # fmt: skip
 _FLAGS = ("governor_limit", "overspeed_cutoff", "tripped")
+_OUTPUT_SLOTS = {name: (first, size) for name, first, size in _OUTPUT_LAYOUT}
 
 # The reference's constants, read from the reference modules so that a change there reaches here.
 _LEVER = _propeller._LEVER  # 0.35: 0.7R over D, the lever of the tangential force
@@ -304,14 +306,28 @@ def unpack_state(x: np.ndarray) -> P.PlantState:
     )
 
 
-def unpack_outputs(rows: np.ndarray) -> P.PlantOutputs:
-    """The ``client_plant.plant.PlantOutputs`` of output rows (..., B, OUT_SIZE): fields (..., B, 2|3) or (..., B)."""
+def output_field(rows: np.ndarray, name: str, copy: bool = True) -> np.ndarray:
+    """One ``PlantOutputs`` field of output rows (..., B, OUT_SIZE), as ``unpack_outputs`` gives it.
+
+    With ``copy`` false a float field is a view into ``rows`` (the flags are always new arrays).
+
+    Raises:
+        KeyError: ``name`` is not a ``PlantOutputs`` field.
+    """
+    first, size = _OUTPUT_SLOTS[name]
+    block = rows[..., first] if size == 1 else rows[..., first : first + size]
+    if name in _FLAGS:
+        return block > 0.5
+    return block.copy() if copy else block
+
+
+def unpack_outputs(rows: np.ndarray, copy: bool = True) -> P.PlantOutputs:
+    """The ``client_plant.plant.PlantOutputs`` of output rows (..., B, OUT_SIZE): fields (..., B, 2|3) or (..., B).
+
+    With ``copy`` false the float fields are views into ``rows``.
+    """
     rows = np.asarray(rows, dtype=np.float64)
-    values = {}
-    for name, first, size in _OUTPUT_LAYOUT:
-        block = rows[..., first] if size == 1 else rows[..., first : first + size]
-        values[name] = block > 0.5 if name in _FLAGS else block.copy()
-    return P.PlantOutputs(**values)
+    return P.PlantOutputs(**{name: output_field(rows, name, copy) for name, _, _ in _OUTPUT_LAYOUT})
 
 
 # ----------------------------------------------------------------------------------------------

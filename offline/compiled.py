@@ -63,22 +63,24 @@ def _ship_cycle(
 def _cycle_serial(
     dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
-    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
+    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
 ) -> None:
-    """One controller cycle of every ship, on this thread."""
+    """One controller cycle of every ship still running, on this thread."""
     for b in range(xp.shape[0]):
-        _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
+        if running[b]:
+            _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
 
 @numba.njit(cache=True, parallel=True)
 def _cycle_parallel(
     dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
-    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
+    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
 ) -> None:
-    """One controller cycle of every ship, the ships shared among numba's threads."""
+    """One controller cycle of every ship still running, the ships shared among numba's threads."""
     for b in numba.prange(xp.shape[0]):
-        _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
+        if running[b]:
+            _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
 
 @dataclass
@@ -113,6 +115,23 @@ def _ship_controller(system: CoupledSystem) -> ShipController:
     if not isinstance(system.controller, ShipController):
         raise TypeError(f"the compiled run needs a ShipController, got {type(system.controller).__name__}")
     return system.controller
+
+
+class _Sampled:
+    """A sample's outputs read field by field off the kernel's rows, as a stop criterion asks for them.
+
+    Stands in for ``PlantOutputs`` or ``ShaftlineOutputs`` (same attribute names, same arrays):
+    a criterion reads a few fields a cycle, so the rest is never unpacked.
+    """
+
+    def __init__(self, rows: np.ndarray, field: Callable[[np.ndarray, str], np.ndarray]) -> None:
+        self._rows, self._field = rows, field
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        try:
+            return self._field(self._rows, name)
+        except KeyError:
+            raise AttributeError(name) from None
 
 
 class _Record:
@@ -174,6 +193,10 @@ def run_compiled(
 ) -> TimeSeries:
     """``offline.coupling.run`` through the kernels: same arguments, same samples, same end.
 
+    One difference, invisible in the result: a variant whose stop criterion has held is not
+    stepped any further (``run`` steps it on and cuts its rows), so the state left in
+    ``system`` for it is the state one cycle after its end.
+
     Raises:
         TypeError: the system's controller is not a ``ShipController``.
     """
@@ -186,6 +209,9 @@ def run_compiled(
     buf = _Buffers.of(system)
     step_all = _cycle_parallel if batch >= PARALLEL_FROM_BATCH else _cycle_serial
     done = np.zeros(batch, dtype=bool)
+    running = np.ones(batch, dtype=bool)
+    plant_sample = _Sampled(buf.plant_out[0], plant_kernel.output_field)
+    ctrl_sample = _Sampled(buf.ctrl_out, ctrl_kernel.output_field)
     end_index = np.zeros(batch, dtype=np.int64)
     rec = _Record(batch)
     start = system.plant_steps
@@ -196,15 +222,17 @@ def run_compiled(
         col = program.column(t)
         lever, mode = program.lever_pct[:, col], program.mode
         step_all(dt_c, dt, lever, mode, program.rudder_rad[:, col], buf.xp, buf.xc, buf.pp, buf.pc,
-                 buf.meas, buf.ctrl_out, buf.plant_out)
+                 buf.meas, buf.ctrl_out, buf.plant_out, running)
         steps += m
         if first % every == 0:
             rec.append(first * dt, lever, mode, buf.plant_out[0], buf.ctrl_out)
         if stop is not None:
-            sampled = plant_kernel.unpack_outputs(buf.plant_out[0])
-            newly = stop.update(t, lever, sampled, ctrl_kernel.unpack_outputs(buf.ctrl_out)) & ~done
+            newly = stop.update(t, lever, plant_sample, ctrl_sample) & ~done
             end_index = np.where(newly, rec.samples - 1, end_index)
             done = done | newly
+            # A variant's record ends at or before this cycle's start and its later rows are
+            # cut, so an ended variant needs no more steps (the reference steps it on regardless).
+            running = ~done
         if k == cycles or np.all(done):
             break
         for j in range(1, m):
@@ -218,8 +246,8 @@ def run_compiled(
         time_s=data["time"],
         lever_pct=data["lever"],
         mode=data["mode"],
-        plant=plant_kernel.unpack_outputs(data["plant"]),
-        controller=ctrl_kernel.unpack_outputs(data["controller"]),
+        plant=plant_kernel.unpack_outputs(data["plant"], copy=False),  # views of the record, made for them
+        controller=ctrl_kernel.unpack_outputs(data["controller"], copy=False),
         end_index=np.where(done, end_index, rec.samples - 1),
         stopped=done,
     )

@@ -148,6 +148,7 @@ __all__ = [
     "lever_trigger_at_stop",
     "lever_trigger_dtype",
     "lever_trigger_step",
+    "output_field",
     "pack_crash_stop",
     "pack_crash_stop_state",
     "pack_lever_trigger",
@@ -234,6 +235,7 @@ OUT_SIZE = 2 * len(OUTPUT_FIELDS)
 
 _INT_OUTPUTS = ("selected", "logic", "logic_phase")
 _BOOL_OUTPUTS = ("idle_forced",)
+_OUTPUT_INDEX = {name: j for j, name in enumerate(OUTPUT_FIELDS)}
 
 
 def _check_output_offsets() -> None:
@@ -747,16 +749,27 @@ def unpack_state(x: npt.ArrayLike, ctrl: ShipController) -> None:
     sl._phi_ref = a[:, S_PHI_REF : S_PHI_REF + N_SIDES].copy()
 
 
-def unpack_outputs(rows: npt.ArrayLike) -> ShaftlineOutputs:
-    """``ShaftlineOutputs`` from output rows (..., B, OUT_SIZE): fields (..., B, 2), int64 / bool restored."""
+def output_field(rows: np.ndarray, name: str, copy: bool = True) -> np.ndarray:
+    """One ``ShaftlineOutputs`` field of output rows (..., B, OUT_SIZE), as ``unpack_outputs`` gives it.
+
+    With ``copy`` false a float field is a view into ``rows`` (int and bool fields are always new).
+
+    Raises:
+        KeyError: ``name`` is not a ``ShaftlineOutputs`` field.
+    """
+    j = _OUTPUT_INDEX[name]
+    v = rows[..., 2 * j : 2 * j + 2]
+    if name in _INT_OUTPUTS:
+        return v.astype(np.int64)
+    if name in _BOOL_OUTPUTS:
+        return v != 0.0
+    return v.copy() if copy else v
+
+
+def unpack_outputs(rows: npt.ArrayLike, copy: bool = True) -> ShaftlineOutputs:
+    """``ShaftlineOutputs`` from output rows (..., B, OUT_SIZE): fields (..., B, 2), int64 / bool restored.
+
+    With ``copy`` false the float fields are views into ``rows``.
+    """
     a = np.asarray(rows, dtype=np.float64)
-    values = {}
-    for j, name in enumerate(OUTPUT_FIELDS):
-        v = a[..., 2 * j : 2 * j + 2]
-        if name in _INT_OUTPUTS:
-            values[name] = v.astype(np.int64)
-        elif name in _BOOL_OUTPUTS:
-            values[name] = v != 0.0
-        else:
-            values[name] = v.copy()
-    return ShaftlineOutputs(**values)
+    return ShaftlineOutputs(**{name: output_field(a, name, copy) for name in OUTPUT_FIELDS})
