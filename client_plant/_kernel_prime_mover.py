@@ -74,10 +74,19 @@ _REV = 2.0 * np.pi  # rad per revolution, the reference's constant
 _FRICTION_SMOOTHING = pm._FRICTION_SMOOTHING  # one value for both, so a change there reaches here
 
 
+_DECAYS = ("boost_decay", "valve_decay", "gg_decay", "gg_rundown_decay")  # exp(-step / tau) of the fixed lags
+
+
 def prime_mover_dtype() -> np.dtype:
-    """Record dtype of one ship's ``client_plant.prime_mover.PrimeMoverParams`` (float64 fields)."""
+    """Record dtype of one ship's ``client_plant.prime_mover.PrimeMoverParams`` (float64 fields).
+
+    Besides the reference's fields, ``decay_step`` and the ``_DECAYS``: the factors
+    exp(-dt / tau) of the lags whose time constant is fixed, taken once for the plant's step
+    dt = ``decay_step`` (0 where none was given); a step of another dt computes them afresh.
+    """
     groups = [(name, np.dtype([(f.name, np.float64) for f in fields(cls)])) for name, cls in _GROUPS]
-    return np.dtype([(name, np.float64) for name in _TOP_FIELDS] + groups)
+    decays = [(name, np.float64) for name in ("decay_step", *_DECAYS)]
+    return np.dtype([(name, np.float64) for name in _TOP_FIELDS] + groups + decays)
 
 
 PRIME_MOVER_DTYPE = prime_mover_dtype()
@@ -88,8 +97,8 @@ def _per_ship(value: np.ndarray, batch: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=np.float64), (batch, 1))[:, 0]
 
 
-def pack_prime_mover(p: pm.PrimeMoverParams) -> np.ndarray:
-    """Records (B,) of ``client_plant.prime_mover.PrimeMoverParams`` for the kernels."""
+def pack_prime_mover(p: pm.PrimeMoverParams, step: float = 0.0) -> np.ndarray:
+    """Records (B,) of ``client_plant.prime_mover.PrimeMoverParams`` for the kernels, decays for ``step`` (s) if > 0."""
     batch = int(np.asarray(p.is_gas_turbine).shape[0])
     rec = np.zeros(batch, dtype=PRIME_MOVER_DTYPE)
     for name in _TOP_FIELDS:
@@ -98,6 +107,12 @@ def pack_prime_mover(p: pm.PrimeMoverParams) -> np.ndarray:
         values = getattr(p, group)
         for f in fields(cls):
             rec[group][f.name] = _per_ship(getattr(values, f.name), batch)
+    if step > 0.0:
+        d, g = p.diesel, p.gas_turbine
+        taus = (d.boost_time_constant, g.fuel_valve_time_constant, g.gg_time_constant, g.gg_rundown_time_constant)
+        rec["decay_step"] = step
+        for name, tau in zip(_DECAYS, taus, strict=True):
+            rec[name] = _per_ship(np.exp(-step / np.asarray(tau, dtype=np.float64)), batch)  # numpy's exp, as _lag
     return rec
 
 
@@ -151,6 +166,14 @@ def _power_line(nu):
 def _lag(x, target, tau, dt):
     """Kernel of ``prime_mover._lag``: exact step of x' = (target - x) / tau."""
     return target + (x - target) * math.exp(-dt / tau)
+
+
+@numba.njit(cache=True)
+def _fixed_lag(x, target, tau, dt, decay, p):
+    """``_lag`` of a fixed tau whose factor exp(-dt / tau) the record holds as ``decay`` for dt = p.decay_step."""
+    if dt == p.decay_step:
+        return target + (x - target) * decay
+    return _lag(x, target, tau, dt)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -375,15 +398,17 @@ def prime_mover_step(dt, st, k, signal, n_engine, p):
         command = controlled
         applied = tracked
     st[k + PM_INTEGRATOR] = integrator + dt * gov.ki * (error + (applied - demand) / gov.kp)
-    st[k + PM_FUEL] = _lag(fuel, command, tau, dt)
     if is_gt:
         g = p.gas_turbine
+        st[k + PM_FUEL] = _fixed_lag(fuel, command, tau, dt, p.valve_decay, p)
         if trip:  # flame out: the GG coasts down
-            st[k + PM_GAS_GENERATOR_SPEED] = _lag(x, 0.0, g.gg_rundown_time_constant, dt)
+            st[k + PM_GAS_GENERATOR_SPEED] = _fixed_lag(x, 0.0, g.gg_rundown_time_constant, dt, p.gg_rundown_decay, p)
         else:
-            st[k + PM_GAS_GENERATOR_SPEED] = _lag(x, _gt_fuel_steady_ngg(fuel, g), g.gg_time_constant, dt)
+            target = _gt_fuel_steady_ngg(fuel, g)
+            st[k + PM_GAS_GENERATOR_SPEED] = _fixed_lag(x, target, g.gg_time_constant, dt, p.gg_decay, p)
     else:
-        st[k + PM_BOOST] = _lag(boost, burnt, p.diesel.boost_time_constant, dt)
+        st[k + PM_FUEL] = _lag(fuel, command, tau, dt)  # tau moves with the speed (combustion delay)
+        st[k + PM_BOOST] = _fixed_lag(boost, burnt, p.diesel.boost_time_constant, dt, p.boost_decay, p)
     st[k + PM_CUTOFF] = 1.0 if cut else 0.0
     st[k + PM_TRIPPED] = 1.0 if trip else 0.0
     limited = (demand > u_hi or led > c_hi) and not cut and not trip

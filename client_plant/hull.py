@@ -417,8 +417,12 @@ class HullParams:
 
     @classmethod
     def from_configs(cls, configs: Sequence[HullConfig]) -> HullParams:
-        """Stack B configurations; the Holtrop resistance is tabulated here, once per variant."""
-        rows = [_derived(c) for c in configs]
+        """Stack B configurations; the Holtrop resistance is tabulated here, once per distinct variant."""
+        derived: dict[int, dict[str, np.ndarray]] = {}  # by identity: variants of a sweep share one hull
+        for c in configs:
+            if id(c) not in derived:
+                derived[id(c)] = _derived(c)
+        rows = [derived[id(c)] for c in configs]
         fields = {name: np.stack([row[name] for row in rows]) for name in rows[0]}
         for array in fields.values():
             array.flags.writeable = False  # shared by every step: a frozen parameter set

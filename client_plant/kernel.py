@@ -78,7 +78,7 @@ from client_plant._kernel_prime_mover import (
     unpack_prime_mover_state,
 )
 from client_plant.hull import HullParams
-from client_plant.pitch_mechanism import PitchMechanismParams
+from client_plant.pitch_mechanism import PitchMechanismParams, pitch_angle_of
 from client_plant.rudder import RudderParams
 from client_plant.shaftline import ShaftlineParams
 
@@ -127,18 +127,23 @@ __all__ = [
     "pitch_rate",
     "plant_dtype",
     "plant_measure",
+    "plant_measure_loads",
     "plant_step",
+    "plant_step_loaded",
     "propeller_forces",
     "propeller_wake_fraction",
     "resistance",
     "rhs",
+    "rhs_at",
     "rudder_forces",
     "rudder_inflow",
     "section",
     "shaft_torques",
     "steer",
     "step_pitch",
+    "step_pitch_at",
     "thrust_torque",
+    "thrust_torque_at",
     "unpack_outputs",
     "unpack_state",
 ]  # fmt: skip
@@ -241,6 +246,10 @@ def plant_dtype(
             ("rudder_max", np.float64),
             ("rudder_rate", np.float64),
             ("step", np.float64),
+            # theta at the hub's stops (rad), as the reference's step_pitch takes them each step:
+            # constants of the ship, so taken once here, with numpy's arctan as there.
+            ("pitch_angle_min", np.float64),
+            ("pitch_angle_max", np.float64),
         ]
     )
 
@@ -267,9 +276,11 @@ def pack_params(p: P.PlantParams) -> np.ndarray:
             r[name] = prop.section_tables[np.asarray(prop.table_index).reshape(batch)]
         else:
             r[name] = np.broadcast_to(np.asarray(getattr(prop, name)).reshape(-1), (batch,))
-    rec["prime_mover"] = pack_prime_mover(p.prime_mover)
+    rec["prime_mover"] = pack_prime_mover(p.prime_mover, p.step)
     for name in ("inertia", "rho", "rudder_max", "rudder_rate", "step"):
         rec[name] = np.broadcast_to(np.asarray(getattr(p, name), dtype=np.float64).reshape(-1), (batch,))
+    rec["pitch_angle_min"] = np.broadcast_to(pitch_angle_of(np.asarray(p.pitch.pitch_ratio_min)).reshape(-1), (batch,))
+    rec["pitch_angle_max"] = np.broadcast_to(pitch_angle_of(np.asarray(p.pitch.pitch_ratio_max)).reshape(-1), (batch,))
     return rec
 
 
@@ -408,10 +419,13 @@ def section(alpha, prop):
     table = prop.section_table
     nodes = table.shape[0] - 1
     x = alpha / prop.alpha_step
+    if math.isnan(x):  # a NaN angle has no node: NaN out, never a read outside the table
+        return math.nan, math.nan
     node = np.floor(x)
     frac = x - node
-    # Integer-valued floats: the modulo is exact, so node 0 and node N (the same angle) agree.
-    j = int(node % nodes)
+    # node is integer-valued, so its modulo taken on integers (floor semantics, as numpy's on
+    # floats) is exact and node 0 and node N (the same angle) agree; the float modulo is a slow call.
+    j = int(node) % nodes
     lower = table[j]
     upper = table[j + 1]
     # numpy's real * complex is exact componentwise here (the zero imaginary part adds nothing).
@@ -429,9 +443,15 @@ def open_water(beta, pitch_ratio, prop):
 @numba.njit(cache=True)
 def thrust_torque(n, va, pitch_ratio, prop, rho):
     """Kernel of ``client_plant.propeller.thrust_torque``: (T (N), Q (N m)) at n (rev/s), Va (m/s), P/D."""
+    return thrust_torque_at(n, va, math.atan(pitch_ratio / _PITCH_SCALE), prop, rho)
+
+
+@numba.njit(cache=True)
+def thrust_torque_at(n, va, theta, prop, rho):
+    """``thrust_torque`` at the blade pitch angle theta = atan(P/D / 0.7 pi) (rad), which the pitch step shares."""
     v_t = _PITCH_SCALE * n * prop.diameter
     beta = math.atan2(va, v_t)  # atan2(0, 0) = 0: finite at rest, and Vr = 0 there
-    cl, cd = section(math.atan(pitch_ratio / _PITCH_SCALE) - beta, prop)
+    cl, cd = section(theta - beta, prop)
     dynamic = 0.5 * rho * prop.disc_area * math.hypot(va, v_t)
     # T + i Q/(0.35 D) = dynamic (Vt + i Va)(CL + i CD), as numpy's complex product.
     thrust, torque = _complex_product(dynamic * v_t, dynamic * va, cl, cd)
@@ -638,9 +658,15 @@ def _mass_terms(hull):
 @numba.njit(cache=True)
 def rhs(u, v, r, psi, t_port, t_stbd, delta_port, delta_stbd, hull, rudder):
     """Kernel of ``client_plant.ship_motion.rhs``: (u', v', r', x', y', psi') of nu, psi, thrusts and rudder angles."""
+    va_port, va_stbd = advance_speeds(u, v, r, hull)
+    return rhs_at(u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder)
+
+
+@numba.njit(cache=True)
+def rhs_at(u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder):
+    """``rhs`` with the advance speeds given (``advance_speeds`` of the same nu), which the step has already."""
     rho = hull.water_density
     d = hull.propeller_diameter
-    va_port, va_stbd = advance_speeds(u, v, r, hull)
     u_r, v_r = rudder_inflow(va_port, t_port, v, r, rudder, rho, d)
     x_port, y_port, n_port, _, _ = rudder_forces(delta_port, u_r, v_r, 0, rudder, rho)
     u_r, v_r = rudder_inflow(va_stbd, t_stbd, v, r, rudder, rho, d)
@@ -689,10 +715,15 @@ def pitch_rate(u, theta, n, thrust, pitch):
 @numba.njit(cache=True)
 def step_pitch(dt, pitch_ratio, u, n, thrust, pitch):
     """Kernel of ``client_plant.pitch_mechanism.step_pitch``: P/D (-) at the end of the step, within the stops."""
-    theta = math.atan(pitch_ratio / _PITCH_SCALE)
-    theta_dot, _, _ = pitch_rate(u, theta, n, thrust, pitch)
     theta_min = math.atan(pitch.pitch_ratio_min / _PITCH_SCALE)
     theta_max = math.atan(pitch.pitch_ratio_max / _PITCH_SCALE)
+    return step_pitch_at(dt, math.atan(pitch_ratio / _PITCH_SCALE), u, n, thrust, pitch, theta_min, theta_max)
+
+
+@numba.njit(cache=True)
+def step_pitch_at(dt, theta, u, n, thrust, pitch, theta_min, theta_max):
+    """``step_pitch`` from the blade angle theta (rad) between the stops' angles theta_min, theta_max (rad)."""
+    theta_dot, _, _ = pitch_rate(u, theta, n, thrust, pitch)
     return _PITCH_SCALE * math.tan(_clip(theta + dt * theta_dot, theta_min, theta_max))
 
 
@@ -740,15 +771,21 @@ def steer(dt, delta, order, rudder_max, rudder_rate):
 
 @numba.njit(cache=True)
 def _propeller_loads(x, p):
-    """Kernel of ``client_plant.plant._propeller_loads``: Va, T, Q of both sides (port first)."""
+    """Kernel of ``client_plant.plant._propeller_loads``, with the blade angles: (Va, theta, T, Q) of both sides.
+
+    Returned as one tuple (port before stbd in each pair), the ``loads`` that ``plant_step_loaded``
+    takes: Va_port, Va_stbd, theta_port, theta_stbd, T_port, T_stbd, Q_port, Q_stbd.
+    """
     va_port, va_stbd = advance_speeds(x[S_NU], x[S_NU + 1], x[S_NU + 2], p.hull)
-    t_port, q_port = thrust_torque(x[S_N], va_port, x[S_PITCH_RATIO], p.propeller, p.rho)
-    t_stbd, q_stbd = thrust_torque(x[S_N + 1], va_stbd, x[S_PITCH_RATIO + 1], p.propeller, p.rho)
-    return va_port, va_stbd, t_port, t_stbd, q_port, q_stbd
+    theta_port = math.atan(x[S_PITCH_RATIO] / _PITCH_SCALE)
+    theta_stbd = math.atan(x[S_PITCH_RATIO + 1] / _PITCH_SCALE)
+    t_port, q_port = thrust_torque_at(x[S_N], va_port, theta_port, p.propeller, p.rho)
+    t_stbd, q_stbd = thrust_torque_at(x[S_N + 1], va_stbd, theta_stbd, p.propeller, p.rho)
+    return va_port, va_stbd, theta_port, theta_stbd, t_port, t_stbd, q_port, q_stbd
 
 
 @numba.njit(cache=True)
-def _side_step(dt, x, out, i, signal, pitch_command, va, thrust, q_prop, p):
+def _side_step(dt, x, out, i, signal, pitch_command, va, theta, thrust, q_prop, p):
     """Prime mover, shaft and pitch of side i over the step: writes side i's outputs, returns (n', P/D end)."""
     n = x[S_N + i]
     k = S_ENGINE + i * PM_STATE_SIZE
@@ -756,7 +793,7 @@ def _side_step(dt, x, out, i, signal, pitch_command, va, thrust, q_prop, p):
     out[O_FUEL_RACK + i] = x[k + PM_FUEL]  # the rack at the start of the step, before the engine moves it
     torque, power, _, _, limited, cutoff, tripped = prime_mover_step(dt, x, k, signal, n_engine, p.prime_mover)
     _, _, shaft, n_dot = shaft_torques(torque, q_prop, n, p.inertia, p.shaftline)
-    pitch = step_pitch(dt, x[S_PITCH_RATIO + i], pitch_command, n, thrust, p.pitch)
+    pitch = step_pitch_at(dt, theta, pitch_command, n, thrust, p.pitch, p.pitch_angle_min, p.pitch_angle_max)
     out[O_SHAFT_SPEED + i] = n
     out[O_PITCH_RATIO + i] = x[S_PITCH_RATIO + i]
     out[O_ENGINE_SPEED + i] = n_engine
@@ -776,11 +813,22 @@ def _side_step(dt, x, out, i, signal, pitch_command, va, thrust, q_prop, p):
 @numba.njit(cache=True)
 def plant_step(dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port, pitch_command_stbd, rudder_order, p, out):
     """Kernel of ``client_plant.plant.step`` for one ship: outputs at the start of the step into out, x advanced in place."""
-    va_port, va_stbd, t_port, t_stbd, q_port, q_stbd = _propeller_loads(x, p)
-    n_dot_port, pitch_port = _side_step(dt, x, out, 0, engine_signal_port, pitch_command_port, va_port, t_port, q_port, p)
-    n_dot_stbd, pitch_stbd = _side_step(dt, x, out, 1, engine_signal_stbd, pitch_command_stbd, va_stbd, t_stbd, q_stbd, p)
+    plant_step_loaded(
+        dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port, pitch_command_stbd, rudder_order, p, out,
+        _propeller_loads(x, p),
+    )
+
+
+@numba.njit(cache=True)
+def plant_step_loaded(dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port, pitch_command_stbd, rudder_order, p, out, loads):
+    """``plant_step`` with the propeller loads of the state x given (from ``plant_measure_loads`` of the same x)."""
+    va_port, va_stbd, theta_port, theta_stbd, t_port, t_stbd, q_port, q_stbd = loads
+    n_dot_port, pitch_port = _side_step(dt, x, out, 0, engine_signal_port, pitch_command_port, va_port, theta_port, t_port, q_port, p)
+    n_dot_stbd, pitch_stbd = _side_step(dt, x, out, 1, engine_signal_stbd, pitch_command_stbd, va_stbd, theta_stbd, t_stbd, q_stbd, p)
     u, v, r, psi = x[S_NU], x[S_NU + 1], x[S_NU + 2], x[S_ETA + 2]
-    du, dv, dr, dx, dy, dpsi = rhs(u, v, r, psi, t_port, t_stbd, x[S_RUDDER], x[S_RUDDER + 1], p.hull, p.rudder)
+    du, dv, dr, dx, dy, dpsi = rhs_at(
+        u, v, r, psi, va_port, va_stbd, t_port, t_stbd, x[S_RUDDER], x[S_RUDDER + 1], p.hull, p.rudder
+    )
     for j in range(3):
         out[O_NU + j] = x[S_NU + j]
         out[O_ETA + j] = x[S_ETA + j]
@@ -805,7 +853,14 @@ def plant_step(dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port
 @numba.njit(cache=True)
 def plant_measure(x, p, meas):
     """Kernel of ``offline.coupling.measure`` for one ship: n, P/D, QE, QS, engine speed into meas (MEAS_SIZE)."""
-    _, _, _, _, q_port, q_stbd = _propeller_loads(x, p)
+    plant_measure_loads(x, p, meas)
+
+
+@numba.njit(cache=True)
+def plant_measure_loads(x, p, meas):
+    """``plant_measure``, returning the propeller loads it took, for ``plant_step_loaded`` of the same state."""
+    loads = _propeller_loads(x, p)
+    q_port, q_stbd = loads[6], loads[7]
     for i in range(2):
         n = x[S_N + i]
         n_engine = p.shaftline.gear_ratio * n
@@ -816,3 +871,4 @@ def plant_measure(x, p, meas):
         meas[M_ENGINE_TORQUE + i] = qe
         meas[M_SHAFT_TORQUE + i] = shaft
         meas[M_ENGINE_SPEED + i] = n_engine
+    return loads

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numba
 import numpy as np
@@ -27,19 +28,29 @@ from client_plant import kernel as plant_kernel
 from offline._kernel_cache import refresh_kernel_caches
 from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, steps_per_interval
 from server_controller import kernel as ctrl_kernel
+from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.ship_controller import ShipController
 
-__all__ = ["PARALLEL_FROM_BATCH", "run_compiled"]
+__all__ = ["CHUNK_CYCLES", "PARALLEL_FROM_BATCH", "KernelEnd", "run_compiled"]
 
 PARALLEL_FROM_BATCH = 8
 """Smallest batch stepped on several threads: below it, starting the threads costs more than they save."""
 
-_CHUNK_SAMPLES = 1024  # recorded samples per preallocated chunk
+CHUNK_CYCLES = 100
+"""Controller cycles each ship runs on its own between two returns to Python (progress, load balance)."""
+
+_CHUNK_SAMPLES = 1024  # recorded samples per preallocated chunk (the per-cycle path)
 
 refresh_kernel_caches()  # before any kernel is loaded from numba's cache: the first call loads it
 
 _ENGINE_SIGNAL = ctrl_kernel.O_ENGINE_SIGNAL
 _PITCH_COMMAND = ctrl_kernel.O_PITCH_COMMAND
+_LEVER_SPEED_RAMPED = ctrl_kernel.O_LEVER_SPEED_RAMPED
+_LEVER_PITCH_RAMPED = ctrl_kernel.O_LEVER_PITCH_RAMPED
+_LOGIC = ctrl_kernel.O_LOGIC
+_LOGIC_STANDARD = float(LOGIC_STANDARD)  # as the output row holds it
+_U = plant_kernel.O_NU  # surge speed u (m/s) in a plant output row
+_END_REACHED, _END_TIMED_OUT = 1, 2  # offline.manoeuvres' end reasons
 
 
 @numba.njit(cache=True)
@@ -81,6 +92,161 @@ def _cycle_parallel(
     for b in numba.prange(xp.shape[0]):
         if running[b]:
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
+
+
+@numba.njit(cache=True)
+def _record_sample(i: int, b: int, plant_row: np.ndarray, ctrl_row: np.ndarray, rec_plant: np.ndarray,
+                   rec_ctrl: np.ndarray) -> None:
+    """Sample ``i`` of ship ``b``: its plant and controller output rows."""
+    rec_plant[i, b, :] = plant_row
+    rec_ctrl[i, b, :] = ctrl_row
+
+
+@numba.njit(cache=True)
+def _manoeuvre_ended(b: int, k: int, t: float, lever: float, u: float, ctrl_row: np.ndarray, end: np.ndarray,
+                     settled: np.ndarray, history: np.ndarray, window: int, tolerance: float) -> int:
+    """``offline.manoeuvres.ManoeuvreEnd.update`` for ship ``b`` at its cycle ``k``: 0 running, 1 reached, 2 timed out.
+
+    ``end[b]`` = (crash stop 1.0 / slam start 0.0, max duration (s)); ``settled[b]`` and
+    ``history[b]`` (window + 1 speeds) are the criterion's state, updated here.
+    """
+    steady_now = True
+    for i in range(2):
+        steady_now = steady_now and (
+            ctrl_row[_LEVER_SPEED_RAMPED + i] == lever
+            and ctrl_row[_LEVER_PITCH_RAMPED + i] == lever
+            and ctrl_row[_LOGIC + i] == _LOGIC_STANDARD
+        )
+    settled[b] = settled[b] + 1 if steady_now else 0
+    slots = window + 1
+    history[b, k % slots] = u
+    earlier = history[b, (k - window) % slots]
+    if end[b, 0] > 0.5:
+        reached = u <= 0.0
+    else:
+        reached = settled[b] > window and abs(u - earlier) < tolerance
+    if reached:
+        return _END_REACHED
+    if t >= end[b, 1] - 1e-9:
+        return _END_TIMED_OUT
+    return 0
+
+
+@numba.njit(cache=True)
+def _ship_run(
+    b: int, k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
+    cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
+    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
+    use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
+    reason: np.ndarray, last_cycle: np.ndarray,
+) -> None:
+    """Cycles k0 ... k1 - 1 of ship ``b``, as ``offline.coupling.run`` takes them, up to the ship's end.
+
+    Plant step s (counted from the system's start) is sample (s - base) / every where every divides
+    it; ``plant_out`` is this ship's own (m, OUT_SIZE) scratch; ``last_cycle[b]`` is set to the
+    cycle in which the ship's run ended (its criterion held, or the last cycle), -1 while it runs.
+    """
+    for k in range(k0, k1):
+        if last_cycle[b] >= 0:
+            return
+        first = start + k * m
+        col = cols[k]
+        _ship_cycle_rows(b, dt_c, dt, lever[b, col], mode[b], rudder[b, col], xp, xc, pp, pc, meas, ctrl_out, plant_out)
+        if first % every == 0:
+            _record_sample((first - base) // every, b, plant_out[0], ctrl_out[b], rec_plant, rec_ctrl)
+        if use_end:
+            r = _manoeuvre_ended(b, k, first * dt, lever[b, col], plant_out[0, _U], ctrl_out[b], end, settled,
+                                 history, window, tolerance)
+            if r != 0:
+                reason[b] = r
+                last_cycle[b] = k
+                return
+        if k == cycles:
+            last_cycle[b] = k
+            return
+        for j in range(1, m):
+            if (first + j) % every == 0:
+                _record_sample((first + j - base) // every, b, plant_out[j], ctrl_out[b], rec_plant, rec_ctrl)
+
+
+@numba.njit(cache=True)
+def _ship_cycle_rows(
+    b: int, dt_c: float, dt: float, lever: float, mode: float, rudder: float,
+    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
+) -> None:
+    """One controller cycle of ship ``b`` with its orders given, its m plant output rows in ``plant_out`` (m, OUT_SIZE)."""
+    loads = plant_kernel.plant_measure_loads(xp[b], pp[b], meas[b])
+    ctrl_kernel.controller_step(dt_c, lever, mode, meas[b], xc[b], pc[b], ctrl_out[b])
+    c = ctrl_out[b]
+    s_port, s_stbd, u_port, u_stbd = c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1], c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]
+    # The first step starts from the sampled state: its propeller loads are the sample's.
+    plant_kernel.plant_step_loaded(dt, xp[b], s_port, s_stbd, u_port, u_stbd, rudder, pp[b], plant_out[0], loads)
+    for j in range(1, plant_out.shape[0]):
+        plant_kernel.plant_step(dt, xp[b], s_port, s_stbd, u_port, u_stbd, rudder, pp[b], plant_out[j])
+
+
+@numba.njit(cache=True, parallel=True)
+def _run_ships(
+    k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
+    cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
+    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
+    use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
+    reason: np.ndarray, last_cycle: np.ndarray,
+) -> None:
+    """Cycles k0 ... k1 - 1 of every ship, each ship on its own through them (``_ship_run``), ships shared among threads."""
+    for b in numba.prange(xp.shape[0]):
+        _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc, meas,
+                  ctrl_out, scratch[b], rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
+                  reason, last_cycle)
+
+
+@numba.njit(cache=True)
+def _run_ships_serial(
+    k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
+    cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
+    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
+    use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
+    reason: np.ndarray, last_cycle: np.ndarray,
+) -> None:
+    """``_run_ships`` on this thread, for a batch too small to pay for threads."""
+    for b in range(xp.shape[0]):
+        _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc, meas,
+                  ctrl_out, scratch[b], rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
+                  reason, last_cycle)
+
+
+class KernelEnd(Protocol):
+    """The manoeuvres' end criterion as the kernel evaluates it (``offline.manoeuvres.ManoeuvreEnd``).
+
+    After the run, ``reason`` holds per variant 0 (ran to the end of the duration), 1 (its
+    criterion held) or 2 (its own longest duration passed).
+    """
+
+    reason: np.ndarray
+
+    @property
+    def crash(self) -> np.ndarray:
+        """True (B,) where the variant is a crash stop (ends at rest), false for a slam start (ends steady)."""
+        ...
+
+    @property
+    def max_duration_s(self) -> np.ndarray:
+        """Each variant's longest run (s), (B,)."""
+        ...
+
+    @property
+    def window(self) -> int:
+        """Controller cycles over which a slam start's speed must hold still."""
+        ...
+
+    @property
+    def speed_tolerance_m_s(self) -> float:
+        """Largest speed change over the window of a steady ship (m/s)."""
+        ...
 
 
 @dataclass
@@ -182,6 +348,33 @@ def _write_back(system: CoupledSystem, buf: _Buffers, plant_steps: int) -> None:
     system._steps += plant_steps
 
 
+@dataclass(frozen=True)
+class _Timing:
+    """The run's cycle arithmetic, as ``offline.coupling.run`` does it."""
+
+    dt: float  # plant step (s)
+    dt_c: float  # controller cycle (s)
+    m: int  # plant steps per cycle
+    every: int  # plant steps per sample
+    cycles: int  # last cycle index
+    report_every: int  # cycles between progress calls
+    start: int  # plant steps taken before the run
+
+    @classmethod
+    def of(cls, system: CoupledSystem, duration_s: float, sample_interval_s: float | None, progress_every_s: float) -> _Timing:
+        """The timing of a run of ``system``."""
+        dt, m = system.params.step, system.substeps
+        return cls(
+            dt=dt,
+            dt_c=_ship_controller(system).cycle_time,
+            m=m,
+            every=steps_per_interval(sample_interval_s, dt, "sample interval") if sample_interval_s else m,
+            cycles=max(math.floor(duration_s / (m * dt) + 1e-9), 0),
+            report_every=max(round(progress_every_s / (m * dt)), 1),
+            start=system.plant_steps,
+        )
+
+
 def run_compiled(
     system: CoupledSystem,
     program: BridgeProgram,
@@ -190,55 +383,69 @@ def run_compiled(
     sample_interval_s: float | None = None,
     progress: Callable[[float], None] | None = None,
     progress_every_s: float = 5.0,
+    end: KernelEnd | None = None,
 ) -> TimeSeries:
     """``offline.coupling.run`` through the kernels: same arguments, same samples, same end.
 
-    One difference, invisible in the result: a variant whose stop criterion has held is not
-    stepped any further (``run`` steps it on and cuts its rows), so the state left in
-    ``system`` for it is the state one cycle after its end.
+    Args:
+        system, program, duration_s, sample_interval_s, progress, progress_every_s: as ``run``.
+        stop: a stop criterion in Python, evaluated every cycle on the sampled outputs, the
+            whole batch stepped a cycle at a time.
+        end: or the manoeuvres' own criterion, evaluated in the kernel: each ship then runs on
+            its own through ``CHUNK_CYCLES`` cycles at a time, the ships shared among threads;
+            its ``reason`` is set at the end.
+
+    A variant whose criterion has held is not stepped any further (``run`` steps it on; its
+    rows after the end are cut either way), so the state left in ``system`` for it is the one
+    at the end of the cycle in which it ended.
 
     Raises:
         TypeError: the system's controller is not a ``ShipController``.
+        ValueError: both ``stop`` and ``end`` are given.
     """
-    dt, m = system.params.step, system.substeps
-    dt_c = _ship_controller(system).cycle_time
-    every = steps_per_interval(sample_interval_s, dt, "sample interval") if sample_interval_s else m
-    cycles = max(math.floor(duration_s / (m * dt) + 1e-9), 0)
-    report_every = max(round(progress_every_s / (m * dt)), 1)
+    timing = _Timing.of(system, duration_s, sample_interval_s, progress_every_s)
+    if stop is not None and end is not None:
+        raise ValueError("give either stop (evaluated in Python) or end (evaluated in the kernel), not both")
+    if stop is not None:
+        return _run_by_cycles(system, program, timing, stop, progress)
+    return _run_by_ships(system, program, timing, end, progress)
+
+
+def _run_by_cycles(
+    system: CoupledSystem, program: BridgeProgram, tm: _Timing, stop: StopCriterion,
+    progress: Callable[[float], None] | None,
+) -> TimeSeries:
+    """The whole batch a cycle at a time, ``stop`` updated in between."""
     batch = program.lever_pct.shape[0]
     buf = _Buffers.of(system)
     step_all = _cycle_parallel if batch >= PARALLEL_FROM_BATCH else _cycle_serial
     done = np.zeros(batch, dtype=bool)
-    running = np.ones(batch, dtype=bool)
     plant_sample = _Sampled(buf.plant_out[0], plant_kernel.output_field)
     ctrl_sample = _Sampled(buf.ctrl_out, ctrl_kernel.output_field)
     end_index = np.zeros(batch, dtype=np.int64)
     rec = _Record(batch)
-    start = system.plant_steps
     steps = 0
-    for k in range(cycles + 1):
-        first = start + steps
-        t = first * dt
+    for k in range(tm.cycles + 1):
+        first = tm.start + steps
+        t = first * tm.dt
         col = program.column(t)
         lever, mode = program.lever_pct[:, col], program.mode
-        step_all(dt_c, dt, lever, mode, program.rudder_rad[:, col], buf.xp, buf.xc, buf.pp, buf.pc,
-                 buf.meas, buf.ctrl_out, buf.plant_out, running)
-        steps += m
-        if first % every == 0:
-            rec.append(first * dt, lever, mode, buf.plant_out[0], buf.ctrl_out)
-        if stop is not None:
-            newly = stop.update(t, lever, plant_sample, ctrl_sample) & ~done
-            end_index = np.where(newly, rec.samples - 1, end_index)
-            done = done | newly
-            # A variant's record ends at or before this cycle's start and its later rows are
-            # cut, so an ended variant needs no more steps (the reference steps it on regardless).
-            running = ~done
-        if k == cycles or np.all(done):
+        step_all(tm.dt_c, tm.dt, lever, mode, program.rudder_rad[:, col], buf.xp, buf.xc, buf.pp, buf.pc,
+                 buf.meas, buf.ctrl_out, buf.plant_out, ~done)
+        steps += tm.m
+        if first % tm.every == 0:
+            rec.append(t, lever, mode, buf.plant_out[0], buf.ctrl_out)
+        # A variant's record ends at or before this cycle's start and its later rows are cut, so
+        # an ended variant needs no more steps (the reference steps it on regardless).
+        newly = stop.update(t, lever, plant_sample, ctrl_sample) & ~done
+        end_index = np.where(newly, rec.samples - 1, end_index)
+        done = done | newly
+        if k == tm.cycles or np.all(done):
             break
-        for j in range(1, m):
-            if (first + j) % every == 0:
-                rec.append((first + j) * dt, lever, mode, buf.plant_out[j], buf.ctrl_out)
-        if progress is not None and k % report_every == 0:
+        for j in range(1, tm.m):
+            if (first + j) % tm.every == 0:
+                rec.append((first + j) * tm.dt, lever, mode, buf.plant_out[j], buf.ctrl_out)
+        if progress is not None and k % tm.report_every == 0:
             progress(t)
     _write_back(system, buf, steps)
     data = rec.joined()
@@ -250,4 +457,99 @@ def run_compiled(
         controller=ctrl_kernel.unpack_outputs(data["controller"], copy=False),
         end_index=np.where(done, end_index, rec.samples - 1),
         stopped=done,
+    )
+
+
+@dataclass
+class _EndState:
+    """The kernel's copy of the manoeuvres' end criterion: parameters, state and outcome per ship."""
+
+    use: bool
+    params: np.ndarray  # (B, 2): crash stop 1.0 / slam start 0.0, longest run (s)
+    window: int  # cycles
+    tolerance: float  # (m/s)
+    settled: np.ndarray  # cycles the controller has been settled, (B,)
+    history: np.ndarray  # surge speeds of the last window + 1 cycles, (B, window + 1)
+    reason: np.ndarray  # 0 running, 1 reached, 2 timed out, (B,)
+
+    @classmethod
+    def of(cls, end: KernelEnd | None, batch: int) -> _EndState:
+        """From ``end``, or a criterion that never holds."""
+        window = end.window if end is not None else 1
+        params = np.zeros((batch, 2))
+        if end is not None:
+            params[:, 0] = np.asarray(end.crash, dtype=np.float64)
+            params[:, 1] = end.max_duration_s
+        return cls(
+            use=end is not None,
+            params=params,
+            window=window,
+            tolerance=end.speed_tolerance_m_s if end is not None else 0.0,
+            settled=np.zeros(batch, dtype=np.int64),
+            history=np.zeros((batch, window + 1)),
+            reason=np.zeros(batch, dtype=np.int64),
+        )
+
+
+def _run_by_ships(
+    system: CoupledSystem, program: BridgeProgram, tm: _Timing, end: KernelEnd | None,
+    progress: Callable[[float], None] | None,
+) -> TimeSeries:
+    """Each ship on its own through the cycles, the end criterion in the kernel."""
+    batch = program.lever_pct.shape[0]
+    buf = _Buffers.of(system)
+    run_all = _run_ships if batch >= PARALLEL_FROM_BATCH else _run_ships_serial
+    cycle_steps = tm.start + np.arange(tm.cycles + 1) * tm.m
+    cols = np.maximum(np.searchsorted(program.times_s, cycle_steps * tm.dt + 1e-12, side="right") - 1, 0)
+    base = -(-tm.start // tm.every) * tm.every  # the first sampled plant step
+    samples = max((int(cycle_steps[-1]) - base) // tm.every + 1, 0)
+    rec_plant = np.empty((samples, batch, plant_kernel.OUT_SIZE))
+    rec_ctrl = np.empty((samples, batch, ctrl_kernel.OUT_SIZE))
+    scratch = np.zeros((batch, tm.m, plant_kernel.OUT_SIZE))
+    es = _EndState.of(end, batch)
+    last_cycle = np.full(batch, -1, dtype=np.int64)
+    chunk = min(CHUNK_CYCLES, tm.report_every) if progress is not None else CHUNK_CYCLES
+    for k0 in range(0, tm.cycles + 1, chunk):
+        k1 = min(k0 + chunk, tm.cycles + 1)
+        run_all(k0, k1, tm.start, base, tm.m, tm.every, tm.cycles, tm.dt_c, tm.dt, cols, program.lever_pct,
+                program.mode, program.rudder_rad, buf.xp, buf.xc, buf.pp, buf.pc, buf.meas, buf.ctrl_out, scratch,
+                rec_plant, rec_ctrl, es.use, es.params, es.settled, es.history, es.window, es.tolerance, es.reason,
+                last_cycle)
+        if np.all(last_cycle >= 0):
+            break
+        if progress is not None:
+            for k in range(k0, k1):
+                if k % tm.report_every == 0:
+                    progress(float(cycle_steps[k] * tm.dt))
+    if end is not None:
+        end.reason = es.reason.copy()
+    _write_back(system, buf, (int(last_cycle.max()) + 1) * tm.m)
+    return _ship_series(program, tm, base, cycle_steps, cols, rec_plant, rec_ctrl, last_cycle, es.reason != 0)
+
+
+def _ship_series(
+    program: BridgeProgram, tm: _Timing, base: int, cycle_steps: np.ndarray, cols: np.ndarray,
+    rec_plant: np.ndarray, rec_ctrl: np.ndarray, last_cycle: np.ndarray, stopped: np.ndarray,
+) -> TimeSeries:
+    """The record of the ships' run, as ``run`` gives it, cut where the last ship ended.
+
+    A ship that ended earlier was not stepped on: its rows after its end (which a reader cuts
+    at ``end_index``) hold its last sample.
+    """
+    own_last = (cycle_steps[last_cycle] - base) // tm.every  # each ship's last sample
+    n = int(own_last.max()) + 1
+    plant, ctrl = rec_plant[:n], rec_ctrl[:n]
+    for b in np.flatnonzero(own_last < n - 1):
+        plant[own_last[b] + 1 :, b] = plant[own_last[b], b]
+        ctrl[own_last[b] + 1 :, b] = ctrl[own_last[b], b]
+    steps = base + np.arange(n) * tm.every
+    at = cols[(steps - tm.start) // tm.m]
+    return TimeSeries(
+        time_s=steps * tm.dt,
+        lever_pct=program.lever_pct[:, at].T.copy(),
+        mode=np.broadcast_to(program.mode, (n, program.mode.shape[0])).copy(),
+        plant=plant_kernel.unpack_outputs(plant, copy=False),  # views of the record, made for them
+        controller=ctrl_kernel.unpack_outputs(ctrl, copy=False),
+        end_index=np.where(stopped, own_last, n - 1),
+        stopped=stopped,
     )

@@ -170,6 +170,26 @@ class ManoeuvreEnd:
         self._cycle = 0
         self.reason = np.full(len(manoeuvres), _END_RUNNING, dtype=np.int64)
 
+    @property
+    def crash(self) -> npt.NDArray[np.bool_]:
+        """True (B,) where the variant is a crash stop (ends at rest), false for a slam start (ends steady)."""
+        return self._crash.copy()
+
+    @property
+    def max_duration_s(self) -> npt.NDArray[np.float64]:
+        """Each variant's longest run (s), (B,)."""
+        return self._max.copy()
+
+    @property
+    def window(self) -> int:
+        """Controller cycles over which a slam start's speed must hold still."""
+        return self._window
+
+    @property
+    def speed_tolerance_m_s(self) -> float:
+        """Largest speed change over the window of a steady ship (m/s)."""
+        return self.criteria.speed_tolerance_m_s
+
     def update(
         self, time_s: float, lever_pct: npt.NDArray[np.float64], plant: P.PlantOutputs, controller: ShaftlineOutputs
     ) -> npt.NDArray[np.bool_]:
@@ -367,12 +387,16 @@ def run_manoeuvres(
     system, program, end, refs = prepare(plants, automations, manoeuvres, criteria)
     duration = max(m.max_duration_s for m in manoeuvres)
     either = _EitherEnd(end, stop(refs)) if stop is not None else None
-    runner = run
-    if compiled:
+    if not compiled:
+        series = run(system, program, duration, either or end, sample_interval_s, progress, progress_every_s)
+    else:
         from offline.compiled import run_compiled  # numba's import and the kernels' load only where used
 
-        runner = run_compiled
-    series = runner(system, program, duration, either or end, sample_interval_s, progress, progress_every_s)
+        # The manoeuvres' own end is evaluated in the kernel; a caller's criterion in Python.
+        series = run_compiled(
+            system, program, duration, either, sample_interval_s, progress, progress_every_s,
+            end=None if either is not None else end,
+        )
     results = []
     for b, m in enumerate(manoeuvres):
         one, r = series.variant(b), _one(refs, b)

@@ -476,8 +476,14 @@ def _pid_evaluate(
     y_prev = st[k + PID_Y_PREV]
     if math.isnan(y_prev):  # first cycle: no derivative
         y_prev = y
-    a = math.exp(-dt / t_filter) if t_filter > 0.0 else 0.0
-    d = a * st[k + PID_D] - (1.0 - a) * kd * (y - y_prev) / dt
+    d_prev = st[k + PID_D]
+    if kd == 0.0 and d_prev == 0.0 and math.isfinite((y - y_prev) / dt):
+        # No derivative action and none left to decay: d is 0 whatever the filter's factor, so
+        # its exp is not taken (the ship files' PIDs: 8 of them a cycle).
+        d = 0.0
+    else:
+        a = math.exp(-dt / t_filter) if t_filter > 0.0 else 0.0
+        d = a * d_prev - (1.0 - a) * kd * (y - y_prev) / dt
     i = st[k + PID_I]
     pe = kp * e
     u = pe + i + d

@@ -195,7 +195,18 @@ def test_packed_params_hold_every_per_ship_field_of_the_reference():
                 packed = rec[f.name] if group is None else rec[group][f.name]
                 assert_array_equal(packed, value[:, 0], err_msg=f"{group}.{f.name}")
                 count += 1
-    assert count == sum(len(rec.dtype[name].names or (name,)) for name in rec.dtype.names)
+    decays = ("decay_step", "boost_decay", "valve_decay", "gg_decay", "gg_rundown_decay")
+    assert count + len(decays) == sum(len(rec.dtype[name].names or (name,)) for name in rec.dtype.names)
+    assert all(rec[name].tolist() == [0.0, 0.0] for name in decays)  # none without a step
+
+
+def test_the_fixed_lags_factors_are_taken_once_for_the_plant_step_as_numpy_takes_them():
+    p = params("mixed")
+    rec = kpm.pack_prime_mover(p, 0.01)
+    assert rec["decay_step"].tolist() == [0.01, 0.01]
+    assert_array_equal(rec["boost_decay"], np.exp(-0.01 / p.diesel.boost_time_constant)[:, 0])
+    assert_array_equal(rec["gg_rundown_decay"], np.exp(-0.01 / p.gas_turbine.gg_rundown_time_constant)[:, 0])
+    assert 0.0 < rec["valve_decay"][1] < 1.0 and 0.0 < rec["gg_decay"][1] < 1.0
 
 
 def test_mixed_batch_packs_each_ship_as_its_single_kind_batch():
