@@ -3,10 +3,12 @@
 Three figures, all through ``offline.manoeuvres.run_manoeuvres``:
 
 - one crash stop: the marginal cost of a simulated second (start-up excluded), from two runs of
-  different length, ``(T_long - T_short) / (wall_long - wall_short)``, compiled and numpy;
+  different length, ``(T_long - T_short) / (wall_long - wall_short)``, each the fastest of
+  ``--repeat`` calls, compiled and numpy;
 - a batch: a sweep of ``--batch`` crash-stop variants (the crash-stop threshold n_th over a
   range, standard and adaptive logic alternating), its simulated seconds (each variant's own
-  record, to where it ended) per wall second, the whole call included;
+  record, to where it ended) per wall second, the whole call included (set-up, run, KPIs);
+  the median and the range of ``--repeat`` calls, as the machine's load varies between them;
 - agreement: variants of the batch run alone must give the batch's KPIs exactly, and the
   compiled run the numpy reference's KPIs to within rounding.
 
@@ -28,7 +30,7 @@ from offline.manoeuvres import ManoeuvreResult, crash_stop, run_manoeuvres
 from offline.shipfile import ShipFile, load_ship
 from server_controller.config import AutomationConfig, set_by_dotted_name
 
-_SHORT_S, _LONG_S = 10.0, 60.0  # the two single runs of the marginal cost (s)
+_SHORT_S, _LONG_S = 10.0, 90.0  # the two single runs of the marginal cost (s); the frigate stops in about 100 s
 _CHECKED = 5  # batch variants also run alone
 
 
@@ -44,10 +46,15 @@ def _simulated(results: list[ManoeuvreResult]) -> float:
     return sum(float(r.series.time_s[-1] - r.series.time_s[0]) for r in results)
 
 
-def _marginal(ship: ShipFile, compiled: bool) -> dict[str, float]:
+def _fastest(ship: ShipFile, duration_s: float, compiled: bool, repeat: int) -> tuple[float, list[ManoeuvreResult]]:
+    runs = [_timed(ship, [ship.automation], duration_s, compiled) for _ in range(repeat)]
+    return min(runs, key=lambda r: r[0])
+
+
+def _marginal(ship: ShipFile, compiled: bool, repeat: int) -> dict[str, float]:
     """Simulated s per wall s of one crash stop beyond its start-up."""
-    w_short, r_short = _timed(ship, [ship.automation], _SHORT_S, compiled)
-    w_long, r_long = _timed(ship, [ship.automation], _LONG_S, compiled)
+    w_short, r_short = _fastest(ship, _SHORT_S, compiled, repeat)
+    w_long, r_long = _fastest(ship, _LONG_S, compiled, repeat)
     extra = _simulated(r_long) - _simulated(r_short)
     return {"wall_short_s": w_short, "wall_long_s": w_long, "marginal_sim_s_per_wall_s": extra / (w_long - w_short),
             "whole_run_sim_s_per_wall_s": _simulated(r_long) / w_long}
@@ -79,14 +86,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=200)
     parser.add_argument("--duration", type=float, default=120.0, help="longest simulated seconds per batch variant")
+    parser.add_argument("--repeat", type=int, default=5, help="calls of each measurement")
     args = parser.parse_args()
     ship = load_ship()
     for warm_up in (1, PARALLEL_FROM_BATCH):  # compile or load the kernels, serial and threaded
         _timed(ship, [ship.automation] * warm_up, 1.0, True)
-    single = {"compiled": _marginal(ship, True), "numpy": _marginal(ship, False)}
+    single = {"compiled": _marginal(ship, True, args.repeat), "numpy": _marginal(ship, False, 1)}
     variants = _sweep(ship, args.batch)
-    wall, results = _timed(ship, variants, args.duration, True)
+    walls = []
+    for _ in range(args.repeat):
+        wall, results = _timed(ship, variants, args.duration, True)
+        walls.append(wall)
     simulated = _simulated(results)
+    rates = sorted(simulated / w for w in walls)
     picks = np.linspace(0, args.batch - 1, _CHECKED).round().astype(int)
     alone = [_timed(ship, [variants[i]], args.duration, True)[1][0] for i in picks]
     batch_vs_alone = max(_kpi_difference(results[i], r) for i, r in zip(picks, alone, strict=True))
@@ -94,16 +106,19 @@ def main() -> None:
     compiled_vs_numpy = _kpi_difference(alone[-1], reference)
     figures = {
         "single": single,
-        "batch": {"batch": args.batch, "wall_s": wall, "simulated_s": simulated, "sim_s_per_wall_s": simulated / wall},
+        "batch": {"batch": args.batch, "simulated_s": simulated, "walls_s": walls,
+                  "sim_s_per_wall_s": float(np.median(rates)), "range_sim_s_per_wall_s": [rates[0], rates[-1]]},
         "agreement": {"batch_vs_alone_kpi_rel": batch_vs_alone, "compiled_vs_numpy_kpi_rel": compiled_vs_numpy},
     }
     for name, f in single.items():
         print(f"one crash stop, {name:8s}: {f['marginal_sim_s_per_wall_s']:8.0f}x real time beyond start-up"
               f" ({f['whole_run_sim_s_per_wall_s']:.0f}x for the whole {_LONG_S:.0f} s call)")
-    print(f"batch of {args.batch}: {simulated:9.0f} simulated s in {wall:6.2f} s wall = {simulated / wall:8.0f} simulated s per wall s")
+    print(f"batch of {args.batch}: {simulated:9.0f} simulated s in {min(walls):.2f}-{max(walls):.2f} s wall:"
+          f" {np.median(rates):8.0f} simulated s per wall s (median of {args.repeat}; {rates[0]:.0f}-{rates[-1]:.0f})")
     print(f"KPIs: batch against alone, largest relative difference {batch_vs_alone:.2e};"
           f" compiled against numpy {compiled_vs_numpy:.2e}")
-    record("offline_speed", {**stamp(f"python benchmarks/offline_speed.py --batch {args.batch} --duration {args.duration:g}"), **figures})
+    command = f"python benchmarks/offline_speed.py --batch {args.batch} --duration {args.duration:g} --repeat {args.repeat}"
+    record("offline_speed", {**stamp(command), **figures})
 
 
 if __name__ == "__main__":

@@ -138,7 +138,7 @@ def unpack_prime_mover_state(x: np.ndarray) -> pm.PrimeMoverState:
 # behaviour so a NaN from a bad input shows up in the kernel as in the reference.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _maximum(a, b):
     """``np.maximum`` of two floats (NaN propagates)."""
     if math.isnan(a) or a >= b:
@@ -146,7 +146,7 @@ def _maximum(a, b):
     return b
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _minimum(a, b):
     """``np.minimum`` of two floats (NaN propagates)."""
     if math.isnan(a) or a <= b:
@@ -154,7 +154,7 @@ def _minimum(a, b):
     return b
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _power_line(nu):
     """Kernel of ``prime_mover._power_line``: 1/nu, inf at standstill (nu <= 1e-9)."""
     if nu > 1e-9:
@@ -162,13 +162,13 @@ def _power_line(nu):
     return np.inf
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _lag(x, target, tau, dt):
     """Kernel of ``prime_mover._lag``: exact step of x' = (target - x) / tau."""
     return target + (x - target) * math.exp(-dt / tau)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _fixed_lag(x, target, tau, dt, decay, p):
     """``_lag`` of a fixed tau whose factor exp(-dt / tau) the record holds as ``decay`` for dt = p.decay_step."""
     if dt == p.decay_step:
@@ -181,7 +181,7 @@ def _fixed_lag(x, target, tau, dt, decay, p):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _diesel_max_torque(nu, d):
     """Kernel of ``prime_mover._diesel_max_torque`` (-)."""
     rise = (nu - d.idle_fraction) / (d.torque_limit_knee_speed - d.idle_fraction)
@@ -189,14 +189,14 @@ def _diesel_max_torque(nu, d):
     return _minimum(_maximum(q, d.torque_limit_at_idle), 1.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _diesel_friction(nu, d):
     """Kernel of ``prime_mover._diesel_friction``: Q_f = f0 sgn(nu) + (f1 - f0) nu |nu| (-)."""
     sign = _minimum(_maximum(nu / _FRICTION_SMOOTHING, -1.0), 1.0)
     return d.friction_at_zero_speed * sign + (d.friction_at_rated_speed - d.friction_at_zero_speed) * nu * abs(nu)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _diesel_torque_gain(nu, d):
     """Kernel of ``prime_mover._diesel_torque_gain``: (1 + f1) eta(nu) (-)."""
     off = nu - d.efficiency_peak_speed
@@ -204,7 +204,7 @@ def _diesel_torque_gain(nu, d):
     return (1.0 + d.friction_at_rated_speed) * _maximum(eta, 1e-3)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _diesel_map(nu, d):
     """Kernel of ``prime_mover._DieselMap.at``: (gain, friction, fuel_limit u_Q, firing) at nu."""
     gain = _diesel_torque_gain(nu, d)
@@ -215,7 +215,7 @@ def _diesel_map(nu, d):
     return gain, friction, fuel_limit, firing
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _diesel_burnt(fuel, fuel_limit, firing):
     """Kernel of ``prime_mover._DieselMap.burnt``: rack under the quantity limit, 0 not firing (-)."""
     if firing:
@@ -223,14 +223,14 @@ def _diesel_burnt(fuel, fuel_limit, firing):
     return 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _diesel_lag(nu, d):
     """Kernel of ``prime_mover._diesel_lag``: rack lag plus mean combustion delay (s)."""
     n = _maximum(nu * d.rated_speed, d.min_firing_speed)
     return d.rack_time_constant + 1.0 / (2.0 * n) + 1.0 / (d.cylinders * n)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _diesel_kind(fuel, boost, n, d, fuel_max):
     """Kernel of ``prime_mover._diesel_kind``: the _Kind fields as a tuple, in its order."""
     nu = n / d.rated_speed
@@ -244,7 +244,7 @@ def _diesel_kind(fuel, boost, n, d, fuel_max):
     return torque, burnt, flow, 0.0, u_hi, 0.0, 0.0, 0.0, fuel_max, _diesel_lag(nu, d)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _diesel_brake_torque(fuel, nu, d):
     """Kernel of ``prime_mover._diesel_brake_torque``: QE (N m)."""
     gain, friction, fuel_limit, firing = _diesel_map(nu, d)
@@ -256,7 +256,7 @@ def _diesel_brake_torque(fuel, nu, d):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gt_gas_power(x, g):
     """Kernel of ``prime_mover._gt_gas_power``: g(x) (-)."""
     g_i = g.gas_power_at_idle
@@ -267,7 +267,7 @@ def _gt_gas_power(x, g):
     return g_i * below
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gt_ngg_for_power(power, g):
     """Kernel of ``prime_mover._gt_ngg_for_power``: inverse of g(x) (-)."""
     g_i = g.gas_power_at_idle
@@ -277,25 +277,25 @@ def _gt_ngg_for_power(power, g):
     return g.ngg_self_sustaining + (g.ngg_idle - g.ngg_self_sustaining) * _maximum(power, 0.0) / g_i
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gt_line(nu, g):
     """Kernel of ``prime_mover._gt_line``: k - (k - 1) nu (-)."""
     return g.stall_torque_ratio - (g.stall_torque_ratio - 1.0) * nu
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gt_steady_fuel(x, g):
     """Kernel of ``prime_mover._gt_steady_fuel``: phi_ss(x) = phi_0 + (1 - phi_0) g(x) (-)."""
     return g.fuel_at_zero_power + (1.0 - g.fuel_at_zero_power) * _gt_gas_power(x, g)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gt_fuel_steady_ngg(fuel, g):
     """Kernel of ``prime_mover._gt_fuel_steady_ngg``: N_ss(phi) (-)."""
     return _gt_ngg_for_power((fuel - g.fuel_at_zero_power) / (1.0 - g.fuel_at_zero_power), g)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gt_limit_ngg(nu, g):
     """Kernel of ``prime_mover._gt_limit_ngg``: N_gg giving the envelope torque at nu (-)."""
     line = _gt_line(nu, g)
@@ -304,7 +304,7 @@ def _gt_limit_ngg(nu, g):
     return _minimum(_gt_ngg_for_power(power, g), g.ngg_max)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gt_torque(power, fuel, nu, g):
     """Kernel of ``prime_mover._gt_torque`` given g(N_gg): QE = Q_rated g (k - (k - 1) nu), 0 flamed out (N m).
 
@@ -316,7 +316,7 @@ def _gt_torque(power, fuel, nu, g):
     return 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gt_kind(fuel, x, n, g, fuel_max):
     """Kernel of ``prime_mover._gt_kind``: the _Kind fields as a tuple, in its order."""
     nu = n / g.rated_speed
@@ -336,7 +336,7 @@ def _gt_kind(fuel, x, n, g, fuel_max):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def brake_torque(st, k, n_engine, p):
     """Kernel of ``client_plant.prime_mover.brake_torque``: QE (N m) of the side at st[k:k+6], n_engine (rev/s)."""
     fuel = st[k + PM_FUEL]
@@ -347,14 +347,14 @@ def brake_torque(st, k, n_engine, p):
     return _diesel_brake_torque(fuel, n_engine / d.rated_speed, d)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _speed_setpoint(signal, gov):
     """Kernel of ``client_plant.prime_mover.speed_setpoint``: n_set (rev/s), S clipped to [0, 1]."""
     s = _minimum(_maximum(signal, 0.0), 1.0)
     return gov.idle_speed + s * (gov.rated_speed - gov.idle_speed)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def prime_mover_step(dt, st, k, signal, n_engine, p):
     """Kernel of ``client_plant.prime_mover.step`` for one side: advances st[k:k+6] in place.
 

@@ -346,7 +346,7 @@ def unpack_outputs(rows: np.ndarray, copy: bool = True) -> P.PlantOutputs:
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _maximum(a, b):
     """``np.maximum`` of two floats."""
     if math.isnan(a) or a >= b:
@@ -354,7 +354,7 @@ def _maximum(a, b):
     return b
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _minimum(a, b):
     """``np.minimum`` of two floats."""
     if math.isnan(a) or a <= b:
@@ -362,13 +362,13 @@ def _minimum(a, b):
     return b
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _clip(a, lo, hi):
     """``np.clip`` of a float: minimum(maximum(a, lo), hi)."""
     return _minimum(_maximum(a, lo), hi)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _sign(a):
     """``np.sign`` of a float: -1, 0 or 1 (NaN stays NaN)."""
     if a > 0.0:
@@ -391,7 +391,7 @@ def _fma(typingctx, a, b, c):
     return sig, codegen
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _complex_product(a, b, c, d):
     """(a + i b)(c + i d) as numpy's complex multiply: (ac - bd) + i (ad + bc).
 
@@ -402,7 +402,7 @@ def _complex_product(a, b, c, d):
     return _fma(a, c, -(b * d)), _fma(a, d, b * c)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _side_sign(side):
     """y_i / |y|: -1 port (side 0), +1 starboard (side 1)."""
     return -1.0 if side == 0 else 1.0
@@ -413,7 +413,7 @@ def _side_sign(side):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def section(alpha, prop):
     """Kernel of ``client_plant.propeller._section``: (CL, CD) (-) at attack angle alpha (rad)."""
     table = prop.section_table
@@ -432,7 +432,7 @@ def section(alpha, prop):
     return lower.real + frac * (upper.real - lower.real), lower.imag + frac * (upper.imag - lower.imag)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def open_water(beta, pitch_ratio, prop):
     """Kernel of ``client_plant.propeller.open_water``: (CT*, CQ*) (-) at beta (rad) and P/D."""
     cl, cd = section(math.atan(pitch_ratio / _PITCH_SCALE) - beta, prop)
@@ -440,13 +440,13 @@ def open_water(beta, pitch_ratio, prop):
     return ct, _LEVER * cq
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def thrust_torque(n, va, pitch_ratio, prop, rho):
     """Kernel of ``client_plant.propeller.thrust_torque``: (T (N), Q (N m)) at n (rev/s), Va (m/s), P/D."""
     return thrust_torque_at(n, va, math.atan(pitch_ratio / _PITCH_SCALE), prop, rho)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def thrust_torque_at(n, va, theta, prop, rho):
     """``thrust_torque`` at the blade pitch angle theta = atan(P/D / 0.7 pi) (rad), which the pitch step shares."""
     v_t = _PITCH_SCALE * n * prop.diameter
@@ -463,7 +463,7 @@ def thrust_torque_at(n, va, theta, prop, rho):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _strip(j, v, r, hull):
     """Cross-flow drag term |v + x r| (v + x r) dx of strip j, and its moment x times that."""
     x = hull.strip_x[j]
@@ -472,7 +472,7 @@ def _strip(j, v, r, hull):
     return drag, x * drag
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _crossflow_sums(v, r, hull):
     """Sums over the strips of the drag terms and their moments, in numpy's pairwise order.
 
@@ -531,7 +531,7 @@ def _crossflow_sums(v, r, hull):
     return d_sum, m_sum
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def resistance(u, hull):
     """Kernel of ``client_plant.hull.resistance``: R (N) of one ship at surge speed u (m/s)."""
     speed = abs(u)
@@ -546,7 +546,7 @@ def resistance(u, hull):
     return factor * k * u * speed
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def propeller_wake_fraction(u, v, r, hull):
     """Kernel of ``client_plant.hull.propeller_wake_fraction``: w_P (-) with the drift/yaw correction."""
     speed = _maximum(math.hypot(u, v), _HULL_SPEED_FLOOR)
@@ -555,7 +555,7 @@ def propeller_wake_fraction(u, v, r, hull):
     return hull.wake_fraction * math.exp(-4.0 * (beta_p * beta_p))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def hull_forces(u, v, r, hull):
     """Kernel of ``client_plant.hull.hull_forces``: (X_H, Y_H, N_H) (N, N, N m) at nu = (u, v, r)."""
     speed = math.hypot(u, v)
@@ -573,7 +573,7 @@ def hull_forces(u, v, r, hull):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def normal_force_coefficient(alpha, rudder):
     """Kernel of ``client_plant.rudder.normal_force_coefficient``: C_N (-) at attack angle alpha (rad)."""
     fade = _clip((abs(alpha) - rudder.stall_angle) / rudder.stall_width, 0.0, 1.0)
@@ -581,13 +581,13 @@ def normal_force_coefficient(alpha, rudder):
     return (1.0 - fade) * attached + fade * rudder.post_stall_normal_coefficient * _sign(alpha)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _signed_square(x):
     """x |x|: a square that keeps the direction of the flow."""
     return x * abs(x)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def rudder_inflow(va, thrust, v, r, rudder, rho, diameter):
     """Kernel of ``client_plant.rudder.rudder_inflow`` for one side: (u_R, v_R) (m/s)."""
     ahead_thrust = _maximum(thrust, 0.0)
@@ -600,7 +600,7 @@ def rudder_inflow(va, thrust, v, r, rudder, rho, diameter):
     return u_r, v_r
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def rudder_forces(delta, u_r, v_r, side, rudder, rho):
     """Kernel of ``client_plant.rudder.rudder_forces`` for one side (0 port, 1 stbd): (X_R, Y_R, N_R, F_N, alpha_R)."""
     speed = math.hypot(u_r, v_r)
@@ -622,7 +622,7 @@ def rudder_forces(delta, u_r, v_r, side, rudder, rho):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def advance_speeds(u, v, r, hull):
     """Kernel of ``client_plant.ship_motion.advance_speeds``: (Va_port, Va_stbd) (m/s)."""
     wake = propeller_wake_fraction(u, v, r, hull)
@@ -634,7 +634,7 @@ def advance_speeds(u, v, r, hull):
     return va_port, va_stbd
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def propeller_forces(t_port, t_stbd, hull):
     """Kernel of ``client_plant.ship_motion.propeller_forces``: (X_P, Y_P, N_P) (N, N, N m)."""
     share = 1.0 - hull.thrust_deduction
@@ -644,7 +644,7 @@ def propeller_forces(t_port, t_stbd, hull):
     return e_port + e_stbd, 0.0, -(-y_p * e_port + y_p * e_stbd)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _mass_terms(hull):
     """Kernel of ``client_plant.ship_motion._mass_terms``: m11, m22, m23, m33 of M = M_RB + M_A."""
     return (
@@ -655,14 +655,14 @@ def _mass_terms(hull):
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def rhs(u, v, r, psi, t_port, t_stbd, delta_port, delta_stbd, hull, rudder):
     """Kernel of ``client_plant.ship_motion.rhs``: (u', v', r', x', y', psi') of nu, psi, thrusts and rudder angles."""
     va_port, va_stbd = advance_speeds(u, v, r, hull)
     return rhs_at(u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def rhs_at(u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder):
     """``rhs`` with the advance speeds given (``advance_speeds`` of the same nu), which the step has already."""
     rho = hull.water_density
@@ -692,7 +692,7 @@ def rhs_at(u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stb
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def pitch_rate(u, theta, n, thrust, pitch):
     """Kernel of ``client_plant.pitch_mechanism.pitch_rate``: (theta' (rad/s), p_load (Pa), stalled 0.0/1.0)."""
     p = pitch
@@ -712,7 +712,7 @@ def pitch_rate(u, theta, n, thrust, pitch):
     return theta_dot, load_pressure, 1.0 if margin <= 0.0 else 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def step_pitch(dt, pitch_ratio, u, n, thrust, pitch):
     """Kernel of ``client_plant.pitch_mechanism.step_pitch``: P/D (-) at the end of the step, within the stops."""
     theta_min = math.atan(pitch.pitch_ratio_min / _PITCH_SCALE)
@@ -720,7 +720,7 @@ def step_pitch(dt, pitch_ratio, u, n, thrust, pitch):
     return step_pitch_at(dt, math.atan(pitch_ratio / _PITCH_SCALE), u, n, thrust, pitch, theta_min, theta_max)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def step_pitch_at(dt, theta, u, n, thrust, pitch, theta_min, theta_max):
     """``step_pitch`` from the blade angle theta (rad) between the stops' angles theta_min, theta_max (rad)."""
     theta_dot, _, _ = pitch_rate(u, theta, n, thrust, pitch)
@@ -732,7 +732,7 @@ def step_pitch_at(dt, theta, u, n, thrust, pitch, theta_min, theta_max):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def gear_torque(qe, n, sh):
     """Kernel of ``client_plant.shaftline.gear_torque``: QE (N m at the engine) delivered to the shaft (N m)."""
     if qe * n >= 0.0:
@@ -740,13 +740,13 @@ def gear_torque(qe, n, sh):
     return sh.gear_ratio * qe / sh.gear_efficiency
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def friction_torque(n, sh):
     """Kernel of ``client_plant.shaftline.friction_torque``: Qf (N m) at n (rev/s), opposing rotation."""
     return -(sh.friction_static * math.tanh(n / _FRICTION_SMOOTHING_REV_S) + sh.friction_viscous * n)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def shaft_torques(qe, q_prop, n, inertia_total, sh):
     """Kernel of ``client_plant.shaftline.shaft_torques``: (gear, Qf, QS (N m), n' (rev/s2))."""
     gear = gear_torque(qe, n, sh)
@@ -756,7 +756,7 @@ def shaft_torques(qe, q_prop, n, inertia_total, sh):
     return gear, friction, shaft, n_dot
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def steer(dt, delta, order, rudder_max, rudder_rate):
     """Kernel of ``client_plant.plant._steer`` for one side: delta (rad) at the end of the step."""
     target = _clip(order, -rudder_max, rudder_max)
@@ -769,7 +769,7 @@ def steer(dt, delta, order, rudder_max, rudder_rate):
 # ----------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _propeller_loads(x, p):
     """Kernel of ``client_plant.plant._propeller_loads``, with the blade angles: (Va, theta, T, Q) of both sides.
 
@@ -784,7 +784,7 @@ def _propeller_loads(x, p):
     return va_port, va_stbd, theta_port, theta_stbd, t_port, t_stbd, q_port, q_stbd
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _side_step(dt, x, out, i, signal, pitch_command, va, theta, thrust, q_prop, p):
     """Prime mover, shaft and pitch of side i over the step: writes side i's outputs, returns (n', P/D end)."""
     n = x[S_N + i]
@@ -810,7 +810,7 @@ def _side_step(dt, x, out, i, signal, pitch_command, va, theta, thrust, q_prop, 
     return n_dot, pitch
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def plant_step(dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port, pitch_command_stbd, rudder_order, p, out):
     """Kernel of ``client_plant.plant.step`` for one ship: outputs at the start of the step into out, x advanced in place."""
     plant_step_loaded(
@@ -819,7 +819,7 @@ def plant_step(dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def plant_step_loaded(dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port, pitch_command_stbd, rudder_order, p, out, loads):
     """``plant_step`` with the propeller loads of the state x given (from ``plant_measure_loads`` of the same x)."""
     va_port, va_stbd, theta_port, theta_stbd, t_port, t_stbd, q_port, q_stbd = loads
@@ -850,13 +850,13 @@ def plant_step_loaded(dt, x, engine_signal_port, engine_signal_stbd, pitch_comma
     x[S_TIME] += dt
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def plant_measure(x, p, meas):
     """Kernel of ``offline.coupling.measure`` for one ship: n, P/D, QE, QS, engine speed into meas (MEAS_SIZE)."""
     plant_measure_loads(x, p, meas)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def plant_measure_loads(x, p, meas):
     """``plant_measure``, returning the propeller loads it took, for ``plant_step_loaded`` of the same state."""
     loads = _propeller_loads(x, p)

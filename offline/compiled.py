@@ -6,7 +6,10 @@ start (``plant_measure``), steps once (``controller_step``), then the plant step
 times with the commands held (``plant_step``), every ship of the batch in one call
 (``numba.prange`` over the ships once the batch is large enough to pay for the threads).
 The numpy models stay the reference; the kernels mirror them one ship at a time
-(``client_plant.kernel``, ``server_controller.kernel``) and tests pin them together.
+(``client_plant.kernel``, ``server_controller.kernel``) and tests pin them together. Every
+kernel is compiled with numba's ``error_model="numpy"``: a division by zero gives inf or NaN
+as numpy does, rather than Python's exception, and the divisions lose their checks (the
+controller cycle took half the time once they went).
 
 What stays in Python is what a caller may change: the bridge program, the stop criteria
 (evaluated every cycle on the sampled outputs, as ``run`` does), the recording and the
@@ -53,7 +56,7 @@ _U = plant_kernel.O_NU  # surge speed u (m/s) in a plant output row
 _END_REACHED, _END_TIMED_OUT = 1, 2  # offline.manoeuvres' end reasons
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _ship_cycle(
     b: int, dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
@@ -70,7 +73,7 @@ def _ship_cycle(
         )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _cycle_serial(
     dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
@@ -82,7 +85,7 @@ def _cycle_serial(
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def _cycle_parallel(
     dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
@@ -94,15 +97,15 @@ def _cycle_parallel(
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _record_sample(i: int, b: int, plant_row: np.ndarray, ctrl_row: np.ndarray, rec_plant: np.ndarray,
                    rec_ctrl: np.ndarray) -> None:
-    """Sample ``i`` of ship ``b``: its plant and controller output rows."""
-    rec_plant[i, b, :] = plant_row
-    rec_ctrl[i, b, :] = ctrl_row
+    """Sample ``i`` of ship ``b``: its plant and controller output rows, into records laid out ship by ship (B, N, ...)."""
+    rec_plant[b, i, :] = plant_row
+    rec_ctrl[b, i, :] = ctrl_row
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _manoeuvre_ended(b: int, k: int, t: float, lever: float, u: float, ctrl_row: np.ndarray, end: np.ndarray,
                      settled: np.ndarray, history: np.ndarray, window: int, tolerance: float) -> int:
     """``offline.manoeuvres.ManoeuvreEnd.update`` for ship ``b`` at its cycle ``k``: 0 running, 1 reached, 2 timed out.
@@ -132,7 +135,7 @@ def _manoeuvre_ended(b: int, k: int, t: float, lever: float, u: float, ctrl_row:
     return 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _ship_run(
     b: int, k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
@@ -170,7 +173,7 @@ def _ship_run(
                 _record_sample((first + j - base) // every, b, plant_out[j], ctrl_out[b], rec_plant, rec_ctrl)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _ship_cycle_rows(
     b: int, dt_c: float, dt: float, lever: float, mode: float, rudder: float,
     xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
@@ -187,33 +190,35 @@ def _ship_cycle_rows(
         plant_kernel.plant_step(dt, xp[b], s_port, s_stbd, u_port, u_stbd, rudder, pp[b], plant_out[j])
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def _run_ships(
     k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
     meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
-    reason: np.ndarray, last_cycle: np.ndarray,
+    reason: np.ndarray, last_cycle: np.ndarray, order: np.ndarray,
 ) -> None:
-    """Cycles k0 ... k1 - 1 of every ship, each ship on its own through them (``_ship_run``), ships shared among threads."""
-    for b in numba.prange(xp.shape[0]):
+    """Cycles k0 ... k1 - 1 of the ships ``order`` lists, each on its own through them (``_ship_run``), shared among threads."""
+    for j in numba.prange(order.shape[0]):
+        b = order[j]
         _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc, meas,
                   ctrl_out, scratch[b], rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
                   reason, last_cycle)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _run_ships_serial(
     k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
     meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
-    reason: np.ndarray, last_cycle: np.ndarray,
+    reason: np.ndarray, last_cycle: np.ndarray, order: np.ndarray,
 ) -> None:
     """``_run_ships`` on this thread, for a batch too small to pay for threads."""
-    for b in range(xp.shape[0]):
+    for j in range(order.shape[0]):
+        b = order[j]
         _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc, meas,
                   ctrl_out, scratch[b], rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
                   reason, last_cycle)
@@ -503,18 +508,21 @@ def _run_by_ships(
     cols = np.maximum(np.searchsorted(program.times_s, cycle_steps * tm.dt + 1e-12, side="right") - 1, 0)
     base = -(-tm.start // tm.every) * tm.every  # the first sampled plant step
     samples = max((int(cycle_steps[-1]) - base) // tm.every + 1, 0)
-    rec_plant = np.empty((samples, batch, plant_kernel.OUT_SIZE))
-    rec_ctrl = np.empty((samples, batch, ctrl_kernel.OUT_SIZE))
+    # Ship by ship: each ship writes, and its KPIs later read, a contiguous block of its own.
+    rec_plant = np.empty((batch, samples, plant_kernel.OUT_SIZE))
+    rec_ctrl = np.empty((batch, samples, ctrl_kernel.OUT_SIZE))
     scratch = np.zeros((batch, tm.m, plant_kernel.OUT_SIZE))
     es = _EndState.of(end, batch)
     last_cycle = np.full(batch, -1, dtype=np.int64)
     chunk = min(CHUNK_CYCLES, tm.report_every) if progress is not None else CHUNK_CYCLES
     for k0 in range(0, tm.cycles + 1, chunk):
         k1 = min(k0 + chunk, tm.cycles + 1)
+        # Only the ships still running, so that the threads share what is left evenly.
+        order = np.flatnonzero(last_cycle < 0)
         run_all(k0, k1, tm.start, base, tm.m, tm.every, tm.cycles, tm.dt_c, tm.dt, cols, program.lever_pct,
                 program.mode, program.rudder_rad, buf.xp, buf.xc, buf.pp, buf.pc, buf.meas, buf.ctrl_out, scratch,
                 rec_plant, rec_ctrl, es.use, es.params, es.settled, es.history, es.window, es.tolerance, es.reason,
-                last_cycle)
+                last_cycle, order)
         if np.all(last_cycle >= 0):
             break
         if progress is not None:
@@ -538,10 +546,10 @@ def _ship_series(
     """
     own_last = (cycle_steps[last_cycle] - base) // tm.every  # each ship's last sample
     n = int(own_last.max()) + 1
-    plant, ctrl = rec_plant[:n], rec_ctrl[:n]
     for b in np.flatnonzero(own_last < n - 1):
-        plant[own_last[b] + 1 :, b] = plant[own_last[b], b]
-        ctrl[own_last[b] + 1 :, b] = ctrl[own_last[b], b]
+        rec_plant[b, own_last[b] + 1 : n] = rec_plant[b, own_last[b]]
+        rec_ctrl[b, own_last[b] + 1 : n] = rec_ctrl[b, own_last[b]]
+    plant, ctrl = rec_plant[:, :n].transpose(1, 0, 2), rec_ctrl[:, :n].transpose(1, 0, 2)  # (N, B, ...) views
     steps = base + np.arange(n) * tm.every
     at = cols[(steps - tm.start) // tm.m]
     return TimeSeries(

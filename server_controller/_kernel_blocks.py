@@ -162,7 +162,7 @@ FloatArray = npt.NDArray[np.float64]
 _N_LEVER = 21  # telegraph steps of a combinator table
 _LEVER_STEP_PCT = 10.0  # spacing of the telegraph steps (%)
 
-njit = numba.njit(cache=True)
+njit = numba.njit(cache=True, error_model="numpy")
 
 
 # ------------------------------------------------------------------- scalar numpy semantics

@@ -254,7 +254,7 @@ _check_output_offsets()
 _minimum, _maximum, _clip = kb._minimum, kb._maximum, kb._clip
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _flag(b: bool) -> float:
     """A flag as the 0.0 / 1.0 float of the state and output rows."""
     return 1.0 if b else 0.0
@@ -263,13 +263,13 @@ def _flag(b: bool) -> float:
 # -------------------------------------------------------------------- lever trigger
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def lever_trigger_at_stop(p, lever_pct: float) -> bool:
     """Kernel of ``adaptive.LeverTrigger.at_stop``: whether the lever (%) is at the trigger's end stop."""
     return p.direction * lever_pct >= 100.0 - LEVER_END_TOLERANCE_PCT
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def lever_trigger_step(dt: float, st, k: int, p, lever_pct: float) -> bool:
     """Kernel of ``adaptive.LeverTrigger.step``: advance by dt (s) with the lever (%); whether it fired."""
     d = p.direction
@@ -286,7 +286,7 @@ def lever_trigger_step(dt: float, st, k: int, p, lever_pct: float) -> bool:
 # ----------------------------------------------------------------------- slam start
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def slam_start_step(
     dt: float,
     st,
@@ -341,7 +341,7 @@ def slam_start_step(
 # ----------------------------------------------------------------------- crash stop
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def crash_stop_step(
     dt: float,
     st,
@@ -387,7 +387,7 @@ def crash_stop_step(
 # ---------------------------------------------------------------------- controller
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def speed_feedforward(p, n_setpoint: float) -> float:
     """Kernel of ``ShaftlineParams.speed_feedforward``: S_ff = (n_sp i_gear - n_idle) / (n_rated - n_idle), or 0."""
     if not p.feedforward:
@@ -395,7 +395,7 @@ def speed_feedforward(p, n_setpoint: float) -> float:
     return (n_setpoint * p.gear_ratio - p.engine_idle_speed) / (p.engine_rated_speed - p.engine_idle_speed)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _hand_back(x, i: int, p, mode: float, lever: float, speed: bool, pitch: bool) -> None:
     """Kernel of ``ShaftlineController._hand_back`` for side i: ramps re-seeded, offsets absorb the rest."""
     if not pitch:
@@ -419,7 +419,7 @@ def _hand_back(x, i: int, p, mode: float, lever: float, speed: bool, pitch: bool
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _side_step(dt: float, lever: float, mode: float, meas, x, p, out, i: int) -> None:
     """Kernel of ``ShaftlineController.step`` for side i of one ship (lever already clipped)."""
     n, phi = meas[M_SHAFT_SPEED + i], meas[M_PITCH + i]
@@ -495,7 +495,7 @@ def _side_step(dt: float, lever: float, mode: float, meas, x, p, out, i: int) ->
     out[O_CRASH_STOP_ERROR + i] = cs_error
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def controller_step(dt: float, lever_pct: float, mode: float, meas, x, p, out) -> None:
     """Kernel of ``ShipController.step``: one cycle of one ship; advances x in place, writes out."""
     lever = _clip(lever_pct, -100.0, 100.0)
@@ -503,7 +503,7 @@ def controller_step(dt: float, lever_pct: float, mode: float, meas, x, p, out) -
         _side_step(dt, lever, mode, meas, x, p, out, i)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def controller_steps(dt: float, lever_pct, mode, meas, x, p, out) -> None:
     """``controller_step`` over T cycles of B ships, serially: lever, mode (T, B), meas (T, B, 10), out (T, B, NO)."""
     for t in range(lever_pct.shape[0]):
