@@ -14,7 +14,7 @@ import hashlib
 from importlib.util import find_spec
 from pathlib import Path
 
-__all__ = ["KERNEL_MODULES", "refresh_kernel_caches"]
+__all__ = ["KERNEL_MODULES", "kernels_cached", "refresh_kernel_caches"]
 
 KERNEL_MODULES = (
     "client_plant._kernel_prime_mover",
@@ -68,3 +68,14 @@ def refresh_kernel_caches() -> bool:
         except OSError:
             continue
     return dropped
+
+
+def kernels_cached() -> bool:
+    """Whether the offline driver's compiled code is in numba's cache beside it (stale caches dropped first).
+
+    False means the next compiled run compiles the kernels first (some 20 s once on a small
+    machine), or that the cache lives where numba keeps it when the package cannot be written.
+    """
+    refresh_kernel_caches()
+    driver = _source("offline.compiled")
+    return any((driver.parent / "__pycache__").glob(f"{driver.stem}.*.nbi"))

@@ -38,6 +38,7 @@ __all__ = [
     "markdown_table",
     "mc_record",
     "monte_carlo_section",
+    "note_first_compile",
     "output_directory",
     "parameter_count_section",
     "study_markdown",
@@ -55,6 +56,16 @@ _KPI_DIGITS = {
 
 
 # --------------------------------------------------------------------- progress
+
+
+def note_first_compile() -> None:
+    """One line on stderr when the coming run compiles the simulation kernels first, so that the wait is explained."""
+    from offline._kernel_cache import kernels_cached
+
+    if not kernels_cached():
+        from rich.console import Console
+
+        Console(stderr=True).print("compiling the simulation kernels: first run only, about 20 s; cached after")
 
 
 class Progress:
@@ -81,6 +92,7 @@ class Progress:
 
     def __enter__(self) -> Progress:
         """Start the display."""
+        note_first_compile()
         if self._bar is not None:
             self._bar.start()
         return self

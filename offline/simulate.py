@@ -341,6 +341,9 @@ def main(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise UserError(f"cannot create output directory {out}: {err.strerror}") from None
+    from offline.report import note_first_compile
+
+    note_first_compile()
     bar = _ProgressBar(m.max_duration_s)
     start = time.perf_counter()
     try:

@@ -17,6 +17,12 @@ MODULES = [
     "client_plant._runner_io",
     "hil_bench.bench",
     "hil_bench.cli_bench",
+    "client_plant.kernel",
+    "client_plant._kernel_prime_mover",
+    "server_controller.kernel",
+    "server_controller._kernel_blocks",
+    "offline.compiled",
+    "offline._kernel_cache",
 ]
 
 

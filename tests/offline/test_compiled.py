@@ -129,3 +129,47 @@ def test_the_compiled_run_refuses_a_controller_it_has_no_kernel_for() -> None:
     system.controller = object()  # type: ignore[assignment]
     with pytest.raises(TypeError, match="ShipController"):
         run_compiled(system, program, 1.0)
+
+
+def test_variants_ending_at_different_times_give_in_a_batch_what_they_give_alone() -> None:
+    ship = load_ship()
+    gt = load_ship(SHIPS / "frigate_gt.toml")
+    plants = [ship.plant] * 5 + [gt.plant] * 4
+    automations = [ship.automation] * 5 + [gt.automation] * 4
+    ms = [crash_stop(max_duration_s=d) for d in (4.0, 9.0, 2.0, 14.0, 7.0)]
+    ms += [slam_start(max_duration_s=d) for d in (3.0, 12.0, 6.0, 1.0)]
+    together = run_manoeuvres(plants, automations, ms)
+    assert len({r.series.time_s[-1] for r in together}) == len(ms)  # each cut at its own end
+    for k in range(len(ms)):
+        (alone,) = run_manoeuvres([plants[k]], [automations[k]], [ms[k]])
+        _same_series(together[k], alone, rtol=0.0)
+        assert together[k].ended_by == "duration"
+
+
+def test_the_manoeuvres_end_in_the_kernel_ends_each_run_where_the_python_criterion_does() -> None:
+    ship = load_ship()
+    batch = PARALLEL_FROM_BATCH
+    automations = [ship.automation.model_copy(update={"adaptive": k % 2 == 0}) for k in range(batch)]
+    ms = [crash_stop(max_duration_s=150.0)] * (batch - 2) + [slam_start(max_duration_s=400.0, from_lever_pct=60.0)] * 2
+    kernel_end = run_manoeuvres([ship.plant] * batch, automations, ms)
+    python_end = run_manoeuvres([ship.plant] * batch, automations, ms, stop=lambda refs: _StopAt(1e9))
+    assert {"at rest", "steady"} <= {r.ended_by for r in kernel_end}
+    for a, b in zip(kernel_end, python_end, strict=True):
+        _same_series(a, b, rtol=0.0)
+
+
+def test_progress_is_reported_in_simulated_time_as_the_reference_reports_it() -> None:
+    ship = load_ship()
+    m = crash_stop(max_duration_s=12.0)
+    seen: dict[bool, list[float]] = {True: [], False: []}
+    for compiled in (True, False):
+        run_manoeuvres([ship.plant], [ship.automation], [m], progress=seen[compiled].append, compiled=compiled)
+    assert seen[True] == seen[False]
+    assert seen[True][:3] == [0.0, 1.0, 2.0]
+
+
+def test_a_stop_criterion_in_python_and_one_in_the_kernel_cannot_both_be_given() -> None:
+    ship = load_ship()
+    system, program, end, _ = prepare([ship.plant], [ship.automation], [crash_stop(max_duration_s=1.0)])
+    with pytest.raises(ValueError, match="not both"):
+        run_compiled(system, program, 1.0, stop=end, end=end)

@@ -58,3 +58,9 @@ def test_a_change_to_a_callee_drops_its_callers_cache_too(tree: Path) -> None:
     callee.write_text(callee.read_text() + "\n# changed\n")
     assert _kernel_cache.refresh_kernel_caches() is True
     assert not caller.exists() and not driver.exists()
+
+
+def test_the_driver_counts_as_cached_only_once_its_compiled_code_is_beside_it(tree: Path) -> None:
+    assert _kernel_cache.kernels_cached() is False  # the fake files were dropped as unknown
+    (tree / "offline" / "__pycache__" / "compiled._run_ships-200.py311.nbi").write_text("index")
+    assert _kernel_cache.kernels_cached() is True
