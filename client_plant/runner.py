@@ -10,7 +10,9 @@ h, so the plant runs K times faster than the wall clock):
    helm order ``hil/<bench>/tag/op/rudder``; RingChannel subscribers read with
    ``try_recv``) and applies the newest good ones; a Bad DataValue (a controller still
    waiting for data) changes nothing;
-2. steps ``client_plant.plant.step`` once;
+2. steps the plant once: the compiled kernel (``client_plant.stepper``, ``model``
+   "compiled", some 10 us) or the numpy reference ``client_plant.plant.step`` ("numpy",
+   about 0.6 ms); the kernel is loaded or compiled before the session opens;
 3. writes every field/* tag, diag/plant/sim_time_s and diag/plant/step_count in one write
    batch (protocol.frame), a ``put`` on ``hil/<bench>/writes`` carrying the plant's identity
    attachment (``{"role": "plant", ...}``) and one zenoh timestamp per step (the server takes
@@ -45,7 +47,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Final, Literal
 
 import zenoh
 from pydantic import Field, ValidationError
@@ -57,7 +59,8 @@ from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode
 from protocol.watchdog import Watchdog, alarm_event
 from client_plant.config import PlantConfig
-from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state, step
+from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state
+from client_plant.stepper import MODELS, Stepper, make_stepper
 from client_plant.propeller import zero_thrust_pitch_ratio
 from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
@@ -125,6 +128,9 @@ class PlantRunnerConfig(ProcessConfig):
     )
     command_lost_s: float = Field(
         default=3.0, gt=0.0, description="Wall-clock age (s) beyond which the commands count as lost (held)."
+    )
+    model: Literal["compiled", "numpy"] = Field(
+        default="compiled", description=f"The plant model stepped: one of {', '.join(MODELS)} (no unit)."
     )
 
 
@@ -235,25 +241,26 @@ class PlantRunner:
         """Close on every way out."""
         self.close()
 
-    def run(self, stop: threading.Event, state: PlantState | None = None) -> RunnerStats:
-        """Step from ``state`` (default ``rest_state``) until ``stop`` is set; returns the run's statistics."""
+    def run(self, stop: threading.Event, model: Stepper | None = None) -> RunnerStats:
+        """Step ``model`` (default the numpy one from ``rest_state``) until ``stop`` is set; returns the run's statistics."""
         pacer = self._pacer
-        state = rest_state(self._params) if state is None else state
+        if model is None:
+            model = make_stepper("numpy", self._params, rest_state(self._params))
         inputs = idle_inputs()
-        steps, sim_time = 0, float(state.time[0])
+        steps, sim_time = 0, float(model.state.time[0])
         sleep = functools.partial(_sleep_unless, stop)
         settle_garbage_collector()
         pacer.start()
         explain = OverrunLog()
         with CollectorClock() as collector:
             while pacer.wait(sleep):
-                steps, sim_time, state, inputs = self._step(steps, state, inputs, pacer, explain, collector)
+                steps, sim_time, inputs = self._step(steps, model, inputs, pacer, explain, collector)
         p50, p99, peak = pacer.jitter.stats()
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
 
     def _step(
-        self, steps: int, state: PlantState, inputs: PlantInputs, pacer: Pacer, explain: OverrunLog, collector: CollectorClock
-    ) -> tuple[int, float, PlantState, PlantInputs]:
+        self, steps: int, model: Stepper, inputs: PlantInputs, pacer: Pacer, explain: OverrunLog, collector: CollectorClock
+    ) -> tuple[int, float, PlantInputs]:
         """One paced step: commands, model, field writes; an overrun is explained in the log."""
         clock = time.perf_counter
         gc_before = collector.spent_s
@@ -262,7 +269,7 @@ class PlantRunner:
         self._watch_controller(inputs)
         self._serve_faults()
         t1 = clock()
-        state, out = step(self._params.step, state, inputs, self._params)
+        out = model.step(inputs)
         t2 = clock()
         sim_time = float(out.time[0])
         self._values = self._fields.values(out)
@@ -272,7 +279,7 @@ class PlantRunner:
         pacer.done()
         if pacer.overruns > overruns:  # say where the time went, so an overrun can be traced
             _explain_overrun(explain, pacer, steps + 1, (t1 - t0, t2 - t1, t3 - t2), collector.spent_s - gc_before)
-        return steps + 1, sim_time, state, inputs
+        return steps + 1, sim_time, inputs
 
     def _drain_commands(self, inputs: PlantInputs) -> PlantInputs:
         """Apply every command received since the last step, oldest first; note the controller's presence."""
@@ -424,6 +431,7 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event) -> RunnerStats:
         UserError: a bad ship file or a session zenoh refuses to open.
     """
     params = PlantParams.from_configs([load_plant_config(config.ship, config.step_s)])
+    model = make_stepper(config.model, params, rest_state(params))  # a kernel loads (or compiles) here, offline
     try:
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
@@ -431,14 +439,15 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event) -> RunnerStats:
         zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect)
         with open_session(zenoh_config) as session, PlantRunner(session, config, params) as runner:
             _log.info(
-                "bench %r via %s: step %.4g ms, time scale %g (wall period %.4g ms)",
+                "bench %r via %s: %s model, step %.4g ms, time scale %g (wall period %.4g ms)",
                 config.bench,
                 ", ".join(endpoints_of(zenoh_config, "connect")) or "gossip",
+                config.model,
                 params.step * 1e3,
                 config.time_scale,
                 params.step * 1e3 / config.time_scale,
             )
-            return runner.run(stop)
+            return runner.run(stop, model)
     except ProtocolError as error:
         raise UserError(str(error)) from None
 

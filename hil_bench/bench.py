@@ -152,6 +152,7 @@ def plant_main(
     command_lost: float | None = None,
     rt_priority: int | None = None,
     network: Network | None = None,
+    model: str = "compiled",
 ) -> int:
     """Run the real-time plant until SIGINT/SIGTERM; 0 on a clean stop.
 
@@ -170,6 +171,7 @@ def plant_main(
         command_lost_s=command_lost,
         rt_priority=rt_priority,
         network=network,
+        model=model,
     )
     return _run_role("plant", lambda stop: describe_stats(run_plant(config, stop)))  # type: ignore[arg-type]
 
@@ -628,10 +630,10 @@ def _await(predicate: object, timeout: float) -> bool:
 # ------------------------------------------------------------------------------ common
 
 
-def _validated(model: type[BaseModel], **values: object) -> BaseModel:
+def _validated(config_class: type[BaseModel], /, **values: object) -> BaseModel:
     """A role's config from the command-line values; an invalid one is a UserError."""
     try:
-        return model(**{k: v for k, v in values.items() if v is not None})
+        return config_class(**{k: v for k, v in values.items() if v is not None})
     except ValidationError as error:
         raise UserError(describe_validation_error(error)) from None
 

@@ -49,6 +49,7 @@ def _plant(args: argparse.Namespace) -> int:
         command_lost=args.command_lost,
         rt_priority=args.rt_priority,
         network=network_of(args),
+        model=args.model,
     )
 
 
@@ -258,6 +259,10 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--step", type=float, default=None, metavar="S", help="fixed physics step (s); default: ship file")
     _add_watchdog(p, "command", "commands", 0.5, 3.0)
     _add_rt_priority(p)
+    p.add_argument(
+        "--model", choices=("compiled", "numpy"), default="compiled",
+        help="plant model stepped: the compiled kernel (default, ~10 us a step) or the numpy reference (~0.6 ms)",
+    )
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")

@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from client_plant import kernel as plant_kernel
-from offline._kernel_cache import refresh_kernel_caches
+from client_plant._kernel_cache import refresh_kernel_caches
 from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, steps_per_interval
 from server_controller import kernel as ctrl_kernel
 from server_controller.adaptive import LOGIC_STANDARD

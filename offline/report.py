@@ -60,7 +60,7 @@ _KPI_DIGITS = {
 
 def note_first_compile() -> None:
     """One line on stderr when the coming run compiles the simulation kernels first, so that the wait is explained."""
-    from offline._kernel_cache import kernels_cached
+    from client_plant._kernel_cache import kernels_cached
 
     if not kernels_cached():
         from rich.console import Console

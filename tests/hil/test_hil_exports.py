@@ -22,7 +22,8 @@ MODULES = [
     "server_controller.kernel",
     "server_controller._kernel_blocks",
     "offline.compiled",
-    "offline._kernel_cache",
+    "client_plant._kernel_cache",
+    "client_plant.stepper",
 ]
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from offline import _kernel_cache
+from client_plant import _kernel_cache
 
 ROOT = Path(__file__).resolve().parents[2]
 

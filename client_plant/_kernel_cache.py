@@ -1,5 +1,8 @@
 """Keep numba's on-disk cache of the kernels consistent with their sources.
 
+Here, at the bottom of the packages that hold kernels (the real-time plant and the offline
+studies both load them); it names the kernel modules as strings and imports none of them.
+
 numba's ``cache=True`` keys a cached function on its own file only: when a kernel calls a
 function of another file (``client_plant.kernel.plant_step`` calls the prime-mover kernel, the
 driver calls both sides), a change there leaves the caller's cached machine code running the

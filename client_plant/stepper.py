@@ -1,0 +1,105 @@
+"""One ship stepped one fixed step at a time, for the real-time plant: the numpy reference or its compiled kernel.
+
+Both keep the plant state between steps and give the same ``PlantOutputs`` (B = 1) for the same
+inputs, to rounding (``client_plant.kernel`` mirrors ``client_plant.plant.step``; tests pin the
+two). The compiled one costs some 10 us a step where the numpy one costs about 0.6 ms, which is
+what lets a plant step at 1 kHz and many benches share a machine; the numpy one needs no
+compilation (``--model numpy``, the reference to check the kernel against).
+
+The kernel is loaded (from numba's cache, or compiled once, some 6 s) when the stepper is made,
+by one step of a scratch copy: before the plant opens its session, so that no step waits for it.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Protocol
+
+import numpy as np
+
+from client_plant import plant as P
+
+__all__ = ["MODELS", "CompiledStepper", "ReferenceStepper", "Stepper", "make_stepper"]
+
+MODELS = ("compiled", "numpy")
+"""The steppers by name: the compiled kernel (default) or the numpy reference."""
+
+
+class Stepper(Protocol):
+    """One ship's plant, stepped by its fixed step."""
+
+    @property
+    def state(self) -> P.PlantState:
+        """The state now (B = 1)."""
+        ...
+
+    def step(self, inputs: P.PlantInputs) -> P.PlantOutputs:
+        """Advance one step with ``inputs``; the outputs at the step's start (B = 1)."""
+        ...
+
+
+class ReferenceStepper:
+    """The numpy model, ``client_plant.plant.step``."""
+
+    def __init__(self, params: P.PlantParams, state: P.PlantState) -> None:
+        """Start from ``state`` with ``params`` (B = 1)."""
+        self._params, self._state = params, state
+
+    @property
+    def state(self) -> P.PlantState:
+        """The state now (B = 1)."""
+        return self._state
+
+    def step(self, inputs: P.PlantInputs) -> P.PlantOutputs:
+        """Advance one step with ``inputs``; the outputs at the step's start (B = 1)."""
+        self._state, out = P.step(self._params.step, self._state, inputs, self._params)
+        return out
+
+
+class CompiledStepper:
+    """The compiled kernel, ``client_plant.kernel.plant_step``, on the state row it keeps."""
+
+    def __init__(self, params: P.PlantParams, state: P.PlantState) -> None:
+        """Start from ``state`` with ``params`` (B = 1); loads or compiles the kernel at once."""
+        from client_plant._kernel_cache import refresh_kernel_caches
+
+        refresh_kernel_caches()  # before the kernel's first call loads it from numba's cache
+        from client_plant import kernel
+
+        if params.batch != 1:
+            raise ValueError(f"a stepper steps one ship, got a batch of {params.batch}")
+        self._kernel = kernel
+        self._dt = params.step
+        self._record = kernel.pack_params(params)[0]
+        self._x = kernel.pack_state(state)[0]
+        self._out = np.zeros((1, kernel.OUT_SIZE))
+        self._step_row(self._x.copy(), 0.0, 0.0, 0.0, 0.0, 0.0)  # load or compile now, not in the first step
+
+    @property
+    def state(self) -> P.PlantState:
+        """The state now (B = 1)."""
+        return self._kernel.unpack_state(self._x[None, :])
+
+    def _step_row(self, x: np.ndarray, s_port: float, s_stbd: float, u_port: float, u_stbd: float, rudder: float) -> None:
+        self._kernel.plant_step(self._dt, x, s_port, s_stbd, u_port, u_stbd, rudder, self._record, self._out[0])
+
+    def step(self, inputs: P.PlantInputs) -> P.PlantOutputs:
+        """Advance one step with ``inputs``; the outputs at the step's start (B = 1)."""
+        signal, pitch = inputs.engine_signal, inputs.pitch_command
+        self._step_row(
+            self._x, float(signal[0, 0]), float(signal[0, 1]), float(pitch[0, 0]), float(pitch[0, 1]),
+            float(np.asarray(inputs.rudder_order).reshape(-1)[0]),
+        )
+        return self._kernel.unpack_outputs(self._out)
+
+
+def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, state: P.PlantState) -> Stepper:
+    """The stepper ``model`` names (one of ``MODELS``), started from ``state``.
+
+    Raises:
+        ValueError: an unknown model name.
+    """
+    if model == "compiled":
+        return CompiledStepper(params, state)
+    if model == "numpy":
+        return ReferenceStepper(params, state)
+    raise ValueError(f"unknown plant model {model!r}; expected one of {', '.join(MODELS)}")
