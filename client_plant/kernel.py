@@ -83,6 +83,7 @@ from client_plant.rudder import RudderParams
 from client_plant.shaftline import ShaftlineParams
 
 __all__ = [
+    "KERNEL_MODULES",
     "MEAS_SIZE",
     "M_ENGINE_SPEED",
     "M_ENGINE_TORQUE",
@@ -203,6 +204,9 @@ _OUTPUT_SLOTS = {name: (first, size) for name, first, size in _OUTPUT_LAYOUT}
 
 # The reference's constants, read from the reference modules so that a change there reaches here.
 _LEVER = _propeller._LEVER  # 0.35: 0.7R over D, the lever of the tangential force
+KERNEL_MODULES = ("client_plant._kernel_prime_mover", "client_plant.kernel")
+"""The modules of the plant's numba-cached code, callee first (``protocol.kernel_cache``)."""
+
 _PITCH_SCALE = 0.7 * np.pi  # P/D = 0.7 pi tan(theta)
 _HULL_SPEED_FLOOR = _hull._SPEED_FLOOR  # m/s, keeps r' = r L / U finite at rest
 _RUDDER_SPEED_FLOOR = 1e-9  # m/s, client_plant.rudder._SPEED_FLOOR

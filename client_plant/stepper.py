@@ -60,10 +60,10 @@ class CompiledStepper:
 
     def __init__(self, params: P.PlantParams, state: P.PlantState) -> None:
         """Start from ``state`` with ``params`` (B = 1); loads or compiles the kernel at once."""
-        from client_plant._kernel_cache import refresh_kernel_caches
-
-        refresh_kernel_caches()  # before the kernel's first call loads it from numba's cache
         from client_plant import kernel
+        from protocol.kernel_cache import refresh_kernel_caches
+
+        refresh_kernel_caches(kernel.KERNEL_MODULES)  # before the kernel's first call loads it from numba's cache
 
         if params.batch != 1:
             raise ValueError(f"a stepper steps one ship, got a batch of {params.batch}")

@@ -28,13 +28,13 @@ import numba
 import numpy as np
 
 from client_plant import kernel as plant_kernel
-from client_plant._kernel_cache import refresh_kernel_caches
 from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, steps_per_interval
+from protocol.kernel_cache import refresh_kernel_caches
 from server_controller import kernel as ctrl_kernel
 from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.ship_controller import ShipController
 
-__all__ = ["CHUNK_CYCLES", "PARALLEL_FROM_BATCH", "KernelEnd", "run_compiled"]
+__all__ = ["CHUNK_CYCLES", "KERNEL_MODULES", "PARALLEL_FROM_BATCH", "KernelEnd", "run_compiled"]
 
 PARALLEL_FROM_BATCH = 8
 """Smallest batch stepped on several threads: below it, starting the threads costs more than they save."""
@@ -44,7 +44,10 @@ CHUNK_CYCLES = 100
 
 _CHUNK_SAMPLES = 1024  # recorded samples per preallocated chunk (the per-cycle path)
 
-refresh_kernel_caches()  # before any kernel is loaded from numba's cache: the first call loads it
+KERNEL_MODULES = (*plant_kernel.KERNEL_MODULES, *ctrl_kernel.KERNEL_MODULES, "offline.compiled")
+"""The modules of the offline run's numba-cached code: both sides' kernels and this driver."""
+
+refresh_kernel_caches(KERNEL_MODULES)  # before any kernel is loaded from numba's cache: the first call loads it
 
 _ENGINE_SIGNAL = ctrl_kernel.O_ENGINE_SIGNAL
 _PITCH_COMMAND = ctrl_kernel.O_PITCH_COMMAND

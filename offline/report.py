@@ -60,9 +60,10 @@ _KPI_DIGITS = {
 
 def note_first_compile() -> None:
     """One line on stderr when the coming run compiles the simulation kernels first, so that the wait is explained."""
-    from client_plant._kernel_cache import kernels_cached
+    from offline.compiled import KERNEL_MODULES
+    from protocol.kernel_cache import kernels_cached
 
-    if not kernels_cached():
+    if not kernels_cached(KERNEL_MODULES, "offline.compiled"):
         from rich.console import Console
 
         Console(stderr=True).print("compiling the simulation kernels: first run only, about 20 s; cached after")

@@ -89,6 +89,7 @@ from server_controller.ship_controller import N_SIDES, ShipController
 
 __all__ = [
     "CRASH_ACTIVE",
+    "KERNEL_MODULES",
     "CRASH_BASE",
     "CRASH_DEC",
     "CRASH_PHASE",
@@ -208,6 +209,9 @@ S_CRASH = S_SLAM + N_SIDES * SLAM_STATE_SIZE  # _crash, 2 sides
 S_N_SP = S_CRASH + N_SIDES * CRASH_STATE_SIZE  # _n_sp (rev/s), 2 sides
 S_PHI_REF = S_N_SP + N_SIDES  # _phi_ref (P/D), 2 sides
 CTRL_STATE_SIZE = S_PHI_REF + N_SIDES
+
+KERNEL_MODULES = ("server_controller._kernel_blocks", "server_controller.kernel")
+"""The modules of the controller's numba-cached code, callee first (``protocol.kernel_cache``)."""
 
 OUTPUT_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(ShaftlineOutputs))
 """The ``ShaftlineOutputs`` fields in declared order, i.e. in output-row order (2 slots each)."""

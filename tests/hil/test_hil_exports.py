@@ -22,7 +22,7 @@ MODULES = [
     "server_controller.kernel",
     "server_controller._kernel_blocks",
     "offline.compiled",
-    "client_plant._kernel_cache",
+    "protocol.kernel_cache",
     "client_plant.stepper",
 ]
 
