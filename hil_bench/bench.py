@@ -91,6 +91,7 @@ def controller_main(
     field_lost: float | None = None,
     rt_priority: int | None = None,
     network: Network | None = None,
+    model: str = "numpy",
 ) -> int:
     """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop.
 
@@ -112,6 +113,7 @@ def controller_main(
         field_lost_s=field_lost,
         rt_priority=rt_priority,
         network=network,
+        model=model,
     )
     return _run_role("controller", lambda stop: describe_stats(run_tag_server(config, stop)))  # type: ignore[arg-type]
 

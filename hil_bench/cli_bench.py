@@ -33,6 +33,7 @@ def _controller(args: argparse.Namespace) -> int:
         field_lost=args.field_lost,
         rt_priority=args.rt_priority,
         network=network_of(args),
+        model=args.model,
     )
 
 
@@ -213,6 +214,11 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_model(p: argparse.ArgumentParser, default: str, what: str) -> None:
+    """--model, for the two cyclic roles: the compiled kernel or the numpy reference."""
+    p.add_argument("--model", choices=("compiled", "numpy"), default=default, help=what)
+
+
 def _add_rt_priority(p: argparse.ArgumentParser) -> None:
     """--rt-priority, for the two cyclic roles."""
     p.add_argument(
@@ -250,6 +256,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     )
     _add_watchdog(p, "field", "field data", 0.5, 3.0)
     _add_rt_priority(p)
+    _add_model(
+        p, "numpy",
+        "controller stepped: the numpy reference (default: ready 0.4 s after start, which a restart under way needs) "
+        "or the compiled kernel (~20 us a cycle instead of 1-2 ms, ready after 0.9 s; for many benches on one host)",
+    )
     p.set_defaults(handler=_controller)
 
     p = sub.add_parser("plant", help="the real-time plant, a client of the tag server")
@@ -259,10 +270,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--step", type=float, default=None, metavar="S", help="fixed physics step (s); default: ship file")
     _add_watchdog(p, "command", "commands", 0.5, 3.0)
     _add_rt_priority(p)
-    p.add_argument(
-        "--model", choices=("compiled", "numpy"), default="compiled",
-        help="plant model stepped: the compiled kernel (default, ~10 us a step) or the numpy reference (~0.6 ms)",
-    )
+    _add_model(p, "compiled", "plant model stepped: the compiled kernel (default, ~10 us a step) or the numpy reference (~0.6 ms)")
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")

@@ -29,6 +29,7 @@ import numpy as np
 
 from protocol.catalogue import SIDES
 from protocol.datavalue import Scalar
+from server_controller.compiled_controller import CompiledShipController, make_controller
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements
 from server_controller.ship_controller import ShipController
@@ -124,10 +125,12 @@ def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
 class ControlTask:
     """One ShipController of one ship, stepped from tag values (EU) at its cycle time."""
 
-    def __init__(self, config: AutomationConfig) -> None:
-        """The controller of ``config``, reset to a steady start at lever 0 in cruising mode."""
-        self._controller = ShipController.from_configs([config])
-        self._controller.reset(0.0, 0)
+    def __init__(self, config: AutomationConfig, model: str = "numpy") -> None:
+        """The controller of ``config`` (``model`` "compiled" or "numpy"), reset to a steady start at lever 0, cruising.
+
+        A compiled one loads (or compiles) its kernel here: make the task before the session opens.
+        """
+        self._controller: ShipController | CompiledShipController = make_controller(model, config)  # type: ignore[arg-type]
         self.cycle_time_s = self._controller.cycle_time
 
     def apply_tuning(self, path: str, value: Scalar) -> None:

@@ -83,7 +83,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Final, Literal
 
 import pydantic_core
 import zenoh
@@ -193,6 +193,11 @@ class TagServerConfig(ProcessConfig):
     retain: Path | None = Field(
         default=None, description="Retain file: op/* and the governor signals kept across a restart (no unit)."
     )
+    # numpy by default: ready 0.4 s after the start where the kernel takes 0.9 s (numba's import
+    # and the kernel's load), and a controller restarted under way must take over quickly.
+    model: Literal["compiled", "numpy"] = Field(
+        default="numpy", description="The controller stepped: the numpy reference or the compiled kernel (no unit)."
+    )
     # 60 s: a restart takes seconds; a lever remembered for longer is no longer the bridge's.
     retain_max_age_s: float = Field(
         default=60.0, gt=0.0, description="A retain file older than this (s, wall clock) is ignored."
@@ -246,13 +251,19 @@ def load_automation(ship: Path | None, cycle_time_s: float | None = None) -> Aut
 class TagServer:
     """The address space, the services and the control cycle on one open zenoh session."""
 
-    def __init__(self, session: zenoh.Session, config: TagServerConfig, automation: AutomationConfig) -> None:
-        """Declare every publisher, queryable, subscriber and the liveliness token on ``session``."""
+    def __init__(
+        self, session: zenoh.Session, config: TagServerConfig, automation: AutomationConfig, control: ControlTask | None = None
+    ) -> None:
+        """Declare every publisher, queryable, subscriber and the liveliness token on ``session``.
+
+        ``control``: the control task, made before the session opened (a compiled one loads its
+        kernel when made); None makes one of ``config.model`` here.
+        """
         self._session = session
         self._config = config
         self._bench = config.bench
         self._catalogue: Catalogue = default_catalogue()
-        self._control = ControlTask(automation)
+        self._control = control if control is not None else ControlTask(automation, config.model)
         now = time.time()
         retained = {} if config.retain is None else load_retained(config.retain, self._catalogue, now, config.retain_max_age_s)
         kept_op = {path: value for path, value in retained.items() if path in RETAINED_OP}
@@ -643,17 +654,19 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event) -> ServerStat
         UserError: a bad ship file, or a session zenoh refuses to open (e.g. the port is in use).
     """
     automation = load_automation(config.ship, config.cycle_time_s)
+    control = ControlTask(automation, config.model)  # a kernel loads (or compiles) here, before going live
     try:
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
         zenoh_config = config.network.config("controller", listen=config.listen, connect=config.connect)
-        with open_session(zenoh_config) as session, TagServer(session, config, automation) as server:
+        with open_session(zenoh_config) as session, TagServer(session, config, automation, control) as server:
             period_ms = automation.cycle_time_s * 1e3
             _log.info(
-                "bench %r on %s: cycle %.4g ms, time scale %g (wall period %.4g ms)",
+                "bench %r on %s: %s model, cycle %.4g ms, time scale %g (wall period %.4g ms)",
                 config.bench,
                 ", ".join(endpoints_of(zenoh_config, "listen")) or "no endpoint",
+                config.model,
                 period_ms,
                 config.time_scale,
                 period_ms / config.time_scale,

@@ -186,20 +186,20 @@ def running_bench(
     time_scale: float = 1.0,
     plant_step: float | None = None,
     cycle: float | None = None,
-    plant_model: str | None = None,
+    model: str | None = None,
 ) -> Iterator[RunningBench]:
-    """A controller (and a plant, of ``plant_model`` if given) on a free port, reachable when entered, stopped on exit."""
+    """A controller (and a plant), both of model ``model`` if given, on a free port, reachable when entered, stopped on exit."""
     endpoint, bench = free_endpoint(), f"t{free_port()}"
     scale = ("--time-scale", repr(time_scale))
     with ExitStack() as stack:
         cycle_args = ("--cycle", repr(cycle)) if cycle is not None else ()
-        args = ["controller", "--listen", endpoint, "--bench", bench, *scale, *cycle_args]
+        model_args = ("--model", model) if model is not None else ()
+        args = ["controller", "--listen", endpoint, "--bench", bench, *scale, *cycle_args, *model_args]
         controller = stack.enter_context(bench_process(args, logs / "controller.log"))
         plant = None
         if with_plant:
             step = ("--step", repr(plant_step)) if plant_step is not None else ()
-            model = ("--model", plant_model) if plant_model is not None else ()
-            args = ["plant", "--connect", endpoint, "--bench", bench, *scale, *step, *model]
+            args = ["plant", "--connect", endpoint, "--bench", bench, *scale, *step, *model_args]
             plant = stack.enter_context(bench_process(args, logs / "plant.log"))
         with operator_session(endpoint) as session:
             assert wait_for_server(session, bench), (logs / "controller.log").read_text()

@@ -79,7 +79,7 @@ def _offline_speed_kn(lever_at_s: float, after_s: float) -> float:
 @pytest.mark.parametrize("model", ["compiled", "numpy"])
 def test_a_slam_start_on_the_bench_matches_the_offline_run(hil, tmp_path, model) -> None:
     with hil.running_bench(
-        tmp_path, with_plant=True, time_scale=SCALE, plant_step=PLANT_STEP, cycle=CYCLE, plant_model=model
+        tmp_path, with_plant=True, time_scale=SCALE, plant_step=PLANT_STEP, cycle=CYCLE, model=model
     ) as bench:
         with hil.operator_session(bench.endpoint) as session:
             paths = ("field/ship/speed", "diag/plant/sim_time_s", "ctrl/logic", "diag/ctrl/cycle_count")
@@ -114,7 +114,7 @@ def test_a_slam_start_on_the_bench_matches_the_offline_run(hil, tmp_path, model)
     hil_kn = float(np.interp(lever_at + 60.0, pairs[:, 0], pairs[:, 1]))
     offline_kn = _offline_speed_kn(lever_at, 60.0)
     assert offline_kn > 15.0  # a real slam start: the reference ship makes 19-20 kn after 60 s
-    assert f"{model} model" in (tmp_path / "plant.log").read_text()
+    assert all(f"{model} model" in (tmp_path / f"{role}.log").read_text() for role in ("controller", "plant"))
     summaries = [(tmp_path / f"{role}.log").read_text().strip().splitlines()[-1] for role in ("controller", "plant")]
     report = f"HIL {hil_kn:.3f} kn, offline {offline_kn:.3f} kn at +60 s; " + "; ".join(summaries)
     drift = _clock_drift_s(got, lever_at, lever_at + 60.0)

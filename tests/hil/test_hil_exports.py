@@ -24,6 +24,7 @@ MODULES = [
     "offline.compiled",
     "protocol.kernel_cache",
     "client_plant.stepper",
+    "server_controller.compiled_controller",
 ]
 
 
