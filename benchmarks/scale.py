@@ -43,6 +43,8 @@ def main() -> None:
     parser.add_argument("--benches", type=int, default=10)
     parser.add_argument("--duration", type=float, default=120.0, help="measured wall seconds after the warm-up")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="N", help="run controllers and plants under SCHED_FIFO N")
+    parser.add_argument("--controller-model", choices=("numpy", "compiled"), default="numpy",
+                        help="the controllers' --model (the plants step their default, the compiled kernel)")
     args = parser.parse_args()
     router = f"tcp/127.0.0.1:{free_port()}"
     client = ["--mode", "client", "--connect", router]
@@ -55,7 +57,8 @@ def main() -> None:
     try:
         time.sleep(1.0)
         for bench in benches:
-            procs[f"{bench}/controller"] = subprocess.Popen([*CLI, "controller", "--bench", bench, *client], stderr=subprocess.DEVNULL)
+            controller = [*CLI, "controller", "--bench", bench, "--model", args.controller_model, *client]
+            procs[f"{bench}/controller"] = subprocess.Popen(controller, stderr=subprocess.DEVNULL)
             procs[f"{bench}/plant"] = subprocess.Popen([*CLI, "plant", "--bench", bench, *client], stderr=subprocess.DEVNULL)
         with open_session(make_config("operator", listen=(), connect=(router,), mode="client")) as session:
             time.sleep(10.0)
@@ -106,8 +109,10 @@ def main() -> None:
     }
     print(json.dumps(figures, indent=2))
     rt = f" --rt-priority {args.rt_priority}" if args.rt_priority else ""
-    name = f"scale_{args.benches}" + ("_rt" if args.rt_priority else "")
-    record(name, {**stamp(f"python benchmarks/scale.py --benches {args.benches} --duration {args.duration:g}{rt}"), **figures})
+    model = " --controller-model compiled" if args.controller_model == "compiled" else ""
+    name = f"scale_{args.benches}" + ("_rt" if args.rt_priority else "") + ("_compiled" if model else "")
+    command = f"python benchmarks/scale.py --benches {args.benches} --duration {args.duration:g}{rt}{model}"
+    record(name, {**stamp(command), **figures})
 
 
 def _delta(after: Any, before: Any) -> int | None:
