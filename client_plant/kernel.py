@@ -70,6 +70,8 @@ from client_plant import propeller as _propeller
 from client_plant._kernel_prime_mover import (
     PM_FUEL,
     PM_STATE_SIZE,
+    _maximum,
+    _minimum,
     brake_torque,
     pack_prime_mover,
     pack_prime_mover_state,
@@ -346,24 +348,9 @@ def unpack_outputs(rows: np.ndarray, copy: bool = True) -> P.PlantOutputs:
 
 
 # ----------------------------------------------------------------------------------------------
-# Shared scalar helpers: numpy's maximum / minimum / clip / sign (NaN propagates, as there)
+# Shared scalar helpers: numpy's maximum / minimum (the prime mover's) / clip / sign (NaN
+# propagates, as there)
 # ----------------------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _maximum(a, b):
-    """``np.maximum`` of two floats."""
-    if math.isnan(a) or a >= b:
-        return a
-    return b
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _minimum(a, b):
-    """``np.minimum`` of two floats."""
-    if math.isnan(a) or a <= b:
-        return a
-    return b
 
 
 @numba.njit(cache=True, error_model="numpy")

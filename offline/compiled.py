@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from client_plant import kernel as plant_kernel
-from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, steps_per_interval
+from offline.coupling import BridgeProgram, CoupledSystem, Recorder, StopCriterion, TimeSeries, steps_per_interval
 from protocol.kernel_cache import refresh_kernel_caches
 from server_controller import kernel as ctrl_kernel
 from server_controller.adaptive import LOGIC_STANDARD
@@ -42,7 +42,6 @@ PARALLEL_FROM_BATCH = 8
 CHUNK_CYCLES = 100
 """Controller cycles each ship runs on its own between two returns to Python (progress, load balance)."""
 
-_CHUNK_SAMPLES = 1024  # recorded samples per preallocated chunk (the per-cycle path)
 
 KERNEL_MODULES = (*plant_kernel.KERNEL_MODULES, *ctrl_kernel.KERNEL_MODULES, "offline.compiled")
 """The modules of the offline run's numba-cached code: both sides' kernels and this driver."""
@@ -308,45 +307,9 @@ class _Sampled:
             raise AttributeError(name) from None
 
 
-class _Record:
-    """Samples in preallocated chunks: time, orders, and the raw plant and controller output rows."""
-
-    def __init__(self, batch: int) -> None:
-        self._batch = batch
-        self._chunks: list[dict[str, np.ndarray]] = []
-        self._fill = _CHUNK_SAMPLES
-        self.samples = 0
-
-    def _new_chunk(self) -> dict[str, np.ndarray]:
-        n, b = _CHUNK_SAMPLES, self._batch
-        return {
-            "time": np.empty(n),
-            "lever": np.empty((n, b)),
-            "mode": np.empty((n, b)),
-            "plant": np.empty((n, b, plant_kernel.OUT_SIZE)),
-            "controller": np.empty((n, b, ctrl_kernel.OUT_SIZE)),
-        }
-
-    def append(self, time_s: float, lever: np.ndarray, mode: np.ndarray, plant: np.ndarray, ctrl: np.ndarray) -> None:
-        """One sample (plant rows (B, OUT_SIZE), controller rows (B, OUT_SIZE))."""
-        if self._fill == _CHUNK_SAMPLES:
-            self._chunks.append(self._new_chunk())
-            self._fill = 0
-        c, i = self._chunks[-1], self._fill
-        c["time"][i] = time_s
-        c["lever"][i] = lever
-        c["mode"][i] = mode
-        c["plant"][i] = plant
-        c["controller"][i] = ctrl
-        self._fill += 1
-        self.samples += 1
-
-    def joined(self) -> dict[str, np.ndarray]:
-        """Every channel as one array (N, ...)."""
-        if not self._chunks:
-            raise ValueError("nothing was recorded")
-        parts = self._chunks[:-1] + [{k: v[: self._fill] for k, v in self._chunks[-1].items()}]
-        return {k: np.concatenate([c[k] for c in parts]) for k in parts[0]}
+def _sample(time_s: float, lever: np.ndarray, mode: np.ndarray, plant: np.ndarray, ctrl: np.ndarray) -> dict[str, np.ndarray]:
+    """One recorded sample: time, bridge orders, and the raw plant and controller output rows (B, OUT_SIZE)."""
+    return {"time": np.float64(time_s), "lever": lever, "mode": mode, "plant": plant, "controller": ctrl}
 
 
 def _write_back(system: CoupledSystem, buf: _Buffers, plant_steps: int) -> None:
@@ -431,7 +394,7 @@ def _run_by_cycles(
     plant_sample = _Sampled(buf.plant_out[0], plant_kernel.output_field)
     ctrl_sample = _Sampled(buf.ctrl_out, ctrl_kernel.output_field)
     end_index = np.zeros(batch, dtype=np.int64)
-    rec = _Record(batch)
+    rec = Recorder()
     steps = 0
     for k in range(tm.cycles + 1):
         first = tm.start + steps
@@ -442,7 +405,7 @@ def _run_by_cycles(
                  buf.meas, buf.ctrl_out, buf.plant_out, ~done)
         steps += tm.m
         if first % tm.every == 0:
-            rec.append(t, lever, mode, buf.plant_out[0], buf.ctrl_out)
+            rec.append(_sample(t, lever, mode, buf.plant_out[0], buf.ctrl_out))
         # A variant's record ends at or before this cycle's start and its later rows are cut, so
         # an ended variant needs no more steps (the reference steps it on regardless).
         newly = stop.update(t, lever, plant_sample, ctrl_sample) & ~done
@@ -452,7 +415,7 @@ def _run_by_cycles(
             break
         for j in range(1, tm.m):
             if (first + j) % tm.every == 0:
-                rec.append((first + j) * tm.dt, lever, mode, buf.plant_out[j], buf.ctrl_out)
+                rec.append(_sample((first + j) * tm.dt, lever, mode, buf.plant_out[j], buf.ctrl_out))
         if progress is not None and k % tm.report_every == 0:
             progress(t)
     _write_back(system, buf, steps)

@@ -40,6 +40,7 @@ __all__ = [
     "Controller",
     "CoupledSystem",
     "CouplingError",
+    "Recorder",
     "StopCriterion",
     "TimeSeries",
     "measure",
@@ -254,7 +255,7 @@ class TimeSeries:
         )
 
 
-class _Recorder:
+class Recorder:
     """Samples written into preallocated chunks of ``_CHUNK_SAMPLES`` rows, joined once at the end."""
 
     def __init__(self) -> None:
@@ -330,7 +331,7 @@ def run(
     batch = program.lever_pct.shape[0]
     done = np.zeros(batch, dtype=bool)
     end_index = np.zeros(batch, dtype=np.int64)
-    rec = _Recorder()
+    rec = Recorder()
     for k in range(cycles + 1):
         t = system.time
         col = program.column(t)
