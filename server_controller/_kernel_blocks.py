@@ -486,15 +486,26 @@ def combinator_align(
     where_n: Any,
     where_phi: Any,
 ) -> None:
-    """Kernel of ``Combinator.align``: offsets such that the outputs at these levers equal the targets."""
+    """Kernel of ``Combinator.align``: offsets such that the outputs at these levers equal the targets.
+
+    A channel not aligned in a cycle whose mode changed takes the jump between the tables, as there.
+    """
     m = mode_code(mode)
     n_tab, phi_tab = _lookup_code(p, lever_n, lever_phi, m)
+    if not (where_n or where_phi):
+        return
+    old = int(st[k + COMBINATOR_MODE])
+    if m != old:
+        n_old, phi_old = _lookup_code(p, lever_n, lever_phi, old)
+        if not where_n:
+            st[k + COMBINATOR_O_N] = st[k + COMBINATOR_O_N] + n_old - n_tab
+        if not where_phi:
+            st[k + COMBINATOR_O_PHI] = st[k + COMBINATOR_O_PHI] + phi_old - phi_tab
     if where_n:
         st[k + COMBINATOR_O_N] = n_target - n_tab
     if where_phi:
         st[k + COMBINATOR_O_PHI] = phi_target - phi_tab
-    if where_n or where_phi:
-        st[k + COMBINATOR_MODE] = float(m)
+    st[k + COMBINATOR_MODE] = float(m)
 
 
 @njit

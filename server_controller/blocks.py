@@ -328,13 +328,23 @@ class Combinator:
         """Set the offsets so that the outputs at these levers equal the targets (where asked).
 
         Used when the standard chain takes the setpoints back from an adaptive logic: the
-        offsets then ramp out at the transfer rates, as after a change of mode.
+        offsets then ramp out at the transfer rates, as after a change of mode. The mode is
+        taken where either channel is aligned; a channel that is not, in a cycle whose mode
+        changed (a crash stop hands back the pitch alone), takes here the jump between the
+        two tables that ``step`` would have given it, so that it too stays continuous.
         """
         m = _mode_code(mode)
         n_tab, phi_tab = self.lookup(lever_n, lever_phi, m)
-        self._o_n = np.where(where_n, _f(n_target) - n_tab, self._o_n)
-        self._o_phi = np.where(where_phi, _f(phi_target) - phi_tab, self._o_phi)
-        self._mode = np.where(np.logical_or(where_n, where_phi), m, self._mode)
+        o_n, o_phi = self._o_n, self._o_phi
+        aligned = np.logical_or(where_n, where_phi)
+        switched = aligned & (m != self._mode)
+        if np.any(switched):  # aggregate test only: the old tables are looked up when needed
+            n_old, phi_old = self.lookup(lever_n, lever_phi, self._mode)
+            o_n = np.where(switched & ~np.asarray(where_n, dtype=bool), o_n + n_old - n_tab, o_n)
+            o_phi = np.where(switched & ~np.asarray(where_phi, dtype=bool), o_phi + phi_old - phi_tab, o_phi)
+        self._o_n = np.where(where_n, _f(n_target) - n_tab, o_n)
+        self._o_phi = np.where(where_phi, _f(phi_target) - phi_tab, o_phi)
+        self._mode = np.where(aligned, m, self._mode)
 
     def step(
         self, dt: float, lever_n: npt.ArrayLike, lever_phi: npt.ArrayLike, mode: npt.ArrayLike

@@ -191,6 +191,22 @@ def test_combinator_mode_change_follows_a_moving_lever_without_a_jump():
         assert_allclose(after - before, expected, atol=1e-12)
 
 
+def test_a_pitch_hand_back_in_the_cycle_of_a_mode_change_keeps_the_shaft_speed_setpoint_continuous():
+    """A crash stop hands back the pitch alone; the mode may change in that very cycle."""
+    rate_n = 0.1
+    comb = Combinator(combinator_params(rate_n, 0.05))
+    lever = 60.0
+    n_before, _ = comb.step(DT, lever, lever, 0)
+    assert lookup_table(lever, MANOEUVRE_N) != n_before  # the two tables differ here
+    phi_target = 0.4
+    comb.align(1, lever, lever, np.nan, phi_target, False, True)
+    n_after, phi_after = comb.step(DT, lever, lever, 1)
+    # one cycle of the transfer ramp from the old table, not a jump to the new one
+    toward_new = np.sign(lookup_table(lever, MANOEUVRE_N) - n_before)
+    assert_allclose(n_after - n_before, toward_new * rate_n * DT, atol=1e-12)
+    assert abs(phi_after - phi_target) <= 0.05 * DT + 1e-12  # the pitch taken over where the logic left it
+
+
 def test_combinator_tables_differ_per_batch_element():
     prm = combinator_params()
     batch = CombinatorParams(
