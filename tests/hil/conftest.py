@@ -116,6 +116,12 @@ def read(session: zenoh.Session, bench: str, path: str) -> DataValue:
     return decode(replies[0].payload)
 
 
+def read_if_answered(session: zenoh.Session, bench: str, path: str, timeout: float = 1.0) -> DataValue | None:
+    """The DataValue of one tag, or None when no server answered within ``timeout`` (s), as while routes form."""
+    replies = [r.ok for r in session.get(tag_key(path, bench=bench), timeout=timeout) if r.ok is not None]
+    return decode(replies[0].payload) if replies else None
+
+
 def write(
     session: zenoh.Session, bench: str, path: str, value: object, attachment: bytes | None = None
 ) -> WriteReply:
@@ -219,6 +225,7 @@ class Hil:
     operator_session = staticmethod(operator_session)
     wait_for_server = staticmethod(wait_for_server)
     read = staticmethod(read)
+    read_if_answered = staticmethod(read_if_answered)
     write = staticmethod(write)
     matched_publisher = staticmethod(matched_publisher)
     running_bench = staticmethod(running_bench)

@@ -11,10 +11,18 @@ def test_a_bench_and_an_operator_meet_through_a_router(hil, spawn) -> None:
     spawn("controller", "--listen", controller, "--connect", router, "--bench", "routed", "--time-scale", "2")
     spawn("plant", "--connect", router, "--bench", "routed", "--time-scale", "2")
     with hil.operator_session(router) as session:
+
+        def value(path: str) -> object:
+            """The tag's value, None while no route to the server's queryables has formed yet."""
+            dv = hil.read_if_answered(session, "routed", path)
+            return None if dv is None else dv.value
+
         assert hil.wait_for_server(session, "routed"), "the tag server is not seen through the router"
-        assert hil.wait_until(lambda: hil.read(session, "routed", "diag/ctrl/plant_alive").value is True)
+        # The server's liveliness can reach the operator before its queryables' routes do: a
+        # read in between finds nobody to answer, so the wait asks again rather than fail.
+        assert hil.wait_until(lambda: value("diag/ctrl/plant_alive") is True)
         assert hil.write(session, "routed", "op/lever", 30.0).status.name == "Good"
-        assert hil.wait_until(lambda: hil.read(session, "routed", "field/ship/speed").value > 0.05)
+        assert hil.wait_until(lambda: (v := value("field/ship/speed")) is not None and v > 0.05)
 
 
 @pytest.mark.parametrize("endpoint", ["garbage", "tcp/127.0.0.1"])
