@@ -19,7 +19,6 @@ progress callback. At the end the plant and controller states are written back i
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
@@ -28,7 +27,7 @@ import numba
 import numpy as np
 
 from client_plant import kernel as plant_kernel
-from offline.coupling import BridgeProgram, CoupledSystem, Recorder, StopCriterion, TimeSeries, steps_per_interval
+from offline.coupling import BridgeProgram, CoupledSystem, Recorder, RunTiming, StopCriterion, TimeSeries
 from protocol.kernel_cache import refresh_kernel_caches
 from server_controller import kernel as ctrl_kernel
 from server_controller.adaptive import LOGIC_STANDARD
@@ -319,33 +318,6 @@ def _write_back(system: CoupledSystem, buf: _Buffers, plant_steps: int) -> None:
     system._steps += plant_steps
 
 
-@dataclass(frozen=True)
-class _Timing:
-    """The run's cycle arithmetic, as ``offline.coupling.run`` does it."""
-
-    dt: float  # plant step (s)
-    dt_c: float  # controller cycle (s)
-    m: int  # plant steps per cycle
-    every: int  # plant steps per sample
-    cycles: int  # last cycle index
-    report_every: int  # cycles between progress calls
-    start: int  # plant steps taken before the run
-
-    @classmethod
-    def of(cls, system: CoupledSystem, duration_s: float, sample_interval_s: float | None, progress_every_s: float) -> _Timing:
-        """The timing of a run of ``system``."""
-        dt, m = system.params.step, system.substeps
-        return cls(
-            dt=dt,
-            dt_c=_ship_controller(system).cycle_time,
-            m=m,
-            every=steps_per_interval(sample_interval_s, dt, "sample interval") if sample_interval_s else m,
-            cycles=max(math.floor(duration_s / (m * dt) + 1e-9), 0),
-            report_every=max(round(progress_every_s / (m * dt)), 1),
-            start=system.plant_steps,
-        )
-
-
 def run_compiled(
     system: CoupledSystem,
     program: BridgeProgram,
@@ -374,7 +346,8 @@ def run_compiled(
         TypeError: the system's controller is not a ``ShipController``.
         ValueError: both ``stop`` and ``end`` are given.
     """
-    timing = _Timing.of(system, duration_s, sample_interval_s, progress_every_s)
+    _ship_controller(system)  # a controller the kernel mirrors, or a TypeError before anything runs
+    timing = RunTiming.of(system, duration_s, sample_interval_s, progress_every_s)
     if stop is not None and end is not None:
         raise ValueError("give either stop (evaluated in Python) or end (evaluated in the kernel), not both")
     if stop is not None:
@@ -383,7 +356,7 @@ def run_compiled(
 
 
 def _run_by_cycles(
-    system: CoupledSystem, program: BridgeProgram, tm: _Timing, stop: StopCriterion,
+    system: CoupledSystem, program: BridgeProgram, tm: RunTiming, stop: StopCriterion,
     progress: Callable[[float], None] | None,
 ) -> TimeSeries:
     """The whole batch a cycle at a time, ``stop`` updated in between."""
@@ -463,7 +436,7 @@ class _EndState:
 
 
 def _run_by_ships(
-    system: CoupledSystem, program: BridgeProgram, tm: _Timing, end: KernelEnd | None,
+    system: CoupledSystem, program: BridgeProgram, tm: RunTiming, end: KernelEnd | None,
     progress: Callable[[float], None] | None,
 ) -> TimeSeries:
     """Each ship on its own through the cycles, the end criterion in the kernel."""
@@ -502,7 +475,7 @@ def _run_by_ships(
 
 
 def _ship_series(
-    program: BridgeProgram, tm: _Timing, base: int, cycle_steps: np.ndarray, cols: np.ndarray,
+    program: BridgeProgram, tm: RunTiming, base: int, cycle_steps: np.ndarray, cols: np.ndarray,
     rec_plant: np.ndarray, rec_ctrl: np.ndarray, last_cycle: np.ndarray, stopped: np.ndarray,
 ) -> TimeSeries:
     """The record of the ships' run, as ``run`` gives it, cut where the last ship ended.

@@ -41,6 +41,7 @@ __all__ = [
     "CoupledSystem",
     "CouplingError",
     "Recorder",
+    "RunTiming",
     "StopCriterion",
     "TimeSeries",
     "measure",
@@ -300,6 +301,37 @@ def _sample(time_s: float, lever: np.ndarray, mode: np.ndarray, plant: P.PlantOu
     return orders | _flatten("plant", plant) | _flatten("controller", ctrl)
 
 
+@dataclass(frozen=True)
+class RunTiming:
+    """A run's cycle arithmetic: one place for ``run`` and the compiled run (``offline.compiled``)."""
+
+    dt: float  # plant step (s)
+    dt_c: float  # controller cycle (s)
+    m: int  # plant steps per cycle
+    every: int  # plant steps per sample
+    cycles: int  # last cycle index
+    report_every: int  # cycles between progress calls
+    start: int  # plant steps taken before the run
+
+    @classmethod
+    def of(cls, system: CoupledSystem, duration_s: float, sample_interval_s: float | None, progress_every_s: float) -> RunTiming:
+        """The timing of a run of ``system`` (``run``'s arguments).
+
+        Raises:
+            CouplingError: the sample interval is not a multiple of the plant step.
+        """
+        dt, m = system.params.step, system.substeps
+        return cls(
+            dt=dt,
+            dt_c=system.controller.cycle_time,
+            m=m,
+            every=steps_per_interval(sample_interval_s, dt, "sample interval") if sample_interval_s else m,
+            cycles=max(math.floor(duration_s / (m * dt) + 1e-9), 0),
+            report_every=max(round(progress_every_s / (m * dt)), 1),
+            start=system.plant_steps,
+        )
+
+
 def run(
     system: CoupledSystem,
     program: BridgeProgram,
@@ -324,10 +356,8 @@ def run(
     Returns:
         The recorded time series of all variants.
     """
-    dt, m = system.params.step, system.substeps
-    every = steps_per_interval(sample_interval_s, dt, "sample interval") if sample_interval_s else m
-    cycles = max(math.floor(duration_s / (m * dt) + 1e-9), 0)
-    report_every = max(round(progress_every_s / (m * dt)), 1)
+    tm = RunTiming.of(system, duration_s, sample_interval_s, progress_every_s)
+    dt, m, every, cycles, report_every = tm.dt, tm.m, tm.every, tm.cycles, tm.report_every
     batch = program.lever_pct.shape[0]
     done = np.zeros(batch, dtype=bool)
     end_index = np.zeros(batch, dtype=np.int64)
