@@ -72,6 +72,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=3600.0, help="wall seconds (default 3600)")
     parser.add_argument("--every", type=float, default=30.0, help="sampling period (s)")
     parser.add_argument("--rt-priority", type=int, default=None, metavar="N", help="controller and plant under SCHED_FIFO N")
+    parser.add_argument("--spin-ms", type=float, default=None, metavar="MS", help="the plant's --spin-ms; default: the plant's")
     parser.add_argument("--plant-step", type=float, default=None, metavar="S", help="plant step (s); default: ship file (10 ms)")
     parser.add_argument("--log", type=Path, default=Path("out/soak.csv"), help="the panel's tag log")
     args = parser.parse_args()
@@ -81,10 +82,11 @@ def main() -> None:
     args.log.parent.mkdir(parents=True, exist_ok=True)
     step = ("--step", repr(args.plant_step)) if args.plant_step else ()
     rt = ("--rt-priority", str(args.rt_priority)) if args.rt_priority else ()
+    spin = ("--spin-ms", repr(args.spin_ms)) if args.spin_ms is not None else ()
     err = open(args.log.with_suffix(".stderr"), "wb")  # noqa: SIM115  # closed at the end
     procs = {
         "controller": subprocess.Popen([*CLI, "controller", "--listen", endpoint, "--bench", bench, *rt], stderr=err),
-        "plant": subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench, *step, *rt], stderr=err),
+        "plant": subprocess.Popen([*CLI, "plant", "--connect", endpoint, "--bench", bench, *step, *rt, *spin], stderr=err),
     }
     master, slave = pty.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 48, 160, 0, 0))  # a 160 x 48 terminal
@@ -139,10 +141,12 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
         f"python benchmarks/soak.py --duration {args.duration:g}"
         + (f" --plant-step {args.plant_step:g}" if args.plant_step else "")
         + (f" --rt-priority {args.rt_priority}" if args.rt_priority else "")
+        + (f" --spin-ms {args.spin_ms:g}" if args.spin_ms is not None else "")
     )
     summary = {
         **stamp(command),
         "plant_step_s": args.plant_step or 0.01,
+        "plant_spin_ms": args.spin_ms,
         "duration_s": last["t_s"],
         "ctrl_overruns": last["ctrl_overruns"],
         "plant_overruns": last["plant_overruns"],
@@ -157,7 +161,7 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
     }
     print(json.dumps(summary, indent=2))
     name = "soak" if not args.plant_step else f"soak_step_{args.plant_step * 1e3:g}ms"
-    record(name + ("_rt" if args.rt_priority else ""), summary)
+    record(name + ("_rt" if args.rt_priority else "") + ("_spin" if args.spin_ms else ""), summary)
 
 
 if __name__ == "__main__":

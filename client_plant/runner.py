@@ -54,7 +54,7 @@ from pydantic import Field, ValidationError
 
 from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
-from protocol.pacing import CollectorClock, OverrunLog, Pacer, enter_real_time, settle_garbage_collector
+from protocol.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode
 from protocol.watchdog import Watchdog, alarm_event
@@ -184,7 +184,7 @@ class PlantRunner:
         self._config = config
         self._params = params
         self._fields = FieldMap.from_catalogue(default_catalogue())
-        self._pacer = Pacer(params.step / config.time_scale, window=config.jitter_window)
+        self._pacer = Pacer(params.step / config.time_scale, window=config.jitter_window, spin_s=config.spin_s)
         self._attachment = encode_identity("plant", client=f"plant-{os.getpid()}")
         self._declared: list[object] = []
         self._declare()
@@ -433,19 +433,21 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event) -> RunnerStats:
     params = PlantParams.from_configs([load_plant_config(config.ship, config.step_s)])
     model = make_stepper(config.model, params, rest_state(params))  # a kernel loads (or compiles) here, offline
     try:
+        check_spin(config.spin_s, params.step / config.time_scale)
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
         zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect)
         with open_session(zenoh_config) as session, PlantRunner(session, config, params) as runner:
             _log.info(
-                "bench %r via %s: %s model, step %.4g ms, time scale %g (wall period %.4g ms)",
+                "bench %r via %s: %s model, step %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",
                 config.bench,
                 ", ".join(endpoints_of(zenoh_config, "connect")) or "gossip",
                 config.model,
                 params.step * 1e3,
                 config.time_scale,
                 params.step * 1e3 / config.time_scale,
+                config.spin_s * 1e3,
             )
             return runner.run(stop, model)
     except ProtocolError as error:

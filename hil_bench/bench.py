@@ -90,6 +90,7 @@ def controller_main(
     field_timeout: float | None = None,
     field_lost: float | None = None,
     rt_priority: int | None = None,
+    spin: float = 0.0,
     network: Network | None = None,
     model: str = "numpy",
 ) -> int:
@@ -112,6 +113,7 @@ def controller_main(
         field_timeout_s=field_timeout,
         field_lost_s=field_lost,
         rt_priority=rt_priority,
+        spin_s=spin,
         network=network,
         model=model,
     )
@@ -153,6 +155,7 @@ def plant_main(
     command_timeout: float | None = None,
     command_lost: float | None = None,
     rt_priority: int | None = None,
+    spin: float = 0.0,
     network: Network | None = None,
     model: str = "compiled",
 ) -> int:
@@ -172,6 +175,7 @@ def plant_main(
         command_timeout_s=command_timeout,
         command_lost_s=command_lost,
         rt_priority=rt_priority,
+        spin_s=spin,
         network=network,
         model=model,
     )

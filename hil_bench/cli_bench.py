@@ -32,6 +32,7 @@ def _controller(args: argparse.Namespace) -> int:
         field_timeout=args.field_timeout,
         field_lost=args.field_lost,
         rt_priority=args.rt_priority,
+        spin=args.spin_ms / 1e3,
         network=network_of(args),
         model=args.model,
     )
@@ -49,6 +50,7 @@ def _plant(args: argparse.Namespace) -> int:
         command_timeout=args.command_timeout,
         command_lost=args.command_lost,
         rt_priority=args.rt_priority,
+        spin=args.spin_ms / 1e3,
         network=network_of(args),
         model=args.model,
     )
@@ -230,6 +232,33 @@ def _add_rt_priority(p: argparse.ArgumentParser) -> None:
     )
 
 
+_MAX_SPIN_MS = 5.0  # protocol.session.ProcessConfig.spin_s's bound, in the flag's unit
+
+
+def _spin_ms(text: str) -> float:
+    """A --spin-ms value: 0 to 5 ms."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of milliseconds: {text!r}") from None
+    if not 0.0 <= value <= _MAX_SPIN_MS:
+        raise argparse.ArgumentTypeError(f"{text} ms is outside 0 to {_MAX_SPIN_MS:g} ms")
+    return value
+
+
+def _add_spin(p: argparse.ArgumentParser, default_ms: float) -> None:
+    """--spin-ms, for the two cyclic roles."""
+    p.add_argument(
+        "--spin-ms",
+        type=_spin_ms,
+        default=default_ms,
+        metavar="MS",
+        help=f"wake MS ms before each cycle's deadline and wait out the rest on the clock: the cycle then starts "
+        f"within microseconds instead of an idle core's 0.1-0.5 ms wake-up; costs that share of a core "
+        f"(0 to 5, less than half the wall period; default {default_ms:g})",
+    )
+
+
 def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     """Register the bench commands on the top-level sub-parser."""
     p = sub.add_parser("controller", help="the tag server: address space, services and the control cycle")
@@ -256,6 +285,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     )
     _add_watchdog(p, "field", "field data", 0.5, 3.0)
     _add_rt_priority(p)
+    _add_spin(p, 0.0)
     _add_model(
         p, "numpy",
         "controller stepped: the numpy reference (default: ready 0.4 s after start, which a restart under way needs) "
@@ -270,6 +300,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--step", type=float, default=None, metavar="S", help="fixed physics step (s); default: ship file")
     _add_watchdog(p, "command", "commands", 0.5, 3.0)
     _add_rt_priority(p)
+    _add_spin(p, 0.0)
     _add_model(p, "compiled", "plant model stepped: the compiled kernel (default, ~10 us a step) or the numpy reference (~0.6 ms)")
     p.set_defaults(handler=_plant)
 

@@ -11,6 +11,12 @@ more than ``max_lag_s`` (a stopped process, a long stall) the schedule is re-anc
 present instead of racing through every missed cycle (ours: after a long stop a burst of
 catch-up cycles would apply stale inputs at many times the intended rate).
 
+A pacer may wake ``spin_s`` before each deadline and wait out the rest on the clock itself.
+An idle core takes 0.1-0.5 ms to wake a sleeping thread on a virtual machine, and that is
+most of a cycle start's lateness; a thread already running at the deadline starts within
+microseconds. The price is that share of a core (0.3 ms of a 10 ms step: 3 %), so it is a
+choice of the role's configuration, off by default here.
+
 The clock and the sleep are injected, so the pacing is tested with a fake clock.
 """
 
@@ -33,6 +39,7 @@ __all__ = [
     "OverrunLog",
     "Pacer",
     "Sleep",
+    "check_spin",
     "enter_real_time",
     "settle_garbage_collector",
 ]
@@ -90,11 +97,15 @@ class Pacer:
         clock: Callable[[], float] = time.monotonic,
         window: int = DEFAULT_WINDOW,
         max_lag_s: float = DEFAULT_MAX_LAG_S,
+        spin_s: float = 0.0,
     ) -> None:
-        """A pacer of wall period ``period_s`` (s) on ``clock`` (s, monotonic)."""
+        """A pacer of wall period ``period_s`` (s) on ``clock`` (s, monotonic), waking ``spin_s`` (s) early to spin."""
         if not period_s > 0.0:
             raise ValueError(f"the period must be positive, got {period_s} s")
+        if not 0.0 <= spin_s < period_s:
+            raise ValueError(f"the spin before a deadline must be at least 0 and shorter than the period ({period_s} s), got {spin_s} s")
         self._period = float(period_s)
+        self._spin = float(spin_s)
         self._clock = clock
         self._max_lag = max(float(max_lag_s), self._period)
         self.jitter = JitterWindow(window)
@@ -122,16 +133,19 @@ class Pacer:
         self._k = 0
 
     def wait(self, sleep: Sleep) -> bool:
-        """Sleep until the current cycle's deadline and record its lateness.
+        """Sleep until the current cycle's deadline (the last ``spin_s`` of it on the clock) and record its lateness.
 
         Returns:
             False if ``sleep`` reports that the loop must stop, else True.
         """
         due = self.deadline
         # A late cycle still asks the sleep (for 0 s): a loop that is always behind must see a stop.
-        if not sleep(max(due - self._clock(), 0.0)):
+        if not sleep(max(due - self._spin - self._clock(), 0.0)):
             return False
-        self._began = self._clock()
+        now = self._clock()
+        while now < due:  # at most spin_s, plus an early wake-up's share
+            now = self._clock()
+        self._began = now
         self.last_lateness_s = max(self._began - due, 0.0)
         self.jitter.add(self.last_lateness_s)
         return True
@@ -147,6 +161,19 @@ class Pacer:
         if behind > self._max_lag:
             self._t0, self._k = end, 0
             self.resyncs += 1
+
+
+def check_spin(spin_s: float, period_s: float) -> None:
+    """Refuse a spin before each deadline that would take half the wall period or more of a core.
+
+    Raises:
+        ProtocolError: ``spin_s`` (s) is negative, or at least half of ``period_s`` (s).
+    """
+    if not 0.0 <= spin_s < 0.5 * period_s:
+        raise ProtocolError(
+            f"a spin of {spin_s * 1e3:.4g} ms before each deadline needs a wall period over twice as long, "
+            f"and this one is {period_s * 1e3:.4g} ms: give a shorter --spin-ms, a longer step or a smaller time scale"
+        )
 
 
 def settle_garbage_collector() -> int:

@@ -353,6 +353,15 @@ class ProcessConfig(BaseModel):
         le=99,
         description="SCHED_FIFO priority of the process's loop (protocol.pacing.enter_real_time); None: ordinary scheduling (no unit).",
     )
+    # Ours: 5 ms. The wake-up latencies it stands in for are 0.1-0.5 ms here; beyond that a spin only burns a core.
+    spin_s: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=0.005,
+        description="Wall time (s) before each cycle's deadline that the loop spends waiting on the clock instead "
+        "of asleep, so that waking an idle core is not part of the cycle's start (protocol.pacing.Pacer); costs "
+        "that share of a core; less than half the wall period.",
+    )
 
     @field_validator("bench")
     @classmethod

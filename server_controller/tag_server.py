@@ -118,7 +118,7 @@ from server_controller._server_control import (
     tuning_values,
 )
 from server_controller._server_retain import load_retained, save_retained
-from protocol.pacing import Pacer, enter_real_time, settle_garbage_collector
+from protocol.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
 from server_controller._server_writes import WriteVerdict, judge_batch, judge_write
@@ -278,7 +278,9 @@ class TagServer:
             (float(signals[0]), float(signals[1])) if None not in signals else None  # type: ignore[arg-type]
         )
         self._identity = functools.lru_cache(maxsize=64)(decode_identity)
-        self._pacer = Pacer(self._control.cycle_time_s / config.time_scale, window=config.jitter_window)
+        self._pacer = Pacer(
+            self._control.cycle_time_s / config.time_scale, window=config.jitter_window, spin_s=config.spin_s
+        )
         self._write_budget_s = config.write_budget * self._control.cycle_time_s / config.time_scale
         self._tag_keys = tuple((path, tag_key(path, bench=self._bench)) for path in self._space.paths)
         self._tag_exprs = tuple((key, zenoh.KeyExpr(key)) for _, key in self._tag_keys)
@@ -656,6 +658,7 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event) -> ServerStat
     automation = load_automation(config.ship, config.cycle_time_s)
     control = ControlTask(automation, config.model)  # a kernel loads (or compiles) here, before going live
     try:
+        check_spin(config.spin_s, automation.cycle_time_s / config.time_scale)
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
@@ -663,13 +666,14 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event) -> ServerStat
         with open_session(zenoh_config) as session, TagServer(session, config, automation, control) as server:
             period_ms = automation.cycle_time_s * 1e3
             _log.info(
-                "bench %r on %s: %s model, cycle %.4g ms, time scale %g (wall period %.4g ms)",
+                "bench %r on %s: %s model, cycle %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",
                 config.bench,
                 ", ".join(endpoints_of(zenoh_config, "listen")) or "no endpoint",
                 config.model,
                 period_ms,
                 config.time_scale,
                 period_ms / config.time_scale,
+                config.spin_s * 1e3,
             )
             return server.run(stop)
     except ProtocolError as error:

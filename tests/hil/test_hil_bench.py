@@ -172,6 +172,27 @@ def test_the_plant_keeps_running_when_the_controller_is_killed(hil, spawn) -> No
     assert plant.poll() is None
 
 
+def test_roles_that_spin_before_their_deadlines_run_the_bench_and_stop_cleanly(hil, spawn) -> None:
+    endpoint, bench = hil.free_endpoint(), f"s{os.getpid()}"
+    controller = spawn("controller", "--listen", endpoint, "--bench", bench, "--spin-ms", "1")
+    plant = spawn("plant", "--connect", endpoint, "--bench", bench, "--spin-ms", "0.5")
+    with hil.operator_session(endpoint) as session:
+        assert hil.wait_for_server(session, bench)
+        counts = session.declare_subscriber(writes_key(bench=bench), zenoh.handlers.RingChannel(1))
+        try:
+            assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
+            first = _step_count(hil, counts)
+            assert hil.wait_until(lambda: _step_count(hil, counts) >= first + 50, timeout=20.0)
+        finally:
+            counts.undeclare()
+    for child in (plant, controller):
+        child.send_signal(signal.SIGINT)
+        assert child.wait(timeout=10) == 0
+    assert "spin 1 ms" in spawn.log_of(1, "controller")
+    plant_log = spawn.log_of(2, "plant")
+    assert "spin 0.5 ms" in plant_log and "stopped: " in plant_log
+
+
 def _step_count(hil, subscriber) -> int:
     """The newest step count the plant wrote in its write batch (waits for one)."""
     box: list[int] = []

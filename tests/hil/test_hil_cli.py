@@ -58,12 +58,21 @@ def test_a_tool_says_in_one_line_that_the_bench_is_not_reachable(absent, tool: s
         (["plant", "--time-scale", "0"], "time_scale"),
         (["plant", "--rt-priority", "0"], "rt_priority"),
         (["controller", "--rt-priority", "100"], "rt_priority"),
+        (["plant", "--spin-ms", "4", "--time-scale", "10"], "a spin of 4 ms"),
+        (["controller", "--spin-ms", "5", "--cycle", "0.008"], "a spin of 5 ms"),
     ],
 )
 def test_a_malformed_request_is_a_user_error_before_any_network(hil, args: list[str], message: str) -> None:
     result = subprocess.run([*hil.CLI, *args], capture_output=True, text=True, timeout=30)
     assert result.returncode == 2
     assert len(result.stderr.splitlines()) == 1 and message in result.stderr
+
+
+@pytest.mark.parametrize(("value", "message"), [("9", "9 ms is outside 0 to 5 ms"), ("x", "not a number of milliseconds: 'x'")])
+def test_a_spin_outside_its_range_is_refused_by_the_parser(hil, value: str, message: str) -> None:
+    result = subprocess.run([*hil.CLI, "plant", "--spin-ms", value], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2
+    assert result.stderr.splitlines()[-1] == f"hil-bench plant: error: argument --spin-ms: {message}"
 
 
 def test_a_signal_while_the_stop_event_is_busy_still_stops_the_loop() -> None:

@@ -124,6 +124,58 @@ def test_a_loop_that_is_always_late_still_sees_a_stop(module) -> None:
     assert pacer.overruns == 5
 
 
+class TickingClock(FakeClock):
+    """A fake clock that also moves by ``tick`` at every read, as a real one does while a loop spins on it."""
+
+    def __init__(self, tick: float) -> None:
+        super().__init__()
+        self.tick = tick
+        self.reads = 0
+
+    def __call__(self) -> float:
+        self.reads += 1
+        self.now += self.tick
+        return self.now
+
+
+@PACERS
+def test_a_spinning_pacer_sleeps_short_of_the_deadline_and_starts_on_it(module) -> None:
+    clock = TickingClock(tick=1e-6)
+    pacer = module.Pacer(0.01, clock=clock, spin_s=0.0003)
+    pacer.start()
+    for k in range(1, 6):
+        assert pacer.wait(clock.sleep)
+        due = pacer.deadline
+        assert 0.0 <= clock.now - due <= 2e-6  # started within a tick or two of the deadline
+        assert pacer.last_lateness_s <= 2e-6
+        clock.work(0.002)
+        pacer.done()
+    # Each sleep ends 0.3 ms short of the deadline: the rest is spent reading the clock.
+    assert_allclose(clock.sleeps[1:], [0.01 - 0.002 - 0.0003] * 4, atol=1e-5)
+    assert clock.reads > 4 * 250
+    assert pacer.overruns == 0
+
+
+@PACERS
+def test_a_pacer_without_spin_sleeps_all_the_way_to_the_deadline(module) -> None:
+    clock = TickingClock(tick=1e-6)
+    pacer = module.Pacer(0.01, clock=clock)
+    pacer.start()
+    for _ in range(3):
+        assert pacer.wait(clock.sleep)
+        clock.work(0.002)
+        pacer.done()
+    assert_allclose(clock.sleeps[1:], [0.01 - 0.002] * 2, atol=1e-5)
+    assert clock.reads < 20
+
+
+@PACERS
+@pytest.mark.parametrize("spin_s", [-0.001, 0.01, 0.02])
+def test_a_spin_must_be_shorter_than_the_period_and_not_negative(module, spin_s: float) -> None:
+    with pytest.raises(ValueError, match="spin before a deadline"):
+        module.Pacer(0.01, spin_s=spin_s)
+
+
 @PACERS
 def test_a_period_must_be_positive(module) -> None:
     with pytest.raises(ValueError, match="positive"):
