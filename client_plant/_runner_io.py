@@ -49,10 +49,12 @@ from protocol.catalogue import SIDES, Catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import is_bad
 
-__all__ = ["COMMAND_PATHS", "FieldMap", "apply_command", "idle_inputs"]
+__all__ = ["COMMAND_PATHS", "FIELD_FLAGS", "FIELD_NUMERIC", "KNOT", "RPM", "FieldMap", "apply_command", "idle_inputs"]
 
-_KNOT: Final = 1852.0 / 3600.0  # m/s per knot
-_RPM: Final = 60.0  # rpm per rev/s
+KNOT: Final = 1852.0 / 3600.0
+"""m/s per knot."""
+RPM: Final = 60.0
+"""rpm per rev/s."""
 _NUMERIC_SIDE: Final = (
     "shaft_speed",
     "pitch",
@@ -66,6 +68,11 @@ _NUMERIC_SIDE: Final = (
 )
 _FLAG_SIDE: Final = ("governor_limit", "overspeed_trip")
 _SHIP: Final = ("speed", "heading", "yaw_rate", "x", "y", "distance")
+
+FIELD_NUMERIC: Final = 2 * len(_NUMERIC_SIDE) + len(_SHIP)
+"""The numeric field tags, first in ``FieldMap.paths``."""
+FIELD_FLAGS: Final = 2 * len(_FLAG_SIDE)
+"""The boolean field tags, after the numeric ones."""
 
 COMMAND_PATHS: Final = tuple(f"ctrl/{side}/{name}" for side in SIDES for name in ("engine_signal", "pitch_command"))
 
@@ -99,16 +106,16 @@ class FieldMap:
         along = x * math.cos(self.initial_heading) + y * math.sin(self.initial_heading)
         numeric = np.concatenate(
             (
-                out.shaft_speed[0] * _RPM,
+                out.shaft_speed[0] * RPM,
                 out.pitch_ratio[0],
-                out.engine_speed[0] * _RPM,
+                out.engine_speed[0] * RPM,
                 out.engine_torque[0] * 1e-3,
                 out.shaft_torque[0] * 1e-3,
                 out.thrust[0] * 1e-3,
                 out.engine_power[0] * 1e-3,
                 out.fuel_rack[0] * 100.0,
                 np.degrees(out.rudder_angle[0]),
-                (u / _KNOT, math.degrees(psi) % 360.0, math.degrees(r), x, y, along),
+                (u / KNOT, math.degrees(psi) % 360.0, math.degrees(r), x, y, along),
             )
         )
         flags = np.concatenate((out.governor_limit[0], out.tripped[0]))

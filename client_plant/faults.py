@@ -82,6 +82,11 @@ class FaultInjector:
         """The faults set, in the order they were set."""
         return tuple(self._faults.values())
 
+    @property
+    def passes_through(self) -> bool:
+        """True when no fault is set and no output waits: ``outputs`` gives the values as they are, Good, in one batch."""
+        return not self._faults and self._out.idle
+
     def request(self, request: FaultRequest, current: Sequence[Scalar]) -> FaultReply:
         """Set, clear or list faults; ``current`` are this step's field values (what a freeze keeps)."""
         if request.action == "set":
@@ -101,7 +106,7 @@ class FaultInjector:
 
     def outputs(self, now: float, values: Sequence[Scalar]) -> list[list[FieldWrite]]:
         """The step's field writes after the faults; the batches due at ``now`` (s, monotonic)."""
-        if not self._faults and self._out.idle:  # the common case, on the plant's hot path
+        if self.passes_through:  # the common case
             return [[FieldWrite(index, value, None) for index, value in enumerate(values)]]
         cut = {f.target for f in self._faults.values() if f.kind == "cut"}
         writes = []

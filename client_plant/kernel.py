@@ -132,6 +132,7 @@ __all__ = [
     "plant_measure",
     "plant_measure_loads",
     "plant_step",
+    "plant_step_of",
     "plant_step_loaded",
     "propeller_forces",
     "propeller_wake_fraction",
@@ -206,7 +207,7 @@ _OUTPUT_SLOTS = {name: (first, size) for name, first, size in _OUTPUT_LAYOUT}
 
 # The reference's constants, read from the reference modules so that a change there reaches here.
 _LEVER = _propeller._LEVER  # 0.35: 0.7R over D, the lever of the tangential force
-KERNEL_MODULES = ("client_plant._kernel_prime_mover", "client_plant.kernel")
+KERNEL_MODULES = ("client_plant._kernel_prime_mover", "client_plant.kernel", "client_plant._kernel_fields")
 """The modules of the plant's numba-cached code, callee first (``protocol.kernel_cache``)."""
 
 _PITCH_SCALE = 0.7 * np.pi  # P/D = 0.7 pi tan(theta)
@@ -807,6 +808,19 @@ def plant_step(dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port
     plant_step_loaded(
         dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port, pitch_command_stbd, rudder_order, p, out,
         _propeller_loads(x, p),
+    )
+
+
+@numba.njit(cache=True, error_model="numpy")
+def plant_step_of(dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port, pitch_command_stbd, rudder_order, records, ship, out):
+    """``plant_step`` with the parameters of ``records[ship]``, for a caller in Python.
+
+    numba takes an array by reference but copies a record passed on its own at every call:
+    the plant's record is 62 kB, some 18 us a step, against 0.2 us for the array.
+    """
+    plant_step(
+        dt, x, engine_signal_port, engine_signal_stbd, pitch_command_port, pitch_command_stbd, rudder_order,
+        records[ship], out,
     )
 
 

@@ -64,9 +64,9 @@ from client_plant.stepper import MODELS, Stepper, make_stepper
 from client_plant.propeller import zero_thrust_pitch_ratio
 from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
-from protocol.datavalue import JSON_ENCODING, DataValue, decode, encode_write_request
+from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, decode
 from protocol.errors import DecodeError, ProtocolError
-from protocol.frame import decode_frame, encode_write_batch
+from protocol.frame import decode_frame, encode_write_values
 from protocol.keys import alive_key, event_key, fault_key, frame_key, tag_key, writes_key
 from protocol.roles import encode_identity
 from protocol.session import ProcessConfig, endpoints_of, open_session
@@ -269,10 +269,8 @@ class PlantRunner:
         self._watch_controller(inputs)
         self._serve_faults()
         t1 = clock()
-        out = model.step(inputs)
+        sim_time, self._values = model.step_fields(inputs, self._fields)
         t2 = clock()
-        sim_time = float(out.time[0])
-        self._values = self._fields.values(out)
         self._write(self._values, sim_time, steps)
         t3 = clock()
         overruns = pacer.overruns
@@ -345,27 +343,26 @@ class PlantRunner:
         A fault's delayed outputs due now go first, each step's in a batch of its own.
         """
         paths = self._fields.paths
-        batches = [
-            [
-                (paths[w.index], encode_write_request(w.value, w.status))
-                for w in batch
-                # NaN is not JSON: the tag goes stale and the server reports it so
-                if not (isinstance(w.value, float) and not math.isfinite(w.value))
+        # NaN is not JSON: the tag goes stale and the server reports it so
+        batches: list[list[_Write]]
+        if self._faults.passes_through:  # the common case, without a FieldWrite a tag
+            batches = [[(path, value, None) for path, value in zip(paths, values, strict=True) if _json_number(value)]]
+        else:
+            batches = [
+                [(paths[w.index], w.value, w.status) for w in batch if _json_number(w.value)]
+                for batch in self._faults.outputs(time.monotonic(), values)
             ]
-            for batch in self._faults.outputs(time.monotonic(), values)
-        ]
         timing = (min(sim_time, 1.0e7), min(index + 1, _UINT32_MAX))
-        diag = list(zip(_TIME_PATHS, timing))
+        own: list[_Write] = [(p, v, None) for p, v in zip(_TIME_PATHS, timing)]
         if index % DIAG_EVERY == 0:
-            diag += zip(_STAT_PATHS, self._statistics())
-        own = [(path, encode_write_request(value)) for path, value in diag]
+            own += [(p, v, None) for p, v in zip(_STAT_PATHS, self._statistics())]
         if batches:
             batches[-1] += own  # this step's: its field values, then its time and statistics
         else:
             batches.append(own)  # the step's outputs are held back by a delay fault
         stamp = self._session.new_timestamp()
         for items in batches:
-            self._batch_pub.put(encode_write_batch(items), attachment=self._attachment, timestamp=stamp)
+            self._batch_pub.put(encode_write_values(items), attachment=self._attachment, timestamp=stamp)
 
     def _statistics(self) -> tuple[int, float, float, float, float, float]:
         """diag/plant/* statistics in their catalogue order and units (ms of wall clock)."""
@@ -378,6 +375,14 @@ class PlantRunner:
             self._params.step * 1e3,
             self._config.time_scale,
         )
+
+
+_Write = tuple[str, Scalar | None, StatusCode | None]  # a tag's write in a batch: path, value, reported status
+
+
+def _json_number(value: Scalar | None) -> bool:
+    """False for a NaN or infinite float, which JSON cannot carry; True for every other value."""
+    return not (isinstance(value, float) and not math.isfinite(value))
 
 
 def _explain_overrun(

@@ -64,6 +64,7 @@ __all__ = [
     "TagDescriptor",
     "check_value",
     "check_write",
+    "checked_write",
     "coerce_value",
     "decode_browse",
     "default_catalogue",
@@ -258,12 +259,21 @@ def check_write(descriptor: TagDescriptor | None, value: object, writer_role: st
     """
     if descriptor is None:
         return StatusCode.BadNodeIdUnknown
+    return checked_write(descriptor, value, writer_role)[0]
+
+
+def checked_write(descriptor: TagDescriptor, value: object, writer_role: str) -> tuple[StatusCode, Scalar | None]:
+    """``check_write``'s StatusCode for a catalogue tag, and with Good the value in its canonical type (``coerce_value``).
+
+    One pass for the server's judge, which needs both: a write batch of the plant's 38 tags
+    arrives 5 times a controller cycle.
+    """
     writers = ACCESS_WRITERS[descriptor.access]
     if not writers:
-        return StatusCode.BadNotWritable
+        return StatusCode.BadNotWritable, None
     if writer_role not in writers:
-        return StatusCode.BadUserAccessDenied
-    return check_value(descriptor, value)
+        return StatusCode.BadUserAccessDenied, None
+    return _checked(descriptor, value)
 
 
 def check_value(descriptor: TagDescriptor, value: object) -> StatusCode:

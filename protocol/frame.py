@@ -24,17 +24,19 @@ tags so: one message instead of 40, and the server judges the 40 in about 0.3 ms
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import pydantic_core
 from pydantic import TypeAdapter, ValidationError
 
 from protocol._wire import Payload, first_error, parsed_json, payload_bytes
-from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, WriteRequest
-from protocol.errors import DecodeError
+from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, Scalar, WriteRequest, write_request_object
+from protocol.errors import DecodeError, EncodeError
 from protocol.keys import validate_tag_path
+from protocol.status import StatusCode
 
-__all__ = ["decode_frame", "decode_write_batch", "encode_frame", "encode_write_batch"]
+__all__ = ["decode_frame", "decode_write_batch", "encode_frame", "encode_write_batch", "encode_write_values"]
 
 _FRAME = TypeAdapter(dict[str, DataValue])
 _BATCH = TypeAdapter(dict[str, WriteRequest])
@@ -68,6 +70,26 @@ def decode_frame(data: Payload) -> dict[str, DataValue]:
 def encode_write_batch(items: Sequence[tuple[str, bytes]]) -> bytes:
     """The write batch of ``(path, encoded write request)`` pairs (``encode_write_request``), in their order."""
     return encode_frame(items)
+
+
+def encode_write_values(items: Sequence[tuple[str, Scalar | None, StatusCode | None]]) -> bytes:
+    """The write batch of ``(path, value, status)`` writes, in their order: the bytes of ``encode_write_batch`` of their
+    ``encode_write_request``, encoded in one pass (the plant writes 40 tags a step).
+
+    Raises:
+        EncodeError: a value or status ``encode_write_request`` refuses, or a path given twice.
+    """
+    batch = {
+        # a finite float with no status is already what the check gives (the plant's field values, 30 a step)
+        path: {"value": value} if status is None and type(value) is float and math.isfinite(value) else write_request_object(value, status)
+        for path, value, status in items
+    }
+    if len(batch) != len(items):
+        raise EncodeError("a write batch names each tag once")
+    try:
+        return pydantic_core.to_json(batch)
+    except pydantic_core.PydanticSerializationError as error:
+        raise EncodeError(f"cannot encode: {error}") from None
 
 
 def decode_write_batch(data: Payload) -> dict[str, WriteRequest]:

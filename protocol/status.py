@@ -238,6 +238,12 @@ _SEVERITY_SHIFT: Final = 30  # bits 31..30 hold the severity (Part 4, 7.39.2)
 _SUBCODE_MASK: Final = 0xFFFF0000  # the code proper; bits 15..0 are flags
 
 
+# The two severity bits to the severity, a tuple lookup rather than an enum call (a server
+# asks it for every tag every cycle). Part 4 7.39.2: "11 Reserved for future use. All
+# Clients should treat a StatusCode with this severity as 'Bad'."
+_SEVERITY_OF_BITS: Final = (Severity.GOOD, Severity.UNCERTAIN, Severity.BAD, Severity.BAD)
+
+
 def severity(code: int) -> Severity:
     """The severity of a 32-bit StatusCode word; the reserved value 11 counts as Bad.
 
@@ -247,10 +253,7 @@ def severity(code: int) -> Severity:
     Returns:
         GOOD, UNCERTAIN or BAD.
     """
-    bits = (int(code) >> _SEVERITY_SHIFT) & 0b11
-    # Part 4 7.39.2: "11 Reserved for future use. All Clients should treat a StatusCode
-    # with this severity as 'Bad'."
-    return Severity.BAD if bits >= Severity.BAD else Severity(bits)
+    return _SEVERITY_OF_BITS[(int(code) >> _SEVERITY_SHIFT) & 0b11]
 
 
 def is_good(code: int) -> bool:

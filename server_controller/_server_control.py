@@ -46,6 +46,13 @@ __all__ = [
 ]
 
 _RPM: Final = 60.0  # rpm per rev/s
+# the operator's tuning tags and the ShipController.set_tuning argument each sets
+_TUNING_ARGUMENTS: Final = {
+    "op/tuning/delta_rpm": "delta_rpm",
+    "op/tuning/n_th": "threshold_rpm",
+    "op/tuning/delta_phi": "delta_phi",
+    "op/adaptive": "adaptive",
+}
 _KILO: Final = 1000.0  # N m per kN m
 _PCT: Final = 100.0  # % per unit
 
@@ -135,14 +142,9 @@ class ControlTask:
 
     def apply_tuning(self, path: str, value: Scalar) -> None:
         """An accepted operator write of op/adaptive or op/tuning/*, in force from the next cycle."""
-        names = {
-            "op/tuning/delta_rpm": "delta_rpm",
-            "op/tuning/n_th": "threshold_rpm",
-            "op/tuning/delta_phi": "delta_phi",
-            "op/adaptive": "adaptive",
-        }
-        if path in names:
-            self._controller.set_tuning(**{names[path]: value})  # type: ignore[arg-type]
+        name = _TUNING_ARGUMENTS.get(path)
+        if name is not None:
+            self._controller.set_tuning(**{name: value})  # type: ignore[arg-type]
 
     def restart(self, lever_pct: float, mode: int, engine_signal_pct: tuple[float, float]) -> None:
         """A bumpless warm start: lever and mode in force, each governor signal S (%) where it was held.

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from typing import Final, Literal
 
 from protocol.catalogue import Catalogue
-from protocol.datavalue import DataValue, Scalar, encode
+from protocol.datavalue import Scalar, encode_fields
 from protocol.status import StatusCode, is_bad
 
 __all__ = ["GROUPS", "AddressSpace", "Group", "group_of", "source_quality"]
@@ -168,15 +168,6 @@ class AddressSpace:
                 status = StatusCode.BadInternalError
             if is_bad(status):
                 value = None
-            # model_validate of a dict: the same checks as DataValue(...), at 4 us instead of 9 (measured).
-            dv = DataValue.model_validate(
-                {
-                    "value": value,
-                    "status": status,
-                    "source_ts": entry.source_ts,
-                    "server_ts": entry.server_ts,
-                    "seq": entry.seq,
-                }
-            )
-            encoded.append((path, encode(dv)))
+            # the DataValue model's checks without building one: every tag, every cycle
+            encoded.append((path, encode_fields(value, status, entry.source_ts, entry.server_ts, entry.seq)))
         return encoded

@@ -45,11 +45,11 @@ class CompiledShipController:
             raise ValueError(f"a compiled controller runs one ship, got a batch of {reference.batch}")
         self._kernel = kernel
         self._ref = reference
-        self._record = kernel.pack_params(reference.params)[0]
+        self._records = kernel.pack_params(reference.params)  # passed whole: numba copies a record passed alone
         self._x = kernel.pack_state(reference)[0]
         self._meas = np.zeros(kernel.MEAS_SIZE)
         self._out = np.zeros((1, kernel.OUT_SIZE))
-        kernel.controller_step(self.cycle_time, 0.0, 0.0, self._meas, self._x.copy(), self._record, self._out[0])
+        kernel.controller_step_of(self.cycle_time, 0.0, 0.0, self._meas, self._x.copy(), self._records, 0, self._out[0])
 
     @property
     def cycle_time(self) -> float:
@@ -78,7 +78,7 @@ class CompiledShipController:
     ) -> None:
         """``ShipController.set_tuning``: delta_rpm (rpm), n_th (rpm), delta_phi (P/D) or the adaptive switch, live."""
         self._ref.set_tuning(delta_rpm=delta_rpm, threshold_rpm=threshold_rpm, delta_phi=delta_phi, adaptive=adaptive)
-        self._record = self._kernel.pack_params(self._ref.params)[0]
+        self._records = self._kernel.pack_params(self._ref.params)
 
     def step(
         self, dt: float, lever_pct: npt.ArrayLike, mode: npt.ArrayLike, meas: ShaftMeasurements
@@ -95,7 +95,7 @@ class CompiledShipController:
             m[first : first + 2] = np.broadcast_to(np.asarray(value, dtype=np.float64).reshape(-1), (2,))
         lever = float(np.asarray(lever_pct, dtype=np.float64).reshape(-1)[0])
         mode_ = float(np.asarray(mode, dtype=np.float64).reshape(-1)[0])
-        k.controller_step(dt, lever, mode_, m, self._x, self._record, self._out[0])
+        k.controller_step_of(dt, lever, mode_, m, self._x, self._records, 0, self._out[0])
         return k.unpack_outputs(self._out)
 
 

@@ -143,6 +143,7 @@ __all__ = [
     "TRIGGER_SINCE",
     "TRIGGER_STATE_SIZE",
     "controller_step",
+    "controller_step_of",
     "controller_steps",
     "crash_stop_dtype",
     "crash_stop_step",
@@ -505,6 +506,15 @@ def controller_step(dt: float, lever_pct: float, mode: float, meas, x, p, out) -
     lever = _clip(lever_pct, -100.0, 100.0)
     for i in range(N_SIDES):
         _side_step(dt, lever, mode, meas, x, p, out, i)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def controller_step_of(dt: float, lever_pct: float, mode: float, meas, x, records, ship: int, out) -> None:
+    """``controller_step`` with the parameters of ``records[ship]``, for a caller in Python.
+
+    numba takes an array by reference but copies a record passed on its own at every call.
+    """
+    controller_step(dt, lever_pct, mode, meas, x, records[ship], out)
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from client_plant._runner_io import FieldMap
 from client_plant.plant import PlantInputs, PlantParams
 from client_plant.runner import rest_state
 from client_plant.stepper import MODELS, CompiledStepper, ReferenceStepper, make_stepper
 from offline.shipfile import load_ship
+from protocol.catalogue import default_catalogue
 
 SHIPS = Path(__file__).resolve().parents[2] / "ships"
 
@@ -56,3 +58,17 @@ def test_the_compiled_stepper_steps_one_ship() -> None:
     params = PlantParams.from_configs([ship.plant, ship.plant])
     with pytest.raises(ValueError, match="one ship"):
         CompiledStepper(params, rest_state(params))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_steps_field_values_are_the_field_maps_of_its_outputs(model: str) -> None:
+    params = PlantParams.from_configs([load_ship().plant])
+    start = rest_state(params)
+    field_map = FieldMap.from_catalogue(default_catalogue(), initial_heading=0.3)
+    fused, plain = make_stepper(model, params, start), make_stepper(model, params, start)  # type: ignore[arg-type]
+    for k in range(0, 3000, 7):  # the inputs of every seventh step of the manoeuvre, each held a step
+        time, values = fused.step_fields(_inputs(k), field_map)
+        out = plain.step(_inputs(k))
+        assert time == float(out.time[0])
+        assert values == field_map.values(out)
+    assert values[field_map.paths.index("field/port/shaft_speed")] > 30.0  # the shafts turn (rpm)

@@ -21,6 +21,7 @@ from protocol.datavalue import (
     decode_write_reply,
     decode_write_request,
     encode,
+    encode_fields,
     encode_write_reply,
     encode_write_request,
 )
@@ -76,6 +77,41 @@ def test_encoded_datavalue_is_standard_json_with_the_design_keys(dv: DataValue) 
     obj = json.loads(encode(dv).decode("utf-8"), parse_constant=no_constants)
     assert list(obj) == ["value", "status", "source_ts", "server_ts", "seq"]
     assert obj["status"] == dv.status.name
+
+
+@given(data_values())
+def test_encoding_the_fields_gives_the_bytes_of_encoding_the_model(dv: DataValue) -> None:
+    assert encode_fields(dv.value, dv.status, dv.source_ts, dv.server_ts, dv.seq) == encode(dv)
+
+
+any_fields = st.tuples(
+    st.one_of(finite_values, st.floats(), st.lists(st.integers(), max_size=2), st.just(b"x")),
+    st.one_of(st.sampled_from(list(StatusCode)), st.just("Good"), st.just(0)),
+    st.one_of(timestamps, st.floats(), st.integers(-5, 5), st.just(True), st.just("1")),
+    st.one_of(timestamps, st.floats()),
+    st.one_of(st.integers(min_value=-3, max_value=2**64), st.just(1.0), st.just(False)),
+)
+
+
+@given(any_fields)
+def test_encoding_the_fields_refuses_exactly_what_the_model_refuses(fields: tuple) -> None:
+    value, status, source_ts, server_ts, seq = fields
+    try:
+        expected = encode(
+            DataValue.model_validate(
+                {"value": value, "status": status, "source_ts": source_ts, "server_ts": server_ts, "seq": seq}
+            )
+        )
+    except ValidationError:
+        if type(status) is StatusCode:  # the fields' encoder takes the server's own StatusCode members only
+            with pytest.raises(EncodeError):
+                encode_fields(value, status, source_ts, server_ts, seq)
+        return
+    if type(status) is StatusCode:
+        assert encode_fields(value, status, source_ts, server_ts, seq) == expected
+    else:
+        with pytest.raises(EncodeError, match="StatusCode"):
+            encode_fields(value, status, source_ts, server_ts, seq)
 
 
 @given(st.text())

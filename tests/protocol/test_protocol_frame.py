@@ -9,9 +9,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, encode
-from protocol.errors import DecodeError
+from protocol.errors import DecodeError, EncodeError
 from protocol.datavalue import encode_write_request
-from protocol.frame import decode_frame, decode_write_batch, encode_frame, encode_write_batch
+from protocol.frame import decode_frame, decode_write_batch, encode_frame, encode_write_batch, encode_write_values
 from protocol.status import StatusCode
 
 chunks = st.from_regex(r"[A-Za-z0-9_.-]{1,12}", fullmatch=True)
@@ -74,3 +74,47 @@ def test_a_write_batch_decodes_to_its_requests_in_order(items: dict[str, object]
 def test_a_malformed_write_batch_is_refused(payload: bytes) -> None:
     with pytest.raises(DecodeError, match="invalid write batch"):
         decode_write_batch(payload)
+
+
+_writes = st.lists(
+    st.tuples(
+        st.text(min_size=1, max_size=40),
+        st.one_of(
+            st.none(), st.booleans(), st.integers(-(2**63), 2**64 - 1), st.floats(allow_nan=False, allow_infinity=False), st.text()
+        ),
+        st.one_of(st.none(), st.sampled_from(list(StatusCode))),
+    ),
+    max_size=40,
+    unique_by=lambda write: write[0],
+)
+
+
+def _one_by_one(items: list[tuple[object, ...]]) -> bytes:
+    """The batch of the writes encoded one at a time, as the plant did before."""
+    return encode_write_batch([(path, encode_write_request(value, status)) for path, value, status in items])  # type: ignore[arg-type]
+
+
+@given(_writes)
+def test_a_batch_encoded_in_one_pass_is_the_batch_of_its_writes_encoded_one_by_one(items) -> None:
+    try:
+        expected = _one_by_one(items)
+    except EncodeError:  # a Bad status with a value: refused either way
+        with pytest.raises(EncodeError):
+            encode_write_values(items)
+        return
+    assert encode_write_values(items) == expected
+    assert list(decode_write_batch(expected)) == [path for path, _, _ in items]
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        ([("field/port/thrust", float("nan"), None)], "finite"),
+        ([("field/port/thrust", 1.0, StatusCode.BadSensorFailure)], "null value"),
+        ([("field/port/thrust", 1.0, None), ("field/port/thrust", 2.0, None)], "each tag once"),
+        ([("field/port/thrust", [1.0], None)], "JSON scalar"),
+    ],
+)
+def test_a_one_pass_batch_refuses_what_a_write_refuses_and_a_tag_named_twice(items, message: str) -> None:
+    with pytest.raises(EncodeError, match=message):
+        encode_write_values(items)
