@@ -70,3 +70,9 @@ def read_value(session: Any, bench: str, path: str, timeout: float = 3.0) -> Any
         if reply.ok is not None:
             return decode(reply.ok.payload).value
     return None
+
+
+def steal_s() -> float:
+    """CPU time the hypervisor has taken from this machine's virtual CPUs since boot (s; /proc/stat "steal")."""
+    fields = Path("/proc/stat").read_text().splitlines()[0].split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0

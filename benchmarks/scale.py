@@ -18,10 +18,11 @@ import json
 import signal
 import subprocess
 import time
+from pathlib import Path
 from typing import Any
 
 
-from _common import CLI, cpu_seconds, free_port, read_value, record, rss_mb, stamp
+from _common import CLI, cpu_seconds, free_port, read_value, record, rss_mb, stamp, steal_s
 from protocol.datavalue import encode_write_request
 from protocol.keys import write_key
 from protocol.session import make_config, open_session
@@ -45,21 +46,28 @@ def main() -> None:
     parser.add_argument("--rt-priority", type=int, default=None, metavar="N", help="run controllers and plants under SCHED_FIFO N")
     parser.add_argument("--controller-model", choices=("numpy", "compiled"), default="numpy",
                         help="the controllers' --model (the plants step their default, the compiled kernel)")
+    parser.add_argument("--logs", type=Path, default=None, metavar="DIR", help="keep each process's log in DIR (default: none)")
     args = parser.parse_args()
+    if args.logs:
+        args.logs.mkdir(parents=True, exist_ok=True)
+
+    def log(name: str) -> Any:
+        """Where the process ``name`` logs: a file in --logs, or nowhere."""
+        return open(args.logs / f"{name.replace('/', '-')}.log", "wb") if args.logs else subprocess.DEVNULL  # noqa: SIM115
     router = f"tcp/127.0.0.1:{free_port()}"
     client = ["--mode", "client", "--connect", router]
     if args.rt_priority:
         client += ["--rt-priority", str(args.rt_priority)]
     procs: dict[str, subprocess.Popen[bytes]] = {
-        "router": subprocess.Popen([*CLI, "router", "--listen", router], stderr=subprocess.DEVNULL)
+        "router": subprocess.Popen([*CLI, "router", "--listen", router], stderr=log("router"))
     }
     benches = [f"scale{i}" for i in range(args.benches)]
     try:
         time.sleep(1.0)
         for bench in benches:
             controller = [*CLI, "controller", "--bench", bench, "--model", args.controller_model, *client]
-            procs[f"{bench}/controller"] = subprocess.Popen(controller, stderr=subprocess.DEVNULL)
-            procs[f"{bench}/plant"] = subprocess.Popen([*CLI, "plant", "--bench", bench, *client], stderr=subprocess.DEVNULL)
+            procs[f"{bench}/controller"] = subprocess.Popen(controller, stderr=log(f"{bench}/controller"))
+            procs[f"{bench}/plant"] = subprocess.Popen([*CLI, "plant", "--bench", bench, *client], stderr=log(f"{bench}/plant"))
         with open_session(make_config("operator", listen=(), connect=(router,), mode="client")) as session:
             time.sleep(10.0)
             for bench in benches:
@@ -67,9 +75,9 @@ def main() -> None:
             time.sleep(WARM_UP_S - 10.0)
             before = {name: cpu_seconds(p.pid) for name, p in procs.items()}
             counters_before = {b: {c: read_value(session, b, c) for c in _COUNTERS} for b in benches}
-            start = time.monotonic()
+            start, stolen = time.monotonic(), steal_s()
             time.sleep(args.duration)
-            wall = time.monotonic() - start
+            wall, stolen = time.monotonic() - start, steal_s() - stolen
             cpu = {name: cpu_seconds(p.pid) - before[name] for name, p in procs.items()}
             rss = {name: round(rss_mb(p.pid), 1) for name, p in procs.items()}
             counters = {b: {c: read_value(session, b, c) for c in _COUNTERS} for b in benches}
@@ -102,6 +110,7 @@ def main() -> None:
         "cpu_pct_router": round(100 * cpu["router"] / wall, 1),
         "cpu_pct_per_bench_mean": round(sum(v["cpu_pct_controller"] + v["cpu_pct_plant"] for v in per_bench.values()) / len(benches), 1),
         "cpu_pct_all": round(100 * sum(cpu.values()) / wall, 1),
+        "steal_s": round(stolen, 2),  # what the hypervisor took from the machine's CPUs meanwhile
         "ctrl_overruns_total": sum(v["ctrl_overruns"] or 0 for v in per_bench.values()),
         "plant_overruns_total": sum(v["plant_overruns"] or 0 for v in per_bench.values()),
         "benches_without_overrun": sum(1 for v in per_bench.values() if v["ctrl_overruns"] == 0 and v["plant_overruns"] == 0),

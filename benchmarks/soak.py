@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from _common import CLI, free_port, read_value, record, rss_mb, stamp
+from _common import CLI, free_port, read_value, record, rss_mb, stamp, steal_s
 from protocol.datavalue import encode_write_request
 from protocol.keys import write_key
 from protocol.session import make_config, open_session
@@ -49,15 +49,9 @@ def _drain(fd: int) -> None:
         pass
 
 
-def _steal_s() -> float:
-    """CPU time the hypervisor has taken from this machine's virtual CPUs since boot (s; /proc/stat "steal")."""
-    fields = Path("/proc/stat").read_text().splitlines()[0].split()
-    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
-
-
 def _sample(session, bench: str, procs: dict[str, subprocess.Popen[bytes]], t_s: float) -> dict[str, float]:
     """Memory of every process, the bench's counters and the machine's stolen time now; printed as a JSON line."""
-    sample = {"t_s": round(t_s, 1), "steal_s": round(_steal_s(), 2)}
+    sample = {"t_s": round(t_s, 1), "steal_s": round(steal_s(), 2)}
     sample |= {f"{name}_rss_mb": round(rss_mb(p.pid), 1) for name, p in procs.items()}
     for name, path in _COUNTERS.items():
         value = read_value(session, bench, path)
