@@ -46,6 +46,8 @@ __all__ = [
 ]
 
 _RPM: Final = 60.0  # rpm per rev/s
+_KILO: Final = 1000.0  # N m per kN m
+_PCT: Final = 100.0  # % per unit
 # the operator's tuning tags and the ShipController.set_tuning argument each sets
 _TUNING_ARGUMENTS: Final = {
     "op/tuning/delta_rpm": "delta_rpm",
@@ -53,8 +55,6 @@ _TUNING_ARGUMENTS: Final = {
     "op/tuning/delta_phi": "delta_phi",
     "op/adaptive": "adaptive",
 }
-_KILO: Final = 1000.0  # N m per kN m
-_PCT: Final = 100.0  # % per unit
 
 # (tag name, SI per EU): the order of ShaftMeasurements' fields.
 _MEASURED: Final = (

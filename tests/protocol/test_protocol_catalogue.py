@@ -17,6 +17,7 @@ from protocol.catalogue import (
     TagDescriptor,
     check_value,
     check_write,
+    checked_write,
     coerce_value,
     decode_browse,
     default_catalogue,
@@ -361,3 +362,19 @@ def test_coerce_value_gives_the_canonical_type() -> None:
     assert type(coerce_value(CATALOGUE["op/lever"], 50)) is float
     with pytest.raises(CatalogueError):
         coerce_value(CATALOGUE["op/lever"], 500.0)
+
+
+@given(
+    st.sampled_from(sorted(CATALOGUE)),
+    st.one_of(st.none(), st.booleans(), st.integers(-(2**40), 2**40), st.floats(), st.text(max_size=5)),
+    st.sampled_from(["operator", "plant", "controller", "nobody"]),
+)
+def test_the_one_pass_check_gives_check_writes_status_and_coerce_values_value(path: str, value: object, role: str) -> None:
+    descriptor = CATALOGUE[path]
+    status, canonical = checked_write(descriptor, value, role)
+    assert status is check_write(descriptor, value, role)
+    if status is StatusCode.Good:
+        coerced = coerce_value(descriptor, value)
+        assert canonical == coerced and type(canonical) is type(coerced)
+    else:
+        assert canonical is None
