@@ -100,11 +100,7 @@ class CompiledStepper:
 
     def step(self, inputs: P.PlantInputs) -> P.PlantOutputs:
         """Advance one step with ``inputs``; the outputs at the step's start (B = 1)."""
-        signal, pitch = inputs.engine_signal, inputs.pitch_command
-        self._step_row(
-            self._x, float(signal[0, 0]), float(signal[0, 1]), float(pitch[0, 0]), float(pitch[0, 1]),
-            float(np.asarray(inputs.rudder_order).reshape(-1)[0]),
-        )
+        self._step_row(self._x, *_commands(inputs))
         return self._kernel.unpack_outputs(self._out)
 
     def step_fields(self, inputs: P.PlantInputs, fields: FieldMap) -> tuple[float, list[Scalar]]:
@@ -116,14 +112,10 @@ class CompiledStepper:
             self._fields = fields
             low, high = np.ascontiguousarray(fields.low), np.ascontiguousarray(fields.high)  # one compiled layout
             self._field_args = (low, high, math.cos(fields.initial_heading), math.sin(fields.initial_heading))
-        signal, pitch = inputs.engine_signal, inputs.pitch_command
-        commands = (
-            float(signal[0, 0]), float(signal[0, 1]), float(pitch[0, 0]), float(pitch[0, 1]),
-            float(np.asarray(inputs.rudder_order).reshape(-1)[0]),
-        )
         low, high, cos_heading, sin_heading = self._field_args
         time = self._fields_kernel.plant_step_fields(
-            self._dt, self._x, *commands, self._records, 0, self._out[0], low, high, cos_heading, sin_heading, self._values
+            self._dt, self._x, *_commands(inputs), self._records, 0, self._out[0], low, high, cos_heading, sin_heading,
+            self._values,
         )
         values = self._values.tolist()
         flags = len(values) - self._fields_kernel.FIELD_FLAGS
@@ -132,6 +124,15 @@ class CompiledStepper:
     def _step_fields(self, x: np.ndarray, commands: tuple[float, ...], low: np.ndarray, high: np.ndarray) -> None:
         """Load or compile the step-and-fields kernel on a scratch state."""
         self._fields_kernel.plant_step_fields(self._dt, x, *commands, self._records, 0, self._out[0], low, high, 1.0, 0.0, self._values)
+
+
+def _commands(inputs: P.PlantInputs) -> tuple[float, float, float, float, float]:
+    """The kernel's command arguments: engine signals S and pitch commands u (port, stbd), rudder order (rad)."""
+    signal, pitch = inputs.engine_signal, inputs.pitch_command
+    return (
+        float(signal[0, 0]), float(signal[0, 1]), float(pitch[0, 0]), float(pitch[0, 1]),
+        float(np.asarray(inputs.rudder_order).reshape(-1)[0]),
+    )
 
 
 def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, state: P.PlantState) -> Stepper:

@@ -39,7 +39,8 @@ def _compiled(field_map: FieldMap, row: np.ndarray) -> tuple[float, list[object]
 @given(row=rows, heading=st.floats(-7.0, 7.0))
 def test_the_compiled_field_values_are_the_field_maps_to_the_bit(row: np.ndarray, heading: float) -> None:
     field_map = FieldMap.from_catalogue(CATALOGUE, initial_heading=heading)
-    expected = field_map.values(kernel.unpack_outputs(row[None, :]))
+    with np.errstate(over="ignore", invalid="ignore"):  # drawn rows reach overflow on purpose
+        expected = field_map.values(kernel.unpack_outputs(row[None, :]))
     time, got = _compiled(field_map, row)
     assert len(got) == len(expected) == len(field_map.paths)
     for path, a, b in zip(field_map.paths, got, expected, strict=True):
