@@ -1,17 +1,17 @@
 """Test-session set-up shared by every package's tests."""
 
+from client_plant.kernel import KERNEL_MODULES as PLANT_KERNELS
 from protocol.kernel_cache import refresh_kernel_caches
+from server_controller.kernel import KERNEL_MODULES as CONTROLLER_KERNELS
 
 # A kernel test may run a kernel whose callee in another file changed since numba cached it.
-refresh_kernel_caches(
-    (
-        "client_plant._kernel_prime_mover",
-        "client_plant.kernel",
-        "server_controller._kernel_blocks",
-        "server_controller.kernel",
-        "offline.compiled",
-    )
-)
+# Each group as the code names it, and all of them before any kernel is compiled: a group
+# seen for the first time drops the cache files of every module it names, so a group first
+# seen in the middle of the session (the offline driver's, when a test imports it) would
+# drop the real-time kernels compiled below, and every bench process would compile them again.
+refresh_kernel_caches(PLANT_KERNELS)
+refresh_kernel_caches(CONTROLLER_KERNELS)
+import offline.compiled  # noqa: E402, F401  # refreshes its own group at import
 
 
 

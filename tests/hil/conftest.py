@@ -202,16 +202,13 @@ def running_bench(
         model_args = ("--model", model) if model is not None else ()
         args = ["controller", "--listen", endpoint, "--bench", bench, *scale, *cycle_args, *model_args]
         controller = stack.enter_context(bench_process(args, logs / "controller.log"))
-        # The server first, then its plant: two kernels loading at once on a loaded 2-core
-        # machine once kept the server from being seen within the deadline (seen twice in full
-        # runs; the same start-up alone is reachable in 1.8 s).
-        with operator_session(endpoint) as session:
-            assert wait_for_server(session, bench), (logs / "controller.log").read_text()
         plant = None
         if with_plant:
             step = ("--step", repr(plant_step)) if plant_step is not None else ()
             args = ["plant", "--connect", endpoint, "--bench", bench, *scale, *step, *model_args]
             plant = stack.enter_context(bench_process(args, logs / "plant.log"))
+        with operator_session(endpoint) as session:
+            assert wait_for_server(session, bench), (logs / "controller.log").read_text()
         yield RunningBench(endpoint, bench, controller, plant)
 
 
