@@ -1,26 +1,41 @@
 """Keep numba's on-disk cache of compiled kernels consistent with their sources.
 
-numba's ``cache=True`` keys a cached function on its own file only: when a kernel calls a
-function of another file (``client_plant.kernel.plant_step`` calls the prime-mover kernel, the
-offline driver calls both sides), a change there leaves the caller's cached machine code
-running the old callee. So a process hashes the sources of the group of kernel modules it runs
-(callers and callees, named by the package that owns them: ``client_plant.kernel.KERNEL_MODULES``,
-``server_controller.kernel.KERNEL_MODULES``, ``offline.compiled.KERNEL_MODULES``), and when the
-hash differs from the one the group stored beside the cache, the group's cache files are dropped
-before any is loaded (numba loads them at a kernel's first call); numba then compiles afresh.
+numba's ``cache=True`` keys a cached function on its own file only. A kernel's machine code
+also holds what it took from other files when it was compiled: the callees it inlined or
+linked (``client_plant.kernel.plant_step`` calls the prime-mover kernel, the offline driver
+calls both sides) and the module constants it froze in. A change there leaves the cached code
+running the old callee or the old constant.
+
+So each kernel module gets a stamp of its own beside numba's cache files: a hash of its source
+and of the sources of every module it imports, directly or not, from the packages of the group
+its caller names (``client_plant.kernel.KERNEL_MODULES``, ``server_controller.kernel.KERNEL_MODULES``,
+``offline.compiled.KERNEL_MODULES``) and from this one, which they share. When the hash differs
+from the stamp, that module's cache files are dropped before any is loaded (numba loads them
+at a kernel's first call), and numba compiles it afresh.
+
+The stamp depends on the module alone, not on the group that looked: the plant's modules
+import nothing of the controller's or the offline driver's, so the plant's group and the
+offline driver's, which both name them, compute the same hash and never drop each other's
+files.
 
 Here, with the process infrastructure both sides share (as ``protocol.pacing``): it imports none
-of the kernel modules, and knows them only by the names its callers pass.
+of the kernel modules, and knows them only by the names its callers pass; it reads their
+imports from their source text, without running them.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from importlib.util import find_spec
 from pathlib import Path
 
-__all__ = ["kernels_cached", "refresh_kernel_caches"]
+__all__ = ["kernel_sources", "kernels_cached", "refresh_kernel_caches"]
+
+_STAMP_SUFFIX = ".kernel-sources.sha256"
+_OLD_GROUP_STAMPS = "kernels-*.sha256"  # one stamp per group, before the stamps were per module
+_SHARED_PACKAGE = __name__.split(".")[0]
 
 
 def _source(module: str) -> Path:
@@ -30,44 +45,114 @@ def _source(module: str) -> Path:
     return Path(spec.origin)
 
 
-def _digest(sources: list[Path]) -> str:
+def _module_level_imports(tree: ast.Module) -> Iterator[ast.Import | ast.ImportFrom]:
+    """The imports a module runs when it is loaded: its globals, which numba freezes; not those inside functions."""
+    pending: list[ast.AST] = list(tree.body)
+    while pending:
+        node = pending.pop()
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        elif not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            pending.extend(ast.iter_child_nodes(node))
+
+
+def _package_of(module: str, is_package: bool, level: int, name: str | None) -> str:
+    """The absolute name of ``from <level dots><name> import ...`` written in ``module``."""
+    if level == 0:
+        return name or ""
+    parts = module.split(".")
+    base = parts[: len(parts) - level + is_package]
+    return ".".join([*base, name] if name else base)
+
+
+def _is_submodule(parent: str, name: str, packages: frozenset[str]) -> bool:
+    """Whether ``from parent import name`` names a module of a package rather than a name in a module.
+
+    Looked up in the parent package's directory, so that no module is imported to find out.
+    """
+    if parent.split(".")[0] not in packages:
+        return False
+    init = _source(parent)
+    if init.name != "__init__.py":
+        return False
+    return (init.parent / f"{name}.py").is_file() or (init.parent / name / "__init__.py").is_file()
+
+
+def _imported(module: str, source: Path, packages: frozenset[str]) -> set[str]:
+    """The modules of ``packages`` that ``module`` imports at its top level, submodules named in a from-import included."""
+    found: set[str] = set()
+    for node in _module_level_imports(ast.parse(source.read_bytes(), filename=str(source))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        else:
+            parent = _package_of(module, source.name == "__init__.py", node.level, node.module)
+            names = [parent]
+            names += [f"{parent}.{alias.name}" for alias in node.names if _is_submodule(parent, alias.name, packages)]
+        found.update(n for n in names if n and n.split(".")[0] in packages)
+    return found
+
+
+def kernel_sources(module: str, packages: frozenset[str]) -> dict[str, Path]:
+    """``module`` and every module it imports, directly or not, from ``packages``: name to source file."""
+    return _closure(module, packages, {})
+
+
+def _closure(module: str, packages: frozenset[str], imports: dict[str, set[str]]) -> dict[str, Path]:
+    """As ``kernel_sources``, each module's own imports read once into ``imports`` for a whole group."""
+    sources: dict[str, Path] = {}
+    pending = [module]
+    while pending:
+        name = pending.pop()
+        if name in sources:
+            continue
+        sources[name] = _source(name)
+        if name not in imports:
+            imports[name] = _imported(name, sources[name], packages) if sources[name].suffix == ".py" else set()
+        pending.extend(imports[name] - sources.keys())
+    return sources
+
+
+def _digest(sources: dict[str, Path]) -> str:
     h = hashlib.sha256()
-    for path in sources:
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
+    for name in sorted(sources):
+        h.update(name.encode() + b"\0")
+        h.update(sources[name].read_bytes())
     return h.hexdigest()
 
 
-def _stamp_name(modules: Sequence[str]) -> str:
-    """One stamp file per group, so that two groups sharing a cache directory keep their own."""
-    return f"kernels-{hashlib.sha256(' '.join(sorted(modules)).encode()).hexdigest()[:12]}.sha256"
+def _refresh_module(module: str, packages: frozenset[str], imports: dict[str, set[str]]) -> bool:
+    """Drop ``module``'s numba cache files if its stamp does not match its sources; True where it dropped some."""
+    sources = _closure(module, packages, imports)
+    source, digest = sources[module], _digest(sources)
+    cache = source.parent / "__pycache__"
+    stamp = cache / f"{source.stem}{_STAMP_SUFFIX}"
+    dropped = False
+    try:
+        if stamp.is_file() and stamp.read_text().strip() == digest:
+            return False
+        for f in cache.glob(f"{source.stem}.*.nb[ic]"):
+            f.unlink()
+            dropped = True
+        for old in cache.glob(_OLD_GROUP_STAMPS):
+            old.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest + "\n")
+    except OSError:
+        pass  # a cache directory that cannot be written: numba keeps its cache elsewhere, or compiles in memory
+    return dropped
 
 
 def refresh_kernel_caches(modules: Sequence[str]) -> bool:
-    """Drop the numba cache files of ``modules`` if any of their sources changed since the group last looked.
+    """Drop the numba cache files of each of ``modules`` whose sources, or those of a module it imports, changed.
 
     Returns:
         True where cache files were dropped. A cache directory that cannot be written is left
         alone (numba then keeps its cache elsewhere, or compiles in memory).
     """
-    sources = [_source(m) for m in modules]
-    digest, stamp_name = _digest(sources), _stamp_name(modules)
-    dropped = False
-    for cache in sorted({s.parent / "__pycache__" for s in sources}):
-        stamp = cache / stamp_name
-        try:
-            if stamp.is_file() and stamp.read_text().strip() == digest:
-                continue
-            stems = {s.stem for s in sources if s.parent / "__pycache__" == cache}
-            for f in cache.glob("*.nb[ic]"):
-                if f.name.split(".", 1)[0] in stems:
-                    f.unlink()
-                    dropped = True
-            cache.mkdir(exist_ok=True)
-            stamp.write_text(digest + "\n")
-        except OSError:
-            continue
-    return dropped
+    packages = frozenset({m.split(".")[0] for m in modules} | {_SHARED_PACKAGE})
+    imports: dict[str, set[str]] = {}
+    dropped = [_refresh_module(m, packages, imports) for m in modules]
+    return any(dropped)
 
 
 def kernels_cached(modules: Sequence[str], entry: str) -> bool:

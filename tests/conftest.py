@@ -4,11 +4,9 @@ from client_plant.kernel import KERNEL_MODULES as PLANT_KERNELS
 from protocol.kernel_cache import refresh_kernel_caches
 from server_controller.kernel import KERNEL_MODULES as CONTROLLER_KERNELS
 
-# A kernel test may run a kernel whose callee in another file changed since numba cached it.
-# Each group as the code names it, and all of them before any kernel is compiled: a group
-# seen for the first time drops the cache files of every module it names, so a group first
-# seen in the middle of the session (the offline driver's, when a test imports it) would
-# drop the real-time kernels compiled below, and every bench process would compile them again.
+# A kernel test may call a kernel straight from its module, before any stepper or controller
+# refreshed its cache: a callee changed in another file since numba cached the caller would
+# then run stale. Every group the code names is refreshed here, before anything is compiled.
 refresh_kernel_caches(PLANT_KERNELS)
 refresh_kernel_caches(CONTROLLER_KERNELS)
 import offline.compiled  # noqa: E402, F401  # refreshes its own group at import
