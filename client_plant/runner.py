@@ -60,7 +60,7 @@ from protocol.status import StatusCode
 from protocol.watchdog import Watchdog, alarm_event
 from client_plant.config import PlantConfig
 from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state
-from client_plant.stepper import MODELS, Stepper, make_stepper
+from client_plant.stepper import MODELS, Stepper, compiles_first, make_stepper
 from client_plant.propeller import zero_thrust_pitch_ratio
 from hil_bench.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
@@ -76,14 +76,17 @@ __all__ = [
     "DIAG_EVERY",
     "PlantRunner",
     "PlantRunnerConfig",
+    "PreparedPlant",
     "RunnerStats",
     "describe_stats",
     "load_plant_config",
+    "prepare_plant",
     "rest_state",
     "run_plant",
 ]
 
 _log = logging.getLogger(__name__)
+_COMPILE_S: Final = 15  # the plant's kernels on a cold cache, measured on the project's 2-core machine (14 s)
 
 # Ours: the statistics every 10 steps (10 Hz at the default step) keep the write rate close
 # to the field tags' own; sim time and step count go every step, with the field values.
@@ -429,16 +432,39 @@ def _sleep_unless(stop: threading.Event, seconds: float) -> bool:
     return not stop.wait(seconds)
 
 
-def run_plant(config: PlantRunnerConfig, stop: threading.Event) -> RunnerStats:
-    """Open the plant's zenoh session and run in real time until ``stop`` is set.
+@dataclass(frozen=True)
+class PreparedPlant:
+    """What a plant needs before it goes on the network: its parameters and its stepper, kernels loaded."""
+
+    params: PlantParams
+    model: Stepper
+
+
+def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
+    """Load the ship and make the stepper (the kernels load, or compile first: said on the log).
+
+    Raises:
+        UserError: a bad ship file, or a spin the wall period cannot hold.
+    """
+    params = PlantParams.from_configs([load_plant_config(config.ship, config.step_s)])
+    try:
+        check_spin(config.spin_s, params.step / config.time_scale)
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+    if compiles_first(config.model):
+        _log.info("compiling the plant's kernels: first run only, about %d s; cached after (Ctrl-C stops)", _COMPILE_S)
+    return PreparedPlant(params, make_stepper(config.model, params, rest_state(params)))
+
+
+def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: PreparedPlant | None = None) -> RunnerStats:
+    """Open the plant's zenoh session and run in real time until ``stop`` is set (``prepared`` None: prepared here).
 
     Raises:
         UserError: a bad ship file or a session zenoh refuses to open.
     """
-    params = PlantParams.from_configs([load_plant_config(config.ship, config.step_s)])
-    model = make_stepper(config.model, params, rest_state(params))  # a kernel loads (or compiles) here, offline
+    prepared = prepared or prepare_plant(config)
+    params, model = prepared.params, prepared.model
     try:
-        check_spin(config.spin_s, params.step / config.time_scale)
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")

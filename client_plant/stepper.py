@@ -21,7 +21,7 @@ from client_plant import plant as P
 from client_plant._runner_io import FieldMap
 from protocol.datavalue import Scalar
 
-__all__ = ["MODELS", "CompiledStepper", "ReferenceStepper", "Stepper", "make_stepper"]
+__all__ = ["MODELS", "CompiledStepper", "ReferenceStepper", "Stepper", "compiles_first", "make_stepper"]
 
 MODELS = ("compiled", "numpy")
 """The steppers by name: the compiled kernel (default) or the numpy reference."""
@@ -133,6 +133,16 @@ def _commands(inputs: P.PlantInputs) -> tuple[float, float, float, float, float]
         float(signal[0, 0]), float(signal[0, 1]), float(pitch[0, 0]), float(pitch[0, 1]),
         float(np.asarray(inputs.rudder_order).reshape(-1)[0]),
     )
+
+
+def compiles_first(model: str) -> bool:
+    """Whether making the stepper ``model`` names compiles its kernels first (seconds, once: not in numba's cache)."""
+    if model != "compiled":
+        return False
+    from client_plant import kernel
+    from protocol.kernel_cache import kernels_cached
+
+    return not kernels_cached(kernel.KERNEL_MODULES)
 
 
 def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, state: P.PlantState) -> Stepper:

@@ -38,7 +38,7 @@ from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 from types import FrameType
-from typing import Final, TextIO
+from typing import Final, TextIO, TypeVar
 
 import zenoh
 from pydantic import BaseModel, ValidationError
@@ -70,6 +70,7 @@ __all__ = [
 ]
 
 DEFAULT_TIMEOUT_S: Final = 3.0  # ours: a loopback server answers in under a millisecond; opening takes ~0.5 s
+_Prepared = TypeVar("_Prepared")  # what a role makes before it goes on the network (its model, its kernels)
 _GRACE_S: Final = 5.0  # ours: a child closes its zenoh session in well under a second
 _POLL_S: Final = 0.2  # how often `up` looks at its children (s)
 _WATCH_POLL_S: Final = 0.005  # watch's pause between empty polls (s), so Ctrl-C is seen at once
@@ -99,7 +100,7 @@ def controller_main(
     ``listen`` None: the default endpoint (tcp/127.0.0.1:7447, tls/ in secure mode) or the
     zenoh file's; ``connect`` empty: none, or the zenoh file's.
     """
-    from server_controller.tag_server import TagServerConfig, describe_stats, run_tag_server
+    from server_controller.tag_server import TagServerConfig, describe_stats, prepare_controller, run_tag_server
 
     config = _validated(
         TagServerConfig,
@@ -117,7 +118,11 @@ def controller_main(
         network=network,
         model=model,
     )
-    return _run_role("controller", lambda stop: describe_stats(run_tag_server(config, stop)))  # type: ignore[arg-type]
+    return _run_role(
+        "controller",
+        lambda: prepare_controller(config),  # type: ignore[arg-type]
+        lambda stop, prepared: describe_stats(run_tag_server(config, stop, prepared)),  # type: ignore[arg-type]
+    )
 
 
 def router_main(
@@ -163,7 +168,7 @@ def plant_main(
 
     ``connect`` None: the controller's default endpoint (tls/ in secure mode) or the zenoh file's.
     """
-    from client_plant.runner import PlantRunnerConfig, describe_stats, run_plant
+    from client_plant.runner import PlantRunnerConfig, describe_stats, prepare_plant, run_plant
 
     config = _validated(
         PlantRunnerConfig,
@@ -179,7 +184,11 @@ def plant_main(
         network=network,
         model=model,
     )
-    return _run_role("plant", lambda stop: describe_stats(run_plant(config, stop)))  # type: ignore[arg-type]
+    return _run_role(
+        "plant",
+        lambda: prepare_plant(config),  # type: ignore[arg-type]
+        lambda stop, prepared: describe_stats(run_plant(config, stop, prepared)),  # type: ignore[arg-type]
+    )
 
 
 def make_certs_main(
@@ -644,11 +653,18 @@ def _validated(config_class: type[BaseModel], /, **values: object) -> BaseModel:
         raise UserError(describe_validation_error(error)) from None
 
 
-def _run_role(role: str, run: Callable[[threading.Event], str]) -> int:
-    """Run a role until SIGINT/SIGTERM with its log lines prefixed; log the summary ``run`` returns; 0."""
+def _run_role(role: str, prepare: Callable[[], _Prepared], run: Callable[[threading.Event, _Prepared], str]) -> int:
+    """Prepare a role, then run it until SIGINT/SIGTERM with its log lines prefixed; log the summary ``run`` returns; 0.
+
+    ``prepare`` (the ship loaded, kernels compiled: up to some 15 s on a cold cache) runs before
+    the signals are taken over, so that Ctrl-C stops it at once (KeyboardInterrupt, exit 130)
+    instead of being noticed only when the compile is over.
+    """
     log = _role_logging(role)
+    with _interruptible():
+        prepared = prepare()
     with _stop_on_signals() as stop:
-        summary = run(stop)
+        summary = run(stop, prepared)
     log.info("stopped: %s", summary)
     return 0
 
@@ -661,6 +677,32 @@ def _role_logging(role: str) -> logging.Logger:
     root.handlers[:] = [handler]
     root.setLevel(logging.INFO)
     return logging.getLogger(f"hil_bench.{role}")
+
+
+@contextmanager
+def _interruptible() -> Iterator[None]:
+    """SIGINT (KeyboardInterrupt, exit 130) and SIGTERM (exit 143) end the process at once while the block runs.
+
+    Set whatever the parent left them as: a process started in the background of a script
+    inherits SIGINT ignored, and would otherwise sit out a whole compile and then run on.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {
+        signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+        signal.SIGTERM: signal.signal(signal.SIGTERM, _exit_on_sigterm),
+    }
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _exit_on_sigterm(_signum: int, _frame: FrameType | None) -> None:
+    """SIGTERM as the shell reports it: exit 143 (128 + 15), through the ``finally`` blocks on the way."""
+    raise SystemExit(128 + signal.SIGTERM)
 
 
 @contextmanager

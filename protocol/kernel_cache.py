@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import os
 from collections.abc import Iterator, Sequence
 from importlib.util import find_spec
 from pathlib import Path
@@ -43,6 +44,19 @@ def _source(module: str) -> Path:
     if spec is None or spec.origin is None:
         raise ImportError(f"kernel module {module} not found")
     return Path(spec.origin)
+
+
+def _cache_dir(source: Path) -> Path:
+    """Where numba keeps the cache of ``source``'s kernels: beside it, or under ``NUMBA_CACHE_DIR`` when that is set.
+
+    The second is numba's own naming (``numba.core.caching.UserProvidedCacheLocator``): the
+    source directory's name and the SHA-1 of its absolute path.
+    """
+    root = os.environ.get("NUMBA_CACHE_DIR")
+    if not root:
+        return source.parent / "__pycache__"
+    directory = os.path.dirname(os.path.abspath(source))
+    return Path(root) / f"{os.path.basename(directory)}_{hashlib.sha1(directory.encode()).hexdigest()}"
 
 
 def _module_level_imports(tree: ast.Module) -> Iterator[ast.Import | ast.ImportFrom]:
@@ -124,7 +138,7 @@ def _refresh_module(module: str, packages: frozenset[str], imports: dict[str, se
     """Drop ``module``'s numba cache files if its stamp does not match its sources; True where it dropped some."""
     sources = _closure(module, packages, imports)
     source, digest = sources[module], _digest(sources)
-    cache = source.parent / "__pycache__"
+    cache = _cache_dir(source)
     stamp = cache / f"{source.stem}{_STAMP_SUFFIX}"
     dropped = False
     try:
@@ -135,7 +149,7 @@ def _refresh_module(module: str, packages: frozenset[str], imports: dict[str, se
             dropped = True
         for old in cache.glob(_OLD_GROUP_STAMPS):
             old.unlink()
-        cache.mkdir(exist_ok=True)
+        cache.mkdir(parents=True, exist_ok=True)
         stamp.write_text(digest + "\n")
     except OSError:
         pass  # a cache directory that cannot be written: numba keeps its cache elsewhere, or compiles in memory
@@ -155,12 +169,12 @@ def refresh_kernel_caches(modules: Sequence[str]) -> bool:
     return any(dropped)
 
 
-def kernels_cached(modules: Sequence[str], entry: str) -> bool:
-    """Whether the compiled code of ``entry`` (one of ``modules``) is in numba's cache beside it, stale caches dropped first.
+def kernels_cached(modules: Sequence[str], entry: str | None = None) -> bool:
+    """Whether the compiled code of ``entry`` (one of ``modules``; None: each of them) is in numba's cache beside it, stale caches dropped first.
 
     False means the next call compiles first (seconds to tens of seconds, once), or that the
     cache lives where numba keeps it when the package cannot be written.
     """
     refresh_kernel_caches(modules)
-    source = _source(entry)
-    return any((source.parent / "__pycache__").glob(f"{source.stem}.*.nbi"))
+    sources = [_source(m) for m in (modules if entry is None else (entry,))]
+    return all(any(_cache_dir(s).glob(f"{s.stem}.*.nbi")) for s in sources)

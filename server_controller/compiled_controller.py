@@ -26,7 +26,7 @@ from server_controller.shaftline import (
 )
 from server_controller.ship_controller import ShipController
 
-__all__ = ["MODELS", "CompiledShipController", "make_controller"]
+__all__ = ["MODELS", "CompiledShipController", "compiles_first", "make_controller"]
 
 MODELS = ("compiled", "numpy")
 """The controllers by name: the compiled kernel (default) or the numpy reference."""
@@ -97,6 +97,16 @@ class CompiledShipController:
         mode_ = float(np.asarray(mode, dtype=np.float64).reshape(-1)[0])
         k.controller_step_of(dt, lever, mode_, m, self._x, self._records, 0, self._out[0])
         return k.unpack_outputs(self._out)
+
+
+def compiles_first(model: str) -> bool:
+    """Whether making the controller ``model`` names compiles its kernels first (seconds, once: not in numba's cache)."""
+    if model != "compiled":
+        return False
+    from protocol.kernel_cache import kernels_cached
+    from server_controller import kernel
+
+    return not kernels_cached(kernel.KERNEL_MODULES)
 
 
 def make_controller(model: Literal["compiled", "numpy"], config: AutomationConfig) -> ShipController | CompiledShipController:

@@ -118,6 +118,7 @@ from server_controller._server_control import (
     tuning_values,
 )
 from server_controller._server_retain import load_retained, save_retained
+from server_controller.compiled_controller import compiles_first
 from protocol.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
@@ -134,15 +135,18 @@ from ships import ShipFileError, default_ship_path
 __all__ = [
     "LIVE_READ_ONLY",
     "REJECTION_EVENT",
+    "PreparedController",
     "ServerStats",
     "TagServer",
     "TagServerConfig",
     "describe_stats",
     "load_automation",
+    "prepare_controller",
     "run_tag_server",
 ]
 
 _log = logging.getLogger(__name__)
+_COMPILE_S: Final = 10  # the compiled controller's kernels on a cold cache, measured on the project's 2-core machine (9.5 s)
 
 REJECTION_EVENT: Final = "write_rejected"
 ALARM_EVENT: Final = "alarm"  # protocol.watchdog's alarm events
@@ -649,16 +653,39 @@ def _rejection_event(verdict: WriteVerdict, judged: float) -> bytes:
     )
 
 
-def run_tag_server(config: TagServerConfig, stop: threading.Event) -> ServerStats:
-    """Open the controller's zenoh session, serve and control until ``stop`` is set.
+@dataclass(frozen=True)
+class PreparedController:
+    """What a controller needs before it goes on the network: its automation and its control task, kernels loaded."""
+
+    automation: AutomationConfig
+    control: ControlTask
+
+
+def prepare_controller(config: TagServerConfig) -> PreparedController:
+    """Load the ship's automation and make the control task (a compiled one loads, or compiles first: said on the log).
+
+    Raises:
+        UserError: a bad ship file, or a spin the wall period cannot hold.
+    """
+    automation = load_automation(config.ship, config.cycle_time_s)
+    try:
+        check_spin(config.spin_s, automation.cycle_time_s / config.time_scale)
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+    if compiles_first(config.model):
+        _log.info("compiling the controller's kernels: first run only, about %d s; cached after (Ctrl-C stops)", _COMPILE_S)
+    return PreparedController(automation, ControlTask(automation, config.model))
+
+
+def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: PreparedController | None = None) -> ServerStats:
+    """Open the controller's zenoh session, serve and control until ``stop`` is set (``prepared`` None: prepared here).
 
     Raises:
         UserError: a bad ship file, or a session zenoh refuses to open (e.g. the port is in use).
     """
-    automation = load_automation(config.ship, config.cycle_time_s)
-    control = ControlTask(automation, config.model)  # a kernel loads (or compiles) here, before going live
+    prepared = prepared or prepare_controller(config)
+    automation, control = prepared.automation, prepared.control
     try:
-        check_spin(config.spin_s, automation.cycle_time_s / config.time_scale)
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import textwrap
+import time
+from pathlib import Path
 
 import pytest
 
@@ -92,3 +96,31 @@ def test_a_signal_while_the_stop_event_is_busy_still_stops_the_loop() -> None:
     )
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=20)
     assert result.stdout.strip() == "stopped", result.stderr
+
+
+@pytest.mark.parametrize(
+    ("role", "args", "sig", "code"),
+    [
+        ("plant", ["--connect"], signal.SIGINT, 130),
+        ("controller", ["--model", "compiled", "--listen"], signal.SIGTERM, 143),
+    ],
+)
+def test_a_role_compiling_its_kernels_says_so_and_a_signal_stops_it_at_once(
+    hil, tmp_path: Path, role: str, args: list[str], sig: signal.Signals, code: int
+) -> None:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}  # a cold cache of its own: the kernels compile, 10-15 s
+    child = subprocess.Popen(
+        [*hil.CLI, role, *args, hil.free_endpoint()], stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+    )
+    try:
+        first = child.stderr.readline()  # type: ignore[union-attr]
+        assert f"compiling the {role}'s kernels: first run only" in first
+        asked = time.monotonic()
+        child.send_signal(sig)
+        assert child.wait(timeout=8.0) == code  # before, it compiled on to the end and then ran
+        assert time.monotonic() - asked < 8.0
+        assert "Traceback" not in child.stderr.read()  # type: ignore[union-attr]
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()

@@ -147,3 +147,23 @@ def test_an_entry_counts_as_cached_only_once_its_compiled_code_is_beside_it(tree
 def test_an_unknown_module_is_named() -> None:
     with pytest.raises(ImportError, match="no_such_kernel"):
         kernel_cache.refresh_kernel_caches(("no_such_kernel",))
+
+
+def test_under_numba_cache_dir_the_cache_refreshed_is_the_one_numba_keeps_there(
+    tree: Path, tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from numba.core.caching import UserProvidedCacheLocator
+
+    root = tmp_path_factory.mktemp("numba-cache")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(root))
+    source = tree / "kpkg" / "caller.py"
+    cache = root / UserProvidedCacheLocator.get_suitable_cache_subpath(str(source))  # numba's own naming
+    cache.mkdir()
+    stale = cache / "caller.plant_step-1.py311.nbi"
+    stale.write_text("index")
+    beside = tree / "kpkg" / "__pycache__" / "caller.step-10.py311.nbi"
+    assert kernel_cache.kernels_cached(GROUP, CALLER) is False
+    assert not stale.exists() and beside.exists()  # the cache numba reads is the one refreshed
+    fresh = cache / "caller.plant_step-1.py311.nbi"
+    fresh.write_text("index")
+    assert kernel_cache.kernels_cached(GROUP, CALLER) is True
