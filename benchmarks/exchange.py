@@ -5,7 +5,8 @@ Both transports carry the same 68 tags at the same rates, one after the other in
 - **zenoh (ours)**: the real ``hil-bench controller`` (50 ms cycle) and ``hil-bench plant``
   (38 field writes every 10 ms) on loopback. A probe subscribes to the cycle frame
   ``frame/ctrl`` as the plant does, and to the 17 ``ctrl/**`` tags as the panel does, and
-  stamps each sample as it arrives (a callback on zenoh's thread).
+  stamps each sample as it arrives (a callback on zenoh's own thread, where the plant's
+  RingChannel is filled).
 - **OPC UA (asyncua)**: an asyncua server process holds the same 68 variables and, every 50
   ms, writes the 17 ctrl/* values of the cycle (stamped with one source timestamp), then the
   other 51; the client in this process writes the 38 field values every 10 ms (one Write
@@ -99,9 +100,11 @@ def _zenoh(cycles: int, rt: tuple[str, ...]) -> dict[str, Any]:
         with open_session(make_config("operator", listen=(), connect=(endpoint,))) as session:
             time.sleep(3.0)  # the plant connected and the controller stepping
             session.put(write_key("op/lever", bench=bench), encode_write_request(50.0))
+            # On zenoh's own thread, where the plant's RingChannel is filled: the instant the plant
+            # holds the frame (a plain callback would add a hop to a Python thread of its own).
             subs = [
-                session.declare_subscriber(frame_key("ctrl", bench=bench), on_frame),
-                session.declare_subscriber(tag_pattern("ctrl/**", bench=bench), on_tag),
+                session.declare_subscriber(frame_key("ctrl", bench=bench), zenoh.handlers.Callback(on_frame, indirect=False)),
+                session.declare_subscriber(tag_pattern("ctrl/**", bench=bench), zenoh.handlers.Callback(on_tag, indirect=False)),
             ]
             done.wait(timeout=cycles * CYCLE_S * 3 + 30)
             for sub in subs:
@@ -157,7 +160,10 @@ def _zenoh_floor(cycles: int) -> dict[str, float]:
     with subprocess.Popen([sys.executable, "-c", _FLOOR_PUBLISHER, endpoint, str(cycles + 40), str(CYCLE_S)]) as pub:
         time.sleep(1.0)
         with open_session(make_config("plant", listen=(), connect=(endpoint,))) as session:
-            sub = session.declare_subscriber("bench/floor", lambda s: arrivals.append(time.time() - float(s.payload.to_bytes())))
+            sub = session.declare_subscriber(
+                "bench/floor",
+                zenoh.handlers.Callback(lambda s: arrivals.append(time.time() - float(s.payload.to_bytes())), indirect=False),
+            )
             pub.wait(timeout=cycles * CYCLE_S * 2 + 30)
             sub.undeclare()
     return _figures(arrivals[20:])
