@@ -69,8 +69,10 @@ def main() -> None:
     parser.add_argument("--spin-ms", type=float, default=None, metavar="MS", help="the plant's --spin-ms; default: the plant's")
     parser.add_argument("--plant-step", type=float, default=None, metavar="S", help="plant step (s); default: ship file (10 ms)")
     parser.add_argument("--log", type=Path, default=Path("out/soak.csv"), help="the panel's tag log")
+    parser.add_argument("--name", default=None, help="its key in results.json (default: soak, with the options in it)")
     args = parser.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a SIGTERM ends the run through the cleanup below
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C too, even where started in a script's background
     port, bench = free_port(), "soak"
     endpoint = f"tcp/127.0.0.1:{port}"
     args.log.parent.mkdir(parents=True, exist_ok=True)
@@ -97,15 +99,18 @@ def main() -> None:
         with open_session(make_config("operator", listen=(), connect=(endpoint,))) as session:
             lever = session.declare_publisher(write_key("op/lever", bench=bench))
             next_order, order, next_sample = start + 10.0, 0, start + 10.0
-            while (now := time.monotonic()) < start + args.duration:
-                _drain(master)  # the panel's screen: read, not shown
-                if now >= next_order:
-                    lever.put(encode_write_request(ORDERS[order % len(ORDERS)]))
-                    order, next_order = order + 1, now + ORDER_EVERY_S
-                if now >= next_sample:
-                    samples.append(_sample(session, bench, procs, now - start))
-                    next_sample = now + args.every
-                time.sleep(0.05)
+            try:
+                while (now := time.monotonic()) < start + args.duration:
+                    _drain(master)  # the panel's screen: read, not shown
+                    if now >= next_order:
+                        lever.put(encode_write_request(ORDERS[order % len(ORDERS)]))
+                        order, next_order = order + 1, now + ORDER_EVERY_S
+                    if now >= next_sample:
+                        samples.append(_sample(session, bench, procs, now - start))
+                        next_sample = now + args.every
+                    time.sleep(0.05)
+            except KeyboardInterrupt:
+                print(f"soak: stopped by Ctrl-C after {time.monotonic() - start:.0f} s; reporting what ran", file=sys.stderr)
             samples.append(_sample(session, bench, procs, time.monotonic() - start))  # the end of the run counts too
             lever.undeclare()
     finally:
@@ -141,7 +146,7 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
         **stamp(command),
         "plant_step_s": args.plant_step or 0.01,
         "plant_spin_ms": args.spin_ms,
-        "duration_s": last["t_s"],
+        "duration_s": last["t_s"],  # less than asked where Ctrl-C ended the run
         "ctrl_overruns": last["ctrl_overruns"],
         "plant_overruns": last["plant_overruns"],
         "plant_jitter_p99_ms_max": max(s["plant_jitter_p99_ms"] for s in samples),
@@ -155,7 +160,7 @@ def _report(samples: list[dict[str, float]], args: argparse.Namespace) -> None:
     }
     print(json.dumps(summary, indent=2))
     name = "soak" if not args.plant_step else f"soak_step_{args.plant_step * 1e3:g}ms"
-    record(name + ("_rt" if args.rt_priority else "") + ("_spin" if args.spin_ms else ""), summary)
+    record(args.name or name + ("_rt" if args.rt_priority else "") + ("_spin" if args.spin_ms else ""), summary)
 
 
 if __name__ == "__main__":
