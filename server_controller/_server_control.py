@@ -22,13 +22,15 @@ most severe of the two sides' logics (crash stop over slam start over standard).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping
 from typing import Final
 
 import numpy as np
 
 from protocol.catalogue import SIDES
 from protocol.datavalue import Scalar
+from server_controller.adaptive import LOGIC_CRASH_STOP
 from server_controller.compiled_controller import CompiledShipController, make_controller
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements
@@ -36,9 +38,11 @@ from server_controller.ship_controller import ShipController
 
 __all__ = [
     "MEASUREMENT_PATHS",
+    "RETAINED_LOGIC",
     "RETAINED_OP",
     "RETAINED_SIGNALS",
     "ControlTask",
+    "crash_stop_pitch",
     "ctrl_values",
     "measurements_from_tags",
     "retained_values",
@@ -120,13 +124,25 @@ RETAINED_OP: Final = (
     "op/tuning/delta_phi",
 )
 RETAINED_SIGNALS: Final = tuple(f"ctrl/{side}/engine_signal" for side in SIDES)
+RETAINED_LOGIC: Final = tuple(f"ctrl/{side}/{name}" for side in SIDES for name in ("logic", "pitch_setpoint"))
+"""Each side's logic in force and pitch setpoint: a crash stop under way is taken up again from them."""
 
 
 def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
     """What a controller keeps across a restart (a PLC's retentive memory): the operator's
-    settings and the governor signals it last sent, by tag path in engineering units."""
-    kept = {path: value(path) for path in (*RETAINED_OP, *RETAINED_SIGNALS)}
+    settings, the governor signals it last sent and each side's logic, by tag path in engineering units."""
+    kept = {path: value(path) for path in (*RETAINED_OP, *RETAINED_SIGNALS, *RETAINED_LOGIC)}
     return {path: v for path, v in kept.items() if v is not None}
+
+
+def crash_stop_pitch(retained: Mapping[str, Scalar]) -> tuple[float, float]:
+    """Per side, the pitch setpoint (P/D) a crash stop under way was at when it was retained; NaN where none was."""
+    return tuple(  # type: ignore[return-value]
+        float(retained[f"ctrl/{side}/pitch_setpoint"])  # type: ignore[arg-type]
+        if retained.get(f"ctrl/{side}/logic") == LOGIC_CRASH_STOP and f"ctrl/{side}/pitch_setpoint" in retained
+        else math.nan
+        for side in SIDES
+    )
 
 
 class ControlTask:
@@ -146,15 +162,24 @@ class ControlTask:
         if name is not None:
             self._controller.set_tuning(**{name: value})  # type: ignore[arg-type]
 
-    def restart(self, lever_pct: float, mode: int, engine_signal_pct: tuple[float, float]) -> None:
+    def restart(
+        self,
+        lever_pct: float,
+        mode: int,
+        engine_signal_pct: tuple[float, float],
+        crash_stop_pitch: tuple[float, float] = (math.nan, math.nan),
+    ) -> None:
         """A bumpless warm start: lever and mode in force, each governor signal S (%) where it was held.
 
         The ramps sit at the lever and the PIDs' integrals give S = ``engine_signal_pct`` with
-        zero errors, so the first commands equal the ones the plant holds; the standard logic
-        is in force (an adaptive logic under way is not re-entered).
+        zero errors, so the first commands equal the ones the plant holds. The standard logic
+        is in force, except on a side with a finite ``crash_stop_pitch`` (P/D): there the crash
+        stop under way is taken up again from that pitch setpoint (``CrashStop.resume``). A slam
+        start under way is not re-entered: the standard scheme accelerates on from the held signal.
         """
         signal = np.asarray([engine_signal_pct], dtype=np.float64) / _PCT
-        self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0))
+        pitch = np.asarray([crash_stop_pitch], dtype=np.float64)
+        self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0), pitch)
 
     def step(self, lever_pct: float, mode: int, meas: ShaftMeasurements) -> list[tuple[str, Scalar]]:
         """One cycle of dt = the configured cycle time (s); returns the ctrl/* tag values."""

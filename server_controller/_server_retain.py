@@ -1,8 +1,10 @@
 """The controller's retentive memory, as a PLC keeps it: a small JSON file rewritten once a second.
 
-A controller started with ``retain`` reloads the operator's settings (op/*) and the governor
-signals it last sent, so that after a crash and a restart it takes over the commands the
-plant holds without a jump (ControlTask.restart). A file older than ``max_age_s`` is ignored:
+A controller started with ``retain`` reloads the operator's settings (op/*), the governor
+signals it last sent and each side's logic and pitch setpoint, so that after a crash and a
+restart it takes over the commands the plant holds without a jump and takes a crash stop
+under way up again (ControlTask.restart). While a crash stop is under way the file is
+rewritten every cycle, so that the pitch setpoint it holds is the last one. A file older than ``max_age_s`` is ignored:
 a lever remembered from long ago must never drive the ship. A file that cannot be read, or
 values that do not fit their tags, are ignored with a warning; nothing here stops the server.
 
@@ -21,7 +23,7 @@ from pathlib import Path
 from protocol.catalogue import Catalogue, check_value
 from protocol.datavalue import Scalar
 from protocol.status import StatusCode
-from server_controller._server_control import RETAINED_OP, RETAINED_SIGNALS
+from server_controller._server_control import RETAINED_LOGIC, RETAINED_OP, RETAINED_SIGNALS
 
 __all__ = ["load_retained", "save_retained"]
 
@@ -43,7 +45,7 @@ def load_retained(path: Path, catalogue: Catalogue, now: float, max_age_s: float
         _log.warning("retain file %s not used: %.0f s old (at most %.0f s)", path, age, max_age_s)
         return {}
     kept = {}
-    for tag in (*RETAINED_OP, *RETAINED_SIGNALS):
+    for tag in (*RETAINED_OP, *RETAINED_SIGNALS, *RETAINED_LOGIC):
         value = values.get(tag)
         descriptor = catalogue.get(tag)
         if value is not None and descriptor is not None and check_value(descriptor, value) is StatusCode.Good:

@@ -338,6 +338,21 @@ class CrashStop:
         self._active[...] = False
         self._phase[...] = 0
 
+    def resume(self, pitch_setpoint: npt.ArrayLike) -> None:
+        """Take the logic up again in phase 1 from ``pitch_setpoint`` (P/D) where it is finite (a controller's warm restart).
+
+        Ours: the pitch setpoint in force when the controller stopped becomes phi_c(t0), and
+        the PID starts from zero there. The PID is incremental, so the setpoint goes on from
+        where it was held (frozen while n > n_th, decreasing while n <= n_th). The first
+        cycle moves to phase 2 if the pitch is already astern of phi_0, and hands back if
+        the lever is no longer at -100 % or the adaptive logics are off, as a running logic would.
+        """
+        where = np.isfinite(np.broadcast_to(_f(pitch_setpoint), self._active.shape))
+        self._active = self._active | where
+        self._phase = np.where(where, 1, self._phase).astype(np.int64)
+        self._base = np.where(where, np.nan_to_num(_f(pitch_setpoint)), self._base)
+        self._dec.reset(where=where)
+
     def step(
         self,
         dt: float,

@@ -62,10 +62,14 @@ class CompiledShipController:
         return self._ref.params
 
     def reset(
-        self, lever_pct: npt.ArrayLike = 0.0, mode: npt.ArrayLike = 0, engine_signal: npt.ArrayLike | None = None
+        self,
+        lever_pct: npt.ArrayLike = 0.0,
+        mode: npt.ArrayLike = 0,
+        engine_signal: npt.ArrayLike | None = None,
+        crash_stop_pitch: npt.ArrayLike | None = None,
     ) -> None:
-        """``ShipController.reset``: a steady start at ``lever_pct`` (%), ``mode`` and governor signal."""
-        self._ref.reset(lever_pct, mode, engine_signal)
+        """``ShipController.reset``: a steady start at ``lever_pct`` (%), ``mode`` and governor signal, a crash stop taken up again."""
+        self._ref.reset(lever_pct, mode, engine_signal, crash_stop_pitch)
         self._x = self._kernel.pack_state(self._ref)[0]
 
     def set_tuning(

@@ -330,13 +330,19 @@ class ShaftlineController:
         self._reduction._pid.params = red.pid()
 
     def reset(
-        self, lever_pct: npt.ArrayLike = 0.0, mode: npt.ArrayLike = 0, engine_signal: npt.ArrayLike | None = None
+        self,
+        lever_pct: npt.ArrayLike = 0.0,
+        mode: npt.ArrayLike = 0,
+        engine_signal: npt.ArrayLike | None = None,
+        crash_stop_pitch: npt.ArrayLike | None = None,
     ) -> None:
         """Steady start: lever held at ``lever_pct`` (%), ``mode``, governor signal ``engine_signal``.
 
         The ramps sit at the lever, the setpoints on the combinator, the standard logic in
         force, and the PIDs' integrals such that S = ``engine_signal`` with zero errors
-        (default: the feedforward, i.e. the steady signal for n_c, or 0 without it).
+        (default: the feedforward, i.e. the steady signal for n_c, or 0 without it). Where
+        ``crash_stop_pitch`` (P/D) is finite, the crash stop logic is taken up again from
+        that pitch setpoint instead (``CrashStop.resume``).
         """
         lever = np.broadcast_to(np.clip(np.asarray(lever_pct, dtype=np.float64), -100.0, 100.0), self.shape)
         self._ramp_n.reset(lever)
@@ -353,6 +359,8 @@ class ShaftlineController:
         self._reduction.reset()
         self._slam.reset(lever)
         self._crash.reset(lever)
+        if crash_stop_pitch is not None:
+            self._crash.resume(crash_stop_pitch)
 
     def step(
         self, dt: float, lever_pct: npt.ArrayLike, mode: npt.ArrayLike, meas: ShaftMeasurements

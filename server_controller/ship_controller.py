@@ -43,10 +43,18 @@ class ShipController:
         return self.params.cycle_time
 
     def reset(
-        self, lever_pct: npt.ArrayLike = 0.0, mode: npt.ArrayLike = 0, engine_signal: npt.ArrayLike | None = None
+        self,
+        lever_pct: npt.ArrayLike = 0.0,
+        mode: npt.ArrayLike = 0,
+        engine_signal: npt.ArrayLike | None = None,
+        crash_stop_pitch: npt.ArrayLike | None = None,
     ) -> None:
-        """Steady start at lever ``lever_pct`` (%, (B,)), ``mode`` ((B,)) and governor signal ((B, 2) or scalar)."""
-        self._shaftlines.reset(self._per_side(lever_pct), self._per_side(mode), engine_signal)
+        """Steady start at lever ``lever_pct`` (%, (B,)), ``mode`` ((B,)) and governor signal ((B, 2) or scalar).
+
+        ``crash_stop_pitch`` ((B, 2), P/D, NaN where not): take a crash stop under way up again
+        from that pitch setpoint (``Shaftline.reset``).
+        """
+        self._shaftlines.reset(self._per_side(lever_pct), self._per_side(mode), engine_signal, crash_stop_pitch)
 
     def set_tuning(
         self,

@@ -113,11 +113,13 @@ from server_controller._server_control import (
     RETAINED_OP,
     RETAINED_SIGNALS,
     ControlTask,
+    crash_stop_pitch,
     measurements_from_tags,
     retained_values,
     tuning_values,
 )
 from server_controller._server_retain import load_retained, save_retained
+from server_controller.adaptive import LOGIC_CRASH_STOP
 from server_controller.compiled_controller import compiles_first
 from protocol.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
@@ -195,7 +197,7 @@ class TagServerConfig(ProcessConfig):
     )
     jitter_window: int = Field(default=1000, ge=10, description="Cycles in the jitter statistics' window (1).")
     retain: Path | None = Field(
-        default=None, description="Retain file: op/* and the governor signals kept across a restart (no unit)."
+        default=None, description="Retain file: op/*, the governor signals and each side's logic kept across a restart (no unit)."
     )
     # numpy by default: ready 0.4 s after the start where the kernel takes 0.9 s (numba's import
     # and the kernel's load), and a controller restarted under way must take over quickly.
@@ -278,8 +280,10 @@ class TagServer:
         signals = [retained.get(path) for path in RETAINED_SIGNALS]
         self._retain_now = False  # an op/* write this cycle: write the retain file now, not in a second
         # the governor signals to take over at the first step, when the plant holds them
-        self._warm: tuple[float, float] | None = (
-            (float(signals[0]), float(signals[1])) if None not in signals else None  # type: ignore[arg-type]
+        self._warm: tuple[tuple[float, float], tuple[float, float]] | None = (
+            ((float(signals[0]), float(signals[1])), crash_stop_pitch(retained))  # type: ignore[arg-type]
+            if None not in signals
+            else None
         )
         self._identity = functools.lru_cache(maxsize=64)(decode_identity)
         self._pacer = Pacer(
@@ -437,7 +441,7 @@ class TagServer:
         if meas is not None:
             lever, mode = self._space.value("op/lever"), self._space.value("op/mode")
             if self._warm is not None:  # a restart: take over the held commands without a jump
-                self._control.restart(float(lever), int(mode), self._warm)  # type: ignore[arg-type]
+                self._control.restart(float(lever), int(mode), *self._warm)  # type: ignore[arg-type]
                 self._warm = None
             outputs = self._control.step(float(lever), int(mode), meas)  # type: ignore[arg-type]
             self._space.set_many(outputs, time.time())  # stamped when produced: the exchange starts here
@@ -453,7 +457,9 @@ class TagServer:
             self._event_pub.put(event)
         if self._plant_change is not None:
             self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
-        if self._config.retain is not None and (self._retain_now or (index % _RETAIN_EVERY == 0 and self._stepped)):
+        # every cycle while a crash stop is under way: a restart takes it up from its last pitch setpoint
+        crashing = self._stepped and self._space.value("ctrl/logic") == LOGIC_CRASH_STOP
+        if self._config.retain is not None and (self._retain_now or crashing or (index % _RETAIN_EVERY == 0 and self._stepped)):
             self._retain_now = False
             save_retained(self._config.retain, retained_values(self._space.value), now)
         if invalid != self._invalid:

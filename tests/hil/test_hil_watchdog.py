@@ -118,21 +118,32 @@ def test_killing_and_restarting_either_process_during_a_crash_stop_leaves_the_ot
             f"hil/{bench}/tag/ctrl/port/engine_signal",
             lambda s: signals.put(v) if (v := json.loads(s.payload.to_bytes())["value"]) is not None else None,
         )
+        logics: queue.Queue[int] = queue.Queue()
+        logic_sub = session.declare_subscriber(
+            f"hil/{bench}/tag/ctrl/port/logic",
+            lambda s: logics.put(v) if (v := json.loads(s.payload.to_bytes())["value"]) is not None else None,
+        )
         try:
+            assert hil.wait_until(lambda: logics.qsize() >= 2)
             controller.send_signal(signal.SIGKILL)
             controller.wait()
             assert hil.wait_until(lambda: not hil.wait_for_server(session, bench, timeout=0.05))  # it is gone
             while not signals.empty():
                 held = signals.get()  # the last command the killed controller sent: what the plant holds
+            while not logics.empty():
+                logic_before = logics.get()
             controller = spawn("controller", "--listen", endpoint, *fast, *retain)
             assert hil.wait_for_server(session, bench)
             assert hil.read(session, bench, "op/lever").value == -100.0  # kept across the restart
             assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
             first = signals.get(timeout=15.0)
+            logic_after = logics.get(timeout=15.0)
         finally:
             sub.undeclare()
-        # an adaptive logic under way is not re-entered: the standard one acts on from the held state
-        print(f"\nport engine signal held {held:.1f} %, first after the restart {first:.1f} %")
+            logic_sub.undeclare()
+        # a crash stop under way is taken up again: its logic acts on from the retained pitch setpoint
+        print(f"\nport engine signal held {held:.1f} %, first after the restart {first:.1f} %; logic {logic_before} -> {logic_after}")
+        assert logic_before == 2 and logic_after == 2
         speed = hil.read(session, bench, "field/ship/speed").value
         assert hil.wait_until(lambda: hil.read(session, bench, "field/ship/speed").value < speed - 0.2, timeout=60.0)
     assert logger.poll() is None and plant.poll() is None and controller.poll() is None

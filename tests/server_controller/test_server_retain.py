@@ -44,3 +44,19 @@ def test_values_that_do_not_fit_their_tags_and_tags_not_retained_are_dropped(tmp
 
 def test_no_file_is_nothing_retained(tmp_path: Path) -> None:
     assert load_retained(tmp_path / "none.json", CATALOGUE, now=0.0, max_age_s=60.0) == {}
+
+
+def test_a_crash_stop_under_way_is_retained_and_taken_up_on_its_sides_only(tmp_path: Path) -> None:
+    import math
+
+    from server_controller._server_control import crash_stop_pitch, retained_values
+
+    tags = {**VALUES, "ctrl/port/logic": 2, "ctrl/port/pitch_setpoint": 0.36, "ctrl/stbd/logic": 0, "ctrl/stbd/pitch_setpoint": -0.9}
+    kept = retained_values(lambda path: tags.get(path))
+    path = tmp_path / "r.json"
+    save_retained(path, kept, now=0.0)
+    loaded = load_retained(path, CATALOGUE, now=1.0, max_age_s=60.0)
+    assert loaded == tags
+    port, stbd = crash_stop_pitch(loaded)
+    assert port == 0.36 and math.isnan(stbd)  # starboard was under the standard logic
+    assert all(math.isnan(x) for x in crash_stop_pitch({k: v for k, v in loaded.items() if k != "ctrl/port/pitch_setpoint"}))

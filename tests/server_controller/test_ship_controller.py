@@ -230,3 +230,52 @@ def test_live_tuning_changes_the_adaptive_parameters_and_keeps_the_state():
     ctrl.set_tuning(adaptive=True)
     assert np.all(ctrl.params.adaptive)
     np.testing.assert_allclose(ctrl.params.slam_start.delta_speed, 3.0 / 60.0)
+
+
+# -------------------------------------------------------------------- warm restart in a crash stop
+
+
+def _crash_stop_under_way(ship: ShipController, meas: ShaftMeasurements) -> server_controller.shaftline.ShaftlineOutputs:
+    """From full ahead, the lever to -100 % and 40 cycles of the crash stop's phase 1 under ``meas``."""
+    ship.reset(100.0, engine_signal=0.9)
+    for _ in range(5):
+        ship.step(DT, [100.0], [0], meas)
+    for _ in range(40):
+        out = ship.step(DT, [-100.0], [0], meas)
+    return out
+
+
+@pytest.mark.parametrize("model", ["numpy", "compiled"])
+def test_a_warm_restart_takes_a_crash_stop_under_way_up_again_from_its_pitch_setpoint(model: str) -> None:
+    from server_controller.adaptive import LOGIC_CRASH_STOP
+    from server_controller.compiled_controller import make_controller
+
+    n_th = CONFIG.crash_stop.threshold_rpm / 60.0
+    fast = measurements([[1.2 * n_th, 1.2 * n_th]], [[1.0, 1.0]], [[0.3 * QE_LIM] * 2], [[0.3 * QS_LIM] * 2])
+    slow = measurements([[0.8 * n_th, 0.8 * n_th]], [[0.9, 0.9]], [[0.3 * QE_LIM] * 2], [[0.3 * QS_LIM] * 2])
+    original = make_controller(model, CONFIG)  # type: ignore[arg-type]
+    held = _crash_stop_under_way(original, fast)
+    assert_array_equal(held.logic, [[LOGIC_CRASH_STOP] * 2])
+    restarted, standard = make_controller(model, CONFIG), make_controller(model, CONFIG)  # type: ignore[arg-type]
+    restarted.reset([-100.0], [0], held.engine_signal, held.pitch_setpoint)
+    standard.reset([-100.0], [0], held.engine_signal)
+    a, b, c = (x.step(DT, [-100.0], [0], fast) for x in (original, restarted, standard))
+    assert_array_equal(b.logic, a.logic)  # the crash stop goes on ...
+    assert_allclose(b.pitch_setpoint, a.pitch_setpoint, rtol=0, atol=1e-12)  # ... its pitch frozen where it was (n > n_th)
+    assert_array_equal(b.engine_signal, a.engine_signal)  # the engine at idle, as the logic orders
+    assert_array_equal(c.logic, [[LOGIC_STANDARD] * 2])  # without it, the standard scheme
+    assert np.all(c.pitch_setpoint < held.pitch_setpoint - 0.1)  # which reverses the pitch at once
+    for _ in range(60):  # n below n_th: the pitch may come down, on both alike
+        a, b = original.step(DT, [-100.0], [0], slow), restarted.step(DT, [-100.0], [0], slow)
+        assert_array_equal(b.logic, a.logic)
+        assert_allclose(b.pitch_setpoint, a.pitch_setpoint, rtol=0, atol=0.02)
+    assert np.all(b.pitch_setpoint < held.pitch_setpoint - 0.05)
+
+
+def test_a_crash_stop_taken_up_again_hands_back_if_the_lever_has_left_full_astern() -> None:
+    n_th = CONFIG.crash_stop.threshold_rpm / 60.0
+    fast = measurements([[1.2 * n_th, 1.2 * n_th]], [[1.0, 1.0]], [[0.3 * QE_LIM] * 2], [[0.3 * QS_LIM] * 2])
+    ship = ShipController.from_configs([CONFIG])
+    ship.reset([0.0], [0], 0.2, np.array([[0.9, np.nan]]))  # port taken up again, starboard not
+    out = ship.step(DT, [0.0], [0], fast)
+    assert_array_equal(out.logic, [[LOGIC_STANDARD] * 2])
