@@ -281,7 +281,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="FILE",
         help="retentive memory: keep op/*, the governor signals and each side's logic in FILE, and on a restart "
-        "within 60 s take over the commands the plant holds without a jump and a crash stop under way",
+        "within 60 s take over the commands the plant holds without a jump and an adaptive logic under way",
     )
     _add_watchdog(p, "field", "field data", 0.5, 3.0)
     _add_rt_priority(p)

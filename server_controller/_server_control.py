@@ -30,7 +30,7 @@ import numpy as np
 
 from protocol.catalogue import SIDES
 from protocol.datavalue import Scalar
-from server_controller.adaptive import LOGIC_CRASH_STOP
+from server_controller.adaptive import LOGIC_CRASH_STOP, LOGIC_SLAM_START
 from server_controller.compiled_controller import CompiledShipController, make_controller
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements
@@ -46,6 +46,7 @@ __all__ = [
     "ctrl_values",
     "measurements_from_tags",
     "retained_values",
+    "slam_start_speed",
     "tuning_values",
 ]
 
@@ -124,8 +125,10 @@ RETAINED_OP: Final = (
     "op/tuning/delta_phi",
 )
 RETAINED_SIGNALS: Final = tuple(f"ctrl/{side}/engine_signal" for side in SIDES)
-RETAINED_LOGIC: Final = tuple(f"ctrl/{side}/{name}" for side in SIDES for name in ("logic", "pitch_setpoint"))
-"""Each side's logic in force and pitch setpoint: a crash stop under way is taken up again from them."""
+RETAINED_LOGIC: Final = tuple(
+    f"ctrl/{side}/{name}" for side in SIDES for name in ("logic", "pitch_setpoint", "shaft_speed_setpoint")
+)
+"""Each side's logic in force and setpoints: an adaptive logic under way is taken up again from them."""
 
 
 def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
@@ -137,9 +140,19 @@ def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
 
 def crash_stop_pitch(retained: Mapping[str, Scalar]) -> tuple[float, float]:
     """Per side, the pitch setpoint (P/D) a crash stop under way was at when it was retained; NaN where none was."""
+    return _under_way(retained, LOGIC_CRASH_STOP, "pitch_setpoint", 1.0)
+
+
+def slam_start_speed(retained: Mapping[str, Scalar]) -> tuple[float, float]:
+    """Per side, the shaft speed setpoint (rev/s) a slam start under way was at when it was retained; NaN where none was."""
+    return _under_way(retained, LOGIC_SLAM_START, "shaft_speed_setpoint", 1.0 / _RPM)
+
+
+def _under_way(retained: Mapping[str, Scalar], logic: int, name: str, scale: float) -> tuple[float, float]:
+    """Per side, the retained ``ctrl/<side>/<name>`` times ``scale`` where ``logic`` was in force; NaN elsewhere."""
     return tuple(  # type: ignore[return-value]
-        float(retained[f"ctrl/{side}/pitch_setpoint"])  # type: ignore[arg-type]
-        if retained.get(f"ctrl/{side}/logic") == LOGIC_CRASH_STOP and f"ctrl/{side}/pitch_setpoint" in retained
+        float(retained[f"ctrl/{side}/{name}"]) * scale  # type: ignore[arg-type]
+        if retained.get(f"ctrl/{side}/logic") == logic and f"ctrl/{side}/{name}" in retained
         else math.nan
         for side in SIDES
     )
@@ -168,18 +181,20 @@ class ControlTask:
         mode: int,
         engine_signal_pct: tuple[float, float],
         crash_stop_pitch: tuple[float, float] = (math.nan, math.nan),
+        slam_start_speed: tuple[float, float] = (math.nan, math.nan),
     ) -> None:
         """A bumpless warm start: lever and mode in force, each governor signal S (%) where it was held.
 
         The ramps sit at the lever and the PIDs' integrals give S = ``engine_signal_pct`` with
         zero errors, so the first commands equal the ones the plant holds. The standard logic
-        is in force, except on a side with a finite ``crash_stop_pitch`` (P/D): there the crash
-        stop under way is taken up again from that pitch setpoint (``CrashStop.resume``). A slam
-        start under way is not re-entered: the standard scheme accelerates on from the held signal.
+        is in force, except where an adaptive logic was under way: on a side with a finite
+        ``crash_stop_pitch`` (P/D) the crash stop is taken up again from that pitch setpoint,
+        on one with a finite ``slam_start_speed`` (rev/s) the slam start from that shaft speed
+        setpoint (``CrashStop.resume``, ``SlamStart.resume``).
         """
         signal = np.asarray([engine_signal_pct], dtype=np.float64) / _PCT
-        pitch = np.asarray([crash_stop_pitch], dtype=np.float64)
-        self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0), pitch)
+        pitch, speed = np.asarray([crash_stop_pitch], dtype=np.float64), np.asarray([slam_start_speed], dtype=np.float64)
+        self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0), pitch, speed)
 
     def step(self, lever_pct: float, mode: int, meas: ShaftMeasurements) -> list[tuple[str, Scalar]]:
         """One cycle of dt = the configured cycle time (s); returns the ctrl/* tag values."""

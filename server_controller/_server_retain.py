@@ -1,10 +1,10 @@
 """The controller's retentive memory, as a PLC keeps it: a small JSON file rewritten once a second.
 
 A controller started with ``retain`` reloads the operator's settings (op/*), the governor
-signals it last sent and each side's logic and pitch setpoint, so that after a crash and a
-restart it takes over the commands the plant holds without a jump and takes a crash stop
-under way up again (ControlTask.restart). While a crash stop is under way the file is
-rewritten every cycle, so that the pitch setpoint it holds is the last one. A file older than ``max_age_s`` is ignored:
+signals it last sent and each side's logic and setpoints, so that after a crash and a
+restart it takes over the commands the plant holds without a jump and takes an adaptive
+logic under way up again (ControlTask.restart). While one is under way the file is
+rewritten every cycle, so that the setpoints it holds are the last ones. A file older than ``max_age_s`` is ignored:
 a lever remembered from long ago must never drive the ship. A file that cannot be read, or
 values that do not fit their tags, are ignored with a warning; nothing here stops the server.
 

@@ -207,6 +207,19 @@ class SlamStart:
         self._active[...] = False
         self._phase[...] = 0
 
+    def resume(self, where: npt.ArrayLike) -> None:
+        """Take the logic up again in phase 1 where ``where`` is true (a controller's warm restart).
+
+        Ours: the first cycle enters phase 2 at once if the pitch is at or above phi_0, as at
+        any entry. n_bar starts from the shaft speed setpoint in force (the caller restores the
+        retained one) and the pitch from the measured one, the paper's "pitch at that moment".
+        The first cycle hands back if the lever has left +100 % or the adaptive logics are off.
+        """
+        on = np.broadcast_to(np.asarray(where, dtype=bool), self._active.shape)
+        self._active = self._active | on
+        self._phase = np.where(on, 1, self._phase).astype(np.int64)
+        self._inc.reset(where=on)
+
     def step(
         self,
         dt: float,

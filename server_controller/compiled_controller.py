@@ -67,9 +67,10 @@ class CompiledShipController:
         mode: npt.ArrayLike = 0,
         engine_signal: npt.ArrayLike | None = None,
         crash_stop_pitch: npt.ArrayLike | None = None,
+        slam_start_speed: npt.ArrayLike | None = None,
     ) -> None:
-        """``ShipController.reset``: a steady start at ``lever_pct`` (%), ``mode`` and governor signal, a crash stop taken up again."""
-        self._ref.reset(lever_pct, mode, engine_signal, crash_stop_pitch)
+        """``ShipController.reset``: a steady start at ``lever_pct`` (%), ``mode`` and governor signal, a logic taken up again."""
+        self._ref.reset(lever_pct, mode, engine_signal, crash_stop_pitch, slam_start_speed)
         self._x = self._kernel.pack_state(self._ref)[0]
 
     def set_tuning(

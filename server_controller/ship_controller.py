@@ -48,13 +48,17 @@ class ShipController:
         mode: npt.ArrayLike = 0,
         engine_signal: npt.ArrayLike | None = None,
         crash_stop_pitch: npt.ArrayLike | None = None,
+        slam_start_speed: npt.ArrayLike | None = None,
     ) -> None:
         """Steady start at lever ``lever_pct`` (%, (B,)), ``mode`` ((B,)) and governor signal ((B, 2) or scalar).
 
-        ``crash_stop_pitch`` ((B, 2), P/D, NaN where not): take a crash stop under way up again
-        from that pitch setpoint (``Shaftline.reset``).
+        ``crash_stop_pitch`` ((B, 2), P/D) and ``slam_start_speed`` ((B, 2), rev/s), NaN where
+        not: take a crash stop or a slam start under way up again from that pitch setpoint or
+        shaft speed setpoint (``Shaftline.reset``).
         """
-        self._shaftlines.reset(self._per_side(lever_pct), self._per_side(mode), engine_signal, crash_stop_pitch)
+        self._shaftlines.reset(
+            self._per_side(lever_pct), self._per_side(mode), engine_signal, crash_stop_pitch, slam_start_speed
+        )
 
     def set_tuning(
         self,

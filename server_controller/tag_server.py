@@ -116,10 +116,11 @@ from server_controller._server_control import (
     crash_stop_pitch,
     measurements_from_tags,
     retained_values,
+    slam_start_speed,
     tuning_values,
 )
 from server_controller._server_retain import load_retained, save_retained
-from server_controller.adaptive import LOGIC_CRASH_STOP
+from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.compiled_controller import compiles_first
 from protocol.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
@@ -280,8 +281,8 @@ class TagServer:
         signals = [retained.get(path) for path in RETAINED_SIGNALS]
         self._retain_now = False  # an op/* write this cycle: write the retain file now, not in a second
         # the governor signals to take over at the first step, when the plant holds them
-        self._warm: tuple[tuple[float, float], tuple[float, float]] | None = (
-            ((float(signals[0]), float(signals[1])), crash_stop_pitch(retained))  # type: ignore[arg-type]
+        self._warm: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = (
+            ((float(signals[0]), float(signals[1])), crash_stop_pitch(retained), slam_start_speed(retained))  # type: ignore[arg-type]
             if None not in signals
             else None
         )
@@ -457,9 +458,9 @@ class TagServer:
             self._event_pub.put(event)
         if self._plant_change is not None:
             self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
-        # every cycle while a crash stop is under way: a restart takes it up from its last pitch setpoint
-        crashing = self._stepped and self._space.value("ctrl/logic") == LOGIC_CRASH_STOP
-        if self._config.retain is not None and (self._retain_now or crashing or (index % _RETAIN_EVERY == 0 and self._stepped)):
+        # every cycle while an adaptive logic is under way: a restart takes it up from its last setpoints
+        adaptive = self._stepped and self._space.value("ctrl/logic") != LOGIC_STANDARD
+        if self._config.retain is not None and (self._retain_now or adaptive or (index % _RETAIN_EVERY == 0 and self._stepped)):
             self._retain_now = False
             save_retained(self._config.retain, retained_values(self._space.value), now)
         if invalid != self._invalid:

@@ -190,3 +190,42 @@ def test_a_restarted_controller_takes_over_the_held_commands_without_a_jump(hil,
         assert hil.read(session, bench, "op/lever").value == 50.0
     print(f"\nheld {held:.2f} %, first after the restart {first:.2f} %, then {min(later):.2f}..{max(later):.2f} %")
     assert held is not None and abs(first - held) < 2.0 and max(abs(v - held) for v in later) < 5.0
+
+
+def test_a_controller_killed_in_a_slam_start_takes_it_up_again_on_its_speed_ramp(hil, spawn, tmp_path) -> None:
+    endpoint, bench = hil.free_endpoint(), f"s{os.getpid()}"
+    fast = ("--bench", bench, "--time-scale", "4")
+    retain = ("--retain", str(tmp_path / "controller.retain.json"))
+    controller = spawn("controller", "--listen", endpoint, *fast, *retain)
+    spawn("plant", "--connect", endpoint, *fast, "--step", "0.05")
+    with hil.operator_session(endpoint) as session:
+        assert hil.wait_for_server(session, bench)
+        assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
+        assert hil.write(session, bench, "op/lever", 100.0).status is StatusCode.Good  # the slam start, from rest
+        assert hil.wait_until(lambda: hil.read(session, bench, "ctrl/port/logic").value == 1, timeout=30.0)
+        setpoints: queue.Queue[tuple[int, float]] = queue.Queue()
+
+        def on_setpoint(sample: zenoh.Sample) -> None:
+            dv = json.loads(sample.payload.to_bytes())
+            if dv["value"] is not None:
+                setpoints.put((dv["seq"], dv["value"]))
+
+        sub = session.declare_subscriber(f"hil/{bench}/tag/ctrl/port/shaft_speed_setpoint", on_setpoint)
+        try:
+            assert hil.wait_until(lambda: setpoints.qsize() >= 3)
+            assert hil.read(session, bench, "ctrl/port/logic").value == 1
+            controller.send_signal(signal.SIGKILL)
+            controller.wait()
+            assert hil.wait_until(lambda: not hil.wait_for_server(session, bench, timeout=0.05))
+            while not setpoints.empty():
+                _, held = setpoints.get()
+            spawn("controller", "--listen", endpoint, *fast, *retain)
+            assert hil.wait_for_server(session, bench)
+            after = [setpoints.get(timeout=15.0)[1] for _ in range(20)]
+            logic = hil.read(session, bench, "ctrl/port/logic").value
+        finally:
+            sub.undeclare()
+    print(f"\nport shaft speed setpoint held {held:.1f} rpm, then after the restart {after[0]:.1f} ... {after[-1]:.1f} rpm; logic {logic}")
+    assert logic == 1  # still the slam start ...
+    assert after == sorted(after) and after[-1] > after[0]  # ... its n_bar ramp going on ...
+    assert 0.0 <= after[0] - held < 5.0  # ... from where it was (the standard scheme: the full speed setpoint at once)

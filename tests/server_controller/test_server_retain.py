@@ -60,3 +60,14 @@ def test_a_crash_stop_under_way_is_retained_and_taken_up_on_its_sides_only(tmp_p
     port, stbd = crash_stop_pitch(loaded)
     assert port == 0.36 and math.isnan(stbd)  # starboard was under the standard logic
     assert all(math.isnan(x) for x in crash_stop_pitch({k: v for k, v in loaded.items() if k != "ctrl/port/pitch_setpoint"}))
+
+
+def test_a_slam_start_under_way_is_taken_up_from_its_shaft_speed_setpoint_in_rev_per_s() -> None:
+    import math
+
+    from server_controller._server_control import crash_stop_pitch, slam_start_speed
+
+    retained = {"ctrl/port/logic": 1, "ctrl/port/shaft_speed_setpoint": 120.0, "ctrl/stbd/logic": 1}
+    port, stbd = slam_start_speed(retained)
+    assert port == 2.0 and math.isnan(stbd)  # 120 rpm; starboard's setpoint was not kept
+    assert all(math.isnan(x) for x in crash_stop_pitch(retained))

@@ -279,3 +279,30 @@ def test_a_crash_stop_taken_up_again_hands_back_if_the_lever_has_left_full_aster
     ship.reset([0.0], [0], 0.2, np.array([[0.9, np.nan]]))  # port taken up again, starboard not
     out = ship.step(DT, [0.0], [0], fast)
     assert_array_equal(out.logic, [[LOGIC_STANDARD] * 2])
+
+
+@pytest.mark.parametrize("model", ["numpy", "compiled"])
+def test_a_warm_restart_takes_a_slam_start_under_way_up_again_from_its_speed_ramp(model: str) -> None:
+    from server_controller.compiled_controller import make_controller
+
+    n_max = CONFIG.combinator.cruising.shaft_speed_rpm[-1] / 60.0
+    meas = measurements([[0.5 * n_max] * 2], [[0.6, 0.6]], [[0.5 * QE_LIM] * 2], [[0.4 * QS_LIM] * 2])
+    original = make_controller(model, CONFIG)  # type: ignore[arg-type]
+    original.reset([30.0], [0], 0.3)
+    for _ in range(5):
+        original.step(DT, [30.0], [0], meas)
+    for _ in range(40):
+        held = original.step(DT, [100.0], [0], meas)
+    assert_array_equal(held.logic, [[LOGIC_SLAM_START] * 2])
+    assert np.all(held.shaft_speed_setpoint < 0.95 * n_max)  # n_bar still on its ramp
+    restarted, standard = make_controller(model, CONFIG), make_controller(model, CONFIG)  # type: ignore[arg-type]
+    nan = np.full((1, 2), np.nan)
+    restarted.reset([100.0], [0], held.engine_signal, nan, held.shaft_speed_setpoint)
+    standard.reset([100.0], [0], held.engine_signal)
+    for k in range(20):
+        a, b = original.step(DT, [100.0], [0], meas), restarted.step(DT, [100.0], [0], meas)
+        assert_array_equal(b.logic, a.logic)  # the slam start goes on ...
+        assert_allclose(b.shaft_speed_setpoint, a.shaft_speed_setpoint, rtol=1e-12, err_msg=f"cycle {k}")  # ... n_bar on its ramp
+    c = standard.step(DT, [100.0], [0], meas)
+    assert_array_equal(c.logic, [[LOGIC_STANDARD] * 2])  # without it, the standard scheme
+    assert np.all(c.shaft_speed_setpoint > held.shaft_speed_setpoint + 0.05 * n_max)  # its setpoint at full speed at once
