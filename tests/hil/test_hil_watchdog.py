@@ -157,12 +157,18 @@ def test_killing_and_restarting_either_process_during_a_crash_stop_leaves_the_ot
     assert len(times) > 100
 
 
-def test_a_restarted_controller_takes_over_the_held_commands_without_a_jump(hil, spawn, tmp_path) -> None:
-    endpoint, bench = hil.free_endpoint(), f"b{os.getpid()}"
+def _retaining_bench(hil, spawn, tmp_path, tag: str):
+    """A controller with a retain file and its plant, at x4: (endpoint, bench, the controller's command line, the controller)."""
+    endpoint, bench = hil.free_endpoint(), f"{tag}{os.getpid()}"
     fast = ("--bench", bench, "--time-scale", "4")
-    retain = ("--retain", str(tmp_path / "controller.retain.json"))
-    controller = spawn("controller", "--listen", endpoint, *fast, *retain)
+    command = ("controller", "--listen", endpoint, *fast, "--retain", str(tmp_path / "controller.retain.json"))
+    controller = spawn(*command)
     spawn("plant", "--connect", endpoint, *fast, "--step", "0.05")
+    return endpoint, bench, command, controller
+
+
+def test_a_restarted_controller_takes_over_the_held_commands_without_a_jump(hil, spawn, tmp_path) -> None:
+    endpoint, bench, command, controller = _retaining_bench(hil, spawn, tmp_path, "b")
     with hil.operator_session(endpoint) as session:
         assert hil.wait_for_server(session, bench)
         assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
@@ -181,7 +187,7 @@ def test_a_restarted_controller_takes_over_the_held_commands_without_a_jump(hil,
             held = None
             while not signals.empty():
                 held = signals.get()
-            spawn("controller", "--listen", endpoint, *fast, *retain)
+            spawn(*command)
             assert hil.wait_for_server(session, bench)
             first = signals.get(timeout=15.0)
             later = [signals.get(timeout=15.0) for _ in range(20)]
@@ -193,11 +199,7 @@ def test_a_restarted_controller_takes_over_the_held_commands_without_a_jump(hil,
 
 
 def test_a_controller_killed_in_a_slam_start_takes_it_up_again_on_its_speed_ramp(hil, spawn, tmp_path) -> None:
-    endpoint, bench = hil.free_endpoint(), f"s{os.getpid()}"
-    fast = ("--bench", bench, "--time-scale", "4")
-    retain = ("--retain", str(tmp_path / "controller.retain.json"))
-    controller = spawn("controller", "--listen", endpoint, *fast, *retain)
-    spawn("plant", "--connect", endpoint, *fast, "--step", "0.05")
+    endpoint, bench, command, controller = _retaining_bench(hil, spawn, tmp_path, "s")
     with hil.operator_session(endpoint) as session:
         assert hil.wait_for_server(session, bench)
         assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
@@ -219,7 +221,7 @@ def test_a_controller_killed_in_a_slam_start_takes_it_up_again_on_its_speed_ramp
             assert hil.wait_until(lambda: not hil.wait_for_server(session, bench, timeout=0.05))
             while not setpoints.empty():
                 _, held = setpoints.get()
-            spawn("controller", "--listen", endpoint, *fast, *retain)
+            spawn(*command)
             assert hil.wait_for_server(session, bench)
             after = [setpoints.get(timeout=15.0)[1] for _ in range(20)]
             logic = hil.read(session, bench, "ctrl/port/logic").value
