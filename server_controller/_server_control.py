@@ -30,7 +30,7 @@ import numpy as np
 
 from protocol.catalogue import SIDES
 from protocol.datavalue import Scalar
-from server_controller.adaptive import LOGIC_CRASH_STOP, LOGIC_SLAM_START
+from server_controller.adaptive import LOGIC_CRASH_STOP, LOGIC_SLAM_START, Resume
 from server_controller.compiled_controller import CompiledShipController, make_controller
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements
@@ -45,6 +45,7 @@ __all__ = [
     "crash_stop_pitch",
     "ctrl_values",
     "measurements_from_tags",
+    "resume_of",
     "retained_values",
     "slam_start_speed",
     "tuning_values",
@@ -138,6 +139,11 @@ def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
     return {path: v for path, v in kept.items() if v is not None}
 
 
+def resume_of(retained: Mapping[str, Scalar]) -> Resume:
+    """The adaptive logics under way in the retained tags, per side, in SI: what a warm restart takes up again."""
+    return Resume(crash_stop_pitch(retained), slam_start_speed(retained))
+
+
 def crash_stop_pitch(retained: Mapping[str, Scalar]) -> tuple[float, float]:
     """Per side, the pitch setpoint (P/D) a crash stop under way was at when it was retained; NaN where none was."""
     return _under_way(retained, LOGIC_CRASH_STOP, "pitch_setpoint", 1.0)
@@ -180,21 +186,17 @@ class ControlTask:
         lever_pct: float,
         mode: int,
         engine_signal_pct: tuple[float, float],
-        crash_stop_pitch: tuple[float, float] = (math.nan, math.nan),
-        slam_start_speed: tuple[float, float] = (math.nan, math.nan),
+        resume: Resume | None = None,
     ) -> None:
         """A bumpless warm start: lever and mode in force, each governor signal S (%) where it was held.
 
         The ramps sit at the lever and the PIDs' integrals give S = ``engine_signal_pct`` with
         zero errors, so the first commands equal the ones the plant holds. The standard logic
-        is in force, except where an adaptive logic was under way: on a side with a finite
-        ``crash_stop_pitch`` (P/D) the crash stop is taken up again from that pitch setpoint,
-        on one with a finite ``slam_start_speed`` (rev/s) the slam start from that shaft speed
-        setpoint (``CrashStop.resume``, ``SlamStart.resume``).
+        is in force, except where ``resume`` (per side, SI) has an adaptive logic under way:
+        that one is taken up again (``CrashStop.resume``, ``SlamStart.resume``).
         """
         signal = np.asarray([engine_signal_pct], dtype=np.float64) / _PCT
-        pitch, speed = np.asarray([crash_stop_pitch], dtype=np.float64), np.asarray([slam_start_speed], dtype=np.float64)
-        self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0), pitch, speed)
+        self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0), resume)
 
     def step(self, lever_pct: float, mode: int, meas: ShaftMeasurements) -> list[tuple[str, Scalar]]:
         """One cycle of dt = the configured cycle time (s); returns the ctrl/* tag values."""

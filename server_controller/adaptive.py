@@ -38,6 +38,7 @@ __all__ = [
     "CrashStopParams",
     "LeverTrigger",
     "LeverTriggerParams",
+    "Resume",
     "SlamStart",
     "SlamStartOutputs",
     "SlamStartParams",
@@ -81,6 +82,16 @@ def _f(x: npt.ArrayLike) -> FloatArray:
 
 # ------------------------------------------------------------------------- trigger
 
+
+
+@dataclass(frozen=True)
+class Resume:
+    """The adaptive logics under way when a controller stopped, per side, NaN where none was: taken up again at its warm restart."""
+
+    crash_stop_pitch: npt.ArrayLike = np.nan
+    """The crash stop's pitch setpoint (P/D): ``CrashStop.resume``."""
+    slam_start_speed: npt.ArrayLike = np.nan
+    """The slam start's shaft speed setpoint (rev/s), n_bar's start: ``SlamStart.resume``."""
 
 @dataclass(frozen=True)
 class LeverTriggerParams:

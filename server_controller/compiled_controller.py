@@ -18,6 +18,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from server_controller.adaptive import Resume
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import (
     ShaftlineOutputs,
@@ -66,11 +67,10 @@ class CompiledShipController:
         lever_pct: npt.ArrayLike = 0.0,
         mode: npt.ArrayLike = 0,
         engine_signal: npt.ArrayLike | None = None,
-        crash_stop_pitch: npt.ArrayLike | None = None,
-        slam_start_speed: npt.ArrayLike | None = None,
+        resume: Resume | None = None,
     ) -> None:
-        """``ShipController.reset``: a steady start at ``lever_pct`` (%), ``mode`` and governor signal, a logic taken up again."""
-        self._ref.reset(lever_pct, mode, engine_signal, crash_stop_pitch, slam_start_speed)
+        """``ShipController.reset``: a steady start at ``lever_pct`` (%), ``mode`` and governor signal, ``resume``'s logics taken up again."""
+        self._ref.reset(lever_pct, mode, engine_signal, resume)
         self._x = self._kernel.pack_state(self._ref)[0]
 
     def set_tuning(

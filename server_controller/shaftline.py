@@ -41,6 +41,7 @@ from server_controller.adaptive import (
     CrashStop,
     CrashStopParams,
     LeverTriggerParams,
+    Resume,
     SlamStart,
     SlamStartParams,
 )
@@ -334,17 +335,16 @@ class ShaftlineController:
         lever_pct: npt.ArrayLike = 0.0,
         mode: npt.ArrayLike = 0,
         engine_signal: npt.ArrayLike | None = None,
-        crash_stop_pitch: npt.ArrayLike | None = None,
-        slam_start_speed: npt.ArrayLike | None = None,
+        resume: Resume | None = None,
     ) -> None:
         """Steady start: lever held at ``lever_pct`` (%), ``mode``, governor signal ``engine_signal``.
 
         The ramps sit at the lever, the setpoints on the combinator, the standard logic in
         force, and the PIDs' integrals such that S = ``engine_signal`` with zero errors
         (default: the feedforward, i.e. the steady signal for n_c, or 0 without it). Where
-        ``crash_stop_pitch`` (P/D) is finite, the crash stop logic is taken up again from
-        that pitch setpoint instead (``CrashStop.resume``); where ``slam_start_speed``
-        (rev/s) is, the slam start logic from that shaft speed setpoint (``SlamStart.resume``).
+        ``resume`` has a finite crash stop pitch (P/D), the crash stop logic is taken up again
+        from that pitch setpoint instead (``CrashStop.resume``); where it has a finite slam
+        start speed (rev/s), the slam start logic from that shaft speed setpoint (``SlamStart.resume``).
         """
         lever = np.broadcast_to(np.clip(np.asarray(lever_pct, dtype=np.float64), -100.0, 100.0), self.shape)
         self._ramp_n.reset(lever)
@@ -361,12 +361,12 @@ class ShaftlineController:
         self._reduction.reset()
         self._slam.reset(lever)
         self._crash.reset(lever)
-        if crash_stop_pitch is not None:
-            self._crash.resume(crash_stop_pitch)
-        if slam_start_speed is not None:
-            speed = np.broadcast_to(np.asarray(slam_start_speed, dtype=np.float64), self.shape)
-            self._slam.resume(np.isfinite(speed))
-            self._n_sp = np.where(np.isfinite(speed), speed, self._n_sp)  # n_bar's start at the first cycle
+        if resume is not None:
+            self._crash.resume(resume.crash_stop_pitch)
+            speed = np.broadcast_to(np.asarray(resume.slam_start_speed, dtype=np.float64), self.shape)
+            slamming = np.isfinite(speed)
+            self._slam.resume(slamming)
+            self._n_sp = np.where(slamming, speed, self._n_sp)  # n_bar's start at the first cycle
 
     def step(
         self, dt: float, lever_pct: npt.ArrayLike, mode: npt.ArrayLike, meas: ShaftMeasurements

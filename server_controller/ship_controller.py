@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from server_controller.adaptive import Resume
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineController, ShaftlineOutputs, ShaftlineParams, ShaftMeasurements
 
@@ -47,18 +48,13 @@ class ShipController:
         lever_pct: npt.ArrayLike = 0.0,
         mode: npt.ArrayLike = 0,
         engine_signal: npt.ArrayLike | None = None,
-        crash_stop_pitch: npt.ArrayLike | None = None,
-        slam_start_speed: npt.ArrayLike | None = None,
+        resume: Resume | None = None,
     ) -> None:
         """Steady start at lever ``lever_pct`` (%, (B,)), ``mode`` ((B,)) and governor signal ((B, 2) or scalar).
 
-        ``crash_stop_pitch`` ((B, 2), P/D) and ``slam_start_speed`` ((B, 2), rev/s), NaN where
-        not: take a crash stop or a slam start under way up again from that pitch setpoint or
-        shaft speed setpoint (``Shaftline.reset``).
+        ``resume`` (its fields (B, 2)): the adaptive logics under way to take up again (``ShaftlineController.reset``).
         """
-        self._shaftlines.reset(
-            self._per_side(lever_pct), self._per_side(mode), engine_signal, crash_stop_pitch, slam_start_speed
-        )
+        self._shaftlines.reset(self._per_side(lever_pct), self._per_side(mode), engine_signal, resume)
 
     def set_tuning(
         self,

@@ -113,14 +113,13 @@ from server_controller._server_control import (
     RETAINED_OP,
     RETAINED_SIGNALS,
     ControlTask,
-    crash_stop_pitch,
     measurements_from_tags,
+    resume_of,
     retained_values,
-    slam_start_speed,
     tuning_values,
 )
 from server_controller._server_retain import load_retained, save_retained
-from server_controller.adaptive import LOGIC_STANDARD
+from server_controller.adaptive import LOGIC_STANDARD, Resume
 from server_controller.compiled_controller import compiles_first
 from protocol.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
@@ -281,8 +280,8 @@ class TagServer:
         signals = [retained.get(path) for path in RETAINED_SIGNALS]
         self._retain_now = False  # an op/* write this cycle: write the retain file now, not in a second
         # the governor signals to take over at the first step, when the plant holds them
-        self._warm: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] | None = (
-            ((float(signals[0]), float(signals[1])), crash_stop_pitch(retained), slam_start_speed(retained))  # type: ignore[arg-type]
+        self._warm: tuple[tuple[float, float], Resume] | None = (
+            ((float(signals[0]), float(signals[1])), resume_of(retained))  # type: ignore[arg-type]
             if None not in signals
             else None
         )

@@ -14,7 +14,7 @@ import server_controller.blocks
 import server_controller.config
 import server_controller.shaftline
 import server_controller.ship_controller
-from server_controller.adaptive import LOGIC_SLAM_START, LOGIC_STANDARD
+from server_controller.adaptive import LOGIC_SLAM_START, LOGIC_STANDARD, Resume
 from server_controller.config import (
     AutomationConfig,
     ParameterNameError,
@@ -257,7 +257,7 @@ def test_a_warm_restart_takes_a_crash_stop_under_way_up_again_from_its_pitch_set
     held = _crash_stop_under_way(original, fast)
     assert_array_equal(held.logic, [[LOGIC_CRASH_STOP] * 2])
     restarted, standard = make_controller(model, CONFIG), make_controller(model, CONFIG)  # type: ignore[arg-type]
-    restarted.reset([-100.0], [0], held.engine_signal, held.pitch_setpoint)
+    restarted.reset([-100.0], [0], held.engine_signal, Resume(crash_stop_pitch=held.pitch_setpoint))
     standard.reset([-100.0], [0], held.engine_signal)
     a, b, c = (x.step(DT, [-100.0], [0], fast) for x in (original, restarted, standard))
     assert_array_equal(b.logic, a.logic)  # the crash stop goes on ...
@@ -275,8 +275,13 @@ def test_a_warm_restart_takes_a_crash_stop_under_way_up_again_from_its_pitch_set
 def test_a_crash_stop_taken_up_again_hands_back_if_the_lever_has_left_full_astern() -> None:
     n_th = CONFIG.crash_stop.threshold_rpm / 60.0
     fast = measurements([[1.2 * n_th, 1.2 * n_th]], [[1.0, 1.0]], [[0.3 * QE_LIM] * 2], [[0.3 * QS_LIM] * 2])
+    from server_controller.adaptive import LOGIC_CRASH_STOP
+
+    resume = Resume(crash_stop_pitch=np.array([[0.9, np.nan]]))  # port taken up again, starboard not
     ship = ShipController.from_configs([CONFIG])
-    ship.reset([0.0], [0], 0.2, np.array([[0.9, np.nan]]))  # port taken up again, starboard not
+    ship.reset([-100.0], [0], 0.2, resume)
+    assert_array_equal(ship.step(DT, [-100.0], [0], fast).logic, [[LOGIC_CRASH_STOP, LOGIC_STANDARD]])  # the lever still there
+    ship.reset([0.0], [0], 0.2, resume)
     out = ship.step(DT, [0.0], [0], fast)
     assert_array_equal(out.logic, [[LOGIC_STANDARD] * 2])
 
@@ -296,8 +301,7 @@ def test_a_warm_restart_takes_a_slam_start_under_way_up_again_from_its_speed_ram
     assert_array_equal(held.logic, [[LOGIC_SLAM_START] * 2])
     assert np.all(held.shaft_speed_setpoint < 0.95 * n_max)  # n_bar still on its ramp
     restarted, standard = make_controller(model, CONFIG), make_controller(model, CONFIG)  # type: ignore[arg-type]
-    nan = np.full((1, 2), np.nan)
-    restarted.reset([100.0], [0], held.engine_signal, nan, held.shaft_speed_setpoint)
+    restarted.reset([100.0], [0], held.engine_signal, Resume(slam_start_speed=held.shaft_speed_setpoint))
     standard.reset([100.0], [0], held.engine_signal)
     for k in range(20):
         a, b = original.step(DT, [100.0], [0], meas), restarted.step(DT, [100.0], [0], meas)
