@@ -451,9 +451,13 @@ def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
         check_spin(config.spin_s, params.step / config.time_scale)
     except ProtocolError as error:
         raise UserError(str(error)) from None
-    if compiles_first(config.model):
-        _log.info("compiling the plant's kernels: first run only, about %d s; cached after (Ctrl-C stops)", _COMPILE_S)
-    return PreparedPlant(params, make_stepper(config.model, params, rest_state(params)))
+    if not compiles_first(config.model):
+        return PreparedPlant(params, make_stepper(config.model, params, rest_state(params)))
+    _log.info("compiling the plant's kernels: first run only, about %d s; cached after (Ctrl-C stops)", _COMPILE_S)
+    started = time.monotonic()
+    model = make_stepper(config.model, params, rest_state(params))
+    _log.info("compiled the plant's kernels in %.1f s", time.monotonic() - started)
+    return PreparedPlant(params, model)
 
 
 def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: PreparedPlant | None = None) -> RunnerStats:

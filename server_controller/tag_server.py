@@ -678,9 +678,13 @@ def prepare_controller(config: TagServerConfig) -> PreparedController:
         check_spin(config.spin_s, automation.cycle_time_s / config.time_scale)
     except ProtocolError as error:
         raise UserError(str(error)) from None
-    if compiles_first(config.model):
-        _log.info("compiling the controller's kernels: first run only, about %d s; cached after (Ctrl-C stops)", _COMPILE_S)
-    return PreparedController(automation, ControlTask(automation, config.model))
+    if not compiles_first(config.model):
+        return PreparedController(automation, ControlTask(automation, config.model))
+    _log.info("compiling the controller's kernels: first run only, about %d s; cached after (Ctrl-C stops)", _COMPILE_S)
+    started = time.monotonic()
+    control = ControlTask(automation, config.model)
+    _log.info("compiled the controller's kernels in %.1f s", time.monotonic() - started)
+    return PreparedController(automation, control)
 
 
 def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: PreparedController | None = None) -> ServerStats:

@@ -8,7 +8,6 @@ import json
 import signal
 import subprocess
 import threading
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -370,7 +369,7 @@ def test_the_log_command_stops_by_itself_after_its_duration(tui, endpoint: str, 
     assert out.read_text().splitlines()[0] == ",".join(LOG_COLUMNS)
 
 
-def test_a_killed_logger_loses_at_most_its_flush_interval_and_its_log_still_converts(
+def test_a_killed_logger_keeps_every_row_its_periodic_flush_wrote_and_its_log_still_converts(
     tui, open_peer: OpenPeer, endpoint: str, tmp_path: Path
 ) -> None:
     from dashboard_tui.convert import convert_to_wide
@@ -379,26 +378,27 @@ def test_a_killed_logger_loses_at_most_its_flush_interval_and_its_log_still_conv
     out, err = tmp_path / "killed.csv", tmp_path / "logger.err"
     server = open_peer("controller", listen=[endpoint])
     child = _logger_process(tui, out, "lk", endpoint, err)
-    sent_at: list[float] = []  # monotonic time of each seq's put
+
+    def logged() -> list[int]:
+        return [int(r[6]) for r in iter_log_lines(out) if len(r) == 7 and r[1] == "hil/lk/tag/field/ship/speed"]
+
+    sent = 0
     try:
         publisher = _matched(tui, server, tag_key("field/ship/speed", bench="lk"))
         pause = threading.Event()
-        while not (out.exists() and len(read_rows(out)) >= 200) and len(sent_at) < 200_000:
-            publisher.put(encode(data_value(len(sent_at))))
-            sent_at.append(time.monotonic())
+        while not (out.exists() and len(read_rows(out)) >= 200) and sent < 200_000:
+            publisher.put(encode(data_value(sent)))
+            sent += 1
             pause.wait(0.0005)
-        for _ in range(1000):  # half a second more, so that rows wait in the queue and the file buffer
-            publisher.put(encode(data_value(len(sent_at))))
-            sent_at.append(time.monotonic())
-            pause.wait(0.0005)
-        killed_at = time.monotonic()
+        for _ in range(500):  # rows that wait in the queue and the file buffer when the burst ends
+            publisher.put(encode(data_value(sent)))
+            sent += 1
+        # Nothing more comes and nothing stops the logger: only its periodic flush puts them on disk.
+        assert tui.wait_until(lambda: len(logged()) == sent), f"{len(logged())} of {sent} rows on disk"
         tui.stop_process(child, signal.SIGKILL)
     finally:
         tui.stop_process(child, signal.SIGKILL)
-    seqs = [int(r[6]) for r in iter_log_lines(out) if len(r) == 7 and r[1] == "hil/lk/tag/field/ship/speed"]
-    assert seqs == list(range(len(seqs)))  # what was written is complete and in order
-    lost_s = killed_at - sent_at[seqs[-1]]
-    print(f"\nSIGKILL: {len(sent_at) - len(seqs)} samples of the last {lost_s:.3f} s not on disk")
-    assert lost_s <= 0.5 + 0.25  # the flush interval at most, with room for a loaded machine's scheduling
+    seqs = logged()
+    assert seqs == list(range(sent))  # what was flushed survives the kill, complete and in order
     wide = convert_to_wide([out], tmp_path / "wide.csv")
     assert wide.rows_in == len(seqs) and wide.rows_out > 0

@@ -18,7 +18,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -158,11 +157,12 @@ def test_the_plant_keeps_running_when_the_controller_is_killed(hil, spawn) -> No
             controller.send_signal(signal.SIGKILL)
             controller.wait()
             first = _step_count(hil, counts)
-            cpu_before, t0 = _cpu_seconds(plant.pid), time.monotonic()
+            waits_before = _voluntary_switches(plant.pid)
             assert hil.wait_until(lambda: _step_count(hil, counts) >= first + 100, timeout=20.0)
-            cpu = (_cpu_seconds(plant.pid) - cpu_before) / (time.monotonic() - t0)
+            waits = _voluntary_switches(plant.pid) - waits_before
             assert plant.poll() is None
-            assert cpu < 0.9, f"the plant spins: {cpu:.0%} of a core"
+            # A paced loop gives up the CPU before each step that is not late; one that spins never does.
+            assert waits >= 10, f"the plant spins: its stepping thread waited {waits} times in 100 steps"
             # A controller back on the same endpoint finds the plant again.
             spawn("controller", "--listen", endpoint, "--bench", bench, *scale)
             assert hil.wait_for_server(session, bench)
@@ -207,11 +207,13 @@ def _step_count(hil, subscriber) -> int:
     return box[-1]
 
 
-def _cpu_seconds(pid: int) -> float:
-    """User plus system CPU time of a process (s)."""
-    with open(f"/proc/{pid}/stat") as stat:
-        fields = stat.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+def _voluntary_switches(pid: int) -> int:
+    """How often the main thread of a process gave up the CPU of its own accord (it waited), from /proc."""
+    with open(f"/proc/{pid}/task/{pid}/status") as status:
+        for line in status:
+            if line.startswith("voluntary_ctxt_switches:"):
+                return int(line.split()[1])
+    raise AssertionError(f"no voluntary_ctxt_switches in /proc/{pid}/task/{pid}/status")
 
 
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])

@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
@@ -115,11 +114,12 @@ def test_a_role_compiling_its_kernels_says_so_and_a_signal_stops_it_at_once(
     try:
         first = child.stderr.readline()  # type: ignore[union-attr]
         assert f"compiling the {role}'s kernels: first run only" in first
-        asked = time.monotonic()
         child.send_signal(sig)
-        assert child.wait(timeout=8.0) == code  # before, it compiled on to the end and then ran
-        assert time.monotonic() - asked < 8.0
-        assert "Traceback" not in child.stderr.read()  # type: ignore[union-attr]
+        # Before, it compiled on to the end and then ran: the deadline is for that bug, not a speed.
+        assert child.wait(timeout=120.0) == code
+        rest = child.stderr.read()  # type: ignore[union-attr]
+        assert f"compiled the {role}'s kernels" not in rest  # stopped within the compile, not after it
+        assert "Traceback" not in rest
     finally:
         if child.poll() is None:
             child.kill()

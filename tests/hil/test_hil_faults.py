@@ -10,6 +10,7 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
+from offline.shipfile import load_ship
 from protocol.keys import event_key
 from protocol.status import StatusCode
 
@@ -68,14 +69,36 @@ def test_a_cut_shaftline_goes_uncertain_alone_and_the_other_stays_good(hil, benc
 
 
 def test_a_bias_shifts_the_measured_value_by_its_amount(hil, bench, session) -> None:
-    def gap() -> float:
-        port = hil.read(session, bench.bench, "field/port/shaft_speed").value
-        stbd = hil.read(session, bench.bench, "field/stbd/shaft_speed").value
-        return float(port) - float(stbd)  # type: ignore[arg-type]
+    # The controller closes its speed loop on the biased measurement and drives it back, so the
+    # measured value alone shows the bias only until the loop has compensated. The engine speed
+    # is the same shaft speed through the gear, unbiased: in every write batch the measured
+    # shaft speed and engine speed / gear differ by the bias, whatever the loop is doing.
+    gear = load_ship().plant.prime_mover.diesel.gear_ratio
 
-    before = gap()  # the two shaftlines run alike on a straight course
+    def offset() -> float | None:
+        """Measured shaft speed minus engine speed / gear (rpm) of one write batch; None if the reads straddle two."""
+        shaft = hil.read(session, bench.bench, "field/port/shaft_speed")
+        engine = hil.read(session, bench.bench, "field/port/engine_speed")
+        if shaft.source_ts != engine.source_ts:
+            return None
+        return float(shaft.value) - float(engine.value) / gear  # type: ignore[arg-type]
+
+    offsets: list[float] = []
+
+    def sampled() -> bool:
+        value = offset()
+        if value is not None:
+            offsets.append(value)
+        return value is not None
+
+    assert hil.wait_until(sampled)
+    assert abs(offsets[-1]) < 1e-6  # no fault: the two measure the same shaft
     assert _fault(hil, bench, "bias", "field/port/shaft_speed", "-30").returncode == 0
-    assert hil.wait_until(lambda: gap() < before - 25.0), f"gap {gap()} rpm, before {before}"
+    assert hil.wait_until(lambda: sampled() and abs(offsets[-1]) > 1.0), f"offsets {offsets[-5:]}"
+    assert offsets[-1] == pytest.approx(-30.0, abs=1e-6)
+    assert _fault(hil, bench, "clear").returncode == 0
+    assert hil.wait_until(lambda: sampled() and abs(offsets[-1]) < 1.0)
+    assert abs(offsets[-1]) < 1e-6
 
 
 def test_the_plant_refuses_a_fault_it_cannot_set_and_a_malformed_one_never_leaves(hil, bench) -> None:

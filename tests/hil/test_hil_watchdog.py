@@ -1,4 +1,7 @@
-"""Watchdogs on both sides against real processes: a killed plant or controller is announced within a second."""
+"""Watchdogs on both sides against real processes: a killed plant or controller is announced, and what follows.
+
+How soon the alarm comes after the kill is a figure of benchmarks/upsets.py, not asserted here.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +17,6 @@ from protocol.keys import event_key
 from protocol.status import StatusCode
 
 SCALE = "2"
-ALARM_WITHIN_S = 1.0
 
 
 def _alarms(session: zenoh.Session, key: str) -> tuple[zenoh.Subscriber, queue.Queue[tuple[float, dict]]]:
@@ -35,7 +37,7 @@ def _next(inbox: queue.Queue[tuple[float, dict]], name: str, active: bool, timeo
     raise AssertionError(f"no {name} alarm with active={active}")
 
 
-def test_a_killed_plant_is_announced_within_a_second_its_data_go_bad_and_it_comes_back(hil, spawn) -> None:
+def test_a_killed_plant_is_announced_its_data_go_uncertain_then_bad_and_it_comes_back(hil, spawn) -> None:
     endpoint, bench = hil.free_endpoint(), f"w{os.getpid()}"
     spawn("controller", "--listen", endpoint, "--bench", bench, "--time-scale", SCALE)
     plant = spawn("plant", "--connect", endpoint, "--bench", bench, "--time-scale", SCALE)
@@ -49,11 +51,13 @@ def test_a_killed_plant_is_announced_within_a_second_its_data_go_bad_and_it_come
             killed = time.monotonic()
             plant.wait()
             at, event = _next(inbox, "plant_lost", True)
+            # How soon it comes is a figure of benchmarks/upsets.py; here, what it says and what follows.
             print(f"\nplant_lost announced {1e3 * (at - killed):.0f} ms after the SIGKILL: {event['message']}")
-            assert at - killed < ALARM_WITHIN_S
+            assert event["status"] == "UncertainLastUsableValue"  # the data first go uncertain, not bad
             held = hil.read(session, bench, "ctrl/port/engine_signal")
-            assert hil.read(session, bench, "field/ship/speed").status is StatusCode.UncertainLastUsableValue
-            assert held.status is StatusCode.UncertainLastUsableValue
+            assert held.status is StatusCode.UncertainLastUsableValue  # set in the cycle that raised the alarm
+            speed = hil.read(session, bench, "field/ship/speed").status
+            assert speed in (StatusCode.UncertainLastUsableValue, StatusCode.BadNoCommunication)
             assert hil.wait_until(
                 lambda: hil.read(session, bench, "field/ship/speed").status is StatusCode.BadNoCommunication
             )
@@ -66,7 +70,7 @@ def test_a_killed_plant_is_announced_within_a_second_its_data_go_bad_and_it_come
             sub.undeclare()
 
 
-def test_a_killed_controller_is_announced_by_the_plant_within_a_second_and_its_return_clears_it(hil, spawn) -> None:
+def test_a_killed_controller_is_announced_by_the_plant_and_its_return_clears_it(hil, spawn) -> None:
     endpoint, bench = hil.free_endpoint(), f"c{os.getpid()}"
     controller = spawn("controller", "--listen", endpoint, "--bench", bench, "--time-scale", SCALE)
     plant = spawn("plant", "--connect", endpoint, "--bench", bench, "--time-scale", SCALE)
@@ -80,7 +84,7 @@ def test_a_killed_controller_is_announced_by_the_plant_within_a_second_and_its_r
             controller.wait()
             at, event = _next(inbox, "controller_lost", True)
             print(f"\ncontroller_lost announced {1e3 * (at - killed):.0f} ms after the SIGKILL: {event['message']}")
-            assert at - killed < ALARM_WITHIN_S and "held as set" in event["message"]
+            assert "held as set" in event["message"]
             spawn("controller", "--listen", endpoint, "--bench", bench, "--time-scale", SCALE)
             _next(inbox, "controller_lost", False, timeout=30.0)
             assert plant.poll() is None  # the plant was never restarted

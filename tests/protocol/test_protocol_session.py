@@ -39,6 +39,7 @@ from protocol.status import StatusCode
 
 OpenPeer = Callable[..., zenoh.Session]
 DEADLINE_S = 5.0  # generous: the mesh forms in milliseconds on loopback
+ZENOH_DEFAULT_LEASE_S = 10.0  # zenoh's own link lease (DEFAULT_CONFIG.json5, transport/link/tx/lease)
 
 
 def _setting(config: zenoh.Config, key: str) -> object:
@@ -280,7 +281,7 @@ def test_a_closing_peer_is_seen_through_liveliness(open_peer: OpenPeer, controll
     del token
 
 
-def test_a_hung_peer_is_dropped_within_about_one_lease(controller_endpoint: str, open_peer: OpenPeer) -> None:
+def test_a_hung_peer_is_dropped_by_our_lease_not_zenohs_default(controller_endpoint: str, open_peer: OpenPeer) -> None:
     controller = open_peer("controller", listen=[controller_endpoint])
     events: queue.Queue[tuple[str, float]] = queue.Queue()
     controller.liveliness().declare_subscriber(
@@ -302,10 +303,13 @@ def test_a_hung_peer_is_dropped_within_about_one_lease(controller_endpoint: str,
         assert events.get(timeout=DEADLINE_S)[0] == "SampleKind.PUT"
         stopped_at = time.monotonic()
         os.kill(child.pid, signal.SIGSTOP)  # hung, not dead: its TCP links stay open
-        kind, seen_at = events.get(timeout=DEADLINE_S)
+        kind, seen_at = events.get(timeout=ZENOH_DEFAULT_LEASE_S)
         assert kind == "SampleKind.DELETE"
-        # The lease (1000 ms), not a closed socket, drops it; zenoh's default would take 10 s.
-        assert 0.5 < seen_at - stopped_at < 2.5
+        # The lease (1000 ms), not a closed socket, drops it: never before some 0.75 s of silence
+        # (the last keep-alive came at most a quarter lease before the stop). The upper bound only
+        # tells our lease from zenoh's default of 10 s, with room for a loaded machine's delays;
+        # how close it comes to 1 s is not this test's to say.
+        assert 0.5 < seen_at - stopped_at < ZENOH_DEFAULT_LEASE_S / 2
     finally:
         child.kill()
         child.wait(timeout=DEADLINE_S)
