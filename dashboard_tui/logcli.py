@@ -2,7 +2,7 @@
 
 The process opens a zenoh session (role ``logger``, connecting to the controller's endpoint
 unless told otherwise), runs a :class:`dashboard_tui.taglog.TagLogger` and waits. It stops
-after ``--duration`` seconds, or on SIGTERM or SIGINT: the signal handler only sets an event;
+after ``--duration`` seconds, or on SIGTERM, SIGINT or SIGHUP: the signal only sets an event;
 the main thread then stops the logger, which undeclares the subscribers, writes and flushes
 every queued row and finishes the side file, and the process exits with status 0. The last
 line on stderr sums up the run (rows per kind, drops, files).
@@ -16,12 +16,12 @@ import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
-from types import FrameType
 
 from pydantic import ValidationError
 
 from dashboard_tui.taglog import LoggerConfig, LoggerStats, TagLogger
 from hil_bench.errors import UserError, describe_validation_error
+from hil_bench.signals import stop_on_signals
 from protocol.errors import ProtocolError
 from protocol.session import Network, endpoints_of, open_session
 
@@ -83,18 +83,15 @@ def run_logger_command(
         raise UserError(describe_validation_error(error)) from None
     if out.exists() and out.is_dir():
         raise UserError(f"--out {out}: is a directory")
-    stop = threading.Event()
-
-    def _on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()  # the main thread stops the logger; nothing else is safe in a handler
-
-    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+    # SIGHUP too: headless under `up` on a terminal that closes, the logger is in its
+    # foreground group and gets the hang-up; it finishes its log as on any stop.
+    with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
+        try:
+            stats = run_logger(config, stop, duration_s, network=network)
+        except OSError as error:
+            raise UserError(f"--out {out}: {error.strerror}") from None
     try:
-        stats = run_logger(config, stop, duration_s, network=network)
-    except OSError as error:
-        raise UserError(f"--out {out}: {error.strerror}") from None
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    print(f"hil-bench log: {stats.describe()}", file=sys.stderr)
+        print(f"hil-bench log: {stats.describe()}", file=sys.stderr)
+    except OSError:
+        pass  # the terminal is gone (SIGHUP): nobody to tell, the log is written
     return 0

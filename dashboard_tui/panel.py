@@ -34,6 +34,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -94,6 +95,7 @@ DEFAULT_REFRESH_HZ: Final = 5.0
 SLOW_VIEWS_HZ: Final = 2.0
 TREND_WINDOWS_S: Final = (60.0, 120.0, 300.0, 600.0)  # "the last minutes"; 600 s is what the buffers hold
 HELM_STEP_DEG: Final = 5.0  # one helm key press (deg)
+_EXIT_GRACE_S: Final = 3.0  # ours: a panel on a live terminal exits in well under a second
 HELM_LIMIT_DEG: Final = 35.0  # hard over, op/rudder's EU range (SOLAS II-1 reg. 29)
 
 
@@ -195,7 +197,9 @@ class OperatorPanel(App[int]):
     TagTable { height: 1fr; }
     StatusLine { height: 1; background: $panel; padding: 0 1; }
     """
-    BINDINGS = [Binding("q", "quit", "Quit")]
+    # Ctrl-C quits as `up` says it stops the bench (Textual binds it to copy and a hint instead;
+    # an operator's reflex wins over copying out of the filter or tuning fields).
+    BINDINGS = [Binding("q", "quit", "Quit"), Binding("ctrl+c", "quit", "Quit", show=False, priority=True)]
 
     def __init__(
         self,
@@ -205,6 +209,7 @@ class OperatorPanel(App[int]):
         refresh_hz: float = DEFAULT_REFRESH_HZ,
         handle_sigterm: bool = False,
         on_hangup: Callable[[], None] | None = None,
+        on_terminate: Callable[[], None] | None = None,
     ) -> None:
         """A panel over ``source``; with ``logger``, its rows and drops show in the status line.
 
@@ -214,6 +219,7 @@ class OperatorPanel(App[int]):
             refresh_hz: how often the source is drained and the screen redrawn (Hz).
             handle_sigterm: quit cleanly on SIGTERM (when run as a program, not in tests).
             on_hangup: called on SIGHUP (the terminal went away), instead of a normal exit.
+            on_terminate: called on SIGTERM (with ``handle_sigterm``) before the normal exit.
         """
         super().__init__()
         self.source = source
@@ -226,6 +232,7 @@ class OperatorPanel(App[int]):
         self._slow_drawn_at = -math.inf  # perf_counter time of the last redraw of trends and table
         self._handle_sigterm = handle_sigterm
         self._on_hangup = on_hangup
+        self._on_terminate = on_terminate
         self._main = PanelScreen()
 
     # --------------------------------------------------------------------- layout
@@ -239,9 +246,15 @@ class OperatorPanel(App[int]):
         self.set_interval(1.0 / self.refresh_hz, self.refresh_panel)
         loop = asyncio.get_running_loop()
         if self._handle_sigterm:
-            loop.add_signal_handler(signal.SIGTERM, self.exit)
+            loop.add_signal_handler(signal.SIGTERM, self._terminate)
         if self._on_hangup is not None:
             loop.add_signal_handler(signal.SIGHUP, self._on_hangup)
+
+    def _terminate(self) -> None:
+        """SIGTERM: what must be saved first, then the normal exit."""
+        if self._on_terminate is not None:
+            self._on_terminate()
+        self.exit()
 
     # -------------------------------------------------------------------- refresh
 
@@ -465,14 +478,30 @@ def _run_live(
         link.close()
         os._exit(128 + signal.SIGHUP)
 
+    def terminate() -> None:
+        # SIGTERM: `up` stopping the bench, or the kernel's word that `up` died. The terminal
+        # may be gone with it (Textual's exit would then hang, above): the log is finished
+        # first, and the exit gets a few seconds before the process ends without it.
+        if logger is not None:
+            logger.stop()
+        fallback = threading.Timer(_EXIT_GRACE_S, os._exit, args=(128 + signal.SIGTERM,))
+        fallback.daemon = True  # a normal exit does not wait for it
+        fallback.start()
+
     try:
         if logger is not None:
             logger.start()
-        panel = OperatorPanel(link, logger=logger, refresh_hz=refresh_hz, handle_sigterm=True, on_hangup=hang_up)
+        panel = OperatorPanel(
+            link, logger=logger, refresh_hz=refresh_hz, handle_sigterm=True, on_hangup=hang_up, on_terminate=terminate
+        )
         result = panel.run()
     finally:
         if logger is not None:
-            print(f"hil-bench panel: log: {logger.stop().describe()}", file=sys.stderr)
+            summary = logger.stop().describe()
+            try:
+                print(f"hil-bench panel: log: {summary}", file=sys.stderr)
+            except OSError:
+                pass  # the terminal is gone: nobody to tell, the log is written
         link.close()
     return int(result or 0)
 

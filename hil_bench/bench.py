@@ -1,14 +1,9 @@
-"""The HIL bench's commands: the two roles, the router, ``up``, make-certs, and the tag tools (browse, read, write, watch).
+"""The HIL bench's commands: the two roles, the router, make-certs, and the tag tools (browse, read, write, watch).
 
 Roles: ``controller_main`` runs the tag server, ``plant_main`` the real-time plant, each in
 the foreground until SIGINT or SIGTERM, after which it closes its session and logs a
-one-line summary (cycles or steps, overruns, start-lateness percentiles).
-
-``up_main`` starts both as child processes on loopback (each in a session of its own, so a
-terminal's Ctrl-C reaches only this parent), watches them, and on SIGINT, SIGTERM or the
-death of either child stops them by PID: SIGTERM, then SIGKILL after a grace period, and
-waits for each, so no child outlives it. The operator panel (or, headless, the tag logger)
-runs as a third child in the foreground.
+one-line summary (cycles or steps, overruns, start-lateness percentiles). ``up``, which
+starts them together with the panel, is ``hil_bench.up``.
 
 Every command that joins the network takes a ``protocol.session.Network``: the zenoh mode
 (peer, or client of a router), a secure directory (``--secure``) and a site's zenoh file
@@ -28,8 +23,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import signal
-import subprocess
 import sys
 import threading
 import time
@@ -37,25 +30,24 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
-from types import FrameType
 from typing import Final, TextIO, TypeVar
 
 import zenoh
 from pydantic import BaseModel, ValidationError
 
 from hil_bench.errors import UnreachableError, UserError, describe_validation_error
+from hil_bench.signals import interruptible, stop_on_signals
 from protocol.catalogue import Catalogue, TagDescriptor, decode_browse
 from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, ProtocolError, SessionError
 from protocol.faults import decode_fault_reply, parse_fault_command
 from protocol.keys import DEFAULT_BENCH, browse_key, fault_key, tag_path_from_key, tag_pattern, write_key
-from protocol.session import Network, endpoints_of, open_session, validate_endpoint
+from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode, is_good
 
 __all__ = [
     "DEFAULT_TIMEOUT_S",
     "controller_main",
-    "default_log_path",
     "fault_main",
     "format_table",
     "make_certs_main",
@@ -64,15 +56,12 @@ __all__ = [
     "read_main",
     "router_main",
     "tags_main",
-    "up_main",
     "watch_main",
     "write_main",
 ]
 
 DEFAULT_TIMEOUT_S: Final = 3.0  # ours: a loopback server answers in under a millisecond; opening takes ~0.5 s
 _Prepared = TypeVar("_Prepared")  # what a role makes before it goes on the network (its model, its kernels)
-_GRACE_S: Final = 5.0  # ours: a child closes its zenoh session in well under a second
-_POLL_S: Final = 0.2  # how often `up` looks at its children (s)
 _WATCH_POLL_S: Final = 0.005  # watch's pause between empty polls (s), so Ctrl-C is seen at once
 
 
@@ -139,7 +128,7 @@ def router_main(
     try:
         config = net.config("router", mode="router", listen=tuple(listen) or None, connect=tuple(connect) or None)
         shown = ", ".join(endpoints_of(config, "listen")) or "no endpoint"
-        with _stop_on_signals() as stop, open_session(config):
+        with stop_on_signals() as stop, open_session(config):
             secure = " (secure: TLS, mutual authentication)" if net.secure else ""
             print(f"hil-bench router: listening on {shown}{secure}; Ctrl-C stops it", file=sys.stderr, flush=True)
             stop.wait()
@@ -208,136 +197,6 @@ def make_certs_main(
     print(f"  hosts named in every certificate: {', '.join(issued.hosts)}; valid until {issued.not_after:%Y-%m-%d}")
     print(f"  copy {issued.directory} without ca.key to each bench host and add --secure {issued.directory}")
     return 0
-
-
-def default_log_path(bench: str) -> Path:
-    """Where `up` logs by default: logs/<bench>-<UTC time>.csv in the working directory."""
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    return Path("logs") / f"{bench}-{stamp}.csv"
-
-
-def up_main(
-    *,
-    panel: bool = True,
-    bench: str = DEFAULT_BENCH,
-    listen: str | None = None,
-    ship: Path | None = None,
-    time_scale: float = 1.0,
-    log: Path | None = None,
-    network: Network | None = None,
-) -> int:
-    """Controller and plant as child processes, the panel in the foreground; stop all on exit.
-
-    The panel (or, headless, the tag logger) is a child too, on the same terminal: quitting
-    the panel stops the bench. With ``log`` every exchanged tag goes to that CSV.
-
-    Returns:
-        0 after a stop by signal or by quitting the panel, 1 if a role ended by itself.
-    """
-    net = network or Network()
-    listen = listen or net.default_listen("controller")[0]
-    connect = _loopback_of(listen)
-    _check_network(net)
-    common = ["--bench", bench, "--time-scale", repr(float(time_scale))]
-    net_args = _network_args(net)
-    if ship is not None:
-        common += ["--ship", str(ship)]
-    cli = [sys.executable, "-m", "hil_bench.cli"]
-    commands = {
-        "controller": [*cli, "controller", "--listen", listen, *common, *net_args],
-        "plant": [*cli, "plant", "--connect", connect, *common, *net_args],
-    }
-    log_args: list[str] = []
-    if log is not None:
-        try:
-            log.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise UserError(f"cannot create the log directory {log.parent}: {err.strerror}") from None
-    out = sys.stderr
-    print(f"hil-bench up: bench {bench!r} on {listen}; Ctrl-C stops it", file=out, flush=True)
-    if log is not None:
-        print(f"hil-bench up: logging every exchanged tag to {log}", file=out, flush=True)
-        log_args = ["--log", str(log)]
-    children: dict[str, subprocess.Popen[bytes]] = {}
-    foreground = None
-    if panel:
-        foreground = ("panel", [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *net_args])
-    elif log is not None:
-        foreground = ("logger", [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *net_args])
-    with _stop_on_signals() as stop:
-        try:
-            for role, command in commands.items():
-                children[role] = subprocess.Popen(command, start_new_session=True)
-            if foreground is not None:
-                # the panel keeps the terminal: same session, so it gets the keyboard
-                children[foreground[0]] = subprocess.Popen(foreground[1])
-            ended = _watch_children(children, stop)
-        finally:
-            _stop_children(children)
-    if log is not None:
-        print(f"hil-bench up: tag log written to {log}", file=out)
-    if ended is None or (panel and ended[0] == "panel"):
-        return 0
-    print(f"hil-bench up: the {ended[0]} ended with code {ended[1]}; stopped the bench", file=out)
-    return 1
-
-
-def _watch_children(children: dict[str, subprocess.Popen[bytes]], stop: threading.Event) -> tuple[str, int] | None:
-    """Wait until ``stop`` is set (None) or a child ends (its role and exit code)."""
-    while not stop.wait(_POLL_S):
-        for role, child in children.items():
-            code = child.poll()
-            if code is not None:
-                return role, code
-    return None
-
-
-def _stop_children(children: dict[str, subprocess.Popen[bytes]]) -> None:
-    """SIGTERM every child by PID, SIGKILL those still alive after the grace period, wait for all."""
-    for child in reversed(list(children.values())):  # the plant first, the server last
-        if child.poll() is None:
-            child.terminate()
-    deadline = time.monotonic() + _GRACE_S
-    for child in children.values():
-        try:
-            child.wait(max(deadline - time.monotonic(), 0.0))
-        except subprocess.TimeoutExpired:
-            child.kill()
-            child.wait()
-
-
-def _network_args(net: Network) -> list[str]:
-    """The command-line flags that give a child process the same network settings."""
-    args: list[str] = []
-    if net.secure is not None:
-        args += ["--secure", str(net.secure)]
-    if net.config_file is not None:
-        args += ["--config", str(net.config_file)]
-    return args
-
-
-def _check_network(net: Network) -> None:
-    """Refuse a bad secure directory or zenoh file before any child starts (one line, not four)."""
-    try:
-        for role in ("controller", "plant", "operator"):
-            net.config(role, listen=(), connect=())
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
-
-
-def _loopback_of(listen: str) -> str:
-    """The endpoint the plant dials for a controller listening on ``listen`` (0.0.0.0 -> 127.0.0.1)."""
-    try:
-        validate_endpoint(listen)
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
-    proto, _, address = listen.partition("/")
-    host, _, port = address.rpartition(":")
-    if port == "0":
-        raise UserError(f"--listen {listen}: give a fixed port, the plant must know where to connect")
-    if host in ("0.0.0.0", "[::]"):
-        host = "127.0.0.1" if host == "0.0.0.0" else "[::1]"
-    return f"{proto}/{host}:{port}"
 
 
 # ------------------------------------------------------------------------ client tools
@@ -444,7 +303,7 @@ def watch_main(
 ) -> int:
     """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples."""
     key = _checked(tag_pattern, pattern, bench)
-    with _stop_on_signals() as stop, _tool_session(connect, network) as (session, where):
+    with stop_on_signals() as stop, _tool_session(connect, network) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(4096))
         try:
@@ -661,9 +520,9 @@ def _run_role(role: str, prepare: Callable[[], _Prepared], run: Callable[[thread
     instead of being noticed only when the compile is over.
     """
     log = _role_logging(role)
-    with _interruptible():
+    with interruptible():
         prepared = prepare()
-    with _stop_on_signals() as stop:
+    with stop_on_signals() as stop:
         summary = run(stop, prepared)
     log.info("stopped: %s", summary)
     return 0
@@ -677,69 +536,3 @@ def _role_logging(role: str) -> logging.Logger:
     root.handlers[:] = [handler]
     root.setLevel(logging.INFO)
     return logging.getLogger(f"hil_bench.{role}")
-
-
-@contextmanager
-def _interruptible() -> Iterator[None]:
-    """SIGINT (KeyboardInterrupt, exit 130) and SIGTERM (exit 143) end the process at once while the block runs.
-
-    Set whatever the parent left them as: a process started in the background of a script
-    inherits SIGINT ignored, and would otherwise sit out a whole compile and then run on.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = {
-        signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
-        signal.SIGTERM: signal.signal(signal.SIGTERM, _exit_on_sigterm),
-    }
-    try:
-        yield
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-
-
-def _exit_on_sigterm(_signum: int, _frame: FrameType | None) -> None:
-    """SIGTERM as the shell reports it: exit 143 (128 + 15), through the ``finally`` blocks on the way."""
-    raise SystemExit(128 + signal.SIGTERM)
-
-
-@contextmanager
-def _stop_on_signals() -> Iterator[threading.Event]:
-    """An event set by SIGINT or SIGTERM while the block runs (the previous handlers come back after).
-
-    The handlers themselves do nothing: the signal's byte lands on a wakeup pipe
-    (``signal.set_wakeup_fd``) and a thread of our own sets the event. Setting it from the
-    handler would deadlock when the signal arrives while the main thread holds the event's
-    lock, inside its own ``stop.wait(...)`` (seen: a plant hung on SIGTERM).
-    """
-    stop = threading.Event()
-    if threading.current_thread() is not threading.main_thread():
-        yield stop  # signals reach the main thread only; the caller sets the event itself
-        return
-    read_end, write_end = os.pipe()
-    os.set_blocking(write_end, False)
-    watcher = threading.Thread(target=_set_on_wakeup, args=(read_end, stop), name="signal-watch", daemon=True)
-    watcher.start()
-    previous_fd = signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
-    previous = {sig: signal.signal(sig, _ignore) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield stop
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        signal.set_wakeup_fd(previous_fd)
-        os.close(write_end)  # the watcher reads end-of-file and returns
-        watcher.join()
-        os.close(read_end)
-
-
-def _ignore(_signum: int, _frame: FrameType | None) -> None:
-    """A Python-level handler that does nothing: the wakeup pipe carries the signal."""
-
-
-def _set_on_wakeup(read_end: int, stop: threading.Event) -> None:
-    """Set ``stop`` for every signal byte on the wakeup pipe, until the pipe is closed."""
-    while os.read(read_end, 64):
-        stop.set()

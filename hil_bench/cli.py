@@ -10,6 +10,7 @@ from hil_bench.cli_bench import add_bench_commands
 from hil_bench.cli_offline import add_offline_commands
 from hil_bench.cli_panel import add_panel_commands
 from hil_bench.errors import UserError
+from hil_bench.signals import bind_to_parent
 
 __all__ = ["main", "build_parser"]
 
@@ -32,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: parse, dispatch, and turn a user's mistake into one line and an exit code."""
+    bind_to_parent()  # a child of `up` never outlives it
     args = build_parser().parse_args(argv)
     handler: Handler = args.handler
     try:

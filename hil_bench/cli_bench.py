@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hil_bench.bench import default_log_path
+from hil_bench.up import default_log_path
 from protocol.keys import DEFAULT_BENCH
 from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOINT, Network
 
@@ -57,7 +57,7 @@ def _plant(args: argparse.Namespace) -> int:
 
 
 def _up(args: argparse.Namespace) -> int:
-    from hil_bench.bench import up_main
+    from hil_bench.up import up_main
 
     log = None if args.no_log else (args.log or default_log_path(args.bench))
     return up_main(

@@ -1,0 +1,178 @@
+"""`hil-bench up`: the controller, the plant and the operator panel (or the tag logger) as one bench that never leaves a process behind.
+
+``up_main`` starts both roles as child processes on loopback (each in a session of its own,
+so a terminal's Ctrl-C reaches only this parent) and the panel, or headless the tag logger,
+as a third child in the foreground, on the same terminal. It watches them, and on SIGINT,
+SIGTERM, SIGHUP (the terminal closed: a window shut, an SSH link dropped, a tmux session
+killed), the end of any child (the operator quit the panel, or it failed) or an exception of
+its own, it stops them by PID: SIGTERM, then SIGKILL after a grace period, and waits for each.
+
+If `up` itself is killed outright (SIGKILL), nothing of it runs to stop them: each child has
+its PID in ``PARENT_ENV`` and binds itself to it at start (``hil_bench.signals.bind_to_parent``,
+Linux's parent-death signal), so the kernel sends it SIGTERM the moment `up` dies, and it stops
+as on any SIGTERM, its session closed and its log flushed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Final
+
+from hil_bench.errors import UserError
+from hil_bench.signals import PARENT_ENV, stop_on_signals
+from protocol.errors import ProtocolError
+from protocol.keys import DEFAULT_BENCH
+from protocol.session import Network, validate_endpoint
+
+__all__ = ["default_log_path", "up_main"]
+
+_GRACE_S: Final = 5.0  # ours: a child closes its zenoh session in well under a second
+_POLL_S: Final = 0.2  # how often `up` looks at its children (s)
+
+
+def default_log_path(bench: str) -> Path:
+    """Where `up` logs by default: logs/<bench>-<UTC time>.csv in the working directory."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return Path("logs") / f"{bench}-{stamp}.csv"
+
+
+def up_main(
+    *,
+    panel: bool = True,
+    bench: str = DEFAULT_BENCH,
+    listen: str | None = None,
+    ship: Path | None = None,
+    time_scale: float = 1.0,
+    log: Path | None = None,
+    network: Network | None = None,
+) -> int:
+    """Controller and plant as child processes, the panel in the foreground; stop all on exit.
+
+    The panel (or, headless, the tag logger) is a child too, on the same terminal: quitting
+    the panel stops the bench. With ``log`` every exchanged tag goes to that CSV.
+
+    Returns:
+        0 after a stop by signal or by quitting the panel, 1 if a role ended by itself or the
+        panel (or the logger) with an error.
+    """
+    net = network or Network()
+    listen = listen or net.default_listen("controller")[0]
+    connect = _loopback_of(listen)
+    _check_network(net)
+    common = ["--bench", bench, "--time-scale", repr(float(time_scale))]
+    net_args = _network_args(net)
+    if ship is not None:
+        common += ["--ship", str(ship)]
+    cli = [sys.executable, "-m", "hil_bench.cli"]
+    commands = {
+        "controller": [*cli, "controller", "--listen", listen, *common, *net_args],
+        "plant": [*cli, "plant", "--connect", connect, *common, *net_args],
+    }
+    log_args: list[str] = []
+    if log is not None:
+        try:
+            log.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise UserError(f"cannot create the log directory {log.parent}: {err.strerror}") from None
+    _say(f"hil-bench up: bench {bench!r} on {listen}; Ctrl-C stops it")
+    if log is not None:
+        _say(f"hil-bench up: logging every exchanged tag to {log}")
+        log_args = ["--log", str(log)]
+    children: dict[str, subprocess.Popen[bytes]] = {}
+    foreground = None
+    if panel:
+        foreground = ("panel", [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *net_args])
+    elif log is not None:
+        foreground = ("logger", [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *net_args])
+    env = {**os.environ, PARENT_ENV: str(os.getpid())}  # each child stops when this process dies
+    with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
+        try:
+            for role, command in commands.items():
+                children[role] = subprocess.Popen(command, start_new_session=True, env=env)
+            if foreground is not None:
+                # the panel keeps the terminal: same session, so it gets the keyboard
+                children[foreground[0]] = subprocess.Popen(foreground[1], env=env)
+            ended = _watch_children(children, stop)
+        finally:
+            _stop_children(children)
+    if log is not None:
+        _say(f"hil-bench up: tag log written to {log}")
+    if ended is None or (panel and ended == ("panel", 0)):
+        return 0
+    _say(f"hil-bench up: the {ended[0]} ended with code {ended[1]}; stopped the bench")
+    return 1
+
+
+def _say(line: str) -> None:
+    """A line on stderr, unless the terminal is gone (SIGHUP): then there is nobody to tell."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except OSError:
+        pass
+
+
+def _watch_children(children: dict[str, subprocess.Popen[bytes]], stop: threading.Event) -> tuple[str, int] | None:
+    """Wait until ``stop`` is set (None) or a child ends (its role and exit code)."""
+    while not stop.wait(_POLL_S):
+        for role, child in children.items():
+            code = child.poll()
+            if code is not None:
+                # A terminal's Ctrl-C or hang-up reaches the foreground child and this process
+                # together; the child may be seen gone before the signal is: the signal wins.
+                return None if stop.wait(_POLL_S) else (role, code)
+    return None
+
+
+def _stop_children(children: dict[str, subprocess.Popen[bytes]]) -> None:
+    """SIGTERM every child by PID, SIGKILL those still alive after the grace period, wait for all."""
+    for child in reversed(list(children.values())):  # the plant first, the server last
+        if child.poll() is None:
+            child.terminate()
+    deadline = time.monotonic() + _GRACE_S
+    for child in children.values():
+        try:
+            child.wait(max(deadline - time.monotonic(), 0.0))
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+
+
+def _network_args(net: Network) -> list[str]:
+    """The command-line flags that give a child process the same network settings."""
+    args: list[str] = []
+    if net.secure is not None:
+        args += ["--secure", str(net.secure)]
+    if net.config_file is not None:
+        args += ["--config", str(net.config_file)]
+    return args
+
+
+def _check_network(net: Network) -> None:
+    """Refuse a bad secure directory or zenoh file before any child starts (one line, not four)."""
+    try:
+        for role in ("controller", "plant", "operator"):
+            net.config(role, listen=(), connect=())
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+
+
+def _loopback_of(listen: str) -> str:
+    """The endpoint the plant dials for a controller listening on ``listen`` (0.0.0.0 -> 127.0.0.1)."""
+    try:
+        validate_endpoint(listen)
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+    proto, _, address = listen.partition("/")
+    host, _, port = address.rpartition(":")
+    if port == "0":
+        raise UserError(f"--listen {listen}: give a fixed port, the plant must know where to connect")
+    if host in ("0.0.0.0", "[::]"):
+        host = "127.0.0.1" if host == "0.0.0.0" else "[::1]"
+    return f"{proto}/{host}:{port}"

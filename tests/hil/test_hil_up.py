@@ -1,0 +1,225 @@
+"""`hil-bench up` in a pseudo-terminal, as a user's terminal runs it: however it ends, no process of its bench remains.
+
+Each test starts `up` as the session leader of a fresh pseudo-terminal (its controlling
+terminal, as a shell in a terminal window or tmux pane gives it), with the panel, or headless
+the tag logger, in the foreground on it. It then ends the bench one way: the operator quits
+(q), Ctrl-C typed on the terminal, SIGTERM, the terminal closed (its master side shut: the
+kernel hangs the terminal up and sends SIGHUP, as a closed window, an SSH drop or a killed
+tmux session do), the panel dying, or `up` itself SIGKILLed. Then no process whose command
+line names the bench is left, and the tag log is whole: every line complete, its side file
+stamped as stopped.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import termios
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from dashboard_tui.taglog import LOG_COLUMNS, meta_path
+from hil_bench.signals import PARENT_ENV
+
+# Make the inherited terminal the controlling one (the child is a session leader), then exec.
+_TRAMPOLINE = "import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); os.execv(sys.argv[1], sys.argv[1:])"
+_ROWS, _COLS = 50, 170
+
+
+@dataclass
+class Terminal:
+    """`up` on a pseudo-terminal: its process, the master side, and what it has drawn so far."""
+
+    up: subprocess.Popen[bytes]
+    master: int | None
+    screen: bytearray = field(default_factory=bytearray)
+
+    def type(self, keys: bytes) -> None:
+        """Keys typed on the terminal."""
+        assert self.master is not None
+        os.write(self.master, keys)
+
+    def close(self) -> None:
+        """Shut the terminal: the master side closed, the kernel hangs the session up."""
+        if self.master is not None:
+            os.close(self.master)
+            self.master = None
+
+
+def _drain(term: Terminal, master: int) -> None:
+    """Read what the terminal shows until it is closed (a full pty would block the panel)."""
+    while True:
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:  # EIO once every slave is closed, EBADF once we closed the master
+            return
+        if not chunk:
+            return
+        term.screen += chunk
+
+
+@contextmanager
+def terminal(hil, args: list[str], cwd: Path, bench: str) -> Iterator[Terminal]:
+    """``hil-bench ARGS`` as the session leader of a new pseudo-terminal; every process of ``bench`` stopped on exit."""
+    master, slave = os.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", _ROWS, _COLS, 0, 0))
+    env = {**os.environ, "TERM": "xterm-256color", "COLUMNS": str(_COLS), "LINES": str(_ROWS)}
+    up = subprocess.Popen(
+        [sys.executable, "-c", _TRAMPOLINE, *hil.CLI, *args],
+        stdin=slave, stdout=slave, stderr=slave, start_new_session=True, env=env, cwd=cwd,
+    )
+    os.close(slave)
+    term = Terminal(up, master)
+    reader = threading.Thread(target=_drain, args=(term, master), daemon=True)
+    reader.start()
+    try:
+        yield term
+    finally:
+        hil.stop_process(up)
+        term.close()
+        reader.join(timeout=5.0)
+        for pid in _bench_processes(bench):  # never left behind, even by a failing test
+            os.kill(pid, signal.SIGKILL)
+
+
+def _bench_processes(bench: str) -> list[int]:
+    """The live processes whose command line names ``--bench bench`` (up, its roles, its panel or logger)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            words = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if any(a == b"--bench" and b == bench.encode() for a, b in zip(words, words[1:])) and _alive(int(entry)):
+            found.append(int(entry))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def _role_of(pid: int) -> str:
+    words = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    return words[words.index(b"hil_bench.cli") + 1].decode() if b"hil_bench.cli" in words else "up"
+
+
+def _assert_log_whole(log: Path, bench: str) -> None:
+    """Every line of the tag log complete, rows of the bench's tags in it, the side file stamped as stopped."""
+    text = log.read_text()
+    assert text.endswith("\n"), "the last row is cut"
+    header, *rows = text.splitlines()
+    assert header == ",".join(LOG_COLUMNS)
+    assert any(f"hil/{bench}/tag/field/ship/speed" in row for row in rows)
+    assert json.loads(meta_path(log).read_text())["stopped"] is not None
+
+
+def _started(hil, term: Terminal, bench: str, log: Path, foreground: str) -> dict[str, int]:
+    """Wait for the bench to run and its log to fill; its processes by role."""
+    def running() -> bool:
+        return log.exists() and f"hil/{bench}/tag/field/ship/speed".encode() in log.read_bytes()[-200_000:]
+
+    assert hil.wait_until(running, timeout=60.0), term.screen[-2000:].decode(errors="replace")
+    roles = {_role_of(pid): pid for pid in _bench_processes(bench)}
+    assert set(roles) == {"up", "controller", "plant", foreground}, roles
+    assert roles["up"] == term.up.pid
+    return roles
+
+
+def _ends(term: Terminal, roles: dict[str, int], ending: str) -> None:
+    if ending == "quit":
+        term.type(b"q")
+    elif ending == "ctrl-c":
+        term.type(b"\x03")
+    elif ending == "sigterm":
+        os.kill(term.up.pid, signal.SIGTERM)
+    elif ending == "terminal-closed":
+        term.close()
+    elif ending == "panel-dies":
+        os.kill(roles["panel"], signal.SIGKILL)
+    elif ending == "up-killed":
+        os.kill(term.up.pid, signal.SIGKILL)
+    else:
+        raise AssertionError(ending)
+
+
+@pytest.mark.parametrize(
+    ("ending", "code"),
+    [
+        ("quit", 0),
+        ("ctrl-c", 0),
+        ("sigterm", 0),
+        ("terminal-closed", None),  # whoever sees the hang-up first; nobody is there to read it
+        ("panel-dies", 1),
+        ("up-killed", -signal.SIGKILL),
+    ],
+)
+def test_up_with_its_panel_leaves_no_process_of_its_bench_however_it_ends(
+    hil, tmp_path: Path, ending: str, code: int | None
+) -> None:
+    bench, log = f"p{hil.free_endpoint().rsplit(':', 1)[1]}", tmp_path / "tags.csv"
+    args = ["up", "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
+    with terminal(hil, args, tmp_path, bench) as term:
+        roles = _started(hil, term, bench, log, "panel")
+        _ends(term, roles, ending)
+        assert hil.wait_until(lambda: not _bench_processes(bench), timeout=20.0), [
+            _role_of(p) for p in _bench_processes(bench)
+        ]
+        returned = term.up.wait(timeout=10.0)
+    if code is not None:
+        assert returned == code
+    if ending == "panel-dies":
+        assert b"the panel ended with code -9; stopped the bench" in term.screen
+    else:  # the panel, which writes the log, ended of its own accord: the log is whole
+        _assert_log_whole(log, bench)
+
+
+@pytest.mark.parametrize(("ending", "code"), [("ctrl-c", 0), ("terminal-closed", None), ("up-killed", -signal.SIGKILL)])
+def test_up_without_a_panel_leaves_no_process_of_its_bench_however_it_ends(
+    hil, tmp_path: Path, ending: str, code: int | None
+) -> None:
+    bench, log = f"h{hil.free_endpoint().rsplit(':', 1)[1]}", tmp_path / "tags.csv"
+    args = ["up", "--no-panel", "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
+    with terminal(hil, args, tmp_path, bench) as term:
+        roles = _started(hil, term, bench, log, "log")
+        _ends(term, roles, ending)
+        assert hil.wait_until(lambda: not _bench_processes(bench), timeout=20.0), [
+            _role_of(p) for p in _bench_processes(bench)
+        ]
+        returned = term.up.wait(timeout=10.0)
+    if code is not None:
+        assert returned == code
+    _assert_log_whole(log, bench)
+
+
+def test_a_child_of_up_that_finds_up_gone_at_its_start_stops_at_once(hil, tmp_path: Path) -> None:
+    """The parent-death binding races the parent's own death: a child reparented before it binds exits 143."""
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    bench = f"o{os.getpid()}"
+    child = subprocess.Popen(
+        [*hil.CLI, "plant", "--connect", hil.free_endpoint(), "--bench", bench],
+        env={**os.environ, PARENT_ENV: str(gone.pid)},
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert child.wait(timeout=60) == 128 + signal.SIGTERM
+        assert "Traceback" not in child.stderr.read()  # type: ignore[union-attr]
+    finally:
+        hil.stop_process(child)
