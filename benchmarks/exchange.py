@@ -47,7 +47,7 @@ from protocol.catalogue import SIDES, default_catalogue
 from protocol.datavalue import decode, encode_write_request
 from protocol.frame import decode_frame
 from protocol.keys import frame_key, tag_pattern, write_key
-from protocol.pacing import enter_real_time
+from runtime.pacing import enter_real_time
 from protocol.session import make_config, open_session
 from protocol.status import StatusCode
 

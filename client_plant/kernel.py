@@ -208,7 +208,7 @@ _OUTPUT_SLOTS = {name: (first, size) for name, first, size in _OUTPUT_LAYOUT}
 # The reference's constants, read from the reference modules so that a change there reaches here.
 _LEVER = _propeller._LEVER  # 0.35: 0.7R over D, the lever of the tangential force
 KERNEL_MODULES = ("client_plant._kernel_prime_mover", "client_plant.kernel", "client_plant._kernel_fields")
-"""The modules of the plant's numba-cached code, callee first (``protocol.kernel_cache``)."""
+"""The modules of the plant's numba-cached code, callee first (``runtime.kernel_cache``)."""
 
 _PITCH_SCALE = 0.7 * np.pi  # P/D = 0.7 pi tan(theta)
 _HULL_SPEED_FLOOR = _hull._SPEED_FLOOR  # m/s, keeps r' = r L / U finite at rest

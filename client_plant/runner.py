@@ -32,7 +32,7 @@ Controller lost (its liveliness token ``hil/<bench>/alive/controller`` deleted, 
 command for ``command_timeout_s``): the plant holds its last commands (fail-as-set, the
 marine convention for a failed CPP control), keeps stepping and writing in real time (the
 writes go nowhere until a server is back), and raises the ``controller_lost`` alarm on
-``hil/<bench>/event/plant/alarm`` (protocol.watchdog), naming the held commands; the panel
+``hil/<bench>/event/plant/alarm`` (runtime.watchdog), naming the held commands; the panel
 and the logger see it directly. Fresh commands clear it. Its own token is
 ``hil/<bench>/alive/plant``.
 """
@@ -54,22 +54,23 @@ from pydantic import Field, ValidationError
 
 from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
-from protocol.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
+from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode
-from protocol.watchdog import Watchdog, alarm_event
+from runtime.watchdog import Watchdog, alarm_event
 from client_plant.config import PlantConfig
 from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state
 from client_plant.stepper import MODELS, Stepper, compiles_first, make_stepper
 from client_plant.propeller import zero_thrust_pitch_ratio
-from hil_bench.errors import UserError, describe_validation_error
+from runtime.errors import UserError, describe_validation_error
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, decode
 from protocol.errors import DecodeError, ProtocolError
 from protocol.frame import decode_frame, encode_write_values
 from protocol.keys import alive_key, event_key, fault_key, frame_key, tag_key, writes_key
 from protocol.roles import encode_identity
-from protocol.session import ProcessConfig, endpoints_of, open_session
+from protocol.session import endpoints_of, open_session
+from runtime.process import ProcessConfig
 from ships import ShipFileError, read_ship_data
 
 __all__ = [
@@ -325,7 +326,7 @@ class PlantRunner:
                 self._fault_pub.put(reply.model_dump_json())
 
     def _watch_controller(self, inputs: PlantInputs) -> None:
-        """Announce a lost or recovered controller (protocol.watchdog); the commands are held meanwhile."""
+        """Announce a lost or recovered controller (runtime.watchdog); the commands are held meanwhile."""
         change = self._watchdog.step(time.monotonic(), self._controller_present, self._last_command)
         if change is None:
             return

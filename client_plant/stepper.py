@@ -73,7 +73,7 @@ class CompiledStepper:
     def __init__(self, params: P.PlantParams, state: P.PlantState) -> None:
         """Start from ``state`` with ``params`` (B = 1); loads or compiles the kernel at once."""
         from client_plant import _kernel_fields, kernel
-        from protocol.kernel_cache import refresh_kernel_caches
+        from runtime.kernel_cache import refresh_kernel_caches
 
         refresh_kernel_caches(kernel.KERNEL_MODULES)  # before the kernel's first call loads it from numba's cache
 
@@ -140,7 +140,7 @@ def compiles_first(model: str) -> bool:
     if model != "compiled":
         return False
     from client_plant import kernel
-    from protocol.kernel_cache import kernels_cached
+    from runtime.kernel_cache import kernels_cached
 
     return not kernels_cached(kernel.KERNEL_MODULES)
 

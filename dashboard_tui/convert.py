@@ -41,7 +41,7 @@ from typing import Final, Literal, Protocol
 
 from dashboard_tui.replay import iter_log_lines, read_meta
 from dashboard_tui.taglog import parse_iso_utc
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 
 __all__ = [
     "DEFAULT_REORDER_WINDOW_S",

@@ -20,8 +20,8 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from dashboard_tui.taglog import LoggerConfig, LoggerStats, TagLogger
-from hil_bench.errors import UserError, describe_validation_error
-from hil_bench.signals import stop_on_signals
+from runtime.errors import UserError, describe_validation_error
+from runtime.signals import stop_on_signals
 from protocol.errors import ProtocolError
 from protocol.session import Network, endpoints_of, open_session
 

@@ -67,7 +67,7 @@ from dashboard_tui.widgets import (
     TelegraphView,
     TrendChart,
 )
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 from protocol.datavalue import Scalar
 from protocol.errors import ProtocolError
 from protocol.faults import FaultRequest

@@ -35,8 +35,8 @@ from typing import Final, TextIO, TypeVar
 import zenoh
 from pydantic import BaseModel, ValidationError
 
-from hil_bench.errors import UnreachableError, UserError, describe_validation_error
-from hil_bench.signals import interruptible, stop_on_signals
+from runtime.errors import UnreachableError, UserError, describe_validation_error
+from runtime.signals import interruptible, stop_on_signals
 from protocol.catalogue import Catalogue, TagDescriptor, decode_browse
 from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, ProtocolError, SessionError

@@ -9,8 +9,8 @@ from collections.abc import Callable, Sequence
 from hil_bench.cli_bench import add_bench_commands
 from hil_bench.cli_offline import add_offline_commands
 from hil_bench.cli_panel import add_panel_commands
-from hil_bench.errors import UserError
-from hil_bench.signals import bind_to_parent
+from runtime.errors import UserError
+from runtime.signals import bind_to_parent
 
 __all__ = ["main", "build_parser"]
 

@@ -187,7 +187,7 @@ def _add_timeout(p: argparse.ArgumentParser) -> None:
 
 
 def _add_watchdog(p: argparse.ArgumentParser, name: str, what: str, stale: float, lost: float) -> None:
-    """The watchdog's two timeouts of a role (protocol.watchdog), wall-clock seconds."""
+    """The watchdog's two timeouts of a role (runtime.watchdog), wall-clock seconds."""
     p.add_argument(
         f"--{name}-timeout",
         type=float,
@@ -232,7 +232,7 @@ def _add_rt_priority(p: argparse.ArgumentParser) -> None:
     )
 
 
-_MAX_SPIN_MS = 5.0  # protocol.session.ProcessConfig.spin_s's bound, in the flag's unit
+_MAX_SPIN_MS = 5.0  # runtime.process.ProcessConfig.spin_s's bound, in the flag's unit
 
 
 def _spin_ms(text: str) -> float:

@@ -66,7 +66,7 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from offline.study import main as study_main
+    from offline.study_command import main as study_main
 
     return study_main(
         manoeuvre_kind=args.manoeuvre,

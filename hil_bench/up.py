@@ -8,7 +8,7 @@ killed), the end of any child (the operator quit the panel, or it failed) or an 
 its own, it stops them by PID: SIGTERM, then SIGKILL after a grace period, and waits for each.
 
 If `up` itself is killed outright (SIGKILL), nothing of it runs to stop them: each child has
-its PID in ``PARENT_ENV`` and binds itself to it at start (``hil_bench.signals.bind_to_parent``,
+its PID in ``PARENT_ENV`` and binds itself to it at start (``runtime.signals.bind_to_parent``,
 Linux's parent-death signal), so the kernel sends it SIGTERM the moment `up` dies, and it stops
 as on any SIGTERM, its session closed and its log flushed.
 """
@@ -25,8 +25,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Final
 
-from hil_bench.errors import UserError
-from hil_bench.signals import PARENT_ENV, stop_on_signals
+from runtime.errors import UserError
+from runtime.signals import PARENT_ENV, stop_on_signals
 from protocol.errors import ProtocolError
 from protocol.keys import DEFAULT_BENCH
 from protocol.session import Network, validate_endpoint

@@ -28,7 +28,7 @@ import numpy as np
 
 from client_plant import kernel as plant_kernel
 from offline.coupling import BridgeProgram, CoupledSystem, Recorder, RunTiming, StopCriterion, TimeSeries
-from protocol.kernel_cache import refresh_kernel_caches
+from runtime.kernel_cache import refresh_kernel_caches
 from server_controller import kernel as ctrl_kernel
 from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.ship_controller import ShipController

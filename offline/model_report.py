@@ -13,81 +13,19 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from client_plant import plant as P
-from client_plant import prime_mover as pm
 from client_plant.hull import resistance
 from client_plant.propeller import b_series_kt_kq, kt_kq, open_water
-from hil_bench.errors import UserError
+from runtime.errors import UserError
+from offline import model_report_plots as plots
 from offline.shipfile import ShipFile, load_ship
+from offline.steady_state import KN, SteadyState, steady_states
 
-__all__ = ["main", "SteadyState", "steady_states", "LEVER_STEPS"]
-
-KN = 1852.0 / 3600.0  # m/s per knot
-LEVER_STEPS = np.arange(-100.0, 101.0, 10.0)  # the 21 telegraph steps (%)
-_CHUNK_S = 10.0  # s of simulated time between two checks of the equilibrium
-_MAX_SETTLE_S = 400.0  # s: give up waiting for the equilibrium (it is then reported as reached)
-_STEADY_DU = 1e-3  # m/s of ship speed change per chunk below which the ship is steady
-_STEADY_DN = 1e-4  # rev/s of shaft speed change per chunk below which the shaft is steady
-_PITCH_SERVO_GAIN = 20.0  # valve command per unit P/D error: holds the combinator pitch
-
-
-@dataclass(frozen=True)
-class SteadyState:
-    """Steady straight running of one shaftline at each lever step (arrays over the steps)."""
-
-    lever_pct: np.ndarray
-    shaft_speed_rpm: np.ndarray
-    pitch_ratio: np.ndarray
-    ship_speed_kn: np.ndarray
-    thrust_kN: np.ndarray
-    shaft_torque_kNm: np.ndarray
-    engine_power_kW: np.ndarray
-    engine_speed_rpm: np.ndarray
-    engine_torque_kNm: np.ndarray
-
-
-def steady_states(ship: ShipFile, mode: str = "cruising") -> SteadyState:
-    """Integrate the plant to equilibrium at every telegraph step of the combinator (one batch).
-
-    The governor is set to the combinator's shaft speed and the pitch held at the combinator's
-    pitch; the run starts from the analytic thrust-resistance balance and is integrated until
-    ship and shaft speeds change by less than _STEADY_DU and _STEADY_DN over _CHUNK_S.
-    """
-    table = getattr(ship.automation.combinator, mode)
-    n_c = np.asarray(table.shaft_speed_rpm, dtype=float)[:, None] / 60.0
-    phi_c = np.asarray(table.pitch_ratio, dtype=float)[:, None]
-    params = P.PlantParams.from_configs([ship.plant] * len(LEVER_STEPS))
-    state = P.initial_state(params, n_c, phi_c)
-    signal = pm.signal_for_speed(params.shaftline.gear_ratio * n_c, params.prime_mover) + np.zeros((len(n_c), 2))
-    dt = params.step
-    out = None
-    for _ in range(int(_MAX_SETTLE_S / _CHUNK_S)):
-        before = state
-        for _ in range(int(round(_CHUNK_S / dt))):
-            valve = np.clip(_PITCH_SERVO_GAIN * (phi_c - state.pitch_ratio), -1.0, 1.0)
-            state, out = P.step(dt, state, P.PlantInputs(signal, valve, np.zeros(len(n_c))), params)
-        du = np.max(np.abs(state.nu[:, 0] - before.nu[:, 0]))
-        dn = np.max(np.abs(state.n - before.n))
-        if du < _STEADY_DU and dn < _STEADY_DN:
-            break
-    assert out is not None
-    return SteadyState(
-        lever_pct=LEVER_STEPS.copy(),
-        shaft_speed_rpm=60.0 * out.shaft_speed[:, 0],
-        pitch_ratio=out.pitch_ratio[:, 0],
-        ship_speed_kn=out.nu[:, 0] / KN,
-        thrust_kN=out.thrust[:, 0] / 1e3,
-        shaft_torque_kNm=out.shaft_torque[:, 0] / 1e3,
-        engine_power_kW=out.engine_power[:, 0] / 1e3,
-        engine_speed_rpm=60.0 * out.engine_speed[:, 0],
-        engine_torque_kNm=out.engine_torque[:, 0] / 1e3,
-    )
-
+__all__ = ["main"]
 
 def _write_csv(path: Path, header: list[str], rows: list[list[float]] | np.ndarray) -> None:
     with path.open("w", newline="") as f:
@@ -136,8 +74,6 @@ def _write_steady(ss: SteadyState, out: Path) -> None:
 
 
 def _figures(ship: ShipFile, params: P.PlantParams, curves: dict, res: np.ndarray, ss: SteadyState, out: Path) -> None:
-    from offline import model_report_plots as plots
-
     plots.open_water_figure(curves, ship.plant.propeller.design_pitch_ratio, out / "open_water.png")
     plots.resistance_figure(res, out / "resistance.png")
     plots.speed_power_figure(ss, ship.plant.prime_mover.selected.rated_power, out / "speed_power.png")

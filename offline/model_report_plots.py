@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -12,9 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from client_plant import prime_mover as pm  # noqa: E402
-
-if TYPE_CHECKING:
-    from offline.model_report import SteadyState
+from offline.steady_state import SteadyState  # noqa: E402
 
 __all__ = ["open_water_figure", "resistance_figure", "speed_power_figure", "load_diagram_figure"]
 

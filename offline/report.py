@@ -25,10 +25,12 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from hil_bench.errors import UserError
+from runtime.errors import UserError
+from offline.findings import findings
 from offline.manoeuvres import IMO_STOPPING_LENGTHS, SLAM_START
 from offline.robustness import PERCENTILES, MonteCarloRanges, kpi_percentiles
 from offline.study import TORQUE_SLACK_PCT, DesignLimits, MonteCarloRun, StudyRun, is_feasible, kpi_names
+from offline.study_plots import STUDY_FIGURES, monte_carlo_figure, study_figures
 from server_controller.config import AutomationConfig, parameter_count
 
 __all__ = [
@@ -61,7 +63,7 @@ _KPI_DIGITS = {
 def note_first_compile() -> None:
     """One line on stderr when the coming run compiles the simulation kernels first, so that the wait is explained."""
     from offline.compiled import KERNEL_MODULES
-    from protocol.kernel_cache import kernels_cached
+    from runtime.kernel_cache import kernels_cached
 
     if not kernels_cached(KERNEL_MODULES, "offline.compiled"):
         from rich.console import Console
@@ -301,7 +303,7 @@ def _compromise_section(run: StudyRun) -> str:
 
 def _findings_section(run: StudyRun) -> str:
     lines = ["## The paper's findings on this ship", ""]
-    for f in run.findings:
+    for f in findings(run):
         lines.append(f"- {'**Holds**' if f.holds else '**Does not hold**'}: {f.claim} {f.evidence}")
         if f.explanation:
             lines.append(f"  {f.explanation}")
@@ -309,8 +311,6 @@ def _findings_section(run: StudyRun) -> str:
 
 
 def _figures_section(run: StudyRun, paths: Sequence[Path]) -> str:
-    from offline.study_plots import STUDY_FIGURES
-
     captions = dict(STUDY_FIGURES[run.spec.kind])
     lines = ["## Figures", ""]
     for p in paths:
@@ -456,8 +456,6 @@ def study_markdown(run: StudyRun, figures: Sequence[Path], mc_figure: Path | Non
 
 def write_study(run: StudyRun, out: Path, bar: Progress | None = None) -> list[Path]:
     """Write the figures, kpis.csv and report.md of ``run`` into ``out``; returns every path written."""
-    from offline.study_plots import STUDY_FIGURES, monte_carlo_figure, study_figures
-
     count = len(STUDY_FIGURES[run.spec.kind]) + (1 if run.monte_carlo is not None else 0)
     tick = bar.steps("figures", count) if bar is not None else None
     figures = study_figures(run, out, tick)
@@ -490,7 +488,7 @@ def study_summary(run: StudyRun, paths: Sequence[Path]) -> str:
         lines.append(f"compromise: {run.variants[run.compromise].name} {spec.unit}")
     else:
         lines.append("compromise: none within the design limits")
-    for f in run.findings:
+    for f in findings(run):
         lines.append(f"  [{'holds' if f.holds else 'does not hold'}] {f.claim}")
     lines.append(f"written to {paths[0].parent} ({len(paths)} files)")
     return "\n".join(lines)

@@ -8,7 +8,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from client_plant.config import PlantConfig
-from hil_bench.errors import UserError, describe_validation_error
+from runtime.errors import UserError, describe_validation_error
 from server_controller.config import AutomationConfig
 from ships import ShipFileError, read_ship_data
 

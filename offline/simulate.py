@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from client_plant.plant import PlantParams
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 from offline.coupling import CouplingError, steps_per_interval
 from offline.manoeuvres import Manoeuvre, ManoeuvreResult, manoeuvre, run_manoeuvres
 from offline.shipfile import ShipFile, load_ship

@@ -56,7 +56,7 @@ import numpy as np
 import numpy.typing as npt
 
 from client_plant import plant as P
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 from offline.manoeuvres import SLAM_START, References
 from offline.robustness import DEFAULT_SEED, MonteCarloRanges, perturbed_plant, sample_perturbations
 from offline.shipfile import ShipFile, load_ship

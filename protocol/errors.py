@@ -19,12 +19,16 @@ Tree::
     └── SessionError (ConnectionError) zenoh refused to open a session (port in use,
                                        unreachable router in client mode, ...)
 
+``ProtocolError`` and ``UnknownStatusError`` live in ``protocol._error_base``, which ``protocol.status``
+raises from without importing this module; they are re-exported here.
+
 The builtin second bases let callers that do not know this package still catch the
 errors sensibly (``except ValueError``), as python-control's ``ControlArgument`` does.
 """
 
 from __future__ import annotations
 
+from protocol._error_base import ProtocolError, UnknownStatusError
 from protocol.status import StatusCode
 
 __all__ = [
@@ -38,10 +42,6 @@ __all__ = [
     "UnknownTagError",
     "ZenohConfigError",
 ]
-
-
-class ProtocolError(Exception):
-    """Base class of every exception raised by the protocol package."""
 
 
 class DecodeError(ProtocolError, ValueError):
@@ -59,10 +59,6 @@ class DecodeError(ProtocolError, ValueError):
 
 class EncodeError(ProtocolError, ValueError):
     """A value cannot be encoded into the contract's JSON (it would not be valid JSON)."""
-
-
-class UnknownStatusError(ProtocolError, ValueError):
-    """A StatusCode name or number that this package does not define."""
 
 
 class KeyLayoutError(ProtocolError, ValueError):

@@ -19,6 +19,8 @@ from enum import IntEnum
 from types import MappingProxyType
 from typing import Final
 
+from protocol._error_base import UnknownStatusError
+
 __all__ = [
     "Severity",
     "StatusCode",
@@ -280,8 +282,6 @@ def from_name(name: str) -> StatusCode:
     try:
         return _BY_NAME[name]
     except (KeyError, TypeError):
-        from protocol.errors import UnknownStatusError  # errors imports this module
-
         raise UnknownStatusError(f"unknown OPC UA StatusCode name {name!r}") from None
 
 
@@ -294,6 +294,4 @@ def from_code(code: int) -> StatusCode:
     try:
         return StatusCode(int(code) & _SUBCODE_MASK)
     except ValueError:
-        from protocol.errors import UnknownStatusError  # errors imports this module
-
         raise UnknownStatusError(f"unknown OPC UA StatusCode 0x{int(code):08X}") from None

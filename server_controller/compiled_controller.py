@@ -38,7 +38,7 @@ class CompiledShipController:
 
     def __init__(self, reference: ShipController) -> None:
         """Take over ``reference`` (B = 1) in its current state; loads or compiles the kernel at once."""
-        from protocol.kernel_cache import refresh_kernel_caches
+        from runtime.kernel_cache import refresh_kernel_caches
         from server_controller import kernel
 
         refresh_kernel_caches(kernel.KERNEL_MODULES)  # before the kernel's first call loads it from numba's cache
@@ -108,7 +108,7 @@ def compiles_first(model: str) -> bool:
     """Whether making the controller ``model`` names compiles its kernels first (seconds, once: not in numba's cache)."""
     if model != "compiled":
         return False
-    from protocol.kernel_cache import kernels_cached
+    from runtime.kernel_cache import kernels_cached
     from server_controller import kernel
 
     return not kernels_cached(kernel.KERNEL_MODULES)

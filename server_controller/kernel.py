@@ -212,7 +212,7 @@ S_PHI_REF = S_N_SP + N_SIDES  # _phi_ref (P/D), 2 sides
 CTRL_STATE_SIZE = S_PHI_REF + N_SIDES
 
 KERNEL_MODULES = ("server_controller._kernel_blocks", "server_controller.kernel")
-"""The modules of the controller's numba-cached code, callee first (``protocol.kernel_cache``)."""
+"""The modules of the controller's numba-cached code, callee first (``runtime.kernel_cache``)."""
 
 OUTPUT_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(ShaftlineOutputs))
 """The ``ShaftlineOutputs`` fields in declared order, i.e. in output-row order (2 slots each)."""

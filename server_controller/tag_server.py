@@ -56,7 +56,7 @@ Read and Browse answer from callbacks, which only read the snapshot: an immutabl
 the cycle replaces whole, never a dict it changes.
 
 Plant presence: the server watches ``hil/<bench>/alive/plant`` and the age of the newest
-field write (protocol.watchdog). While the token is present and that write is younger than
+field write (runtime.watchdog). While the token is present and that write is younger than
 ``field_timeout_s`` (0.5 s, wall clock), field/* and diag/plant/* are Good; after that they
 read UncertainLastUsableValue, and BadNoCommunication once older than ``field_lost_s``
 (3 s). While they are not Good the controller is not stepped: its integrators and ramps are
@@ -89,7 +89,7 @@ import pydantic_core
 import zenoh
 from pydantic import Field, ValidationError
 
-from hil_bench.errors import UserError, describe_validation_error
+from runtime.errors import UserError, describe_validation_error
 from protocol.catalogue import Catalogue, default_catalogue, encode_browse
 from protocol.datavalue import JSON_ENCODING, DataValue, encode, encode_write_reply
 from protocol.errors import ProtocolError
@@ -106,7 +106,8 @@ from protocol.keys import (
     writes_key,
 )
 from protocol.roles import decode_identity
-from protocol.session import ProcessConfig, endpoints_of, open_session
+from protocol.session import endpoints_of, open_session
+from runtime.process import ProcessConfig
 from protocol.status import StatusCode
 from server_controller._server_control import (
     MEASUREMENT_PATHS,
@@ -121,8 +122,8 @@ from server_controller._server_control import (
 from server_controller._server_retain import load_retained, save_retained
 from server_controller.adaptive import LOGIC_STANDARD, Resume
 from server_controller.compiled_controller import compiles_first
-from protocol.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
-from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
+from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
+from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
 from server_controller._server_writes import WriteVerdict, judge_batch, judge_write
 from server_controller.config import (
@@ -151,7 +152,7 @@ _log = logging.getLogger(__name__)
 _COMPILE_S: Final = 10  # the compiled controller's kernels on a cold cache, measured on the project's 2-core machine (9.5 s)
 
 REJECTION_EVENT: Final = "write_rejected"
-ALARM_EVENT: Final = "alarm"  # protocol.watchdog's alarm events
+ALARM_EVENT: Final = "alarm"  # runtime.watchdog's alarm events
 # Every op/* tag of the catalogue is applied live (op/adaptive and op/tuning/* through
 # ShipController.set_tuning), so none is refused as not writable.
 LIVE_READ_ONLY: Final = frozenset[str]()

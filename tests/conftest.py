@@ -1,7 +1,7 @@
 """Test-session set-up shared by every package's tests."""
 
 from client_plant.kernel import KERNEL_MODULES as PLANT_KERNELS
-from protocol.kernel_cache import refresh_kernel_caches
+from runtime.kernel_cache import refresh_kernel_caches
 from server_controller.kernel import KERNEL_MODULES as CONTROLLER_KERNELS
 
 # A kernel test may call a kernel straight from its module, before any stepper or controller

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from hil_bench.cli_panel import add_panel_commands
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 
 PUBLIC_MODULES = [
     "dashboard_tui.alarms",

@@ -10,7 +10,7 @@ import pytest
 
 from dashboard_tui.convert import convert_to_wide, run_convert_command, wide_cell
 from dashboard_tui.taglog import LOG_COLUMNS, LogRecord, format_record, meta_path
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 from protocol.datavalue import DataValue, Scalar, encode
 from protocol.status import StatusCode
 

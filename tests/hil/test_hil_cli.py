@@ -83,7 +83,7 @@ def test_a_signal_while_the_stop_event_is_busy_still_stops_the_loop() -> None:
     script = textwrap.dedent(
         """
         import os, signal
-        from hil_bench.signals import stop_on_signals
+        from runtime.signals import stop_on_signals
         with stop_on_signals() as stop:
             with stop._cond:  # as inside stop.wait(): the event's own lock is held
                 os.kill(os.getpid(), signal.SIGTERM)

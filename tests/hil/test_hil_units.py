@@ -16,7 +16,7 @@ from client_plant._runner_io import FieldMap, apply_command, idle_inputs
 from client_plant.plant import PlantParams, step
 from client_plant.runner import load_plant_config, rest_state
 from hil_bench.bench import format_table, parse_value
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 from protocol.catalogue import default_catalogue
 from protocol.datavalue import DataValue, decode, encode_write_request
 from protocol.frame import encode_write_batch

@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 
 from dashboard_tui.taglog import LOG_COLUMNS, meta_path
-from hil_bench.signals import PARENT_ENV
+from runtime.signals import PARENT_ENV
 
 # Make the inherited terminal the controlling one (the child is a session leader), then exec.
 _TRAMPOLINE = "import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); os.execv(sys.argv[1], sys.argv[1:])"

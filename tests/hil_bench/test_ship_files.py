@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from offline.shipfile import load_ship
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 from ships import GAS_TURBINE_SHIP, ShipFileError, default_ship_path, read_ship_data
 
 

@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose
 
 from hil_bench.cli import main
 from offline.manoeuvres import EndCriteria, crash_stop, run_manoeuvres, slam_start
-from offline.model_report import steady_states
+from offline.steady_state import steady_states
 from offline.shipfile import load_ship
 
 KN = 1852.0 / 3600.0

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_equal
 
 from hil_bench.cli import main
-from hil_bench.errors import UserError
+from runtime.errors import UserError
 from offline.kpi import CRASH_STOP_KPIS, SLAM_START_KPIS, Limits, crash_stop_kpis, engine_limit_time
 from offline.shipfile import load_ship
 from offline.study import (

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from protocol import kernel_cache
+from runtime import kernel_cache
 
 CALLEE, CALLER, DRIVER = "kpkg.callee", "kpkg.caller", "kdrv.driver"
 GROUP = (CALLEE, CALLER)

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from protocol import pacing
+from runtime import pacing
 
 PACERS = pytest.mark.parametrize("module", [pacing], ids=["shared"])
 
@@ -185,7 +185,7 @@ def test_a_period_must_be_positive(module) -> None:
 def test_settling_the_collector_freezes_what_lives_so_later_collections_skip_it() -> None:
     import gc
 
-    from protocol.pacing import settle_garbage_collector
+    from runtime.pacing import settle_garbage_collector
 
     survivor = [[] for _ in range(1000)]  # lists: tracked by the collector
     try:
@@ -210,7 +210,7 @@ def test_entering_real_time_sets_sched_fifo_or_says_what_it_needs() -> None:
     script = (
         "import os\n"
         "from protocol.errors import ProtocolError\n"
-        "from protocol.pacing import enter_real_time\n"
+        "from runtime.pacing import enter_real_time\n"
         "try:\n"
         "    enter_real_time(10)\n"
         "except ProtocolError as error:\n"
@@ -228,7 +228,7 @@ def test_entering_real_time_sets_sched_fifo_or_says_what_it_needs() -> None:
 @pytest.mark.parametrize("priority", [0, 100, -5])
 def test_a_real_time_priority_outside_1_to_99_is_refused(priority: int) -> None:
     from protocol.errors import ProtocolError
-    from protocol.pacing import enter_real_time
+    from runtime.pacing import enter_real_time
 
     with pytest.raises(ProtocolError, match="1 to 99"):
         enter_real_time(priority)

@@ -9,7 +9,7 @@ running the old callee or the old constant.
 So each kernel module gets a stamp of its own beside numba's cache files: a hash of its source
 and of the sources of every module it imports, directly or not, from the packages of the group
 its caller names (``client_plant.kernel.KERNEL_MODULES``, ``server_controller.kernel.KERNEL_MODULES``,
-``offline.compiled.KERNEL_MODULES``) and from this one, which they share. When the hash differs
+``offline.compiled.KERNEL_MODULES``) and from the two they all share, this one and ``protocol``. When the hash differs
 from the stamp, that module's cache files are dropped before any is loaded (numba loads them
 at a kernel's first call), and numba compiles it afresh.
 
@@ -18,7 +18,7 @@ import nothing of the controller's or the offline driver's, so the plant's group
 offline driver's, which both name them, compute the same hash and never drop each other's
 files.
 
-Here, with the process infrastructure both sides share (as ``protocol.pacing``): it imports none
+Here, with the process infrastructure both sides share (as ``runtime.pacing``): it imports none
 of the kernel modules, and knows them only by the names its callers pass; it reads their
 imports from their source text, without running them.
 """
@@ -36,7 +36,7 @@ __all__ = ["kernel_sources", "kernels_cached", "refresh_kernel_caches"]
 
 _STAMP_SUFFIX = ".kernel-sources.sha256"
 _OLD_GROUP_STAMPS = "kernels-*.sha256"  # one stamp per group, before the stamps were per module
-_SHARED_PACKAGE = __name__.split(".")[0]
+_SHARED_PACKAGES = frozenset({__name__.split(".")[0], "protocol"})  # what every side may import
 
 
 def _source(module: str) -> Path:
@@ -163,7 +163,7 @@ def refresh_kernel_caches(modules: Sequence[str]) -> bool:
         True where cache files were dropped. A cache directory that cannot be written is left
         alone (numba then keeps its cache elsewhere, or compiles in memory).
     """
-    packages = frozenset({m.split(".")[0] for m in modules} | {_SHARED_PACKAGE})
+    packages = frozenset({m.split(".")[0] for m in modules}) | _SHARED_PACKAGES
     imports: dict[str, set[str]] = {}
     dropped = [_refresh_module(m, packages, imports) for m in modules]
     return any(dropped)

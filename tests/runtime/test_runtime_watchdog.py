@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from protocol.status import StatusCode
-from protocol.watchdog import Watchdog, WatchdogChange, alarm_event
+from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 
 
 def test_no_data_yet_waits_without_an_alarm() -> None:

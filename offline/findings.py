@@ -1,0 +1,248 @@
+"""The paper's findings (section 4.1) checked on a study: does the ship behave as the paper says it should?
+
+Each check states a claim of the paper, whether it holds on the run, the numbers that show
+it, and why where it does not. ``findings(run)`` gives them for the study's manoeuvre;
+``offline.report`` writes them into report.md and the console summary.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from offline.manoeuvres import SLAM_START, ManoeuvreResult
+from offline.study import StudyRun
+from server_controller.adaptive import LOGIC_CRASH_STOP
+
+__all__ = ["Finding", "findings"]
+
+_KN = 1852.0 / 3600.0  # m/s per knot
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One of the paper's findings checked on the study: the claim, whether it holds, the numbers, the why."""
+
+    claim: str
+    holds: bool
+    evidence: str
+    explanation: str = ""
+
+def _falling(values: Sequence[float]) -> bool:
+    """Strictly decreasing over at least two values (inf, not reached, is above every number)."""
+    v = list(values)
+    return len(v) > 1 and all(a > b for a, b in zip(v, v[1:]))
+
+
+def _ranked(values: Sequence[float]) -> np.ndarray:
+    """Not reached (NaN) ranked as +inf: later than any time, longer than any distance."""
+    v = np.asarray(values, dtype=float)
+    return np.where(np.isnan(v), np.inf, v)
+
+
+def _fmt(v: float, digits: int = 1) -> str:
+    return f"{v:.{digits}f}" if math.isfinite(v) else "not reached"
+
+
+def _adaptive(run: StudyRun) -> list[int]:
+    return [i for i, v in enumerate(run.variants) if v.logic == "adaptive"]
+
+
+def _series_of(run: StudyRun, key: str, digits: int = 1) -> str:
+    """``value: KPI`` for every adaptive variant."""
+    return ", ".join(
+        f"{run.variants[i].param_value:g} {run.spec.unit}: {_fmt(float(run.rows[i][key]), digits)}" for i in _adaptive(run)
+    )
+
+
+def _pitch_rate(r: ManoeuvreResult) -> float:
+    """Mean pitch rate of the slam start's phase 2 (P/D per s), from phi_0 up to 95 % of the design pitch."""
+    s = r.series
+    phi = s.plant.pitch_ratio[:, 0, 0]
+    design = float(r.references.design_pitch[0])
+    i0 = np.flatnonzero(s.controller.logic_phase[:, 0, 0] == 2)
+    i1 = np.flatnonzero(phi >= 0.95 * design)
+    if not i0.size or not i1.size or i1[0] <= i0[0]:
+        return float("nan")
+    return float((phi[i1[0]] - phi[i0[0]]) / (s.time_s[i1[0]] - s.time_s[i0[0]]))
+
+
+def _slam_findings(run: StudyRun) -> list[Finding]:
+    idx = _adaptive(run)
+    rows = [run.rows[i] for i in idx]
+    t95 = _ranked([r["time_to_95pct_speed_s"] for r in rows])
+    torque = np.array([r["peak_engine_torque_pct"] for r in rows])
+    rates = ", ".join(f"{run.variants[i].param_value:g} rpm: {_pitch_rate(run.results[i]):.4f}" for i in idx)
+    ki = run.ship.automation.slam_start.ki
+    mechanism = (
+        f"Mechanism: the pitch-increment PID is integral-only (Ki = {ki:g} P/D per rev/s per s), so below the engine "
+        f"limit the pitch rises at about Ki delta_rpm / 60; measured mean pitch rates (P/D per s) {rates}. Once the "
+        "governor caps the torque at QE_lim, the engine, not delta_rpm, sets the pace."
+    )
+    out = [
+        Finding(
+            "A larger delta_rpm gives a shorter time to 95 % speed.",
+            _falling(t95),
+            f"time_to_95pct_speed_s: {_series_of(run, 'time_to_95pct_speed_s')}.",
+            mechanism,
+        ),
+        Finding(
+            "A larger delta_rpm gives a higher peak engine torque (or equal, once it is capped at 100 %).",
+            bool(np.all(np.diff(torque) >= -0.05)) and len(rows) > 1,
+            f"peak_engine_torque_pct: {_series_of(run, 'peak_engine_torque_pct')}.",
+            "The governor caps the torque at exactly QE_lim, so the peaks of the larger values coincide at 100 % and "
+            "the over-torque risk shows as time on the governor limit instead.",
+        ),
+        Finding(
+            "The largest value reaches at least 95 % engine torque.",
+            bool(torque[-1] >= 95.0) if len(rows) else False,
+            f"{run.variants[idx[-1]].param_value:g} rpm: {torque[-1]:.1f} % of QE_lim." if idx else "no adaptive variant.",
+            "" if not idx or torque[-1] >= 95.0 else "The largest value loads the propeller too slowly to reach the "
+            "engine limit: sweep larger values.",
+        ),
+    ]
+    std = [i for i, v in enumerate(run.variants) if v.logic == "standard"]
+    if std and run.compromise is not None:
+        s_lim = float(run.rows[std[0]]["time_on_engine_limit_s"])
+        c_lim = float(run.rows[run.compromise]["time_on_engine_limit_s"])
+        out.append(
+            Finding(
+                "The standard scheme spends longer on the engine limit than the compromise value.",
+                s_lim > c_lim,
+                f"standard {s_lim:.1f} s, compromise ({run.variants[run.compromise].name}) {c_lim:.1f} s.",
+            )
+        )
+    return out
+
+
+def _freezing(r: ManoeuvreResult) -> tuple[float, float]:
+    """Crash stop: how long the pitch setpoint stays frozen from the lever movement (s), and the frozen
+    share of the last 10 s before the pitch passes phi_0 (-).
+
+    Frozen: phase 1 of the crash-stop logic with its PID input min(n - n_th, 0) at zero (n >= n_th).
+    """
+    s = r.series
+    c, t = s.controller, s.time_s
+    phase1 = (c.logic[:, 0, 0] == LOGIC_CRASH_STOP) & (c.logic_phase[:, 0, 0] == 1)
+    frozen = phase1 & (c.crash_stop_error[:, 0, 0] == 0.0)
+    first_thawed = np.flatnonzero(~frozen)
+    start = float(t[first_thawed[0]] - t[0]) if first_thawed.size else float(t[-1] - t[0])
+    leave = np.flatnonzero((c.logic_phase[:, 0, 0] == 2))
+    if not leave.size:
+        return start, float("nan")
+    window = (t >= t[leave[0]] - 10.0) & (t < t[leave[0]])
+    return start, float(np.mean(frozen[window])) if np.any(window) else float("nan")
+
+
+def _astern_phase(r: ManoeuvreResult) -> tuple[float, float]:
+    """Crash stop: ship speed (kn) when the pitch passes phi_0 (phase 2 begins), and the time from then to the end (s)."""
+    s = r.series
+    i = np.flatnonzero(s.controller.logic_phase[:, 0, 0] == 2)
+    if not i.size:
+        return float("nan"), float("nan")
+    return float(s.plant.nu[i[0], 0, 0] / _KN), float(s.time_s[-1] - s.time_s[i[0]])
+
+
+def _peaks_at_rest(r: ManoeuvreResult) -> bool:
+    """Crash stop: both KPI peaks (astern thrust; engine torque once windmilling) within the last second before rest."""
+    p, t = r.series.plant, r.series.time_s
+    last = t >= t[-1] - 1.0
+    thrust = -p.thrust[:, 0].min(axis=1)
+    windmilled = np.cumsum(p.propeller_torque[:, 0] <= 0.0, axis=0) > 0
+    torque = np.where(windmilled, p.engine_torque[:, 0], -np.inf).max(axis=1)
+    return bool(last[int(np.argmax(thrust))] and last[int(np.argmax(torque))])
+
+
+def _signal_unrest(r: ManoeuvreResult) -> tuple[float, float]:
+    """Crash stop, phase 1: standard deviation of the engine signal S (-) and idle switches per minute."""
+    c = r.series.controller
+    phase1 = c.logic_phase[:, 0, 0] == 1
+    if phase1.sum() < 2:
+        return float("nan"), float("nan")
+    idle = c.idle_forced[:, 0, 0].astype(np.int64)
+    switches = np.sum(np.abs(np.diff(idle))[phase1[1:]])
+    minutes = phase1.sum() * float(np.diff(r.series.time_s[:2])[0]) / 60.0
+    return float(np.std(c.engine_signal[phase1, 0, 0])), float(switches / minutes)
+
+
+def _crash_findings(run: StudyRun) -> list[Finding]:
+    idx = _adaptive(run)
+    rows = [run.rows[i] for i in idx]
+    dist = _ranked([r["stopping_distance_m"] for r in rows])
+    stop = _ranked([r["stopping_time_s"] for r in rows])
+    thrust = np.array([r["peak_thrust_pct"] for r in rows])
+    torque = np.array([r["peak_engine_torque_pct"] for r in rows])
+    spread_t, spread_q = float(np.ptp(thrust)) if rows else 0.0, float(np.ptp(torque)) if rows else 0.0
+    astern = [_astern_phase(run.results[i]) for i in idx]
+    at_phi0 = ", ".join(f"{run.variants[i].param_value:g} rpm: {a[0]:.1f} kn" for i, a in zip(idx, astern, strict=True))
+    to_rest = ", ".join(f"{run.variants[i].param_value:g} rpm: {a[1]:.1f} s" for i, a in zip(idx, astern, strict=True))
+    freeze = [_freezing(run.results[i]) for i in idx]
+    start_ok = all(f[0] >= 0.5 for f in freeze)
+    near_ok = all(math.isfinite(f[1]) and f[1] > 0.0 for f in freeze)
+    lengths = [float(r["stopping_distance_lengths"]) for r in rows]
+    unrest = [_signal_unrest(run.results[i]) for i in idx]
+    rising = len(unrest) > 1 and all(a[0] < b[0] for a, b in zip(unrest, unrest[1:]))
+    return [
+        Finding(
+            "A larger n_th gives a shorter stopping distance and time.",
+            _falling(dist) and _falling(stop),
+            f"stopping_distance_m: {_series_of(run, 'stopping_distance_m', 0)}; "
+            f"stopping_time_s: {_series_of(run, 'stopping_time_s')}.",
+            "A higher threshold lets the pitch be cut earlier, at a higher shaft speed, so the propeller reaches "
+            f"astern pitch sooner; ship speed when the pitch passes phi_0: {at_phi0}.",
+        ),
+        Finding(
+            "Peak thrust and peak engine torque change little across the thresholds (within 10 percentage points).",
+            spread_t <= 10.0 and spread_q <= 10.0,
+            f"peak astern thrust {_series_of(run, 'peak_thrust_pct')} % (spread {spread_t:.1f} points); peak engine "
+            f"torque {_series_of(run, 'peak_engine_torque_pct')} % (spread {spread_q:.1f} points).",
+            f"For {sum(_peaks_at_rest(run.results[i]) for i in idx)} of {len(idx)} thresholds both peaks are reached "
+            "in the last second, as the ship comes to rest, where the crash stop and its KPIs end: the pitch has "
+            "passed phi_0, the combinator drives it astern and the engine is still "
+            "accelerating to the combinator's astern speed (the loads go on rising after the stop, as the ship "
+            "gathers sternway). They measure how far that acceleration has got, which depends on the ship speed "
+            f"when the pitch passes phi_0 ({at_phi0}) and the time from then to rest ({to_rest}), neither of which "
+            "is monotonic in n_th. A threshold well above the windmilling speed of the design-pitch propeller at "
+            "full speed (about 123 rpm on the reference ship) cuts the pitch at once and sends it astern on a ship "
+            "still running fast, and the astern thrust rises steeply (try --values 125,127,130,140).",
+        ),
+        Finding(
+            "Every threshold stops the ship within the requirement (IMO MSC.137(76): head reach at most 15 ship lengths).",
+            bool(all(math.isfinite(x) and x <= 15.0 for x in lengths)) and bool(rows),
+            f"stopping_distance_lengths: {_series_of(run, 'stopping_distance_lengths', 2)}.",
+        ),
+        Finding(
+            "Pitch freezing shows at the start and near phi_0 in the pitch figure.",
+            start_ok and near_ok,
+            "frozen from the lever movement for "
+            + ", ".join(f"{run.variants[i].param_value:g} rpm: {f[0]:.1f} s" for i, f in zip(idx, freeze, strict=True))
+            + "; frozen share of the last 10 s before phi_0: "
+            + ", ".join(f"{run.variants[i].param_value:g} rpm: {100 * f[1]:.0f} %" for i, f in zip(idx, freeze, strict=True))
+            + ".",
+            "At the start the idling shaft runs above n_th and the setpoint holds the design pitch until the shaft has "
+            "run down to the threshold (the higher n_th, the sooner). Near phi_0 the setpoint freezes intermittently, "
+            "whenever the shaft speed cycles above n_th as the engine switches between idle and speed regulation. At "
+            "phi_0 itself the logic hands the pitch to the combinator's astern ramp without a hold, whereas the paper's "
+            "Fig. 20 shows one there from its change of setpoint calculation.",
+        ),
+        Finding(
+            "A higher threshold makes the engine signal less stable while the engine accelerates (larger swings of S).",
+            rising,
+            "standard deviation of S before phi_0: "
+            + ", ".join(f"{run.variants[i].param_value:g} rpm: {u[0]:.3f}" for i, u in zip(idx, unrest, strict=True))
+            + "; idle switches per minute: "
+            + ", ".join(f"{run.variants[i].param_value:g} rpm: {u[1]:.0f}" for i, u in zip(idx, unrest, strict=True))
+            + ".",
+            "The logic idles the engine whenever n > n_th and hands it back to speed regulation below, with no "
+            "hysteresis, so S switches between 0 and the regulated value about once a second for most of the stop; "
+            "a higher threshold gives larger swings but fewer switches.",
+        ),
+    ]
+
+
+def findings(run: StudyRun) -> list[Finding]:
+    """The paper's findings (section 4.1) checked on the study's KPIs and time series."""
+    return _slam_findings(run) if run.spec.kind == SLAM_START else _crash_findings(run)
