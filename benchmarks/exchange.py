@@ -43,7 +43,8 @@ from typing import Any
 import zenoh
 
 from _common import CLI, free_port, percentile, record, stamp
-from protocol.catalogue import SIDES, default_catalogue
+from protocol.catalogue import SIDES
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import decode, encode_write_request
 from protocol.frame import decode_frame
 from protocol.keys import frame_key, tag_pattern, write_key

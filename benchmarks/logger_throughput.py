@@ -28,7 +28,7 @@ from pathlib import Path
 import zenoh
 
 from _common import CLI, cpu_seconds, free_port, record, stamp
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, encode
 from protocol.keys import tag_key
 from protocol.session import make_config, open_session

@@ -63,7 +63,7 @@ from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_sta
 from client_plant.stepper import MODELS, Stepper, compiles_first, make_stepper
 from client_plant.propeller import zero_thrust_pitch_ratio
 from runtime.errors import UserError, describe_validation_error
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, decode
 from protocol.errors import DecodeError, ProtocolError
 from protocol.frame import decode_frame, encode_write_values

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Final, Literal, Protocol
 
 from dashboard_tui.replay import iter_log_lines, read_meta
-from dashboard_tui.taglog import parse_iso_utc
+from dashboard_tui.log_format import parse_iso_utc
 from runtime.errors import UserError
 
 __all__ = [

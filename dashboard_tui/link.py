@@ -41,7 +41,8 @@ import zenoh
 
 from dashboard_tui.source import Batch, EventSample, PresenceChange, TagSample, WriteOutcome
 from dashboard_tui.taglog import browse_once
-from protocol.catalogue import Catalogue, default_catalogue
+from protocol.catalogue import Catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, EncodeError, KeyLayoutError
 from protocol.faults import FaultReply, FaultRequest, decode_fault_reply

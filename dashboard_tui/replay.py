@@ -28,7 +28,7 @@ from typing import Final
 from pydantic import ValidationError
 
 from dashboard_tui.source import Batch, EventSample, PresenceChange, TagSample
-from dashboard_tui.taglog import LOG_COLUMNS, LogRow, meta_path, parse_row
+from dashboard_tui.log_format import LOG_COLUMNS, LogRow, meta_path, parse_row
 from protocol.catalogue import Catalogue, TagDescriptor
 from protocol.datavalue import DataValue, Scalar
 from protocol.errors import KeyLayoutError

@@ -1,5 +1,9 @@
 """The tag logger: every exchanged DataValue and event to a long CSV, from a thread of its own.
 
+The format is ``dashboard_tui.log_format``'s, the queue ``dashboard_tui.log_queue``'s and the
+file rotation ``dashboard_tui.log_rotation``'s; here the subscriptions, the writer thread and
+the side file.
+
 File format (DESIGN.md, "Files"): UTF-8 CSV, header once per file, one row per sample,
 columns exactly ``recv_time,key,value,status,source_ts,server_ts,seq``:
 
@@ -42,28 +46,24 @@ flushes every queued row before it returns; ``hil-bench log`` calls it on SIGTER
 
 from __future__ import annotations
 
-import functools
 import json
 import logging
 import math
 import os
-import re
 import threading
 import time
-from collections import deque
-from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Final, Generic, Literal, NamedTuple, TypeVar
+from typing import Any, Final
 
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from dashboard_tui.log_format import LOG_COLUMNS, META_FORMAT, LogRecord, format_line, iso_utc, meta_path
+from dashboard_tui.log_queue import DropOldestQueue
+from dashboard_tui.log_rotation import RotatingCsv
 from protocol.catalogue import Catalogue, decode_browse
-from protocol.datavalue import Scalar, decode
 from protocol.errors import DecodeError
-from protocol.status import StatusCode, is_bad
 from protocol.keys import (
     DEFAULT_BENCH,
     alive_key,
@@ -75,264 +75,12 @@ from protocol.keys import (
     validate_pattern,
 )
 
-__all__ = [
-    "LOG_COLUMNS",
-    "META_FORMAT",
-    "DropOldestQueue",
-    "LogRecord",
-    "LogRow",
-    "LoggerConfig",
-    "LoggerStats",
-    "RecordKind",
-    "TagLogger",
-    "browse_once",
-    "format_line",
-    "format_record",
-    "iso_utc",
-    "meta_path",
-    "parse_iso_utc",
-    "parse_row",
-    "part_path",
-    "value_text",
-]
+__all__ = ["LoggerConfig", "LoggerStats", "TagLogger", "browse_once"]
 
 _log = logging.getLogger(__name__)
 
-LOG_COLUMNS: Final = ("recv_time", "key", "value", "status", "source_ts", "server_ts", "seq")
-META_FORMAT: Final = "hil-bench tag log 1"
-
-RecordKind = Literal["tag", "event", "alive"]
-T = TypeVar("T")
-
 _DROP_REPORT_INTERVAL_S: Final = 1.0  # at most one "fell behind" line a second in the process log
 _BROWSE_RETRY_S: Final = 1.0  # the server may come up after the logger: ask again this often
-
-
-class LogRecord(NamedTuple):
-    """What a callback hands the writer: receive time, key, raw payload, and which kind of key."""
-
-    recv_time: float  # unix s
-    key: str
-    payload: bytes  # the sample's payload; b"true"/b"false" for a liveliness change
-    kind: RecordKind
-
-
-@dataclass(frozen=True)
-class LogRow:
-    """One parsed row of a tag log; ``value`` is the column's text (JSON, or empty for null)."""
-
-    recv_time: float  # unix s
-    key: str
-    value: str
-    status: str
-    source_ts: float | None
-    server_ts: float | None
-    seq: int | None
-
-
-def iso_utc(t: float) -> str:
-    """``t`` (unix s) as ISO 8601 UTC with microseconds: ``2025-05-01T12:00:00.123456Z``."""
-    micros = round(t * 1e6)
-    seconds, fraction = divmod(micros, 1_000_000)
-    return f"{_iso_second(seconds)}.{fraction:06d}Z"
-
-
-@functools.lru_cache(maxsize=4)
-def _iso_second(seconds: int) -> str:
-    """The date and time of a whole unix second (cached: a log's rows share their second by the thousand)."""
-    return datetime.fromtimestamp(seconds, UTC).strftime("%Y-%m-%dT%H:%M:%S")
-
-
-def parse_iso_utc(text: str) -> float:
-    """Unix seconds of an ISO 8601 time; a time without an offset is read as UTC.
-
-    Raises:
-        ValueError: not an ISO 8601 time.
-    """
-    moment = datetime.fromisoformat(text)
-    if moment.tzinfo is None:
-        moment = moment.replace(tzinfo=UTC)
-    return moment.timestamp()
-
-
-def value_text(value: Scalar | None) -> str:
-    """A value as the ``value`` column writes it: JSON, empty for null."""
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)  # shortest repr that reads back to the same double
-    if isinstance(value, int):
-        return str(value)
-    return json.dumps(value, ensure_ascii=False)
-
-
-def _event_fields(text: str) -> tuple[str, str]:
-    """The ``status`` and ``source_ts`` columns of an event: its status and time fields, if any."""
-    try:
-        payload = json.loads(text)
-    except ValueError:
-        return "", ""
-    if not isinstance(payload, dict):
-        return "", ""
-    status = payload.get("status")
-    when = payload.get("time")
-    time_text = ""
-    if isinstance(when, (int, float)) and not isinstance(when, bool) and math.isfinite(when):
-        time_text = repr(float(when))
-    return (status if isinstance(status, str) else ""), time_text
-
-
-def format_record(record: LogRecord) -> tuple[str, str, str, str, str, str, str]:
-    """The seven CSV fields of a record (module docstring); never raises on a bad payload."""
-    received = iso_utc(record.recv_time)
-    if record.kind == "alive":
-        return received, record.key, record.payload.decode("ascii", "replace"), "", "", "", ""
-    if record.kind == "event":
-        text = record.payload.decode("utf-8", "replace")
-        status, source_ts = _event_fields(text)
-        return received, record.key, text, status, source_ts, "", ""
-    try:
-        dv = decode(record.payload)
-    except DecodeError:
-        return received, record.key, record.payload.decode("utf-8", "replace"), "BadDecodingError", "", "", ""
-    return (
-        received,
-        record.key,
-        value_text(dv.value),
-        dv.status.name,
-        repr(dv.source_ts),
-        repr(dv.server_ts),
-        str(dv.seq),
-    )
-
-
-# A DataValue as our encoder writes it, with a value that is null, a boolean or a number in
-# plain notation: the fields are read off the text, 1-2 us a row instead of 5-10 for a decode
-# and a csv.writer line (benchmarks/logger_throughput.py). Anything else (strings, exponents,
-# other key orders, invalid payloads) takes the full decode; a test pins the two to the same line.
-_FAST_DATAVALUE: Final = re.compile(
-    rb'\{"value":(null|true|false|-?[0-9]{1,18}(?:\.[0-9]{1,17})?),"status":"([A-Za-z]{1,64})",'
-    rb'"source_ts":([0-9]{1,17}(?:\.[0-9]{1,17})?),"server_ts":([0-9]{1,17}(?:\.[0-9]{1,17})?),'
-    rb'"seq":([0-9]{1,18})\}'
-)
-_STATUS_NAMES: Final = {code.name.encode(): (code.name, is_bad(code)) for code in StatusCode}
-_CSV_SPECIAL: Final = frozenset(',"\r\n')
-
-
-def format_line(record: LogRecord) -> str:
-    """The record's CSV line (``format_record``'s fields, quoted as the csv module quotes them), ending in a newline."""
-    recv_time, key, payload, kind = record
-    if kind == "tag" and _plain_key(key):
-        match = _FAST_DATAVALUE.fullmatch(payload)
-        if match is not None:
-            raw_value, raw_status, source, server, seq = match.groups()
-            status = _STATUS_NAMES.get(raw_status)
-            if status is not None and not (status[1] and raw_value != b"null"):
-                return (
-                    f"{iso_utc(recv_time)},{key},{_fast_value(raw_value)},{status[0]},"
-                    f"{_timestamp_text(source)},{_timestamp_text(server)},{int(seq)}\n"
-                )
-    return _csv_line(format_record(record))
-
-
-@functools.lru_cache(maxsize=256)
-def _plain_key(key: str) -> bool:
-    """True if the key needs no CSV quoting (cached: a bench has a few hundred keys)."""
-    return not _CSV_SPECIAL.intersection(key)
-
-
-@functools.lru_cache(maxsize=256)
-def _timestamp_text(raw: bytes) -> str:
-    """A timestamp column from the number's text (cached: a cycle's tags share their timestamps)."""
-    return repr(float(raw))
-
-
-def _fast_value(raw: bytes) -> str:
-    """The value column of a null, boolean or plain-notation number, as ``value_text`` writes it."""
-    if raw == b"null":
-        return ""
-    if raw in (b"true", b"false"):
-        return raw.decode()
-    return repr(float(raw)) if b"." in raw else str(int(raw))
-
-
-def _csv_line(fields: Sequence[str]) -> str:
-    """One CSV line of ``fields``, quoted where the csv module would (minimal quoting)."""
-    return ",".join(f'"{f.replace(chr(34), chr(34) * 2)}"' if _CSV_SPECIAL.intersection(f) else f for f in fields) + "\n"
-
-
-def parse_row(fields: Sequence[str]) -> LogRow:
-    """A row of a tag log read back (the inverse of format_record, values kept as text).
-
-    Raises:
-        ValueError: not seven fields, or a time or number that does not parse.
-    """
-    if len(fields) != len(LOG_COLUMNS):
-        raise ValueError(f"a tag log row has {len(LOG_COLUMNS)} fields, got {len(fields)}")
-    recv, key, value, status, source_ts, server_ts, seq = fields
-    return LogRow(
-        recv_time=parse_iso_utc(recv),
-        key=key,
-        value=value,
-        status=status,
-        source_ts=float(source_ts) if source_ts else None,
-        server_ts=float(server_ts) if server_ts else None,
-        seq=int(seq) if seq else None,
-    )
-
-
-def meta_path(out: Path) -> Path:
-    """The side file of a log: ``<FILE>.meta.json``."""
-    return out.with_name(out.name + ".meta.json")
-
-
-def part_path(out: Path, index: int) -> Path:
-    """The ``index``-th file of a rotated log: ``out`` itself for 0, then ``<stem>.<index><suffix>``."""
-    return out if index == 0 else out.with_name(f"{out.stem}.{index}{out.suffix}")
-
-
-class DropOldestQueue(Generic[T]):
-    """A bounded, thread-safe queue that drops its oldest item when full, and counts the drops."""
-
-    def __init__(self, capacity: int) -> None:
-        """An empty queue of at most ``capacity`` items.
-
-        Raises:
-            ValueError: capacity below 1.
-        """
-        if capacity < 1:
-            raise ValueError(f"capacity must be >= 1, got {capacity}")
-        self._items: deque[T] = deque(maxlen=capacity)
-        self._lock = threading.Lock()
-        self._dropped = 0
-        self._received = 0
-
-    def put(self, item: T) -> None:
-        """Append ``item``; if the queue is full the oldest item is dropped (and counted)."""
-        with self._lock:
-            if len(self._items) == self._items.maxlen:
-                self._dropped += 1
-            self._items.append(item)  # a full deque with maxlen drops from the left by itself
-            self._received += 1
-
-    def drain(self) -> list[T]:
-        """Every item queued, oldest first, leaving the queue empty."""
-        with self._lock:
-            items = list(self._items)
-            self._items.clear()
-        return items
-
-    @property
-    def dropped(self) -> int:
-        """Items dropped since the queue was made."""
-        return self._dropped
-
-    @property
-    def received(self) -> int:
-        """Items put since the queue was made (dropped ones included)."""
-        return self._received
 
 
 class LoggerConfig(BaseModel):
@@ -409,65 +157,6 @@ class _Counts:
         return self.tag + self.event + self.alive
 
 
-class _RotatingCsv:
-    """The CSV file being written, its header, its size, and the switch to the next part."""
-
-    def __init__(self, out: Path, max_bytes: int | None) -> None:
-        """Open the first part, truncating it, and write the header."""
-        self._out = out
-        self._max_bytes = max_bytes
-        self._index = 0
-        self.parts: list[Path] = []
-        self._open()
-
-    def _open(self) -> None:
-        """Open part ``_index`` and write its header."""
-        path = part_path(self._out, self._index)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = path.open("wb")
-        self._size = 0
-        self.parts.append(path)
-        self._write_line(LOG_COLUMNS)
-        self._file.flush()  # a log file is never seen without its header
-
-    def _write_line(self, fields: Sequence[str]) -> int:
-        """Write one CSV line; its size in bytes."""
-        data = _csv_line(fields).encode("utf-8")
-        self._file.write(data)
-        self._size += len(data)
-        return len(data)
-
-    def write_lines(self, lines: Iterable[str]) -> bool:
-        """Write CSV lines, switching to a new part whenever the current one passes max_bytes; True if it did.
-
-        The lines go to the file in one write per part, not one per line.
-        """
-        rotated = False
-        pending: list[bytes] = []
-        for line in lines:
-            data = line.encode("utf-8")
-            pending.append(data)
-            self._size += len(data)
-            if self._max_bytes is not None and self._size > self._max_bytes:
-                self._file.write(b"".join(pending))
-                pending.clear()
-                self._file.close()
-                self._index += 1
-                self._open()
-                rotated = True
-        self._file.write(b"".join(pending))
-        return rotated
-
-    def flush(self) -> None:
-        """Hand everything written to the operating system."""
-        self._file.flush()
-
-    def close(self) -> None:
-        """Flush and close the current part."""
-        self._file.flush()
-        self._file.close()
-
-
 class TagLogger:
     """Subscribes to the bench's tags (and events, liveliness) on an open session and writes the CSV log."""
 
@@ -504,7 +193,7 @@ class TagLogger:
             return
         self._started = True
         self._started_at = self._clock()
-        self._csv = _RotatingCsv(self.config.out, self.config.max_bytes)
+        self._csv = RotatingCsv(self.config.out, self.config.max_bytes)
         self._counts.files = self._csv.parts
         self._write_meta()
         self._threads = [

@@ -11,7 +11,8 @@ Modules (import from them; the names below are re-exported for convenience):
 - ``protocol.errors``: ProtocolError and its tree.
 """
 
-from protocol.catalogue import Catalogue, TagDescriptor, check_write, default_catalogue
+from protocol.catalogue import Catalogue, TagDescriptor, check_write
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, WriteReply, WriteRequest, decode, encode
 from protocol.errors import DecodeError, EncodeError, ProtocolError
 from protocol.status import StatusCode

@@ -46,7 +46,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Final
 
-from protocol.catalogue import ACCESS_WRITERS, Catalogue, default_catalogue
+from protocol.catalogue import ACCESS_WRITERS, Catalogue
+from protocol.tag_table import default_catalogue
 from protocol.errors import ZenohConfigError
 from protocol.keys import KEY_ROOT
 

@@ -90,7 +90,8 @@ import zenoh
 from pydantic import Field, ValidationError
 
 from runtime.errors import UserError, describe_validation_error
-from protocol.catalogue import Catalogue, default_catalogue, encode_browse
+from protocol.catalogue import Catalogue, encode_browse
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, encode, encode_write_reply
 from protocol.errors import ProtocolError
 from protocol.frame import encode_frame

@@ -12,7 +12,7 @@ from hypothesis.extra.numpy import arrays
 from client_plant import kernel
 from client_plant._kernel_fields import FIELD_SIZE, field_values
 from client_plant._runner_io import FieldMap
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 
 CATALOGUE = default_catalogue()
 

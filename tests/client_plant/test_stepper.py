@@ -13,7 +13,7 @@ from client_plant.plant import PlantInputs, PlantParams
 from client_plant.runner import rest_state
 from client_plant.stepper import MODELS, CompiledStepper, ReferenceStepper, make_stepper
 from offline.shipfile import load_ship
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 
 SHIPS = Path(__file__).resolve().parents[2] / "ships"
 

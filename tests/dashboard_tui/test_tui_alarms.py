@@ -14,7 +14,7 @@ from dashboard_tui.alarms import (
     event_from_presence,
     event_from_server,
 )
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode
 

@@ -20,7 +20,7 @@ from dashboard_tui.state import EVERY_SAMPLE_PATHS
 from dashboard_tui.taglog import LoggerConfig, TagLogger
 from dashboard_tui.telegraph import nearest_step
 from dashboard_tui.widgets import EventList, HeaderBar, TagTable
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, decode, decode_write_reply, encode_write_request
 from protocol.keys import tag_key, write_key
 from protocol.status import StatusCode, is_bad

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from dashboard_tui.convert import convert_to_wide, run_convert_command, wide_cell
-from dashboard_tui.taglog import LOG_COLUMNS, LogRecord, format_record, meta_path
+from dashboard_tui.log_format import LOG_COLUMNS, LogRecord, format_record, meta_path
 from runtime.errors import UserError
 from protocol.datavalue import DataValue, Scalar, encode
 from protocol.status import StatusCode

@@ -14,7 +14,7 @@ from dashboard_tui.panel import OperatorPanel
 from dashboard_tui.screens import ConfirmCrashStop, TuningScreen
 from dashboard_tui.source import Batch, TagSample, WriteOutcome
 from dashboard_tui.widgets import EventList, HeaderBar, TagTable, TelegraphView
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode
 

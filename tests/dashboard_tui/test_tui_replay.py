@@ -10,8 +10,8 @@ import pytest
 
 from dashboard_tui.replay import LogReplay, iter_log_lines, row_to_item
 from dashboard_tui.source import EventSample, PresenceChange, TagSample
-from dashboard_tui.taglog import LOG_COLUMNS, LogRecord, format_record, meta_path, parse_row
-from protocol.catalogue import default_catalogue
+from dashboard_tui.log_format import LOG_COLUMNS, LogRecord, format_record, meta_path, parse_row
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, encode
 from protocol.status import StatusCode
 

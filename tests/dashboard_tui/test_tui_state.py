@@ -6,7 +6,7 @@ from dashboard_tui.alarms import Level
 from dashboard_tui.source import Batch, EventSample, PresenceChange, TagSample, WriteOutcome
 from dashboard_tui.state import EVERY_SAMPLE_PATHS, PanelState, RateMeter
 from dashboard_tui.trends import CHARTS
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode
 

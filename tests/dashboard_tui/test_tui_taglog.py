@@ -16,12 +16,9 @@ import zenoh
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dashboard_tui.taglog import (
+from dashboard_tui.log_format import (
     LOG_COLUMNS,
-    DropOldestQueue,
-    LoggerConfig,
     LogRecord,
-    TagLogger,
     format_line,
     format_record,
     iso_utc,
@@ -30,7 +27,10 @@ from dashboard_tui.taglog import (
     parse_row,
     part_path,
 )
-from protocol.catalogue import default_catalogue, encode_browse
+from dashboard_tui.log_queue import DropOldestQueue
+from dashboard_tui.taglog import LoggerConfig, TagLogger
+from protocol.catalogue import encode_browse
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, encode
 from protocol.keys import browse_key, event_key, tag_key
 from protocol.status import StatusCode

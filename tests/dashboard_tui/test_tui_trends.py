@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from dashboard_tui.plot import BRAILLE_BASE, PlotLine, braille_cells, dot_spans, nice_range, render_plot
 from dashboard_tui.trends import CHARTS, TrendSeries, TrendSet, TrendWindow
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 
 
 def _reference_window(

@@ -1,112 +1,36 @@
-"""Fixtures and helpers of the HIL tests: free loopback ports, bench processes that never outlive a test, zenoh clients.
+"""Fixtures and helpers of the HIL tests: reads and writes of tags, bench processes that never outlive a test.
 
 Everything runs for real: ``python -m hil_bench.cli`` child processes and zenoh sessions on
-loopback, each test (module) on ports of its own so that tests can run in parallel. Waits
-poll a condition until a deadline; nothing sleeps for a fixed time.
+loopback, each test (module) on ports of its own so that tests can run in parallel. Ports,
+waits, processes and the running bench are ``tests/support.py``'s.
 """
 
 from __future__ import annotations
 
-import os
-import signal
-import socket
 import subprocess
-import sys
-import threading
-import time
-from collections.abc import Callable, Iterator
-from contextlib import ExitStack, contextmanager
-from dataclasses import dataclass
+from collections.abc import Iterator
+from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
 import zenoh
+from support import (
+    CLI,
+    DEADLINE_S,
+    alive,
+    bench_process,
+    children_of,
+    free_endpoint,
+    operator_session,
+    processes_of_bench,
+    running_bench,
+    stop_process,
+    wait_for_server,
+    wait_until,
+)
 
 from protocol.datavalue import DataValue, WriteReply, decode, decode_write_reply, encode_write_request
-from protocol.keys import browse_key, tag_key, write_key
-from protocol.session import make_config, open_session
-
-DEADLINE_S = 10.0  # generous: a shared 2-core machine; the waits normally end in milliseconds
-CLI = (sys.executable, "-m", "hil_bench.cli")
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def free_endpoint() -> str:
-    """A loopback zenoh endpoint on a free port."""
-    return f"tcp/127.0.0.1:{free_port()}"
-
-
-def wait_until(predicate: Callable[[], bool], timeout: float = DEADLINE_S, poll: float = 0.01) -> bool:
-    """Poll ``predicate`` until it holds (True) or ``timeout`` (s) passes (False)."""
-    deadline = time.monotonic() + timeout
-    pause = threading.Event()
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        pause.wait(poll)
-    return True
-
-
-@contextmanager
-def bench_process(args: list[str], log: Path) -> Iterator[subprocess.Popen[bytes]]:
-    """A ``hil-bench`` child process (stderr to ``log``), stopped by PID and waited for on exit."""
-    with log.open("wb") as err:
-        child = subprocess.Popen([*CLI, *args], stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
-        try:
-            yield child
-        finally:
-            stop_process(child)
-
-
-def stop_process(child: subprocess.Popen[bytes], grace: float = 5.0) -> None:
-    """SIGTERM, then SIGKILL after ``grace`` seconds; always waited for."""
-    if child.poll() is None:
-        child.send_signal(signal.SIGTERM)
-        try:
-            child.wait(grace)
-        except subprocess.TimeoutExpired:
-            child.kill()
-    child.wait()
-
-
-def alive(pid: int) -> bool:
-    """True if a process with this PID exists (and is not a zombie)."""
-    try:
-        with open(f"/proc/{pid}/stat") as stat:
-            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
-def children_of(pid: int) -> list[int]:
-    """The PIDs of the direct children of ``pid`` (Linux /proc)."""
-    found: list[int] = []
-    for task in os.listdir(f"/proc/{pid}/task"):
-        with open(f"/proc/{pid}/task/{task}/children") as f:
-            found += [int(c) for c in f.read().split()]
-    return found
-
-
-@contextmanager
-def operator_session(endpoint: str) -> Iterator[zenoh.Session]:
-    """A client session connected to ``endpoint``, closed on exit."""
-    with open_session(make_config("operator", listen=(), connect=(endpoint,))) as session:
-        yield session
-
-
-def wait_for_server(session: zenoh.Session, bench: str, timeout: float = DEADLINE_S) -> bool:
-    """True once the tag server's browse queryable is visible from ``session``."""
-    querier = session.declare_querier(browse_key(bench=bench))
-    try:
-        return wait_until(lambda: bool(querier.matching_status.matching), timeout)
-    finally:
-        querier.undeclare()
+from protocol.keys import tag_key, write_key
 
 
 def read(session: zenoh.Session, bench: str, path: str) -> DataValue:
@@ -174,44 +98,6 @@ def spawn(tmp_path: Path) -> Iterator[Spawner]:
         yield Spawner(stack, tmp_path)
 
 
-@dataclass(frozen=True)
-class RunningBench:
-    """A bench started for a test module: its endpoint, bench id and processes."""
-
-    endpoint: str
-    bench: str
-    controller: subprocess.Popen[bytes]
-    plant: subprocess.Popen[bytes] | None
-
-
-@contextmanager
-def running_bench(
-    logs: Path,
-    *,
-    with_plant: bool,
-    time_scale: float = 1.0,
-    plant_step: float | None = None,
-    cycle: float | None = None,
-    model: str | None = None,
-) -> Iterator[RunningBench]:
-    """A controller (and a plant), both of model ``model`` if given, on a free port, reachable when entered, stopped on exit."""
-    endpoint, bench = free_endpoint(), f"t{free_port()}"
-    scale = ("--time-scale", repr(time_scale))
-    with ExitStack() as stack:
-        cycle_args = ("--cycle", repr(cycle)) if cycle is not None else ()
-        model_args = ("--model", model) if model is not None else ()
-        args = ["controller", "--listen", endpoint, "--bench", bench, *scale, *cycle_args, *model_args]
-        controller = stack.enter_context(bench_process(args, logs / "controller.log"))
-        plant = None
-        if with_plant:
-            step = ("--step", repr(plant_step)) if plant_step is not None else ()
-            args = ["plant", "--connect", endpoint, "--bench", bench, *scale, *step, *model_args]
-            plant = stack.enter_context(bench_process(args, logs / "plant.log"))
-        with operator_session(endpoint) as session:
-            assert wait_for_server(session, bench), (logs / "controller.log").read_text()
-        yield RunningBench(endpoint, bench, controller, plant)
-
-
 class Hil:
     """The helpers above, for test modules (with importlib import mode, conftest is not importable)."""
 
@@ -222,6 +108,7 @@ class Hil:
     stop_process = staticmethod(stop_process)
     alive = staticmethod(alive)
     children_of = staticmethod(children_of)
+    processes_of_bench = staticmethod(processes_of_bench)
     operator_session = staticmethod(operator_session)
     wait_for_server = staticmethod(wait_for_server)
     read = staticmethod(read)

@@ -15,7 +15,7 @@ import zenoh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import decode, decode_write_reply, encode_write_request
 from protocol.keys import browse_key, tag_key, write_key, writes_key
 from protocol.status import StatusCode

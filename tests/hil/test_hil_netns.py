@@ -20,6 +20,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import pytest
+from support import stop_process, wait_until
 
 CLI = (sys.executable, "-m", "hil_bench.cli")
 PROBE = Path(__file__).with_name("netns_probe.py")
@@ -106,17 +107,7 @@ def _process(command: list[str], log: Path) -> Iterator[subprocess.Popen[bytes]]
         try:
             yield child
         finally:
-            _stop(child)
-
-
-def _stop(child: subprocess.Popen[bytes]) -> None:
-    if child.poll() is None:
-        child.terminate()
-        try:
-            child.wait(10)
-        except subprocess.TimeoutExpired:
-            child.kill()
-    child.wait()
+            stop_process(child)
 
 
 @pytest.fixture
@@ -133,15 +124,6 @@ def _write_until_good(hosts: Hosts, ns: str, *args: str) -> str:
         if result.returncode == 0 or time.monotonic() > deadline:
             return result.stdout + result.stderr
         assert result.returncode == 3, result.stdout + result.stderr  # unreachable yet: retry
-
-
-def _until(predicate) -> bool:  # type: ignore[no-untyped-def]
-    """Poll ``predicate`` (each call a command on a host) until it holds or the deadline passes."""
-    deadline = time.monotonic() + DEADLINE_S
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-    return False
 
 
 def _speed_reaches(hosts: Hosts, ns: str, knots: float, *args: str) -> float:
@@ -199,20 +181,20 @@ def test_controller_on_one_host_commands_a_plant_and_a_logger_on_another(
     plant.kill()
     plant.wait()
     alive = lambda: hosts.run(field, "read", "diag/ctrl/plant_alive", *net).stdout.split()[1:2]  # noqa: E731
-    assert _until(lambda: alive() == ["False"]), hosts.log("ctl")
+    assert wait_until(lambda: alive() == ["False"], DEADLINE_S), hosts.log("ctl")
     plant = hosts.start(field, "plant", *net, "--time-scale", "2")
-    assert _until(lambda: alive() == ["True"]), hosts.log("fld")
+    assert wait_until(lambda: alive() == ["True"], DEADLINE_S), hosts.log("fld")
     # a crash stop is ordered, and the controller's host loses its controller and starts it again
     assert _write_until_good(hosts, field, "op/lever", "-100", *net).startswith("Good")
     controller.kill()
     controller.wait()
     hosts.start(control, *controller_args)
-    assert _until(lambda: alive() == ["True"]), hosts.log("ctl")
+    assert wait_until(lambda: alive() == ["True"], DEADLINE_S), hosts.log("ctl")
     lever = hosts.run(field, "read", "op/lever", *net).stdout.split()
     assert lever[1] == "-100.0", lever  # the retained order, not a lever at 0
     assert plant.poll() is None and logger.poll() is None  # the other host ran on throughout
 
-    _stop(logger)
+    stop_process(logger)
     with log.open(newline="") as f:
         keys = {row["key"].removeprefix(f"hil/{BENCH}/tag/") for row in csv.DictReader(f) if row["key"]}
     assert {"ctrl/port/engine_signal", "field/port/shaft_speed", "op/lever"} <= keys, sorted(keys)[:10]

@@ -9,7 +9,8 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
-from protocol.catalogue import decode_browse, default_catalogue
+from protocol.catalogue import decode_browse
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import decode, decode_write_reply, encode_write_request
 from protocol.frame import decode_frame
 from protocol.keys import alive_key, browse_key, event_key, frame_key, tag_key, tag_path_from_key, tag_pattern, write_key

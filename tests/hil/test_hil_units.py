@@ -17,7 +17,7 @@ from client_plant.plant import PlantParams, step
 from client_plant.runner import load_plant_config, rest_state
 from hil_bench.bench import format_table, parse_value
 from runtime.errors import UserError
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, decode, encode_write_request
 from protocol.frame import encode_write_batch
 from protocol.roles import decode_identity, encode_identity

@@ -27,8 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+from support import processes_of_bench
 
-from dashboard_tui.taglog import LOG_COLUMNS, meta_path
+from dashboard_tui.log_format import LOG_COLUMNS, meta_path
 from runtime.signals import PARENT_ENV
 
 # Make the inherited terminal the controlling one (the child is a session leader), then exec.
@@ -88,30 +89,8 @@ def terminal(hil, args: list[str], cwd: Path, bench: str) -> Iterator[Terminal]:
         hil.stop_process(up)
         term.close()
         reader.join(timeout=5.0)
-        for pid in _bench_processes(bench):  # never left behind, even by a failing test
+        for pid in processes_of_bench(bench):  # never left behind, even by a failing test
             os.kill(pid, signal.SIGKILL)
-
-
-def _bench_processes(bench: str) -> list[int]:
-    """The live processes whose command line names ``--bench bench`` (up, its roles, its panel or logger)."""
-    found = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit() or int(entry) == os.getpid():
-            continue
-        try:
-            words = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if any(a == b"--bench" and b == bench.encode() for a, b in zip(words, words[1:])) and _alive(int(entry)):
-            found.append(int(entry))
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return False
 
 
 def _role_of(pid: int) -> str:
@@ -135,7 +114,7 @@ def _started(hil, term: Terminal, bench: str, log: Path, foreground: str) -> dic
         return log.exists() and f"hil/{bench}/tag/field/ship/speed".encode() in log.read_bytes()[-200_000:]
 
     assert hil.wait_until(running, timeout=60.0), term.screen[-2000:].decode(errors="replace")
-    roles = {_role_of(pid): pid for pid in _bench_processes(bench)}
+    roles = {_role_of(pid): pid for pid in processes_of_bench(bench)}
     assert set(roles) == {"up", "controller", "plant", foreground}, roles
     assert roles["up"] == term.up.pid
     return roles
@@ -177,8 +156,8 @@ def test_up_with_its_panel_leaves_no_process_of_its_bench_however_it_ends(
     with terminal(hil, args, tmp_path, bench) as term:
         roles = _started(hil, term, bench, log, "panel")
         _ends(term, roles, ending)
-        assert hil.wait_until(lambda: not _bench_processes(bench), timeout=20.0), [
-            _role_of(p) for p in _bench_processes(bench)
+        assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0), [
+            _role_of(p) for p in processes_of_bench(bench)
         ]
         returned = term.up.wait(timeout=10.0)
     if code is not None:
@@ -198,8 +177,8 @@ def test_up_without_a_panel_leaves_no_process_of_its_bench_however_it_ends(
     with terminal(hil, args, tmp_path, bench) as term:
         roles = _started(hil, term, bench, log, "log")
         _ends(term, roles, ending)
-        assert hil.wait_until(lambda: not _bench_processes(bench), timeout=20.0), [
-            _role_of(p) for p in _bench_processes(bench)
+        assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0), [
+            _role_of(p) for p in processes_of_bench(bench)
         ]
         returned = term.up.wait(timeout=10.0)
     if code is not None:

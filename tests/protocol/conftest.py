@@ -2,27 +2,20 @@
 
 from __future__ import annotations
 
-import socket
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack
 
 import pytest
+import support
 import zenoh
 
 from protocol.session import make_config, open_session
 
 
-def _free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago (bind to port 0, read, release)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 @pytest.fixture
 def free_port() -> int:
     """A free loopback port for this test, so that tests can run in parallel."""
-    return _free_port()
+    return support.free_port()
 
 
 @pytest.fixture

@@ -20,9 +20,9 @@ from protocol.catalogue import (
     checked_write,
     coerce_value,
     decode_browse,
-    default_catalogue,
     encode_browse,
 )
+from protocol.tag_table import default_catalogue
 from protocol.errors import CatalogueError, DecodeError, KeyLayoutError, UnknownTagError
 from protocol.roles import ROLES
 from protocol.status import StatusCode

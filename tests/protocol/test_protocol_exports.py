@@ -18,6 +18,7 @@ PUBLIC_MODULES = [
     "protocol.roles",
     "protocol.session",
     "protocol.status",
+    "protocol.tag_table",
 ]
 
 

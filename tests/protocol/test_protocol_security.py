@@ -4,19 +4,20 @@ from __future__ import annotations
 
 import json
 import queue
-import socket
 import stat
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import ExitStack
 from pathlib import Path
 
 import pytest
+from support import free_port, wait_until
 import zenoh
 from cryptography import x509
 
-from protocol.catalogue import check_write, default_catalogue
+from protocol.catalogue import check_write
+from protocol.tag_table import default_catalogue
 from protocol.certs import make_certs
 from protocol.errors import ZenohConfigError
 from protocol.keys import alive_key, alive_pattern, frame_key, tag_key, tag_pattern, write_key, write_pattern, writes_key
@@ -25,22 +26,6 @@ from protocol.security import CERT_NAMES, access_control, secure_files
 from protocol.session import make_config, open_session
 
 DEADLINE_S = 5.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait_until(predicate: Callable[[], bool], timeout: float = DEADLINE_S) -> bool:
-    deadline = time.monotonic() + timeout
-    tick = threading.Event()
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        tick.wait(0.01)
-    return True
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +46,7 @@ class Mesh:
     """A secure controller on a free TLS port, and peers that dial it."""
 
     def __init__(self, stack: ExitStack, certs: Path) -> None:
-        self.endpoint = f"tls/127.0.0.1:{_free_port()}"
+        self.endpoint = f"tls/127.0.0.1:{free_port()}"
         self._stack = stack
         self._certs = certs
         self.controller = self.open("controller", listen=[self.endpoint], connect=[])
@@ -154,12 +139,12 @@ def test_access_control_gives_each_role_exactly_the_write_keys_the_catalogue_all
 def test_peers_with_certificates_of_the_bench_ca_link_and_are_known_by_their_common_name(mesh: Mesh) -> None:
     mesh.open("plant")
     mesh.open("operator")
-    assert _wait_until(lambda: mesh.linked("plant") and mesh.linked("panel"))
+    assert wait_until(lambda: mesh.linked("plant") and mesh.linked("panel"))
 
 
 def test_each_role_writes_only_what_its_certificate_allows(mesh: Mesh) -> None:
     panel, plant, logger = mesh.open("operator"), mesh.open("plant"), mesh.open("logger")
-    assert _wait_until(lambda: all(mesh.linked(name) for name in ("panel", "plant", "logger")))
+    assert wait_until(lambda: all(mesh.linked(name) for name in ("panel", "plant", "logger")))
     lever, speed = write_key("op/lever"), write_key("field/ship/speed")
     panel.put(speed, b"panel writes field")
     plant.put(write_key("ctrl/logic"), b"plant writes ctrl")
@@ -168,7 +153,7 @@ def test_each_role_writes_only_what_its_certificate_allows(mesh: Mesh) -> None:
     plant.put(speed, b"plant writes field")
     # a reply to the logger's read comes after its put has been judged (one link, in order)
     assert [r.ok is not None for r in logger.get(tag_key("ctrl/logic"), timeout=DEADLINE_S)] == [True]
-    assert _wait_until(lambda: mesh.writes.qsize() >= 2)
+    assert wait_until(lambda: mesh.writes.qsize() >= 2)
     got = sorted(_drain(mesh.writes))
     assert got == sorted([(lever, b"panel writes op"), (speed, b"plant writes field")])
 
@@ -177,7 +162,7 @@ def test_only_the_plant_may_put_a_write_batch(mesh: Mesh) -> None:
     batches: queue.Queue[bytes] = queue.Queue()
     mesh._stack.callback(mesh.controller.declare_subscriber(writes_key(), lambda s: batches.put(s.payload.to_bytes())).undeclare)
     panel, plant, logger = mesh.open("operator"), mesh.open("plant"), mesh.open("logger")
-    assert _wait_until(lambda: all(mesh.linked(name) for name in ("panel", "plant", "logger")))
+    assert wait_until(lambda: all(mesh.linked(name) for name in ("panel", "plant", "logger")))
     panel.put(writes_key(), b"panel batch")
     logger.put(writes_key(), b"logger batch")
     plant.put(writes_key(), b"plant batch")
@@ -190,7 +175,7 @@ def test_only_the_plant_may_put_a_write_batch(mesh: Mesh) -> None:
 def test_a_panel_acknowledged_write_to_field_gets_no_reply_while_one_to_op_is_answered(mesh: Mesh) -> None:
     mesh._stack.callback(mesh.controller.declare_queryable(write_pattern("**"), _answer, complete=True).undeclare)
     panel = mesh.open("operator")
-    assert _wait_until(lambda: mesh.linked("panel"))
+    assert wait_until(lambda: mesh.linked("panel"))
     lever = [r.ok for r in panel.get(write_key("op/lever"), payload=b"{}", timeout=2.0)]
     speed = [r.ok for r in panel.get(write_key("field/ship/speed"), payload=b"{}", timeout=2.0)]
     assert [s.payload.to_bytes() for s in lever if s is not None] == [b"answered"]
@@ -205,10 +190,10 @@ def test_the_plant_ignores_a_command_forged_by_a_panel_and_takes_the_controller_
     sub = plant.declare_subscriber(key, lambda s: inbox.put(s.payload.to_bytes()))
     try:
         # the panel's put would reach the plant over their direct link, where the plant's ACL drops it
-        assert _wait_until(lambda: any(link.auth_identifier == "panel" for link in plant.info.links()))
+        assert wait_until(lambda: any(link.auth_identifier == "panel" for link in plant.info.links()))
         publisher = mesh.controller.declare_publisher(key)
         forger = panel.declare_publisher(key)
-        assert _wait_until(lambda: publisher.matching_status.matching and forger.matching_status.matching)
+        assert wait_until(lambda: publisher.matching_status.matching and forger.matching_status.matching)
         for n in range(3):
             forger.put(b"forged")
             publisher.put(f"real {n}".encode())
@@ -225,7 +210,7 @@ def test_a_panel_cannot_pose_as_the_controller_through_its_liveliness_token(mesh
     listener = mesh.controller.liveliness().declare_subscriber(alive_pattern(), lambda s: seen.put(str(s.key_expr)))
     try:
         panel = mesh.open("operator")
-        assert _wait_until(lambda: mesh.linked("panel"))
+        assert wait_until(lambda: mesh.linked("panel"))
         # declared in this order on one link: the forged token would come first
         forged = panel.liveliness().declare_token(alive_key("controller"))
         own = panel.liveliness().declare_token(alive_key("operator"))
@@ -267,7 +252,7 @@ def _controller_reaches_a_plant_but_not(mesh: Mesh, inbox: queue.Queue[bytes]) -
     got: queue.Queue[bytes] = queue.Queue()
     sub = friend.declare_subscriber(tag_pattern("**"), lambda s: got.put(s.payload.to_bytes()))
     try:
-        assert _wait_until(lambda: mesh.linked("plant"))
+        assert wait_until(lambda: mesh.linked("plant"))
         deadline = time.monotonic() + DEADLINE_S
         while got.qsize() < 20 and time.monotonic() < deadline:  # half a second of publications
             mesh.controller.put(tag_key("ctrl/logic"), b"secret")

@@ -9,15 +9,16 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from support import wait_until
 import zenoh
 
-from protocol.catalogue import check_write, default_catalogue
+from protocol.catalogue import check_write
+from protocol.tag_table import default_catalogue
 from protocol.datavalue import (
     JSON_ENCODING,
     decode_write_reply,
@@ -44,17 +45,6 @@ ZENOH_DEFAULT_LEASE_S = 10.0  # zenoh's own link lease (DEFAULT_CONFIG.json5, tr
 
 def _setting(config: zenoh.Config, key: str) -> object:
     return json.loads(config.get_json(key))
-
-
-def _wait_until(predicate: Callable[[], bool], timeout: float = DEADLINE_S) -> bool:
-    """Poll ``predicate`` until it holds or the deadline passes (no fixed sleep)."""
-    deadline = time.monotonic() + timeout
-    tick = threading.Event()  # never set: wait() is a bounded pause between polls
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        tick.wait(0.01)
-    return True
 
 
 def _key_collector(inbox: queue.Queue[str]) -> Callable[[zenoh.Sample], None]:
@@ -261,7 +251,7 @@ def test_a_peer_listening_on_port_zero_is_reached_directly_through_gossip(
     plant = open_peer("plant", connect=[controller_endpoint])
     panel = open_peer("operator", connect=[controller_endpoint])
     # The panel only ever dialled the controller: a link to the plant came from gossip.
-    assert _wait_until(lambda: str(plant.zid()) in {str(link.zid) for link in panel.info.links()})
+    assert wait_until(lambda: str(plant.zid()) in {str(link.zid) for link in panel.info.links()})
     plant_ports = {link.src.rsplit(":", 1)[1] for link in plant.info.links()}
     assert "0" not in plant_ports
 
@@ -337,7 +327,7 @@ def test_acknowledged_write_round_trips_identity_value_and_status(
     # Declarations propagate asynchronously: wait until the plant knows of the queryable.
     probe = plant.declare_querier(write_key("op/lever", bench="ack"))
     # The stub types matching_status as bool; it is a MatchingStatus object (ZENOH_NOTES.md).
-    assert _wait_until(lambda: probe.matching_status.matching)  # type: ignore[attr-defined]
+    assert wait_until(lambda: probe.matching_status.matching)  # type: ignore[attr-defined]
 
     def write(path: str, payload: bytes, attachment: bytes | None) -> tuple[StatusCode, str]:
         for reply in plant.get(

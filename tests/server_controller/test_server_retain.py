@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from protocol.catalogue import default_catalogue
+from protocol.tag_table import default_catalogue
 from server_controller._server_retain import load_retained, save_retained
 
 CATALOGUE = default_catalogue()

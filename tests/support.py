@@ -1,0 +1,181 @@
+"""What the tests of every package share: free loopback ports, waits with a deadline, bench processes by PID.
+
+Importable from any test module (pytest puts ``tests/`` on the path: ``pythonpath`` in
+pyproject.toml); the packages' conftest files hand these out through their fixtures. Every
+bench process is a ``python -m hil_bench.cli`` child, stopped by PID (SIGTERM, then SIGKILL)
+and waited for; waits poll a condition until a deadline, nothing sleeps for a fixed time.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+from protocol.keys import browse_key
+from protocol.session import make_config, open_session
+
+__all__ = [
+    "CLI",
+    "DEADLINE_S",
+    "RunningBench",
+    "alive",
+    "bench_process",
+    "children_of",
+    "free_endpoint",
+    "free_port",
+    "operator_session",
+    "processes_of_bench",
+    "running_bench",
+    "stop_process",
+    "wait_for_server",
+    "wait_until",
+]
+
+DEADLINE_S = 10.0  # generous: a shared 2-core machine; the waits normally end in milliseconds
+CLI = (sys.executable, "-m", "hil_bench.cli")
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago (bind to port 0, read, release)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def free_endpoint() -> str:
+    """A loopback zenoh endpoint on a free port."""
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float = DEADLINE_S, poll: float = 0.01) -> bool:
+    """Poll ``predicate`` until it holds (True) or ``timeout`` (s) passes (False)."""
+    deadline = time.monotonic() + timeout
+    pause = threading.Event()  # never set: a bounded pause between polls
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        pause.wait(poll)
+    return True
+
+
+def stop_process(child: subprocess.Popen, sig: int = signal.SIGTERM, grace: float = 10.0) -> int:
+    """Signal the child by PID, SIGKILL after ``grace`` seconds; always waited for. Its exit code."""
+    if child.poll() is None:
+        child.send_signal(sig)
+        try:
+            child.wait(grace)
+        except subprocess.TimeoutExpired:
+            child.kill()
+    return child.wait()
+
+
+@contextmanager
+def bench_process(args: list[str], log: Path) -> Iterator[subprocess.Popen[bytes]]:
+    """A ``hil-bench ARGS`` child process (stderr to ``log``), stopped by PID and waited for on exit."""
+    with log.open("wb") as err:
+        child = subprocess.Popen([*CLI, *args], stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        try:
+            yield child
+        finally:
+            stop_process(child)
+
+
+def alive(pid: int) -> bool:
+    """True if a process with this PID exists and is not a zombie (Linux /proc)."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def children_of(pid: int) -> list[int]:
+    """The PIDs of the direct children of ``pid`` (Linux /proc)."""
+    found: list[int] = []
+    for task in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{task}/children") as f:
+            found += [int(c) for c in f.read().split()]
+    return found
+
+
+def processes_of_bench(bench: str) -> list[int]:
+    """The live processes (this one aside) whose command line names ``--bench bench``."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            words = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        named = any(a == b"--bench" and b == bench.encode() for a, b in zip(words, words[1:]))
+        if named and alive(int(entry)):
+            found.append(int(entry))
+    return found
+
+
+@contextmanager
+def operator_session(endpoint: str) -> Iterator[zenoh.Session]:
+    """A client session connected to ``endpoint``, closed on exit."""
+    with open_session(make_config("operator", listen=(), connect=(endpoint,))) as session:
+        yield session
+
+
+def wait_for_server(session: zenoh.Session, bench: str, timeout: float = DEADLINE_S) -> bool:
+    """True once the tag server's browse queryable is visible from ``session``."""
+    querier = session.declare_querier(browse_key(bench=bench))
+    try:
+        return wait_until(lambda: bool(querier.matching_status.matching), timeout)
+    finally:
+        querier.undeclare()
+
+
+@dataclass(frozen=True)
+class RunningBench:
+    """A bench started for a test module: its endpoint, bench id, processes and the directory of their logs."""
+
+    endpoint: str
+    bench: str
+    controller: subprocess.Popen[bytes]
+    plant: subprocess.Popen[bytes] | None
+    logs: Path
+
+
+@contextmanager
+def running_bench(
+    logs: Path,
+    *,
+    with_plant: bool,
+    time_scale: float = 1.0,
+    plant_step: float | None = None,
+    cycle: float | None = None,
+    model: str | None = None,
+    timeout: float = DEADLINE_S,
+) -> Iterator[RunningBench]:
+    """A controller (and a plant), both of model ``model`` if given, on a free port, reachable when entered, stopped on exit."""
+    endpoint, bench = free_endpoint(), f"t{free_port()}"
+    scale = ("--time-scale", repr(time_scale))
+    with ExitStack() as stack:
+        cycle_args = ("--cycle", repr(cycle)) if cycle is not None else ()
+        model_args = ("--model", model) if model is not None else ()
+        args = ["controller", "--listen", endpoint, "--bench", bench, *scale, *cycle_args, *model_args]
+        controller = stack.enter_context(bench_process(args, logs / "controller.log"))
+        plant = None
+        if with_plant:
+            step = ("--step", repr(plant_step)) if plant_step is not None else ()
+            args = ["plant", "--connect", endpoint, "--bench", bench, *scale, *step, *model_args]
+            plant = stack.enter_context(bench_process(args, logs / "plant.log"))
+        with operator_session(endpoint) as session:
+            assert wait_for_server(session, bench, timeout), (logs / "controller.log").read_text()
+        yield RunningBench(endpoint, bench, controller, plant, logs)
