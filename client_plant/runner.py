@@ -13,7 +13,8 @@ h, so the plant runs K times faster than the wall clock):
 2. steps the plant once: the compiled kernel (``client_plant.stepper``, ``model``
    "compiled", some 10 us) or the numpy reference ``client_plant.plant.step`` ("numpy",
    about 0.6 ms); the kernel is loaded or compiled before the session opens;
-3. writes every field/* tag, diag/plant/sim_time_s and diag/plant/step_count in one write
+3. writes every field/* tag, diag/plant/sim_time_s, diag/plant/step_count and
+   diag/plant/command_seq (the controller cycle whose commands the step held) in one write
    batch (protocol.frame), a ``put`` on ``hil/<bench>/writes`` carrying the plant's identity
    attachment (``{"role": "plant", ...}``) and one zenoh timestamp per step (the server takes
    it as the values' source time); every ``DIAG_EVERY`` steps the batch also holds the other
@@ -56,7 +57,7 @@ from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle
 from client_plant.faults import FaultInjector
 from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
-from protocol.status import StatusCode
+from protocol.status import StatusCode, is_bad
 from runtime.watchdog import Watchdog, alarm_event
 from client_plant.config import PlantConfig
 from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state
@@ -94,7 +95,7 @@ _COMPILE_S: Final = 15  # the plant's kernels on a cold cache, measured on the p
 DIAG_EVERY: Final = 10
 _UINT32_MAX: Final = 2**32 - 1
 PLANT_ALARM_EVENT: Final = "plant/alarm"  # hil/<bench>/event/plant/alarm, the plant's alarms
-_TIME_PATHS: Final = ("diag/plant/sim_time_s", "diag/plant/step_count")
+_TIME_PATHS: Final = ("diag/plant/sim_time_s", "diag/plant/step_count", "diag/plant/command_seq")
 _STAT_PATHS: Final = (
     "diag/plant/overruns",
     "diag/plant/jitter_p50_ms",
@@ -194,6 +195,7 @@ class PlantRunner:
         self._declare()
         self._controller_present = False
         self._last_command: float | None = None  # monotonic time of the newest command frame
+        self._command_seq = 0  # the controller cycle (its ctrl/* seq) whose commands the plant holds
         self._faults = FaultInjector(self._fields.paths)
         self._values: list[bool | int | float | str] = []  # the last step's field values, before the faults
         self._watchdog = Watchdog(config.command_timeout_s, max(config.command_lost_s, config.command_timeout_s))
@@ -299,10 +301,16 @@ class PlantRunner:
             received += _decoded("op/rudder", sample.payload)
         for path, dv in received:
             for due_path, due in self._faults.commands(now, path, dv):
-                inputs = apply_command(inputs, due_path, due)
+                inputs = self._applied(inputs, due_path, due)
         for due_path, due in self._faults.due_commands(now):  # delayed ones now due
-            inputs = apply_command(inputs, due_path, due)  # type: ignore[arg-type]
+            inputs = self._applied(inputs, due_path, due)  # type: ignore[arg-type]
         return inputs
+
+    def _applied(self, inputs: PlantInputs, path: str, dv: DataValue) -> PlantInputs:
+        """``inputs`` with one command applied; a good ctrl/* one's cycle noted as the one held."""
+        if path.startswith("ctrl/") and not is_bad(dv.status):
+            self._command_seq = dv.seq
+        return apply_command(inputs, path, dv)
 
     def _serve_faults(self) -> None:
         """Answer the fault requests waiting (protocol.faults); announce each change as an event."""
@@ -356,7 +364,7 @@ class PlantRunner:
                 [(paths[w.index], w.value, w.status) for w in batch if _json_number(w.value)]
                 for batch in self._faults.outputs(time.monotonic(), values)
             ]
-        timing = (min(sim_time, 1.0e7), min(index + 1, _UINT32_MAX))
+        timing = (min(sim_time, 1.0e7), min(index + 1, _UINT32_MAX), min(self._command_seq, _UINT32_MAX))
         own: list[_Write] = [(p, v, None) for p, v in zip(_TIME_PATHS, timing)]
         if index % DIAG_EVERY == 0:
             own += [(p, v, None) for p, v in zip(_STAT_PATHS, self._statistics())]

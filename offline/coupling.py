@@ -40,6 +40,7 @@ __all__ = [
     "Controller",
     "CoupledSystem",
     "CouplingError",
+    "CycleSchedule",
     "Recorder",
     "RunTiming",
     "StopCriterion",
@@ -145,6 +146,45 @@ class BridgeProgram:
         return max(int(np.searchsorted(self.times_s, time_s + 1e-12, side="right")) - 1, 0)
 
 
+@dataclass(frozen=True)
+class CycleSchedule:
+    """When each controller cycle of a run happened, counted in plant steps: what ``replay`` reproduces.
+
+    Cycle k measured the plant at the start of step ``sample_step[k]`` (the outputs at the start
+    of that step) with the lever at ``lever_pct[k]`` (%), and its commands were held from step
+    ``apply_step[k]`` on. The offline coupling's own schedule is ``sample_step = apply_step =
+    k m``; a real-time run's is what its logs say: cycles late or early against the plant,
+    commands taking effect a step or more after their sample, a cycle skipped.
+    """
+
+    sample_step: npt.NDArray[np.int64]
+    apply_step: npt.NDArray[np.int64]
+    lever_pct: FloatArray
+
+    def __post_init__(self) -> None:
+        """Refuse a schedule that is not causal and in order.
+
+        Raises:
+            CouplingError: arrays of different lengths, a step before 0, steps going back, or
+                commands applied before their sample.
+        """
+        k = len(self.sample_step)
+        if len(self.apply_step) != k or len(self.lever_pct) != k:
+            raise CouplingError("a cycle schedule needs one sample step, apply step and lever per cycle")
+        if k and (self.sample_step[0] < 0 or np.any(np.diff(self.sample_step) < 0) or np.any(np.diff(self.apply_step) < 0)):
+            raise CouplingError("the cycles of a schedule must be in order, from step 0 on")
+        if np.any(self.apply_step < self.sample_step):
+            raise CouplingError("a cycle's commands cannot act before its sample")
+
+    @classmethod
+    def regular(cls, cycles: int, substeps: int, lever_pct: npt.ArrayLike) -> CycleSchedule:
+        """The offline coupling's schedule: cycle k samples and commands at step k m (``lever_pct`` (%) per cycle)."""
+        steps = np.arange(cycles, dtype=np.int64) * substeps
+        return cls(steps, steps.copy(), np.broadcast_to(np.asarray(lever_pct, dtype=np.float64), (cycles,)).copy())
+
+
+
+
 class CoupledSystem:
     """The controller and the plant of B ships, advanced one controller cycle at a time.
 
@@ -196,11 +236,7 @@ class CoupledSystem:
         """
         meas = measure(self._state, self.params)
         ctrl = self.controller.step(self.controller.cycle_time, lever_pct, mode, meas)
-        commands = P.PlantInputs(
-            engine_signal=np.asarray(ctrl.engine_signal, dtype=np.float64),
-            pitch_command=np.asarray(ctrl.pitch_command, dtype=np.float64),
-            rudder_order=np.asarray(rudder_rad, dtype=np.float64),
-        )
+        commands = _held(ctrl, rudder_rad)
         outs = []
         state = self._state
         for _ in range(self.substeps):
@@ -209,6 +245,45 @@ class CoupledSystem:
         self._state = state
         self._steps += self.substeps
         return ctrl, tuple(outs)
+
+
+    def replay(
+        self, schedule: CycleSchedule, steps: int, commands: P.PlantInputs, mode: npt.ArrayLike = 0.0
+    ) -> list[P.PlantOutputs]:
+        """Step the plant ``steps`` times, the controller cycling as ``schedule`` says; the outputs of each step.
+
+        ``commands`` are held until the first cycle's take effect (a plant before its first
+        command). The same functions in the same order as ``cycle``: on the regular schedule
+        the two give the same numbers. The plant state and the step count advance.
+        """
+        controller, params = self.controller, self.params
+        pending: list[tuple[int, P.PlantInputs]] = []
+        outs: list[P.PlantOutputs] = []
+        k, state = 0, self._state
+        for j in range(self._steps, self._steps + steps):
+            while k < len(schedule.sample_step) and schedule.sample_step[k] <= j:
+                if schedule.sample_step[k] < j:
+                    raise CouplingError(f"cycle {k} samples step {schedule.sample_step[k]}, before the replay's step {j}")
+                lever = np.full(params.batch, schedule.lever_pct[k])
+                ctrl = controller.step(controller.cycle_time, lever, mode, measure(state, params))
+                pending.append((int(schedule.apply_step[k]), _held(ctrl, commands.rudder_order)))
+                k += 1
+            while pending and pending[0][0] <= j:
+                commands = pending.pop(0)[1]
+            state, out = P.step(params.step, state, commands, params)
+            outs.append(out)
+        self._state, self._steps = state, self._steps + steps
+        return outs
+
+
+
+def _held(ctrl: Any, rudder_rad: FloatArray) -> P.PlantInputs:
+    """The plant's inputs a cycle's outputs command, the helm order beside them."""
+    return P.PlantInputs(
+        engine_signal=np.asarray(ctrl.engine_signal, dtype=np.float64),
+        pitch_command=np.asarray(ctrl.pitch_command, dtype=np.float64),
+        rudder_order=np.asarray(rudder_rad, dtype=np.float64),
+    )
 
 
 D = TypeVar("D", P.PlantOutputs, ShaftlineOutputs)

@@ -253,6 +253,13 @@ _FIELD_SHIP_ROWS: Final = (
 _PLANT_DIAG_ROWS: Final = (
     _Row("diag/plant/sim_time_s", "Double", "s", (0.0, 1.0e7), "Simulated time since the start of the run."),
     _Row("diag/plant/step_count", "UInt32", "1", None, "Physics steps taken since the start."),
+    _Row(
+        "diag/plant/command_seq",
+        "UInt32",
+        "1",
+        None,
+        "Controller cycle (the seq of its ctrl/* values) whose commands this step held; 0 before the first.",
+    ),
     _Row("diag/plant/overruns", "UInt32", "1", None, "Steps that finished after their deadline."),
     _Row(
         "diag/plant/jitter_p50_ms",

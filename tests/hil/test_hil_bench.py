@@ -1,16 +1,17 @@
 """The whole bench in real processes: HIL against offline, a lost controller, ``hil-bench up``.
 
-The slam start runs at time scale 10 with a 50 ms plant step and a 100 ms control cycle,
-and the offline reference at the same steps. At time scale 10 the defaults leave 1 ms of
-wall clock per 10 ms plant step and 5 ms per 50 ms cycle, while one step of the plant model
-alone takes about 0.9 ms of Python on the bench machine and one control cycle 3.5-4 ms
-(the ShipController step 1.5-2 ms, publishing 68 tags 1.2-1.8 ms); on a shared 2-core
-machine the two processes then starve and their clocks part. The speed 60 s into the slam
-start differs by 0.04 % between 10 and 50 ms plant steps and by 0.07 % between 50 and 100 ms
-cycles (offline, measured), so the comparison loses nothing. The comparison needs the bench to have kept real time: if
-the controller's simulated clock ran more than MAX_DRIFT_S behind or ahead of the plant's
-on average during the manoeuvre, the test is skipped with the numbers, since the result then measures
-the machine's load rather than the bench.
+The slam start runs at time scale 10 with a 50 ms plant step and a 100 ms control cycle. On a
+shared 2-core machine the two processes may not keep their deadlines, and then their
+simulated clocks part: the controller's cycles fall late (or early) against the plant's
+steps, which changes the run (the controller's clock 5 s behind gave 5 % less speed at 60 s).
+So the offline reference is not the coupling's regular schedule but the bench's own: from
+the tags, the plant step each controller cycle read (the server's diag/plant/sim_time_s of
+that cycle) and the first plant step that held its commands (the plant's
+diag/plant/command_seq), replayed offline with the same models
+(``offline.coupling.CoupledSystem.replay``). Whatever the machine did, the bench and its
+replay must then agree to rounding; a bench that computes, converts or exchanges something
+wrongly does not. How far the real-time bench strays from the regular schedule under load is
+the benchmarks' to say.
 """
 
 from __future__ import annotations
@@ -23,124 +24,132 @@ import numpy as np
 import pytest
 import zenoh
 
+from client_plant._runner_io import idle_inputs
 from client_plant.plant import PlantParams
 from client_plant.runner import load_plant_config, rest_state
-from offline.coupling import BridgeProgram, CoupledSystem, run
+from offline.coupling import CoupledSystem, CycleSchedule
 from protocol.datavalue import decode
 from protocol.frame import decode_write_batch
 from protocol.keys import tag_key, writes_key
+from protocol.status import StatusCode
 from server_controller.ship_controller import ShipController
 from server_controller.tag_server import load_automation
 
 KNOT = 1852.0 / 3600.0  # m/s per knot
 SCALE, PLANT_STEP, CYCLE = 10.0, 0.05, 0.1
 SETTLE_S = 10.0  # simulated s at lever 0 before the slam start: the shafts reach the lever-0 point
-# Ours: controller and plant are coupled only through the wall clock; when one of them cannot
-# keep its deadlines their simulated clocks part, and the slam start's 1 rpm/s shaft-speed
-# ramp runs late (or early) against the ship. Measured with the 2-core machine shared by other
-# heavy jobs (load average 3-7): the controller's clock 5.0 s behind gave 5 % less speed at
-# 60 s and 6.5 s behind 14 % less; within 0.1 s of the plant's, 0.1 %. 1 s keeps well under 3 %.
-MAX_DRIFT_S = 1.0
+DELTA_RPM = 10.0  # rpm: a slam start that gathers way fast, so 60 s is well into the acceleration
+# The replay is the bench's run to rounding: the same models, the same cycles on the same plant
+# steps. What may part them is last-bit arithmetic (the compiled kernels against the numpy
+# models, 1e-12 a step; the tags' engineering units converted back). Measured: equal to the bit
+# at 60 s, with 100-400 overruns on a loaded machine. A wrong unit, a lost or reordered
+# command or a cycle on the wrong data shows in percent.
+AGREEMENT = 1e-9
 
 
 def _subscribe(session: zenoh.Session, bench: str, path: str):
     return session.declare_subscriber(tag_key(path, bench=bench), zenoh.handlers.FifoChannel(1 << 16))
 
 
-def _drain(subscriber, into: list[tuple[float, object]]) -> None:
-    """Append (source_ts, value) of every Good sample received."""
+Samples = dict[int, tuple[float, object, StatusCode]]  # by publication number seq: (source_ts, value, status)
+
+
+def _drain(subscriber, into: Samples) -> None:
+    """Keep every sample received by its publication number."""
     while (sample := subscriber.try_recv()) is not None:
         dv = decode(sample.payload)
-        if dv.value is not None:
-            into.append((dv.source_ts, dv.value))
+        into[dv.seq] = (dv.source_ts, dv.value, dv.status)
 
 
-DELTA_RPM = 10.0  # rpm: a slam start that gathers way fast, so 60 s is well into the acceleration
+def _schedule(steps: list[tuple[int, float, int]], cycles: Samples, used: Samples) -> tuple[CycleSchedule, int]:
+    """The bench's cycles in plant steps, and the step the slam start read.
+
+    ``steps`` are the plant's write batches (step, ship speed, the cycle whose commands the
+    step held: diag/plant/command_seq); ``cycles`` the ctrl/logic samples by their cycle's
+    seq, ``used`` the server's diag/plant/sim_time_s by the same seq: the plant step whose
+    values the cycle read. A cycle is one whose ctrl/logic came Good (a cycle on stale data
+    steps nothing); its commands acted from the first step that held them or a later cycle's.
+    """
+    index = np.asarray([j for j, _, _ in steps], dtype=np.int64)
+    held = np.asarray([k for _, _, k in steps], dtype=np.int64)
+    good = sorted(
+        (seq, v) for seq, (_, v, status) in cycles.items() if status is StatusCode.Good and used.get(seq, (0, None))[1] is not None
+    )
+    at = np.searchsorted(held, [seq for seq, _ in good], side="left")
+    logged = [(round(float(used[seq][1]) / PLANT_STEP), index[i], v) for i, (seq, v) in zip(at, good) if i < len(index)]  # type: ignore[arg-type]
+    sample = np.asarray([s for s, _, _ in logged], dtype=np.int64)
+    apply = np.asarray([a for _, a, _ in logged], dtype=np.int64)
+    slam = int(np.flatnonzero(np.asarray([v for _, _, v in logged]) == 1)[0])
+    return CycleSchedule(sample, apply, np.where(np.arange(len(logged)) >= slam, 100.0, 0.0)), int(sample[slam])
 
 
-def _offline_speed_kn(lever_at_s: float, after_s: float) -> float:
-    """Ship speed (kn) ``after_s`` after the slam start in the in-process coupling, from the bench's start."""
+def _replayed_speed_kn(schedule: CycleSchedule, at_step: int) -> float:
+    """Ship speed (kn) at the start of plant step ``at_step`` in the offline replay of ``schedule``."""
     params = PlantParams.from_configs([load_plant_config(None, PLANT_STEP)])
     controller = ShipController.from_configs([load_automation(None, CYCLE)])
-    controller.set_tuning(delta_rpm=DELTA_RPM)
+    controller.set_tuning(delta_rpm=DELTA_RPM)  # written before the lever, it acts only in the slam start
     controller.reset(0.0, 0)
     system = CoupledSystem(controller, params, rest_state(params))
-    program = BridgeProgram(
-        times_s=np.array([0.0, lever_at_s]),
-        lever_pct=np.array([[0.0, 100.0]]),
-        mode=np.zeros(1),
-        rudder_rad=np.zeros((1, 2)),
-    )
-    series = run(system, program, lever_at_s + after_s + 1.0)
-    return float(np.interp(lever_at_s + after_s, series.time_s, series.plant.nu[:, 0, 0])) / KNOT
+    outs = system.replay(schedule, at_step + 1, idle_inputs())
+    return float(outs[at_step].nu[0, 0]) / KNOT
 
 
 @pytest.mark.parametrize("model", ["compiled", "numpy"])
-def test_a_slam_start_on_the_bench_matches_the_offline_run(hil, tmp_path, model) -> None:
-    with hil.running_bench(
-        tmp_path, with_plant=True, time_scale=SCALE, plant_step=PLANT_STEP, cycle=CYCLE, model=model
-    ) as bench:
+def test_a_slam_start_on_the_bench_matches_its_offline_replay(hil, spawn, tmp_path, model) -> None:
+    with hil.running_bench(tmp_path, with_plant=False, time_scale=SCALE, cycle=CYCLE, model=model) as bench:
         with hil.operator_session(bench.endpoint) as session:
-            paths = ("field/ship/speed", "diag/plant/sim_time_s", "ctrl/logic", "diag/ctrl/cycle_count")
-            subs = {p: _subscribe(session, bench.bench, p) for p in paths}
-            got: dict[str, list[tuple[float, object]]] = {p: [] for p in subs}
-
-            def pump() -> None:
-                for path, sub in subs.items():
-                    _drain(sub, got[path])
+            # Every plant step as written, every cycle's logic and the plant step it read, from
+            # before the plant starts: the log holds the whole run.
+            writes = session.declare_subscriber(writes_key(bench=bench.bench), zenoh.handlers.FifoChannel(1 << 16))
+            logic = _subscribe(session, bench.bench, "ctrl/logic")
+            held = _subscribe(session, bench.bench, "diag/plant/sim_time_s")
+            scale, step = ("--time-scale", repr(SCALE)), ("--step", repr(PLANT_STEP))
+            plant = spawn("plant", "--connect", bench.endpoint, "--bench", bench.bench, *scale, *step, "--model", model)
+            steps: list[tuple[int, float, int]] = []
+            cycles: Samples = {}
+            used: Samples = {}
 
             def sim_time() -> float:
-                pump()
-                return float(got["diag/plant/sim_time_s"][-1][1]) if got["diag/plant/sim_time_s"] else 0.0
+                while (sample := writes.try_recv()) is not None:
+                    batch = {path: w.value for path, w in decode_write_batch(sample.payload).items()}
+                    step = round(float(batch["diag/plant/sim_time_s"]) / PLANT_STEP)  # type: ignore[arg-type]
+                    steps.append((step, float(batch["field/ship/speed"]), int(batch["diag/plant/command_seq"])))  # type: ignore[arg-type]
+                _drain(logic, cycles)
+                _drain(held, used)
+                return steps[-1][0] * PLANT_STEP if steps else 0.0
 
             try:
                 assert hil.wait_until(lambda: sim_time() >= SETTLE_S, timeout=30.0), "the plant did not run"
-                # tuned live, as an operator would, to the brisk slam start the offline run uses
+                # tuned live, as an operator would, to the brisk slam start the replay uses
                 assert hil.write(session, bench.bench, "op/tuning/delta_rpm", DELTA_RPM).status.name == "Good"
                 assert hil.write(session, bench.bench, "op/lever", 100.0).status.name == "Good"
                 # The slam start begins in the first cycle whose ctrl/logic is slam_start (1).
-                assert hil.wait_until(lambda: sim_time() > 0 and any(v == 1 for _, v in got["ctrl/logic"]))
-                started = min(ts for ts, v in got["ctrl/logic"] if v == 1)
-                times = np.asarray(got["diag/plant/sim_time_s"])
-                lever_at = float(times[times[:, 0] <= started][-1, 1])
+                assert hil.wait_until(lambda: sim_time() > 0 and any(v == 1 for _, v, _ in cycles.values()))
+                first = min(seq for seq, (_, v, _) in cycles.items() if v == 1)
+                assert hil.wait_until(lambda: sim_time() > 0 and first in used)
+                lever_at = float(used[first][1])  # type: ignore[arg-type]  # the plant's time the slam start read
                 assert hil.wait_until(lambda: sim_time() >= lever_at + 61.0, timeout=60.0)
             finally:
-                for sub in subs.values():
-                    sub.undeclare()
-    # A field sample and the plant's sim time written in the same step share the step's timestamp.
-    clock = dict(got["diag/plant/sim_time_s"])
-    pairs = np.asarray([(clock[ts], v) for ts, v in got["field/ship/speed"] if ts in clock])
-    hil_kn = float(np.interp(lever_at + 60.0, pairs[:, 0], pairs[:, 1]))
-    offline_kn = _offline_speed_kn(lever_at, 60.0)
-    assert offline_kn > 15.0  # a real slam start: the reference ship makes 19-20 kn after 60 s
-    assert all(f"{model} model" in (tmp_path / f"{role}.log").read_text() for role in ("controller", "plant"))
-    summaries = [(tmp_path / f"{role}.log").read_text().strip().splitlines()[-1] for role in ("controller", "plant")]
-    report = f"HIL {hil_kn:.3f} kn, offline {offline_kn:.3f} kn at +60 s; " + "; ".join(summaries)
-    drift = _clock_drift_s(got, lever_at, lever_at + 60.0)
-    report += f"; the controller's clock ran {drift:+.2f} s behind the plant's on average"
+                writes.undeclare()
+                logic.undeclare()
+                held.undeclare()
+                hil.stop_process(plant)  # its summary is its log's last line
+    schedule, slam_step = _schedule(steps, cycles, used)
+    at_step = slam_step + round(60.0 / PLANT_STEP)
+    hil_kn = next(kn for j, kn, _ in steps if j == at_step)
+    replay_kn = _replayed_speed_kn(schedule, at_step)
+    assert replay_kn > 15.0  # a real slam start: the reference ship makes 19-20 kn after 60 s
+    logs = [(tmp_path / "controller.log").read_text(), spawn.log_of(1, "plant")]
+    assert all(f"{model} model" in log for log in logs)
+    summaries = [log.strip().splitlines()[-1] for log in logs]
+    lag = schedule.apply_step - schedule.sample_step
+    report = (
+        f"HIL {hil_kn:.6f} kn, replay {replay_kn:.6f} kn at +60 s (relative difference {abs(hil_kn - replay_kn) / replay_kn:.1e}); "
+        f"{len(lag)} cycles, commands acting "
+        f"{lag.mean():.2f} plant steps after their sample (max {lag.max()}); " + "; ".join(summaries)
+    )
     print(report)
-    if abs(drift) > MAX_DRIFT_S:
-        pytest.skip(f"the machine did not give the bench real time: {report}")
-    assert abs(hil_kn - offline_kn) <= 0.03 * offline_kn, report
-
-
-def _clock_drift_s(got: dict[str, list[tuple[float, object]]], start_s: float, end_s: float) -> float:
-    """Mean offset of the controller's simulated clock against the plant's over [start_s, end_s] (s).
-
-    Each process's lateness is the wall time of its cycle k (its DataValue's source time)
-    after the ideal t_0 + k T, t_0 taken at its most punctual cycle; their difference times
-    the time scale is how far the controller's clock ran behind the plant's (ahead if < 0).
-    """
-    plant = np.asarray(got["diag/plant/sim_time_s"], dtype=float)
-    ctrl = np.asarray(got["diag/ctrl/cycle_count"], dtype=float)
-    plant_late = plant[:, 0] - plant[:, 1] / SCALE
-    ctrl_late = ctrl[:, 0] - ctrl[:, 1] * CYCLE / SCALE
-    plant_late -= plant_late.min()
-    ctrl_late -= ctrl_late.min()
-    plant_then = np.interp(ctrl[:, 0], plant[:, 0], plant[:, 1])
-    window = (plant_then >= start_s) & (plant_then <= end_s)
-    plant_late_then = np.interp(ctrl[window, 0], plant[:, 0], plant_late)
-    return float(np.mean(ctrl_late[window] - plant_late_then) * SCALE)
+    assert abs(hil_kn - replay_kn) <= AGREEMENT * replay_kn, report
 
 
 def test_the_plant_keeps_running_when_the_controller_is_killed(hil, spawn) -> None:

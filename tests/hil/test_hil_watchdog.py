@@ -199,7 +199,11 @@ def test_a_restarted_controller_takes_over_the_held_commands_without_a_jump(hil,
             sub.undeclare()
         assert hil.read(session, bench, "op/lever").value == 50.0
     print(f"\nheld {held:.2f} %, first after the restart {first:.2f} %, then {min(later):.2f}..{max(later):.2f} %")
-    assert held is not None and abs(first - held) < 2.0 and max(abs(v - held) for v in later) < 5.0
+    # Bumpless: the first cycle goes on from the held signal, and no later one jumps. How far the
+    # signal then moves depends on how long the controller was away (the ship gathered way on
+    # the held commands meanwhile, seconds longer on a loaded machine), not on the takeover.
+    assert held is not None and abs(first - held) < 2.0
+    assert max(abs(b - a) for a, b in zip([first, *later], later)) < 2.0
 
 
 def test_a_controller_killed_in_a_slam_start_takes_it_up_again_on_its_speed_ramp(hil, spawn, tmp_path) -> None:

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from client_plant import plant as P
-from offline.coupling import BridgeProgram, CoupledSystem, CouplingError, measure, run, steps_per_interval
+from offline.coupling import BridgeProgram, CoupledSystem, CouplingError, CycleSchedule, measure, run, steps_per_interval
 from offline.manoeuvres import crash_stop, prepare, run_manoeuvres, slam_start, steady_point
 from offline.shipfile import load_ship
 from server_controller.config import set_by_dotted_name
@@ -186,3 +186,47 @@ def test_plant_and_controller_start_in_steady_state_at_the_starting_lever(ship):
     assert_allclose(p.pitch_ratio, np.broadcast_to(phi0, p.pitch_ratio.shape), atol=0.0105)
     assert_allclose(p.shaft_speed, np.broadcast_to(n0, p.shaft_speed.shape), rtol=2e-4)
     assert np.all(c.logic == 0)
+
+
+def test_a_replay_on_the_regular_schedule_gives_the_coupled_run_exactly(ship, params) -> None:
+    ctrl, state = _slam_start_from_rest(ship, params)
+    coupled = CoupledSystem(ctrl, params, state)
+    expected = [out for _ in range(40) for out in coupled.cycle([100.0], [0], [0.0])[1]]  # 2 s of a slam start
+    ctrl, state = _slam_start_from_rest(ship, params)
+    system = CoupledSystem(ctrl, params, state)
+    schedule = CycleSchedule.regular(40, system.substeps, 100.0)
+    got = system.replay(schedule, 40 * system.substeps, P.PlantInputs(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1)))
+    assert len(got) == len(expected)
+    for a, b in zip(got, expected):
+        assert_array_equal(a.nu, b.nu)
+        assert_array_equal(a.shaft_speed, b.shaft_speed)
+    assert system.plant_steps == coupled.plant_steps
+    assert_array_equal(system.state.nu, coupled.state.nu)
+
+
+def test_commands_that_act_a_step_late_in_a_replay_change_the_run_from_that_step_on(ship, params) -> None:
+    def run(late: int) -> list[P.PlantOutputs]:
+        ctrl, state = _slam_start_from_rest(ship, params)
+        system = CoupledSystem(ctrl, params, state)
+        regular = CycleSchedule.regular(20, system.substeps, 100.0)
+        schedule = CycleSchedule(regular.sample_step, regular.apply_step + late, regular.lever_pct)
+        idle = P.PlantInputs(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1))
+        return system.replay(schedule, 20 * system.substeps, idle)
+
+    on_time, late = run(0), run(1)
+    assert_array_equal(on_time[0].shaft_speed, late[0].shaft_speed)  # the sample itself is the same state
+    assert not np.array_equal(on_time[-1].shaft_speed, late[-1].shaft_speed)
+
+
+@pytest.mark.parametrize(
+    ("sample", "apply", "why"),
+    [
+        ([0, 2], [1], "one sample step, apply step and lever per cycle"),
+        ([2, 0], [2, 2], "in order"),
+        ([0, 2], [0, 1], "cannot act before its sample"),
+        ([-1, 2], [0, 2], "in order"),
+    ],
+)
+def test_a_schedule_that_is_not_causal_and_in_order_is_refused(sample, apply, why) -> None:
+    with pytest.raises(CouplingError, match=why):
+        CycleSchedule(np.asarray(sample), np.asarray(apply), np.zeros(len(sample)))
