@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
+from typing import Final
 
 from hil_bench.cli_bench import add_bench_commands
 from hil_bench.cli_offline import add_offline_commands
@@ -12,9 +13,19 @@ from hil_bench.cli_panel import add_panel_commands
 from runtime.errors import UserError
 from runtime.signals import bind_to_parent
 
-__all__ = ["main", "build_parser"]
+__all__ = ["UP_CHILDREN", "main", "build_parser"]
 
 Handler = Callable[[argparse.Namespace], int]
+UP_CHILDREN: Final = frozenset({"controller", "plant", "panel", "log"})  # what `up` starts, each bound to it
+
+
+def _outlive_no_up(command: str) -> None:
+    """Bind a child of `up` to it (``runtime.signals.bind_to_parent``); exit 143 at once if it is gone already."""
+    try:
+        bind_to_parent()
+    except SystemExit:
+        print(f"hil-bench {command}: the hil-bench up that started it is gone; not starting", file=sys.stderr)
+        raise
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,8 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: parse, dispatch, and turn a user's mistake into one line and an exit code."""
-    bind_to_parent()  # a child of `up` never outlives it
     args = build_parser().parse_args(argv)
+    if args.command in UP_CHILDREN:
+        _outlive_no_up(args.command)
     handler: Handler = args.handler
     try:
         return handler(args)

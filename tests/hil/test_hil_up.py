@@ -199,6 +199,16 @@ def test_a_child_of_up_that_finds_up_gone_at_its_start_stops_at_once(hil, tmp_pa
     )
     try:
         assert child.wait(timeout=60) == 128 + signal.SIGTERM
-        assert "Traceback" not in child.stderr.read()  # type: ignore[union-attr]
+        said = child.stderr.read()  # type: ignore[union-attr]
+        assert "Traceback" not in said and "the hil-bench up that started it is gone" in said
     finally:
         hil.stop_process(child)
+
+
+def test_a_command_up_does_not_start_ignores_a_parent_named_in_its_environment(hil) -> None:
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    result = subprocess.run(
+        [*hil.CLI, "tags", "--help"], env={**os.environ, PARENT_ENV: str(gone.pid)}, capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 0 and "usage" in result.stdout
