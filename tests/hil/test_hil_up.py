@@ -137,6 +137,23 @@ def _ends(term: Terminal, roles: dict[str, int], ending: str) -> None:
         raise AssertionError(ending)
 
 
+def _end_up(hil, tmp_path: Path, panel: bool, ending: str) -> tuple[str, Path, Terminal, int]:
+    """Start `up` (with its panel or headless) in a pseudo-terminal, end it by ``ending``, wait until nothing of it runs.
+
+    Returns the bench id, the tag log, the terminal and up's exit code.
+    """
+    bench, log = f"u{hil.free_endpoint().rsplit(':', 1)[1]}", tmp_path / "tags.csv"
+    headless = [] if panel else ["--no-panel"]
+    args = ["up", *headless, "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
+    with terminal(hil, args, tmp_path, bench) as term:
+        roles = _started(hil, term, bench, log, "panel" if panel else "log")
+        _ends(term, roles, ending)
+        assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0), [
+            _role_of(p) for p in processes_of_bench(bench)
+        ]
+        return bench, log, term, term.up.wait(timeout=10.0)
+
+
 @pytest.mark.parametrize(
     ("ending", "code"),
     [
@@ -151,17 +168,8 @@ def _ends(term: Terminal, roles: dict[str, int], ending: str) -> None:
 def test_up_with_its_panel_leaves_no_process_of_its_bench_however_it_ends(
     hil, tmp_path: Path, ending: str, code: int | None
 ) -> None:
-    bench, log = f"p{hil.free_endpoint().rsplit(':', 1)[1]}", tmp_path / "tags.csv"
-    args = ["up", "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
-    with terminal(hil, args, tmp_path, bench) as term:
-        roles = _started(hil, term, bench, log, "panel")
-        _ends(term, roles, ending)
-        assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0), [
-            _role_of(p) for p in processes_of_bench(bench)
-        ]
-        returned = term.up.wait(timeout=10.0)
-    if code is not None:
-        assert returned == code
+    bench, log, term, returned = _end_up(hil, tmp_path, True, ending)
+    assert code is None or returned == code
     if ending == "panel-dies":
         assert b"the panel ended with code -9; stopped the bench" in term.screen
     else:  # the panel, which writes the log, ended of its own accord: the log is whole
@@ -172,17 +180,8 @@ def test_up_with_its_panel_leaves_no_process_of_its_bench_however_it_ends(
 def test_up_without_a_panel_leaves_no_process_of_its_bench_however_it_ends(
     hil, tmp_path: Path, ending: str, code: int | None
 ) -> None:
-    bench, log = f"h{hil.free_endpoint().rsplit(':', 1)[1]}", tmp_path / "tags.csv"
-    args = ["up", "--no-panel", "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
-    with terminal(hil, args, tmp_path, bench) as term:
-        roles = _started(hil, term, bench, log, "log")
-        _ends(term, roles, ending)
-        assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0), [
-            _role_of(p) for p in processes_of_bench(bench)
-        ]
-        returned = term.up.wait(timeout=10.0)
-    if code is not None:
-        assert returned == code
+    bench, log, _, returned = _end_up(hil, tmp_path, False, ending)
+    assert code is None or returned == code
     _assert_log_whole(log, bench)
 
 
