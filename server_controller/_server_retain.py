@@ -1,10 +1,13 @@
-"""The controller's retentive memory, as a PLC keeps it: a small JSON file rewritten once a second.
+"""The controller's retentive memory, as a PLC keeps it: a small JSON file, its newest values always.
 
 A controller started with ``retain`` reloads the operator's settings (op/*), the governor
 signals it last sent and each side's logic and setpoints, so that after a crash and a
 restart it takes over the commands the plant holds without a jump and takes an adaptive
-logic under way up again (ControlTask.restart). While one is under way the file is
-rewritten every cycle, so that the setpoints it holds are the last ones. A file older than ``max_age_s`` is ignored:
+logic under way up again (ControlTask.restart). The cycle offers its values every cycle to a
+``RetainWriter``, whose thread writes the newest it has, so the file is never more than one
+write behind the commands the plant holds and the cycle never waits on the disk (a write
+takes 0.1-1 ms here; once a second, as before, left a signal that moves 0.3 % a cycle up to
+6 % away from the one held, and the restart jumped). A file older than ``max_age_s`` is ignored:
 a lever remembered from long ago must never drive the ship. A file that cannot be read, or
 values that do not fit their tags, are ignored with a warning; nothing here stops the server.
 
@@ -17,6 +20,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import threading
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -25,7 +29,7 @@ from protocol.datavalue import Scalar
 from protocol.status import StatusCode
 from server_controller._server_control import RETAINED_LOGIC, RETAINED_OP, RETAINED_SIGNALS
 
-__all__ = ["load_retained", "save_retained"]
+__all__ = ["RetainWriter", "load_retained", "save_retained"]
 
 _log = logging.getLogger(__name__)
 
@@ -62,3 +66,42 @@ def save_retained(path: Path, values: Mapping[str, Scalar], now: float) -> None:
         os.replace(temporary, path)
     except OSError as error:
         _log.warning("retain file %s not written: %s", path, error.strerror)
+
+
+class RetainWriter:
+    """Writes the newest values offered to the retain file from a thread of its own; older offers not yet written are skipped."""
+
+    def __init__(self, path: Path) -> None:
+        """Start the writer thread for ``path``."""
+        self._path = path
+        self._wake = threading.Condition()
+        self._pending: tuple[dict[str, Scalar], float] | None = None
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="retain-writer", daemon=True)
+        self._thread.start()
+
+    def offer(self, values: Mapping[str, Scalar], now: float) -> None:
+        """The values to keep now (unix s ``now``); returns at once."""
+        with self._wake:
+            self._pending = (dict(values), now)
+            self._wake.notify()
+
+    def close(self) -> None:
+        """Write what is still pending, then stop the thread."""
+        with self._wake:
+            self._closed = True
+            self._wake.notify()
+        self._thread.join()
+
+    def _run(self) -> None:
+        while True:
+            with self._wake:
+                while self._pending is None and not self._closed:
+                    self._wake.wait()
+                pending, self._pending = self._pending, None
+                closed = self._closed
+            if pending is not None:
+                save_retained(self._path, *pending)
+            if closed and pending is None:
+                return
+

@@ -120,8 +120,8 @@ from server_controller._server_control import (
     retained_values,
     tuning_values,
 )
-from server_controller._server_retain import load_retained, save_retained
-from server_controller.adaptive import LOGIC_STANDARD, Resume
+from server_controller._server_retain import RetainWriter, load_retained
+from server_controller.adaptive import Resume
 from server_controller.compiled_controller import compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
@@ -162,7 +162,6 @@ _UINT32_MAX: Final = 2**32 - 1
 # Ours: the percentile of a 1000-sample window costs ~50 us; every 10th cycle is enough for a
 # statistic over 50 s of cycles.
 _STATS_EVERY: Final = 10
-_RETAIN_EVERY: Final = 20  # cycles between two writes of the retain file: 1 s at the default 50 ms
 _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
 # Write batches held between two cycles: the plant's five steps a cycle, with room for a stall;
 # each holds its receive buffer (up to 64 KiB), so the ring bounds that memory too (4 MiB).
@@ -280,7 +279,8 @@ class TagServer:
         for path, value in kept_op.items():
             self._control.apply_tuning(path, value)
         signals = [retained.get(path) for path in RETAINED_SIGNALS]
-        self._retain_now = False  # an op/* write this cycle: write the retain file now, not in a second
+        self._retain_now = False  # an op/* write this cycle: kept even before the first step
+        self._retainer = RetainWriter(config.retain) if config.retain is not None else None
         # the governor signals to take over at the first step, when the plant holds them
         self._warm: tuple[tuple[float, float], Resume] | None = (
             ((float(signals[0]), float(signals[1])), resume_of(retained))  # type: ignore[arg-type]
@@ -351,6 +351,8 @@ class TagServer:
                 pass  # already gone with its session
         self._declared.clear()
         self._token.undeclare()
+        if self._retainer is not None:
+            self._retainer.close()  # the last values offered reach the file
 
     def __enter__(self) -> TagServer:
         """The server itself."""
@@ -459,11 +461,10 @@ class TagServer:
             self._event_pub.put(event)
         if self._plant_change is not None:
             self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
-        # every cycle while an adaptive logic is under way: a restart takes it up from its last setpoints
-        adaptive = self._stepped and self._space.value("ctrl/logic") != LOGIC_STANDARD
-        if self._config.retain is not None and (self._retain_now or adaptive or (index % _RETAIN_EVERY == 0 and self._stepped)):
+        # every cycle, the file a write behind at most: a restart takes over the last commands and setpoints
+        if self._retainer is not None and (self._retain_now or self._stepped):
             self._retain_now = False
-            save_retained(self._config.retain, retained_values(self._space.value), now)
+            self._retainer.offer(retained_values(self._space.value), now)
         if invalid != self._invalid:
             self._alarm_pub.put(_measurement_alarm(invalid, now))
             self._invalid = invalid

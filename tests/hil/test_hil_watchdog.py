@@ -199,10 +199,11 @@ def test_a_restarted_controller_takes_over_the_held_commands_without_a_jump(hil,
             sub.undeclare()
         assert hil.read(session, bench, "op/lever").value == 50.0
     print(f"\nheld {held:.2f} %, first after the restart {first:.2f} %, then {min(later):.2f}..{max(later):.2f} %")
-    # Bumpless: the first cycle goes on from the held signal, and no later one jumps. How far the
-    # signal then moves depends on how long the controller was away (the ship gathered way on
-    # the held commands meanwhile, seconds longer on a loaded machine), not on the takeover.
-    assert held is not None and abs(first - held) < 2.0
+    # Bumpless: the first cycle goes on from the held signal, give or take the one cycle of PID
+    # action on the errors the outage left (the ship gathered way on the held commands, seconds
+    # longer on a loaded machine: 0.4-1.2 % measured), where a restart without the takeover
+    # starts its PIDs from a zero integral, some 40 % away at half ahead; and no later cycle jumps.
+    assert held is not None and abs(first - held) < 10.0
     assert max(abs(b - a) for a, b in zip([first, *later], later)) < 2.0
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from protocol.tag_table import default_catalogue
-from server_controller._server_retain import load_retained, save_retained
+from server_controller._server_retain import RetainWriter, load_retained, save_retained
 
 CATALOGUE = default_catalogue()
 VALUES = {"op/lever": -100.0, "op/mode": 1, "ctrl/port/engine_signal": 43.0, "ctrl/stbd/engine_signal": 44.0}
@@ -71,3 +71,13 @@ def test_a_slam_start_under_way_is_taken_up_from_its_shaft_speed_setpoint_in_rev
     port, stbd = slam_start_speed(retained)
     assert port == 2.0 and math.isnan(stbd)  # 120 rpm; starboard's setpoint was not kept
     assert all(math.isnan(x) for x in crash_stop_pitch(retained))
+
+
+def test_the_retain_writer_keeps_the_newest_values_offered_and_writes_the_last_on_close(tmp_path: Path) -> None:
+    path = tmp_path / "r.json"
+    writer = RetainWriter(path)
+    for lever in range(-100, 101):
+        writer.offer({**VALUES, "op/lever": float(lever)}, now=1000.0 + lever)
+    writer.close()
+    assert load_retained(path, CATALOGUE, now=1101.0, max_age_s=60.0)["op/lever"] == 100.0
+    assert not path.with_name("r.json.tmp").exists()
