@@ -135,8 +135,8 @@ def test_a_slam_start_on_the_bench_matches_its_offline_replay(hil, spawn, tmp_pa
                 held.undeclare()
                 hil.stop_process(plant)  # its summary is its log's last line
     schedule, slam_step = _schedule(steps, cycles, used)
-    at_step = slam_step + round(60.0 / PLANT_STEP)
-    hil_kn = next(kn for j, kn, _ in steps if j == at_step)
+    # 60 s into the slam start, or the first step after it that reached us (the plant's writes may drop one)
+    at_step, hil_kn = next((j, kn) for j, kn, _ in steps if j >= slam_step + round(60.0 / PLANT_STEP))
     replay_kn = _replayed_speed_kn(schedule, at_step)
     assert replay_kn > 15.0  # a real slam start: the reference ship makes 19-20 kn after 60 s
     logs = [(tmp_path / "controller.log").read_text(), spawn.log_of(1, "plant")]
