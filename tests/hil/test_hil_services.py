@@ -44,6 +44,9 @@ def test_browse_answers_with_the_whole_catalogue(server, session) -> None:
 
 
 def test_reading_one_tag_gives_its_datavalue(hil, server, session) -> None:
+    # Until the server's first cycle has set it, a diag tag is BadWaitingForInitialData (OPC UA's
+    # word for it); the server is reachable a moment before that cycle on a loaded machine.
+    assert hil.wait_until(lambda: hil.read(session, server.bench, "diag/ctrl/cycle_time_ms").status is StatusCode.Good)
     dv = hil.read(session, server.bench, "diag/ctrl/cycle_time_ms")
     assert (dv.value, dv.status) == (50.0, StatusCode.Good)
     assert dv.server_ts >= dv.source_ts > 1.0e9
@@ -170,6 +173,7 @@ def test_a_write_storm_does_not_stall_the_control_cycle(hil, server, session) ->
     bench = server.bench
     publisher = hil.matched_publisher(session, write_key("op/lever", bench=bench))
     try:
+        assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/cycle_count").status is StatusCode.Good)
         start = hil.read(session, bench, "diag/ctrl/cycle_count").value
         seen = [start]
         for i in range(2000):
