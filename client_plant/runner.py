@@ -71,6 +71,7 @@ from protocol.frame import decode_frame, encode_write_values
 from protocol.keys import alive_key, event_key, fault_key, frame_key, tag_key, writes_key
 from protocol.roles import encode_identity
 from protocol.session import endpoints_of, open_session
+from runtime.kernel_cache import compiled_with_notice
 from runtime.process import ProcessConfig
 from ships import ShipFileError, read_ship_data
 
@@ -462,11 +463,8 @@ def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
         raise UserError(str(error)) from None
     if not compiles_first(config.model):
         return PreparedPlant(params, make_stepper(config.model, params, rest_state(params)))
-    _log.info("compiling the plant's kernels: first run only, about %d s; cached after (Ctrl-C stops)", _COMPILE_S)
-    started = time.monotonic()
-    model = make_stepper(config.model, params, rest_state(params))
-    _log.info("compiled the plant's kernels in %.1f s", time.monotonic() - started)
-    return PreparedPlant(params, model)
+    make = functools.partial(make_stepper, config.model, params, rest_state(params))
+    return PreparedPlant(params, compiled_with_notice(_log, "plant", _COMPILE_S, make))
 
 
 def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: PreparedPlant | None = None) -> RunnerStats:

@@ -27,13 +27,17 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import logging
 import os
-from collections.abc import Iterator, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import TypeVar
 from importlib.util import find_spec
 from pathlib import Path
 
-__all__ = ["kernel_sources", "kernels_cached", "refresh_kernel_caches"]
+__all__ = ["compiled_with_notice", "kernel_sources", "kernels_cached", "refresh_kernel_caches"]
 
+_Made = TypeVar("_Made")
 _STAMP_SUFFIX = ".kernel-sources.sha256"
 _OLD_GROUP_STAMPS = "kernels-*.sha256"  # one stamp per group, before the stamps were per module
 _SHARED_PACKAGES = frozenset({__name__.split(".")[0], "protocol"})  # what every side may import
@@ -178,3 +182,13 @@ def kernels_cached(modules: Sequence[str], entry: str | None = None) -> bool:
     refresh_kernel_caches(modules)
     sources = [_source(m) for m in (modules if entry is None else (entry,))]
     return all(any(_cache_dir(s).glob(f"{s.stem}.*.nbi")) for s in sources)
+
+
+def compiled_with_notice(log: logging.Logger, role: str, about_s: int, make: Callable[[], _Made]) -> _Made:
+    """``make()``, which compiles ``role``'s kernels first, said on ``log`` before (how long, Ctrl-C stops) and after (how long it took)."""
+    log.info("compiling the %s's kernels: first run only, about %d s; cached after (Ctrl-C stops)", role, about_s)
+    started = time.monotonic()
+    made = make()
+    log.info("compiled the %s's kernels in %.1f s", role, time.monotonic() - started)
+    return made
+

@@ -108,6 +108,7 @@ from protocol.keys import (
 )
 from protocol.roles import decode_identity
 from protocol.session import endpoints_of, open_session
+from runtime.kernel_cache import compiled_with_notice
 from runtime.process import ProcessConfig
 from protocol.status import StatusCode
 from server_controller._server_control import (
@@ -683,11 +684,8 @@ def prepare_controller(config: TagServerConfig) -> PreparedController:
         raise UserError(str(error)) from None
     if not compiles_first(config.model):
         return PreparedController(automation, ControlTask(automation, config.model))
-    _log.info("compiling the controller's kernels: first run only, about %d s; cached after (Ctrl-C stops)", _COMPILE_S)
-    started = time.monotonic()
-    control = ControlTask(automation, config.model)
-    _log.info("compiled the controller's kernels in %.1f s", time.monotonic() - started)
-    return PreparedController(automation, control)
+    make = functools.partial(ControlTask, automation, config.model)
+    return PreparedController(automation, compiled_with_notice(_log, "controller", _COMPILE_S, make))
 
 
 def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: PreparedController | None = None) -> ServerStats:
