@@ -183,8 +183,6 @@ class CycleSchedule:
         return cls(steps, steps.copy(), np.broadcast_to(np.asarray(lever_pct, dtype=np.float64), (cycles,)).copy())
 
 
-
-
 class CoupledSystem:
     """The controller and the plant of B ships, advanced one controller cycle at a time.
 
@@ -274,7 +272,6 @@ class CoupledSystem:
             outs.append(out)
         self._state, self._steps = state, self._steps + steps
         return outs
-
 
 
 def _held(ctrl: Any, rudder_rad: FloatArray) -> P.PlantInputs:
