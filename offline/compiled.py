@@ -4,7 +4,7 @@
 ``offline.coupling.run``, cycle for cycle: the controller samples the plant at its cycle
 start (``plant_measure``), steps once (``controller_step``), then the plant steps m = T / dt
 times with the commands held (``plant_step``), every ship of the batch in one call
-(``numba.prange`` over the ships once the batch is large enough to pay for the threads).
+(``prange`` over the ships once the batch is large enough to pay for the threads).
 The numpy models stay the reference; the kernels mirror them one ship at a time
 (``client_plant.kernel``, ``server_controller.kernel``) and tests pin them together. Every
 kernel is compiled with numba's ``error_model="numpy"``: a division by zero gives inf or NaN
@@ -21,17 +21,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
-import numba
 import numpy as np
 
 from client_plant import kernel as plant_kernel
 from offline.coupling import BridgeProgram, CoupledSystem, Recorder, RunTiming, StopCriterion, TimeSeries
+from runtime.jit import kernel, parallel_kernel, prange
 from runtime.kernel_cache import refresh_kernel_caches
-from server_controller import kernel as ctrl_kernel
+from server_controller import ship_controller as ctrl
 from server_controller.adaptive import LOGIC_STANDARD
-from server_controller.ship_controller import ShipController
+from server_controller.ship_controller import OUT_SIZE, ShipController, output_field, outputs_of, ship_step_row
 
 __all__ = ["CHUNK_CYCLES", "KERNEL_MODULES", "PARALLEL_FROM_BATCH", "KernelEnd", "run_compiled"]
 
@@ -42,30 +42,29 @@ CHUNK_CYCLES = 100
 """Controller cycles each ship runs on its own between two returns to Python (progress, load balance)."""
 
 
-KERNEL_MODULES = (*plant_kernel.KERNEL_MODULES, *ctrl_kernel.KERNEL_MODULES, "offline.compiled")
+KERNEL_MODULES = (*plant_kernel.KERNEL_MODULES, *ctrl.KERNEL_MODULES, "offline.compiled")
 """The modules of the offline run's numba-cached code: both sides' kernels and this driver."""
 
 refresh_kernel_caches(KERNEL_MODULES)  # before any kernel is loaded from numba's cache: the first call loads it
 
-_ENGINE_SIGNAL = ctrl_kernel.O_ENGINE_SIGNAL
-_PITCH_COMMAND = ctrl_kernel.O_PITCH_COMMAND
-_LEVER_SPEED_RAMPED = ctrl_kernel.O_LEVER_SPEED_RAMPED
-_LEVER_PITCH_RAMPED = ctrl_kernel.O_LEVER_PITCH_RAMPED
-_LOGIC = ctrl_kernel.O_LOGIC
+_ENGINE_SIGNAL, _PITCH_COMMAND, _LEVER_SPEED_RAMPED, _LEVER_PITCH_RAMPED, _LOGIC = (
+    2 * ctrl.OUTPUT_FIELDS.index(name)  # the port slot of each in an output row; starboard's follows
+    for name in ("engine_signal", "pitch_command", "lever_speed_ramped", "lever_pitch_ramped", "logic")
+)
 _LOGIC_STANDARD = float(LOGIC_STANDARD)  # as the output row holds it
 _U = plant_kernel.O_NU  # surge speed u (m/s) in a plant output row
 _END_REACHED, _END_TIMED_OUT = 1, 2  # offline.manoeuvres' end reasons
 
 
-@numba.njit(cache=True, error_model="numpy")
+@kernel
 def _ship_cycle(
     b: int, dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
 ) -> None:
     """One controller cycle of ship ``b``: sample, command, m plant steps (m = plant_out.shape[0])."""
     plant_kernel.plant_measure(xp[b], pp[b], meas[b])
-    ctrl_kernel.controller_step(dt_c, lever[b], mode[b], meas[b], xc[b], pc[b], ctrl_out[b])
+    xc[b] = ship_step_row(dt_c, xc[b], lever[b], mode[b], meas[b], pc[b], ctrl_out[b])
     c = ctrl_out[b]
     for j in range(plant_out.shape[0]):
         plant_kernel.plant_step(
@@ -74,10 +73,10 @@ def _ship_cycle(
         )
 
 
-@numba.njit(cache=True, error_model="numpy")
+@kernel
 def _cycle_serial(
     dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
 ) -> None:
     """One controller cycle of every ship still running, on this thread."""
@@ -86,19 +85,19 @@ def _cycle_serial(
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
+@parallel_kernel
 def _cycle_parallel(
     dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
 ) -> None:
     """One controller cycle of every ship still running, the ships shared among numba's threads."""
-    for b in numba.prange(xp.shape[0]):
+    for b in prange(xp.shape[0]):
         if running[b]:
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@kernel
 def _record_sample(i: int, b: int, plant_row: np.ndarray, ctrl_row: np.ndarray, rec_plant: np.ndarray,
                    rec_ctrl: np.ndarray) -> None:
     """Sample ``i`` of ship ``b``: its plant and controller output rows, into records laid out ship by ship (B, N, ...)."""
@@ -106,7 +105,7 @@ def _record_sample(i: int, b: int, plant_row: np.ndarray, ctrl_row: np.ndarray, 
     rec_ctrl[b, i, :] = ctrl_row
 
 
-@numba.njit(cache=True, error_model="numpy")
+@kernel
 def _manoeuvre_ended(b: int, k: int, t: float, lever: float, u: float, ctrl_row: np.ndarray, end: np.ndarray,
                      settled: np.ndarray, history: np.ndarray, window: int, tolerance: float) -> int:
     """``offline.manoeuvres.ManoeuvreEnd.update`` for ship ``b`` at its cycle ``k``: 0 running, 1 reached, 2 timed out.
@@ -136,11 +135,11 @@ def _manoeuvre_ended(b: int, k: int, t: float, lever: float, u: float, ctrl_row:
     return 0
 
 
-@numba.njit(cache=True, error_model="numpy")
+@kernel
 def _ship_run(
     b: int, k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
     reason: np.ndarray, last_cycle: np.ndarray,
@@ -174,15 +173,15 @@ def _ship_run(
                 _record_sample((first + j - base) // every, b, plant_out[j], ctrl_out[b], rec_plant, rec_ctrl)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@kernel
 def _ship_cycle_rows(
     b: int, dt_c: float, dt: float, lever: float, mode: float, rudder: float,
-    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
 ) -> None:
     """One controller cycle of ship ``b`` with its orders given, its m plant output rows in ``plant_out`` (m, OUT_SIZE)."""
     loads = plant_kernel.plant_measure_loads(xp[b], pp[b], meas[b])
-    ctrl_kernel.controller_step(dt_c, lever, mode, meas[b], xc[b], pc[b], ctrl_out[b])
+    xc[b] = ship_step_row(dt_c, xc[b], lever, mode, meas[b], pc[b], ctrl_out[b])
     c = ctrl_out[b]
     s_port, s_stbd, u_port, u_stbd = c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1], c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]
     # The first step starts from the sampled state: its propeller loads are the sample's.
@@ -191,28 +190,28 @@ def _ship_cycle_rows(
         plant_kernel.plant_step(dt, xp[b], s_port, s_stbd, u_port, u_stbd, rudder, pp[b], plant_out[j])
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
+@parallel_kernel
 def _run_ships(
     k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
     reason: np.ndarray, last_cycle: np.ndarray, order: np.ndarray,
 ) -> None:
     """Cycles k0 ... k1 - 1 of the ships ``order`` lists, each on its own through them (``_ship_run``), shared among threads."""
-    for j in numba.prange(order.shape[0]):
+    for j in prange(order.shape[0]):
         b = order[j]
         _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc, meas,
                   ctrl_out, scratch[b], rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
                   reason, last_cycle)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@kernel
 def _run_ships_serial(
     k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: np.ndarray, pp: np.ndarray, pc: np.ndarray,
+    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
     reason: np.ndarray, last_cycle: np.ndarray, order: np.ndarray,
@@ -260,25 +259,25 @@ class _Buffers:
     """Everything one cycle reads and writes, allocated once."""
 
     xp: np.ndarray  # plant state rows (B, plant_kernel.STATE_SIZE)
-    xc: np.ndarray  # controller state rows (B, ctrl_kernel.STATE_SIZE)
+    xc: Any  # controller states, one ShipState per ship, stepped in place (the controller's own list)
     pp: np.ndarray  # plant parameter records (B,)
-    pc: np.ndarray  # controller parameter records (B,)
+    pc: Any  # controller parameters, one ShaftlineParams per ship
     meas: np.ndarray  # sampled measurements (B, MEAS_SIZE)
-    ctrl_out: np.ndarray  # controller outputs of the cycle (B, ctrl_kernel.OUT_SIZE)
+    ctrl_out: np.ndarray  # controller outputs of the cycle (B, OUT_SIZE)
     plant_out: np.ndarray  # plant outputs at the start of each plant step (m, B, plant_kernel.OUT_SIZE)
 
     @classmethod
     def of(cls, system: CoupledSystem) -> _Buffers:
         """Pack the system's parameters and current states."""
-        controller = _ship_controller(system)
+        states, params = _ship_controller(system).kernel_data
         batch = system.params.batch
         return cls(
             xp=plant_kernel.pack_state(system.state),
-            xc=ctrl_kernel.pack_state(controller),
+            xc=states,
             pp=plant_kernel.pack_params(system.params),
-            pc=ctrl_kernel.pack_params(controller.params),
+            pc=params,
             meas=np.zeros((batch, plant_kernel.MEAS_SIZE)),
-            ctrl_out=np.zeros((batch, ctrl_kernel.OUT_SIZE)),
+            ctrl_out=np.zeros((batch, OUT_SIZE)),
             plant_out=np.zeros((system.substeps, batch, plant_kernel.OUT_SIZE)),
         )
 
@@ -312,8 +311,7 @@ def _sample(time_s: float, lever: np.ndarray, mode: np.ndarray, plant: np.ndarra
 
 
 def _write_back(system: CoupledSystem, buf: _Buffers, plant_steps: int) -> None:
-    """Leave the system where the compiled run stopped, for the reference step to go on from."""
-    ctrl_kernel.unpack_state(buf.xc, _ship_controller(system))
+    """Leave the system where the compiled run stopped, for the reference step to go on from (the controller stepped its own states)."""
     system._state = plant_kernel.unpack_state(buf.xp)
     system._steps += plant_steps
 
@@ -365,7 +363,7 @@ def _run_by_cycles(
     step_all = _cycle_parallel if batch >= PARALLEL_FROM_BATCH else _cycle_serial
     done = np.zeros(batch, dtype=bool)
     plant_sample = _Sampled(buf.plant_out[0], plant_kernel.output_field)
-    ctrl_sample = _Sampled(buf.ctrl_out, ctrl_kernel.output_field)
+    ctrl_sample = _Sampled(buf.ctrl_out, output_field)
     end_index = np.zeros(batch, dtype=np.int64)
     rec = Recorder()
     steps = 0
@@ -398,7 +396,7 @@ def _run_by_cycles(
         lever_pct=data["lever"],
         mode=data["mode"],
         plant=plant_kernel.unpack_outputs(data["plant"], copy=False),  # views of the record, made for them
-        controller=ctrl_kernel.unpack_outputs(data["controller"], copy=False),
+        controller=outputs_of(data["controller"], copy=False),
         end_index=np.where(done, end_index, rec.samples - 1),
         stopped=done,
     )
@@ -449,7 +447,7 @@ def _run_by_ships(
     samples = max((int(cycle_steps[-1]) - base) // tm.every + 1, 0)
     # Ship by ship: each ship writes, and its KPIs later read, a contiguous block of its own.
     rec_plant = np.empty((batch, samples, plant_kernel.OUT_SIZE))
-    rec_ctrl = np.empty((batch, samples, ctrl_kernel.OUT_SIZE))
+    rec_ctrl = np.empty((batch, samples, OUT_SIZE))
     scratch = np.zeros((batch, tm.m, plant_kernel.OUT_SIZE))
     es = _EndState.of(end, batch)
     last_cycle = np.full(batch, -1, dtype=np.int64)
@@ -496,7 +494,7 @@ def _ship_series(
         lever_pct=program.lever_pct[:, at].T.copy(),
         mode=np.broadcast_to(program.mode, (n, program.mode.shape[0])).copy(),
         plant=plant_kernel.unpack_outputs(plant, copy=False),  # views of the record, made for them
-        controller=ctrl_kernel.unpack_outputs(ctrl, copy=False),
+        controller=outputs_of(ctrl, copy=False),
         end_index=np.where(stopped, own_last, n - 1),
         stopped=stopped,
     )

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
@@ -288,7 +288,7 @@ D = TypeVar("D", P.PlantOutputs, ShaftlineOutputs)
 
 def _rows(obj: D, upto: int, b: int) -> D:
     """The first ``upto`` samples of variant ``b`` of every field of ``obj``, (upto, 1, ...)."""
-    return replace(obj, **{f.name: getattr(obj, f.name)[:upto, b : b + 1] for f in fields(obj)})
+    return type(obj)(**{name: getattr(obj, name)[:upto, b : b + 1] for name in _names(obj)})
 
 
 @dataclass(frozen=True)
@@ -357,14 +357,19 @@ class Recorder:
         return {k: np.concatenate([c[k] for c in parts]) for k in parts[0]}
 
 
+def _names(obj: Any) -> tuple[str, ...]:
+    """The field names of a dataclass (the plant's outputs) or a NamedTuple (the controller's), class or instance."""
+    return obj._fields if hasattr(obj, "_fields") else tuple(f.name for f in fields(obj))
+
+
 def _flatten(prefix: str, obj: Any) -> dict[str, np.ndarray]:
-    """The fields of a dataclass of arrays as ``prefix.name`` entries."""
-    return {f"{prefix}.{f.name}": getattr(obj, f.name) for f in fields(obj)}
+    """The fields of a dataclass or NamedTuple of arrays as ``prefix.name`` entries."""
+    return {f"{prefix}.{name}": getattr(obj, name) for name in _names(obj)}
 
 
 def _rebuild(cls: type[D], prefix: str, data: dict[str, np.ndarray]) -> D:
     """A dataclass of ``cls`` from the ``prefix.name`` entries of ``data``."""
-    return cls(**{f.name: data[f"{prefix}.{f.name}"] for f in fields(cls)})
+    return cls(**{name: data[f"{prefix}.{name}"] for name in _names(cls)})
 
 
 def _sample(time_s: float, lever: np.ndarray, mode: np.ndarray, plant: P.PlantOutputs, ctrl: Any) -> dict[str, Any]:

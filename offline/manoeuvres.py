@@ -40,7 +40,7 @@ from client_plant.config import PlantConfig
 from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, run
 from offline.kpi import Limits, crash_stop_kpis, slam_start_kpis
 from server_controller.adaptive import LOGIC_STANDARD
-from server_controller.blocks import lookup_table
+from server_controller.blocks import combinator_lookup
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftlineParams
 from server_controller.ship_controller import ShipController
@@ -220,12 +220,14 @@ class ManoeuvreEnd:
 # ------------------------------------------------------------------- steady states
 
 
-def steady_point(params: ShaftlineParams, lever_pct: npt.ArrayLike, mode: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+def steady_point(
+    params: Sequence[ShaftlineParams], lever_pct: npt.ArrayLike, mode: npt.ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
     """Combinator point (n_c rev/s, phi_c P/D), shape (B, 1), of B controllers at lever (%) and mode, (B,)."""
-    lever = np.asarray(lever_pct, dtype=np.float64).reshape(-1, 1)
-    m = np.asarray(mode).reshape(-1, 1)
-    comb = params.combinator
-    return lookup_table(lever, comb.table("shaft_speed", m)), lookup_table(lever, comb.table("pitch", m))
+    lever = np.broadcast_to(np.asarray(lever_pct, dtype=np.float64).reshape(-1), (len(params),))
+    m = np.broadcast_to(np.asarray(mode, dtype=np.float64).reshape(-1), (len(params),))
+    points = [combinator_lookup(float(x), float(x), float(k), p.combinator) for x, k, p in zip(lever, m, params)]
+    return np.array([[n] for n, _ in points]), np.array([[phi] for _, phi in points])
 
 
 @dataclass(frozen=True)

@@ -30,11 +30,10 @@ import numpy as np
 
 from protocol.catalogue import SIDES
 from protocol.datavalue import Scalar
-from server_controller.adaptive import LOGIC_CRASH_STOP, LOGIC_SLAM_START, Resume
-from server_controller.compiled_controller import CompiledShipController, make_controller
+from server_controller.adaptive import LOGIC_CRASH_STOP, LOGIC_SLAM_START
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements
-from server_controller.ship_controller import ShipController
+from server_controller.ship_controller import Resume, ShipController, make_controller
 
 __all__ = [
     "MEASUREMENT_PATHS",
@@ -167,12 +166,12 @@ def _under_way(retained: Mapping[str, Scalar], logic: int, name: str, scale: flo
 class ControlTask:
     """One ShipController of one ship, stepped from tag values (EU) at its cycle time."""
 
-    def __init__(self, config: AutomationConfig, model: str = "numpy") -> None:
-        """The controller of ``config`` (``model`` "compiled" or "numpy"), reset to a steady start at lever 0, cruising.
+    def __init__(self, config: AutomationConfig, model: str = "compiled") -> None:
+        """The controller of ``config`` (``model`` as the models were imported), reset to a steady start at lever 0, cruising.
 
-        A compiled one loads (or compiles) its kernel here: make the task before the session opens.
+        Its code loads (or compiles) here: make the task before the session opens.
         """
-        self._controller: ShipController | CompiledShipController = make_controller(model, config)  # type: ignore[arg-type]
+        self._controller: ShipController = make_controller(model, config)  # type: ignore[arg-type]
         self.cycle_time_s = self._controller.cycle_time
 
     def apply_tuning(self, path: str, value: Scalar) -> None:
@@ -193,7 +192,7 @@ class ControlTask:
         The ramps sit at the lever and the PIDs' integrals give S = ``engine_signal_pct`` with
         zero errors, so the first commands equal the ones the plant holds. The standard logic
         is in force, except where ``resume`` (per side, SI) has an adaptive logic under way:
-        that one is taken up again (``CrashStop.resume``, ``SlamStart.resume``).
+        that one is taken up again (``crash_stop_resume``, ``slam_start_resume``).
         """
         signal = np.asarray([engine_signal_pct], dtype=np.float64) / _PCT
         self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0), resume)

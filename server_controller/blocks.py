@@ -1,603 +1,633 @@
 """The standard propulsion control blocks of Altosole & Martelli (2017), Fig. 1, eqs. 1-7.
 
-Every block is a small class with explicit state and one ``step(dt, ...)`` method, like a PLC
-function block: elementwise over arrays of any shape (the ship controller uses ``(B, 2)``,
-batch x side), parameters broadcastable against the state, ``dt`` (s) always passed in, no
-clock, no I/O, no branching on element values. Units are SI except the bridge lever, which
-is a percentage (-100 % full astern ... +100 % full ahead) because the ramps and the
-combinator tables are defined on it.
+Every block is one pure step function over one shaftline, like a PLC function block with its
+instance data passed in: ``x_step(dt, state, inputs..., params) -> (state, outputs)`` over
+NamedTuples of floats (tables as arrays), compiled by ``runtime.jit.kernel`` or run as written
+(``HIL_BENCH_PURE=1``). ``dt`` (s) is always passed in; no clock, no I/O. Units are SI except
+the bridge lever, a percentage (-100 % full astern ... +100 % full ahead), because the ramps
+and the combinator tables are defined on it.
 
 Blocks:
-    Ramp           rate limiter, up/down slopes per lever range (the paper's ramps)
-    Combinator     21-point lever tables of n_c and phi_c, two modes, bumpless mode change
-    PID            eq. 1, derivative on measurement, back-calculation anti-windup, tracking
-    MinSelect      S = min(S1, S2, S3) override control with tracking of the applied output
-    PitchReduction eqs. 5-7, phi_r in [0, delta_phi] from a PID on the shaft over-torque
-    PitchServo     pitch setpoint vs measured pitch -> proportional valve command u_pitch
-    IncrementalPID velocity-form PID whose increments have one sign (the adaptive logics)
+    ramp_step             rate limiter, up/down slopes per lever range (the paper's ramps)
+    combinator_step       21-point lever tables of n_c and phi_c, two modes, bumpless mode change
+    pid_step              eq. 1, derivative on measurement, back-calculation anti-windup, tracking
+    min_select_step       S = min(S1, S2, S3) override control with tracking of the applied output
+    pitch_reduction_step  eqs. 5-7, phi_r in [0, delta_phi] from a PID on the shaft over-torque
+    pitch_servo_law       pitch setpoint vs measured pitch -> proportional valve command u_pitch
+    incremental_pid_step  velocity-form PID whose increments have one sign (the adaptive logics)
+
+A NaN measurement (a failed sensor) propagates as numpy would: the helpers ``minimum``,
+``maximum``, ``clip`` and ``sign`` keep NaN, where Python's ``min`` and ``max`` would depend on
+the order of their arguments, so the compiled and the uncompiled code agree on it too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
+from runtime.jit import kernel
+
 __all__ = [
     "LEVER_POINTS_PCT",
-    "LEVER_RANGE_EDGES_PCT",
-    "Combinator",
     "CombinatorParams",
-    "IncrementalPID",
+    "CombinatorState",
     "IncrementalPIDParams",
-    "MinSelect",
+    "IncrementalPIDState",
     "MinSelectOutputs",
-    "PID",
+    "MinSelectParams",
+    "MinSelectState",
     "PIDOutputs",
     "PIDParams",
-    "PitchReduction",
+    "PIDState",
     "PitchReductionParams",
-    "PitchServo",
     "PitchServoParams",
-    "Ramp",
     "RampParams",
+    "RampState",
+    "clip",
+    "combinator_align",
+    "combinator_end",
+    "combinator_lever_for_pitch",
+    "combinator_lookup",
+    "combinator_step",
+    "incremental_pid_step",
     "lookup_table",
+    "maximum",
+    "min_select_reset",
+    "min_select_step",
+    "minimum",
+    "mode_code",
     "move_toward",
     "nondecreasing_table_inverse",
+    "pid_commit",
+    "pid_evaluate",
+    "pid_reset",
+    "pid_step",
+    "pitch_channel",
+    "pitch_reduction_pid",
+    "pitch_reduction_step",
+    "pitch_servo_law",
+    "ramp_params",
+    "ramp_step",
+    "rpm_channel",
+    "sign",
 ]
 
 FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
-IntArray = npt.NDArray[np.int64]
 
 LEVER_POINTS_PCT: FloatArray = np.arange(-100.0, 101.0, 10.0)
-"""The 21 telegraph steps (%): 10 astern, zero thrust, 10 ahead (paper section 3)."""
+"""The 21 telegraph steps (%): 10 astern, zero thrust, 10 ahead (paper section 3); the ramps' range edges too."""
 
-LEVER_RANGE_EDGES_PCT: FloatArray = LEVER_POINTS_PCT
-"""Edges of the 20 lever step intervals (%) on which the ramps select their slopes."""
-
+_N_LEVER = 21  # telegraph steps of a combinator table
 _LEVER_STEP_PCT = 10.0  # spacing of the telegraph steps (%)
 
 
-def _f(x: npt.ArrayLike) -> FloatArray:
-    """``x`` as a float64 array (no copy when it already is one)."""
-    return np.asarray(x, dtype=np.float64)
+# ------------------------------------------------------------------- scalar numpy semantics
 
 
-def _take_last(table: FloatArray, index: npt.NDArray[np.intp]) -> FloatArray:
-    """Pick ``table[..., index]`` elementwise, broadcasting the table's leading axes against ``index``."""
-    if table.ndim == 1:
-        return table[index]
-    nd = max(table.ndim - 1, index.ndim)
-    t = table.reshape((1,) * (nd + 1 - table.ndim) + table.shape)
-    i = np.reshape(index, (1,) * (nd - index.ndim) + index.shape + (1,))
-    return np.take_along_axis(t, i, axis=-1)[..., 0]
+@kernel
+def minimum(a: float, b: float) -> float:
+    """``np.minimum`` of two floats (NaN if either is NaN)."""
+    if math.isnan(a):
+        return a
+    if math.isnan(b):
+        return b
+    return a if a < b else b
 
 
-def move_toward(value: npt.ArrayLike, target: npt.ArrayLike, max_step: npt.ArrayLike) -> FloatArray:
+@kernel
+def maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (NaN if either is NaN)."""
+    if math.isnan(a):
+        return a
+    if math.isnan(b):
+        return b
+    return a if a > b else b
+
+
+@kernel
+def clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of a float: ``min(max(x, lo), hi)``, NaN kept."""
+    return minimum(maximum(x, lo), hi)
+
+
+@kernel
+def sign(x: float) -> float:
+    """``np.sign`` of a float: -1.0, 0.0, 1.0, or NaN."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    if x == 0.0:
+        return 0.0
+    return x
+
+
+@kernel
+def move_toward(value: float, target: float, max_step: float) -> float:
     """Move ``value`` toward ``target`` by at most ``max_step`` (>= 0), landing on it exactly."""
-    v, t, m = _f(value), _f(target), _f(max_step)
-    return np.where(np.abs(t - v) <= m, t, v + np.sign(t - v) * m)
+    if abs(target - value) <= max_step:
+        return target
+    return value + sign(target - value) * max_step
 
 
-def lookup_table(lever_pct: npt.ArrayLike, table: FloatArray) -> FloatArray:
-    """Linear interpolation of a 21-point lever table, exact at the telegraph steps.
+@kernel
+def mode_code(mode: float) -> int:
+    """Propulsion mode as a code: 1 manoeuvring (any value >= 0.5), else 0 cruising."""
+    return 1 if mode >= 0.5 else 0
 
-    Args:
-        lever_pct: lever position (%), clipped to [-100, 100]; any shape.
-        table: values at ``LEVER_POINTS_PCT`` along the last axis (21), leading axes
-            broadcastable against ``lever_pct``.
 
-    Returns:
-        table(lever) elementwise, ``y_k + f (y_(k+1) - y_k)``: exact at the nodes (including
-        +100 %) and on flat segments.
+# --------------------------------------------------------------------------- lever tables
+
+
+@kernel
+def _lever_point(j: int) -> float:
+    """``LEVER_POINTS_PCT[j]`` (%): the telegraph steps are integers, so this is exact."""
+    return -100.0 + _LEVER_STEP_PCT * j
+
+
+@kernel
+def lookup_table(lever_pct: float, table: FloatArray) -> float:
+    """Linear interpolation of a 21-point lever table at ``lever_pct`` (%, clipped to [-100, 100]).
+
+    ``y_k + f (y_(k+1) - y_k)``: exact at the nodes (including +100 %) and on flat segments.
+    NaN at a NaN lever.
     """
-    lever = np.clip(_f(lever_pct), -100.0, 100.0)
-    k = np.clip(np.floor((lever + 100.0) / _LEVER_STEP_PCT), 0, 20).astype(np.intp)
-    frac = (lever - LEVER_POINTS_PCT[k]) / _LEVER_STEP_PCT
-    y0 = _take_last(table, k)
-    return y0 + frac * (_take_last(table, np.minimum(k + 1, 20)) - y0)
+    if math.isnan(lever_pct):  # an index from NaN would read anywhere
+        return math.nan
+    lever = clip(lever_pct, -100.0, 100.0)
+    j = int(clip(math.floor((lever + 100.0) / _LEVER_STEP_PCT), 0.0, 20.0))
+    frac = (lever - _lever_point(j)) / _LEVER_STEP_PCT
+    y0 = table[j]
+    return y0 + frac * (table[min(j + 1, 20)] - y0)
 
 
-def nondecreasing_table_inverse(value: npt.ArrayLike, table: FloatArray, hint_pct: npt.ArrayLike) -> FloatArray:
+@kernel
+def _segment_lever(y: FloatArray, seg: int, v: float) -> float:
+    """Lever (%) where segment ``seg`` of table ``y`` reaches ``v`` (clipped to the segment)."""
+    rise = y[seg + 1] - y[seg]
+    frac = (v - y[seg]) / rise if rise > 0.0 else 0.0
+    return _lever_point(seg) + _LEVER_STEP_PCT * clip(frac, 0.0, 1.0)
+
+
+@kernel
+def nondecreasing_table_inverse(value: float, table: FloatArray, hint_pct: float) -> float:
     """The lever (%) at which a non-decreasing 21-point table takes ``value``, nearest ``hint_pct``.
 
     Where the table is flat the levers giving ``value`` form an interval [L_lo, L_hi]; the
     result is ``clip(hint, L_lo, L_hi)``, so the lever closest to the hint is chosen. Values
     below (above) the table give -100 % (+100 %).
     """
-    v = _f(value)[..., None]
-    lead = np.broadcast_shapes(table.shape[:-1], v.shape[:-1])
-    y = np.broadcast_to(table, lead + (21,))
-    v = np.broadcast_to(v, lead + (1,))
-    ge, le = y >= v, y <= v
-    j = np.where(ge.any(-1), np.argmax(ge, axis=-1), 20)  # first node with y >= v
-    k = np.where(le.any(-1), 20 - np.argmax(le[..., ::-1], axis=-1), 0)  # last node with y <= v
-    v0 = v[..., 0]
-    lo = _segment_lever(y, np.maximum(j - 1, 0), v0)
-    lo = np.where(j == 0, -100.0, lo)
-    hi = _segment_lever(y, np.minimum(k, 19), v0)
-    hi = np.where(k == 20, 100.0, np.where(le.any(-1), hi, -100.0))
-    lo = np.where(ge.any(-1), lo, 100.0)
-    return np.clip(_f(hint_pct), lo, np.maximum(lo, hi))
+    j, ge_any = 20, False  # first node with y >= v
+    for i in range(_N_LEVER):
+        if table[i] >= value:
+            j, ge_any = i, True
+            break
+    k, le_any = 0, False  # last node with y <= v
+    for i in range(_N_LEVER - 1, -1, -1):
+        if table[i] <= value:
+            k, le_any = i, True
+            break
+    lo = -100.0 if j == 0 else _segment_lever(table, max(j - 1, 0), value)
+    if k == 20:
+        hi = 100.0
+    elif le_any:
+        hi = _segment_lever(table, min(k, 19), value)
+    else:
+        hi = -100.0
+    if not ge_any:
+        lo = 100.0
+    return clip(hint_pct, lo, maximum(lo, hi))
 
 
-def _segment_lever(y: FloatArray, seg: npt.NDArray[np.intp], v: FloatArray) -> FloatArray:
-    """Lever (%) where segment ``seg`` of table ``y`` reaches ``v`` (clipped to the segment)."""
-    y0, y1 = _take_last(y, seg), _take_last(y, seg + 1)
-    rise = y1 - y0
-    frac = np.where(rise > 0.0, (v - y0) / np.where(rise > 0.0, rise, 1.0), 0.0)
-    return LEVER_POINTS_PCT[seg] + _LEVER_STEP_PCT * np.clip(frac, 0.0, 1.0)
+# ------------------------------------------------------------------------------------ Ramp
 
 
-# --------------------------------------------------------------------------------- Ramp
+class RampParams(NamedTuple):
+    """Ramp slopes per range: ``up[k]`` / ``down[k]`` (signal units/s) on [edges[k], edges[k+1]]; made by ``ramp_params``."""
+
+    edges: FloatArray  # (K+1,) strictly increasing
+    up: FloatArray  # (K,) > 0
+    down: FloatArray  # (K,) > 0
 
 
-@dataclass(frozen=True)
-class RampParams:
-    """Ramp slopes per range: ``up[..., k]`` / ``down[..., k]`` (signal units/s) on [edges[k], edges[k+1]].
+class RampState(NamedTuple):
+    """A ramp's output y (signal units): the reset value is ``RampState(value)``."""
 
-    ``edges`` (K+1,) are shared by the batch; the slopes have K along their last axis and
-    leading axes broadcastable against the ramp's state. All slopes must be > 0.
+    y: float
+
+
+def ramp_params(edges: npt.ArrayLike, up: npt.ArrayLike, down: npt.ArrayLike) -> RampParams:
+    """``RampParams`` checked: edges strictly increasing (at least 2), one positive slope per range.
+
+    Raises:
+        ValueError: names what is wrong.
     """
-
-    edges: FloatArray
-    up: FloatArray
-    down: FloatArray
-
-    def __post_init__(self) -> None:
-        """Check the shapes and signs the exact stepping relies on."""
-        k = self.edges.shape[-1] - 1
-        if self.edges.ndim != 1 or k < 1 or np.any(np.diff(self.edges) <= 0.0):
-            raise ValueError("ramp edges must be a strictly increasing 1-D array of at least 2 values")
-        for name in ("up", "down"):
-            slopes = getattr(self, name)
-            if slopes.shape[-1] != k or np.any(~(slopes > 0.0)):
-                raise ValueError(f"ramp {name} slopes must have {k} positive values on the last axis")
-
-    @classmethod
-    def rpm_channel(cls, acceleration: npt.ArrayLike, deceleration: npt.ArrayLike) -> RampParams:
-        """Slopes of the rpm lever channel from 10 acceleration and 10 deceleration slopes (%/s).
-
-        Slope ``k`` belongs to the lever-magnitude interval [10 k, 10 (k+1)] %, ahead and astern
-        alike, because a CPP shaft turns the same way whatever the sign of the lever:
-        *acceleration* means the lever moving away from zero (more shaft speed), *deceleration*
-        toward zero. On the signed lever this gives, for the astern intervals, up = deceleration
-        and down = acceleration (ours: the paper gives only the count, 10 + 10).
-        """
-        acc, dec = _f(acceleration), _f(deceleration)
-        up = np.concatenate([dec[..., ::-1], acc], axis=-1)
-        down = np.concatenate([acc[..., ::-1], dec], axis=-1)
-        return cls(edges=LEVER_RANGE_EDGES_PCT, up=up, down=down)
-
-    @classmethod
-    def pitch_channel(cls, slopes: npt.ArrayLike) -> RampParams:
-        """Slopes of the pitch lever channel, one per signed lever step interval (20, %/s).
-
-        Interval ``k`` is [-100 + 10 k, -90 + 10 k] %. The paper counts 20 pitch slopes and no
-        separate up/down set, so each applies in both directions (ours).
-        """
-        s = _f(slopes)
-        return cls(edges=LEVER_RANGE_EDGES_PCT, up=s, down=s)
+    e, u, d = (np.array(a, dtype=np.float64) for a in (edges, up, down))
+    k = e.shape[-1] - 1
+    if e.ndim != 1 or k < 1 or np.any(np.diff(e) <= 0.0):
+        raise ValueError("ramp edges must be a strictly increasing 1-D array of at least 2 values")
+    for name, slopes in (("up", u), ("down", d)):
+        if slopes.shape != (k,) or np.any(~(slopes > 0.0)):
+            raise ValueError(f"ramp {name} slopes must be {k} positive values")
+    return RampParams(e, u, d)
 
 
-class Ramp:
+def rpm_channel(acceleration: npt.ArrayLike, deceleration: npt.ArrayLike) -> RampParams:
+    """Slopes of the rpm lever channel from 10 acceleration and 10 deceleration slopes (%/s).
+
+    Slope ``k`` belongs to the lever-magnitude interval [10 k, 10 (k+1)] %, ahead and astern
+    alike, because a CPP shaft turns the same way whatever the sign of the lever:
+    *acceleration* means the lever moving away from zero (more shaft speed), *deceleration*
+    toward zero. On the signed lever this gives, for the astern intervals, up = deceleration
+    and down = acceleration (ours: the paper gives only the count, 10 + 10).
+    """
+    acc, dec = np.asarray(acceleration, dtype=np.float64), np.asarray(deceleration, dtype=np.float64)
+    return ramp_params(LEVER_POINTS_PCT, np.concatenate([dec[::-1], acc]), np.concatenate([acc[::-1], dec]))
+
+
+def pitch_channel(slopes: npt.ArrayLike) -> RampParams:
+    """Slopes of the pitch lever channel, one per signed lever step interval (20, %/s).
+
+    Interval ``k`` is [-100 + 10 k, -90 + 10 k] %. The paper counts 20 pitch slopes and no
+    separate up/down set, so each applies in both directions (ours).
+    """
+    return ramp_params(LEVER_POINTS_PCT, slopes, slopes)
+
+
+@kernel
+def _search(edges: FloatArray, y: float, right: bool) -> int:
+    """``np.searchsorted(edges, y, side)``: the edges below y (``right``: at or below); NaN sorts last."""
+    n = edges.shape[0]
+    if math.isnan(y):
+        return n
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if edges[mid] < y or (right and edges[mid] == y):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@kernel
+def ramp_step(dt: float, state: RampState, target: float, params: RampParams) -> tuple[RampState, float]:
     """Rate limiter whose slope is chosen by the current output's range and direction of change.
 
-    The output y moves toward the target x at ``up[k]`` when rising and ``down[k]`` when falling,
+    The output y moves toward the target at ``up[k]`` when rising and ``down[k]`` when falling,
     k being the range holding y (at an edge, the range entered by the motion). A step that
-    crosses an edge continues with the next range's slope for the rest of ``dt``, so the result
-    does not depend on the cycle time; the output lands exactly on the target.
+    crosses an edge continues with the next range's slope for the rest of ``dt`` (s), so the
+    result does not depend on the cycle time; the output lands exactly on the target.
     """
-
-    def __init__(self, params: RampParams, shape: tuple[int, ...] = ()) -> None:
-        """Create a ramp of state shape ``shape`` with output 0."""
-        self.params = params
-        self._y = np.zeros(shape)
-
-    @property
-    def output(self) -> FloatArray:
-        """The ramp's current output (signal units)."""
-        return self._y.copy()
-
-    def reset(self, value: npt.ArrayLike = 0.0) -> None:
-        """Set the output to ``value`` everywhere."""
-        self._y = np.broadcast_to(_f(value), self._y.shape).copy()
-
-    def seed(self, value: npt.ArrayLike, where: npt.ArrayLike) -> None:
-        """Set the output to ``value`` where ``where`` is true (bumpless re-entry)."""
-        self._y = np.where(where, _f(value), self._y)
-
-    def step(self, dt: float, target: npt.ArrayLike) -> FloatArray:
-        """Advance by ``dt`` (s) toward ``target``; returns the new output."""
-        edges, k_last = self.params.edges, self.params.edges.size - 2
-        x = np.broadcast_to(_f(target), self._y.shape)
-        y, remaining = self._y, np.full(self._y.shape, float(dt))
-        for _ in range(k_last + 2):  # at most one pass per range crossed
-            rising = x > y
-            k = np.where(
-                rising,
-                np.searchsorted(edges, y, side="right") - 1,
-                np.searchsorted(edges, y, side="left") - 1,
-            )
-            k = np.clip(k, 0, k_last)
-            rate = np.where(rising, _take_last(self.params.up, k), _take_last(self.params.down, k))
-            edge = np.where(
-                rising,
-                np.where(k == k_last, np.inf, edges[np.minimum(k + 1, k_last + 1)]),
-                np.where(k == 0, -np.inf, edges[k]),
-            )
-            stop = np.where(rising, np.minimum(edge, x), np.maximum(edge, x))
-            need = np.abs(stop - y) / rate
-            used = np.minimum(need, remaining)
-            y = np.where(used >= need, stop, y + np.sign(x - y) * rate * used)
-            remaining = remaining - used
-            if not np.any((remaining > 0.0) & (y != x)):
-                break
-        self._y = y
-        return y.copy()
+    edges, k_last = params.edges, params.edges.shape[0] - 2
+    x, y, remaining = target, state.y, dt
+    for _ in range(k_last + 2):  # at most one pass per range crossed
+        if x > y:
+            j = min(max(_search(edges, y, True) - 1, 0), k_last)
+            rate = params.up[j]
+            stop = minimum(math.inf if j == k_last else edges[j + 1], x)
+        else:
+            j = min(max(_search(edges, y, False) - 1, 0), k_last)
+            rate = params.down[j]
+            stop = maximum(-math.inf if j == 0 else edges[j], x)
+        need = abs(stop - y) / rate
+        used = minimum(need, remaining)
+        y = stop if used >= need else y + sign(x - y) * rate * used
+        remaining = remaining - used
+        if not (remaining > 0.0 and y != x):
+            break
+    return RampState(y), y
 
 
-# --------------------------------------------------------------------------- Combinator
+# ------------------------------------------------------------------------------ Combinator
 
 
-@dataclass(frozen=True)
-class CombinatorParams:
+class CombinatorParams(NamedTuple):
     """Combinator laws: tables of n_c (rev/s) and phi_c (P/D) at the 21 lever steps, per mode.
 
-    ``shaft_speed`` and ``pitch`` have shape (..., 2, 21): mode 0 cruising, mode 1
-    manoeuvring, then the lever steps of ``LEVER_POINTS_PCT``. ``transfer_rate_speed``
-    (rev/s per s) and ``transfer_rate_pitch`` (P/D per s) are the rates at which the
-    outputs move from one mode's table to the other's.
+    ``shaft_speed`` and ``pitch`` are (2, 21): row 0 cruising, row 1 manoeuvring, then the
+    lever steps of ``LEVER_POINTS_PCT``. ``transfer_rate_speed`` (rev/s per s) and
+    ``transfer_rate_pitch`` (P/D per s) are the rates at which the outputs move from one
+    mode's table to the other's.
     """
 
     shaft_speed: FloatArray
     pitch: FloatArray
-    transfer_rate_speed: FloatArray
-    transfer_rate_pitch: FloatArray
-
-    def table(self, which: str, mode: npt.ArrayLike) -> FloatArray:
-        """The 21-point table ``which`` ("shaft_speed" or "pitch") of ``mode`` elementwise, (..., 21)."""
-        tables: FloatArray = getattr(self, which)
-        m = np.asarray(mode)
-        if m.ndim == 0:
-            return tables[..., int(m), :]
-        return np.where(m[..., None] == 1, tables[..., 1, :], tables[..., 0, :])
-
-    def end(self, which: str, mode: npt.ArrayLike, lever_pct: float) -> FloatArray:
-        """Table value of ``which`` at an end stop (``lever_pct`` = -100 or +100) for ``mode``."""
-        tables: FloatArray = getattr(self, which)
-        j = 0 if lever_pct < 0.0 else 20
-        return np.where(_mode_code(mode) == 1, tables[..., 1, j], tables[..., 0, j])
+    transfer_rate_speed: float
+    transfer_rate_pitch: float
 
 
-class Combinator:
-    """Steady-state combinator laws n_c(L), phi_c(L) with a bumpless change of mode.
+class CombinatorState(NamedTuple):
+    """The mode in force (0.0 cruising, 1.0 manoeuvring) and the transfer offsets o_n (rev/s), o_phi (P/D)."""
 
-    Outputs: ``n_c = table_n[mode](L_n) + o_n``, ``phi_c = table_phi[mode](L_phi) + o_phi``,
-    with L_n and L_phi the ramped lever of each channel. The offsets o are zero in steady
-    use. At a change of mode the offset takes the jump between the two tables at the
-    current lever, ``o += table_old(L) - table_new(L)``, so the outputs are continuous, and
-    then ramps to zero at the transfer rates: the outputs move from the old table to the
-    new one along a ramp rather than by a jump. The same offsets make the hand-back from
-    an adaptive logic bumpless (``align``).
+    mode: float
+    o_n: float
+    o_phi: float
+
+
+@kernel
+def combinator_end(table: FloatArray, mode: float, lever_pct: float) -> float:
+    """A (2, 21) combinator table's value in ``mode`` at the end stop of ``lever_pct``'s sign."""
+    return table[mode_code(mode), 0 if lever_pct < 0.0 else 20]
+
+
+@kernel
+def combinator_lookup(lever_n: float, lever_phi: float, mode: float, params: CombinatorParams) -> tuple[float, float]:
+    """Pure table values (n_c rev/s, phi_c P/D) at the given levers (%) and mode, no offsets."""
+    m = mode_code(mode)
+    return lookup_table(lever_n, params.shaft_speed[m]), lookup_table(lever_phi, params.pitch[m])
+
+
+@kernel
+def combinator_step(
+    dt: float, state: CombinatorState, lever_n: float, lever_phi: float, mode: float, params: CombinatorParams
+) -> tuple[CombinatorState, tuple[float, float]]:
+    """Steady-state combinator laws n_c(L), phi_c(L) with a bumpless change of mode; (n_c, phi_c).
+
+    ``n_c = table_n[mode](L_n) + o_n``, ``phi_c = table_phi[mode](L_phi) + o_phi`` with L_n and
+    L_phi the ramped lever of each channel (%). The offsets o are zero in steady use. At a
+    change of mode an offset takes the jump between the two tables at the current lever,
+    ``o += table_old(L) - table_new(L)``, so the outputs are continuous, and then ramps to
+    zero at the transfer rates: the outputs move from the old table to the new one along a
+    ramp rather than by a jump. The same offsets make the hand-back from an adaptive logic
+    bumpless (``combinator_align``).
+    """
+    n_new, phi_new = combinator_lookup(lever_n, lever_phi, mode, params)
+    o_n, o_phi = state.o_n, state.o_phi
+    if mode_code(mode) != mode_code(state.mode):
+        n_old, phi_old = combinator_lookup(lever_n, lever_phi, state.mode, params)
+        o_n = o_n + n_old - n_new
+        o_phi = o_phi + phi_old - phi_new
+    o_n = move_toward(o_n, 0.0, params.transfer_rate_speed * dt)
+    o_phi = move_toward(o_phi, 0.0, params.transfer_rate_pitch * dt)
+    return CombinatorState(float(mode_code(mode)), o_n, o_phi), (n_new + o_n, phi_new + o_phi)
+
+
+@kernel
+def combinator_align(
+    state: CombinatorState,
+    mode: float,
+    lever_n: float,
+    lever_phi: float,
+    n_target: float,
+    phi_target: float,
+    where_n: bool,
+    where_phi: bool,
+    params: CombinatorParams,
+) -> CombinatorState:
+    """Offsets such that the outputs at these levers (%) equal the targets (rev/s, P/D), where asked.
+
+    Used when the standard chain takes the setpoints back from an adaptive logic: the offsets
+    then ramp out at the transfer rates, as after a change of mode. The mode is taken where
+    either channel is aligned; a channel that is not, in a cycle whose mode changed (a crash
+    stop hands back the pitch alone), takes here the jump between the two tables that
+    ``combinator_step`` would have given it, so that it too stays continuous.
+    """
+    if not (where_n or where_phi):
+        return state
+    n_tab, phi_tab = combinator_lookup(lever_n, lever_phi, mode, params)
+    o_n, o_phi = state.o_n, state.o_phi
+    if mode_code(mode) != mode_code(state.mode):
+        n_old, phi_old = combinator_lookup(lever_n, lever_phi, state.mode, params)
+        o_n = o_n + n_old - n_tab
+        o_phi = o_phi + phi_old - phi_tab
+    if where_n:
+        o_n = n_target - n_tab
+    if where_phi:
+        o_phi = phi_target - phi_tab
+    return CombinatorState(float(mode_code(mode)), o_n, o_phi)
+
+
+@kernel
+def combinator_lever_for_pitch(phi: float, mode: float, hint_pct: float, params: CombinatorParams) -> float:
+    """Lever (%) whose table pitch is ``phi`` (P/D), nearest ``hint_pct`` where the table is flat."""
+    return nondecreasing_table_inverse(phi, params.pitch[mode_code(mode)], hint_pct)
+
+
+# ------------------------------------------------------------------------------------- PID
+
+
+class PIDParams(NamedTuple):
+    """Gains and limits of one PID (eq. 1).
+
+    ``kp`` (output/error), ``ki`` (output/(error s)), ``kd`` (output s/error), ``t_filter`` (s)
+    derivative filter time constant (0: unfiltered difference), ``kaw`` (1/s) back-calculation
+    (tracking) gain, ``u_min``/``u_max`` output limits.
     """
 
-    def __init__(self, params: CombinatorParams, shape: tuple[int, ...] = ()) -> None:
-        """Create a combinator of state shape ``shape`` in cruising mode, offsets zero."""
-        self.params = params
-        self._mode = np.zeros(shape, dtype=np.int64)
-        self._o_n = np.zeros(shape)
-        self._o_phi = np.zeros(shape)
-
-    @property
-    def offsets(self) -> tuple[FloatArray, FloatArray]:
-        """The transfer offsets (o_n rev/s, o_phi P/D) still being ramped out."""
-        return self._o_n.copy(), self._o_phi.copy()
-
-    def reset(self, mode: npt.ArrayLike = 0) -> None:
-        """Set the mode (0 cruising, 1 manoeuvring) and clear the offsets."""
-        self._mode = np.broadcast_to(_mode_code(mode), self._mode.shape).copy()
-        self._o_n = np.zeros(self._mode.shape)
-        self._o_phi = np.zeros(self._mode.shape)
-
-    def lookup(
-        self, lever_n: npt.ArrayLike, lever_phi: npt.ArrayLike, mode: npt.ArrayLike
-    ) -> tuple[FloatArray, FloatArray]:
-        """Pure table values (n_c rev/s, phi_c P/D) at the given levers (%) and mode, no offsets."""
-        m = _mode_code(mode)
-        n = lookup_table(lever_n, self.params.table("shaft_speed", m))
-        phi = lookup_table(lever_phi, self.params.table("pitch", m))
-        return n, phi
-
-    def lever_for_pitch(self, phi: npt.ArrayLike, mode: npt.ArrayLike, hint_pct: npt.ArrayLike) -> FloatArray:
-        """Lever (%) whose table pitch is ``phi`` (nearest ``hint_pct`` where the table is flat)."""
-        return nondecreasing_table_inverse(phi, self.params.table("pitch", _mode_code(mode)), hint_pct)
-
-    def align(
-        self,
-        mode: npt.ArrayLike,
-        lever_n: npt.ArrayLike,
-        lever_phi: npt.ArrayLike,
-        n_target: npt.ArrayLike,
-        phi_target: npt.ArrayLike,
-        where_n: npt.ArrayLike,
-        where_phi: npt.ArrayLike,
-    ) -> None:
-        """Set the offsets so that the outputs at these levers equal the targets (where asked).
-
-        Used when the standard chain takes the setpoints back from an adaptive logic: the
-        offsets then ramp out at the transfer rates, as after a change of mode. The mode is
-        taken where either channel is aligned; a channel that is not, in a cycle whose mode
-        changed (a crash stop hands back the pitch alone), takes here the jump between the
-        two tables that ``step`` would have given it, so that it too stays continuous.
-        """
-        m = _mode_code(mode)
-        n_tab, phi_tab = self.lookup(lever_n, lever_phi, m)
-        o_n, o_phi = self._o_n, self._o_phi
-        aligned = np.logical_or(where_n, where_phi)
-        switched = aligned & (m != self._mode)
-        if np.any(switched):  # aggregate test only: the old tables are looked up when needed
-            n_old, phi_old = self.lookup(lever_n, lever_phi, self._mode)
-            o_n = np.where(switched & ~np.asarray(where_n, dtype=bool), o_n + n_old - n_tab, o_n)
-            o_phi = np.where(switched & ~np.asarray(where_phi, dtype=bool), o_phi + phi_old - phi_tab, o_phi)
-        self._o_n = np.where(where_n, _f(n_target) - n_tab, o_n)
-        self._o_phi = np.where(where_phi, _f(phi_target) - phi_tab, o_phi)
-        self._mode = np.where(aligned, m, self._mode)
-
-    def step(
-        self, dt: float, lever_n: npt.ArrayLike, lever_phi: npt.ArrayLike, mode: npt.ArrayLike
-    ) -> tuple[FloatArray, FloatArray]:
-        """Advance by ``dt`` (s); returns (n_c rev/s, phi_c P/D) at the ramped levers (%)."""
-        m = np.broadcast_to(_mode_code(mode), self._mode.shape)
-        changed = m != self._mode
-        n_new, phi_new = self.lookup(lever_n, lever_phi, m)
-        o_n, o_phi = self._o_n, self._o_phi
-        if np.any(changed):  # aggregate test only: the old tables are looked up when needed
-            n_old, phi_old = self.lookup(lever_n, lever_phi, self._mode)
-            o_n = np.where(changed, o_n + n_old - n_new, o_n)
-            o_phi = np.where(changed, o_phi + phi_old - phi_new, o_phi)
-        self._o_n = move_toward(o_n, 0.0, self.params.transfer_rate_speed * dt)
-        self._o_phi = move_toward(o_phi, 0.0, self.params.transfer_rate_pitch * dt)
-        self._mode = m.copy()
-        return n_new + self._o_n, phi_new + self._o_phi
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    t_filter: float = 0.0
+    kaw: float = 0.0
+    u_min: float = -math.inf
+    u_max: float = math.inf
 
 
-def _mode_code(mode: npt.ArrayLike) -> IntArray:
-    """Propulsion mode as integer codes: 0 cruising, 1 manoeuvring (any value >= 0.5)."""
-    return np.where(_f(mode) >= 0.5, 1, 0).astype(np.int64)
+class PIDState(NamedTuple):
+    """Integral term I and filtered derivative D (output units), the last measurement y (NaN: none yet)."""
+
+    i: float
+    d: float
+    y_prev: float
 
 
-# ---------------------------------------------------------------------------------- PID
-
-
-@dataclass(frozen=True)
-class PIDParams:
-    """Gains and limits of one PID (eq. 1); all broadcastable against the state.
-
-    ``kp`` (output/error), ``ki`` (output/(error s)), ``kd`` (output s/error),
-    ``t_filter`` (s) derivative filter time constant (0: unfiltered difference),
-    ``kaw`` (1/s) back-calculation (tracking) gain, ``u_min``/``u_max`` output limits.
-    """
-
-    kp: FloatArray
-    ki: FloatArray
-    kd: FloatArray
-    t_filter: FloatArray
-    kaw: FloatArray
-    u_min: FloatArray
-    u_max: FloatArray
-
-    @classmethod
-    def of(
-        cls,
-        kp: npt.ArrayLike,
-        ki: npt.ArrayLike = 0.0,
-        kd: npt.ArrayLike = 0.0,
-        t_filter: npt.ArrayLike = 0.0,
-        kaw: npt.ArrayLike = 0.0,
-        u_min: npt.ArrayLike = -np.inf,
-        u_max: npt.ArrayLike = np.inf,
-    ) -> PIDParams:
-        """Build from scalars or arrays (converted to float64)."""
-        return cls(*(_f(v) for v in (kp, ki, kd, t_filter, kaw, u_min, u_max)))
-
-
-@dataclass(frozen=True)
-class PIDOutputs:
+class PIDOutputs(NamedTuple):
     """One PID evaluation: P, I, D, their sum ``u``, ``output = clip(u)``, the error e and the measurement y."""
 
-    p: FloatArray
-    i: FloatArray
-    d: FloatArray
-    u: FloatArray
-    output: FloatArray
-    error: FloatArray
-    measurement: FloatArray
+    p: float
+    i: float
+    d: float
+    u: float
+    output: float
+    error: float
+    measurement: float
 
 
-class PID:
-    """PID of eq. 1 with derivative on the measurement, filtered, and back-calculation anti-windup.
+@kernel
+def pid_reset(integral: float) -> PIDState:
+    """A PID's state with integral term ``integral`` (output units) and no measurement history."""
+    return PIDState(integral, 0.0, math.nan)
+
+
+@kernel
+def pid_evaluate(dt: float, state: PIDState, setpoint: float, measurement: float, params: PIDParams) -> PIDOutputs:
+    """PID of eq. 1 with derivative on the measurement, filtered: the outputs of this cycle, to ``pid_commit``.
 
     With e = r - y (setpoint r, measurement y), at each cycle k::
 
         P_k = Kp e_k
         D_k = a D_(k-1) - (1 - a) Kd (y_k - y_(k-1)) / dt,   a = exp(-dt / T_f)
         u_k = P_k + I_k + D_k,                              output_k = clip(u_k)
-        I_(k+1) = I_k + dt Ki e_k + min(kaw dt, 1) (applied_k - u_k)
 
     The derivative acts on -y, not on e, so a setpoint step gives no derivative kick; the
-    filter is exact for a measurement linear within the cycle. ``applied`` is the output
-    actually applied to the plant (default: the PID's own clipped output); the term
-    ``kaw (applied - u)`` is the back-calculation ``u_aw = kaw/ki (applied - u)`` of the
-    integrated error, written on I = Ki * integral(e). It stops wind-up under saturation and
-    lets the PID track an externally chosen output (min-select). Under a held output the
-    PID settles at ``u = applied + Ki e / kaw``. With ``kaw = Ki / Kp`` (tracking time
-    constant = Ti) the update becomes ``I_(k+1) = I_k + (dt / Ti) (applied_k - I_k - D_k)``:
-    the external reset feedback of override control, for which a saturated or losing PID
-    sits exactly ``Kp e`` away from the applied output and comes back exactly when its error
-    crosses zero. A faster kaw brings it back early while its error is still shrinking.
-    ``kaw dt`` is capped at 1: forward Euler would otherwise overshoot the applied output.
+    filter is exact for a measurement linear within the cycle.
     """
-
-    def __init__(self, params: PIDParams, shape: tuple[int, ...] = ()) -> None:
-        """Create a PID of state shape ``shape`` with zero integral."""
-        self.params = params
-        self._i = np.zeros(shape)
-        self._d = np.zeros(shape)
-        self._y_prev = np.full(shape, np.nan)
-
-    @property
-    def integral(self) -> FloatArray:
-        """The integral term I (output units) that the next cycle will use."""
-        return self._i.copy()
-
-    def reset(self, integral: npt.ArrayLike = 0.0) -> None:
-        """Set the integral term (output units) and forget the measurement history."""
-        self._i = np.broadcast_to(_f(integral), self._i.shape).copy()
-        self._d = np.zeros(self._i.shape)
-        self._y_prev = np.full(self._i.shape, np.nan)
-
-    def evaluate(self, dt: float, setpoint: npt.ArrayLike, measurement: npt.ArrayLike) -> PIDOutputs:
-        """The outputs this cycle gives, without changing the state (``commit`` them after)."""
-        prm = self.params
-        y = np.broadcast_to(_f(measurement), self._i.shape)
-        e = _f(setpoint) - y
-        y_prev = np.where(np.isnan(self._y_prev), y, self._y_prev)
-        tf = prm.t_filter
-        a = np.where(tf > 0.0, np.exp(-dt / np.where(tf > 0.0, tf, 1.0)), 0.0)
-        d = a * self._d - (1.0 - a) * prm.kd * (y - y_prev) / dt
-        p = prm.kp * e
-        u = p + self._i + d
-        return PIDOutputs(
-            p=p, i=self._i.copy(), d=d, u=u, output=np.clip(u, prm.u_min, prm.u_max), error=e, measurement=y
-        )
-
-    def commit(self, dt: float, out: PIDOutputs, applied: npt.ArrayLike | None = None) -> None:
-        """Finish the cycle evaluated as ``out``: integrate, with back-calculation from ``applied``."""
-        a = out.output if applied is None else _f(applied)
-        gain = np.minimum(self.params.kaw * dt, 1.0)
-        self._i = self._i + dt * self.params.ki * out.error + gain * (a - out.u)
-        self._d = out.d
-        self._y_prev = out.measurement.copy()
-
-    def step(
-        self,
-        dt: float,
-        setpoint: npt.ArrayLike,
-        measurement: npt.ArrayLike,
-        applied: npt.ArrayLike | None = None,
-    ) -> PIDOutputs:
-        """Advance one cycle of ``dt`` (s); ``applied`` is the output actually applied (tracking)."""
-        out = self.evaluate(dt, setpoint, measurement)
-        self.commit(dt, out, applied)
-        return out
+    y = measurement
+    e = setpoint - y
+    y_prev = y if math.isnan(state.y_prev) else state.y_prev  # first cycle: no derivative
+    if params.kd == 0.0 and state.d == 0.0 and math.isfinite((y - y_prev) / dt):
+        d = 0.0  # no derivative action and none left to decay: exactly 0, without the filter's exp
+    else:
+        a = math.exp(-dt / params.t_filter) if params.t_filter > 0.0 else 0.0
+        d = a * state.d - (1.0 - a) * params.kd * (y - y_prev) / dt
+    pe = params.kp * e
+    u = pe + state.i + d
+    return PIDOutputs(pe, state.i, d, u, clip(u, params.u_min, params.u_max), e, y)
 
 
-# ---------------------------------------------------------------------------- MinSelect
+@kernel
+def pid_commit(dt: float, state: PIDState, out: PIDOutputs, applied: float, params: PIDParams) -> PIDState:
+    """Finish the cycle evaluated as ``out``: integrate, with back-calculation from the output ``applied``.
 
-
-@dataclass(frozen=True)
-class MinSelectOutputs:
-    """Governor setpoint S = min(S1, S2, S3) clipped to its range, each S_i, and the winner.
-
-    ``candidates`` has the S_i (feedforward + PID output, clipped) on its last axis;
-    ``selected`` is the index (0, 1, 2) of the smallest; ``forced`` marks elements where an
-    external value (crash-stop idle) replaced the minimum.
+    ``I_(k+1) = I_k + dt Ki e_k + min(kaw dt, 1) (applied_k - u_k)``. ``applied`` is the
+    output actually applied to the plant; the term ``kaw (applied - u)`` is the
+    back-calculation ``u_aw = kaw/ki (applied - u)`` of the integrated error, written on
+    I = Ki * integral(e). It stops wind-up under saturation and lets the PID track an
+    externally chosen output (min-select). Under a held output the PID settles at
+    ``u = applied + Ki e / kaw``. With ``kaw = Ki / Kp`` (tracking time constant = Ti) the
+    update becomes ``I_(k+1) = I_k + (dt / Ti) (applied_k - I_k - D_k)``: the external reset
+    feedback of override control, for which a saturated or losing PID sits exactly ``Kp e``
+    away from the applied output and comes back exactly when its error crosses zero. A faster
+    kaw brings it back early while its error is still shrinking. ``kaw dt`` is capped at 1:
+    forward Euler would otherwise overshoot the applied output.
     """
-
-    output: FloatArray
-    candidates: FloatArray
-    selected: IntArray
-    forced: BoolArray
+    gain = minimum(params.kaw * dt, 1.0)
+    return PIDState(state.i + dt * params.ki * out.error + gain * (applied - out.u), out.d, out.measurement)
 
 
-class MinSelect:
+@kernel
+def pid_step(
+    dt: float, state: PIDState, setpoint: float, measurement: float, params: PIDParams
+) -> tuple[PIDState, PIDOutputs]:
+    """One cycle of ``dt`` (s) of the PID tracking its own clipped output."""
+    out = pid_evaluate(dt, state, setpoint, measurement, params)
+    return pid_commit(dt, state, out, out.output, params), out
+
+
+# ------------------------------------------------------------------------------- MinSelect
+
+
+class MinSelectParams(NamedTuple):
+    """The PIDs of S1, S2, S3 and the range [s_min, s_max] of S."""
+
+    s1: PIDParams
+    s2: PIDParams
+    s3: PIDParams
+    s_min: float
+    s_max: float
+
+
+class MinSelectState(NamedTuple):
+    """The states of the PIDs of S1, S2, S3."""
+
+    s1: PIDState
+    s2: PIDState
+    s3: PIDState
+
+
+class MinSelectOutputs(NamedTuple):
+    """S = min(S1, S2, S3) clipped to its range, each S_i clipped, the index (0, 1, 2) of the smallest, and 1.0 where forced."""
+
+    output: float
+    s1: float
+    s2: float
+    s3: float
+    selected: float
+    forced: float
+
+
+@kernel
+def _argmin3(t1: float, t2: float, t3: float) -> int:
+    """``np.argmin`` of three floats: the first smallest, or the first NaN."""
+    best, v = 0, t1
+    if not math.isnan(v) and (t2 < v or math.isnan(t2)):
+        best, v = 1, t2
+    if not math.isnan(v) and (t3 < v or math.isnan(t3)):
+        best = 2
+    return best
+
+
+@kernel
+def min_select_reset(output: float, ff1: float, ff2: float, ff3: float) -> MinSelectState:
+    """A bumpless start at S = ``output``: every PID's integral set to ``output - ff_i``."""
+    return MinSelectState(pid_reset(output - ff1), pid_reset(output - ff2), pid_reset(output - ff3))
+
+
+@kernel
+def min_select_step(
+    dt: float,
+    state: MinSelectState,
+    setpoints: tuple[float, float, float],
+    measurements: tuple[float, float, float],
+    feedforwards: tuple[float, float, float],
+    force: bool,
+    forced_value: float,
+    params: MinSelectParams,
+) -> tuple[MinSelectState, MinSelectOutputs]:
     """Override (min-select) control: S = min_i (ff_i + u_i), with tracking of the applied S.
 
-    The PIDs that lose the selection must not wind up: each is stepped with the output
+    The PIDs that lose the selection must not wind up: each is committed with the output
     actually applied, ``applied_i = S - ff_i``, so its integral tracks the selected output
     (external reset feedback, the classic override scheme). A losing PID settles at
     ``S + Ki e / kaw``, i.e. ``S + Kp e`` with ``kaw = Ki / Kp``, and takes over bumplessly
-    when its error reaches zero.
+    when its error reaches zero. Where ``force`` holds, S = ``forced_value`` whatever the PIDs
+    say (the crash stop's idle), and they track it.
     """
-
-    def __init__(self, pids: tuple[PID, ...], s_min: float = 0.0, s_max: float = 1.0) -> None:
-        """Select among ``pids`` (S1, S2, S3 in the paper); S is clipped to [s_min, s_max]."""
-        self.pids = pids
-        self.s_min, self.s_max = s_min, s_max
-
-    def reset(self, output: npt.ArrayLike = 0.0, feedforwards: tuple[npt.ArrayLike, ...] | None = None) -> None:
-        """Start bumplessly at ``output``: every PID's integral is set to ``output - ff_i``."""
-        ffs = feedforwards if feedforwards is not None else (0.0,) * len(self.pids)
-        for pid, ff in zip(self.pids, ffs, strict=True):
-            pid.reset(_f(output) - _f(ff))
-
-    def step(
-        self,
-        dt: float,
-        setpoints: tuple[npt.ArrayLike, ...],
-        measurements: tuple[npt.ArrayLike, ...],
-        feedforwards: tuple[npt.ArrayLike, ...] | None = None,
-        force: npt.ArrayLike = False,
-        forced_value: npt.ArrayLike = 0.0,
-    ) -> MinSelectOutputs:
-        """Advance one cycle of ``dt`` (s).
-
-        Args:
-            dt: cycle time (s).
-            setpoints: r_i per PID (e.g. n_c, QE_lim, QS_lim).
-            measurements: y_i per PID (e.g. n, QE, QS).
-            feedforwards: ff_i added to each PID output (default 0).
-            force: where true, S = ``forced_value`` whatever the PIDs say (and they track it).
-            forced_value: the forced S.
-
-        Returns:
-            S, the S_i, the index of the selected PID and the forced mask.
-        """
-        ffs = feedforwards if feedforwards is not None else (0.0,) * len(self.pids)
-        pending = [pid.evaluate(dt, r, y) for pid, r, y in zip(self.pids, setpoints, measurements, strict=True)]
-        totals = np.stack(
-            [np.broadcast_to(_f(ff) + o.u, pending[0].u.shape) for ff, o in zip(ffs, pending, strict=True)], axis=-1
-        )
-        selected = np.argmin(totals, axis=-1).astype(np.int64)
-        forced = np.broadcast_to(np.asarray(force, dtype=bool), selected.shape)
-        s = np.where(forced, _f(forced_value), np.clip(np.min(totals, axis=-1), self.s_min, self.s_max))
-        for pid, out, ff in zip(self.pids, pending, ffs, strict=True):
-            pid.commit(dt, out, applied=s - _f(ff))
-        candidates = np.clip(totals, self.s_min, self.s_max)
-        return MinSelectOutputs(output=s, candidates=candidates, selected=selected, forced=forced.copy())
+    r1, r2, r3 = setpoints
+    y1, y2, y3 = measurements
+    ff1, ff2, ff3 = feedforwards
+    o1 = pid_evaluate(dt, state.s1, r1, y1, params.s1)
+    o2 = pid_evaluate(dt, state.s2, r2, y2, params.s2)
+    o3 = pid_evaluate(dt, state.s3, r3, y3, params.s3)
+    t1, t2, t3 = ff1 + o1.u, ff2 + o2.u, ff3 + o3.u
+    lo, hi = params.s_min, params.s_max
+    s = forced_value if force else clip(minimum(minimum(t1, t2), t3), lo, hi)
+    new = MinSelectState(
+        pid_commit(dt, state.s1, o1, s - ff1, params.s1),
+        pid_commit(dt, state.s2, o2, s - ff2, params.s2),
+        pid_commit(dt, state.s3, o3, s - ff3, params.s3),
+    )
+    out = MinSelectOutputs(
+        s, clip(t1, lo, hi), clip(t2, lo, hi), clip(t3, lo, hi), float(_argmin3(t1, t2, t3)), 1.0 if force else 0.0
+    )
+    return new, out
 
 
-# ----------------------------------------------------------------------- PitchReduction
+# -------------------------------------------------------------------------- PitchReduction
 
 
-@dataclass(frozen=True)
-class PitchReductionParams:
+class PitchReductionParams(NamedTuple):
     """Pitch reduction PID on the shaft over-torque (N m -> P/D) and its limits.
 
     ``kp`` (P/D per N m), ``ki`` (P/D per N m s), ``kd`` (P/D s per N m), ``t_filter`` (s),
     ``kaw`` (1/s), ``delta_phi`` (P/D) the largest reduction, ``shaft_torque_limit`` QS_lim (N m).
     """
 
-    kp: FloatArray
-    ki: FloatArray
-    kd: FloatArray
-    t_filter: FloatArray
-    kaw: FloatArray
-    delta_phi: FloatArray
-    shaft_torque_limit: FloatArray
-
-    def pid(self) -> PIDParams:
-        """The PID of eq. 6 with the saturation of eq. 7, [0, delta_phi]."""
-        return PIDParams(
-            self.kp, self.ki, self.kd, self.t_filter, self.kaw, np.zeros_like(self.delta_phi), self.delta_phi
-        )
+    kp: float
+    ki: float
+    kd: float
+    t_filter: float
+    kaw: float
+    delta_phi: float
+    shaft_torque_limit: float
 
 
-class PitchReduction:
-    """Pitch reduction for shaft over-torque, eqs. 5-7: phi = phi_c - phi_r, 0 <= phi_r <= delta_phi.
+@kernel
+def pitch_reduction_pid(params: PitchReductionParams) -> PIDParams:
+    """The PID of eq. 6 with the saturation of eq. 7, [0, delta_phi]."""
+    return PIDParams(params.kp, params.ki, params.kd, params.t_filter, params.kaw, 0.0, params.delta_phi)
+
+
+@kernel
+def pitch_reduction_step(
+    dt: float, state: PIDState, shaft_torque: float, params: PitchReductionParams
+) -> tuple[PIDState, PIDOutputs]:
+    """Pitch reduction for shaft over-torque, eqs. 5-7: phi = phi_c - phi_r, 0 <= phi_r <= delta_phi (``output``, P/D).
 
     The paper writes phi_r = Kp e3 + Ki int(e3) + Kd de3/dt with e3 = QS_lim - QS and then
     saturates it to [0, delta_phi]; taken literally the reduction would act when the shaft is
@@ -606,36 +636,25 @@ class PitchReduction:
     PAPER_NOTES 2). The derivative acts on QS (a step of QS_lim gives no kick) and the
     back-calculation from the clipped output keeps the integral inside [0, delta_phi], so the
     reduction starts at once on the next over-torque; with ``kaw = Ki / Kp`` it also stays at
-    zero while QS rises toward QS_lim (a faster kaw would cut pitch early, see ``PID``).
+    zero while QS rises toward QS_lim (a faster kaw would cut pitch early, see ``pid_commit``).
+    The state is the PID's; ``pid_reset(0.0)`` is phi_r = 0.
     """
-
-    def __init__(self, params: PitchReductionParams, shape: tuple[int, ...] = ()) -> None:
-        """Create the block of state shape ``shape`` with phi_r = 0."""
-        self.params = params
-        self._pid = PID(params.pid(), shape)
-
-    def reset(self) -> None:
-        """phi_r back to zero, measurement history cleared."""
-        self._pid.reset(0.0)
-
-    def step(self, dt: float, shaft_torque: npt.ArrayLike) -> PIDOutputs:
-        """Advance by ``dt`` (s) with the measured shaft torque QS (N m); ``output`` is phi_r (P/D)."""
-        return self._pid.step(dt, -self.params.shaft_torque_limit, -_f(shaft_torque))
+    return pid_step(dt, state, -params.shaft_torque_limit, -shaft_torque, pitch_reduction_pid(params))
 
 
-# --------------------------------------------------------------------------- PitchServo
+# ------------------------------------------------------------------------------ PitchServo
 
 
-@dataclass(frozen=True)
-class PitchServoParams:
+class PitchServoParams(NamedTuple):
     """Pitch servo: ``gain`` (valve opening per P/D of error) and ``dead_band`` (P/D)."""
 
-    gain: FloatArray
-    dead_band: FloatArray
+    gain: float
+    dead_band: float
 
 
-class PitchServo:
-    """Pitch servo loop: valve command u_pitch = clip(K dz(phi_sp - phi), -1, 1).
+@kernel
+def pitch_servo_law(pitch_setpoint: float, pitch: float, params: PitchServoParams) -> float:
+    """Pitch servo loop: valve command u_pitch = clip(K dz(phi_sp - phi), -1, 1), static.
 
     dz is a continuous dead zone, dz(e) = sign(e) max(|e| - dead_band, 0). A proportional law
     suffices because the hydraulic actuator integrates the valve opening (piston speed is
@@ -643,40 +662,38 @@ class PitchServo:
     error beyond the dead band; an integral term would only add overshoot. The dead band
     stops the valve hunting on measurement noise and the mechanism's backlash; it is kept
     below the usual pitch-indication accuracy of a CPP (about +-0.5 deg blade angle).
-    Stateless; ``step`` and ``reset`` keep the block interface.
     """
-
-    def __init__(self, params: PitchServoParams) -> None:
-        """Create the servo law (no state)."""
-        self.params = params
-
-    def reset(self) -> None:
-        """Nothing to reset (the law is static)."""
-
-    def step(self, dt: float, pitch_setpoint: npt.ArrayLike, pitch: npt.ArrayLike) -> FloatArray:
-        """Valve command u_pitch in [-1, 1] from the pitch setpoint and measured pitch (P/D)."""
-        e = _f(pitch_setpoint) - _f(pitch)
-        dz = np.sign(e) * np.maximum(np.abs(e) - self.params.dead_band, 0.0)
-        return np.clip(self.params.gain * dz, -1.0, 1.0)
+    e = pitch_setpoint - pitch
+    return clip(params.gain * sign(e) * maximum(abs(e) - params.dead_band, 0.0), -1.0, 1.0)
 
 
-# ----------------------------------------------------------------------- IncrementalPID
+# -------------------------------------------------------------------------- IncrementalPID
 
 
-@dataclass(frozen=True)
-class IncrementalPIDParams:
+class IncrementalPIDParams(NamedTuple):
     """Velocity-form PID: ``kp`` (out/err), ``ki`` (out/(err s)), ``kd`` (out s/err), ``direction`` (+1 or -1)."""
 
-    kp: FloatArray
-    ki: FloatArray
-    kd: FloatArray
-    direction: FloatArray = field(default_factory=lambda: np.ones(()))
+    kp: float
+    ki: float
+    kd: float
+    direction: float = 1.0
 
 
-class IncrementalPID:
-    """Incremental (velocity-form) PID whose accumulated output moves only one way.
+class IncrementalPIDState(NamedTuple):
+    """The accumulated output u and the errors e_(k-1), e_(k-2); all zero at a reset."""
 
-    Each cycle::
+    u: float
+    e1: float
+    e2: float
+
+
+@kernel
+def incremental_pid_step(
+    dt: float, state: IncrementalPIDState, error: float, lo: float, hi: float, run: bool, params: IncrementalPIDParams
+) -> tuple[IncrementalPIDState, float]:
+    """Incremental (velocity-form) PID whose accumulated output u moves only one way; u.
+
+    Each cycle where ``run`` holds (elsewhere the state is held)::
 
         du_k = Kp (e_k - e_(k-1)) + Ki dt e_k + Kd (e_k - 2 e_(k-1) + e_(k-2)) / dt
         du_k = direction * max(direction * du_k, 0)
@@ -687,35 +704,10 @@ class IncrementalPID:
     one-sided increments are ours (PAPER_NOTES 3): with plain P action the setpoint would drop
     back by Kp e when the input returns to zero, which is not a freeze.
     """
-
-    def __init__(self, params: IncrementalPIDParams, shape: tuple[int, ...] = ()) -> None:
-        """Create with zero output and zero error history."""
-        self.params = params
-        self._u = np.zeros(shape)
-        self._e1 = np.zeros(shape)
-        self._e2 = np.zeros(shape)
-
-    @property
-    def output(self) -> FloatArray:
-        """The accumulated output u."""
-        return self._u.copy()
-
-    def reset(self, where: npt.ArrayLike = True) -> None:
-        """Zero the output and the error history where ``where`` is true."""
-        self._u = np.where(where, 0.0, self._u)
-        self._e1 = np.where(where, 0.0, self._e1)
-        self._e2 = np.where(where, 0.0, self._e2)
-
-    def step(
-        self, dt: float, error: npt.ArrayLike, lo: npt.ArrayLike, hi: npt.ArrayLike, run: npt.ArrayLike = True
-    ) -> FloatArray:
-        """Advance by ``dt`` (s) where ``run`` is true (elsewhere hold); returns u clipped to [lo, hi]."""
-        prm = self.params
-        e = np.broadcast_to(_f(error), self._u.shape)
-        du = prm.kp * (e - self._e1) + prm.ki * dt * e + prm.kd * (e - 2.0 * self._e1 + self._e2) / dt
-        du = prm.direction * np.maximum(prm.direction * du, 0.0)
-        u = np.clip(self._u + du, lo, np.maximum(lo, hi))
-        self._u = np.where(run, u, self._u)
-        self._e2 = np.where(run, self._e1, self._e2)
-        self._e1 = np.where(run, e, self._e1)
-        return self._u.copy()
+    if not run:
+        return state, state.u
+    e, e1, e2 = error, state.e1, state.e2
+    du = params.kp * (e - e1) + params.ki * dt * e + params.kd * (e - 2.0 * e1 + e2) / dt
+    du = params.direction * maximum(params.direction * du, 0.0)
+    u = clip(state.u + du, lo, maximum(lo, hi))
+    return IncrementalPIDState(u, e, e1), u

@@ -1,47 +1,221 @@
-"""The ship's propulsion controller: two shaftlines controlled independently, stepped as (B, 2) arrays.
+"""The ship's propulsion controller: two shaftlines controlled independently, one ship or a batch.
 
-One bridge lever and one mode selector per ship (shape (B,)) drive both shaftlines; each
-side (0 port, 1 starboard) has its own ramps, combinator state, governor PIDs with
-min-select, pitch reduction (the paper: in tight turns the two shaftlines load
-differently) and adaptive logic. The measurements it reads per side are those a real
-automation CPU reads (``ShaftMeasurements``: shaft speed, pitch, engine torque, shaft
-torque, engine speed); never the ship's speed or the thrust.
+One bridge lever and one mode selector per ship drive both shaftlines; each side (0 port,
+1 starboard) has its own ramps, combinator state, governor PIDs with min-select, pitch
+reduction (the paper: in tight turns the two shaftlines load differently) and adaptive logic,
+all stepped by ``shaftline_step`` with the ship's one ``ShaftlineParams``. The measurements
+it reads per side are those a real automation CPU reads (``ShaftMeasurements``); never the
+ship's speed or the thrust.
+
+``ship_step`` is the cycle of one ship; ``ShipController`` is the thin class the tag server
+and the offline runs hold: B ships' states and parameters in ``runtime.jit.ship_list``s that
+one compiled call per cycle steps in place (``ships_step``), ``reset`` and live tuning
+between cycles. Its inputs per ship are (B,), measurements and outputs per side (B, 2).
+
+Rows, for the offline driver and the recording: measurements ``MEAS_SIZE`` floats, each
+``ShaftMeasurements`` field in order with 2 slots [port, starboard]; outputs ``OUT_SIZE``
+floats, each ``ShaftlineOutputs`` field in order with 2 slots.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
-from server_controller.adaptive import Resume
+from runtime.jit import COMPILED, PURE_ENV, kernel, list_get, list_set, ship_list
+from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
 from server_controller.config import AutomationConfig
-from server_controller.shaftline import ShaftlineController, ShaftlineOutputs, ShaftlineParams, ShaftMeasurements
+from server_controller.shaftline import (
+    ShaftlineOutputs,
+    ShaftlineParams,
+    ShaftlineState,
+    ShaftMeasurements,
+    shaftline_params,
+    shaftline_reset,
+    shaftline_step,
+)
 
-__all__ = ["N_SIDES", "ShipController"]
+__all__ = [
+    "KERNEL_MODULES",
+    "MEAS_SIZE",
+    "MODELS",
+    "N_SIDES",
+    "OUTPUT_FIELDS",
+    "OUT_SIZE",
+    "Resume",
+    "ShipController",
+    "ShipState",
+    "compiles_first",
+    "make_controller",
+    "output_field",
+    "outputs_of",
+    "ship_step",
+    "ship_step_row",
+    "ships_step",
+]
 
 N_SIDES = 2  # port, starboard
+
+KERNEL_MODULES = (
+    "server_controller.blocks",
+    "server_controller.adaptive",
+    "server_controller.shaftline",
+    "server_controller.ship_controller",
+)
+"""The modules of the controller's numba-cached code."""
+
+refresh_kernel_caches(KERNEL_MODULES)  # before any kernel is loaded from numba's cache: the first call loads it
+
+MODELS = ("compiled", "numpy")
+"""The controller's code by name: compiled (the default), or the same source run by Python and numpy (``HIL_BENCH_PURE=1``)."""
+
+OUTPUT_FIELDS: tuple[str, ...] = ShaftlineOutputs._fields
+MEAS_SIZE = N_SIDES * len(ShaftMeasurements._fields)
+OUT_SIZE = N_SIDES * len(OUTPUT_FIELDS)
+_INT_OUTPUTS = ("selected", "logic", "logic_phase")
+_BOOL_OUTPUTS = ("idle_forced",)
+_OUTPUT_INDEX = {name: j for j, name in enumerate(OUTPUT_FIELDS)}
+
+
+class ShipState(NamedTuple):
+    """Both shaftlines' states of one ship."""
+
+    port: ShaftlineState
+    starboard: ShaftlineState
+
+
+@dataclass(frozen=True)
+class Resume:
+    """The adaptive logics under way when a controller stopped, per side, NaN where none was: taken up again at its warm restart."""
+
+    crash_stop_pitch: npt.ArrayLike = np.nan
+    """The crash stop's pitch setpoint (P/D): ``adaptive.crash_stop_resume``."""
+    slam_start_speed: npt.ArrayLike = np.nan
+    """The slam start's shaft speed setpoint (rev/s), n_bar's start: ``adaptive.slam_start_resume``."""
+
+
+# ------------------------------------------------------------------------ the cycle
+
+
+@kernel
+def _side(meas: np.ndarray, i: int) -> ShaftMeasurements:
+    """Side ``i``'s measurements from a measurement row."""
+    return ShaftMeasurements(meas[i], meas[2 + i], meas[4 + i], meas[6 + i], meas[8 + i])
+
+
+@kernel
+def ship_step(
+    dt: float, state: ShipState, lever_pct: float, mode: float, meas: np.ndarray, params: ShaftlineParams
+) -> tuple[ShipState, tuple[ShaftlineOutputs, ShaftlineOutputs]]:
+    """One cycle of ``dt`` (s) of one ship: lever (%), mode, a measurement row in; (port, starboard) outputs out."""
+    port, o0 = shaftline_step(dt, state.port, lever_pct, mode, _side(meas, 0), params)
+    stbd, o1 = shaftline_step(dt, state.starboard, lever_pct, mode, _side(meas, 1), params)
+    return ShipState(port, stbd), (o0, o1)
+
+
+@kernel
+def ship_step_row(
+    dt: float, state: ShipState, lever_pct: float, mode: float, meas: np.ndarray, params: ShaftlineParams, out: np.ndarray
+) -> ShipState:
+    """``ship_step`` with its outputs written into the output row ``out`` (the batch drivers' record)."""
+    state, (o0, o1) = ship_step(dt, state, lever_pct, mode, meas, params)
+    for j in range(len(o0)):
+        out[2 * j] = o0[j]
+        out[2 * j + 1] = o1[j]
+    return state
+
+
+@kernel
+def ships_step(dt: float, states: Any, lever_pct: np.ndarray, mode: np.ndarray, meas: np.ndarray, params: Any,
+               out: np.ndarray) -> None:  # fmt: skip
+    """One cycle of every ship of a batch: ``states[b]`` advanced in place, its outputs in ``out[b]``."""
+    for b in range(len(states)):
+        states[b] = ship_step_row(dt, states[b], lever_pct[b], mode[b], meas[b], params[b], out[b])
+
+
+# ------------------------------------------------------------------------ rows
+
+
+def output_field(rows: np.ndarray, name: str, copy: bool = True) -> np.ndarray:
+    """The field ``name`` of output rows (..., OUT_SIZE) as (..., 2), int64 or bool where that field is.
+
+    Raises:
+        KeyError: not a ``ShaftlineOutputs`` field.
+    """
+    if name not in _OUTPUT_INDEX:
+        raise KeyError(name)
+    j = 2 * _OUTPUT_INDEX[name]
+    return _typed(name, rows[..., j : j + 2], copy)
+
+
+def _typed(name: str, a: np.ndarray, copy: bool) -> np.ndarray:
+    """An output field's slots as its type: int64 codes, a bool flag, or float64 (a copy, or a view)."""
+    if name in _INT_OUTPUTS:
+        return a.astype(np.int64)
+    if name in _BOOL_OUTPUTS:
+        return a != 0.0
+    return a.copy() if copy else a
+
+
+def outputs_of(rows: np.ndarray, copy: bool = True) -> ShaftlineOutputs:
+    """Output rows (..., OUT_SIZE) as ``ShaftlineOutputs`` of arrays (..., 2): copies, or views of ``rows``."""
+    fields = (rows.copy() if copy else rows).reshape(rows.shape[:-1] + (len(OUTPUT_FIELDS), N_SIDES))
+    return ShaftlineOutputs(*(_typed(name, fields[..., j, :], False) for j, name in enumerate(OUTPUT_FIELDS)))
+
+
+def _meas_row(meas: ShaftMeasurements, out: np.ndarray) -> np.ndarray:
+    """``meas`` (each (B, 2), (2,) or a scalar) written as measurement rows (B, MEAS_SIZE)."""
+    for j, value in enumerate(meas):
+        out[:, 2 * j : 2 * j + 2] = value
+    return out
+
+
+# ------------------------------------------------------------------------ the class
 
 
 class ShipController:
     """Both shaftlines of B ship variants; inputs per ship (B,), measurements and outputs per side (B, 2)."""
 
-    def __init__(self, params: ShaftlineParams, batch: int) -> None:
-        """Create the controller of ``batch`` ships with parameters of shape (B, 1) or scalars."""
-        self.params = params
-        self.batch = batch
-        self._shaftlines = ShaftlineController(params, (batch, N_SIDES))
+    def __init__(self, params: Sequence[ShaftlineParams]) -> None:
+        """The controller of one ship per parameter set, reset to zero thrust in cruising mode.
+
+        Raises:
+            ValueError: no ship, or ships of different cycle times.
+        """
+        times = {p.cycle_time for p in params}
+        if len(times) != 1:
+            raise ValueError(f"all ships of a batch must share one cycle time, got {sorted(times) or 'no ship'}")
+        self.batch = len(params)
+        self._params = ship_list(params)
+        self._states: Any = None
+        self._meas = np.zeros((self.batch, MEAS_SIZE))
+        self._out = np.zeros((self.batch, OUT_SIZE))
+        self.reset()
 
     @classmethod
     def from_configs(cls, configs: Sequence[AutomationConfig]) -> ShipController:
         """One ship per config (a batch of variants)."""
-        return cls(ShaftlineParams.from_configs(configs), len(configs))
+        return cls([shaftline_params(c) for c in configs])
+
+    @property
+    def params(self) -> tuple[ShaftlineParams, ...]:
+        """The parameters in force of each ship (after any ``set_tuning``)."""
+        return tuple(list_get(self._params, b) for b in range(self.batch))
 
     @property
     def cycle_time(self) -> float:
         """The configured controller cycle time dt (s), shared by the batch."""
-        return self.params.cycle_time
+        return float(list_get(self._params, 0).cycle_time)
+
+    @property
+    def kernel_data(self) -> tuple[Any, Any]:
+        """The ship lists (states, parameters) that a compiled driver steps in place, ``ship_step`` per ship."""
+        return self._states, self._params
 
     def reset(
         self,
@@ -50,11 +224,26 @@ class ShipController:
         engine_signal: npt.ArrayLike | None = None,
         resume: Resume | None = None,
     ) -> None:
-        """Steady start at lever ``lever_pct`` (%, (B,)), ``mode`` ((B,)) and governor signal ((B, 2) or scalar).
+        """Steady start at lever ``lever_pct`` (%, (B,)), ``mode`` ((B,)) and governor signal ((B, 2), scalar, None: steady).
 
-        ``resume`` (its fields (B, 2)): the adaptive logics under way to take up again (``ShaftlineController.reset``).
+        ``resume`` (its fields (B, 2)): the adaptive logics under way to take up again (``shaftline_reset``).
         """
-        self._shaftlines.reset(self._per_side(lever_pct), self._per_side(mode), engine_signal, resume)
+        b_, s_ = self.batch, N_SIDES
+        lever = np.broadcast_to(np.asarray(lever_pct, dtype=np.float64).reshape(-1), (b_,))
+        mode_ = np.broadcast_to(np.asarray(mode, dtype=np.float64).reshape(-1), (b_,))
+        signal = np.broadcast_to(np.nan if engine_signal is None else np.asarray(engine_signal, dtype=np.float64), (b_, s_))
+        r = resume or Resume()
+        crash = np.broadcast_to(np.asarray(r.crash_stop_pitch, dtype=np.float64), (b_, s_))
+        slam = np.broadcast_to(np.asarray(r.slam_start_speed, dtype=np.float64), (b_, s_))
+        states = [
+            ShipState(*(
+                shaftline_reset(float(lever[b]), float(mode_[b]), float(signal[b, i]), float(crash[b, i]),
+                                float(slam[b, i]), list_get(self._params, b))
+                for i in range(s_)
+            ))
+            for b in range(b_)
+        ]  # fmt: skip
+        self._states = ship_list(states)
 
     def set_tuning(
         self,
@@ -64,11 +253,25 @@ class ShipController:
         delta_phi: float | None = None,
         adaptive: bool | None = None,
     ) -> None:
-        """Change delta_rpm (rpm), n_th (rpm), delta_phi (P/D) or the adaptive switch live, both sides."""
-        self._shaftlines.set_tuning(
-            delta_rpm=delta_rpm, threshold_rpm=threshold_rpm, delta_phi=delta_phi, adaptive=adaptive
-        )
-        self.params = self._shaftlines.params
+        """Change the operator's tuning between two cycles, every ship and side, keeping every state.
+
+        Args:
+            delta_rpm: slam-start speed tolerance delta_rpm (rpm).
+            threshold_rpm: crash-stop threshold n_th (rpm).
+            delta_phi: largest pitch reduction delta_phi (P/D).
+            adaptive: adaptive logics enabled.
+        """
+        for b in range(self.batch):
+            p = list_get(self._params, b)
+            slam, crash, red = p.slam_start, p.crash_stop, p.pitch_reduction
+            if delta_rpm is not None:
+                slam = slam._replace(delta_speed=float(delta_rpm) / 60.0)
+            if threshold_rpm is not None:
+                crash = crash._replace(threshold_speed=float(threshold_rpm) / 60.0)
+            if delta_phi is not None:
+                red = red._replace(delta_phi=float(delta_phi))
+            on = p.adaptive if adaptive is None else bool(adaptive)
+            list_set(self._params, b, p._replace(slam_start=slam, crash_stop=crash, pitch_reduction=red, adaptive=on))
 
     def step(
         self, dt: float, lever_pct: npt.ArrayLike, mode: npt.ArrayLike, meas: ShaftMeasurements
@@ -79,16 +282,44 @@ class ShipController:
             dt: cycle time (s), normally ``cycle_time``.
             lever_pct: bridge lever (%), shape (B,) or scalar.
             mode: 0 cruising, 1 manoeuvring, shape (B,) or scalar.
-            meas: measurements, each of shape (B, 2).
+            meas: measurements, each of shape (B, 2) (or broadcast to it).
 
         Returns:
             Commands and internal signals, each of shape (B, 2).
         """
-        return self._shaftlines.step(dt, self._per_side(lever_pct), self._per_side(mode), meas)
+        lever = np.broadcast_to(np.asarray(lever_pct, dtype=np.float64).reshape(-1), (self.batch,))
+        mode_ = np.broadcast_to(np.asarray(mode, dtype=np.float64).reshape(-1), (self.batch,))
+        rows = _meas_row(meas, self._meas)
+        ships_step(float(dt), self._states, np.ascontiguousarray(lever), np.ascontiguousarray(mode_), rows,
+                   self._params, self._out)  # fmt: skip
+        return outputs_of(self._out)
 
-    def _per_side(self, per_ship: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        """A per-ship input (B,) or scalar, repeated on both sides: (B, 2)."""
-        a = np.asarray(per_ship, dtype=np.float64)
-        if a.ndim == 1:
-            a = a[:, None]
-        return np.broadcast_to(a, (self.batch, N_SIDES))
+
+# ------------------------------------------------------------------------ making one
+
+
+def compiles_first(model: str = "compiled") -> bool:
+    """Whether making the controller compiles its code first (seconds, once: not in numba's cache)."""
+    return model == "compiled" and COMPILED and not kernels_cached(KERNEL_MODULES)
+
+
+def make_controller(model: Literal["compiled", "numpy"], config: AutomationConfig) -> ShipController:
+    """The controller of one ship, its code loaded (or compiled) by one scratch cycle, reset to a steady start at lever 0.
+
+    ``model`` must name how this process imported the models: "compiled", or "numpy" with
+    ``HIL_BENCH_PURE=1`` (the same source run uncompiled).
+
+    Raises:
+        ValueError: an unknown model name, or one this process's models were not imported as.
+    """
+    if model not in MODELS:
+        raise ValueError(f"unknown controller model {model!r}; expected one of {', '.join(MODELS)}")
+    if (model == "compiled") != COMPILED:
+        raise ValueError(
+            f"controller model {model!r} asked for, but this process imported the models "
+            f"{'compiled' if COMPILED else 'uncompiled'} ({PURE_ENV}={'' if COMPILED else '1'})"
+        )
+    controller = ShipController([shaftline_params(config)])
+    controller.step(controller.cycle_time, 0.0, 0, ShaftMeasurements(0.0, 0.0, 0.0, 0.0, math.nan))
+    controller.reset(0.0, 0)
+    return controller

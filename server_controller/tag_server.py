@@ -122,8 +122,7 @@ from server_controller._server_control import (
     tuning_values,
 )
 from server_controller._server_retain import RetainWriter, load_retained
-from server_controller.adaptive import Resume
-from server_controller.compiled_controller import compiles_first
+from server_controller.ship_controller import Resume, compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality

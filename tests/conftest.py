@@ -2,7 +2,7 @@
 
 from client_plant.kernel import KERNEL_MODULES as PLANT_KERNELS
 from runtime.kernel_cache import refresh_kernel_caches
-from server_controller.kernel import KERNEL_MODULES as CONTROLLER_KERNELS
+from server_controller.ship_controller import KERNEL_MODULES as CONTROLLER_KERNELS
 
 # A kernel test may call a kernel straight from its module, before any stepper or controller
 # refreshed its cache: a callee changed in another file since numba cached the caller would
@@ -23,7 +23,7 @@ def pytest_sessionstart(session: object) -> None:
     from client_plant.runner import rest_state
     from client_plant.stepper import CompiledStepper
     from offline.shipfile import load_ship
-    from server_controller.compiled_controller import make_controller
+    from server_controller.ship_controller import make_controller
 
     ship = load_ship()
     params = PlantParams.from_configs([ship.plant])

@@ -1,0 +1,96 @@
+"""The one switch between the compiled models and the same source run by Python.
+
+Every model and control block is a plain function over scalars, NamedTuples and arrays,
+decorated with ``kernel``. Compiled (the default) it is numba's machine code, cached on disk
+beside its module; with ``HIL_BENCH_PURE=1`` in the environment when the models are imported,
+``kernel`` leaves each function as written, the readable reference to step through in a
+debugger, and the tests run a subset that way so that the two cannot part.
+
+Compiled with numba's ``error_model="numpy"``: a division by zero gives inf or NaN as numpy
+does (as the uncompiled code does on numpy floats), not an exception, and the divisions lose
+their checks. A batch is a loop over ships calling the same functions; ``ship_list`` holds one
+NamedTuple per ship in the container that loop can index and update in place (numba's typed
+list compiled, a plain list uncompiled).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from typing import Any, TypeVar
+
+__all__ = ["COMPILED", "PURE_ENV", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
+
+PURE_ENV = "HIL_BENCH_PURE"
+"""The environment variable that, set to 1 before the models are imported, leaves them uncompiled."""
+
+COMPILED: bool = os.environ.get(PURE_ENV, "") not in ("1", "true", "yes")
+"""Whether ``kernel`` compiles (read once, at import)."""
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+if COMPILED:
+    import numba
+    from numba.typed import List as _List
+
+    _njit = numba.njit(cache=True, error_model="numpy")
+    _njit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
+    prange = numba.prange
+else:
+    _List = list  # type: ignore[assignment,misc]
+    prange = range
+
+
+def kernel(fn: _F) -> _F:
+    """``fn`` compiled by numba (cached), or ``fn`` itself with ``HIL_BENCH_PURE=1``."""
+    return _njit(fn) if COMPILED else fn  # type: ignore[no-any-return]
+
+
+def parallel_kernel(fn: _F) -> _F:
+    """As ``kernel``, its ``prange`` loops shared among threads when compiled."""
+    return _njit_parallel(fn) if COMPILED else fn  # type: ignore[no-any-return]
+
+
+# A typed list's methods called from Python compile for its item type in every process (about
+# a second); called from these cached kernels they load with them.
+
+
+@kernel
+def _list_of(item: Any) -> Any:
+    """A new list holding ``item``."""
+    out = _List()
+    out.append(item)
+    return out
+
+
+@kernel
+def _append(items: Any, item: Any) -> None:
+    """``items.append(item)``."""
+    items.append(item)
+
+
+@kernel
+def list_get(items: Any, b: int) -> Any:
+    """``items[b]`` of a ship list."""
+    return items[b]
+
+
+@kernel
+def list_set(items: Any, b: int, item: Any) -> None:
+    """``items[b] = item`` in a ship list (an item of the list's own type)."""
+    items[b] = item
+
+
+def ship_list(items: Iterable[Any]) -> Any:
+    """One NamedTuple per ship, in the list a kernel indexes and updates in place (at least one item).
+
+    Raises:
+        ValueError: no item.
+    """
+    values = list(items)
+    if not values:
+        raise ValueError("a ship list needs at least one ship")
+    out = _list_of(values[0])
+    for v in values[1:]:
+        _append(out, v)
+    return out
