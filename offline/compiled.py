@@ -92,7 +92,8 @@ def _cycle_parallel(
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
 ) -> None:
     """One controller cycle of every ship still running, the ships shared among numba's threads."""
-    for b in prange(xp.shape[0]):
+    for j in prange(xp.shape[0]):
+        b = np.int64(j)  # prange counts in uint64; the ship lists take an int64 index
         if running[b]:
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 

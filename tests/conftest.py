@@ -23,9 +23,10 @@ def pytest_sessionstart(session: object) -> None:
     from client_plant.runner import rest_state
     from client_plant.stepper import CompiledStepper
     from offline.shipfile import load_ship
+    from runtime.jit import COMPILED
     from server_controller.ship_controller import make_controller
 
     ship = load_ship()
     params = PlantParams.from_configs([ship.plant])
     CompiledStepper(params, rest_state(params))
-    make_controller("compiled", ship.automation)
+    make_controller("compiled" if COMPILED else "numpy", ship.automation)

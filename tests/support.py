@@ -19,6 +19,7 @@ from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import zenoh
 
@@ -29,6 +30,7 @@ __all__ = [
     "CLI",
     "DEADLINE_S",
     "RunningBench",
+    "Stepped",
     "alive",
     "bench_process",
     "children_of",
@@ -44,6 +46,17 @@ __all__ = [
 
 DEADLINE_S = 10.0  # generous: a shared 2-core machine; the waits normally end in milliseconds
 CLI = (sys.executable, "-m", "hil_bench.cli")
+
+
+class Stepped:
+    """A block's state carried from call to call: ``s(dt, *inputs)`` is ``step(dt, state, *inputs, params)``'s outputs."""
+
+    def __init__(self, step: Callable[..., tuple[Any, Any]], state: Any, params: Any) -> None:
+        self.step, self.state, self.params = step, state, params
+
+    def __call__(self, dt: float, *inputs: Any) -> Any:
+        self.state, out = self.step(dt, self.state, *inputs, self.params)
+        return out
 
 
 def free_port() -> int:

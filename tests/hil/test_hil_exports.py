@@ -24,12 +24,14 @@ MODULES = [
     "runtime.watchdog",
     "client_plant.kernel",
     "client_plant._kernel_prime_mover",
-    "server_controller.kernel",
-    "server_controller._kernel_blocks",
+    "server_controller.blocks",
+    "server_controller.adaptive",
+    "server_controller.shaftline",
+    "server_controller.ship_controller",
+    "runtime.jit",
     "offline.compiled",
     "runtime.kernel_cache",
     "client_plant.stepper",
-    "server_controller.compiled_controller",
 ]
 
 

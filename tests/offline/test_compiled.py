@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, is_dataclass
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +13,9 @@ from offline.compiled import PARALLEL_FROM_BATCH, run_compiled
 from offline.coupling import run
 from offline.manoeuvres import ManoeuvreResult, crash_stop, prepare, run_manoeuvres, slam_start
 from offline.shipfile import load_ship
-from server_controller import kernel as ctrl_kernel
+from runtime.jit import list_get
+from server_controller import ship_controller as ctrl
+from server_controller.shaftline import ShaftMeasurements
 
 SHIPS = Path(__file__).resolve().parents[2] / "ships"
 
@@ -25,14 +27,14 @@ def _same_series(a: ManoeuvreResult, b: ManoeuvreResult, rtol: float) -> None:
     np.testing.assert_array_equal(sa.time_s, sb.time_s)
     for group in ("plant", "controller"):
         ga, gb = getattr(sa, group), getattr(sb, group)
-        for f in fields(ga):
-            x, y = getattr(ga, f.name), getattr(gb, f.name)
-            assert x.dtype == y.dtype, f"{group}.{f.name}"
+        for name in [f.name for f in fields(ga)] if is_dataclass(ga) else ga._fields:
+            x, y = getattr(ga, name), getattr(gb, name)
+            assert x.dtype == y.dtype, f"{group}.{name}"
             if x.dtype.kind == "f":
                 scale = max(float(np.max(np.abs(y))), 1e-300)
-                np.testing.assert_allclose(x, y, rtol=rtol, atol=rtol * scale, err_msg=f"{group}.{f.name}")
+                np.testing.assert_allclose(x, y, rtol=rtol, atol=rtol * scale, err_msg=f"{group}.{name}")
             else:
-                np.testing.assert_array_equal(x, y, err_msg=f"{group}.{f.name}")
+                np.testing.assert_array_equal(x, y, err_msg=f"{group}.{name}")
     assert a.kpis.keys() == b.kpis.keys()
     for k in a.kpis:
         np.testing.assert_allclose(a.kpis[k], b.kpis[k], rtol=max(rtol, 1e-9), err_msg=k)
@@ -112,15 +114,24 @@ def test_the_system_is_left_where_the_compiled_run_stopped() -> None:
     np.testing.assert_allclose(
         plant_kernel.pack_state(fast_system.state), plant_kernel.pack_state(slow_system.state), rtol=1e-9, atol=1e-12
     )
-    np.testing.assert_allclose(
-        ctrl_kernel.pack_state(fast_system.controller), ctrl_kernel.pack_state(slow_system.controller), rtol=1e-9,
-        atol=1e-12,
-    )
+    fast_ctrl, slow_ctrl = (_floats(list_get(s.controller.kernel_data[0], 0)) for s in (fast_system, slow_system))
+    np.testing.assert_allclose(fast_ctrl, slow_ctrl, rtol=1e-9, atol=1e-12)
 
 
-def test_the_plant_and_controller_kernels_agree_on_the_measurement_layout() -> None:
-    for name in ("M_SHAFT_SPEED", "M_PITCH", "M_ENGINE_TORQUE", "M_SHAFT_TORQUE", "M_ENGINE_SPEED", "MEAS_SIZE"):
-        assert getattr(plant_kernel, name) == getattr(ctrl_kernel, name), name
+def _floats(state: tuple) -> list[float]:
+    """Every number of a nested NamedTuple state, in order."""
+    out: list[float] = []
+    for x in state:
+        out.extend(_floats(x) if isinstance(x, tuple) else [float(x)])
+    return out
+
+
+def test_the_plant_kernel_and_the_controller_agree_on_the_measurement_layout() -> None:
+    fields_ = ShaftMeasurements._fields
+    for name, field in (("M_SHAFT_SPEED", "shaft_speed"), ("M_PITCH", "pitch"), ("M_ENGINE_TORQUE", "engine_torque"),
+                        ("M_SHAFT_TORQUE", "shaft_torque"), ("M_ENGINE_SPEED", "engine_speed")):
+        assert getattr(plant_kernel, name) == 2 * fields_.index(field), name
+    assert plant_kernel.MEAS_SIZE == ctrl.MEAS_SIZE
 
 
 def test_the_compiled_run_refuses_a_controller_it_has_no_kernel_for() -> None:

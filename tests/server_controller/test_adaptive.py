@@ -11,16 +11,22 @@ from server_controller.adaptive import (
     LOGIC_NAMES,
     LOGIC_SLAM_START,
     LOGIC_STANDARD,
-    CrashStop,
     CrashStopParams,
-    LeverTrigger,
     LeverTriggerParams,
-    SlamStart,
     SlamStartParams,
+    crash_stop_reset,
+    crash_stop_resume,
+    crash_stop_step,
+    lever_trigger_reset,
+    lever_trigger_step,
     logic_name,
     logic_names,
+    slam_start_reset,
+    slam_start_resume,
+    slam_start_step,
 )
 from server_controller.blocks import IncrementalPIDParams
+from support import Stepped
 
 DT = 0.05
 PHI_0 = -0.07
@@ -34,48 +40,49 @@ N_TH = 140.0 / 60.0  # n_th = 140 rpm
 KI_CRASH = 0.3
 
 
-def trigger(direction: float, threshold: float, window: float = 0.0, shape: tuple[int, ...] = ()) -> LeverTrigger:
-    prm = LeverTriggerParams(np.asarray(direction), np.asarray(threshold), np.asarray(window))
-    return LeverTrigger(prm, shape)
+def trigger(direction: float, threshold: float, window: float = 0.0, start: float = 0.0) -> Stepped:
+    """A lever trigger whose lever history starts at ``start`` (%)."""
+    return Stepped(lever_trigger_step, lever_trigger_reset(start), LeverTriggerParams(direction, threshold, window))
 
 
-def fires(trig: LeverTrigger, levers: list[float]) -> list[bool]:
-    return [bool(trig.step(DT, lever)) for lever in levers]
+def fires(trig: Stepped, levers: list[float]) -> list[bool]:
+    return [bool(trig(DT, lever)) for lever in levers]
 
 
-def slam_start(window: float = 0.0, kp: float = 0.0) -> SlamStart:
-    return SlamStart(
-        SlamStartParams(
-            trigger=LeverTriggerParams(np.asarray(1.0), np.asarray(70.0), np.asarray(window)),
-            zero_thrust_pitch=np.asarray(PHI_0),
-            delta_speed=np.asarray(DELTA_N),
-            ramp_rate=np.asarray(RAMP),
-            pid=IncrementalPIDParams(np.asarray(kp), np.asarray(KI_SLAM), np.asarray(0.0), np.asarray(1.0)),
-        )
+def slam_start(window: float = 0.0, kp: float = 0.0, start: float = 0.0) -> Stepped:
+    prm = SlamStartParams(
+        trigger=LeverTriggerParams(1.0, 70.0, window),
+        zero_thrust_pitch=PHI_0,
+        delta_speed=DELTA_N,
+        ramp_rate=RAMP,
+        pid=IncrementalPIDParams(kp, KI_SLAM, 0.0, 1.0),
     )
+    return Stepped(slam_start_step, slam_start_reset(start), prm)
 
 
-def crash_stop(window: float = 0.0) -> CrashStop:
-    return CrashStop(
-        CrashStopParams(
-            trigger=LeverTriggerParams(np.asarray(-1.0), np.asarray(20.0), np.asarray(window)),
-            zero_thrust_pitch=np.asarray(PHI_0),
-            threshold_speed=np.asarray(N_TH),
-            pid=IncrementalPIDParams(np.asarray(0.0), np.asarray(KI_CRASH), np.asarray(0.0), np.asarray(-1.0)),
-        )
+def crash_stop(window: float = 0.0, start: float = 100.0) -> Stepped:
+    prm = CrashStopParams(
+        trigger=LeverTriggerParams(-1.0, 20.0, window),
+        zero_thrust_pitch=PHI_0,
+        threshold_speed=N_TH,
+        pid=IncrementalPIDParams(0.0, KI_CRASH, 0.0, -1.0),
     )
+    return Stepped(crash_stop_step, crash_stop_reset(start), prm)
 
 
-def slam_step(ss: SlamStart, lever: float = 100.0, n: float = 0.0, pitch: float = 0.0, n_sp: float = 110.0 / 60.0):
+def slam_step(
+    ss: Stepped, lever: float = 100.0, n: float = 0.0, pitch: float = 0.0, n_sp: float = 110.0 / 60.0, enabled: bool = True
+):
     """One cycle; by default the shaft is far below its ramp, so the pitch is frozen."""
-    return ss.step(DT, lever, n, pitch, n_sp, N_MAX, PHI_DESIGN)
+    return ss(DT, lever, n, pitch, n_sp, N_MAX, PHI_DESIGN, enabled)
 
 
 def crash_step(
-    cs: CrashStop, lever: float = -100.0, n: float = 3.0, pitch: float = 1.0, phi_sp: float = 1.4, settled: bool = False
+    cs: Stepped, lever: float = -100.0, n: float = 3.0, pitch: float = 1.0, phi_sp: float = 1.4, settled: bool = False,
+    enabled: bool = True,
 ):
     """One cycle; by default the shaft is above n_th, so the pitch is frozen and the engine idles."""
-    return cs.step(DT, lever, n, pitch, phi_sp, PHI_ASTERN, settled)
+    return cs(DT, lever, n, pitch, phi_sp, PHI_ASTERN, settled, enabled)
 
 
 # ------------------------------------------------------------------------- triggers
@@ -83,23 +90,17 @@ def crash_step(
 
 @pytest.mark.parametrize("start, expected", [(69.99, True), (70.0, False), (-100.0, True), (0.0, True), (85.0, False)])
 def test_slam_start_triggers_only_from_strictly_below_70_percent(start, expected):
-    trig = trigger(1.0, 70.0)
-    trig.reset(start)
-    assert fires(trig, [100.0]) == [expected]
+    assert fires(trigger(1.0, 70.0, start=start), [100.0]) == [expected]
 
 
 @pytest.mark.parametrize("start, expected", [(20.01, True), (20.0, False), (100.0, True), (0.0, False), (-50.0, False)])
 def test_crash_stop_triggers_only_from_strictly_above_20_percent(start, expected):
-    trig = trigger(-1.0, 20.0)
-    trig.reset(start)
-    assert fires(trig, [-100.0]) == [expected]
+    assert fires(trigger(-1.0, 20.0, start=start), [-100.0]) == [expected]
 
 
 @pytest.mark.parametrize("direction, threshold, start, stop", [(1.0, 70.0, 0.0, 99.99), (-1.0, 20.0, 90.0, -99.99)])
 def test_trigger_needs_the_lever_at_the_end_stop(direction, threshold, start, stop):
-    trig = trigger(direction, threshold)
-    trig.reset(start)
-    assert fires(trig, [stop, stop]) == [False, False]
+    assert fires(trigger(direction, threshold, start=start), [stop, stop]) == [False, False]
 
 
 def test_trigger_fires_once_on_arrival_and_not_while_the_lever_is_held():
@@ -113,12 +114,6 @@ def test_trigger_window_defines_suddenly():
     assert fires(trigger(1.0, 70.0, window=2 * DT), through_80) == [False, False, True]
     slow = [60.0] + [75.0] * 40 + [100.0]  # 2 s above the threshold before arriving
     assert fires(trigger(1.0, 70.0, window=1.0), slow)[-1] is False
-
-
-def test_trigger_works_elementwise_on_a_batch():
-    trig = trigger(1.0, 70.0, shape=(3,))
-    trig.reset(np.array([69.99, 70.0, -100.0]))
-    assert_array_equal(trig.step(DT, np.array([100.0, 100.0, 100.0])), [True, False, True])
 
 
 def test_logic_codes_have_names():
@@ -137,8 +132,7 @@ def test_logic_codes_have_names():
 
 
 def test_slam_start_follows_the_combinator_while_astern_then_takes_over_at_phi_0():
-    ss = slam_start()
-    ss.reset(-100.0)
+    ss = slam_start(start=-100.0)
     first = slam_step(ss, pitch=-0.5)
     assert first.triggered and first.active and first.phase == 1
     assert slam_step(ss, pitch=PHI_0 - 1e-9).phase == 1
@@ -161,7 +155,7 @@ def test_slam_start_freezes_the_pitch_while_the_speed_is_beyond_its_tolerance():
 def test_slam_start_freezes_the_pitch_exactly_at_the_boundary_of_eq_8():
     ss = slam_start()
     slam_step(ss, pitch=0.3)
-    n_bar_next = ss.step(DT, 100.0, 0.0, 0.3, 0.0, N_MAX, PHI_DESIGN)  # probe the next n_bar
+    n_bar_next = slam_step(ss, n=0.0, pitch=0.3, n_sp=0.0)  # probe the next n_bar
     ss = slam_start()
     first = slam_step(ss, pitch=0.3)
     out = slam_step(ss, n=first.n_bar + RAMP * DT - DELTA_N, pitch=0.3)
@@ -211,7 +205,7 @@ def test_slam_start_hands_back_at_once_when_the_lever_leaves_full_ahead():
 
 def test_slam_start_does_nothing_when_the_adaptive_logics_are_disabled():
     ss = slam_start()
-    out = ss.step(DT, 100.0, 1.8, 0.3, 1.8, N_MAX, PHI_DESIGN, enabled=False)
+    out = slam_step(ss, n=1.8, pitch=0.3, n_sp=1.8, enabled=False)
     assert not out.triggered and not out.active
 
 
@@ -220,7 +214,6 @@ def test_slam_start_does_nothing_when_the_adaptive_logics_are_disabled():
 
 def test_crash_stop_starts_from_the_pitch_in_force_and_idles_the_engine_above_n_th():
     cs = crash_stop()
-    cs.reset(100.0)
     out = crash_step(cs, n=N_TH + 0.5, phi_sp=1.37)
     assert out.triggered and out.active and out.phase == 1
     assert out.idle
@@ -229,7 +222,6 @@ def test_crash_stop_starts_from_the_pitch_in_force_and_idles_the_engine_above_n_
 
 def test_crash_stop_freezes_the_pitch_while_the_shaft_is_above_the_threshold():
     cs = crash_stop()
-    cs.reset(100.0)
     crash_step(cs, n=3.3)
     for n in np.linspace(3.3, N_TH + 1e-6, 100):
         out = crash_step(cs, n=n)
@@ -238,7 +230,6 @@ def test_crash_stop_freezes_the_pitch_while_the_shaft_is_above_the_threshold():
 
 def test_crash_stop_decreases_the_pitch_by_the_integral_below_the_threshold_and_lets_the_governor_run():
     cs = crash_stop()
-    cs.reset(100.0)
     crash_step(cs, n=3.3)
     below = np.linspace(0.01, 0.3, 40)
     for margin in below:
@@ -251,14 +242,12 @@ def test_crash_stop_decreases_the_pitch_by_the_integral_below_the_threshold_and_
 
 def test_crash_stop_pitch_setpoint_never_goes_below_full_astern():
     cs = crash_stop()
-    cs.reset(100.0)
     outs = [crash_step(cs, n=0.0) for _ in range(2000)]
     assert min(o.pitch_setpoint for o in outs) == PHI_ASTERN
 
 
 def test_crash_stop_returns_the_pitch_to_the_combinator_below_phi_0_and_hands_back_when_settled():
     cs = crash_stop()
-    cs.reset(100.0)
     crash_step(cs, pitch=0.2)
     astern = crash_step(cs, pitch=PHI_0 - 1e-9, n=N_TH + 1.0)
     assert astern.phase == 2 and astern.released and astern.active
@@ -270,7 +259,6 @@ def test_crash_stop_returns_the_pitch_to_the_combinator_below_phi_0_and_hands_ba
 
 def test_crash_stop_hands_back_when_the_lever_leaves_full_astern():
     cs = crash_stop()
-    cs.reset(100.0)
     crash_step(cs)
     out = crash_step(cs, lever=-90.0)
     assert out.handed_back and out.released and not out.active
@@ -278,10 +266,37 @@ def test_crash_stop_hands_back_when_the_lever_leaves_full_astern():
 
 def test_crash_stop_does_not_trigger_from_a_slow_lever_or_when_disabled():
     cs = crash_stop(window=1.0)
-    cs.reset(100.0)
     for lever in np.linspace(100.0, -90.0, 100):  # 5 s of lever travel
         crash_step(cs, lever=lever)
     assert not crash_step(cs, lever=-100.0).triggered
     cs = crash_stop()
-    cs.reset(100.0)
-    assert not cs.step(DT, -100.0, 3.0, 1.0, 1.4, PHI_ASTERN, False, enabled=False).active
+    assert not crash_step(cs, enabled=False).active
+
+
+# ------------------------------------------------------------------------ warm restart
+
+
+def test_a_resumed_slam_start_enters_phase_2_at_once_from_the_measured_pitch():
+    ss = slam_start(start=100.0)
+    ss.state = slam_start_resume(ss.state)
+    out = slam_step(ss, pitch=0.6, n_sp=2.5)
+    assert out.active and out.phase == 2 and not out.triggered
+    assert_allclose(out.n_bar, 2.5 + RAMP * DT)
+    assert out.pitch_setpoint == 0.6
+
+
+def test_a_resumed_crash_stop_goes_on_from_the_retained_pitch_setpoint():
+    cs = crash_stop(start=-100.0)
+    cs.state = crash_stop_resume(cs.state, 0.8)
+    out = crash_step(cs, n=N_TH + 0.5, pitch=0.9, phi_sp=1.4)
+    assert out.active and out.phase == 1 and out.idle and not out.triggered
+    assert out.pitch_setpoint == 0.8
+
+
+def test_a_resumed_logic_hands_back_at_once_where_the_lever_has_left_its_end_stop():
+    ss = slam_start(start=50.0)
+    ss.state = slam_start_resume(ss.state)
+    assert slam_step(ss, lever=50.0, pitch=0.6).handed_back
+    cs = crash_stop(start=-50.0)
+    cs.state = crash_stop_resume(cs.state, 0.8)
+    assert crash_step(cs, lever=-50.0).handed_back

@@ -2,56 +2,72 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from numpy.testing import assert_allclose, assert_array_equal
+from numpy.testing import assert_allclose
 
 from server_controller.blocks import (
     LEVER_POINTS_PCT,
-    PID,
-    Combinator,
     CombinatorParams,
-    IncrementalPID,
+    CombinatorState,
     IncrementalPIDParams,
-    MinSelect,
+    IncrementalPIDState,
+    MinSelectParams,
     PIDParams,
-    PitchReduction,
     PitchReductionParams,
-    PitchServo,
     PitchServoParams,
-    Ramp,
-    RampParams,
+    RampState,
+    combinator_align,
+    combinator_step,
+    incremental_pid_step,
     lookup_table,
+    min_select_reset,
+    min_select_step,
     nondecreasing_table_inverse,
+    pid_commit,
+    pid_evaluate,
+    pid_reset,
+    pid_step,
+    pitch_channel,
+    pitch_reduction_step,
+    pitch_servo_law,
+    ramp_params,
+    ramp_step,
+    rpm_channel,
 )
+from support import Stepped
 
 DT = 0.05
 
 
-def run_ramp(ramp: Ramp, target: float, seconds: float, dt: float = DT) -> np.ndarray:
+def ramp(params, start: float = 0.0) -> Stepped:
+    """A ramp at ``start``."""
+    return Stepped(ramp_step, RampState(start), params)
+
+
+def run_ramp(r: Stepped, target: float, seconds: float, dt: float = DT) -> np.ndarray:
     """Outputs of the ramp after each cycle for ``seconds``."""
-    return np.array([ramp.step(dt, target) for _ in range(round(seconds / dt))])
+    return np.array([r(dt, target) for _ in range(round(seconds / dt))])
 
 
 # ------------------------------------------------------------------------------ Ramp
 
-TWO_RANGES = RampParams(edges=np.array([0.0, 10.0, 20.0]), up=np.array([1.0, 2.0]), down=np.array([3.0, 4.0]))
+TWO_RANGES = ramp_params([0.0, 10.0, 20.0], [1.0, 2.0], [3.0, 4.0])
 
 
 def test_ramp_rises_at_the_up_slope_of_the_range_holding_the_output():
-    ramp = Ramp(TWO_RANGES)
-    y = run_ramp(ramp, 20.0, 20.0)
+    y = run_ramp(ramp(TWO_RANGES), 20.0, 20.0)
     t = DT * np.arange(1, y.size + 1)
     expected = np.where(t <= 10.0, t, np.minimum(10.0 + 2.0 * (t - 10.0), 20.0))
     assert_allclose(y, expected, atol=1e-9)
 
 
 def test_ramp_falls_at_the_down_slope_and_uses_the_range_below_at_an_edge():
-    ramp = Ramp(TWO_RANGES)
-    ramp.reset(20.0)
-    y = run_ramp(ramp, 0.0, 6.0)
+    y = run_ramp(ramp(TWO_RANGES, 20.0), 0.0, 6.0)
     t = DT * np.arange(1, y.size + 1)
     # 20 -> 10 at 4/s (2.5 s), then 10 -> 0 at 3/s: at the edge 10 the falling output is in [0, 10].
     expected = np.where(t <= 2.5, 20.0 - 4.0 * t, np.maximum(10.0 - 3.0 * (t - 2.5), 0.0))
@@ -59,15 +75,12 @@ def test_ramp_falls_at_the_down_slope_and_uses_the_range_below_at_an_edge():
 
 
 def test_ramp_step_crossing_an_edge_continues_with_the_next_slope_for_the_rest_of_dt():
-    ramp = Ramp(TWO_RANGES)
-    ramp.reset(8.0)
     # 2 s at 1/s to reach the edge, then 1 s at 2/s: independent of the cycle time.
-    assert_allclose(ramp.step(3.0, 20.0), 12.0)
+    assert_allclose(ramp(TWO_RANGES, 8.0)(3.0, 20.0), 12.0)
 
 
 def test_ramp_lands_exactly_on_its_target_and_holds():
-    ramp = Ramp(TWO_RANGES)
-    y = run_ramp(ramp, 7.3, 10.0)
+    y = run_ramp(ramp(TWO_RANGES), 7.3, 10.0)
     assert y[-1] == 7.3
     assert np.all(y[-20:] == 7.3)
 
@@ -75,44 +88,39 @@ def test_ramp_lands_exactly_on_its_target_and_holds():
 def test_rpm_channel_accelerates_away_from_zero_and_decelerates_toward_it_on_both_sides():
     acc = np.arange(1.0, 11.0)  # slope k for |lever| in [10 k, 10 k + 10]
     dec = 2.0 * acc
-    prm = RampParams.rpm_channel(acc, dec)
+    prm = rpm_channel(acc, dec)
     t_accelerate, t_decelerate = np.sum(10.0 / acc), np.sum(10.0 / dec)
     for end in (100.0, -100.0):
-        ramp = Ramp(prm)
-        assert_allclose(ramp.step(t_accelerate, end), end, atol=1e-9)
-        ramp = Ramp(prm)
-        assert abs(ramp.step(0.999 * t_accelerate, end)) < 100.0
-        ramp = Ramp(prm)
-        ramp.reset(end)
-        assert_allclose(ramp.step(t_decelerate, 0.0), 0.0, atol=1e-9)
-        ramp = Ramp(prm)
-        ramp.reset(end)
-        assert abs(ramp.step(0.999 * t_decelerate, 0.0)) > 0.0
+        assert_allclose(ramp(prm)(t_accelerate, end), end, atol=1e-9)
+        assert abs(ramp(prm)(0.999 * t_accelerate, end)) < 100.0
+        assert_allclose(ramp(prm, end)(t_decelerate, 0.0), 0.0, atol=1e-9)
+        assert abs(ramp(prm, end)(0.999 * t_decelerate, 0.0)) > 0.0
 
 
 def test_pitch_channel_has_one_slope_per_signed_interval_in_both_directions():
     slopes = np.arange(1.0, 21.0)
-    prm = RampParams.pitch_channel(slopes)
-    ramp = Ramp(prm)
-    ramp.reset(-100.0)
-    assert_allclose(ramp.step(np.sum(10.0 / slopes), 100.0), 100.0, atol=1e-9)
-    assert_allclose(ramp.step(np.sum(10.0 / slopes), -100.0), -100.0, atol=1e-9)
-    ramp.reset(-100.0)
-    assert_allclose(ramp.step(1.0, 100.0), -99.0)  # first interval: 1 %/s
-    ramp.reset(100.0)
-    assert_allclose(ramp.step(0.25, -100.0), 95.0)  # last interval: 20 %/s
-    assert_allclose(ramp.step(0.5, -100.0), 85.25)  # 0.25 s at 20 %/s, then 0.25 s at 19 %/s
+    prm = pitch_channel(slopes)
+    r = ramp(prm, -100.0)
+    assert_allclose(r(np.sum(10.0 / slopes), 100.0), 100.0, atol=1e-9)
+    assert_allclose(r(np.sum(10.0 / slopes), -100.0), -100.0, atol=1e-9)
+    assert_allclose(ramp(prm, -100.0)(1.0, 100.0), -99.0)  # first interval: 1 %/s
+    r = ramp(prm, 100.0)
+    assert_allclose(r(0.25, -100.0), 95.0)  # last interval: 20 %/s
+    assert_allclose(r(0.5, -100.0), 85.25)  # 0.25 s at 20 %/s, then 0.25 s at 19 %/s
 
 
-def test_ramp_slopes_per_batch_element_broadcast_over_sides():
-    prm = RampParams(edges=np.array([0.0, 100.0]), up=np.array([[[1.0]], [[4.0]]]), down=np.array([[[1.0]], [[4.0]]]))
-    ramp = Ramp(prm, (2, 2))
-    assert_allclose(ramp.step(1.0, 50.0), [[1.0, 1.0], [4.0, 4.0]])
-
-
-def test_ramp_rejects_slopes_that_are_not_positive():
-    with pytest.raises(ValueError, match="positive"):
-        RampParams(edges=np.array([0.0, 10.0]), up=np.array([0.0]), down=np.array([1.0]))
+@pytest.mark.parametrize(
+    "edges, up, down, what",
+    [
+        ([0.0, 10.0], [0.0], [1.0], "up slopes must be 1 positive"),
+        ([0.0, 10.0], [1.0], [float("nan")], "down slopes must be 1 positive"),
+        ([0.0, 10.0], [1.0, 2.0], [1.0], "up slopes must be 1 positive"),
+        ([10.0, 0.0], [1.0], [1.0], "strictly increasing"),
+    ],
+)
+def test_ramp_params_reject_what_the_exact_stepping_cannot_use(edges, up, down, what):
+    with pytest.raises(ValueError, match=what):
+        ramp_params(edges, up, down)
 
 
 @settings(max_examples=50, deadline=None)
@@ -123,9 +131,7 @@ def test_ramp_rejects_slopes_that_are_not_positive():
     slopes=st.lists(st.floats(0.1, 50.0), min_size=20, max_size=20),
 )
 def test_ramp_never_overshoots_and_never_exceeds_its_fastest_slope(start, target, dt, slopes):
-    ramp = Ramp(RampParams.pitch_channel(slopes))
-    ramp.reset(start)
-    y = ramp.step(dt, target)
+    y = ramp(pitch_channel(slopes), start)(dt, target)
     assert min(start, target) <= y <= max(start, target)
     assert abs(y - start) <= max(slopes) * dt * (1 + 1e-12) + 1e-12
 
@@ -138,20 +144,15 @@ MANOEUVRE_N = np.full(21, 1.5)
 MANOEUVRE_PHI = np.clip(np.linspace(-1.8, 2.8, 21), -0.9, 1.4)
 
 
-def combinator_params(rate_n: float = 0.1, rate_phi: float = 0.05) -> CombinatorParams:
-    return CombinatorParams(
-        shaft_speed=np.stack([CRUISE_N, MANOEUVRE_N]),
-        pitch=np.stack([CRUISE_PHI, MANOEUVRE_PHI]),
-        transfer_rate_speed=np.asarray(rate_n),
-        transfer_rate_pitch=np.asarray(rate_phi),
-    )
+def combinator(rate_n: float = 0.1, rate_phi: float = 0.05, mode: float = 0.0) -> Stepped:
+    """A combinator in ``mode``, offsets zero."""
+    prm = CombinatorParams(np.stack([CRUISE_N, MANOEUVRE_N]), np.stack([CRUISE_PHI, MANOEUVRE_PHI]), rate_n, rate_phi)
+    return Stepped(combinator_step, CombinatorState(mode, 0.0, 0.0), prm)
 
 
 def test_combinator_gives_the_table_values_exactly_at_the_lever_steps():
-    comb = Combinator(combinator_params(), (21,))
-    n, phi = comb.step(DT, LEVER_POINTS_PCT, LEVER_POINTS_PCT, np.zeros(21))
-    assert_array_equal(n, CRUISE_N)
-    assert_array_equal(phi, CRUISE_PHI)
+    for lever, n_c, phi_c in zip(LEVER_POINTS_PCT, CRUISE_N, CRUISE_PHI, strict=True):
+        assert combinator()(DT, lever, lever, 0.0) == (n_c, phi_c)
 
 
 @given(st.floats(-100, 100))
@@ -159,27 +160,29 @@ def test_combinator_interpolates_linearly_between_lever_steps(lever):
     assert_allclose(lookup_table(lever, MANOEUVRE_PHI), np.interp(lever, LEVER_POINTS_PCT, MANOEUVRE_PHI), atol=1e-12)
 
 
+def test_lookup_table_is_nan_at_a_nan_lever():
+    assert math.isnan(lookup_table(math.nan, CRUISE_N))
+
+
 def test_combinator_mode_change_is_bumpless_and_ramps_to_the_new_table():
     rate_n, rate_phi = 0.1, 0.05
-    comb = Combinator(combinator_params(rate_n, rate_phi))
+    comb = combinator(rate_n, rate_phi)
     lever = 20.0
-    n0, phi0 = comb.step(DT, lever, lever, 0)
+    n0, phi0 = comb(DT, lever, lever, 0.0)
     jump_n = lookup_table(lever, MANOEUVRE_N) - n0
     jump_phi = lookup_table(lever, MANOEUVRE_PHI) - phi0
-    out = np.array([comb.step(DT, lever, lever, 1) for _ in range(400)])
+    out = np.array([comb(DT, lever, lever, 1.0) for _ in range(400)])
     t = DT * np.arange(1, 401)
-    expected_n = n0 + np.sign(jump_n) * np.minimum(rate_n * t, abs(jump_n))
-    expected_phi = phi0 + np.sign(jump_phi) * np.minimum(rate_phi * t, abs(jump_phi))
-    assert_allclose(out[:, 0], expected_n, atol=1e-12)
-    assert_allclose(out[:, 1], expected_phi, atol=1e-12)
+    assert_allclose(out[:, 0], n0 + np.sign(jump_n) * np.minimum(rate_n * t, abs(jump_n)), atol=1e-12)
+    assert_allclose(out[:, 1], phi0 + np.sign(jump_phi) * np.minimum(rate_phi * t, abs(jump_phi)), atol=1e-12)
     assert out[-1, 0] == lookup_table(lever, MANOEUVRE_N)  # settled on the new table exactly
 
 
 def test_combinator_mode_change_follows_a_moving_lever_without_a_jump():
-    comb = Combinator(combinator_params())
-    comb.step(DT, 30.0, 30.0, 0)
-    n_before, phi_before = comb.step(DT, 30.0, 30.0, 0)
-    n_after, phi_after = comb.step(DT, 30.5, 30.5, 1)
+    comb = combinator()
+    comb(DT, 30.0, 30.0, 0.0)
+    n_before, phi_before = comb(DT, 30.0, 30.0, 0.0)
+    n_after, phi_after = comb(DT, 30.5, 30.5, 1.0)
     # The lever moved half a percent: the old table's change over it, and one cycle of the
     # transfer ramp toward the new table, nothing more.
     for after, before, old, new, rate in (
@@ -194,83 +197,88 @@ def test_combinator_mode_change_follows_a_moving_lever_without_a_jump():
 def test_a_pitch_hand_back_in_the_cycle_of_a_mode_change_keeps_the_shaft_speed_setpoint_continuous():
     """A crash stop hands back the pitch alone; the mode may change in that very cycle."""
     rate_n = 0.1
-    comb = Combinator(combinator_params(rate_n, 0.05))
+    comb = combinator(rate_n, 0.05)
     lever = 60.0
-    n_before, _ = comb.step(DT, lever, lever, 0)
+    n_before, _ = comb(DT, lever, lever, 0.0)
     assert lookup_table(lever, MANOEUVRE_N) != n_before  # the two tables differ here
     phi_target = 0.4
-    comb.align(1, lever, lever, np.nan, phi_target, False, True)
-    n_after, phi_after = comb.step(DT, lever, lever, 1)
+    comb.state = combinator_align(comb.state, 1.0, lever, lever, math.nan, phi_target, False, True, comb.params)
+    n_after, phi_after = comb(DT, lever, lever, 1.0)
     # one cycle of the transfer ramp from the old table, not a jump to the new one
     toward_new = np.sign(lookup_table(lever, MANOEUVRE_N) - n_before)
     assert_allclose(n_after - n_before, toward_new * rate_n * DT, atol=1e-12)
     assert abs(phi_after - phi_target) <= 0.05 * DT + 1e-12  # the pitch taken over where the logic left it
 
 
-def test_combinator_tables_differ_per_batch_element():
-    prm = combinator_params()
-    batch = CombinatorParams(
-        shaft_speed=np.stack([prm.shaft_speed, 2.0 * prm.shaft_speed])[:, None],
-        pitch=np.stack([prm.pitch, prm.pitch])[:, None],
-        transfer_rate_speed=prm.transfer_rate_speed,
-        transfer_rate_pitch=prm.transfer_rate_pitch,
-    )
-    comb = Combinator(batch, (2, 2))
-    n, _ = comb.step(DT, 100.0, 100.0, np.zeros((2, 2)))
-    assert_allclose(n, [[3.3, 3.3], [6.6, 6.6]])
+def test_aligning_neither_channel_changes_nothing():
+    comb = combinator()
+    comb(DT, 40.0, 40.0, 0.0)
+    assert combinator_align(comb.state, 1.0, 40.0, 40.0, 9.0, 9.0, False, False, comb.params) == comb.state
 
 
 def test_table_inverse_gives_the_lever_of_a_pitch_and_the_nearest_one_where_the_table_is_flat():
     flat_top = np.concatenate([np.linspace(-0.9, 1.4, 15), np.full(6, 1.4)])  # flat from +40 %
-    levers = np.array([-100.0, -55.0, 12.5, 37.0])
-    phi = lookup_table(levers, flat_top)
-    assert_allclose(nondecreasing_table_inverse(phi, flat_top, 0.0), levers, atol=1e-9)
-    assert_allclose(nondecreasing_table_inverse(1.4, flat_top, np.array([100.0, 70.0, 0.0])), [100.0, 70.0, 40.0])
-    assert_allclose(nondecreasing_table_inverse(np.array([-5.0, 5.0]), flat_top, 0.0), [-100.0, 100.0])
+    for lever in (-100.0, -55.0, 12.5, 37.0):
+        assert_allclose(nondecreasing_table_inverse(lookup_table(lever, flat_top), flat_top, 0.0), lever, atol=1e-9)
+    for hint, expected in ((100.0, 100.0), (70.0, 70.0), (0.0, 40.0)):
+        assert_allclose(nondecreasing_table_inverse(1.4, flat_top, hint), expected)
+    assert nondecreasing_table_inverse(-5.0, flat_top, 0.0) == -100.0
+    assert nondecreasing_table_inverse(5.0, flat_top, 0.0) == 100.0
 
 
 # ------------------------------------------------------------------------------- PID
 
 
+def pid(**gains: float) -> Stepped:
+    """A PID at zero integral."""
+    return Stepped(pid_step, pid_reset(0.0), PIDParams(**gains))
+
+
 @pytest.mark.parametrize("kp, ki, e", [(0.5, 0.25, 0.2), (2.0, 0.0, -1.0), (0.0, 3.0, 0.7)])
 def test_pid_step_response_is_kp_e_plus_ki_e_t(kp, ki, e):
-    pid = PID(PIDParams.of(kp=kp, ki=ki))
-    u = np.array([pid.step(DT, e, 0.0).u for _ in range(100)])
+    p = pid(kp=kp, ki=ki)
+    u = np.array([p(DT, e, 0.0).u for _ in range(100)])
     t = DT * np.arange(100)
     assert_allclose(u, kp * e + ki * e * t, rtol=1e-12, atol=1e-12)
 
 
 def test_pid_derivative_of_a_measurement_ramp_is_the_filtered_analytic_response():
     kd, tf, c = 2.0, 0.3, 1.5
-    pid = PID(PIDParams.of(kp=0.0, kd=kd, t_filter=tf))
+    p = pid(kp=0.0, kd=kd, t_filter=tf)
     t = DT * np.arange(60)
-    d = np.array([pid.step(DT, 0.0, c * tk).d for tk in t])
+    d = np.array([p(DT, 0.0, c * tk).d for tk in t])
     assert_allclose(d, -kd * c * (1.0 - np.exp(-t / tf)), rtol=1e-12, atol=1e-12)
 
 
 def test_pid_derivative_acts_on_the_measurement_so_a_setpoint_step_gives_no_kick():
-    pid = PID(PIDParams.of(kp=1.0, kd=10.0, t_filter=0.0))
-    pid.step(DT, 0.0, 0.3)
-    out = pid.step(DT, 5.0, 0.3)
+    p = pid(kp=1.0, kd=10.0, t_filter=0.0)
+    p(DT, 0.0, 0.3)
+    out = p(DT, 5.0, 0.3)
     assert out.d == 0.0
     assert_allclose(out.u, 1.0 * (5.0 - 0.3))
 
 
+def test_pid_without_derivative_gain_decays_a_derivative_left_over_as_its_filter_says():
+    p = pid(kp=0.0, kd=0.0, t_filter=0.2)
+    p.state = p.state._replace(d=1.0, y_prev=0.0)
+    assert_allclose(p(DT, 0.0, 0.0).d, math.exp(-DT / 0.2))
+
+
 def test_pid_components_add_up_to_its_output():
-    pid = PID(PIDParams.of(kp=0.7, ki=0.4, kd=0.2, t_filter=0.1, u_min=-1.0, u_max=1.0))
+    p = pid(kp=0.7, ki=0.4, kd=0.2, t_filter=0.1, u_min=-1.0, u_max=1.0)
     for k in range(30):
-        out = pid.step(DT, np.sin(0.3 * k), 0.1 * k)
+        out = p(DT, math.sin(0.3 * k), 0.1 * k)
         assert_allclose(out.p + out.i + out.d, out.u)
         assert_allclose(out.output, np.clip(out.u, -1.0, 1.0))
 
 
 def test_pid_integral_does_not_grow_while_the_output_is_clipped():
     kp, ki, e = 1.0, 2.0, 1.0
-    pid = PID(PIDParams.of(kp=kp, ki=ki, kaw=1.0 / DT, u_min=0.0, u_max=1.5))
+    p = pid(kp=kp, ki=ki, kaw=1.0 / DT, u_min=0.0, u_max=1.5)
     integrals, clipped = [], []
     for _ in range(200):
-        out = pid.step(DT, e, 0.0)
-        integrals.append(pid.integral)
+        out = p(DT, e, 0.0)
+        integrals.append(p.state.i)
         clipped.append(out.u > out.output)
     first = clipped.index(True)
     assert all(clipped[first:])
@@ -278,62 +286,58 @@ def test_pid_integral_does_not_grow_while_the_output_is_clipped():
     assert_allclose(np.diff(integrals[first:]), 0.0, atol=1e-12)
     assert_allclose(integrals[-1], 1.5 - kp * e + ki * e * DT)
 
-    windup = PID(PIDParams.of(kp=kp, ki=ki, kaw=0.0, u_min=0.0, u_max=1.5))
+    windup = pid(kp=kp, ki=ki, kaw=0.0, u_min=0.0, u_max=1.5)
     for _ in range(200):
-        windup.step(DT, e, 0.0)
-    assert windup.integral > 10.0 * integrals[-1]
+        windup(DT, e, 0.0)
+    assert windup.state.i > 10.0 * integrals[-1]
 
 
 def test_pid_with_anti_windup_leaves_saturation_as_soon_as_the_error_reverses():
-    pid = PID(PIDParams.of(kp=1.0, ki=2.0, kaw=10.0, u_min=0.0, u_max=1.5))
+    p = pid(kp=1.0, ki=2.0, kaw=10.0, u_min=0.0, u_max=1.5)
     for _ in range(400):
-        pid.step(DT, 1.0, 0.0)
-    out = [pid.step(DT, -0.2, 0.0).output for _ in range(3)]
-    assert out[0] < 1.5
+        p(DT, 1.0, 0.0)
+    assert p(DT, -0.2, 0.0).output < 1.5
 
 
 def test_pid_tracks_an_externally_applied_output():
-    pid = PID(PIDParams.of(kp=0.5, ki=0.5, kaw=5.0))
+    prm = PIDParams(kp=0.5, ki=0.5, kaw=5.0)
+    state = pid_reset(0.0)
     for _ in range(200):
-        pid.step(DT, 0.0, 0.0, applied=0.42)
-    assert_allclose(pid.evaluate(DT, 0.0, 0.0).u, 0.42, rtol=1e-9)
+        state = pid_commit(DT, state, pid_evaluate(DT, state, 0.0, 0.0, prm), 0.42, prm)
+    assert_allclose(pid_evaluate(DT, state, 0.0, 0.0, prm).u, 0.42, rtol=1e-9)
 
 
 # ------------------------------------------------------------------------- MinSelect
 
 
-def governor_pids(tracking: bool = True) -> tuple[PID, PID, PID]:
-    """S1, S2, S3 with kaw = Ki / Kp (external reset feedback), or no tracking at all."""
+def governor(tracking: bool = True) -> Stepped:
+    """S1, S2, S3 with kaw = Ki / Kp (external reset feedback), or no tracking at all, S in [0, 1]."""
     gains = ((0.5, 0.25), (0.5, 1.0), (0.5, 1.0))
-    return tuple(
-        PID(PIDParams.of(kp=kp, ki=ki, kaw=ki / kp if tracking else 0.0, u_min=0.0, u_max=1.0)) for kp, ki in gains
-    )
+    pids = [PIDParams(kp=kp, ki=ki, kaw=ki / kp if tracking else 0.0, u_min=0.0, u_max=1.0) for kp, ki in gains]
+    return Stepped(min_select_step, min_select_reset(0.0, 0.0, 0.0, 0.0), MinSelectParams(*pids, 0.0, 1.0))
 
 
-def run_override(sel: MinSelect, seconds_limited: float, seconds_free: float):
+def run_override(sel: Stepped, seconds_limited: float, seconds_free: float):
     """S2 limits a torque proportional to S for a while, then the load disappears and S1 takes over."""
     s, history = 0.5, []
     for k in range(round((seconds_limited + seconds_free) / DT)):
         limited = k * DT < seconds_limited
         torque = 2.0 * s if limited else 0.0  # torque rises with the governor signal
-        out = sel.step(DT, (1.0, 1.0, 10.0), (0.6, torque, 0.0))  # e1 = 0.4: S1 wants more
+        out = sel(DT, (1.0, 1.0, 10.0), (0.6, torque, 0.0), (0.0, 0.0, 0.0), False, 0.0)  # e1 = 0.4: S1 wants more
         s = out.output
-        history.append((out.output, out.selected, sel.pids[0].evaluate(DT, 1.0, 0.6).u))
-    return history
+        history.append((out.output, out.selected, pid_evaluate(DT, sel.state.s1, 1.0, 0.6, sel.params.s1).u))
+    return np.array(history)
 
 
 def test_min_select_picks_the_smallest_signal_and_reports_which():
-    sel = MinSelect(governor_pids())
-    out = sel.step(DT, (1.0, 1.0, 1.0), (0.8, 0.9, 1.5))
+    out = governor()(DT, (1.0, 1.0, 1.0), (0.8, 0.9, 1.5), (0.0, 0.0, 0.0), False, 0.0)
     assert_allclose(out.output, min(0.5 * 0.2, 0.5 * 0.1, 0.0))
-    assert out.selected == 2
+    assert out.selected == 2.0
 
 
 def test_min_select_unselected_pid_tracks_the_selected_output_and_takes_over_bumplessly():
-    history = run_override(MinSelect(governor_pids()), 30.0, 5.0)
-    s = np.array([h[0] for h in history])
-    selected = np.array([h[1] for h in history])
-    u1 = np.array([h[2] for h in history])
+    history = run_override(governor(), 30.0, 5.0)
+    s, selected, u1 = history[:, 0], history[:, 1], history[:, 2]
     limited = slice(round(10.0 / DT), round(30.0 / DT))
     assert np.all(selected[limited] == 1)
     assert_allclose(s[limited], 0.5, atol=1e-3)  # S2 holds torque = 2 S at its limit 1
@@ -348,18 +352,23 @@ def test_min_select_unselected_pid_tracks_the_selected_output_and_takes_over_bum
 
 
 def test_min_select_without_tracking_winds_the_losing_pid_up():
-    history = run_override(MinSelect(governor_pids(tracking=False)), 30.0, 0.0)
-    u1 = np.array([h[2] for h in history])
+    u1 = run_override(governor(tracking=False), 30.0, 0.0)[:, 2]
     assert u1[-1] > 3.0  # Kp e1 + Ki e1 t, far beyond S = 1: the bump the tracking avoids
 
 
 def test_min_select_forced_value_replaces_the_minimum_and_is_tracked():
-    sel = MinSelect(governor_pids())
+    sel = governor()
     for _ in range(200):
-        out = sel.step(DT, (1.0, 1.0, 1.0), (1.0, 0.0, 0.0), force=True, forced_value=0.0)
-    assert out.output == 0.0 and out.forced
-    released = sel.step(DT, (1.0, 1.0, 1.0), (1.0, 0.0, 0.0))
+        out = sel(DT, (1.0, 1.0, 1.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0.0)
+    assert out.output == 0.0 and out.forced == 1.0
+    released = sel(DT, (1.0, 1.0, 1.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0), False, 0.0)
     assert_allclose(released.output, 0.0, atol=1e-6)  # S1 restarts from the forced value
+
+
+def test_min_select_reset_starts_bumplessly_at_the_given_signal():
+    sel = governor()
+    sel.state = min_select_reset(0.6, 0.2, 0.0, 0.0)
+    assert_allclose(sel(DT, (1.0, 5.0, 5.0), (1.0, 0.0, 0.0), (0.2, 0.0, 0.0), False, 0.0).output, 0.6)
 
 
 # -------------------------------------------------------------------- PitchReduction
@@ -367,51 +376,40 @@ def test_min_select_forced_value_replaces_the_minimum_and_is_tracked():
 QS_LIM = 500e3
 
 
-def reduction(delta_phi: float = 0.14, kp: float = 1e-6, ki: float = 1e-6, kaw: float | None = None) -> PitchReduction:
-    """The block with kaw = Ki / Kp unless given."""
-    return PitchReduction(
-        PitchReductionParams(
-            kp=np.asarray(kp),
-            ki=np.asarray(ki),
-            kd=np.asarray(0.0),
-            t_filter=np.asarray(0.0),
-            kaw=np.asarray(ki / kp if kaw is None else kaw),
-            delta_phi=np.asarray(delta_phi),
-            shaft_torque_limit=np.asarray(QS_LIM),
-        )
-    )
+def reduction(delta_phi: float = 0.14, kp: float = 1e-6, ki: float = 1e-6, kaw: float | None = None) -> Stepped:
+    """The block with kaw = Ki / Kp unless given, phi_r = 0."""
+    prm = PitchReductionParams(kp, ki, 0.0, 0.0, ki / kp if kaw is None else kaw, delta_phi, QS_LIM)
+    return Stepped(pitch_reduction_step, pid_reset(0.0), prm)
 
 
 def test_pitch_reduction_grows_under_over_torque_and_decays_to_zero_after():
     red = reduction()
-    over = np.array([red.step(DT, 1.05 * QS_LIM).output for _ in range(40)])
+    over = np.array([red(DT, 1.05 * QS_LIM).output for _ in range(40)])
     assert np.all(np.diff(over) > 0.0)
     assert_allclose(over[0], 1e-6 * 0.05 * QS_LIM)  # the proportional part at once
-    under = np.array([red.step(DT, 0.9 * QS_LIM).output for _ in range(400)])
+    under = np.array([red(DT, 0.9 * QS_LIM).output for _ in range(400)])
     assert under[-1] == 0.0
     assert np.all(np.diff(under) <= 0.0)
 
 
 def test_pitch_reduction_never_acts_while_the_torque_rises_to_its_limit():
     red = reduction()
-    out = [red.step(DT, qs).output for qs in np.linspace(0.0, QS_LIM, 200)]
-    assert_allclose(out, 0.0, atol=1e-15)
+    assert_allclose([red(DT, qs).output for qs in np.linspace(0.0, QS_LIM, 200)], 0.0, atol=1e-15)
 
 
 def test_pitch_reduction_with_fast_tracking_acts_before_the_limit():
     # Why kaw = Ki / Kp: a faster back-calculation stores -Kp e in the integral while clipped
     # at zero and releases it as the torque rises, cutting pitch below QS_lim.
     red = reduction(kaw=5.0)
-    out = [red.step(DT, qs).output for qs in np.linspace(0.0, QS_LIM, 200)]
-    assert out[-1] > 0.01
+    assert [red(DT, qs).output for qs in np.linspace(0.0, QS_LIM, 200)][-1] > 0.01
 
 
 def test_pitch_reduction_saturates_at_delta_phi_and_recovers_at_once():
     red = reduction(delta_phi=0.1, kp=1e-5, ki=1e-5)
     for _ in range(400):
-        out = red.step(DT, 2.0 * QS_LIM)
+        out = red(DT, 2.0 * QS_LIM)
     assert out.output == 0.1
-    assert red.step(DT, 0.95 * QS_LIM).output < 0.1
+    assert red(DT, 0.95 * QS_LIM).output < 0.1
 
 
 @settings(max_examples=60, deadline=None)
@@ -425,26 +423,34 @@ def test_pitch_reduction_saturates_at_delta_phi_and_recovers_at_once():
 def test_pitch_reduction_stays_within_zero_and_delta_phi_for_any_torque(torques, delta_phi, kp, ki, kaw):
     red = reduction(delta_phi, kp, ki, kaw)
     for qs in torques:
-        phi_r = red.step(DT, qs).output
-        assert 0.0 <= phi_r <= delta_phi
+        assert 0.0 <= red(DT, qs).output <= delta_phi
 
 
 # ------------------------------------------------------------------------ PitchServo
 
 
-def test_pitch_servo_is_shut_in_the_dead_band_proportional_outside_and_saturates():
-    servo = PitchServo(PitchServoParams(gain=np.asarray(10.0), dead_band=np.asarray(0.01)))
-    errors = np.array([0.0, 0.009, -0.01, 0.03, -0.05, 0.5, -2.0])
-    u = servo.step(DT, 1.0 + errors, 1.0)
-    assert_allclose(u, [0.0, 0.0, 0.0, 0.2, -0.4, 1.0, -1.0], atol=1e-12)
+@pytest.mark.parametrize(
+    "error, u", [(0.0, 0.0), (0.009, 0.0), (-0.01, 0.0), (0.03, 0.2), (-0.05, -0.4), (0.5, 1.0), (-2.0, -1.0)]
+)
+def test_pitch_servo_is_shut_in_the_dead_band_proportional_outside_and_saturates(error, u):
+    assert_allclose(pitch_servo_law(1.0 + error, 1.0, PitchServoParams(gain=10.0, dead_band=0.01)), u, atol=1e-12)
+
+
+def test_pitch_servo_passes_a_failed_pitch_sensor_on_as_nan():
+    assert math.isnan(pitch_servo_law(1.0, math.nan, PitchServoParams(gain=10.0, dead_band=0.01)))
 
 
 # -------------------------------------------------------------------- IncrementalPID
 
 
+def incremental(kp: float, ki: float, direction: float) -> Stepped:
+    """An incremental PID at its reset."""
+    return Stepped(incremental_pid_step, IncrementalPIDState(0.0, 0.0, 0.0), IncrementalPIDParams(kp, ki, 0.0, direction))
+
+
 def test_incremental_pid_holds_at_zero_input_and_never_moves_against_its_direction():
-    inc = IncrementalPID(IncrementalPIDParams(np.asarray(2.0), np.asarray(0.5), np.asarray(0.0), np.asarray(1.0)))
-    u = [inc.step(DT, e, 0.0, 10.0) for e in (0.2, 0.2, 0.0, 0.0, 0.3, 0.0)]
+    inc = incremental(2.0, 0.5, 1.0)
+    u = [inc(DT, e, 0.0, 10.0, True) for e in (0.2, 0.2, 0.0, 0.0, 0.3, 0.0)]
     assert_allclose(u[0], 2.0 * 0.2 + 0.5 * DT * 0.2)
     assert_allclose(u[1], u[0] + 0.5 * DT * 0.2)
     assert u[2] == u[1] and u[3] == u[1]  # the proportional part is not given back: frozen
@@ -452,6 +458,14 @@ def test_incremental_pid_holds_at_zero_input_and_never_moves_against_its_directi
 
 
 def test_incremental_pid_output_is_capped():
-    inc = IncrementalPID(IncrementalPIDParams(np.asarray(0.0), np.asarray(1.0), np.asarray(0.0), np.asarray(-1.0)))
-    u = [inc.step(DT, -1.0, -0.3, 0.0) for _ in range(100)]
+    inc = incremental(0.0, 1.0, -1.0)
+    u = [inc(DT, -1.0, -0.3, 0.0, True) for _ in range(100)]
     assert u[-1] == -0.3 and min(u) >= -0.3
+
+
+def test_incremental_pid_holds_its_state_where_it_does_not_run():
+    inc = incremental(2.0, 0.5, 1.0)
+    inc(DT, 0.2, 0.0, 10.0, True)
+    before = inc.state
+    assert inc(DT, 5.0, 0.0, 10.0, False) == before.u
+    assert inc.state == before

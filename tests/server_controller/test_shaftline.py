@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,8 @@ from numpy.testing import assert_allclose
 from server_controller.adaptive import LOGIC_CRASH_STOP, LOGIC_SLAM_START, LOGIC_STANDARD
 from server_controller.blocks import lookup_table
 from server_controller.config import AutomationConfig, load_automation_config, set_by_dotted_name
-from server_controller.shaftline import ShaftlineController, ShaftlineOutputs, ShaftlineParams, ShaftMeasurements
+from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements, shaftline_params, shaftline_reset, shaftline_step
+from support import Stepped
 
 SHIP_AUTOMATION = Path(__file__).resolve().parents[2] / "ships" / "frigate.toml"
 CONFIG = load_automation_config(SHIP_AUTOMATION)
@@ -23,8 +25,20 @@ QS_LIM = CONFIG.limits.shaft_torque_limit_nm
 N_TH = CONFIG.crash_stop.threshold_rpm * RPM
 
 
-def controller(config: AutomationConfig = CONFIG) -> ShaftlineController:
-    return ShaftlineController(ShaftlineParams.from_config(config), ())
+class Shaftline(Stepped):
+    """One shaftline's controller carried from cycle to cycle: ``ctl(dt, lever, mode, meas)``."""
+
+    def __init__(self, config: AutomationConfig) -> None:
+        super().__init__(shaftline_step, None, shaftline_params(config))
+        self.reset()
+
+    def reset(self, lever: float = 0.0, mode: float = 0.0, engine_signal: float = math.nan) -> None:
+        """A steady start (``shaftline_reset``), no logic to resume."""
+        self.state = shaftline_reset(lever, mode, engine_signal, math.nan, math.nan, self.params)
+
+
+def controller(config: AutomationConfig = CONFIG) -> Shaftline:
+    return Shaftline(config)
 
 
 def field(n: float, pitch: float, qe: float = 0.5 * QE_LIM, qs: float = 0.5 * QS_LIM) -> ShaftMeasurements:
@@ -40,12 +54,12 @@ def table_phi(lever: float) -> float:
     return float(lookup_table(lever, np.asarray(CRUISE.pitch_ratio)))
 
 
-def follow(ctl: ShaftlineController, lever: float, seconds: float, n: float | None = None) -> list[ShaftlineOutputs]:
+def follow(ctl: Shaftline, lever: float, seconds: float, n: float | None = None) -> list[ShaftlineOutputs]:
     """Run with an ideal plant: the pitch follows its setpoint, the shaft its setpoint (or is held at n)."""
     outs: list[ShaftlineOutputs] = []
-    pitch, speed = float(ctl._phi_ref), float(ctl._n_sp)
+    pitch, speed = ctl.state.phi_ref, ctl.state.n_sp
     for _ in range(round(seconds / DT)):
-        out = ctl.step(DT, lever, 0, field(speed if n is None else n, pitch))
+        out = ctl(DT, lever, 0, field(speed if n is None else n, pitch))
         pitch, speed = float(out.pitch_setpoint), float(out.shaft_speed_setpoint)
         outs.append(out)
     return outs
@@ -54,7 +68,7 @@ def follow(ctl: ShaftlineController, lever: float, seconds: float, n: float | No
 def test_steady_standard_logic_holds_the_table_setpoints_and_the_feedforward_signal():
     ctl = controller()
     ctl.reset(50.0)
-    out = ctl.step(DT, 50.0, 0, field(table_n(50.0), table_phi(50.0)))
+    out = ctl(DT, 50.0, 0, field(table_n(50.0), table_phi(50.0)))
     assert out.logic == LOGIC_STANDARD and out.selected == 0
     assert_allclose(out.shaft_speed_setpoint, table_n(50.0))
     assert_allclose(out.pitch_setpoint, table_phi(50.0))
@@ -79,7 +93,7 @@ def test_lever_movement_reaches_the_tables_through_the_ramps():
 def test_slam_start_ramps_the_shaft_speed_setpoint_and_freezes_the_pitch_while_the_shaft_lags():
     ctl = controller()
     ctl.reset(0.0)
-    outs = [ctl.step(DT, 100.0, 0, field(n=0.5, pitch=0.0)) for _ in range(100)]
+    outs = [ctl(DT, 100.0, 0, field(n=0.5, pitch=0.0)) for _ in range(100)]
     assert all(o.logic == LOGIC_SLAM_START and o.logic_phase == 2 for o in outs)
     t = DT * np.arange(1, 101)
     rate = CONFIG.slam_start.rpm_ramp_rpm_per_s * RPM
@@ -91,7 +105,7 @@ def test_slam_start_ramps_the_shaft_speed_setpoint_and_freezes_the_pitch_while_t
 def test_slam_start_from_astern_follows_the_combinator_up_to_zero_thrust():
     ctl = controller()
     ctl.reset(-100.0)
-    out = ctl.step(DT, 100.0, 0, field(n=table_n(-100.0), pitch=-0.5))
+    out = ctl(DT, 100.0, 0, field(n=table_n(-100.0), pitch=-0.5))
     assert out.logic == LOGIC_SLAM_START and out.logic_phase == 1
     assert out.pitch_reference == out.combinator_pitch
 
@@ -125,10 +139,10 @@ def test_slam_start_completes_and_hands_back_to_full_ahead_on_the_table():
 def test_crash_stop_idles_the_engine_and_holds_the_pitch_while_the_shaft_is_above_n_th():
     ctl = controller()
     ctl.reset(100.0, engine_signal=1.0)
-    outs = [ctl.step(DT, -100.0, 0, field(n=N_TH + 0.3, pitch=1.4)) for _ in range(40)]
+    outs = [ctl(DT, -100.0, 0, field(n=N_TH + 0.3, pitch=1.4)) for _ in range(40)]
     assert all(o.logic == LOGIC_CRASH_STOP and o.idle_forced and o.engine_signal == 0.0 for o in outs)
     assert all(o.pitch_reference == table_phi(100.0) for o in outs)
-    below = ctl.step(DT, -100.0, 0, field(n=N_TH - 0.3, pitch=1.4))
+    below = ctl(DT, -100.0, 0, field(n=N_TH - 0.3, pitch=1.4))
     assert not below.idle_forced and below.pitch_reference < table_phi(100.0)
 
 
@@ -151,7 +165,7 @@ def test_crash_stop_returns_to_the_combinator_below_phi_0_without_a_jump_and_han
 def test_standard_scheme_never_uses_the_adaptive_logics():
     ctl = controller(set_by_dotted_name(CONFIG, "adaptive", False))
     ctl.reset(100.0, engine_signal=1.0)
-    outs = [ctl.step(DT, -100.0, 0, field(n=N_TH + 0.3, pitch=1.4)) for _ in range(40)]
+    outs = [ctl(DT, -100.0, 0, field(n=N_TH + 0.3, pitch=1.4)) for _ in range(40)]
     assert all(o.logic == LOGIC_STANDARD and not o.idle_forced for o in outs)
     assert outs[0].engine_signal > 0.0
     assert outs[-1].pitch_reference == outs[-1].combinator_pitch
@@ -160,7 +174,7 @@ def test_standard_scheme_never_uses_the_adaptive_logics():
 def test_shaft_over_torque_reduces_pitch_and_engages_the_shaft_torque_protection():
     ctl = controller()
     ctl.reset(100.0, engine_signal=1.0)
-    outs = [ctl.step(DT, 100.0, 0, field(n=table_n(100.0), pitch=1.4, qs=1.1 * QS_LIM)) for _ in range(20)]
+    outs = [ctl(DT, 100.0, 0, field(n=table_n(100.0), pitch=1.4, qs=1.1 * QS_LIM)) for _ in range(20)]
     assert all(o.pitch_reduction > 0.0 for o in outs)
     assert_allclose(outs[-1].pitch_setpoint, outs[-1].pitch_reference - outs[-1].pitch_reduction)
     assert outs[-1].selected == 2
@@ -170,7 +184,7 @@ def test_shaft_over_torque_reduces_pitch_and_engages_the_shaft_torque_protection
 def test_engine_over_torque_selects_the_engine_torque_protection():
     ctl = controller()
     ctl.reset(100.0, engine_signal=1.0)
-    out = [ctl.step(DT, 100.0, 0, field(n=table_n(100.0), pitch=1.4, qe=1.05 * QE_LIM)) for _ in range(5)][-1]
+    out = [ctl(DT, 100.0, 0, field(n=table_n(100.0), pitch=1.4, qe=1.05 * QE_LIM)) for _ in range(5)][-1]
     assert out.selected == 1 and out.engine_signal < 1.0
     assert out.s2 < out.s1
 
@@ -178,10 +192,10 @@ def test_engine_over_torque_selects_the_engine_torque_protection():
 def test_mode_change_moves_the_setpoints_to_the_other_table_at_the_transfer_rates():
     ctl = controller()
     ctl.reset(20.0, mode=0)
-    before = ctl.step(DT, 20.0, 0, field(table_n(20.0), table_phi(20.0)))
-    after = ctl.step(DT, 20.0, 1, field(table_n(20.0), table_phi(20.0)))
+    before = ctl(DT, 20.0, 0, field(table_n(20.0), table_phi(20.0)))
+    after = ctl(DT, 20.0, 1, field(table_n(20.0), table_phi(20.0)))
     rate = CONFIG.combinator.transfer_rate_pitch_per_s
     assert_allclose(abs(after.pitch_reference - before.pitch_reference), rate * DT, rtol=1e-9)
-    later = [ctl.step(DT, 20.0, 1, field(table_n(20.0), table_phi(20.0))) for _ in range(round(6.0 / DT))][-1]
+    later = [ctl(DT, 20.0, 1, field(table_n(20.0), table_phi(20.0))) for _ in range(round(6.0 / DT))][-1]
     manoeuvring = np.asarray(CONFIG.combinator.manoeuvring.pitch_ratio)
     assert later.pitch_reference == pytest.approx(float(lookup_table(20.0, manoeuvring)))

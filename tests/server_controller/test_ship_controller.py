@@ -14,7 +14,8 @@ import server_controller.blocks
 import server_controller.config
 import server_controller.shaftline
 import server_controller.ship_controller
-from server_controller.adaptive import LOGIC_SLAM_START, LOGIC_STANDARD, Resume
+from runtime.jit import COMPILED
+from server_controller.adaptive import LOGIC_SLAM_START, LOGIC_STANDARD
 from server_controller.config import (
     AutomationConfig,
     ParameterNameError,
@@ -25,7 +26,7 @@ from server_controller.config import (
     tuning_parameter_names,
 )
 from server_controller.shaftline import ShaftMeasurements
-from server_controller.ship_controller import ShipController
+from server_controller.ship_controller import MODELS, Resume, ShipController, make_controller
 
 SHIP_AUTOMATION = Path(__file__).resolve().parents[2] / "ships" / "frigate.toml"
 CONFIG = load_automation_config(SHIP_AUTOMATION)
@@ -222,14 +223,32 @@ def test_live_tuning_changes_the_adaptive_parameters_and_keeps_the_state():
 
     ctrl = ShipController.from_configs([load_ship().automation])
     ctrl.set_tuning(delta_rpm=3.0, threshold_rpm=110.0, delta_phi=0.05, adaptive=False)
-    p = ctrl.params
+    (p,) = ctrl.params
     np.testing.assert_allclose(p.slam_start.delta_speed, 3.0 / 60.0)
     np.testing.assert_allclose(p.crash_stop.threshold_speed, 110.0 / 60.0)
     np.testing.assert_allclose(p.pitch_reduction.delta_phi, 0.05)
-    assert not np.any(p.adaptive)
+    assert not p.adaptive
     ctrl.set_tuning(adaptive=True)
-    assert np.all(ctrl.params.adaptive)
-    np.testing.assert_allclose(ctrl.params.slam_start.delta_speed, 3.0 / 60.0)
+    assert ctrl.params[0].adaptive
+    np.testing.assert_allclose(ctrl.params[0].slam_start.delta_speed, 3.0 / 60.0)
+
+
+def test_live_tuning_takes_effect_on_the_next_cycle_without_a_restart():
+    ctrl = ShipController.from_configs([CONFIG])
+    ctrl.reset(100.0, engine_signal=1.0)
+    n_th = CONFIG.crash_stop.threshold_rpm / 60.0
+    fast = measurements([[1.1 * n_th] * 2], [[1.4, 1.4]], [[0.3 * QE_LIM] * 2], [[0.3 * QS_LIM] * 2])
+    assert np.all(ctrl.step(DT, [-100.0], [0], fast).idle_forced)  # n > n_th: the engine idles
+    ctrl.set_tuning(threshold_rpm=1.2 * CONFIG.crash_stop.threshold_rpm)
+    assert not np.any(ctrl.step(DT, [-100.0], [0], fast).idle_forced)  # now n < n_th
+
+
+def test_make_controller_refuses_an_unknown_model_and_one_the_process_was_not_started_for():
+    with pytest.raises(ValueError, match="unknown controller model 'fast'"):
+        make_controller("fast", CONFIG)  # type: ignore[arg-type]
+    other = MODELS[1] if COMPILED else MODELS[0]
+    with pytest.raises(ValueError, match="HIL_BENCH_PURE"):
+        make_controller(other, CONFIG)  # type: ignore[arg-type]
 
 
 # -------------------------------------------------------------------- warm restart in a crash stop
@@ -245,10 +264,13 @@ def _crash_stop_under_way(ship: ShipController, meas: ShaftMeasurements) -> serv
     return out
 
 
-@pytest.mark.parametrize("model", ["numpy", "compiled"])
-def test_a_warm_restart_takes_a_crash_stop_under_way_up_again_from_its_pitch_setpoint(model: str) -> None:
+MODEL = "compiled" if COMPILED else "numpy"  # as this process imported the models
+
+
+def test_a_warm_restart_takes_a_crash_stop_under_way_up_again_from_its_pitch_setpoint() -> None:
     from server_controller.adaptive import LOGIC_CRASH_STOP
-    from server_controller.compiled_controller import make_controller
+
+    model = MODEL
 
     n_th = CONFIG.crash_stop.threshold_rpm / 60.0
     fast = measurements([[1.2 * n_th, 1.2 * n_th]], [[1.0, 1.0]], [[0.3 * QE_LIM] * 2], [[0.3 * QS_LIM] * 2])
@@ -286,9 +308,8 @@ def test_a_crash_stop_taken_up_again_hands_back_if_the_lever_has_left_full_aster
     assert_array_equal(out.logic, [[LOGIC_STANDARD] * 2])
 
 
-@pytest.mark.parametrize("model", ["numpy", "compiled"])
-def test_a_warm_restart_takes_a_slam_start_under_way_up_again_from_its_speed_ramp(model: str) -> None:
-    from server_controller.compiled_controller import make_controller
+def test_a_warm_restart_takes_a_slam_start_under_way_up_again_from_its_speed_ramp() -> None:
+    model = MODEL
 
     n_max = CONFIG.combinator.cruising.shaft_speed_rpm[-1] / 60.0
     meas = measurements([[0.5 * n_max] * 2], [[0.6, 0.6]], [[0.5 * QE_LIM] * 2], [[0.4 * QS_LIM] * 2])
