@@ -82,7 +82,7 @@ def controller_main(
     rt_priority: int | None = None,
     spin: float = 0.0,
     network: Network | None = None,
-    model: str = "numpy",
+    model: str = "compiled",
 ) -> int:
     """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop.
 

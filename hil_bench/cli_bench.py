@@ -10,6 +10,7 @@ import argparse
 from pathlib import Path
 
 from hil_bench.up import default_log_path
+from runtime.switch import import_models_as
 from protocol.keys import DEFAULT_BENCH
 from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOINT, Network
 
@@ -19,6 +20,7 @@ _DEFAULT_TIMEOUT_S = 3.0  # the tools' wait for the server (s); hil_bench.bench.
 
 
 def _controller(args: argparse.Namespace) -> int:
+    import_models_as(args.model)  # before hil_bench.bench imports the controller's models
     from hil_bench.bench import controller_main
 
     return controller_main(
@@ -287,9 +289,9 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     _add_rt_priority(p)
     _add_spin(p, 0.0)
     _add_model(
-        p, "numpy",
-        "controller stepped: the numpy reference (default: ready 0.4 s after start, which a restart under way needs) "
-        "or the compiled kernel (~20 us a cycle instead of 1-2 ms, ready after 0.9 s; for many benches on one host)",
+        p, "compiled",
+        "the controller's code: compiled (default; some 35 us a cycle, loaded from numba's cache in about a second) "
+        "or the same source run uncompiled by Python and numpy (the readable reference, about 1 ms a cycle)",
     )
     p.set_defaults(handler=_controller)
 

@@ -19,10 +19,9 @@ import os
 from collections.abc import Callable, Iterable
 from typing import Any, TypeVar
 
-__all__ = ["COMPILED", "PURE_ENV", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
+from runtime.switch import PURE_ENV
 
-PURE_ENV = "HIL_BENCH_PURE"
-"""The environment variable that, set to 1 before the models are imported, leaves them uncompiled."""
+__all__ = ["COMPILED", "PURE_ENV", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
 
 COMPILED: bool = os.environ.get(PURE_ENV, "") not in ("1", "true", "yes")
 """Whether ``kernel`` compiles (read once, at import)."""

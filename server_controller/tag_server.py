@@ -150,7 +150,7 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-_COMPILE_S: Final = 10  # the compiled controller's kernels on a cold cache, measured on the project's 2-core machine (9.5 s)
+_COMPILE_S: Final = 20  # the controller's code on a cold cache, measured on the project's 2-core machine (20.1 s)
 
 REJECTION_EVENT: Final = "write_rejected"
 ALARM_EVENT: Final = "alarm"  # runtime.watchdog's alarm events
@@ -200,10 +200,10 @@ class TagServerConfig(ProcessConfig):
     retain: Path | None = Field(
         default=None, description="Retain file: op/*, the governor signals and each side's logic kept across a restart (no unit)."
     )
-    # numpy by default: ready 0.4 s after the start where the kernel takes 0.9 s (numba's import
-    # and the kernel's load), and a controller restarted under way must take over quickly.
     model: Literal["compiled", "numpy"] = Field(
-        default="numpy", description="The controller stepped: the numpy reference or the compiled kernel (no unit)."
+        default="compiled",
+        description="The controller's code: compiled, or numpy, the same source run uncompiled "
+        "(the process must have imported its models so: runtime.switch.import_models_as) (no unit).",
     )
     # 60 s: a restart takes seconds; a lever remembered for longer is no longer the bridge's.
     retain_max_age_s: float = Field(
