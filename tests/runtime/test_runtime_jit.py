@@ -1,0 +1,88 @@
+"""The one switch between compiled and uncompiled models: the same source gives the same ship either way."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runtime.jit import COMPILED, ship_list
+from runtime.switch import PURE_ENV, import_models_as
+
+ROOT = Path(__file__).resolve().parents[2]
+# The controller's behaviour tests, run again uncompiled: the readable reference passes them too.
+PURE_SUBSET = [
+    "tests/server_controller/test_blocks.py",
+    "tests/server_controller/test_adaptive.py",
+    "tests/server_controller/test_shaftline.py",
+    "tests/server_controller/test_ship_controller.py",
+]
+
+
+def scenario() -> np.ndarray:
+    """A slam start then a crash stop of the reference ship's controller on an ideal first-order plant: every output, (cycles, OUT)."""
+    from offline.shipfile import load_ship
+    from server_controller.shaftline import ShaftMeasurements
+    from server_controller.ship_controller import ShipController
+
+    automation = load_ship().automation
+    ctrl = ShipController.from_configs([automation])
+    ctrl.reset(0.0, 0)
+    dt = ctrl.cycle_time
+    n, phi = np.full((1, 2), 110.0 / 60.0), np.zeros((1, 2))
+    rows = []
+    for k in range(1200):
+        lever = 100.0 if k < 600 else -100.0
+        q = 4e5 * (1.0 + phi) * n**2
+        out = ctrl.step(dt, [lever], [0], ShaftMeasurements(n, phi, q / 5.75, q, 5.75 * n))
+        n = n + dt * (0.4 + 3.0 * out.engine_signal - n) / 8.0  # the shaft lags the governor
+        phi = phi + dt * 0.1 * out.pitch_command  # the pitch moves at the valve's rate
+        rows.append(np.concatenate([np.asarray(f, dtype=np.float64).ravel() for f in out]))
+    return np.array(rows)
+
+
+def test_the_models_are_compiled_unless_the_switch_says_otherwise():
+    assert COMPILED == (os.environ.get(PURE_ENV) != "1")
+
+
+def test_choosing_the_models_sets_or_clears_the_switch(monkeypatch):
+    monkeypatch.delenv(PURE_ENV, raising=False)
+    import_models_as("numpy")
+    assert os.environ[PURE_ENV] == "1"
+    import_models_as("compiled")
+    assert PURE_ENV not in os.environ
+
+
+def test_a_ship_list_needs_a_ship():
+    with pytest.raises(ValueError, match="at least one ship"):
+        ship_list([])
+
+
+@pytest.mark.skipif(not COMPILED, reason="compares the compiled models with a process running them uncompiled")
+def test_the_compiled_controller_gives_what_its_source_gives_uncompiled(tmp_path):
+    out = tmp_path / "pure.npy"
+    env = {**os.environ, PURE_ENV: "1"}
+    subprocess.run([sys.executable, __file__, str(out)], cwd=ROOT, env=env, check=True, timeout=300)
+    pure, compiled = np.load(out), scenario()
+    assert pure.shape == compiled.shape == (1200, 38)
+    assert np.any(compiled[:600, 30] == 1.0) and np.any(compiled[600:, 30] == 2.0)  # both logics ran
+    np.testing.assert_allclose(compiled, pure, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.skipif(not COMPILED, reason="runs the subset in a process of its own, uncompiled")
+def test_the_controllers_behaviour_tests_pass_uncompiled():
+    env = {**os.environ, PURE_ENV: "1"}
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *PURE_SUBSET],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+    )
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-2000:]
+    assert " passed" in run.stdout and "skipped" not in run.stdout.splitlines()[-1]
+
+
+if __name__ == "__main__":
+    np.save(sys.argv[1], scenario())
