@@ -26,7 +26,8 @@ import numpy as np
 import numpy.typing as npt
 
 from runtime.jit import kernel
-from server_controller.blocks import IncrementalPIDParams, IncrementalPIDState, incremental_pid_step, maximum, minimum
+from runtime.scalar import maximum, minimum
+from server_controller.blocks import IncrementalPIDParams, IncrementalPIDState, incremental_pid_step
 
 __all__ = [
     "LEVER_END_TOLERANCE_PCT",

@@ -16,9 +16,8 @@ Blocks:
     pitch_servo_law       pitch setpoint vs measured pitch -> proportional valve command u_pitch
     incremental_pid_step  velocity-form PID whose increments have one sign (the adaptive logics)
 
-A NaN measurement (a failed sensor) propagates as numpy would: the helpers ``minimum``,
-``maximum``, ``clip`` and ``sign`` keep NaN, where Python's ``min`` and ``max`` would depend on
-the order of their arguments, so the compiled and the uncompiled code agree on it too.
+A NaN measurement (a failed sensor) propagates as numpy would (``runtime.scalar``'s helpers), so
+the compiled and the uncompiled code agree on it too.
 """
 
 from __future__ import annotations
@@ -30,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from runtime.jit import kernel
+from runtime.scalar import clip, maximum, minimum, sign
 
 __all__ = [
     "LEVER_POINTS_PCT",
@@ -47,7 +47,6 @@ __all__ = [
     "PitchServoParams",
     "RampParams",
     "RampState",
-    "clip",
     "combinator_align",
     "combinator_end",
     "combinator_lever_for_pitch",
@@ -55,10 +54,8 @@ __all__ = [
     "combinator_step",
     "incremental_pid_step",
     "lookup_table",
-    "maximum",
     "min_select_reset",
     "min_select_step",
-    "minimum",
     "mode_code",
     "move_toward",
     "nondecreasing_table_inverse",
@@ -73,7 +70,6 @@ __all__ = [
     "ramp_params",
     "ramp_step",
     "rpm_channel",
-    "sign",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -83,47 +79,6 @@ LEVER_POINTS_PCT: FloatArray = np.arange(-100.0, 101.0, 10.0)
 
 _N_LEVER = 21  # telegraph steps of a combinator table
 _LEVER_STEP_PCT = 10.0  # spacing of the telegraph steps (%)
-
-
-# ------------------------------------------------------------------- scalar numpy semantics
-
-
-@kernel
-def minimum(a: float, b: float) -> float:
-    """``np.minimum`` of two floats (NaN if either is NaN)."""
-    if math.isnan(a):
-        return a
-    if math.isnan(b):
-        return b
-    return a if a < b else b
-
-
-@kernel
-def maximum(a: float, b: float) -> float:
-    """``np.maximum`` of two floats (NaN if either is NaN)."""
-    if math.isnan(a):
-        return a
-    if math.isnan(b):
-        return b
-    return a if a > b else b
-
-
-@kernel
-def clip(x: float, lo: float, hi: float) -> float:
-    """``np.clip`` of a float: ``min(max(x, lo), hi)``, NaN kept."""
-    return minimum(maximum(x, lo), hi)
-
-
-@kernel
-def sign(x: float) -> float:
-    """``np.sign`` of a float: -1.0, 0.0, 1.0, or NaN."""
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    if x == 0.0:
-        return 0.0
-    return x
 
 
 @kernel

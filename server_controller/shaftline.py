@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from runtime.jit import kernel
+from runtime.scalar import clip
 from server_controller.adaptive import (
     LOGIC_CRASH_STOP,
     LOGIC_SLAM_START,
@@ -61,7 +62,6 @@ from server_controller.blocks import (
     PitchServoParams,
     RampParams,
     RampState,
-    clip,
     combinator_align,
     combinator_end,
     combinator_lever_for_pitch,

@@ -62,6 +62,7 @@ __all__ = [
 N_SIDES = 2  # port, starboard
 
 KERNEL_MODULES = (
+    "runtime.scalar",
     "server_controller.blocks",
     "server_controller.adaptive",
     "server_controller.shaftline",
