@@ -39,17 +39,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
 
-from client_plant.plant import PlantInputs, PlantOutputs
+from client_plant.plant import OUT_SIZE, PlantInputs, output_offset
+from runtime.jit import kernel
 from protocol.catalogue import SIDES, Catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import is_bad
 
-__all__ = ["COMMAND_PATHS", "FIELD_FLAGS", "FIELD_NUMERIC", "KNOT", "RPM", "FieldMap", "apply_command", "idle_inputs"]
+__all__ = [
+    "COMMAND_PATHS", "FIELD_FLAGS", "FIELD_NUMERIC", "FIELD_SIZE", "KNOT", "RPM", "FieldMap", "apply_command",
+    "field_values", "idle_inputs",
+]
 
 KNOT: Final = 1852.0 / 3600.0
 """m/s per knot."""
@@ -73,6 +77,20 @@ FIELD_NUMERIC: Final = 2 * len(_NUMERIC_SIDE) + len(_SHIP)
 """The numeric field tags, first in ``FieldMap.paths``."""
 FIELD_FLAGS: Final = 2 * len(_FLAG_SIDE)
 """The boolean field tags, after the numeric ones."""
+FIELD_SIZE: Final = FIELD_NUMERIC + FIELD_FLAGS
+"""Slots of a field-value row: the numeric tags, then the flags as 0.0 / 1.0, in ``FieldMap.paths`` order."""
+
+# Each numeric per-side tag: the output row's slot of its port value and its scale to EU.
+_SIDE_SCALES: Final = tuple(
+    (output_offset(name), scale)
+    for name, scale in (
+        ("shaft_speed", RPM), ("pitch_ratio", 1.0), ("engine_speed", RPM), ("engine_torque", 1e-3),
+        ("shaft_torque", 1e-3), ("thrust", 1e-3), ("engine_power", 1e-3), ("fuel_rack", 100.0),
+        ("rudder_angle", 180.0 / math.pi),
+    )
+)  # fmt: skip
+_NU, _ETA, _TIME = output_offset("nu"), output_offset("eta"), output_offset("time")
+_GOVERNOR_LIMIT, _TRIPPED = output_offset("governor_limit"), output_offset("tripped")
 
 COMMAND_PATHS: Final = tuple(f"ctrl/{side}/{name}" for side in SIDES for name in ("engine_signal", "pitch_command"))
 
@@ -99,27 +117,51 @@ class FieldMap:
         ranges = np.asarray([catalogue[path].eu_range or (-math.inf, math.inf) for path in numeric])
         return cls(tuple(numeric + flags), ranges[:, 0], ranges[:, 1], initial_heading)
 
-    def values(self, out: PlantOutputs) -> list[Scalar]:
-        """The field tag values (EU, clipped to range) of batch row 0 of ``out``, in ``paths`` order."""
-        u, _, r = out.nu[0]
-        x, y, psi = out.eta[0]
-        along = x * math.cos(self.initial_heading) + y * math.sin(self.initial_heading)
-        numeric = np.concatenate(
-            (
-                out.shaft_speed[0] * RPM,
-                out.pitch_ratio[0],
-                out.engine_speed[0] * RPM,
-                out.engine_torque[0] * 1e-3,
-                out.shaft_torque[0] * 1e-3,
-                out.thrust[0] * 1e-3,
-                out.engine_power[0] * 1e-3,
-                out.fuel_rack[0] * 100.0,
-                np.degrees(out.rudder_angle[0]),
-                (u / KNOT, math.degrees(psi) % 360.0, math.degrees(r), x, y, along),
-            )
-        )
-        flags = np.concatenate((out.governor_limit[0], out.tripped[0]))
-        return [*np.clip(numeric, self.low, self.high).tolist(), *flags.astype(bool).tolist()]
+    def values(self, row: np.ndarray) -> tuple[float, list[Scalar]]:
+        """The time (s) of an output row (OUT_SIZE) and its field tag values (EU, clipped to range), in ``paths`` order."""
+        if row.shape != (OUT_SIZE,):
+            raise ValueError(f"an output row has {OUT_SIZE} slots, got shape {row.shape}")
+        values = np.empty(FIELD_SIZE)
+        low, high = np.ascontiguousarray(self.low), np.ascontiguousarray(self.high)
+        time = field_values(row, low, high, math.cos(self.initial_heading), math.sin(self.initial_heading), values)
+        listed = values.tolist()
+        return time, [*listed[:FIELD_NUMERIC], *(v > 0.5 for v in listed[FIELD_NUMERIC:])]
+
+
+@kernel
+def _clip_eu(a: float, low: float, high: float) -> float:
+    """A value clipped to its tag's EU range; NaN passes, and a signed zero at an end takes the end's sign."""
+    a = a if math.isnan(a) or a > low else low
+    return a if math.isnan(a) or a < high else high
+
+
+@kernel
+def field_values(
+    row: np.ndarray, low: np.ndarray, high: np.ndarray, cos_heading: float, sin_heading: float, values: np.ndarray
+) -> float:
+    """The field tags' values of one output row (EU, clipped to [low, high]) into ``values`` (FIELD_SIZE), flags 0.0/1.0; the row's time (s).
+
+    The distance run is measured along the initial heading (its cosine and sine given).
+    """
+    k = 0
+    for first, scale in _SIDE_SCALES:
+        for i in range(2):
+            values[k] = row[first + i] * scale
+            k += 1
+    u, r = row[_NU], row[_NU + 2]
+    x, y, psi = row[_ETA], row[_ETA + 1], row[_ETA + 2]
+    values[k] = u / KNOT
+    values[k + 1] = math.degrees(psi) % 360.0
+    values[k + 2] = math.degrees(r)
+    values[k + 3] = x
+    values[k + 4] = y
+    values[k + 5] = x * cos_heading + y * sin_heading
+    for j in range(FIELD_NUMERIC):
+        values[j] = _clip_eu(values[j], low[j], high[j])
+    for i in range(2):
+        values[FIELD_NUMERIC + i] = 1.0 if row[_GOVERNOR_LIMIT + i] > 0.5 else 0.0
+        values[FIELD_NUMERIC + 2 + i] = 1.0 if row[_TRIPPED + i] > 0.5 else 0.0
+    return row[_TIME]
 
 
 def idle_inputs() -> PlantInputs:
@@ -136,7 +178,7 @@ def apply_command(inputs: PlantInputs, path: str, dv: DataValue) -> PlantInputs:
         return inputs
     value = float(dv.value)
     if path == "op/rudder":
-        return replace(inputs, rudder_order=np.full(1, math.radians(value)))
+        return inputs._replace(rudder_order=np.full(1, math.radians(value)))
     head, side, name = _split(path)
     if head != "ctrl" or side not in SIDES or name not in ("engine_signal", "pitch_command"):
         return inputs
@@ -144,7 +186,7 @@ def apply_command(inputs: PlantInputs, path: str, dv: DataValue) -> PlantInputs:
     current = inputs.engine_signal if name == "engine_signal" else inputs.pitch_command
     updated = current.copy()
     updated[0, column] = value / 100.0
-    return replace(inputs, **{name: updated})
+    return inputs._replace(**{name: updated})
 
 
 def _split(path: str) -> Sequence[str]:

@@ -85,17 +85,25 @@ that makes a tight turning circle settle.
 
 Surge: X_H = -R(u). The speed loss in turns comes from the Coriolis terms of the motion
 equations (-m22 v r - m23 r^2 on the right-hand side), not from extra X derivatives.
+
+The run-time functions (:func:`resistance`, :func:`propeller_wake_fraction`,
+:func:`hull_forces`) take one ship's ``HullParams`` (from :func:`hull_params`) and floats,
+compiled by ``runtime.jit.kernel`` (or run as written with ``HIL_BENCH_PURE=1``); the Holtrop,
+Soding and Clarke functions are the construction-time side, over numpy arrays.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from runtime.jit import kernel
+from runtime.scalar import maximum, minimum
 
 __all__ = [
     "HullConfig",
@@ -109,10 +117,13 @@ __all__ = [
     "twin_screw_propulsion_factors",
     "surge_added_mass",
     "clarke_derivatives",
+    "hull_params",
     "resistance",
     "propeller_wake_fraction",
     "hull_forces",
 ]
+
+FloatArray = npt.NDArray[np.float64]
 
 _TABLE_POINTS = 401  # nodes of the resistance table: 0.04 m/s steps up to 16 m/s
 _CROSSFLOW_STRIPS = 20  # as Fossen's crossFlowDrag; the midpoint rule is then within 0.5 %
@@ -385,58 +396,51 @@ def clarke_derivatives(config: HullConfig) -> dict[str, float]:
     }
 
 
-@dataclass(frozen=True)
-class HullParams:
-    """Hull parameters: per-variant fields of shape (B,), tables of shape (B, K)."""
+class HullParams(NamedTuple):
+    """Hull parameters of one ship, made by :func:`hull_params`: floats, tables read-only 1-D float64 arrays."""
 
-    length_pp: np.ndarray  # L (m)
-    draught: np.ndarray  # T (m)
-    mass: np.ndarray  # m (kg)
-    x_g: np.ndarray  # x_G (m)
-    inertia_z: np.ndarray  # I_z about the origin (kg m2)
-    x_udot: np.ndarray  # X_udot (kg), negative
-    y_vdot: np.ndarray  # Y_vdot (kg), negative
-    y_rdot: np.ndarray  # Y_rdot = N_vdot (kg m), symmetric mean
-    n_rdot: np.ndarray  # N_rdot (kg m2), negative
-    y_v: np.ndarray  # Y_v / U = 0.5 rho L^2 Y'_v (kg/m)
-    y_r: np.ndarray  # Y_r / U = 0.5 rho L^3 Y'_r (kg)
-    n_v: np.ndarray  # N_v / U = 0.5 rho L^3 N'_v (kg)
-    n_r: np.ndarray  # N_r / U = 0.5 rho L^4 N'_r (kg m)
-    crossflow_gain: np.ndarray  # 0.5 rho T C_D,2D (kg/m2)
-    strip_x: np.ndarray  # strip midpoints (m), shape (B, 20)
-    strip_width: np.ndarray  # strip width L/20 (m)
-    resistance_k: np.ndarray  # k = R/u^2 at the table nodes (kg/m), shape (B, K)
-    resistance_step: np.ndarray  # table spacing (m/s)
-    astern_resistance_factor: np.ndarray  # c_astern (-)
-    wake_fraction: np.ndarray  # w_P0 (-)
-    thrust_deduction: np.ndarray  # t (-)
-    propeller_x: np.ndarray  # x_P (m)
-    propeller_y: np.ndarray  # |y_P| (m)
-    propeller_diameter: np.ndarray  # D (m)
-    water_density: np.ndarray  # rho (kg/m3)
-
-    @classmethod
-    def from_configs(cls, configs: Sequence[HullConfig]) -> HullParams:
-        """Stack B configurations; the Holtrop resistance is tabulated here, once per distinct variant."""
-        derived: dict[int, dict[str, np.ndarray]] = {}  # by identity: variants of a sweep share one hull
-        for c in configs:
-            if id(c) not in derived:
-                derived[id(c)] = _derived(c)
-        rows = [derived[id(c)] for c in configs]
-        fields = {name: np.stack([row[name] for row in rows]) for name in rows[0]}
-        for array in fields.values():
-            array.flags.writeable = False  # shared by every step: a frozen parameter set
-        return cls(**fields)
+    length_pp: float  # L (m)
+    draught: float  # T (m)
+    mass: float  # m (kg)
+    x_g: float  # x_G (m)
+    inertia_z: float  # I_z about the origin (kg m2)
+    x_udot: float  # X_udot (kg), negative
+    y_vdot: float  # Y_vdot (kg), negative
+    y_rdot: float  # Y_rdot = N_vdot (kg m), symmetric mean
+    n_rdot: float  # N_rdot (kg m2), negative
+    y_v: float  # Y_v / U = 0.5 rho L^2 Y'_v (kg/m)
+    y_r: float  # Y_r / U = 0.5 rho L^3 Y'_r (kg)
+    n_v: float  # N_v / U = 0.5 rho L^3 N'_v (kg)
+    n_r: float  # N_r / U = 0.5 rho L^4 N'_r (kg m)
+    crossflow_gain: float  # 0.5 rho T C_D,2D (kg/m2)
+    strip_x: FloatArray  # strip midpoints (m), shape (20,)
+    strip_width: float  # strip width L/20 (m)
+    resistance_k: FloatArray  # k = R/u^2 at the table nodes (kg/m), shape (401,)
+    resistance_step: float  # table spacing (m/s)
+    astern_resistance_factor: float  # c_astern (-)
+    wake_fraction: float  # w_P0 (-)
+    thrust_deduction: float  # t (-)
+    propeller_x: float  # x_P (m)
+    propeller_y: float  # |y_P| (m)
+    propeller_diameter: float  # D (m)
+    water_density: float  # rho (kg/m3)
 
 
-def _derived(config: HullConfig) -> dict[str, np.ndarray]:
-    """All HullParams fields of one configuration, as float arrays."""
+def _frozen(values: ArrayLike) -> FloatArray:
+    """A read-only C-contiguous float64 copy: the tables are shared by every step."""
+    table = np.array(values, dtype=np.float64, order="C")
+    table.flags.writeable = False
+    return table
+
+
+def hull_params(config: HullConfig) -> HullParams:
+    """The hull parameters of one ship; the Holtrop resistance is tabulated here, once."""
     L, T, rho = config.length_pp, config.draught, config.water_density
     form = holtrop_form(config)
     mass = rho * form.volume
     x_g = config.lcb * L / 100.0
     d = clarke_derivatives(config)
-    scale = 0.5 * rho * L**3  # the prime system's mass unit
+    scale = 0.5 * rho * L**3  # the prime system's mass unit (kg)
     nodes = np.linspace(0.0, config.resistance_table_max_speed, _TABLE_POINTS)
     total = holtrop_resistance(nodes, config).total
     k = np.empty_like(nodes)
@@ -444,89 +448,96 @@ def _derived(config: HullConfig) -> dict[str, np.ndarray]:
     k[0] = k[1]  # R/u^2 at rest is a limit; R(0) = 0 whatever value is held here
     width = L / _CROSSFLOW_STRIPS
     factors = twin_screw_propulsion_factors(config)
-    values = {
-        "length_pp": L,
-        "draught": T,
-        "mass": mass,
-        "x_g": x_g,
-        "inertia_z": mass * (config.yaw_radius_of_gyration**2 + x_g**2),
-        "x_udot": -surge_added_mass(config),
-        "y_vdot": scale * d["Yvdot"],
-        "y_rdot": scale * L * 0.5 * (d["Yrdot"] + d["Nvdot"]),
-        "n_rdot": scale * L**2 * d["Nrdot"],
-        "y_v": scale / L * d["Yv"],
-        "y_r": scale * d["Yr"],
-        "n_v": scale * d["Nv"],
-        "n_r": scale * L * d["Nr"],
-        "crossflow_gain": 0.5 * rho * T * config.crossflow_drag_coefficient,
-        "strip_x": -0.5 * L + width * (np.arange(_CROSSFLOW_STRIPS) + 0.5),
-        "strip_width": width,
-        "resistance_k": k,
-        "resistance_step": nodes[1] - nodes[0],
-        "astern_resistance_factor": config.astern_resistance_factor,
-        "wake_fraction": factors.wake_fraction,
-        "thrust_deduction": factors.thrust_deduction,
-        "propeller_x": config.propeller_x,
-        "propeller_y": config.propeller_y,
-        "propeller_diameter": config.propeller_diameter,
-        "water_density": rho,
-    }
-    return {name: np.asarray(value, dtype=float) for name, value in values.items()}
+    return HullParams(
+        length_pp=float(L),
+        draught=float(T),
+        mass=float(mass),
+        x_g=float(x_g),
+        inertia_z=float(mass * (config.yaw_radius_of_gyration**2 + x_g**2)),
+        x_udot=float(-surge_added_mass(config)),
+        y_vdot=float(scale * d["Yvdot"]),
+        y_rdot=float(scale * L * 0.5 * (d["Yrdot"] + d["Nvdot"])),
+        n_rdot=float(scale * L**2 * d["Nrdot"]),
+        y_v=float(scale / L * d["Yv"]),
+        y_r=float(scale * d["Yr"]),
+        n_v=float(scale * d["Nv"]),
+        n_r=float(scale * L * d["Nr"]),
+        crossflow_gain=float(0.5 * rho * T * config.crossflow_drag_coefficient),
+        strip_x=_frozen(-0.5 * L + width * (np.arange(_CROSSFLOW_STRIPS) + 0.5)),
+        strip_width=float(width),
+        resistance_k=_frozen(k),
+        resistance_step=float(nodes[1] - nodes[0]),
+        astern_resistance_factor=float(config.astern_resistance_factor),
+        wake_fraction=float(factors.wake_fraction),
+        thrust_deduction=float(factors.thrust_deduction),
+        propeller_x=float(config.propeller_x),
+        propeller_y=float(config.propeller_y),
+        propeller_diameter=float(config.propeller_diameter),
+        water_density=float(rho),
+    )
 
 
-def resistance(u: ArrayLike, params: HullParams) -> np.ndarray:
-    """Hull resistance R (N), positive opposing ahead motion: ``R = c k(|u|) u |u|``, c = 1 ahead.
+@kernel
+def resistance(u: float, hull: HullParams) -> float:
+    """Hull resistance R (N) at surge speed u (m/s), positive opposing ahead motion: ``R = c k(|u|) u |u|``.
 
-    Args:
-        u: surge speed (m/s), shape (B,).
-        params: the hull.
-
-    Returns:
-        R (N), shape (B,); the surge force on the hull is -R.
+    c = 1 ahead, ``astern_resistance_factor`` astern; k = R/u^2 interpolated linearly in the
+    table, held beyond its last node. The surge force on the hull is -R. NaN at a NaN speed
+    (which has no table node: nothing is read).
     """
-    u = np.asarray(u, dtype=float)
-    speed = np.abs(u)
-    table = params.resistance_k
-    last = table.shape[-1] - 1
-    s = np.minimum(speed / params.resistance_step, float(last))
-    j = np.minimum(np.floor(s).astype(np.intp), last - 1)
+    if math.isnan(u):
+        return u
+    speed = abs(u)
+    table = hull.resistance_k
+    last = table.shape[0] - 1
+    s = minimum(speed / hull.resistance_step, float(last))
+    j = min(math.floor(s), last - 1)
     f = s - j
-    k0 = np.take_along_axis(table, j[..., None], axis=-1)[..., 0]
-    k1 = np.take_along_axis(table, (j + 1)[..., None], axis=-1)[..., 0]
-    k = k0 + f * (k1 - k0)
-    factor = np.where(u < 0.0, params.astern_resistance_factor, 1.0)
+    k0 = table[j]
+    k = k0 + f * (table[j + 1] - k0)
+    factor = hull.astern_resistance_factor if u < 0.0 else 1.0
     return factor * k * u * speed
 
 
-def propeller_wake_fraction(nu: ArrayLike, params: HullParams) -> np.ndarray:
-    """Effective wake fraction at the propellers with the drift/yaw correction, shape (B,).
+@kernel
+def propeller_wake_fraction(u: float, v: float, r: float, hull: HullParams) -> float:
+    """Effective wake fraction w_P (-) at the propellers at nu = (u, v, r), with the drift/yaw correction.
 
     ``w_P = w_P0 exp(-4 beta_P^2)``, ``beta_P = atan2(-v, |u|) - (x_P / L) r L / U``
-    (MMG, Yasukawa & Yoshimura 2015). Holds for flow from ahead; astern the caller sets w = 0.
+    (MMG, Yasukawa & Yoshimura 2015), U floored at 1 mm/s. Holds for flow from ahead; astern
+    the caller sets w = 0.
     """
-    nu = np.asarray(nu, dtype=float)
-    u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
-    speed = np.maximum(np.hypot(u, v), _SPEED_FLOOR)
-    beta = np.arctan2(-v, np.abs(u))
-    beta_p = beta - params.propeller_x * r / speed
-    return params.wake_fraction * np.exp(-4.0 * beta_p**2)
+    speed = maximum(math.hypot(u, v), _SPEED_FLOOR)
+    beta = math.atan2(-v, abs(u))
+    beta_p = beta - hull.propeller_x * r / speed
+    return hull.wake_fraction * math.exp(-4.0 * (beta_p * beta_p))
 
 
-def hull_forces(nu: ArrayLike, params: HullParams) -> np.ndarray:
-    """Hull forces tau_H = (X_H, Y_H, N_H) (N, N, N m), shape (B, 3), C_A's share excluded.
+@kernel
+def _crossflow_sums(v: float, r: float, hull: HullParams) -> tuple[float, float]:
+    """Midpoint-rule sums over the strips of ``|v + x r| (v + x r) dx`` and of x times it (m3/s2, m4/s2)."""
+    drag_sum, moment_sum = 0.0, 0.0
+    for j in range(hull.strip_x.shape[0]):
+        x = hull.strip_x[j]
+        local = v + x * r
+        drag = local * abs(local) * hull.strip_width
+        drag_sum += drag
+        moment_sum += x * drag
+    return drag_sum, moment_sum
+
+
+@kernel
+def hull_forces(u: float, v: float, r: float, hull: HullParams) -> tuple[float, float, float]:
+    """Hull forces tau_H = (X_H, Y_H, N_H) (N, N, N m) at nu = (u, v, r), C_A's share excluded.
 
     ``X_H = -R(u)``; ``Y_H = Y_v v + (Y_r - X_udot u) r + Y_cf``;
     ``N_H = (N_v - (Y_vdot - X_udot) u) v + (N_r - Y_rdot u) r + N_cf``,
-    Clarke's derivatives taken at U = sqrt(u^2 + v^2) (see the module docstring).
+    Clarke's derivatives taken at U = sqrt(u^2 + v^2), the cross-flow drag by strips (see the
+    module docstring).
     """
-    nu = np.asarray(nu, dtype=float)
-    u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
-    speed = np.hypot(u, v)
-    p = params
+    speed = math.hypot(u, v)
+    p = hull
     y_lin = p.y_v * speed * v + (p.y_r * speed - p.x_udot * u) * r
     n_lin = (p.n_v * speed - (p.y_vdot - p.x_udot) * u) * v + (p.n_r * speed - p.y_rdot * u) * r
-    local = v[..., None] + p.strip_x * r[..., None]
-    drag = local * np.abs(local) * p.strip_width[..., None]
-    y_cf = -p.crossflow_gain * drag.sum(axis=-1)
-    n_cf = -p.crossflow_gain * (p.strip_x * drag).sum(axis=-1)
-    return np.stack([-resistance(u, p), y_lin + y_cf, n_lin + n_cf], axis=-1)
+    drag, moment = _crossflow_sums(v, r, p)
+    return -resistance(u, p), y_lin - p.crossflow_gain * drag, n_lin - p.crossflow_gain * moment

@@ -41,27 +41,35 @@ Loads per blade about the spindle axis (sign: positive towards higher pitch):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Sequence
+import math
+from typing import NamedTuple
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from runtime.jit import kernel
+from runtime.scalar import clip
+
 __all__ = [
+    "PITCH_SCALE",
     "PitchMechanismConfig",
     "PitchMechanismParams",
-    "PitchRateResult",
-    "pitch_rate",
-    "step_pitch",
+    "PitchRate",
     "hydraulic_natural_frequency",
-    "pressure_time_constant",
     "pitch_angle_of",
+    "pitch_mechanism_params",
+    "pitch_rate",
     "pitch_ratio_of",
+    "pressure_time_constant",
+    "step_pitch",
+    "step_pitch_at",
 ]
 
 # Command magnitude below which the friction direction is blended smoothly (valve dead zone
 # handled by the servo loop; this only keeps the model continuous through u = 0).
 _U_SMOOTH = 0.02
+
+PITCH_SCALE = 0.7 * math.pi
+"""P/D = 0.7 pi tan(theta): the pitch ratio at 0.7R of a blade angle theta."""
 
 
 class PitchMechanismConfig(BaseModel):
@@ -91,84 +99,79 @@ class PitchMechanismConfig(BaseModel):
     chamber_volume: float = Field(gt=0, description="servo chamber volume V_c (m3), for the reduction check")
 
 
-@dataclass(frozen=True)
-class PitchMechanismParams:
-    """Pitch mechanism parameters as (B, 1) arrays; blades Z and diameter D come with them."""
+class PitchMechanismParams(NamedTuple):
+    """Pitch mechanism parameters of one ship (SI, as ``PitchMechanismConfig``); blades Z and diameter D come with them."""
 
-    yoke_area: np.ndarray
-    crank_radius: np.ndarray
-    max_valve_flow: np.ndarray
-    pump_flow: np.ndarray
-    supply_pressure: np.ndarray
-    leakage: np.ndarray
-    spindle_load_coefficient: np.ndarray
-    centrifugal_twist_coefficient: np.ndarray
-    bearing_friction: np.ndarray
-    blade_mass: np.ndarray
-    blade_cg_radius: np.ndarray
-    blade_inertia: np.ndarray
-    oil_bulk_modulus: np.ndarray
-    chamber_volume: np.ndarray
-    blades: np.ndarray  # Z (-)
-    diameter: np.ndarray  # D (m)
-    pitch_ratio_min: np.ndarray  # full astern stop (P/D)
-    pitch_ratio_max: np.ndarray  # full ahead stop (P/D)
-
-    @classmethod
-    def from_configs(
-        cls,
-        configs: Sequence[PitchMechanismConfig],
-        blades: Sequence[float],
-        diameter: Sequence[float],
-        pitch_ratio_min: Sequence[float],
-        pitch_ratio_max: Sequence[float],
-    ) -> PitchMechanismParams:
-        """Stack B configurations (and the propeller data the loads need) into (B, 1) arrays."""
-        col = lambda xs: np.asarray(xs, dtype=float).reshape(-1, 1)  # noqa: E731
-        fields = {k: col([getattr(c, k) for c in configs]) for k in PitchMechanismConfig.model_fields}
-        return cls(
-            **fields,
-            blades=col(blades),
-            diameter=col(diameter),
-            pitch_ratio_min=col(pitch_ratio_min),
-            pitch_ratio_max=col(pitch_ratio_max),
-        )
+    yoke_area: float  # A (m2)
+    crank_radius: float  # r_c (m)
+    max_valve_flow: float  # q_max (m3/s)
+    pump_flow: float  # q_pump (m3/s)
+    supply_pressure: float  # p_s (Pa)
+    leakage: float  # C_ip (m3/(s Pa))
+    spindle_load_coefficient: float  # k_sh (-)
+    centrifugal_twist_coefficient: float  # k_cf (kg m2)
+    bearing_friction: float  # mu r_b (m)
+    blade_mass: float  # m_b (kg)
+    blade_cg_radius: float  # r_g (m)
+    blade_inertia: float  # I_b (kg m2)
+    oil_bulk_modulus: float  # B (Pa)
+    chamber_volume: float  # V_c (m3)
+    blades: float  # Z (-)
+    diameter: float  # D (m)
+    pitch_ratio_min: float  # full astern stop (P/D)
+    pitch_ratio_max: float  # full ahead stop (P/D)
+    pitch_angle_min: float  # theta at the astern stop (rad)
+    pitch_angle_max: float  # theta at the ahead stop (rad)
 
 
-@dataclass(frozen=True)
-class PitchRateResult:
+class PitchRate(NamedTuple):
     """Pitch angle rate and the hub's state behind it."""
 
-    theta_dot: np.ndarray  # blade angle rate at 0.7R (rad/s)
-    load_pressure: np.ndarray  # p_load (Pa), positive when the load pushes towards lower pitch
-    stalled: np.ndarray  # bool: the load exceeds what the supply pressure can move
+    theta_dot: float  # blade angle rate at 0.7R (rad/s)
+    load_pressure: float  # p_load (Pa), positive when the load pushes towards lower pitch
+    stalled: bool  # the load exceeds what the supply pressure can move
 
 
-def pitch_angle_of(pitch_ratio: np.ndarray) -> np.ndarray:
+def pitch_mechanism_params(
+    config: PitchMechanismConfig, blades: float, diameter: float, pitch_ratio_min: float, pitch_ratio_max: float
+) -> PitchMechanismParams:
+    """The parameters of one hub, with the propeller data the loads need."""
+    return PitchMechanismParams(
+        **{k: float(getattr(config, k)) for k in PitchMechanismConfig.model_fields},
+        blades=float(blades),
+        diameter=float(diameter),
+        pitch_ratio_min=float(pitch_ratio_min),
+        pitch_ratio_max=float(pitch_ratio_max),
+        pitch_angle_min=pitch_angle_of(float(pitch_ratio_min)),
+        pitch_angle_max=pitch_angle_of(float(pitch_ratio_max)),
+    )
+
+
+@kernel
+def pitch_angle_of(pitch_ratio: float) -> float:
     """Blade pitch angle theta at 0.7R (rad) of a pitch ratio P/D."""
-    return np.arctan(pitch_ratio / (0.7 * np.pi))
+    return math.atan(pitch_ratio / PITCH_SCALE)
 
 
-def pitch_ratio_of(theta: np.ndarray) -> np.ndarray:
+@kernel
+def pitch_ratio_of(theta: float) -> float:
     """Pitch ratio P/D at 0.7R of a blade pitch angle theta (rad)."""
-    return 0.7 * np.pi * np.tan(theta)
+    return PITCH_SCALE * math.tan(theta)
 
 
-def hydraulic_natural_frequency(p: PitchMechanismParams) -> np.ndarray:
+def hydraulic_natural_frequency(p: PitchMechanismParams) -> float:
     """w_h = sqrt(B A^2 / (V_c m_eq)), m_eq = Z I_b / r_c^2 (rad/s): the mode the reduction drops."""
     m_eq = p.blades * p.blade_inertia / p.crank_radius**2
-    return np.sqrt(p.oil_bulk_modulus * p.yoke_area**2 / (p.chamber_volume * m_eq))
+    return math.sqrt(p.oil_bulk_modulus * p.yoke_area**2 / (p.chamber_volume * m_eq))
 
 
-def pressure_time_constant(p: PitchMechanismParams) -> np.ndarray:
+def pressure_time_constant(p: PitchMechanismParams) -> float:
     """tau_p = V_c / (B C_ip) (s), the pressure relaxation with the yoke blocked (inf without leakage)."""
-    with np.errstate(divide="ignore"):
-        return p.chamber_volume / (p.oil_bulk_modulus * p.leakage)
+    return p.chamber_volume / (p.oil_bulk_modulus * p.leakage) if p.leakage > 0.0 else math.inf
 
 
-def pitch_rate(
-    u: np.ndarray, theta: np.ndarray, n: np.ndarray, thrust: np.ndarray, p: PitchMechanismParams
-) -> PitchRateResult:
+@kernel
+def pitch_rate(u: float, theta: float, n: float, thrust: float, p: PitchMechanismParams) -> PitchRate:
     """Quasi-static blade angle rate theta' (rad/s) of the reduced eqs. 11-12.
 
     Args:
@@ -178,33 +181,34 @@ def pitch_rate(
         thrust: propeller thrust T (N).
         p: pitch mechanism parameters.
     """
-    u = np.clip(u, -1.0, 1.0)
-    omega2 = (2.0 * np.pi * n) ** 2
+    u = clip(u, -1.0, 1.0)
+    w = 2.0 * math.pi * n
+    omega2 = w * w
     q_spindle = -p.spindle_load_coefficient * p.diameter * thrust / p.blades
-    q_twist = -p.centrifugal_twist_coefficient * omega2 * np.sin(2.0 * theta)
+    q_twist = -p.centrifugal_twist_coefficient * omega2 * math.sin(2.0 * theta)
     friction = p.bearing_friction * p.blade_mass * p.blade_cg_radius * omega2
-    direction = np.tanh(u / _U_SMOOTH)
+    direction = math.tanh(u / _U_SMOOTH)
     # Q_phi opposes the commanded motion; p_load > 0 means the loads push towards lower pitch.
     load_pressure = -p.blades * (q_spindle + q_twist - friction * direction) / (p.yoke_area * p.crank_radius)
     margin = 1.0 - direction * load_pressure / p.supply_pressure
-    q_valve = p.max_valve_flow * u * np.sqrt(np.clip(margin, 0.0, 2.0))
-    q_in = np.clip(q_valve, -p.pump_flow, p.pump_flow)
+    q_valve = p.max_valve_flow * u * math.sqrt(clip(margin, 0.0, 2.0))
+    q_in = clip(q_valve, -p.pump_flow, p.pump_flow)
     # Leakage lets the loads push the piston back (load_pressure > 0 -> pitch creeps down).
     theta_dot = (q_in - p.leakage * load_pressure) / (p.yoke_area * p.crank_radius)
-    return PitchRateResult(theta_dot=theta_dot, load_pressure=load_pressure, stalled=margin <= 0.0)
+    return PitchRate(theta_dot, load_pressure, margin <= 0.0)
 
 
-def step_pitch(
-    dt: float, pitch_ratio: np.ndarray, u: np.ndarray, n: np.ndarray, thrust: np.ndarray, p: PitchMechanismParams
-) -> tuple[np.ndarray, PitchRateResult]:
-    """Advance the pitch ratio by one plant step; the hub's mechanical stops bound it.
+@kernel
+def step_pitch_at(dt: float, theta: float, u: float, n: float, thrust: float, p: PitchMechanismParams) -> float:
+    """The pitch ratio P/D at the end of a plant step of ``dt`` (s) from blade angle ``theta`` (rad); the hub's stops bound it.
 
-    Returns:
-        The new pitch ratio P/D and the rate result of the step.
+    Takes theta rather than P/D so that the plant step shares the one atan with the propeller.
     """
-    theta = pitch_angle_of(pitch_ratio)
     rate = pitch_rate(u, theta, n, thrust, p)
-    theta_min = pitch_angle_of(p.pitch_ratio_min)
-    theta_max = pitch_angle_of(p.pitch_ratio_max)
-    new_theta = np.clip(theta + dt * rate.theta_dot, theta_min, theta_max)
-    return pitch_ratio_of(new_theta), rate
+    return pitch_ratio_of(clip(theta + dt * rate.theta_dot, p.pitch_angle_min, p.pitch_angle_max))
+
+
+@kernel
+def step_pitch(dt: float, pitch_ratio: float, u: float, n: float, thrust: float, p: PitchMechanismParams) -> float:
+    """The pitch ratio P/D at the end of a plant step of ``dt`` (s), from P/D ``pitch_ratio``."""
+    return step_pitch_at(dt, pitch_angle_of(pitch_ratio), u, n, thrust, p)

@@ -1,4 +1,4 @@
-"""The twin-screw CPP ship as one pure, fixed-step model over a batch of variants.
+"""The twin-screw CPP ship as one pure, fixed-step model: one ship per step, a batch a loop over ships.
 
 One step of the plant (dt, default 10 ms) couples, per shaftline, prime mover with governor,
 gearbox and shaft (eq. 10), the four-quadrant propeller and the pitch mechanism (reduced
@@ -6,7 +6,7 @@ eqs. 11-12), and for the ship the 3-DOF motion (eq. 9) with hull and rudders:
 
     Va      = advance_speeds(nu)                      wake, drift and yaw at each propeller
     T, Q    = propeller(n, Va, P/D)                   quasi-steady open water, four quadrants
-    QE      = prime_mover.step(S, i n)                governor, fuel actuator, engine map
+    QE      = prime_mover_step(S, i n)                governor, fuel actuator, engine map
     n'      = (i eta QE - Q + Qf) / (2 pi Ip)          paper eq. 10
     P/D'    = pitch_mechanism(u_pitch, n, T)           pump-limited, load-slowed
     nu', eta' = ship_motion.rhs(nu, eta, T, delta)     paper eq. 9, 3 DOF
@@ -16,40 +16,87 @@ the fastest mode left is the governor and shaft loop, of time constant about 0.5
 times the step; the stiff hydraulics of eqs. 11-12 were removed analytically by the reduction
 in `client_plant.pitch_mechanism`, so no sub-stepping is needed. The same inputs give the same
 outputs to the bit. Outputs belong to the start of the step, as a sampled instrument reads them.
+
+Written once (``runtime.jit.kernel``): ``plant_step`` over one ship's NamedTuples, compiled or
+run as written. ``Plant`` is the thin class of a batch: one state and one parameter set per
+ship in ``runtime.jit.ship_list``s, stepped in place by one compiled call (``plants_step``),
+inputs and outputs as arrays per ship (B,), per side (B, 2) and per motion axis (B, 3).
+
+Rows, for the compiled drivers and the recording: outputs ``OUT_SIZE`` floats, each
+``PlantOutputs`` field in order (2 slots a per-side field, 3 for nu and eta, 1 for the time,
+flags 0.0/1.0); measurements ``MEAS_SIZE`` floats, shaft speed, pitch, engine torque, shaft
+torque and engine speed, 2 slots each.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Sequence
+import math
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from client_plant import prime_mover as pm
 from client_plant import ship_motion
 from client_plant.config import PlantConfig
-from client_plant.hull import HullParams, resistance
-from client_plant.pitch_mechanism import PitchMechanismParams, step_pitch
-from client_plant.propeller import PropellerParams, thrust_torque
-from client_plant.rudder import RudderParams
-from client_plant.shaftline import ShaftlineParams, friction_torque, shaft_torques
+from client_plant.hull import HullParams, hull_params, resistance
+from client_plant.pitch_mechanism import PITCH_SCALE, PitchMechanismParams, pitch_mechanism_params, step_pitch_at
+from client_plant.propeller import PropellerParams, propeller_params, thrust_torque, thrust_torque_at
+from client_plant.rudder import RudderParams, rudder_params
+from client_plant.shaftline import ShaftlineParams, friction_torque, shaft_torques, shaftline_params
+from runtime.jit import kernel, list_get, ship_list
+from runtime.scalar import clip
 
 __all__ = [
-    "PlantParams",
-    "PlantState",
+    "KERNEL_MODULES",
+    "MEAS_SIZE",
+    "OUTPUT_SIZES",
+    "OUT_SIZE",
+    "Plant",
     "PlantInputs",
     "PlantOutputs",
-    "step",
+    "PlantParams",
+    "PlantState",
     "initial_state",
+    "commands_of",
+    "measure_row",
+    "output_field",
+    "output_offset",
+    "outputs_of",
+    "plant_params",
+    "plant_step",
+    "plant_step_loaded",
+    "plant_step_row",
+    "plants_step",
+    "propeller_loads",
     "straight_running_balance",
+    "write_outputs",
 ]
 
 SIDES = ("port", "stbd")
 
+KERNEL_MODULES = (
+    "runtime.scalar",
+    "client_plant.diesel",
+    "client_plant.gas_turbine",
+    "client_plant.governor",
+    "client_plant.prime_mover",
+    "client_plant.hull",
+    "client_plant.rudder",
+    "client_plant.ship_motion",
+    "client_plant.propeller",
+    "client_plant.pitch_mechanism",
+    "client_plant.shaftline",
+    "client_plant.plant",
+)
+"""The modules of the plant's numba-cached code, callee first (``runtime.kernel_cache``)."""
 
-@dataclass(frozen=True)
-class PlantParams:
-    """Parameters of B ship variants; per-side arrays (B, 1), hull arrays (B,)."""
+Pair = tuple[float, float]  # (port, starboard)
+Triple = tuple[float, float, float]
+
+
+class PlantParams(NamedTuple):
+    """Parameters of one ship (``plant_params`` makes them from its config)."""
 
     hull: HullParams
     rudder: RudderParams
@@ -57,206 +104,395 @@ class PlantParams:
     shaftline: ShaftlineParams
     pitch: PitchMechanismParams
     prime_mover: pm.PrimeMoverParams
-    inertia: np.ndarray  # Ip: all rotating masses referred to the propeller shaft (kg m2), (B, 1)
-    rho: np.ndarray  # water density at the propellers (kg/m3), (B, 1)
-    rudder_max: np.ndarray  # rudder stop (rad), (B, 1)
-    rudder_rate: np.ndarray  # steering gear rate (rad/s), (B, 1)
+    inertia: float  # Ip: all rotating masses referred to the propeller shaft (kg m2)
+    rho: float  # water density at the propellers (kg/m3)
+    rudder_max: float  # rudder stop (rad)
+    rudder_rate: float  # steering gear rate (rad/s)
     step: float  # fixed plant step (s)
 
-    @property
-    def batch(self) -> int:
-        """Number of variants B."""
-        return int(self.inertia.shape[0])
 
-    @classmethod
-    def from_configs(cls, configs: Sequence[PlantConfig]) -> PlantParams:
-        """Build the parameters of B variants from their plant configurations."""
-        steps = {c.step for c in configs}
-        if len(steps) != 1:
-            raise ValueError(f"all variants of a batch must share one plant step, got {sorted(steps)}")
-        col = lambda xs: np.asarray(list(xs), dtype=float).reshape(-1, 1)  # noqa: E731
-        props = [c.propeller for c in configs]
-        shaft = ShaftlineParams.from_configs(
-            [c.shaftline for c in configs], [c.prime_mover.selected.gear_ratio for c in configs]
-        )
-        prime = pm.PrimeMoverParams.from_configs([c.prime_mover for c in configs])
-        inertia = (
-            shaft.propeller_inertia
-            + shaft.shaft_inertia
-            + shaft.gear_ratio**2 * (shaft.engine_side_inertia + pm.rotating_inertia(prime))
-        )
-        return cls(
-            hull=HullParams.from_configs([c.hull for c in configs]),
-            rudder=RudderParams.from_configs([c.rudder for c in configs]),
-            propeller=PropellerParams.from_configs(props),
-            shaftline=shaft,
-            pitch=PitchMechanismParams.from_configs(
-                [c.pitch_mechanism for c in configs],
-                blades=[p.blades for p in props],
-                diameter=[p.diameter for p in props],
-                pitch_ratio_min=[p.pitch_ratio_min for p in props],
-                pitch_ratio_max=[p.pitch_ratio_max for p in props],
-            ),
-            prime_mover=prime,
-            inertia=inertia,
-            rho=col(c.hull.water_density for c in configs),
-            rudder_max=col(c.steering_gear.max_angle for c in configs),
-            rudder_rate=col(c.steering_gear.rate for c in configs),
-            step=steps.pop(),
-        )
+class PlantState(NamedTuple):
+    """State of one ship: motion, and per side (port, starboard) shaft speed, pitch, rudder, engine."""
+
+    nu: Triple  # (u, v, r) body velocities (m/s, m/s, rad/s)
+    eta: Triple  # (x, y, psi) earth-fixed position and heading (m, m, rad)
+    n: Pair  # shaft speed (rev/s)
+    pitch_ratio: Pair  # P/D at 0.7R (-)
+    rudder: Pair  # rudder angle delta (rad), positive turns the ship to starboard
+    engine: tuple[pm.PrimeMoverState, pm.PrimeMoverState]
+    time: float  # simulated time (s)
 
 
-@dataclass(frozen=True)
-class PlantState:
-    """State of B ships: motion (B, 3), and per side (B, 2) shaft speed, pitch, rudder, engine."""
+class PlantInputs(NamedTuple):
+    """Commands of one step: the automation's per side, the helm's per ship (floats in a step; arrays (B, 2), (B,) for a batch)."""
 
-    nu: np.ndarray  # (u, v, r) body velocities (m/s, m/s, rad/s)
-    eta: np.ndarray  # (x, y, psi) earth-fixed position and heading (m, m, rad)
-    n: np.ndarray  # shaft speed (rev/s)
-    pitch_ratio: np.ndarray  # P/D at 0.7R (-)
-    rudder: np.ndarray  # rudder angle delta (rad), positive turns the ship to starboard
-    engine: pm.PrimeMoverState
-    time: np.ndarray  # simulated time (s), (B,)
+    engine_signal: Any  # S, governor setpoint in [0, 1], (port, stbd)
+    pitch_command: Any  # u_pitch, pitch valve command in [-1, 1], (port, stbd)
+    rudder_order: Any  # helm order (rad)
 
 
-@dataclass(frozen=True)
-class PlantInputs:
-    """Commands of one step: the automation's per side (B, 2), the helm's per ship (B,)."""
+class PlantOutputs(NamedTuple):
+    """Field I/O and internal signals at the start of a step; per side (port, stbd) unless noted.
 
-    engine_signal: np.ndarray  # S, governor setpoint in [0, 1]
-    pitch_command: np.ndarray  # u_pitch, pitch valve command in [-1, 1]
-    rudder_order: np.ndarray  # helm order (rad), (B,)
-
-
-@dataclass(frozen=True)
-class PlantOutputs:
-    """Field I/O and internal signals at the start of a step; per side (B, 2) unless noted."""
-
-    shaft_speed: np.ndarray  # n (rev/s)
-    pitch_ratio: np.ndarray  # P/D (-)
-    engine_speed: np.ndarray  # (rev/s at the engine)
-    engine_torque: np.ndarray  # QE (N m at the engine)
-    shaft_torque: np.ndarray  # QS, torsionmeter (N m)
-    propeller_torque: np.ndarray  # Q absorbed (N m)
-    thrust: np.ndarray  # T (N)
-    advance_speed: np.ndarray  # Va (m/s)
-    engine_power: np.ndarray  # brake power (W)
-    fuel_rack: np.ndarray  # fuel actuator position (-)
-    governor_limit: np.ndarray  # bool: the governor's torque or smoke limiter clips the fuel
-    overspeed_cutoff: np.ndarray  # bool
-    tripped: np.ndarray  # bool
-    rudder_angle: np.ndarray  # delta (rad)
-    nu: np.ndarray  # (u, v, r), (B, 3)
-    eta: np.ndarray  # (x, y, psi), (B, 3)
-    time: np.ndarray  # (s), (B,)
-
-
-def _propeller_loads(state: PlantState, p: PlantParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    va = ship_motion.advance_speeds(state.nu, p.hull)
-    thrust, torque = thrust_torque(state.n, va, state.pitch_ratio, p.propeller, p.rho)
-    return va, thrust, torque
-
-
-def _steer(dt: float, rudder: np.ndarray, order: np.ndarray, p: PlantParams) -> np.ndarray:
-    target = np.clip(np.asarray(order, dtype=float)[:, None], -p.rudder_max, p.rudder_max)
-    move = np.clip(target - rudder, -p.rudder_rate * dt, p.rudder_rate * dt)
-    return rudder + move
-
-
-def step(dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams) -> tuple[PlantState, PlantOutputs]:
-    """Advance B ships by one fixed step dt (s).
-
-    Returns:
-        The state at the end of the step and the outputs measured at its start.
+    In a step, pairs and triples of floats (flags 0.0/1.0); for a batch (``outputs_of``),
+    arrays (..., B, 2), (..., B, 3) and (..., B), the flags bool.
     """
-    va, thrust, q_prop = _propeller_loads(state, p)
-    n_engine = p.shaftline.gear_ratio * state.n
-    engine, eo = pm.step(dt, state.engine, inputs.engine_signal, n_engine, p.prime_mover)
-    shaft = shaft_torques(eo.torque, q_prop, state.n, p.inertia, p.shaftline)
-    pitch, _ = step_pitch(dt, state.pitch_ratio, inputs.pitch_command, state.n, thrust, p.pitch)
-    nu_dot, eta_dot = ship_motion.rhs(state.nu, state.eta, thrust, state.rudder, p.hull, p.rudder)
+
+    shaft_speed: Any  # n (rev/s)
+    pitch_ratio: Any  # P/D (-)
+    engine_speed: Any  # (rev/s at the engine)
+    engine_torque: Any  # QE (N m at the engine)
+    shaft_torque: Any  # QS, torsionmeter (N m)
+    propeller_torque: Any  # Q absorbed (N m)
+    thrust: Any  # T (N)
+    advance_speed: Any  # Va (m/s)
+    engine_power: Any  # brake power (W)
+    fuel_rack: Any  # fuel actuator position (-)
+    governor_limit: Any  # flag: the governor's torque or smoke limiter clips the fuel
+    overspeed_cutoff: Any  # flag
+    tripped: Any  # flag
+    rudder_angle: Any  # delta (rad)
+    nu: Any  # (u, v, r)
+    eta: Any  # (x, y, psi)
+    time: Any  # (s)
+
+
+OUTPUT_SIZES: dict[str, int] = {name: 2 for name in PlantOutputs._fields} | {"nu": 3, "eta": 3, "time": 1}
+"""Slots of each output field in a row."""
+_FIRST = dict(zip(PlantOutputs._fields, np.cumsum([0] + [OUTPUT_SIZES[f] for f in PlantOutputs._fields[:-1]]).tolist()))
+OUT_SIZE = sum(OUTPUT_SIZES.values())
+MEAS_SIZE = 10
+_FLAGS = ("governor_limit", "overspeed_cutoff", "tripped")
+
+
+# ----------------------------------------------------------------------------- parameters
+
+
+def plant_params(c: PlantConfig) -> PlantParams:
+    """The parameters of one ship from its plant configuration."""
+    gear = c.prime_mover.selected.gear_ratio
+    shaft = shaftline_params(c.shaftline, gear)
+    prime = pm.prime_mover_params(c.prime_mover)
+    inertia = shaft.propeller_inertia + shaft.shaft_inertia + gear**2 * (shaft.engine_side_inertia + pm.rotating_inertia(prime))
+    prop = c.propeller
+    return PlantParams(
+        hull=hull_params(c.hull),
+        rudder=rudder_params(c.rudder),
+        propeller=propeller_params(prop),
+        shaftline=shaft,
+        pitch=pitch_mechanism_params(c.pitch_mechanism, prop.blades, prop.diameter, prop.pitch_ratio_min, prop.pitch_ratio_max),
+        prime_mover=prime,
+        inertia=float(inertia),
+        rho=float(c.hull.water_density),
+        rudder_max=float(c.steering_gear.max_angle),
+        rudder_rate=float(c.steering_gear.rate),
+        step=float(c.step),
+    )
+
+
+# ------------------------------------------------------------------------------- the step
+
+
+class Loads(NamedTuple):
+    """What the propellers take from a state, shared by the measurement and the step: Va (m/s), theta (rad), T (N), Q (N m)."""
+
+    va: Pair
+    theta: Pair
+    thrust: Pair
+    torque: Pair
+
+
+@kernel
+def propeller_loads(state: PlantState, p: PlantParams) -> Loads:
+    """Advance speeds, blade angles, thrusts and absorbed torques of both propellers at ``state``."""
+    u, v, r = state.nu
+    va_port, va_stbd = ship_motion.advance_speeds(u, v, r, p.hull)
+    theta_port = math.atan(state.pitch_ratio[0] / PITCH_SCALE)
+    theta_stbd = math.atan(state.pitch_ratio[1] / PITCH_SCALE)
+    t_port, q_port = thrust_torque_at(state.n[0], va_port, theta_port, p.propeller, p.rho)
+    t_stbd, q_stbd = thrust_torque_at(state.n[1], va_stbd, theta_stbd, p.propeller, p.rho)
+    return Loads((va_port, va_stbd), (theta_port, theta_stbd), (t_port, t_stbd), (q_port, q_stbd))
+
+
+class _Side(NamedTuple):
+    """One shaftline's share of a step: its new engine state, rates and outputs at the step's start."""
+
+    engine: pm.PrimeMoverState
+    n_dot: float  # (rev/s2)
+    pitch_ratio: float  # P/D at the end of the step
+    engine_speed: float  # (rev/s)
+    engine_torque: float  # QE (N m)
+    shaft_torque: float  # QS (N m)
+    engine_power: float  # (W)
+    fuel_rack: float  # at the start of the step (-)
+    governor_limit: float
+    overspeed_cutoff: float
+    tripped: float
+
+
+@kernel
+def _side_step(
+    dt: float, engine: pm.PrimeMoverState, n: float, signal: float, pitch_command: float, theta: float,
+    thrust: float, q_prop: float, p: PlantParams,
+) -> _Side:  # fmt: skip
+    """Prime mover, shaft and pitch of one side over the step."""
+    n_engine = p.shaftline.gear_ratio * n
+    new_engine, eo = pm.prime_mover_step(dt, engine, signal, n_engine, p.prime_mover)
+    shaft = shaft_torques(eo.torque, q_prop, n, p.inertia, p.shaftline)
+    pitch = step_pitch_at(dt, theta, pitch_command, n, thrust, p.pitch)
+    return _Side(
+        new_engine, shaft.n_dot, pitch, n_engine, eo.torque, shaft.shaft, eo.power, engine.fuel,
+        eo.at_torque_limit, eo.overspeed_cutoff, eo.tripped,
+    )  # fmt: skip
+
+
+@kernel
+def _steer(dt: float, delta: float, order: float, p: PlantParams) -> float:
+    """The rudder angle (rad) at the end of the step, following the helm order at the gear's rate, within its stops."""
+    target = clip(order, -p.rudder_max, p.rudder_max)
+    return delta + clip(target - delta, -p.rudder_rate * dt, p.rudder_rate * dt)
+
+
+@kernel
+def plant_step_loaded(
+    dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams, loads: Loads
+) -> tuple[PlantState, PlantOutputs]:
+    """``plant_step`` with the propeller loads of ``state`` given (``propeller_loads`` of the same state)."""
+    port = _side_step(dt, state.engine[0], state.n[0], inputs.engine_signal[0], inputs.pitch_command[0],
+                      loads.theta[0], loads.thrust[0], loads.torque[0], p)  # fmt: skip
+    stbd = _side_step(dt, state.engine[1], state.n[1], inputs.engine_signal[1], inputs.pitch_command[1],
+                      loads.theta[1], loads.thrust[1], loads.torque[1], p)  # fmt: skip
+    u, v, r = state.nu
+    x, y, psi = state.eta
+    du, dv, dr, dx, dy, dpsi = ship_motion.rhs_at(
+        u, v, r, psi, loads.va[0], loads.va[1], loads.thrust[0], loads.thrust[1], state.rudder[0], state.rudder[1],
+        p.hull, p.rudder,
+    )
     new = PlantState(
-        nu=state.nu + dt * nu_dot,
-        eta=state.eta + dt * eta_dot,
-        n=state.n + dt * shaft.n_dot,
-        pitch_ratio=pitch,
-        rudder=_steer(dt, state.rudder, inputs.rudder_order, p),
-        engine=engine,
-        time=state.time + dt,
+        (u + dt * du, v + dt * dv, r + dt * dr),
+        (x + dt * dx, y + dt * dy, psi + dt * dpsi),
+        (state.n[0] + dt * port.n_dot, state.n[1] + dt * stbd.n_dot),
+        (port.pitch_ratio, stbd.pitch_ratio),
+        (_steer(dt, state.rudder[0], inputs.rudder_order, p), _steer(dt, state.rudder[1], inputs.rudder_order, p)),
+        (port.engine, stbd.engine),
+        state.time + dt,
     )
     out = PlantOutputs(
-        shaft_speed=state.n,
-        pitch_ratio=state.pitch_ratio,
-        engine_speed=n_engine,
-        engine_torque=eo.torque,
-        shaft_torque=shaft.shaft,
-        propeller_torque=q_prop,
-        thrust=thrust,
-        advance_speed=va,
-        engine_power=eo.power,
-        fuel_rack=state.engine.fuel,
-        governor_limit=eo.at_torque_limit > 0.5,
-        overspeed_cutoff=eo.overspeed_cutoff > 0.5,
-        tripped=eo.tripped > 0.5,
-        rudder_angle=state.rudder,
-        nu=state.nu,
-        eta=state.eta,
-        time=state.time,
-    )
+        state.n, state.pitch_ratio, (port.engine_speed, stbd.engine_speed),
+        (port.engine_torque, stbd.engine_torque), (port.shaft_torque, stbd.shaft_torque), loads.torque,
+        loads.thrust, loads.va, (port.engine_power, stbd.engine_power), (port.fuel_rack, stbd.fuel_rack),
+        (port.governor_limit, stbd.governor_limit), (port.overspeed_cutoff, stbd.overspeed_cutoff),
+        (port.tripped, stbd.tripped), state.rudder, state.nu, state.eta, state.time,
+    )  # fmt: skip
     return new, out
 
 
-def straight_running_balance(
-    n: np.ndarray, pitch_ratio: np.ndarray, p: PlantParams, iterations: int = 60
-) -> np.ndarray:
-    """Ship speed u (m/s), shape (B,), where (1 - t) sum T = R(u) in straight running.
+@kernel
+def plant_step(dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams) -> tuple[PlantState, PlantOutputs]:
+    """Advance one ship by one fixed step ``dt`` (s); the new state and the outputs measured at the step's start."""
+    return plant_step_loaded(dt, state, inputs, p, propeller_loads(state, p))
 
-    Both shaftlines at shaft speed n and pitch P/D (arrays (B, 1) or (B, 2)); solved by
-    bisection on [-12, 20] m/s, where the net surge force changes sign once for any propeller
-    setting of this model (thrust falls and resistance rises with u).
+
+@kernel
+def measure_row(state: PlantState, p: PlantParams, meas: np.ndarray) -> Loads:
+    """What the automation reads at ``state`` into ``meas`` (MEAS_SIZE): n, P/D, QE, QS, engine speed, 2 slots each.
+
+    The same numbers ``plant_step`` reports as the outputs at the start of a step (they do not
+    depend on that step's commands), so a controller can sample the plant before choosing the
+    commands it holds over its cycle. Returns the propeller loads it took, for
+    ``plant_step_loaded`` of the same state.
     """
-    batch = p.batch
-    n2 = np.broadcast_to(np.asarray(n, dtype=float), (batch, 2))
-    pr2 = np.broadcast_to(np.asarray(pitch_ratio, dtype=float), (batch, 2))
-    lo, hi = np.full(batch, -12.0), np.full(batch, 20.0)
+    loads = propeller_loads(state, p)
+    for i in range(2):
+        n = state.n[i]
+        n_engine = p.shaftline.gear_ratio * n
+        qe = pm.brake_torque(state.engine[i], n_engine, p.prime_mover)
+        meas[i] = n
+        meas[2 + i] = state.pitch_ratio[i]
+        meas[4 + i] = qe
+        meas[6 + i] = shaft_torques(qe, loads.torque[i], n, p.inertia, p.shaftline).shaft
+        meas[8 + i] = n_engine
+    return loads
 
-    def surplus(u: np.ndarray) -> np.ndarray:
-        nu = np.stack([u, np.zeros_like(u), np.zeros_like(u)], axis=-1)
-        va = ship_motion.advance_speeds(nu, p.hull)
-        thrust, _ = thrust_torque(n2, va, pr2, p.propeller, p.rho)
-        return ship_motion.propeller_forces(thrust, p.hull)[:, 0] - resistance(u, p.hull)
 
-    for _ in range(iterations):
+# ------------------------------------------------------------------------------- rows
+
+
+@kernel
+def _put(row: np.ndarray, k: int, values: Any) -> int:
+    """``values`` (a tuple of floats) into ``row`` from slot ``k``; the next free slot."""
+    for j in range(len(values)):
+        row[k + j] = values[j]
+    return k + len(values)
+
+
+@kernel
+def write_outputs(out: PlantOutputs, row: np.ndarray) -> None:
+    """A step's outputs into an output row (OUT_SIZE), in ``PlantOutputs`` field order."""
+    k = 0
+    for pair in (out.shaft_speed, out.pitch_ratio, out.engine_speed, out.engine_torque, out.shaft_torque,
+                 out.propeller_torque, out.thrust, out.advance_speed, out.engine_power, out.fuel_rack,
+                 out.governor_limit, out.overspeed_cutoff, out.tripped, out.rudder_angle):  # fmt: skip
+        k = _put(row, k, pair)
+    k = _put(row, k, out.nu)
+    k = _put(row, k, out.eta)
+    row[k] = out.time
+
+
+@kernel
+def _inputs(commands: np.ndarray) -> PlantInputs:
+    """A command row (5: S port, S stbd, u port, u stbd, helm order (rad)) as the step's inputs."""
+    return PlantInputs((commands[0], commands[1]), (commands[2], commands[3]), commands[4])
+
+
+@kernel
+def plant_step_row(dt: float, state: PlantState, commands: np.ndarray, p: PlantParams, row: np.ndarray) -> PlantState:
+    """``plant_step`` from a command row, its outputs written into ``row``: the drivers' and the stepper's form."""
+    state, out = plant_step(dt, state, _inputs(commands), p)
+    write_outputs(out, row)
+    return state
+
+
+@kernel
+def plants_step(dt: float, states: Any, commands: np.ndarray, params: Any, rows: np.ndarray) -> None:
+    """One step of every ship of a batch: ``states[b]`` advanced in place, its outputs in ``rows[b]``."""
+    for b in range(len(states)):
+        states[b] = plant_step_row(dt, states[b], commands[b], params[b], rows[b])
+
+
+def output_offset(name: str) -> int:
+    """The first slot of output field ``name`` in an output row."""
+    return int(_FIRST[name])
+
+
+def output_field(rows: np.ndarray, name: str, copy: bool = True) -> np.ndarray:
+    """One ``PlantOutputs`` field of output rows (..., OUT_SIZE): (..., 2), (..., 3) or (...), flags bool.
+
+    Raises:
+        KeyError: ``name`` is not a ``PlantOutputs`` field.
+    """
+    first, size = _FIRST[name], OUTPUT_SIZES[name]
+    block = rows[..., first] if size == 1 else rows[..., first : first + size]
+    if name in _FLAGS:
+        return block > 0.5
+    return block.copy() if copy else block
+
+
+def outputs_of(rows: np.ndarray, copy: bool = True) -> PlantOutputs:
+    """Output rows (..., OUT_SIZE) as ``PlantOutputs`` of arrays: copies, or views of ``rows``."""
+    rows = np.asarray(rows, dtype=np.float64)
+    return PlantOutputs(*(output_field(rows, name, copy) for name in PlantOutputs._fields))
+
+
+def commands_of(inputs: PlantInputs, batch: int, out: np.ndarray | None = None) -> np.ndarray:
+    """Batch inputs (engine signal and pitch command (B, 2), helm (B,), or broadcastable) as command rows (B, 5)."""
+    rows = np.empty((batch, 5)) if out is None else out
+    rows[:, 0:2] = inputs.engine_signal
+    rows[:, 2:4] = inputs.pitch_command
+    rows[:, 4] = np.broadcast_to(np.asarray(inputs.rudder_order, dtype=np.float64).reshape(-1), (batch,))
+    return rows
+
+
+# --------------------------------------------------------------------- steady states
+
+
+@kernel
+def _surplus(u: float, n: Pair, pitch_ratio: Pair, p: PlantParams) -> float:
+    """Net surge force (N) in straight running at speed u (m/s), shaft speeds n (rev/s) and pitch P/D."""
+    va_port, va_stbd = ship_motion.advance_speeds(u, 0.0, 0.0, p.hull)
+    t_port, _ = thrust_torque(n[0], va_port, pitch_ratio[0], p.propeller, p.rho)
+    t_stbd, _ = thrust_torque(n[1], va_stbd, pitch_ratio[1], p.propeller, p.rho)
+    return ship_motion.propeller_forces(t_port, t_stbd, p.hull)[0] - resistance(u, p.hull)
+
+
+@kernel
+def straight_running_balance(n: Pair, pitch_ratio: Pair, p: PlantParams) -> float:
+    """Ship speed u (m/s) where (1 - t) sum T = R(u) in straight running at shaft speeds n (rev/s) and pitch P/D.
+
+    Solved by 60 bisections on [-12, 20] m/s, where the net surge force changes sign once for
+    any propeller setting of this model (thrust falls and resistance rises with u).
+    """
+    lo, hi = -12.0, 20.0
+    for _ in range(60):
         mid = 0.5 * (lo + hi)
-        ahead = surplus(mid) > 0.0
-        lo, hi = np.where(ahead, mid, lo), np.where(ahead, hi, mid)
+        if _surplus(mid, n, pitch_ratio, p) > 0.0:
+            lo = mid
+        else:
+            hi = mid
     return 0.5 * (lo + hi)
 
 
-def initial_state(
-    p: PlantParams,
-    n: np.ndarray | float = 0.0,
-    pitch_ratio: np.ndarray | float = 0.0,
-    u: np.ndarray | float | None = None,
-) -> PlantState:
-    """A state in steady straight running at shaft speed n (rev/s) and pitch P/D.
+@kernel
+def initial_state(p: PlantParams, n: float, pitch_ratio: float, u: float) -> PlantState:
+    """A state in steady straight running at shaft speed n (rev/s) and pitch P/D on both sides.
 
-    With u None the ship speed is that of the thrust-resistance balance; the engine is set to
-    the steady state that holds n against the propeller and friction torque.
+    With u NaN the ship speed is that of the thrust-resistance balance; the engine is set to the
+    steady state that holds n against the propeller and friction torque.
     """
-    batch = p.batch
-    n2 = np.broadcast_to(np.asarray(n, dtype=float), (batch, 2)).copy()
-    pr2 = np.broadcast_to(np.asarray(pitch_ratio, dtype=float), (batch, 2)).copy()
-    u0 = straight_running_balance(n2, pr2, p) if u is None else np.broadcast_to(np.asarray(u, dtype=float), (batch,)).copy()
-    zeros3 = np.zeros((batch, 3))
-    nu = zeros3.copy()
-    nu[:, 0] = u0
-    probe = PlantState(
-        nu=nu, eta=zeros3, n=n2, pitch_ratio=pr2, rudder=np.zeros((batch, 2)),
-        engine=pm.PrimeMoverState.initial(p.prime_mover, (batch, 2), 0.0), time=np.zeros(batch),
-    )
-    _, _, q_prop = _propeller_loads(probe, p)
+    pair_n, pair_phi = (n, n), (pitch_ratio, pitch_ratio)
+    speed = straight_running_balance(pair_n, pair_phi, p) if math.isnan(u) else u
+    stopped = pm.stopped_state(p.prime_mover)
+    probe = PlantState((speed, 0.0, 0.0), (0.0, 0.0, 0.0), pair_n, pair_phi, (0.0, 0.0), (stopped, stopped), 0.0)
+    q_prop = propeller_loads(probe, p).torque[0]
     sh = p.shaftline
-    load = (q_prop - friction_torque(n2, sh)) / (sh.gear_ratio * sh.gear_efficiency)
-    engine = pm.PrimeMoverState.initial(p.prime_mover, (batch, 2), sh.gear_ratio * n2, load)
-    return replace(probe, engine=engine)
+    load = (q_prop - friction_torque(n, sh)) / (sh.gear_ratio * sh.gear_efficiency)
+    engine = pm.initial_state(p.prime_mover, sh.gear_ratio * n, load)
+    return PlantState(probe.nu, probe.eta, pair_n, pair_phi, probe.rudder, (engine, engine), 0.0)
+
+
+# ------------------------------------------------------------------------ the batch
+
+
+class Plant:
+    """B ships stepped together: inputs and outputs as arrays, each ship's state and parameters in ship lists."""
+
+    def __init__(self, params: Sequence[PlantParams], states: Sequence[PlantState]) -> None:
+        """Ships of ``params`` starting from ``states`` (one each).
+
+        Raises:
+            ValueError: no ship, a state per ship missing, or ships of different plant steps.
+        """
+        steps = {p.step for p in params}
+        if len(steps) != 1:
+            raise ValueError(f"all variants of a batch must share one plant step, got {sorted(steps) or 'no ship'}")
+        if len(states) != len(params):
+            raise ValueError(f"{len(params)} ships but {len(states)} states")
+        self.batch = len(params)
+        self.step_size = steps.pop()
+        self._params = ship_list(params)
+        self._states = ship_list(states)
+        self._commands = np.zeros((self.batch, 5))
+        self._rows = np.zeros((self.batch, OUT_SIZE))
+        self._meas = np.zeros((self.batch, MEAS_SIZE))
+
+    @property
+    def params(self) -> tuple[PlantParams, ...]:
+        """Each ship's parameters."""
+        return tuple(list_get(self._params, b) for b in range(self.batch))
+
+    @property
+    def states(self) -> tuple[PlantState, ...]:
+        """Each ship's state now."""
+        return tuple(list_get(self._states, b) for b in range(self.batch))
+
+    @property
+    def kernel_data(self) -> tuple[Any, Any]:
+        """The ship lists (states, parameters) that a compiled driver steps in place."""
+        return self._states, self._params
+
+    def step(self, inputs: PlantInputs) -> PlantOutputs:
+        """Advance every ship by one plant step; the outputs at its start, as arrays."""
+        plants_step(self.step_size, self._states, commands_of(inputs, self.batch, self._commands), self._params, self._rows)
+        return outputs_of(self._rows)
+
+    def measure(self) -> np.ndarray:
+        """What the automation reads now, measurement rows (B, MEAS_SIZE): n, P/D, QE, QS, engine speed, 2 slots each."""
+        _measure_all(self._states, self._params, self._meas)
+        return self._meas.copy()
+
+
+@kernel
+def _measure_all(states: Any, params: Any, meas: np.ndarray) -> None:
+    """``measure_row`` of every ship."""
+    for b in range(len(states)):
+        measure_row(states[b], params[b], meas[b])

@@ -61,14 +61,23 @@ states: at full astern (P/D -1.0) the bollard CT* (-0.39) is 1.2 times the full-
 (0.33) at about the same torque, whereas real CPPs usually give less thrust astern than
 ahead. Below design pitch (the whole hub range here, design being full ahead), read bollard
 and low-speed thrust, astern above all, as upper estimates.
+
+Code (one ship): the run-time equations are scalar functions decorated with
+``runtime.jit.kernel`` (compiled by numba, or run as written with ``HIL_BENCH_PURE=1``) over
+floats and the ship's ``PropellerParams``: ``section``, ``open_water``, ``thrust_torque``,
+``thrust_torque_at``, ``zero_thrust_pitch_ratio``. The design-time code that builds the section
+table from the polynomials and the Fourier sets is ordinary numpy, as are the analysis helpers
+over arrays (``open_water_curves``, ``kt_kq``, ``section_lift_drag``), which only loop over the
+scalar functions.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal, Sequence
+import math
+from typing import Callable, Literal, NamedTuple, Sequence
 
 import numpy as np
+import numpy.typing as npt
 from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -78,32 +87,50 @@ from client_plant._propeller_data import (
     KT_POLYNOMIAL,
     FourQuadrantSet,
 )
+from runtime.jit import kernel
+from runtime.scalar import sign
 
 __all__ = [
     "PropellerConfig",
     "PropellerParams",
+    "propeller_params",
+    "section",
     "open_water",
     "thrust_torque",
+    "thrust_torque_at",
+    "zero_thrust_pitch_ratio",
+    "pitch_angle",
+    "pitch_ratio_from_angle",
+    "section_lift_drag",
+    "open_water_curves",
     "kt_kq",
     "b_series_kt_kq",
     "fourier_open_water",
     "design_open_water",
-    "section_lift_drag",
-    "zero_thrust_pitch_ratio",
-    "pitch_angle",
-    "pitch_ratio_from_angle",
 ]
+
+FloatArray = npt.NDArray[np.float64]
+ComplexArray = npt.NDArray[np.complex128]
 
 # 0.7R radius over the diameter: the lever arm of the tangential force in CQ* (-).
 _LEVER = 0.35
 
+# Circumferential speed of the 0.7R section per unit n D: Vt = 0.7 pi n D (-); also
+# P/D = 0.7 pi tan(theta).
+_PITCH_SCALE = 0.7 * math.pi
+
 # Attack-angle grid of the section table (rad): 0.1 deg. Linear interpolation on it is within
 # about 2e-5 of the directly evaluated design curve in CT* (checked in the tests), and the
 # table stays small (3600 complex nodes, 58 kB per blade); evaluating the blended design curve
-# directly (31 harmonics and the polynomial) costs 15 times more for one ship, 90 times more
-# for a batch of 300.
-_ALPHA_NODES = 3600
-_ALPHA_STEP = 2.0 * np.pi / _ALPHA_NODES
+# directly (31 harmonics and the polynomial) cost 15 times more for one ship, 90 times more
+# for a batch of 300 (measured on the earlier numpy batch code).
+_ALPHA_NODES = 3600  # grid intervals over one period (-)
+_ALPHA_STEP = 2.0 * math.pi / _ALPHA_NODES  # (rad)
+
+# Grid positions alpha / alpha_step beyond which the lookup gives NaN (-): 2**52, where a
+# float64 has no fraction of a grid step left (|alpha| about 8e12 rad) and before the node
+# number overflows an int64.
+_GRID_LIMIT = 2.0**52
 
 # Blending windows between the polynomial and the Fourier set (rad), outside [0, beta_0].
 # Figures below are for the P/D 1.4 pair; the P/D 1.0 pair behaves alike.
@@ -123,7 +150,7 @@ _BLEND_LOW = np.deg2rad(5.0)
 # zero crossing.
 _BLEND_HIGH = np.deg2rad(2.0)
 
-# Bisection steps for the zero-thrust pitch: the hub's range (about 57 deg) / 2**48 is far
+# Bisection steps for the zero-thrust pitch (-): the hub's range (about 57 deg) / 2**48 is far
 # below rounding.
 _BISECTION_STEPS = 48
 
@@ -182,50 +209,44 @@ class PropellerConfig(BaseModel):
         return self
 
 
-@dataclass(frozen=True)
-class PropellerParams:
-    """Propeller parameters: per-variant fields of shape (B, 1), section tables shared.
+class PropellerParams(NamedTuple):
+    """Propeller of one ship: its scalars and its design blade's section table; made by ``propeller_params``.
 
-    ``section_tables[k]`` holds ``CL + i CD`` at ``alpha_j = j * alpha_step``, j = 0 .. N
-    (node N repeats node 0, the period 2 pi), one row per distinct design blade;
-    ``table_index`` picks each variant's row.
+    ``section_table[j]`` holds ``CL + i CD`` (-) at ``alpha_j = j * alpha_step``, j = 0 .. N
+    (node N repeats node 0, the period 2 pi). The array is read-only and shared by every
+    ship whose blade is alike (same Z, AE/A0, design P/D and four-quadrant set).
     """
 
-    blades: np.ndarray  # Z (-)
-    area_ratio: np.ndarray  # AE/A0 (-)
-    diameter: np.ndarray  # D (m)
-    disc_area: np.ndarray  # A0 = pi D^2 / 4 (m2)
-    design_pitch_ratio: np.ndarray  # P/D at 0.7R (-)
-    pitch_ratio_min: np.ndarray  # full astern P/D (-)
-    pitch_ratio_max: np.ndarray  # full ahead P/D (-)
-    table_index: np.ndarray  # row of section_tables (-), integer
-    section_tables: np.ndarray  # CL + i CD (-), complex, shape (K, N + 1)
-    alpha_step: float  # grid step of the tables (rad)
+    blades: float  # Z (-)
+    area_ratio: float  # AE/A0 (-)
+    diameter: float  # D (m)
+    disc_area: float  # A0 = pi D^2 / 4 (m2)
+    design_pitch_ratio: float  # P/D at 0.7R (-)
+    pitch_ratio_min: float  # full astern P/D (-)
+    pitch_ratio_max: float  # full ahead P/D (-)
+    section_table: ComplexArray  # CL + i CD (-), complex128, N + 1 nodes
+    alpha_step: float  # grid step of the table (rad)
 
-    @classmethod
-    def from_configs(cls, configs: Sequence[PropellerConfig]) -> PropellerParams:
-        """Stack B configurations; blades that are alike share one section table."""
-        keys = [_blade_key(c) for c in configs]
-        unique = list(dict.fromkeys(keys))
-        tables = np.stack([_section_table(configs[keys.index(k)]) for k in unique])
-        tables.flags.writeable = False
 
-        def column(name: str) -> np.ndarray:
-            return np.array([[float(getattr(c, name))] for c in configs])
+# Section tables already built, by blade (_blade_key): building one evaluates the blended
+# design curve at 3601 angles, so ships with the same blade share one read-only array.
+_SECTION_TABLES: dict[tuple[int, float, float, str], ComplexArray] = {}
 
-        diameter = column("diameter")
-        return cls(
-            blades=column("blades"),
-            area_ratio=column("area_ratio"),
-            diameter=diameter,
-            disc_area=np.pi * diameter**2 / 4.0,
-            design_pitch_ratio=column("design_pitch_ratio"),
-            pitch_ratio_min=column("pitch_ratio_min"),
-            pitch_ratio_max=column("pitch_ratio_max"),
-            table_index=np.array([[unique.index(k)] for k in keys], dtype=np.intp),
-            section_tables=tables,
-            alpha_step=_ALPHA_STEP,
-        )
+
+def propeller_params(config: PropellerConfig) -> PropellerParams:
+    """The parameters of one propeller; its section table built once per distinct blade."""
+    diameter = float(config.diameter)
+    return PropellerParams(
+        blades=float(config.blades),
+        area_ratio=float(config.area_ratio),
+        diameter=diameter,
+        disc_area=math.pi * diameter**2 / 4.0,
+        design_pitch_ratio=float(config.design_pitch_ratio),
+        pitch_ratio_min=float(config.pitch_ratio_min),
+        pitch_ratio_max=float(config.pitch_ratio_max),
+        section_table=_shared_section_table(config),
+        alpha_step=_ALPHA_STEP,
+    )
 
 
 def _blade_key(config: PropellerConfig) -> tuple[int, float, float, str]:
@@ -233,18 +254,189 @@ def _blade_key(config: PropellerConfig) -> tuple[int, float, float, str]:
     return (config.blades, config.area_ratio, config.design_pitch_ratio, config.four_quadrant_set)
 
 
-def pitch_angle(pitch_ratio: ArrayLike) -> np.ndarray:
-    """Pitch angle of the 0.7R section, ``theta = atan(P/D / (0.7 pi))`` (rad).
+def _shared_section_table(config: PropellerConfig) -> ComplexArray:
+    """The section table of the config's blade, built on first use, read-only."""
+    key = _blade_key(config)
+    table = _SECTION_TABLES.get(key)
+    if table is None:
+        table = np.ascontiguousarray(_section_table(config), dtype=np.complex128)
+        table.flags.writeable = False
+        _SECTION_TABLES[key] = table
+    return table
+
+
+# ----------------------------------------------------------------------------------------------
+# Run time: one ship, scalars
+# ----------------------------------------------------------------------------------------------
+
+
+@kernel
+def pitch_angle(pitch_ratio: float) -> float:
+    """Pitch angle of the 0.7R section, ``theta = atan(P/D / (0.7 pi))`` (rad), P/D (-) at 0.7R."""
+    return math.atan(pitch_ratio / _PITCH_SCALE)
+
+
+@kernel
+def pitch_ratio_from_angle(theta: float) -> float:
+    """Inverse of :func:`pitch_angle`: ``P/D = 0.7 pi tan(theta)`` (-), theta in rad."""
+    return _PITCH_SCALE * math.tan(theta)
+
+
+@kernel
+def section(alpha: float, prop: PropellerParams) -> tuple[float, float]:
+    """Equivalent 0.7R section characteristic (CL, CD) (-) of the design blade at attack angle alpha (rad).
+
+    Linear interpolation on the periodic grid of ``prop.section_table``; alpha of any period.
+    CL and CD are on the CT* normalisation (0.5 rho Vr^2 A0). NaN at a NaN or infinite angle
+    (and beyond 2**52 grid steps, where the angle has no position within a step left): never a
+    read outside the table.
+    """
+    table = prop.section_table
+    nodes = table.shape[0] - 1
+    x = alpha / prop.alpha_step
+    if not abs(x) < _GRID_LIMIT:
+        return math.nan, math.nan
+    node = math.floor(x)
+    frac = x - node
+    # node is an integer: its modulo (floor semantics) is exact, so node 0 and node N (the
+    # same angle) agree.
+    j = node % nodes
+    lower = table[j]
+    upper = table[j + 1]
+    return lower.real + frac * (upper.real - lower.real), lower.imag + frac * (upper.imag - lower.imag)
+
+
+@kernel
+def _open_water_at(beta: float, theta: float, prop: PropellerParams) -> tuple[float, float]:
+    """``open_water`` at the blade pitch angle theta (rad) instead of P/D."""
+    cl, cd = section(theta - beta, prop)
+    cos_b, sin_b = math.cos(beta), math.sin(beta)
+    # CT* + i CQ*/0.35 = (CL + i CD) exp(i beta)
+    return cl * cos_b - cd * sin_b, _LEVER * (cl * sin_b + cd * cos_b)
+
+
+@kernel
+def open_water(beta: float, pitch_ratio: float, prop: PropellerParams) -> tuple[float, float]:
+    """Four-quadrant open-water coefficients (CT*, CQ*) (-) at any pitch.
+
+    ``alpha = theta - beta``, ``CT* + i CQ*/0.35 = (CL(alpha) + i CD(alpha)) exp(i beta)``.
 
     Args:
-        pitch_ratio: P/D at 0.7R (-), any shape.
+        beta: hydrodynamic pitch angle atan2(Va, 0.7 pi n D) (rad), any period.
+        pitch_ratio: P/D at 0.7R (-).
+        prop: the propeller.
     """
-    return np.arctan(np.asarray(pitch_ratio, dtype=float) / (0.7 * np.pi))
+    return _open_water_at(beta, pitch_angle(pitch_ratio), prop)
 
 
-def pitch_ratio_from_angle(theta: ArrayLike) -> np.ndarray:
-    """Inverse of :func:`pitch_angle`: ``P/D = 0.7 pi tan(theta)`` (-), theta in rad."""
-    return 0.7 * np.pi * np.tan(np.asarray(theta, dtype=float))
+@kernel
+def thrust_torque_at(n: float, va: float, theta: float, prop: PropellerParams, rho: float) -> tuple[float, float]:
+    """:func:`thrust_torque` at the blade pitch angle ``theta = atan(P/D / 0.7 pi)`` (rad), which the pitch step shares."""
+    v_t = _PITCH_SCALE * n * prop.diameter
+    beta = math.atan2(va, v_t)  # atan2(0, 0) = 0: finite at rest, and Vr = 0 there
+    cl, cd = section(theta - beta, prop)
+    dynamic = 0.5 * rho * prop.disc_area * math.hypot(va, v_t)
+    # T + i Q/(0.35 D) = dynamic (Vt + i Va)(CL + i CD)
+    thrust = dynamic * (v_t * cl - va * cd)
+    torque = dynamic * (v_t * cd + va * cl)
+    return thrust, _LEVER * prop.diameter * torque
+
+
+@kernel
+def thrust_torque(n: float, va: float, pitch_ratio: float, prop: PropellerParams, rho: float) -> tuple[float, float]:
+    """Propeller thrust T (N) and absorbed torque Q (N m), quasi-steady, all four quadrants.
+
+    ``T + i Q/(0.35 D) = 0.5 rho A0 Vr (Vt + i Va) (CL + i CD)``, Vt = 0.7 pi n D, which is
+    ``T = CT* 0.5 rho Vr^2 A0`` and ``Q = CQ* 0.5 rho Vr^2 A0 D``. Zero at n = Va = 0, and
+    continuous (with zero slope) through n = 0 at Va = 0.
+
+    Args:
+        n: shaft speed (rev/s), positive ahead rotation.
+        va: advance speed at the propeller (m/s), positive ahead.
+        pitch_ratio: P/D at 0.7R (-).
+        prop: the propeller.
+        rho: water density (kg/m3).
+
+    Returns:
+        (T, Q): thrust (N), positive ahead; absorbed torque (N m), positive in normal ahead
+        running (the shaft sees QP = -Q).
+    """
+    return thrust_torque_at(n, va, pitch_angle(pitch_ratio), prop, rho)
+
+
+@kernel
+def zero_thrust_pitch_ratio(beta: float, prop: PropellerParams) -> float:
+    """Zero-thrust pitch phi_0 (P/D at 0.7R, -) at a given beta (rad), within the hub's range.
+
+    Bisection on theta over [theta(pitch_ratio_min), theta(pitch_ratio_max)] of
+    ``CT*(beta, theta) = 0``. At bollard (beta = 0) this is the phi_0 the controller uses.
+    NaN where the thrust does not change sign within the hub's range (e.g. a windmilling
+    propeller at beta near 90 deg, where no pitch of the hub gives zero thrust), or at a NaN beta.
+    """
+    lo = pitch_angle(prop.pitch_ratio_min)
+    hi = pitch_angle(prop.pitch_ratio_max)
+    f_lo = _open_water_at(beta, lo, prop)[0]
+    if not f_lo * _open_water_at(beta, hi, prop)[0] <= 0.0:
+        return math.nan
+    for _ in range(_BISECTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        f_mid = _open_water_at(beta, mid, prop)[0]
+        if sign(f_mid) == sign(f_lo):
+            lo, f_lo = mid, f_mid
+        else:
+            hi = mid
+    return pitch_ratio_from_angle(0.5 * (lo + hi))
+
+
+# ----------------------------------------------------------------------------------------------
+# Analysis over arrays: loops over the scalar functions
+# ----------------------------------------------------------------------------------------------
+
+
+def _elementwise(
+    fn: Callable[..., tuple[float, float]], prop: PropellerParams, *args: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """``fn(*scalars, prop)`` -> (a, b) at every element of the broadcast ``args``, as two arrays."""
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in args))
+    first = np.empty(arrays[0].shape)
+    second = np.empty(arrays[0].shape)
+    for index in np.ndindex(first.shape):
+        first[index], second[index] = fn(*(float(a[index]) for a in arrays), prop)
+    return first, second
+
+
+def section_lift_drag(alpha: ArrayLike, prop: PropellerParams) -> tuple[FloatArray, FloatArray]:
+    """:func:`section` over an array of attack angles alpha (rad): (CL, CD) (-), alpha's shape."""
+    return _elementwise(section, prop, alpha)
+
+
+def open_water_curves(
+    beta: ArrayLike, pitch_ratio: ArrayLike, prop: PropellerParams
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`open_water` over arrays of beta (rad) and P/D (-), broadcast together: (CT*, CQ*) (-)."""
+    return _elementwise(open_water, prop, beta, pitch_ratio)
+
+
+def kt_kq(J: ArrayLike, pitch_ratio: ArrayLike, prop: PropellerParams) -> tuple[FloatArray, FloatArray]:
+    """First-quadrant KT, KQ (-) of the model (n > 0) from CT*, CQ* at ``beta = atan(J / 0.7 pi)``.
+
+    Args:
+        J: advance ratio Va / (n D) (-), any shape, broadcast with pitch_ratio.
+        pitch_ratio: P/D at 0.7R (-).
+        prop: the propeller.
+
+    Returns:
+        (KT, KQ), both (-).
+    """
+    j = np.asarray(J, dtype=float)
+    ct, cq = open_water_curves(np.arctan2(j, _PITCH_SCALE), pitch_ratio, prop)
+    factor = _kt_factor(j)
+    return ct * factor, cq * factor
+
+
+# ----------------------------------------------------------------------------------------------
+# Design time: the B-series polynomials, the Fourier sets and the section table they make
+# ----------------------------------------------------------------------------------------------
 
 
 def b_series_kt_kq(
@@ -279,9 +471,9 @@ def _polynomial(
     return (c * x).sum(axis=-1)
 
 
-def _kt_factor(J: np.ndarray) -> np.ndarray:
+def _kt_factor(J: ArrayLike) -> np.ndarray:
     """``KT / CT* = pi (J^2 + 0.49 pi^2) / 8`` (-), the same for KQ / CQ*."""
-    return np.pi * (J**2 + 0.49 * np.pi**2) / 8.0
+    return np.pi * (np.asarray(J, dtype=float) ** 2 + 0.49 * np.pi**2) / 8.0
 
 
 def fourier_open_water(beta: ArrayLike, data: FourQuadrantSet) -> tuple[np.ndarray, np.ndarray]:
@@ -316,7 +508,7 @@ def _zero_thrust_beta_polynomial(config: PropellerConfig) -> float:
     real = roots[(np.abs(roots.imag) < 1e-12) & (roots.real > 0)].real
     if real.size == 0:
         raise ValueError("the B-series polynomial has no zero-thrust advance ratio here")
-    return float(np.arctan2(real.min(), 0.7 * np.pi))
+    return float(np.arctan2(real.min(), _PITCH_SCALE))
 
 
 def _raised_cosine(x: np.ndarray) -> np.ndarray:
@@ -344,7 +536,7 @@ def design_open_water(beta: ArrayLike, config: PropellerConfig) -> tuple[np.ndar
         b < 0.0, _raised_cosine(-b / _BLEND_LOW), _raised_cosine((b - beta_0) / _BLEND_HIGH)
     )
     # Outside the windows the weight is 0: clip so that tan(beta) stays finite there.
-    J = 0.7 * np.pi * np.tan(np.clip(b, -_BLEND_LOW, beta_0 + _BLEND_HIGH))
+    J = _PITCH_SCALE * np.tan(np.clip(b, -_BLEND_LOW, beta_0 + _BLEND_HIGH))
     kt, kq = b_series_kt_kq(J, config.design_pitch_ratio, config.area_ratio, config.blades)
     factor = _kt_factor(J)
     ct_f, cq_f = fourier_open_water(b, FOUR_QUADRANT_SETS[config.four_quadrant_set])
@@ -353,145 +545,14 @@ def design_open_water(beta: ArrayLike, config: PropellerConfig) -> tuple[np.ndar
     return ct, cq
 
 
-def _section_table(config: PropellerConfig) -> np.ndarray:
+def _section_table(config: PropellerConfig) -> ComplexArray:
     """``CL + i CD`` on the periodic attack-angle grid, from the design curve.
 
     ``CL + i CD = (CT* + i CQ*/0.35) exp(-i beta)`` at ``beta = theta_d - alpha``.
     """
     alpha = np.arange(_ALPHA_NODES + 1) * _ALPHA_STEP
-    beta = pitch_angle(config.design_pitch_ratio) - alpha
+    beta = pitch_angle(float(config.design_pitch_ratio)) - alpha
     ct, cq = design_open_water(beta, config)
     table = (ct + 1j * cq / _LEVER) * np.exp(-1j * beta)
     table[-1] = table[0]  # exact periodicity, not just to rounding
     return table
-
-
-def _section(alpha: np.ndarray, params: PropellerParams) -> np.ndarray:
-    """``CL + i CD`` (-) at attack angle alpha (rad), linear on the periodic grid."""
-    nodes = params.section_tables.shape[1] - 1
-    x = alpha / params.alpha_step
-    node = np.floor(x)
-    frac = x - node
-    # Integer-valued floats: the modulo is exact, so node 0 and node N (the same angle) agree.
-    flat = params.table_index * (nodes + 1) + np.mod(node, nodes).astype(np.intp)
-    table = params.section_tables.ravel()
-    lower = table[flat]
-    return lower + frac * (table[flat + 1] - lower)
-
-
-def section_lift_drag(alpha: ArrayLike, params: PropellerParams) -> tuple[np.ndarray, np.ndarray]:
-    """Equivalent 0.7R section characteristic CL(alpha), CD(alpha) of the design blade.
-
-    Args:
-        alpha: attack angle ``theta - beta`` (rad), any period, broadcastable with (B, 1).
-        params: the propellers.
-
-    Returns:
-        (CL, CD), both (-), on the CT* normalisation (0.5 rho Vr^2 A0).
-    """
-    c = _section(np.asarray(alpha, dtype=float), params)
-    return c.real, c.imag
-
-
-def open_water(
-    beta: ArrayLike, pitch_ratio: ArrayLike, params: PropellerParams
-) -> tuple[np.ndarray, np.ndarray]:
-    """Four-quadrant open-water coefficients at any pitch.
-
-    ``alpha = theta - beta``, ``CT* + i CQ*/0.35 = (CL(alpha) + i CD(alpha)) exp(i beta)``.
-
-    Args:
-        beta: hydrodynamic pitch angle atan2(Va, 0.7 pi n D) (rad), broadcastable with (B, 1).
-        pitch_ratio: P/D at 0.7R (-), broadcastable with beta.
-        params: the propellers.
-
-    Returns:
-        (CT*, CQ*), both (-).
-    """
-    b = np.asarray(beta, dtype=float)
-    c = _section(pitch_angle(pitch_ratio) - b, params) * np.exp(1j * b)
-    return c.real, _LEVER * c.imag
-
-
-def thrust_torque(
-    n: ArrayLike,
-    va: ArrayLike,
-    pitch_ratio: ArrayLike,
-    params: PropellerParams,
-    rho: ArrayLike,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Propeller thrust and absorbed torque, quasi-steady, all four quadrants.
-
-    ``T + i Q/(0.35 D) = 0.5 rho A0 Vr (Vt + i Va) (CL + i CD)``, Vt = 0.7 pi n D, which is
-    ``T = CT* 0.5 rho Vr^2 A0`` and ``Q = CQ* 0.5 rho Vr^2 A0 D``. Zero at n = Va = 0, and
-    continuous (with zero slope) through n = 0 at Va = 0.
-
-    Args:
-        n: shaft speed (rev/s), positive ahead rotation; broadcastable with (B, 1).
-        va: advance speed at the propeller (m/s), positive ahead.
-        pitch_ratio: P/D at 0.7R (-).
-        params: the propellers.
-        rho: water density (kg/m3).
-
-    Returns:
-        (T, Q): thrust (N), positive ahead; absorbed torque (N m), positive in normal ahead
-        running (the shaft sees QP = -Q).
-    """
-    v_t = 0.7 * np.pi * np.asarray(n, dtype=float) * params.diameter
-    v_a = np.asarray(va, dtype=float)
-    beta = np.arctan2(v_a, v_t)  # atan2(0, 0) = 0: finite at rest, and Vr = 0 there
-    section = _section(pitch_angle(pitch_ratio) - beta, params)
-    dynamic = 0.5 * np.asarray(rho, dtype=float) * params.disc_area * np.hypot(v_a, v_t)
-    force = dynamic * (v_t + 1j * v_a) * section
-    return force.real, _LEVER * params.diameter * force.imag
-
-
-def kt_kq(
-    J: ArrayLike, pitch_ratio: ArrayLike, params: PropellerParams
-) -> tuple[np.ndarray, np.ndarray]:
-    """First-quadrant KT, KQ of the model (n > 0), from CT*, CQ* at ``beta = atan(J / 0.7 pi)``.
-
-    Args:
-        J: advance ratio Va / (n D) (-), broadcastable with (B, 1).
-        pitch_ratio: P/D at 0.7R (-).
-        params: the propellers.
-
-    Returns:
-        (KT, KQ), both (-).
-    """
-    j = np.asarray(J, dtype=float)
-    ct, cq = open_water(np.arctan2(j, 0.7 * np.pi), pitch_ratio, params)
-    factor = _kt_factor(j)
-    return ct * factor, cq * factor
-
-
-def zero_thrust_pitch_ratio(beta: ArrayLike, params: PropellerParams) -> np.ndarray:
-    """Zero-thrust pitch phi_0 (P/D at 0.7R, -) at a given beta, within the hub's range.
-
-    Bisection on theta over [theta(pitch_ratio_min), theta(pitch_ratio_max)] of
-    ``CT*(beta, theta) = 0``. At bollard (beta = 0) this is the phi_0 the controller uses.
-
-    Args:
-        beta: hydrodynamic pitch angle (rad), broadcastable with (B, 1).
-        params: the propellers.
-
-    Returns:
-        phi_0 (-); NaN where the thrust does not change sign within the hub's range (e.g. a
-        windmilling propeller at beta near 90 deg, where no pitch of the hub gives zero thrust).
-    """
-    b = np.asarray(beta, dtype=float)
-
-    def thrust(theta: np.ndarray) -> np.ndarray:
-        return (_section(theta - b, params) * np.exp(1j * b)).real
-
-    lo = pitch_angle(params.pitch_ratio_min) + np.zeros_like(b)
-    hi = pitch_angle(params.pitch_ratio_max) + np.zeros_like(b)
-    f_lo = thrust(lo)
-    bracketed = f_lo * thrust(hi) <= 0.0
-    for _ in range(_BISECTION_STEPS):
-        mid = 0.5 * (lo + hi)
-        f_mid = thrust(mid)
-        same = np.sign(f_mid) == np.sign(f_lo)
-        lo, f_lo = np.where(same, mid, lo), np.where(same, f_mid, f_lo)
-        hi = np.where(same, hi, mid)
-    return np.where(bracketed, pitch_ratio_from_angle(0.5 * (lo + hi)), np.nan)

@@ -43,31 +43,43 @@ starboard::
     Y_R = -(1 + a_H) F_N cos(delta)
     N_R = -(x_R + a_H x_H) F_N cos(delta) - y_i X_R
 
-Per-side arrays: any shape whose last axis is the side (port, starboard), e.g. (B, 2);
-parameters have shape (B, 1).
+One side per call: side 0 port (y_i = -y_R), 1 starboard (y_i = +y_R); the parameters are
+one ship's (both rudders alike), from :func:`rudder_params`. The run-time functions take
+floats, compiled by ``runtime.jit.kernel`` (or run as written with ``HIL_BENCH_PURE=1``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+import math
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field
 
+from runtime.jit import kernel
+from runtime.scalar import clip, maximum, minimum, sign
+
 __all__ = [
+    "PORT",
+    "STARBOARD",
     "RudderConfig",
     "RudderParams",
     "RudderInflow",
     "RudderForces",
     "fujii_lift_slope",
+    "rudder_params",
+    "side_sign",
     "normal_force_coefficient",
     "rudder_inflow",
     "rudder_forces",
 ]
 
-_SIDE_SIGN = np.array([-1.0, 1.0])  # port, starboard
+PORT = 0
+"""Side index of the port shaftline, propeller and rudder (y_i = -|y|)."""
+STARBOARD = 1
+"""Side index of the starboard shaftline, propeller and rudder (y_i = +|y|)."""
+
 _SPEED_FLOOR = 1e-9  # m/s: the attack angle of a rudder at rest is taken as 0
 
 
@@ -110,56 +122,41 @@ class RudderConfig(BaseModel):
     )
 
 
-class RudderInflow(NamedTuple):
-    """Inflow at each rudder: axial u_R and lateral v_R (m/s), per side."""
+class RudderParams(NamedTuple):
+    """Rudder parameters of one ship (both rudders alike), made by :func:`rudder_params`."""
 
-    u: np.ndarray  # u_R (m/s), positive with the flow from ahead
-    v: np.ndarray  # v_R (m/s), rudder's lateral velocity through the water, positive to starboard
+    area: float  # A_R (m2)
+    span: float  # H_R (m)
+    lift_slope: float  # f_alpha (-), Fujii, from Lambda = H_R^2 / A_R
+    x: float  # x_R (m)
+    y: float  # |y_R| (m)
+    steering_resistance_deduction: float  # t_R (-)
+    hull_force_factor: float  # a_H (-)
+    hull_force_x: float  # x_H (m)
+    wake_ratio: float  # eps (-)
+    race_factor: float  # kappa (-)
+    flow_straightening: float  # gamma_R (-)
+    straightening_x: float  # l_R (m)
+    stall_angle: float  # (rad)
+    stall_width: float  # (rad)
+    post_stall_normal_coefficient: float  # C_N,ps (-)
+
+
+class RudderInflow(NamedTuple):
+    """Inflow at one rudder: axial u_R and lateral v_R (m/s)."""
+
+    u: float  # u_R (m/s), positive with the flow from ahead
+    v: float  # v_R (m/s), rudder's lateral velocity through the water, positive to starboard
 
 
 class RudderForces(NamedTuple):
-    """Forces on the ship from each rudder (MMG, hull share included), per side."""
+    """Forces on the ship from one rudder (MMG, hull share included)."""
 
-    x: np.ndarray  # X_R (N)
-    y: np.ndarray  # Y_R (N)
-    n: np.ndarray  # N_R (N m) about the origin
-    normal_force: np.ndarray  # F_N (N), positive to port for delta > 0
-    attack_angle: np.ndarray  # alpha_R (rad)
-
-
-@dataclass(frozen=True)
-class RudderParams:
-    """Rudder parameters: per-variant fields of shape (B, 1)."""
-
-    area: np.ndarray  # A_R (m2)
-    span: np.ndarray  # H_R (m)
-    lift_slope: np.ndarray  # f_alpha (-), Fujii, from Lambda = H_R^2 / A_R
-    x: np.ndarray  # x_R (m)
-    y: np.ndarray  # |y_R| (m)
-    steering_resistance_deduction: np.ndarray  # t_R (-)
-    hull_force_factor: np.ndarray  # a_H (-)
-    hull_force_x: np.ndarray  # x_H (m)
-    wake_ratio: np.ndarray  # eps (-)
-    race_factor: np.ndarray  # kappa (-)
-    flow_straightening: np.ndarray  # gamma_R (-)
-    straightening_x: np.ndarray  # l_R (m)
-    stall_angle: np.ndarray  # (rad)
-    stall_width: np.ndarray  # (rad)
-    post_stall_normal_coefficient: np.ndarray  # C_N,ps (-)
-
-    @classmethod
-    def from_configs(cls, configs: Sequence[RudderConfig]) -> RudderParams:
-        """Stack B configurations into (B, 1) fields."""
-
-        def column(name: str) -> np.ndarray:
-            return np.array([[float(getattr(c, name))] for c in configs])
-
-        names = [f for f in cls.__dataclass_fields__ if f != "lift_slope"]
-        fields = {name: column(name) for name in names}
-        fields["lift_slope"] = fujii_lift_slope(fields["span"] ** 2 / fields["area"])
-        for array in fields.values():
-            array.flags.writeable = False  # shared by every step: a frozen parameter set
-        return cls(**fields)
+    x: float  # X_R (N)
+    y: float  # Y_R (N)
+    n: float  # N_R (N m) about the origin
+    normal_force: float  # F_N (N), positive to port for delta > 0
+    attack_angle: float  # alpha_R (rad)
 
 
 def fujii_lift_slope(aspect_ratio: ArrayLike) -> np.ndarray:
@@ -168,83 +165,91 @@ def fujii_lift_slope(aspect_ratio: ArrayLike) -> np.ndarray:
     return 6.13 * lam / (lam + 2.25)
 
 
-def normal_force_coefficient(alpha: ArrayLike, params: RudderParams) -> np.ndarray:
-    """Normal-force coefficient C_N(alpha) (-), odd in alpha, with the stall fade.
+def rudder_params(config: RudderConfig) -> RudderParams:
+    """The rudder parameters of one ship; Fujii's slope from the aspect ratio H_R^2 / A_R."""
+    fields = {name: float(getattr(config, name)) for name in RudderParams._fields if name != "lift_slope"}
+    slope = float(fujii_lift_slope(config.span**2 / config.area))
+    return RudderParams(lift_slope=slope, **fields)
+
+
+@kernel
+def side_sign(side: int) -> float:
+    """y_i / |y| (-): -1.0 port (side 0), +1.0 starboard (side 1)."""
+    return -1.0 if side == PORT else 1.0
+
+
+@kernel
+def normal_force_coefficient(alpha: float, rudder: RudderParams) -> float:
+    """Normal-force coefficient C_N(alpha) (-) at the attack angle alpha (rad), odd in alpha, with the stall fade.
 
     ``C_N = (1 - s) f_alpha sin(alpha) + s C_N,ps sign(alpha)``,
     ``s = clip((|alpha| - alpha_stall) / stall_width, 0, 1)``.
     """
-    a = np.asarray(alpha, dtype=float)
-    fade = np.clip((np.abs(a) - params.stall_angle) / params.stall_width, 0.0, 1.0)
-    attached = params.lift_slope * np.sin(a)
-    return (1.0 - fade) * attached + fade * params.post_stall_normal_coefficient * np.sign(a)
+    fade = clip((abs(alpha) - rudder.stall_angle) / rudder.stall_width, 0.0, 1.0)
+    attached = rudder.lift_slope * math.sin(alpha)
+    return (1.0 - fade) * attached + fade * rudder.post_stall_normal_coefficient * sign(alpha)
 
 
-def _signed_square(x: np.ndarray) -> np.ndarray:
+@kernel
+def _signed_square(x: float) -> float:
     """x |x|: a square that keeps the direction of the flow."""
-    return x * np.abs(x)
+    return x * abs(x)
 
 
+@kernel
 def rudder_inflow(
-    va: ArrayLike,
-    thrust: ArrayLike,
-    v: ArrayLike,
-    r: ArrayLike,
-    params: RudderParams,
-    rho: ArrayLike,
-    propeller_diameter: ArrayLike,
+    va: float, thrust: float, v: float, r: float, rudder: RudderParams, rho: float, diameter: float
 ) -> RudderInflow:
-    """Axial and lateral inflow at each rudder, with the propeller race from momentum theory.
+    """Axial and lateral inflow at one rudder, with the propeller race from momentum theory.
 
     Args:
-        va: advance speed of the propeller ahead of each rudder (m/s), per side.
-        thrust: thrust of that propeller T (N), per side, positive ahead.
-        v: sway velocity of the ship at the origin (m/s), broadcastable, e.g. (B, 1).
-        r: yaw rate (rad/s), broadcastable, e.g. (B, 1).
-        params: the rudders.
+        va: advance speed of the propeller ahead of the rudder (m/s).
+        thrust: thrust of that propeller T (N), positive ahead.
+        v: sway velocity of the ship at the origin (m/s).
+        r: yaw rate (rad/s).
+        rudder: the rudders.
         rho: water density (kg/m3).
-        propeller_diameter: D (m).
+        diameter: propeller diameter D (m).
 
     Returns:
-        u_R and v_R (m/s) per side (formulas in the module docstring).
+        u_R and v_R (m/s) (formulas in the module docstring).
     """
-    va = np.asarray(va, dtype=float)
-    d = np.asarray(propeller_diameter, dtype=float)
-    ahead_thrust = np.maximum(np.asarray(thrust, dtype=float), 0.0)
-    loading = 8.0 * ahead_thrust / (np.asarray(rho, dtype=float) * np.pi * d**2)
-    race = va + params.race_factor * (np.sqrt(va**2 + loading) - np.abs(va))
-    eta = np.minimum(d / params.span, 1.0)
+    ahead_thrust = maximum(thrust, 0.0)
+    loading = 8.0 * ahead_thrust / (rho * math.pi * (diameter * diameter))
+    race = va + rudder.race_factor * (math.sqrt(va * va + loading) - abs(va))
+    eta = minimum(diameter / rudder.span, 1.0)
     mean_square = eta * _signed_square(race) + (1.0 - eta) * _signed_square(va)
-    u_r = params.wake_ratio * np.sign(mean_square) * np.sqrt(np.abs(mean_square))
-    lateral = np.asarray(v, dtype=float) + params.straightening_x * np.asarray(r, dtype=float)
-    v_r = params.flow_straightening * lateral
-    return RudderInflow(u_r, np.broadcast_to(v_r, u_r.shape).copy())
+    u_r = rudder.wake_ratio * sign(mean_square) * math.sqrt(abs(mean_square))
+    v_r = rudder.flow_straightening * (v + rudder.straightening_x * r)
+    return RudderInflow(u_r, v_r)
 
 
+@kernel
 def rudder_forces(
-    delta: ArrayLike, inflow: RudderInflow, params: RudderParams, rho: ArrayLike
+    delta: float, u_r: float, v_r: float, side: int, rudder: RudderParams, rho: float
 ) -> RudderForces:
-    """Forces X_R, Y_R, N_R on the ship from each rudder (formulas in the module docstring).
+    """Forces X_R, Y_R, N_R on the ship from one rudder (formulas in the module docstring).
 
     Args:
-        delta: rudder angle (rad) per side, positive to starboard (turns the ship to starboard).
-        inflow: u_R, v_R from :func:`rudder_inflow`.
-        params: the rudders.
+        delta: rudder angle (rad), positive to starboard (turns the ship to starboard).
+        u_r: axial inflow u_R (m/s), from :func:`rudder_inflow`.
+        v_r: lateral inflow v_R (m/s), from :func:`rudder_inflow`.
+        side: 0 port (y_i = -y_R), 1 starboard (y_i = +y_R).
+        rudder: the rudders.
         rho: water density (kg/m3).
 
     Returns:
-        X_R (N), Y_R (N), N_R (N m) about the origin, F_N (N) and alpha_R (rad), per side.
+        X_R (N), Y_R (N), N_R (N m) about the origin, F_N (N) and alpha_R (rad).
     """
-    delta = np.asarray(delta, dtype=float)
-    u_r, v_r = inflow
-    speed = np.hypot(u_r, v_r)
-    normal_velocity = u_r * np.sin(delta) + v_r * np.cos(delta)
-    alpha = np.arcsin(np.clip(normal_velocity / np.maximum(speed, _SPEED_FLOOR), -1.0, 1.0))
-    dynamic = 0.5 * np.asarray(rho, dtype=float) * params.area * speed**2
-    f_n = dynamic * normal_force_coefficient(alpha, params)
-    x = -(1.0 - params.steering_resistance_deduction) * f_n * np.sin(delta)
-    cos_term = f_n * np.cos(delta)
-    y = -(1.0 + params.hull_force_factor) * cos_term
-    side_y = params.y * _SIDE_SIGN
-    n = -(params.x + params.hull_force_factor * params.hull_force_x) * cos_term - side_y * x
+    speed = math.hypot(u_r, v_r)
+    sin_d, cos_d = math.sin(delta), math.cos(delta)
+    normal_velocity = u_r * sin_d + v_r * cos_d
+    alpha = math.asin(clip(normal_velocity / maximum(speed, _SPEED_FLOOR), -1.0, 1.0))
+    dynamic = 0.5 * rho * rudder.area * (speed * speed)
+    f_n = dynamic * normal_force_coefficient(alpha, rudder)
+    x = -(1.0 - rudder.steering_resistance_deduction) * f_n * sin_d
+    cos_term = f_n * cos_d
+    y = -(1.0 + rudder.hull_force_factor) * cos_term
+    side_y = rudder.y * side_sign(side)
+    n = -(rudder.x + rudder.hull_force_factor * rudder.hull_force_x) * cos_term - side_y * x
     return RudderForces(x, y, n, f_n, alpha)

@@ -10,9 +10,9 @@ h, so the plant runs K times faster than the wall clock):
    helm order ``hil/<bench>/tag/op/rudder``; RingChannel subscribers read with
    ``try_recv``) and applies the newest good ones; a Bad DataValue (a controller still
    waiting for data) changes nothing;
-2. steps the plant once: the compiled kernel (``client_plant.stepper``, ``model``
-   "compiled", some 10 us) or the numpy reference ``client_plant.plant.step`` ("numpy",
-   about 0.6 ms); the kernel is loaded or compiled before the session opens;
+2. steps the plant once (``client_plant.stepper``: the plant's one source, compiled, some
+   10 us, or with ``model`` "numpy" the same functions uncompiled); the code is loaded or
+   compiled before the session opens;
 3. writes every field/* tag, diag/plant/sim_time_s, diag/plant/step_count and
    diag/plant/command_seq (the controller cycle whose commands the step held) in one write
    batch (protocol.frame), a ``put`` on ``hil/<bench>/writes`` carrying the plant's identity
@@ -60,10 +60,11 @@ from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
 from runtime.watchdog import Watchdog, alarm_event
 from client_plant.config import PlantConfig
-from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state
-from client_plant.stepper import MODELS, Stepper, compiles_first, make_stepper
+from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state, plant_params
+from client_plant.stepper import MODELS, PlantStepper, compiles_first, make_stepper
 from client_plant.propeller import zero_thrust_pitch_ratio
 from runtime.errors import UserError, describe_validation_error
+from runtime.jit import COMPILED
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, decode
 from protocol.errors import DecodeError, ProtocolError
@@ -177,8 +178,8 @@ def load_plant_config(ship: Path | None, step_s: float | None = None) -> PlantCo
 def rest_state(params: PlantParams) -> PlantState:
     """The start state: at rest, engines at idle, propellers at the zero-thrust pitch (module docstring)."""
     n_idle = params.prime_mover.governor.idle_speed / params.shaftline.gear_ratio  # rev/s at the propeller
-    phi_0 = zero_thrust_pitch_ratio(0.0, params.propeller)  # at bollard, beta = 0
-    return initial_state(params, n_idle, phi_0, u=0.0)
+    phi_0 = float(zero_thrust_pitch_ratio(0.0, params.propeller))  # at bollard, beta = 0
+    return initial_state(params, n_idle, phi_0, 0.0)
 
 
 class PlantRunner:
@@ -248,13 +249,13 @@ class PlantRunner:
         """Close on every way out."""
         self.close()
 
-    def run(self, stop: threading.Event, model: Stepper | None = None) -> RunnerStats:
-        """Step ``model`` (default the numpy one from ``rest_state``) until ``stop`` is set; returns the run's statistics."""
+    def run(self, stop: threading.Event, model: PlantStepper | None = None) -> RunnerStats:
+        """Step ``model`` (default one made from ``rest_state``) until ``stop`` is set; returns the run's statistics."""
         pacer = self._pacer
         if model is None:
-            model = make_stepper("numpy", self._params, rest_state(self._params))
+            model = make_stepper("compiled" if COMPILED else "numpy", self._params, rest_state(self._params))
         inputs = idle_inputs()
-        steps, sim_time = 0, float(model.state.time[0])
+        steps, sim_time = 0, float(model.state.time)
         sleep = functools.partial(_sleep_unless, stop)
         settle_garbage_collector()
         pacer.start()
@@ -266,7 +267,7 @@ class PlantRunner:
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
 
     def _step(
-        self, steps: int, model: Stepper, inputs: PlantInputs, pacer: Pacer, explain: OverrunLog, collector: CollectorClock
+        self, steps: int, model: PlantStepper, inputs: PlantInputs, pacer: Pacer, explain: OverrunLog, collector: CollectorClock
     ) -> tuple[int, float, PlantInputs]:
         """One paced step: commands, model, field writes; an overrun is explained in the log."""
         clock = time.perf_counter
@@ -447,7 +448,7 @@ class PreparedPlant:
     """What a plant needs before it goes on the network: its parameters and its stepper, kernels loaded."""
 
     params: PlantParams
-    model: Stepper
+    model: PlantStepper
 
 
 def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
@@ -456,7 +457,7 @@ def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
     Raises:
         UserError: a bad ship file, or a spin the wall period cannot hold.
     """
-    params = PlantParams.from_configs([load_plant_config(config.ship, config.step_s)])
+    params = plant_params(load_plant_config(config.ship, config.step_s))
     try:
         check_spin(config.spin_s, params.step / config.time_scale)
     except ProtocolError as error:

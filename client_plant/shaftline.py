@@ -14,19 +14,21 @@ model does not break the shaft when they are exceeded, it reports the utilisatio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Sequence
+import math
+from typing import NamedTuple
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from runtime.jit import kernel
+
 __all__ = [
+    "ShaftTorques",
     "ShaftlineConfig",
     "ShaftlineParams",
-    "ShaftTorques",
-    "shaft_torques",
-    "gear_torque",
     "friction_torque",
+    "gear_torque",
+    "shaft_torques",
+    "shaftline_params",
 ]
 
 # Speed (rev/s) over which Coulomb friction goes smoothly through zero, so that the
@@ -54,56 +56,54 @@ class ShaftlineConfig(BaseModel):
     shaft_torque_limit: float = Field(gt=0, description="maximum shaftline torque QS_lim (N m)")
 
 
-@dataclass(frozen=True)
-class ShaftlineParams:
-    """Shaftline parameters as arrays of shape (B, 1)."""
+class ShaftlineParams(NamedTuple):
+    """Shaftline parameters of one ship (both sides alike)."""
 
-    gear_ratio: np.ndarray  # i (-)
-    gear_efficiency: np.ndarray  # eta (-)
-    propeller_inertia: np.ndarray  # (kg m2), propeller side of the torsionmeter
-    shaft_inertia: np.ndarray  # (kg m2)
-    engine_side_inertia: np.ndarray  # (kg m2) at engine speed
-    friction_static: np.ndarray  # (N m)
-    friction_viscous: np.ndarray  # (N m s/rev)
-    thrust_bearing_limit: np.ndarray  # (N)
-    shaft_torque_limit: np.ndarray  # (N m)
-
-    @classmethod
-    def from_configs(cls, configs: Sequence[ShaftlineConfig], gear_ratios: Sequence[float]) -> ShaftlineParams:
-        """Stack B configurations into (B, 1) arrays; the gear ratio comes with the prime mover."""
-        names = ShaftlineConfig.model_fields.keys()
-        fields = {k: np.array([[getattr(c, k)] for c in configs], dtype=float) for k in names}
-        return cls(gear_ratio=np.asarray(gear_ratios, dtype=float).reshape(-1, 1), **fields)
+    gear_ratio: float  # i (-)
+    gear_efficiency: float  # eta (-)
+    propeller_inertia: float  # (kg m2), propeller side of the torsionmeter
+    shaft_inertia: float  # (kg m2)
+    engine_side_inertia: float  # (kg m2) at engine speed
+    friction_static: float  # (N m)
+    friction_viscous: float  # (N m s/rev)
+    thrust_bearing_limit: float  # (N)
+    shaft_torque_limit: float  # (N m)
 
 
-@dataclass(frozen=True)
-class ShaftTorques:
-    """Torques on one shaftline, all at the propeller shaft (N m)."""
+class ShaftTorques(NamedTuple):
+    """Torques on one shaftline, all at the propeller shaft (N m), and its acceleration."""
 
-    gear: np.ndarray  # engine torque delivered through the gearbox
-    friction: np.ndarray  # Qf, opposing rotation
-    shaft: np.ndarray  # QS, what a torsionmeter between gearbox and propeller reads
-    n_dot: np.ndarray  # shaft acceleration (rev/s2)
+    gear: float  # engine torque delivered through the gearbox
+    friction: float  # Qf, opposing rotation
+    shaft: float  # QS, what a torsionmeter between gearbox and propeller reads
+    n_dot: float  # shaft acceleration (rev/s2)
 
 
-def gear_torque(qe: np.ndarray, n: np.ndarray, p: ShaftlineParams) -> np.ndarray:
+def shaftline_params(config: ShaftlineConfig, gear_ratio: float) -> ShaftlineParams:
+    """The parameters of one shaftline; the gear ratio comes with the prime mover."""
+    return ShaftlineParams(gear_ratio=float(gear_ratio), **{k: float(getattr(config, k)) for k in ShaftlineConfig.model_fields})
+
+
+@kernel
+def gear_torque(qe: float, n: float, p: ShaftlineParams) -> float:
     """Engine torque QE (N m at the engine) delivered to the shaft through the gearbox (N m).
 
     Losses always oppose the power flow: engine driving, i*eta*QE; shaft driving the engine
     (windmilling against a braking engine), i*QE/eta.
     """
-    driving = qe * n >= 0.0
-    return np.where(driving, p.gear_ratio * p.gear_efficiency * qe, p.gear_ratio * qe / p.gear_efficiency)
+    if qe * n >= 0.0:
+        return p.gear_ratio * p.gear_efficiency * qe
+    return p.gear_ratio * qe / p.gear_efficiency
 
 
-def friction_torque(n: np.ndarray, p: ShaftlineParams) -> np.ndarray:
-    """Shaftline friction Qf (N m), opposing rotation, smooth through n = 0."""
-    return -(p.friction_static * np.tanh(n / _FRICTION_SMOOTHING_REV_S) + p.friction_viscous * n)
+@kernel
+def friction_torque(n: float, p: ShaftlineParams) -> float:
+    """Shaftline friction Qf (N m) at shaft speed n (rev/s), opposing rotation, smooth through n = 0."""
+    return -(p.friction_static * math.tanh(n / _FRICTION_SMOOTHING_REV_S) + p.friction_viscous * n)
 
 
-def shaft_torques(
-    qe: np.ndarray, q_prop: np.ndarray, n: np.ndarray, inertia_total: np.ndarray, p: ShaftlineParams
-) -> ShaftTorques:
+@kernel
+def shaft_torques(qe: float, q_prop: float, n: float, inertia_total: float, p: ShaftlineParams) -> ShaftTorques:
     """Shaft acceleration from 2 pi Ip dn/dt = QE + QP + Qf (QP = -Q), and the torques measured.
 
     Args:
@@ -118,6 +118,5 @@ def shaft_torques(
     """
     gear = gear_torque(qe, n, p)
     friction = friction_torque(n, p)
-    n_dot = (gear - q_prop + friction) / (2.0 * np.pi * inertia_total)
-    shaft = q_prop + 2.0 * np.pi * p.propeller_inertia * n_dot
-    return ShaftTorques(gear=gear, friction=friction, shaft=shaft, n_dot=n_dot)
+    n_dot = (gear - q_prop + friction) / (2.0 * math.pi * inertia_total)
+    return ShaftTorques(gear, friction, q_prop + 2.0 * math.pi * p.propeller_inertia * n_dot, n_dot)

@@ -32,172 +32,242 @@ tau_R the sum of both rudders (client_plant.rudder). Kinematics::
 
     x_dot = u cos(psi) - v sin(psi),   y_dot = u sin(psi) + v cos(psi),   psi_dot = r
 
-Shapes: nu, eta (B, 3); thrust, rudder angle, advance speeds (B, 2), side 0 port, 1 starboard.
+One ship per call, over floats: nu = (u, v, r) and psi as arguments, per-side quantities
+(thrust, rudder angle, advance speed) as a port and a starboard argument (side 0 port, 1
+starboard); compiled by ``runtime.jit.kernel`` (or run as written with ``HIL_BENCH_PURE=1``).
 
 One evaluation, with the propeller model of client_plant.propeller::
 
-    va = advance_speeds(nu, hull)
-    thrust, torque = thrust_torque(n, va, pitch_ratio, propeller, hull.water_density[:, None])
-    nu_dot, eta_dot = rhs(nu, eta, thrust, rudder_angle, hull, rudder)
+    va_port, va_stbd = advance_speeds(u, v, r, hull)
+    t_port, q_port = thrust_torque(n_port, va_port, pitch_ratio_port, propeller, hull.water_density)
+    t_stbd, q_stbd = thrust_torque(n_stbd, va_stbd, pitch_ratio_stbd, propeller, hull.water_density)
+    u_dot, v_dot, r_dot, x_dot, y_dot, psi_dot = rhs_at(
+        u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder)
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
 
 import numpy as np
-from numpy.typing import ArrayLike
+import numpy.typing as npt
 
 from client_plant.hull import HullParams, hull_forces, propeller_wake_fraction
-from client_plant.rudder import RudderParams, rudder_forces, rudder_inflow
+from client_plant.rudder import PORT, STARBOARD, RudderParams, rudder_forces, rudder_inflow
+from runtime.jit import kernel
 
 __all__ = [
-    "ShipForces",
-    "mass_matrix",
-    "coriolis_matrix",
-    "propeller_offsets",
     "advance_speeds",
-    "propeller_forces",
-    "ship_forces",
+    "coriolis_force",
+    "coriolis_matrix",
     "kinematics",
+    "mass_matrix",
+    "propeller_forces",
     "rhs",
+    "rhs_at",
+    "rudders_force",
+    "ship_forces",
 ]
 
-_SIDE_SIGN = np.array([-1.0, 1.0])  # port, starboard
+Rates = tuple[float, float, float, float, float, float]  # (u', v', r', x', y', psi')
+Vector3 = tuple[float, float, float]  # (X, Y, N) (N, N, N m), or (x', y', psi')
 
 
-class ShipForces(NamedTuple):
-    """Generalized forces (X, Y, N) (N, N, N m) on the ship, each of shape (B, 3)."""
-
-    hull: np.ndarray  # tau_H
-    propellers: np.ndarray  # tau_P
-    rudders: np.ndarray  # tau_R
-
-
-def _mass_terms(p: HullParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """m11, m22, m23, m33 of M = M_RB + M_A, each (B,)."""
-    m11 = p.mass - p.x_udot
-    m22 = p.mass - p.y_vdot
-    m23 = p.mass * p.x_g - p.y_rdot
-    m33 = p.inertia_z - p.n_rdot
-    return m11, m22, m23, m33
-
-
-def mass_matrix(params: HullParams) -> np.ndarray:
-    """M = M_RB + M_A (kg, kg m, kg m2), shape (B, 3, 3), symmetric and positive definite."""
-    m11, m22, m23, m33 = _mass_terms(params)
-    zero = np.zeros_like(m11)
-    return np.stack(
-        [np.stack([m11, zero, zero], -1), np.stack([zero, m22, m23], -1), np.stack([zero, m23, m33], -1)], -2
+@kernel
+def _mass_terms(hull: HullParams) -> tuple[float, float, float, float]:
+    """m11, m22, m23, m33 of M = M_RB + M_A (kg, kg, kg m, kg m2)."""
+    return (
+        hull.mass - hull.x_udot,
+        hull.mass - hull.y_vdot,
+        hull.mass * hull.x_g - hull.y_rdot,
+        hull.inertia_z - hull.n_rdot,
     )
 
 
-def coriolis_matrix(nu: ArrayLike, params: HullParams) -> np.ndarray:
-    """C(nu) = C_RB + C_A (kg/s, kg m/s, kg m2/s), shape (B, 3, 3), skew-symmetric."""
-    nu = np.asarray(nu, dtype=float)
-    u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
-    m11, m22, m23, _ = _mass_terms(params)
-    c13 = -m22 * v - m23 * r
-    c23 = m11 * u
-    zero = np.zeros_like(u)
-    rows = [np.stack([zero, zero, c13], -1), np.stack([zero, zero, c23], -1), np.stack([-c13, -c23, zero], -1)]
-    return np.stack(rows, -2)
+def mass_matrix(hull: HullParams) -> npt.NDArray[np.float64]:
+    """M = M_RB + M_A (kg, kg m, kg m2), shape (3, 3), symmetric and positive definite."""
+    m11, m22, m23, m33 = _mass_terms(hull)
+    return np.array([[m11, 0.0, 0.0], [0.0, m22, m23], [0.0, m23, m33]])
 
 
-def propeller_offsets(params: HullParams) -> np.ndarray:
-    """Lateral positions y_i of the propellers (m), shape (B, 2): (-y_P, +y_P)."""
-    return params.propeller_y[..., None] * _SIDE_SIGN
+@kernel
+def _coriolis_terms(u: float, v: float, r: float, hull: HullParams) -> tuple[float, float]:
+    """The entries c13 = -m22 v - m23 r (kg/s) and c23 = m11 u (kg/s) of C(nu); c31 = -c13, c32 = -c23."""
+    m11, m22, m23, _ = _mass_terms(hull)
+    return -m22 * v - m23 * r, m11 * u
 
 
-def advance_speeds(nu: ArrayLike, params: HullParams) -> np.ndarray:
-    """Advance speed Va at each propeller (m/s), shape (B, 2), from the local hull velocity.
+def coriolis_matrix(u: float, v: float, r: float, hull: HullParams) -> npt.NDArray[np.float64]:
+    """C(nu) = C_RB + C_A (kg/s, kg m/s, kg m2/s) at nu = (u, v, r), shape (3, 3), skew-symmetric."""
+    c13, c23 = _coriolis_terms(u, v, r, hull)
+    return np.array([[0.0, 0.0, c13], [0.0, 0.0, c23], [-c13, -c23, 0.0]])
 
-    ``u_i = u - r y_i`` (the inner propeller of a turn sees the lower speed);
-    ``Va_i = u_i (1 - w_P)`` while the local flow comes from ahead, ``Va_i = u_i`` when it
-    comes from astern (the propeller is then upstream of the hull, w = 0; *ours*), with the
-    drift/yaw-corrected w_P of :func:`client_plant.hull.propeller_wake_fraction`.
+
+@kernel
+def coriolis_force(u: float, v: float, r: float, hull: HullParams) -> Vector3:
+    """C(nu) nu (N, N, N m) at nu = (u, v, r): ``(c13 r, c23 r, -c13 u - c23 v)``, no work done."""
+    c13, c23 = _coriolis_terms(u, v, r, hull)
+    return c13 * r, c23 * r, -c13 * u - c23 * v
+
+
+@kernel
+def advance_speeds(u: float, v: float, r: float, hull: HullParams) -> tuple[float, float]:
+    """Advance speeds (Va_port, Va_stbd) (m/s) at the propellers, from the local hull velocity at nu = (u, v, r).
+
+    ``u_i = u - r y_i``, y_i = -y_P port, +y_P starboard (the inner propeller of a turn sees
+    the lower speed); ``Va_i = u_i (1 - w_P)`` while the local flow comes from ahead,
+    ``Va_i = u_i`` when it comes from astern (the propeller is then upstream of the hull,
+    w = 0; *ours*), with the drift/yaw-corrected w_P of
+    :func:`client_plant.hull.propeller_wake_fraction`.
     """
-    nu = np.asarray(nu, dtype=float)
-    local = nu[..., 0:1] - nu[..., 2:3] * propeller_offsets(params)
-    wake = propeller_wake_fraction(nu, params)[..., None]
-    return np.where(local > 0.0, local * (1.0 - wake), local)
+    wake = propeller_wake_fraction(u, v, r, hull)
+    port = u + r * hull.propeller_y
+    stbd = u - r * hull.propeller_y
+    va_port = port * (1.0 - wake) if port > 0.0 else port
+    va_stbd = stbd * (1.0 - wake) if stbd > 0.0 else stbd
+    return va_port, va_stbd
 
 
-def propeller_forces(thrust: ArrayLike, params: HullParams) -> np.ndarray:
-    """tau_P (N, N, N m), shape (B, 3): ``X_P = (1 - t) sum T_i``, ``N_P = -(1 - t) sum y_i T_i``."""
-    effective = (1.0 - params.thrust_deduction[..., None]) * np.asarray(thrust, dtype=float)
-    x = effective.sum(axis=-1)
-    n = -(propeller_offsets(params) * effective).sum(axis=-1)
-    return np.stack([x, np.zeros_like(x), n], axis=-1)
+@kernel
+def propeller_forces(t_port: float, t_stbd: float, hull: HullParams) -> Vector3:
+    """tau_P (N, N, N m) of the thrusts T (N, positive ahead): ``X_P = (1 - t) sum T_i``, ``N_P = -(1 - t) sum y_i T_i``."""
+    share = 1.0 - hull.thrust_deduction
+    e_port = share * t_port
+    e_stbd = share * t_stbd
+    return e_port + e_stbd, 0.0, hull.propeller_y * (e_port - e_stbd)
 
 
-def ship_forces(
-    nu: ArrayLike, thrust: ArrayLike, rudder_angle: ArrayLike, hull: HullParams, rudder: RudderParams
-) -> ShipForces:
-    """tau_H, tau_P and tau_R at the state nu with the given thrusts and rudder angles.
-
-    Args:
-        nu: (u, v, r) (m/s, m/s, rad/s), shape (B, 3).
-        thrust: propeller thrust T (N) per side, shape (B, 2), positive ahead.
-        rudder_angle: delta (rad) per side, shape (B, 2), positive to starboard.
-        hull: the hull (its water density serves the rudders too).
-        rudder: the rudders.
-
-    Returns:
-        The three force vectors, each (B, 3).
-    """
-    nu = np.asarray(nu, dtype=float)
-    thrust = np.asarray(thrust, dtype=float)
-    rho = hull.water_density[..., None]
-    va = advance_speeds(nu, hull)
-    diameter = hull.propeller_diameter[..., None]
-    inflow = rudder_inflow(va, thrust, nu[..., 1:2], nu[..., 2:3], rudder, rho, diameter)
-    each = rudder_forces(rudder_angle, inflow, rudder, rho)
-    tau_r = np.stack([each.x.sum(axis=-1), each.y.sum(axis=-1), each.n.sum(axis=-1)], axis=-1)
-    return ShipForces(hull_forces(nu, hull), propeller_forces(thrust, hull), tau_r)
-
-
-def kinematics(nu: ArrayLike, eta: ArrayLike) -> np.ndarray:
-    """eta_dot = R(psi) nu (m/s, m/s, rad/s), shape (B, 3)."""
-    nu = np.asarray(nu, dtype=float)
-    psi = np.asarray(eta, dtype=float)[..., 2]
-    u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
-    c, s = np.cos(psi), np.sin(psi)
-    return np.stack([u * c - v * s, u * s + v * c, r], axis=-1)
-
-
-def rhs(
-    nu: ArrayLike,
-    eta: ArrayLike,
-    thrust: ArrayLike,
-    rudder_angle: ArrayLike,
+@kernel
+def rudders_force(
+    v: float,
+    r: float,
+    va_port: float,
+    va_stbd: float,
+    t_port: float,
+    t_stbd: float,
+    delta_port: float,
+    delta_stbd: float,
     hull: HullParams,
     rudder: RudderParams,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Right-hand side of the 3-DOF motion: ``nu_dot = M^-1 (tau_H + tau_P + tau_R - C(nu) nu)``.
-
-    The advance speeds that feed the rudders are computed here from nu
-    (:func:`advance_speeds`); the caller computes the same Va for the propeller model.
+) -> Vector3:
+    """tau_R (N, N, N m), the sum of both rudders, each fed by the race of the propeller ahead of it.
 
     Args:
-        nu: (u, v, r) (m/s, m/s, rad/s), shape (B, 3).
-        eta: (x, y, psi) (m, m, rad), shape (B, 3).
-        thrust: propeller thrust T (N) per side, shape (B, 2), positive ahead.
-        rudder_angle: delta (rad) per side, shape (B, 2), positive to starboard.
+        v: sway velocity (m/s).
+        r: yaw rate (rad/s).
+        va_port: advance speed of the port propeller (m/s).
+        va_stbd: advance speed of the starboard propeller (m/s).
+        t_port: thrust of the port propeller (N), positive ahead.
+        t_stbd: thrust of the starboard propeller (N).
+        delta_port: port rudder angle (rad), positive to starboard.
+        delta_stbd: starboard rudder angle (rad).
+        hull: the hull (its water density and propeller diameter serve the rudders).
+        rudder: the rudders.
+    """
+    rho = hull.water_density
+    d = hull.propeller_diameter
+    u_r, v_r = rudder_inflow(va_port, t_port, v, r, rudder, rho, d)
+    port = rudder_forces(delta_port, u_r, v_r, PORT, rudder, rho)
+    u_r, v_r = rudder_inflow(va_stbd, t_stbd, v, r, rudder, rho, d)
+    stbd = rudder_forces(delta_stbd, u_r, v_r, STARBOARD, rudder, rho)
+    return port.x + stbd.x, port.y + stbd.y, port.n + stbd.n
+
+
+@kernel
+def ship_forces(
+    u: float,
+    v: float,
+    r: float,
+    va_port: float,
+    va_stbd: float,
+    t_port: float,
+    t_stbd: float,
+    delta_port: float,
+    delta_stbd: float,
+    hull: HullParams,
+    rudder: RudderParams,
+) -> Vector3:
+    """tau = tau_H + tau_P + tau_R (N, N, N m) at nu = (u, v, r), with the advance speeds given.
+
+    Args as :func:`rhs_at`; va_port, va_stbd are :func:`advance_speeds` of the same nu.
+    """
+    x_h, y_h, n_h = hull_forces(u, v, r, hull)
+    x_p, y_p, n_p = propeller_forces(t_port, t_stbd, hull)
+    x_r, y_r, n_r = rudders_force(v, r, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder)
+    return x_h + x_p + x_r, y_h + y_p + y_r, n_h + n_p + n_r
+
+
+@kernel
+def kinematics(u: float, v: float, r: float, psi: float) -> Vector3:
+    """eta_dot = R(psi) nu (m/s, m/s, rad/s): ``(u cos psi - v sin psi, u sin psi + v cos psi, r)``."""
+    c, s = math.cos(psi), math.sin(psi)
+    return u * c - v * s, u * s + v * c, r
+
+
+@kernel
+def rhs(
+    u: float,
+    v: float,
+    r: float,
+    psi: float,
+    t_port: float,
+    t_stbd: float,
+    delta_port: float,
+    delta_stbd: float,
+    hull: HullParams,
+    rudder: RudderParams,
+) -> Rates:
+    """Right-hand side of the 3-DOF motion: ``nu_dot = M^-1 (tau_H + tau_P + tau_R - C(nu) nu)``, ``eta_dot = R(psi) nu``.
+
+    The advance speeds that feed the rudders are computed here from nu
+    (:func:`advance_speeds`); a caller that has them already (for the propeller model) calls
+    :func:`rhs_at`.
+
+    Args:
+        u: surge velocity (m/s).
+        v: sway velocity (m/s).
+        r: yaw rate (rad/s), positive turning to starboard.
+        psi: heading (rad).
+        t_port: thrust of the port propeller (N), positive ahead.
+        t_stbd: thrust of the starboard propeller (N).
+        delta_port: port rudder angle (rad), positive to starboard.
+        delta_stbd: starboard rudder angle (rad).
         hull: the hull.
         rudder: the rudders.
 
     Returns:
-        (nu_dot, eta_dot), each (B, 3): (m/s2, m/s2, rad/s2) and (m/s, m/s, rad/s).
+        (u', v', r') (m/s2, m/s2, rad/s2) and (x', y', psi') (m/s, m/s, rad/s).
     """
-    nu = np.asarray(nu, dtype=float)
-    forces = ship_forces(nu, thrust, rudder_angle, hull, rudder)
-    u, v, r = nu[..., 0], nu[..., 1], nu[..., 2]
+    va_port, va_stbd = advance_speeds(u, v, r, hull)
+    return rhs_at(u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder)
+
+
+@kernel
+def rhs_at(
+    u: float,
+    v: float,
+    r: float,
+    psi: float,
+    va_port: float,
+    va_stbd: float,
+    t_port: float,
+    t_stbd: float,
+    delta_port: float,
+    delta_stbd: float,
+    hull: HullParams,
+    rudder: RudderParams,
+) -> Rates:
+    """:func:`rhs` with the advance speeds (m/s) given: :func:`advance_speeds` of the same nu, which the step has already.
+
+    M is solved in closed form: surge alone, sway and yaw coupled by m23
+    (``det = m22 m33 - m23^2``).
+    """
+    tau_x, tau_y, tau_n = ship_forces(u, v, r, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder)
+    c_x, c_y, c_n = coriolis_force(u, v, r, hull)
+    f_x, f_y, f_n = tau_x - c_x, tau_y - c_y, tau_n - c_n
     m11, m22, m23, m33 = _mass_terms(hull)
-    coriolis = np.stack([-m22 * v * r - m23 * r**2, m11 * u * r, (m22 - m11) * u * v + m23 * u * r], axis=-1)
-    f = forces.hull + forces.propellers + forces.rudders - coriolis
-    det = m22 * m33 - m23**2
-    v_dot = (m33 * f[..., 1] - m23 * f[..., 2]) / det
-    r_dot = (m22 * f[..., 2] - m23 * f[..., 1]) / det
-    nu_dot = np.stack([f[..., 0] / m11, v_dot, r_dot], axis=-1)
-    return nu_dot, kinematics(nu, eta)
+    det = m22 * m33 - m23 * m23
+    v_dot = (m33 * f_y - m23 * f_n) / det
+    r_dot = (m22 * f_n - m23 * f_y) / det
+    x_dot, y_dot, psi_dot = kinematics(u, v, r, psi)
+    return f_x / m11, v_dot, r_dot, x_dot, y_dot, psi_dot

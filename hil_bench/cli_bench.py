@@ -41,6 +41,7 @@ def _controller(args: argparse.Namespace) -> int:
 
 
 def _plant(args: argparse.Namespace) -> int:
+    import_models_as(args.model)  # before hil_bench.bench imports the plant's models
     from hil_bench.bench import plant_main
 
     return plant_main(
@@ -303,7 +304,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     _add_watchdog(p, "command", "commands", 0.5, 3.0)
     _add_rt_priority(p)
     _add_spin(p, 0.0)
-    _add_model(p, "compiled", "plant model stepped: the compiled kernel (default, ~10 us a step) or the numpy reference (~0.6 ms)")
+    _add_model(
+        p, "compiled",
+        "the plant's code: compiled (default, some 10 us a step) or the same source run uncompiled by Python "
+        "(the readable reference, too slow for the real time)",
+    )
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")

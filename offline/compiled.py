@@ -25,7 +25,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from client_plant import kernel as plant_kernel
+from client_plant import plant as P
 from offline.coupling import BridgeProgram, CoupledSystem, Recorder, RunTiming, StopCriterion, TimeSeries
 from runtime.jit import kernel, parallel_kernel, prange
 from runtime.kernel_cache import refresh_kernel_caches
@@ -42,7 +42,7 @@ CHUNK_CYCLES = 100
 """Controller cycles each ship runs on its own between two returns to Python (progress, load balance)."""
 
 
-KERNEL_MODULES = (*plant_kernel.KERNEL_MODULES, *ctrl.KERNEL_MODULES, "offline.compiled")
+KERNEL_MODULES = (*P.KERNEL_MODULES, *ctrl.KERNEL_MODULES, "offline.compiled")
 """The modules of the offline run's numba-cached code: both sides' kernels and this driver."""
 
 refresh_kernel_caches(KERNEL_MODULES)  # before any kernel is loaded from numba's cache: the first call loads it
@@ -52,35 +52,28 @@ _ENGINE_SIGNAL, _PITCH_COMMAND, _LEVER_SPEED_RAMPED, _LEVER_PITCH_RAMPED, _LOGIC
     for name in ("engine_signal", "pitch_command", "lever_speed_ramped", "lever_pitch_ramped", "logic")
 )
 _LOGIC_STANDARD = float(LOGIC_STANDARD)  # as the output row holds it
-_U = plant_kernel.O_NU  # surge speed u (m/s) in a plant output row
+_U = P.output_offset("nu")  # surge speed u (m/s) in a plant output row
 _END_REACHED, _END_TIMED_OUT = 1, 2  # offline.manoeuvres' end reasons
 
 
 @kernel
 def _ship_cycle(
     b: int, dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
+    xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
 ) -> None:
     """One controller cycle of ship ``b``: sample, command, m plant steps (m = plant_out.shape[0])."""
-    plant_kernel.plant_measure(xp[b], pp[b], meas[b])
-    xc[b] = ship_step_row(dt_c, xc[b], lever[b], mode[b], meas[b], pc[b], ctrl_out[b])
-    c = ctrl_out[b]
-    for j in range(plant_out.shape[0]):
-        plant_kernel.plant_step(
-            dt, xp[b], c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1], c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1],
-            rudder[b], pp[b], plant_out[j, b],
-        )
+    _ship_cycle_rows(b, dt_c, dt, lever[b], mode[b], rudder[b], xp, xc, pp, pc, meas, ctrl_out, plant_out[:, b])
 
 
 @kernel
 def _cycle_serial(
     dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
+    xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
 ) -> None:
     """One controller cycle of every ship still running, on this thread."""
-    for b in range(xp.shape[0]):
+    for b in range(len(xp)):
         if running[b]:
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
@@ -88,11 +81,11 @@ def _cycle_serial(
 @parallel_kernel
 def _cycle_parallel(
     dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
+    xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
 ) -> None:
     """One controller cycle of every ship still running, the ships shared among numba's threads."""
-    for j in prange(xp.shape[0]):
+    for j in prange(len(xp)):
         b = np.int64(j)  # prange counts in uint64; the ship lists take an int64 index
         if running[b]:
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
@@ -140,7 +133,7 @@ def _manoeuvre_ended(b: int, k: int, t: float, lever: float, u: float, ctrl_row:
 def _ship_run(
     b: int, k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
+    xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
     reason: np.ndarray, last_cycle: np.ndarray,
@@ -177,25 +170,29 @@ def _ship_run(
 @kernel
 def _ship_cycle_rows(
     b: int, dt_c: float, dt: float, lever: float, mode: float, rudder: float,
-    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
+    xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
 ) -> None:
     """One controller cycle of ship ``b`` with its orders given, its m plant output rows in ``plant_out`` (m, OUT_SIZE)."""
-    loads = plant_kernel.plant_measure_loads(xp[b], pp[b], meas[b])
+    state, params = xp[b], pp[b]
+    loads = P.measure_row(state, params, meas[b])
     xc[b] = ship_step_row(dt_c, xc[b], lever, mode, meas[b], pc[b], ctrl_out[b])
     c = ctrl_out[b]
-    s_port, s_stbd, u_port, u_stbd = c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1], c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]
+    inputs = P.PlantInputs((c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1]), (c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]), rudder)
     # The first step starts from the sampled state: its propeller loads are the sample's.
-    plant_kernel.plant_step_loaded(dt, xp[b], s_port, s_stbd, u_port, u_stbd, rudder, pp[b], plant_out[0], loads)
+    state, out = P.plant_step_loaded(dt, state, inputs, params, loads)
+    P.write_outputs(out, plant_out[0])
     for j in range(1, plant_out.shape[0]):
-        plant_kernel.plant_step(dt, xp[b], s_port, s_stbd, u_port, u_stbd, rudder, pp[b], plant_out[j])
+        state, out = P.plant_step(dt, state, inputs, params)
+        P.write_outputs(out, plant_out[j])
+    xp[b] = state
 
 
 @parallel_kernel
 def _run_ships(
     k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
+    xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
     reason: np.ndarray, last_cycle: np.ndarray, order: np.ndarray,
@@ -212,7 +209,7 @@ def _run_ships(
 def _run_ships_serial(
     k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: np.ndarray, xc: Any, pp: np.ndarray, pc: Any,
+    xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
     reason: np.ndarray, last_cycle: np.ndarray, order: np.ndarray,
@@ -259,27 +256,28 @@ class KernelEnd(Protocol):
 class _Buffers:
     """Everything one cycle reads and writes, allocated once."""
 
-    xp: np.ndarray  # plant state rows (B, plant_kernel.STATE_SIZE)
+    xp: Any  # plant states, one PlantState per ship, stepped in place (the plant's own list)
     xc: Any  # controller states, one ShipState per ship, stepped in place (the controller's own list)
-    pp: np.ndarray  # plant parameter records (B,)
+    pp: Any  # plant parameters, one PlantParams per ship
     pc: Any  # controller parameters, one ShaftlineParams per ship
     meas: np.ndarray  # sampled measurements (B, MEAS_SIZE)
     ctrl_out: np.ndarray  # controller outputs of the cycle (B, OUT_SIZE)
-    plant_out: np.ndarray  # plant outputs at the start of each plant step (m, B, plant_kernel.OUT_SIZE)
+    plant_out: np.ndarray  # plant outputs at the start of each plant step (m, B, P.OUT_SIZE)
 
     @classmethod
     def of(cls, system: CoupledSystem) -> _Buffers:
         """Pack the system's parameters and current states."""
         states, params = _ship_controller(system).kernel_data
-        batch = system.params.batch
+        plant_states, plant_params = system.plant.kernel_data
+        batch = system.plant.batch
         return cls(
-            xp=plant_kernel.pack_state(system.state),
+            xp=plant_states,
             xc=states,
-            pp=plant_kernel.pack_params(system.params),
+            pp=plant_params,
             pc=params,
-            meas=np.zeros((batch, plant_kernel.MEAS_SIZE)),
+            meas=np.zeros((batch, P.MEAS_SIZE)),
             ctrl_out=np.zeros((batch, OUT_SIZE)),
-            plant_out=np.zeros((system.substeps, batch, plant_kernel.OUT_SIZE)),
+            plant_out=np.zeros((system.substeps, batch, P.OUT_SIZE)),
         )
 
 
@@ -312,8 +310,7 @@ def _sample(time_s: float, lever: np.ndarray, mode: np.ndarray, plant: np.ndarra
 
 
 def _write_back(system: CoupledSystem, buf: _Buffers, plant_steps: int) -> None:
-    """Leave the system where the compiled run stopped, for the reference step to go on from (the controller stepped its own states)."""
-    system._state = plant_kernel.unpack_state(buf.xp)
+    """Leave the system where the compiled run stopped (the plant and the controller stepped their own states in place)."""
     system._steps += plant_steps
 
 
@@ -363,7 +360,7 @@ def _run_by_cycles(
     buf = _Buffers.of(system)
     step_all = _cycle_parallel if batch >= PARALLEL_FROM_BATCH else _cycle_serial
     done = np.zeros(batch, dtype=bool)
-    plant_sample = _Sampled(buf.plant_out[0], plant_kernel.output_field)
+    plant_sample = _Sampled(buf.plant_out[0], P.output_field)
     ctrl_sample = _Sampled(buf.ctrl_out, output_field)
     end_index = np.zeros(batch, dtype=np.int64)
     rec = Recorder()
@@ -396,7 +393,7 @@ def _run_by_cycles(
         time_s=data["time"],
         lever_pct=data["lever"],
         mode=data["mode"],
-        plant=plant_kernel.unpack_outputs(data["plant"], copy=False),  # views of the record, made for them
+        plant=P.outputs_of(data["plant"], copy=False),  # views of the record, made for them
         controller=outputs_of(data["controller"], copy=False),
         end_index=np.where(done, end_index, rec.samples - 1),
         stopped=done,
@@ -447,9 +444,9 @@ def _run_by_ships(
     base = -(-tm.start // tm.every) * tm.every  # the first sampled plant step
     samples = max((int(cycle_steps[-1]) - base) // tm.every + 1, 0)
     # Ship by ship: each ship writes, and its KPIs later read, a contiguous block of its own.
-    rec_plant = np.empty((batch, samples, plant_kernel.OUT_SIZE))
+    rec_plant = np.empty((batch, samples, P.OUT_SIZE))
     rec_ctrl = np.empty((batch, samples, OUT_SIZE))
-    scratch = np.zeros((batch, tm.m, plant_kernel.OUT_SIZE))
+    scratch = np.zeros((batch, tm.m, P.OUT_SIZE))
     es = _EndState.of(end, batch)
     last_cycle = np.full(batch, -1, dtype=np.int64)
     chunk = min(CHUNK_CYCLES, tm.report_every) if progress is not None else CHUNK_CYCLES
@@ -494,7 +491,7 @@ def _ship_series(
         time_s=steps * tm.dt,
         lever_pct=program.lever_pct[:, at].T.copy(),
         mode=np.broadcast_to(program.mode, (n, program.mode.shape[0])).copy(),
-        plant=plant_kernel.unpack_outputs(plant, copy=False),  # views of the record, made for them
+        plant=P.outputs_of(plant, copy=False),  # views of the record, made for them
         controller=outputs_of(ctrl, copy=False),
         end_index=np.where(stopped, own_last, n - 1),
         stopped=stopped,

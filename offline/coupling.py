@@ -29,10 +29,6 @@ import numpy as np
 import numpy.typing as npt
 
 from client_plant import plant as P
-from client_plant import prime_mover as pm
-from client_plant import ship_motion
-from client_plant.propeller import thrust_torque
-from client_plant.shaftline import shaft_torques
 from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements
 
 __all__ = [
@@ -97,22 +93,15 @@ def steps_per_interval(interval_s: float, step_s: float, what: str = "interval")
     return int(m)
 
 
-def measure(state: P.PlantState, params: P.PlantParams) -> ShaftMeasurements:
-    """What the automation reads at the instant of ``state``: n, pitch, QE, QS, engine speed, (B, 2).
+def measure(plant: P.Plant) -> ShaftMeasurements:
+    """What the automation reads from the plant now: n, pitch, QE, QS, engine speed, (B, 2).
 
-    The same numbers ``client_plant.plant.step`` reports as the outputs at the start of a step
-    (they do not depend on that step's commands); computed here from the plant's own model
-    functions so that the controller can sample the plant before choosing the commands it
-    holds over the cycle. A test pins the two to the bit.
+    The same numbers ``client_plant.plant.plant_step`` reports as the outputs at the start of a
+    step (``client_plant.plant.measure_row``), so that the controller can sample the plant
+    before choosing the commands it holds over the cycle.
     """
-    va = ship_motion.advance_speeds(state.nu, params.hull)
-    _, q_prop = thrust_torque(state.n, va, state.pitch_ratio, params.propeller, params.rho)
-    n_engine = params.shaftline.gear_ratio * state.n
-    qe = pm.brake_torque(state.engine, n_engine, params.prime_mover)
-    qs = shaft_torques(qe, q_prop, state.n, params.inertia, params.shaftline).shaft
-    return ShaftMeasurements(
-        shaft_speed=state.n, pitch=state.pitch_ratio, engine_torque=qe, shaft_torque=qs, engine_speed=n_engine
-    )
+    rows = plant.measure()
+    return ShaftMeasurements(*(rows[:, 2 * j : 2 * j + 2] for j in range(5)))
 
 
 @dataclass(frozen=True)
@@ -187,26 +176,25 @@ class CoupledSystem:
     """The controller and the plant of B ships, advanced one controller cycle at a time.
 
     ``cycle`` samples the plant (``measure``), steps the controller once with the bridge
-    orders, then steps the plant m = T / dt times with the commands held. The plant state is
-    immutable and replaced at each step; the controller keeps its own block states.
+    orders, then steps the plant m = T / dt times with the commands held. Both keep their own
+    states (the plant's ship list, the controller's).
     """
 
-    def __init__(self, controller: Controller, params: P.PlantParams, state: P.PlantState) -> None:
-        """Couple ``controller`` (cycle T) with a plant of ``params`` (step dt) starting from ``state``.
+    def __init__(self, controller: Controller, plant: P.Plant) -> None:
+        """Couple ``controller`` (cycle T) with ``plant`` (step dt) in the plant's present state.
 
         Raises:
             CouplingError: T is not an integer multiple of dt.
         """
         self.controller = controller
-        self.params = params
-        self.substeps = steps_per_interval(controller.cycle_time, params.step, "controller cycle time")
-        self._state = state
+        self.plant = plant
+        self.substeps = steps_per_interval(controller.cycle_time, plant.step_size, "controller cycle time")
         self._steps = 0
 
     @property
-    def state(self) -> P.PlantState:
-        """The plant state now."""
-        return self._state
+    def states(self) -> tuple[P.PlantState, ...]:
+        """Each ship's plant state now."""
+        return self.plant.states
 
     @property
     def plant_steps(self) -> int:
@@ -216,7 +204,7 @@ class CoupledSystem:
     @property
     def time(self) -> float:
         """Simulated time since the start (s), counted in plant steps so it does not drift."""
-        return self._steps * self.params.step
+        return self._steps * self.plant.step_size
 
     def cycle(
         self, lever_pct: npt.ArrayLike, mode: npt.ArrayLike, rudder_rad: npt.ArrayLike
@@ -232,18 +220,11 @@ class CoupledSystem:
             The controller's outputs of this cycle and the plant's outputs at the start of each
             of its m steps (the first one is the sample the controller read).
         """
-        meas = measure(self._state, self.params)
-        ctrl = self.controller.step(self.controller.cycle_time, lever_pct, mode, meas)
+        ctrl = self.controller.step(self.controller.cycle_time, lever_pct, mode, measure(self.plant))
         commands = _held(ctrl, rudder_rad)
-        outs = []
-        state = self._state
-        for _ in range(self.substeps):
-            state, out = P.step(self.params.step, state, commands, self.params)
-            outs.append(out)
-        self._state = state
+        outs = tuple(self.plant.step(commands) for _ in range(self.substeps))
         self._steps += self.substeps
-        return ctrl, tuple(outs)
-
+        return ctrl, outs
 
     def replay(
         self, schedule: CycleSchedule, steps: int, commands: P.PlantInputs, mode: npt.ArrayLike = 0.0
@@ -254,23 +235,22 @@ class CoupledSystem:
         command). The same functions in the same order as ``cycle``: on the regular schedule
         the two give the same numbers. The plant state and the step count advance.
         """
-        controller, params = self.controller, self.params
+        controller, plant = self.controller, self.plant
         pending: list[tuple[int, P.PlantInputs]] = []
         outs: list[P.PlantOutputs] = []
-        k, state = 0, self._state
+        k = 0
         for j in range(self._steps, self._steps + steps):
             while k < len(schedule.sample_step) and schedule.sample_step[k] <= j:
                 if schedule.sample_step[k] < j:
                     raise CouplingError(f"cycle {k} samples step {schedule.sample_step[k]}, before the replay's step {j}")
-                lever = np.full(params.batch, schedule.lever_pct[k])
-                ctrl = controller.step(controller.cycle_time, lever, mode, measure(state, params))
+                lever = np.full(plant.batch, schedule.lever_pct[k])
+                ctrl = controller.step(controller.cycle_time, lever, mode, measure(plant))
                 pending.append((int(schedule.apply_step[k]), _held(ctrl, commands.rudder_order)))
                 k += 1
             while pending and pending[0][0] <= j:
                 commands = pending.pop(0)[1]
-            state, out = P.step(params.step, state, commands, params)
-            outs.append(out)
-        self._state, self._steps = state, self._steps + steps
+            outs.append(plant.step(commands))
+        self._steps += steps
         return outs
 
 
@@ -397,7 +377,7 @@ class RunTiming:
         Raises:
             CouplingError: the sample interval is not a multiple of the plant step.
         """
-        dt, m = system.params.step, system.substeps
+        dt, m = system.plant.step_size, system.substeps
         return cls(
             dt=dt,
             dt_c=system.controller.cycle_time,

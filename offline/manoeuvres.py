@@ -28,6 +28,7 @@ End of a run (ours, written down here and in ``EndCriteria``):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -257,12 +258,15 @@ class References:
 
 
 def _references(
-    plants: Sequence[PlantConfig], automations: Sequence[AutomationConfig], params: P.PlantParams, ctrl: ShaftlineParams
+    plants: Sequence[PlantConfig], automations: Sequence[AutomationConfig], params: Sequence[P.PlantParams],
+    ctrl: Sequence[ShaftlineParams],
 ) -> References:
     """The maxima of every variant."""
     n_max, phi_max = steady_point(ctrl, np.full(len(plants), 100.0), np.zeros(len(plants)))
     return References(
-        full_ahead_speed=P.straight_running_balance(n_max, phi_max, params),
+        full_ahead_speed=np.array(
+            [P.straight_running_balance((n[0], n[0]), (phi[0], phi[0]), p) for n, phi, p in zip(n_max, phi_max, params)]
+        ),
         full_ahead_shaft_speed=n_max[:, 0],
         design_pitch=phi_max[:, 0],
         engine_torque_limit=np.array([a.limits.engine_torque_limit_nm for a in automations]),
@@ -285,15 +289,15 @@ def prepare(
     """
     if not len(plants) == len(automations) == len(manoeuvres) > 0:
         raise ValueError("one plant, one automation and one manoeuvre per variant are needed")
-    params = P.PlantParams.from_configs(plants)
+    params = [P.plant_params(c) for c in plants]
     controller = ShipController.from_configs(automations)
     start = np.array([m.from_lever_pct for m in manoeuvres])
     mode = np.array([m.mode for m in manoeuvres])
     n0, phi0 = steady_point(controller.params, start, mode)
-    state = P.initial_state(params, n0, phi0)
-    signal = pm.signal_for_speed(params.shaftline.gear_ratio * state.n, params.prime_mover)
+    states = [P.initial_state(p, float(n[0]), float(phi[0]), math.nan) for p, n, phi in zip(params, n0, phi0)]
+    signal = np.array([[pm.signal_for_speed(p.shaftline.gear_ratio * s.n[0], p.prime_mover)] * 2 for p, s in zip(params, states)])
     controller.reset(start, mode, signal)
-    system = CoupledSystem(controller, params, state)
+    system = CoupledSystem(controller, P.Plant(params, states))
     program = BridgeProgram.lever_step([m.to_lever_pct for m in manoeuvres], mode)
     end = ManoeuvreEnd(manoeuvres, controller.cycle_time, criteria)
     return system, program, end, _references(plants, automations, params, controller.params)

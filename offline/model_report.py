@@ -62,7 +62,7 @@ def _b_series_check(ship: ShipFile, params: P.PlantParams, out: Path) -> np.ndar
 
 def _resistance(params: P.PlantParams, out: Path) -> np.ndarray:
     speed_kn = np.arange(-18.0, 32.01, 0.5)
-    r = np.array([resistance(np.array([v * KN]), params.hull)[0] for v in speed_kn])
+    r = np.array([resistance(v * KN, params.hull) for v in speed_kn])
     rows = np.column_stack([speed_kn, r / 1e3])
     _write_csv(out / "resistance.csv", ["speed_kn", "resistance_kN"], rows)
     return rows
@@ -87,7 +87,7 @@ def main(ship: Path | None, out: Path) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise UserError(f"cannot create output directory {out}: {err.strerror}") from None
-    params = P.PlantParams.from_configs([shipfile.plant])
+    params = P.plant_params(shipfile.plant)
     _, _, curves = _open_water(shipfile, params, out)
     _b_series_check(shipfile, params, out)
     prop = shipfile.plant.propeller

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from client_plant.plant import PlantParams
+from client_plant.plant import plant_params
 from runtime.errors import UserError
 from offline.coupling import CouplingError, steps_per_interval
 from offline.manoeuvres import Manoeuvre, ManoeuvreResult, manoeuvre, run_manoeuvres
@@ -356,7 +356,7 @@ def main(
     (out / "kpi.json").write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
     from offline.plots import manoeuvre_figures
 
-    prime_mover = PlantParams.from_configs([shipfile.plant]).prime_mover
+    prime_mover = plant_params(shipfile.plant).prime_mover
     manoeuvre_figures(result, out, automation, prime_mover)
     print(_summary(result, wall, out))
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,18 +47,23 @@ def steady_states(ship: ShipFile, mode: str = "cruising") -> SteadyState:
     table = getattr(ship.automation.combinator, mode)
     n_c = np.asarray(table.shaft_speed_rpm, dtype=float)[:, None] / 60.0
     phi_c = np.asarray(table.pitch_ratio, dtype=float)[:, None]
-    params = P.PlantParams.from_configs([ship.plant] * len(LEVER_STEPS))
-    state = P.initial_state(params, n_c, phi_c)
-    signal = pm.signal_for_speed(params.shaftline.gear_ratio * n_c, params.prime_mover) + np.zeros((len(n_c), 2))
+    params = P.plant_params(ship.plant)
+    plant = P.Plant(
+        [params] * len(LEVER_STEPS), [P.initial_state(params, float(n[0]), float(phi[0]), math.nan) for n, phi in zip(n_c, phi_c)]
+    )
+    gear = params.shaftline.gear_ratio
+    signal = np.array([pm.signal_for_speed(gear * float(n[0]), params.prime_mover) for n in n_c])[:, None] + np.zeros((len(n_c), 2))
     dt = params.step
     out = None
     for _ in range(int(_MAX_SETTLE_S / _CHUNK_S)):
-        before = state
+        before = plant.states
         for _ in range(int(round(_CHUNK_S / dt))):
-            valve = np.clip(_PITCH_SERVO_GAIN * (phi_c - state.pitch_ratio), -1.0, 1.0)
-            state, out = P.step(dt, state, P.PlantInputs(signal, valve, np.zeros(len(n_c))), params)
-        du = np.max(np.abs(state.nu[:, 0] - before.nu[:, 0]))
-        dn = np.max(np.abs(state.n - before.n))
+            pitch = plant.measure()[:, 2:4]
+            valve = np.clip(_PITCH_SERVO_GAIN * (phi_c - pitch), -1.0, 1.0)
+            out = plant.step(P.PlantInputs(signal, valve, np.zeros(len(n_c))))
+        after = plant.states
+        du = max(abs(a.nu[0] - b.nu[0]) for a, b in zip(after, before))
+        dn = max(abs(x - y) for a, b in zip(after, before) for x, y in zip(a.n, b.n))
         if du < _STEADY_DU and dn < _STEADY_DN:
             break
     assert out is not None

@@ -25,7 +25,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from client_plant import prime_mover as pm
-from client_plant.plant import PlantParams
+from client_plant.plant import plant_params
 from offline.manoeuvres import CRASH_STOP, IMO_STOPPING_LENGTHS, SLAM_START, ManoeuvreResult
 from offline.robustness import kpi_percentiles
 from offline.study import StudyRun, StudySpec
@@ -237,7 +237,7 @@ def _standard_vs_adaptive(run: StudyRun, path: Path) -> Path:
 
 def _load_diagram(run: StudyRun, path: Path) -> Path:
     """Power against speed with the envelope and the max power line (paper Fig. 16)."""
-    params = PlantParams.from_configs([run.ship.plant]).prime_mover
+    params = plant_params(run.ship.plant).prime_mover
     rated_n = float(params.rated_speed.ravel()[0])
     rated_p = float(params.rated_power.ravel()[0])
     fig, ax = plt.subplots(figsize=(9.0, 5.8))

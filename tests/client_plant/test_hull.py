@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 from pydantic import ValidationError
 
 from client_plant.hull import (
@@ -22,6 +22,7 @@ from client_plant.hull import (
     holtrop_range_violations,
     holtrop_resistance,
     hull_forces,
+    hull_params,
     propeller_wake_fraction,
     resistance,
     surge_added_mass,
@@ -45,9 +46,9 @@ def config(**overrides: object) -> HullConfig:
 
 
 @cache
-def params(batch: int = 1) -> HullParams:
-    """The reference hull repeated over a batch."""
-    return HullParams.from_configs([config()] * batch)
+def params() -> HullParams:
+    """The parameters of the reference hull."""
+    return hull_params(config())
 
 
 def test_holtrop_resistance_at_20_knots_matches_a_hand_calculation() -> None:
@@ -112,33 +113,30 @@ def test_transom_resistance_below_its_dry_speed_follows_holtrop() -> None:
 
 
 def test_resistance_is_zero_at_rest_positive_ahead_and_negative_astern() -> None:
-    p = params(5)
-    u = np.array([0.0, 0.5, 7.0, -0.5, -5.0])
-    r = resistance(u, p)
-    assert r[0] == 0.0
-    assert np.all(r[1:3] > 0.0) and np.all(r[3:] < 0.0)
+    p = params()
+    assert resistance(0.0, p) == 0.0
+    assert resistance(0.5, p) > 0.0 and resistance(7.0, p) > 0.0
+    assert resistance(-0.5, p) < 0.0 and resistance(-5.0, p) < 0.0
 
 
 def test_resistance_rises_monotonically_with_speed_ahead_and_astern() -> None:
-    u = np.linspace(0.0, 16.0, 1601)  # one hull broadcast over many speeds
-    ahead = resistance(u, params())
-    astern = resistance(-u, params())
+    speeds = np.linspace(0.0, 16.0, 1601)
+    ahead = np.array([resistance(u, params()) for u in speeds])
+    astern = np.array([resistance(-u, params()) for u in speeds])
     assert np.all(np.diff(ahead) > 0.0)
     assert np.all(np.diff(astern) < 0.0)
 
 
 def test_resistance_is_flat_through_rest() -> None:
     # C1 through u = 0: R(u)/u tends to 0 from both sides (R ~ k u|u|).
-    p = params(2)
     for eps in (1e-2, 1e-4):
-        slope = resistance(np.array([eps, -eps]), p) / eps
-        assert np.all(np.abs(slope) < 2e4 * eps)
+        for u in (eps, -eps):
+            assert abs(resistance(u, params()) / eps) < 2e4 * eps
 
 
 def test_astern_resistance_is_the_factor_times_ahead() -> None:
-    p = params(3)
-    u = np.array([1.0, 3.0, 6.0])
-    assert_allclose(resistance(-u, p), -1.5 * resistance(u, p), rtol=1e-12)
+    for u in (1.0, 3.0, 6.0):
+        assert_allclose(resistance(-u, params()), -1.5 * resistance(u, params()), rtol=1e-12)
 
 
 @settings(max_examples=60, deadline=None)
@@ -147,13 +145,18 @@ def test_tabulated_resistance_follows_the_full_holtrop_evaluation(speed: float) 
     # within 0.2 % or 100 N (0.01 % of the 27 kn resistance; below 1 kn R is under 3 kN and
     # k = R/u^2 varies fastest there, through C_F)
     full = float(holtrop_resistance(speed, config()).total)
-    assert_allclose(resistance(np.array([speed]), params())[0], full, rtol=2e-3, atol=100.0)
+    assert_allclose(resistance(speed, params()), full, rtol=2e-3, atol=100.0)
 
 
 def test_resistance_beyond_the_table_grows_as_the_square_of_speed() -> None:
-    p = params(2)
-    r = resistance(np.array([16.0, 20.0]), p)
-    assert_allclose(r[1] / r[0], (20.0 / 16.0) ** 2, rtol=1e-12)
+    ratio = resistance(20.0, params()) / resistance(16.0, params())
+    assert_allclose(ratio, (20.0 / 16.0) ** 2, rtol=1e-12)
+
+
+def test_resistance_at_a_nan_speed_is_nan() -> None:
+    # a failed speed shows up as NaN, never as a value read from outside the table
+    assert math.isnan(resistance(math.nan, params()))
+    assert all(math.isnan(f) for f in hull_forces(math.nan, 0.0, 0.0, params()))
 
 
 def test_reference_ship_needs_about_12_5_MW_effective_power_at_27_knots() -> None:
@@ -184,23 +187,20 @@ def test_twin_screw_wake_and_thrust_deduction_follow_holtrop() -> None:
 
 
 def test_wake_fraction_is_largest_straight_ahead_and_falls_with_drift_and_yaw() -> None:
-    p = params(5)
+    p = params()
     u = 10.0
-    nu = np.array([[u, 0, 0], [u, -1.0, 0], [u, -2.0, 0], [u, 0, 0.02], [u, 1.0, -0.02]])
-    w = propeller_wake_fraction(nu, p)
-    assert_allclose(w[0], p.wake_fraction[0], rtol=1e-12)
+    w = [propeller_wake_fraction(u, v, r, p) for v, r in [(0, 0), (-1.0, 0), (-2.0, 0), (0, 0.02), (1.0, -0.02)]]
+    assert_allclose(w[0], p.wake_fraction, rtol=1e-12)
     assert w[0] > w[1] > w[2]
     assert w[3] < w[0] and w[4] < w[0]
     # beta_P = beta - x'_P r' by hand for the drift case
     beta_p = math.atan2(1.0, u)
-    assert_allclose(w[1], p.wake_fraction[0] * math.exp(-4 * beta_p**2), rtol=1e-12)
+    assert_allclose(w[1], p.wake_fraction * math.exp(-4 * beta_p**2), rtol=1e-12)
 
 
 def test_wake_correction_is_mirror_symmetric() -> None:
-    p = params(2)
-    nu = np.array([[8.0, -0.7, 0.015], [8.0, 0.7, -0.015]])
-    w = propeller_wake_fraction(nu, p)
-    assert_allclose(w[0], w[1], rtol=1e-14)
+    p = params()
+    assert_allclose(propeller_wake_fraction(8.0, -0.7, 0.015, p), propeller_wake_fraction(8.0, 0.7, -0.015, p), rtol=1e-14)
 
 
 def test_added_masses_follow_soding_and_clarke() -> None:
@@ -208,22 +208,22 @@ def test_added_masses_follow_soding_and_clarke() -> None:
     p = params()
     vol = 0.482 * 128 * 15.8 * 4.6
     assert_allclose(surge_added_mass(c), 2.7 * 1025 * vol ** (5 / 3) / 128**2, rtol=1e-12)
-    assert_allclose(-p.x_udot[0], surge_added_mass(c), rtol=1e-12)
+    assert_allclose(-p.x_udot, surge_added_mass(c), rtol=1e-12)
     s = math.pi * (4.6 / 128) ** 2
     y_vdot = -s * (1 + 0.16 * 0.482 * 15.8 / 4.6 - 5.1 * (15.8 / 128) ** 2) * 0.5 * 1025 * 128**3
-    assert_allclose(p.y_vdot[0], y_vdot, rtol=1e-12)
+    assert_allclose(p.y_vdot, y_vdot, rtol=1e-12)
     d = clarke_derivatives(c)
-    assert_allclose(p.y_rdot[0], 0.5 * (d["Yrdot"] + d["Nvdot"]) * 0.5 * 1025 * 128**4, rtol=1e-12)
+    assert_allclose(p.y_rdot, 0.5 * (d["Yrdot"] + d["Nvdot"]) * 0.5 * 1025 * 128**4, rtol=1e-12)
     # surge added mass of a slender hull is a few per cent of its mass
-    assert 0.02 < -p.x_udot[0] / p.mass[0] < 0.10
+    assert 0.02 < -p.x_udot / p.mass < 0.10
 
 
 def test_rigid_body_mass_and_inertia_come_from_the_displacement_and_gyradius() -> None:
     p = params()
     mass = 1025 * 0.482 * 128 * 15.8 * 4.6
     x_g = -1.5 * 128 / 100
-    assert_allclose(p.mass[0], mass, rtol=1e-12)
-    assert_allclose(p.inertia_z[0], mass * (32.0**2 + x_g**2), rtol=1e-12)
+    assert_allclose(p.mass, mass, rtol=1e-12)
+    assert_allclose(p.inertia_z, mass * (32.0**2 + x_g**2), rtol=1e-12)
 
 
 def test_damping_and_added_mass_coriolis_give_back_clarkes_linear_derivatives() -> None:
@@ -235,10 +235,10 @@ def test_damping_and_added_mass_coriolis_give_back_clarkes_linear_derivatives() 
     L = 128.0
 
     def total(v: float, r: float) -> np.ndarray:
-        tau = hull_forces(np.array([[u, v, r]]), p)[0]
-        y_ca = p.x_udot[0] * u * r  # -(C_A nu)_Y
-        n_ca = (p.y_vdot[0] - p.x_udot[0]) * u * v + p.y_rdot[0] * u * r  # -(C_A nu)_N
-        return np.array([tau[1] + y_ca, tau[2] + n_ca])
+        _, y_h, n_h = hull_forces(u, v, r, p)
+        y_ca = p.x_udot * u * r  # -(C_A nu)_Y
+        n_ca = (p.y_vdot - p.x_udot) * u * v + p.y_rdot * u * r  # -(C_A nu)_N
+        return np.array([y_h + y_ca, n_h + n_ca])
 
     d_dv = (total(h, 0.0) - total(-h, 0.0)) / (2 * h)
     d_dr = (total(0.0, h) - total(0.0, -h)) / (2 * h)
@@ -255,8 +255,8 @@ def test_crossflow_drag_of_pure_sway_matches_the_strip_integral() -> None:
     half_rho = 0.5 * 1025.0
     y = half_rho * 128**2 * d["Yv"] * v * v - half_rho * 4.6 * 0.68 * 128 * v * v
     n = half_rho * 128**3 * d["Nv"] * v * v
-    tau = hull_forces(np.array([[0.0, v, 0.0]]), p)[0]
-    assert_allclose(tau[1:], [y, n], rtol=1e-12)
+    _, y_h, n_h = hull_forces(0.0, v, 0.0, p)
+    assert_allclose([y_h, n_h], [y, n], rtol=1e-12)
 
 
 @settings(max_examples=100, deadline=None)
@@ -267,22 +267,20 @@ def test_crossflow_drag_of_pure_sway_matches_the_strip_integral() -> None:
 )
 def test_hull_forces_never_add_energy(u: float, v: float, r: float) -> None:
     # The hull is passive: the power of its forces on the ship, nu . tau_H, is never positive.
-    nu = np.array([[u, v, r]])
-    power = float((hull_forces(nu, params()) * nu).sum())
-    scale = 1e-12 * float(np.abs(hull_forces(nu, params())).sum() * (abs(u) + abs(v) + 128 * abs(r)))
+    x_h, y_h, n_h = hull_forces(u, v, r, params())
+    power = x_h * u + y_h * v + n_h * r
+    scale = 1e-12 * (abs(x_h) + abs(y_h) + abs(n_h)) * (abs(u) + abs(v) + 128 * abs(r))
     assert power <= scale
 
 
-def test_from_configs_stacks_variants_and_each_keeps_its_own_resistance() -> None:
-    small = config(length_pp=110.0, beam=14.0, draught=4.2)
-    p = HullParams.from_configs([config(), small])
-    assert p.mass.shape == (2,) and p.resistance_k.shape[0] == 2 and p.strip_x.shape == (2, 20)
-    u = np.array([9.0, 9.0])
-    alone = resistance(u[:1], HullParams.from_configs([small]))
-    assert_allclose(resistance(u, p)[1], alone[0], rtol=1e-14)
-    assert resistance(u, p)[1] < resistance(u, p)[0]
-    forces = hull_forces(np.array([[9.0, 0.3, 0.01], [9.0, 0.3, 0.01]]), p)
-    assert forces.shape == (2, 3)
+def test_each_hull_keeps_its_own_resistance_and_tables() -> None:
+    small = hull_params(config(length_pp=110.0, beam=14.0, draught=4.2))
+    assert small.strip_x.shape == (20,) and small.resistance_k.shape == (401,)
+    assert small.strip_x.dtype == np.float64 and small.strip_x.flags.c_contiguous
+    assert_allclose(small.strip_x[[0, -1]], [-55.0 + 2.75, 55.0 - 2.75], rtol=1e-12)
+    assert resistance(9.0, small) < resistance(9.0, params())
+    assert small.mass < params().mass
+    assert all(isinstance(getattr(small, name), float) for name in HullParams._fields if name not in ("strip_x", "resistance_k"))
 
 
 def test_config_rejects_unknown_fields_and_an_impossible_form() -> None:
@@ -294,9 +292,13 @@ def test_config_rejects_unknown_fields_and_an_impossible_form() -> None:
         config(length_pp=-1.0)
 
 
-def test_hull_forces_do_not_change_their_inputs() -> None:
-    nu = np.array([[9.0, -0.5, 0.01]])
-    nu.flags.writeable = False
-    hull_forces(nu, params())
-    resistance(nu[:, 0], params())
-    propeller_wake_fraction(nu, params())
+def test_hull_functions_do_not_change_the_parameters() -> None:
+    p = hull_params(config())
+    tables = [p.strip_x.copy(), p.resistance_k.copy()]
+    assert not p.strip_x.flags.writeable and not p.resistance_k.flags.writeable
+    hull_forces(9.0, -0.5, 0.01, p)
+    resistance(9.0, p)
+    propeller_wake_fraction(9.0, -0.5, 0.01, p)
+    assert_array_equal(p.strip_x, tables[0])
+    assert_array_equal(p.resistance_k, tables[1])
+    assert all(np.array_equal(a, b) for a, b in zip(p, hull_params(config())))

@@ -22,10 +22,14 @@ from client_plant.propeller import (
     fourier_open_water,
     kt_kq,
     open_water,
+    open_water_curves,
     pitch_angle,
     pitch_ratio_from_angle,
+    propeller_params,
+    section,
     section_lift_drag,
     thrust_torque,
+    thrust_torque_at,
     zero_thrust_pitch_ratio,
 )
 
@@ -54,8 +58,19 @@ def config(**overrides: object) -> PropellerConfig:
 
 @cache
 def params(design: float = 1.4) -> PropellerParams:
-    """Parameters of one propeller (B = 1), design P/D 1.4 (reference) or 1.0."""
-    return PropellerParams.from_configs([config(**(REFERENCE if design == 1.4 else PD10))])
+    """Parameters of one propeller, design P/D 1.4 (reference) or 1.0."""
+    return propeller_params(config(**(REFERENCE if design == 1.4 else PD10)))
+
+
+def thrust_torque_curves(
+    n: object, va: object, pitch_ratio: object, prop: PropellerParams, rho: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``thrust_torque`` over arrays of n, Va and P/D broadcast together: (T, Q)."""
+    n_, va_, pr_ = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (n, va, pitch_ratio)))
+    out = np.array(
+        [thrust_torque(float(a), float(b), float(c), prop, rho) for a, b, c in zip(n_.ravel(), va_.ravel(), pr_.ravel())]
+    ).reshape(n_.shape + (2,))
+    return out[..., 0], out[..., 1]
 
 
 def zero_crossings_down(beta: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -101,17 +116,17 @@ def test_first_quadrant_at_design_pitch_is_within_5_percent_of_b_series(design: 
     valid = kt_ref > 0.03  # down to where KT falls below about 0.03
     assert valid.sum() >= 15
     kt, kq = kt_kq(J[valid], design, params(design))
-    assert_allclose(kt[0], kt_ref[valid], rtol=0.05)
-    assert_allclose(kq[0], kq_ref[valid], rtol=0.05)
+    assert_allclose(kt, kt_ref[valid], rtol=0.05)
+    assert_allclose(kq, kq_ref[valid], rtol=0.05)
 
 
 @pytest.mark.parametrize("design", [1.4, 1.0])
 def test_design_pitch_reproduces_the_design_curve_over_the_whole_circle(design: float) -> None:
     beta = np.linspace(-np.pi, np.pi, 20001)
-    ct, cq = open_water(beta, design, params(design))
+    ct, cq = open_water_curves(beta, design, params(design))
     ct_ref, cq_ref = design_open_water(beta, config(**(REFERENCE if design == 1.4 else PD10)))
-    assert_allclose(ct[0], ct_ref, atol=1e-4)
-    assert_allclose(cq[0], cq_ref, atol=3e-5)
+    assert_allclose(ct, ct_ref, atol=1e-4)
+    assert_allclose(cq, cq_ref, atol=3e-5)
 
 
 def test_design_curve_is_the_fourier_set_away_from_the_first_quadrant() -> None:
@@ -171,17 +186,17 @@ def test_full_astern_pitch_in_a_crash_stop_state_pulls_astern() -> None:
 
 def test_bollard_thrust_rises_with_pitch_over_the_hub_range() -> None:
     pitch = np.linspace(-1.0, 1.4, 241)
-    T, _ = thrust_torque(3.0, 0.0, pitch, params(), RHO)
-    assert np.all(np.diff(T[0]) > 0.0)
+    T, _ = thrust_torque_curves(3.0, 0.0, pitch, params(), RHO)
+    assert np.all(np.diff(T) > 0.0)
 
 
 def test_bollard_thrust_is_b_series_thrust_in_newtons() -> None:
     # Dimensional check at design pitch: T = KT rho n^2 D^4, Q = KQ rho n^2 D^5 (J = 0 and 0.8).
     n, D = 200.0 / 60.0, 4.2
     kt, kq = b_series_kt_kq(np.array([0.0, 0.8]), 1.4, 0.70, 4)
-    T, Q = thrust_torque(n, np.array([0.0, 0.8]) * n * D, 1.4, params(), RHO)
-    assert_allclose(T[0], kt * RHO * n**2 * D**4, rtol=1e-4)
-    assert_allclose(Q[0], kq * RHO * n**2 * D**5, rtol=1e-4)
+    T, Q = thrust_torque_curves(n, np.array([0.0, 0.8]) * n * D, 1.4, params(), RHO)
+    assert_allclose(T, kt * RHO * n**2 * D**4, rtol=1e-4)
+    assert_allclose(Q, kq * RHO * n**2 * D**5, rtol=1e-4)
 
 
 @pytest.mark.parametrize("beta_deg", [-10.0, 0.0, 10.0, 20.0, 30.0, 180.0])
@@ -191,8 +206,8 @@ def test_zero_thrust_pitch_gives_zero_thrust(beta_deg: float) -> None:
     ct, _ = open_water(beta, phi_0, params())
     assert_allclose(ct, 0.0, atol=1e-12)
     # and it is the only sign change over the hub's range
-    ct_range, _ = open_water(beta, np.linspace(-1.0, 1.4, 481), params())
-    assert np.count_nonzero(np.diff(np.sign(ct_range[0]))) == 1
+    ct_range, _ = open_water_curves(beta, np.linspace(-1.0, 1.4, 481), params())
+    assert np.count_nonzero(np.diff(np.sign(ct_range))) == 1
 
 
 def test_bollard_zero_thrust_pitch_is_slightly_negative() -> None:
@@ -272,47 +287,97 @@ def test_thrust_and_torque_are_finite_and_match_the_coefficients(
     assert_allclose(Q, cq * dyn * D, rtol=1e-9, atol=1e-6)
 
 
-def test_thrust_and_torque_vanish_at_rest() -> None:
-    zero = np.zeros((1, 2))
-    T, Q = thrust_torque(zero, zero, np.array([[1.4, -1.0]]), params(), RHO)
-    assert_allclose(T, 0.0, atol=0.0)
-    assert_allclose(Q, 0.0, atol=0.0)
+@pytest.mark.parametrize("pitch", [1.4, -1.0])
+def test_thrust_and_torque_vanish_at_rest(pitch: float) -> None:
+    T, Q = thrust_torque(0.0, 0.0, pitch, params(), RHO)
+    assert T == 0.0 and Q == 0.0
 
 
 @pytest.mark.parametrize("va", [0.0, 3.0, -3.0])
 def test_thrust_is_smooth_through_zero_shaft_speed(va: float) -> None:
     n = np.linspace(-0.05, 0.05, 2001)
-    T, Q = thrust_torque(n, va, 0.8, params(), RHO)
-    for y in (T[0], Q[0]):
+    T, Q = thrust_torque_curves(n, va, 0.8, params(), RHO)
+    for y in (T, Q):
         assert np.all(np.isfinite(y))
         # no jump: neighbouring samples differ by far less than the values themselves vary
         assert np.max(np.abs(np.diff(y))) < 1e-2 * (np.ptp(y) + 1.0)
     if va == 0.0:
-        assert_allclose([T[0, 1000], Q[0, 1000]], 0.0, atol=0.0)
+        assert_allclose([T[1000], Q[1000]], 0.0, atol=0.0)
 
 
-# --- batch ------------------------------------------------------------------------------------
+# --- parameters of one ship, pitch angle, NaN -----------------------------------------------
 
 
-def test_batch_of_variants_matches_each_variant_alone() -> None:
-    configs = [config(), config(diameter=3.9), config(**PD10)]
-    batch = PropellerParams.from_configs(configs)
-    assert batch.diameter.shape == (3, 1) and batch.table_index.shape == (3, 1)
-    assert batch.section_tables.shape[0] == 2  # the two P/D 1.4 variants share one table
+def test_parameters_are_one_ships_floats_and_its_own_section_table() -> None:
+    p = propeller_params(config(diameter=3.9))
+    assert isinstance(p, tuple) and not hasattr(p, "table_index")
+    assert all(type(getattr(p, f)) is float for f in p._fields if f != "section_table")
+    assert p.diameter == 3.9 and p.blades == 4.0 and p.pitch_ratio_min == -1.0
+    assert_allclose(p.disc_area, np.pi * 3.9**2 / 4.0, rtol=1e-15)
+    table = p.section_table
+    assert table.shape == (3601,) and table.dtype == np.complex128 and table.flags.c_contiguous
+    assert_allclose(p.alpha_step * (table.shape[0] - 1), 2.0 * np.pi, rtol=1e-15)
+    assert table[-1] == table[0]  # node N repeats node 0: exactly periodic
+
+
+def test_alike_blades_share_one_read_only_section_table() -> None:
+    a, b, c = (propeller_params(cfg) for cfg in (config(), config(diameter=3.9), config(**PD10)))
+    assert a.section_table is b.section_table  # the diameter and the hub's range do not matter
+    assert c.section_table is not a.section_table
+    assert not a.section_table.flags.writeable
+    with pytest.raises(ValueError):
+        a.section_table[0] = 0.0
+
+
+def test_variants_differ_only_where_their_parameters_do() -> None:
+    # Same blade, other diameter: same coefficients, thrust and torque scaled as D^4 and D^5
+    # at the same n and J (dimensional analysis of the open-water model).
+    small = propeller_params(config(diameter=3.9))
     rng = np.random.default_rng(7)
-    n = rng.uniform(-4.0, 4.0, (3, 2))
-    va = rng.uniform(-10.0, 15.0, (3, 2))
-    pitch = rng.uniform(-1.0, 1.4, (3, 2))
-    n_before = n.copy()
-    T, Q = thrust_torque(n, va, pitch, batch, RHO)
-    assert T.shape == Q.shape == (3, 2)
-    assert_allclose(n, n_before, atol=0.0)  # inputs untouched
-    for b, c in enumerate(configs):
-        T_b, Q_b = thrust_torque(n[b], va[b], pitch[b], PropellerParams.from_configs([c]), RHO)
-        assert_allclose(T[b], T_b[0], rtol=1e-12)
-        assert_allclose(Q[b], Q_b[0], rtol=1e-12)
-    phi_0 = zero_thrust_pitch_ratio(np.zeros((3, 2)), batch)
-    assert phi_0.shape == (3, 2) and np.all(np.isfinite(phi_0))
+    for n, J, pitch in zip(rng.uniform(-4.0, 4.0, 6), rng.uniform(-1.0, 1.5, 6), rng.uniform(-1.0, 1.4, 6)):
+        T, Q = thrust_torque(n, J * n * 4.2, pitch, params(), RHO)
+        T_s, Q_s = thrust_torque(n, J * n * 3.9, pitch, small, RHO)
+        assert_allclose(T_s, T * (3.9 / 4.2) ** 4, rtol=1e-12)
+        assert_allclose(Q_s, Q * (3.9 / 4.2) ** 5, rtol=1e-12)
+    for p in (params(), small, params(1.0)):
+        assert np.isfinite(zero_thrust_pitch_ratio(0.0, p))
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    n=st.floats(-5.0, 5.0),
+    va=st.floats(-20.0, 20.0),
+    pitch=st.floats(-1.0, 1.4),
+)
+def test_thrust_torque_at_the_pitch_angle_is_thrust_torque(n: float, va: float, pitch: float) -> None:
+    # The pitch step shares theta with the propeller: the same numbers either way.
+    assert thrust_torque_at(n, va, pitch_angle(pitch), params(), RHO) == thrust_torque(n, va, pitch, params(), RHO)
+
+
+def test_a_nan_input_gives_nan_out_never_a_read_outside_the_table() -> None:
+    # A failed sensor: NaN propagates as numpy's would, in the compiled code as in the source.
+    nan = float("nan")
+    for alpha in (nan, np.inf, -np.inf, 1e300):
+        assert all(np.isnan(section(alpha, params())))
+    assert all(np.isnan(open_water(nan, 1.0, params())))
+    assert all(np.isnan(open_water(0.3, nan, params())))
+    assert all(np.isnan(thrust_torque(3.0, 5.0, nan, params(), RHO)))
+    assert all(np.isnan(thrust_torque(nan, 5.0, 1.0, params(), RHO)))
+    assert np.isnan(zero_thrust_pitch_ratio(nan, params()))
+
+
+def test_vectorising_helpers_keep_their_inputs_shape_and_call_the_scalar_functions() -> None:
+    beta = np.linspace(-np.pi, np.pi, 12).reshape(3, 4)
+    ct, cq = open_water_curves(beta, np.array([[-1.0], [0.5], [1.4]]), params())
+    assert ct.shape == cq.shape == (3, 4)
+    assert ct[1, 2] == open_water(beta[1, 2], 0.5, params())[0]
+    cl, cd = section_lift_drag(beta, params())
+    assert cl.shape == (3, 4) and cd[2, 3] == section(beta[2, 3], params())[1]
+    kt, _ = kt_kq(np.array([[0.0, 0.5]]), 1.4, params())  # as offline/model_report.py calls it
+    assert kt.shape == (1, 2)
+    beta_before = beta.copy()
+    open_water_curves(beta, 1.0, params())
+    assert_allclose(beta, beta_before, atol=0.0)  # inputs untouched
 
 
 # --- off-design pitch, validated against an independent set ------------------------------------
@@ -326,20 +391,20 @@ def test_design_blade_turned_to_pd_1_0_agrees_broadly_with_the_pd_1_0_set() -> N
     the same shape and zero-thrust angle, not equality.
     """
     beta = np.linspace(-np.pi, np.pi, 7201)
-    ct, cq = open_water(beta, 1.0, params(1.4))
+    ct, cq = open_water_curves(beta, 1.0, params(1.4))
     ct_ref, cq_ref = fourier_open_water(beta, B4_70_PD10)
     first = (beta >= 0.0) & (beta <= 60.0 * DEG)
-    (beta_0,) = zero_crossings_down(beta[first], ct[0, first])
+    (beta_0,) = zero_crossings_down(beta[first], ct[first])
     (beta_0_ref,) = zero_crossings_down(beta[first], ct_ref[first])
-    bollard = ct[0, 3600] / ct_ref[3600] - 1.0
-    bollard_q = cq[0, 3600] / cq_ref[3600] - 1.0
-    corr_t = np.corrcoef(ct[0], ct_ref)[0, 1]
-    corr_q = np.corrcoef(cq[0], cq_ref)[0, 1]
-    rms_t = np.sqrt(np.mean((ct[0] - ct_ref) ** 2))
+    bollard = ct[3600] / ct_ref[3600] - 1.0
+    bollard_q = cq[3600] / cq_ref[3600] - 1.0
+    corr_t = np.corrcoef(ct, ct_ref)[0, 1]
+    corr_q = np.corrcoef(cq, cq_ref)[0, 1]
+    rms_t = np.sqrt(np.mean((ct - ct_ref) ** 2))
     print(
         f"\nP/D 1.4 blade at P/D 1.0 vs P/D 1.0 set: zero-thrust beta {beta_0 / DEG:.2f} vs "
-        f"{beta_0_ref / DEG:.2f} deg; bollard CT* {ct[0, 3600]:.4f} vs {ct_ref[3600]:.4f} "
-        f"({100 * bollard:+.0f} %), CQ* {cq[0, 3600]:.4f} vs {cq_ref[3600]:.4f} "
+        f"{beta_0_ref / DEG:.2f} deg; bollard CT* {ct[3600]:.4f} vs {ct_ref[3600]:.4f} "
+        f"({100 * bollard:+.0f} %), CQ* {cq[3600]:.4f} vs {cq_ref[3600]:.4f} "
         f"({100 * bollard_q:+.0f} %); correlation CT* {corr_t:.3f}, CQ* {corr_q:.3f}; "
         f"rms CT* difference {rms_t:.3f}"
     )
@@ -349,18 +414,18 @@ def test_design_blade_turned_to_pd_1_0_agrees_broadly_with_the_pd_1_0_set() -> N
     # the same sign in the middle of each quadrant (ahead, and the three reversed ones)
     for b in (-135.0, -45.0, 10.0, 135.0):
         i = np.argmin(np.abs(beta - b * DEG))
-        assert np.sign(ct[0, i]) == np.sign(ct_ref[i])
+        assert np.sign(ct[i]) == np.sign(ct_ref[i])
 
 
 def test_pd_1_0_blade_turned_to_pd_1_4_finds_the_pd_1_4_zero_thrust_angle() -> None:
     beta = np.linspace(0.0, 60.0 * DEG, 6001)
-    ct, cq = open_water(beta, 1.4, params(1.0))
+    ct, cq = open_water_curves(beta, 1.4, params(1.0))
     ct_ref, _ = fourier_open_water(beta, B4_70_PD14)
-    (beta_0,) = zero_crossings_down(beta, ct[0])
+    (beta_0,) = zero_crossings_down(beta, ct)
     (beta_0_ref,) = zero_crossings_down(beta, ct_ref)
     print(
         f"\nP/D 1.0 blade at P/D 1.4 vs P/D 1.4 set: zero-thrust beta {beta_0 / DEG:.2f} vs "
-        f"{beta_0_ref / DEG:.2f} deg; bollard CT* {ct[0, 0]:.4f} vs {ct_ref[0]:.4f}"
+        f"{beta_0_ref / DEG:.2f} deg; bollard CT* {ct[0]:.4f} vs {ct_ref[0]:.4f}"
     )
     assert abs(beta_0 - beta_0_ref) < 2.0 * DEG
 
@@ -372,7 +437,7 @@ def test_section_rotated_by_beta_gives_the_open_water_coefficients() -> None:
     beta = np.linspace(-np.pi, np.pi, 361)
     pitch = 0.6
     cl, cd = section_lift_drag(pitch_angle(pitch) - beta, params())
-    ct, cq = open_water(beta, pitch, params())
+    ct, cq = open_water_curves(beta, pitch, params())
     assert_allclose(ct, cl * np.cos(beta) - cd * np.sin(beta), atol=1e-14)
     assert_allclose(cq / 0.35, cl * np.sin(beta) + cd * np.cos(beta), atol=1e-14)
 
