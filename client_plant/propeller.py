@@ -331,7 +331,7 @@ def open_water(beta: float, pitch_ratio: float, prop: PropellerParams) -> tuple[
 
 @kernel
 def thrust_torque_at(n: float, va: float, theta: float, prop: PropellerParams, rho: float) -> tuple[float, float]:
-    """:func:`thrust_torque` at the blade pitch angle ``theta = atan(P/D / 0.7 pi)`` (rad), which the pitch step shares."""
+    """:func:`thrust_torque` at the blade pitch angle theta = atan(P/D / 0.7 pi) (rad), shared with the pitch step."""
     v_t = _PITCH_SCALE * n * prop.diameter
     beta = math.atan2(va, v_t)  # atan2(0, 0) = 0: finite at rest, and Vr = 0 there
     cl, cd = section(theta - beta, prop)

@@ -19,7 +19,7 @@ import numpy as np
 
 from client_plant import plant as P
 from client_plant.hull import resistance
-from client_plant.propeller import b_series_kt_kq, kt_kq, open_water
+from client_plant.propeller import b_series_kt_kq, kt_kq, open_water_curves
 from runtime.errors import UserError
 from offline import model_report_plots as plots
 from offline.shipfile import ShipFile, load_ship
@@ -43,7 +43,7 @@ def _open_water(ship: ShipFile, params: P.PlantParams, out: Path) -> tuple[np.nd
     ]))
     beta_deg = np.arange(-180.0, 180.0 + 1e-9, 2.5)
     pr, bd = np.meshgrid(pitches, beta_deg, indexing="ij")
-    ct, cq = open_water(np.radians(bd.ravel())[None, :], pr.ravel()[None, :], params.propeller)
+    ct, cq = open_water_curves(np.radians(bd.ravel()), pr.ravel(), params.propeller)
     curves = {"pitch": pitches, "beta": beta_deg, "ct": ct.reshape(pr.shape), "cq": cq.reshape(pr.shape)}
     rows = np.column_stack([pr.ravel(), bd.ravel(), ct.ravel(), cq.ravel()])
     _write_csv(out / "open_water.csv", ["pitch_ratio", "beta_deg", "ct_star", "cq_star"], rows)

@@ -189,7 +189,7 @@ def test_twin_screw_wake_and_thrust_deduction_follow_holtrop() -> None:
 def test_wake_fraction_is_largest_straight_ahead_and_falls_with_drift_and_yaw() -> None:
     p = params()
     u = 10.0
-    w = [propeller_wake_fraction(u, v, r, p) for v, r in [(0, 0), (-1.0, 0), (-2.0, 0), (0, 0.02), (1.0, -0.02)]]
+    w = [propeller_wake_fraction(u, v, r, p) for v, r in [(0.0, 0.0), (-1.0, 0.0), (-2.0, 0.0), (0.0, 0.02), (1.0, -0.02)]]
     assert_allclose(w[0], p.wake_fraction, rtol=1e-12)
     assert w[0] > w[1] > w[2]
     assert w[3] < w[0] and w[4] < w[0]

@@ -1,7 +1,10 @@
-"""The composed plant: equilibrium, coasting, determinism, batches, turning."""
+"""The composed plant: equilibrium, coasting, determinism, batches, turning, crash stop, measurement."""
+
+from __future__ import annotations
 
 import math
-from dataclasses import replace
+from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,111 +12,164 @@ from numpy.testing import assert_allclose
 
 from client_plant import plant as P
 from client_plant import prime_mover as pm
+from client_plant import ship_motion
 from client_plant.config import PlantConfig
 from client_plant.hull import resistance
 from client_plant.propeller import thrust_torque
-from client_plant import ship_motion
-from offline.shipfile import read_ship_toml
+from offline.shipfile import load_ship
 
 KN = 1852 / 3600
+NAN = math.nan
+SHIPS = Path(__file__).resolve().parents[2] / "ships"
+
+
+@cache
+def plant_config(kind: str = "diesel", variant: str = "") -> PlantConfig:
+    """The plant section of ships/frigate.toml (diesel) or ships/frigate_gt.toml (gas turbine); "pd1.0": the P/D 1.0 blade."""
+    cfg = load_ship(SHIPS / ("frigate.toml" if kind == "diesel" else "frigate_gt.toml")).plant
+    if variant == "pd1.0":
+        blade = cfg.propeller.model_copy(update={"design_pitch_ratio": 1.0, "four_quadrant_set": "b4-70_pd1.0"})
+        cfg = cfg.model_copy(update={"propeller": blade})
+    return cfg
 
 
 @pytest.fixture(scope="module")
-def cfg() -> PlantConfig:
-    _, data = read_ship_toml(None)
-    return PlantConfig.model_validate(data["plant"])
+def params() -> P.PlantParams:
+    return P.plant_params(plant_config())
 
 
-@pytest.fixture(scope="module")
-def params(cfg) -> P.PlantParams:
-    return P.PlantParams.from_configs([cfg])
-
-
-def _hold(p: P.PlantParams, n: float, batch: int = 1) -> P.PlantInputs:
+def _hold(p: P.PlantParams, n: float, batch: int = 1, rudder: float = 0.0) -> P.PlantInputs:
+    """The governor signal that holds shaft speed n (rev/s), the pitch held, the helm at ``rudder`` (rad)."""
     s = pm.signal_for_speed(p.shaftline.gear_ratio * n, p.prime_mover)
-    return P.PlantInputs(np.broadcast_to(s, (batch, 2)).copy(), np.zeros((batch, 2)), np.zeros(batch))
+    return P.PlantInputs(np.full((batch, 2), s), np.zeros((batch, 2)), np.full(batch, rudder))
 
 
-def _run(state, inputs, p, seconds):
+def _run(plant: P.Plant, inputs: P.PlantInputs, seconds: float) -> P.PlantOutputs:
     out = None
-    for _ in range(int(round(seconds / p.step))):
-        state, out = P.step(p.step, state, inputs, p)
-    return state, out
+    for _ in range(int(round(seconds / plant.step_size))):
+        out = plant.step(inputs)
+    assert out is not None
+    return out
 
 
 def test_balance_speed_is_where_net_thrust_equals_resistance(params):
-    n = np.full((1, 1), 2.5)
-    u = P.straight_running_balance(n, np.full((1, 1), 1.4), params)
-    nu = np.array([[u[0], 0.0, 0.0]])
-    thrust, _ = thrust_torque(np.full((1, 2), 2.5), ship_motion.advance_speeds(nu, params.hull), 1.4, params.propeller, params.rho)
-    net = (1 - params.hull.thrust_deduction[0]) * thrust.sum()
-    assert_allclose(net, resistance(u, params.hull)[0], rtol=1e-6)
+    u = P.straight_running_balance((2.5, 2.5), (1.4, 1.4), params)
+    va_port, va_stbd = ship_motion.advance_speeds(u, 0.0, 0.0, params.hull)
+    t_port, _ = thrust_torque(2.5, va_port, 1.4, params.propeller, params.rho)
+    t_stbd, _ = thrust_torque(2.5, va_stbd, 1.4, params.propeller, params.rho)
+    assert_allclose((1 - params.hull.thrust_deduction) * (t_port + t_stbd), resistance(u, params.hull), rtol=1e-6)
 
 
 def test_integrator_settles_on_the_analytic_thrust_resistance_balance(params):
     n = 2.5
-    state = P.initial_state(params, n * 0.9, 1.4)  # start off the equilibrium
-    end, _ = _run(state, _hold(params, n), params, 150.0)
+    plant = P.Plant([params], [P.initial_state(params, n * 0.9, 1.4, NAN)])  # start off the equilibrium
+    _run(plant, _hold(params, n), 150.0)
+    (end,) = plant.states
     assert_allclose(end.n, n, rtol=5e-3)
-    balance = P.straight_running_balance(end.n, end.pitch_ratio, params)
-    assert_allclose(end.nu[0, 0], balance[0], rtol=2e-3)
-    assert_allclose(end.nu[0, 1:], 0.0, atol=1e-9)
+    assert_allclose(end.nu[0], P.straight_running_balance(end.n, end.pitch_ratio, params), rtol=2e-3)
+    assert_allclose(end.nu[1:], 0.0, atol=1e-9)
 
 
 def test_full_pitch_at_rated_speed_reaches_design_speed_within_the_engine_rating(params):
-    rated = params.prime_mover.rated_speed[0, 0] / params.shaftline.gear_ratio[0, 0]
-    state = P.initial_state(params, rated, 1.4)
-    _, out = _run(state, _hold(params, rated), params, 1.0)
-    assert 26.0 < state.nu[0, 0] / KN < 29.0
-    assert np.all(out.engine_power <= params.prime_mover.rated_power[0, 0] * 1.001)
+    rated = params.prime_mover.rated_speed / params.shaftline.gear_ratio
+    state = P.initial_state(params, rated, 1.4, NAN)
+    out = _run(P.Plant([params], [state]), _hold(params, rated), 1.0)
+    assert 26.0 < state.nu[0] / KN < 29.0
+    assert np.all(out.engine_power <= params.prime_mover.rated_power * 1.001)
 
 
 def test_ship_with_no_thrust_coasts_to_rest(params):
-    state = P.initial_state(params, 0.0, 0.0, u=5.0)
-    zero = P.PlantInputs(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1))
+    state = P.initial_state(params, 0.0, 0.0, 5.0)
+    zero = P.PlantInputs((0.0, 0.0), (0.0, 0.0), 0.0)
     dt = 0.1  # the hull's time scale is minutes; a coarse step keeps the test fast
     speeds = []
     for _ in range(24):
         for _ in range(100):
-            state, _ = P.step(dt, replace(state, n=np.zeros((1, 2))), zero, params)
-        speeds.append(state.nu[0, 0])
+            state, _ = P.plant_step(dt, state._replace(n=(0.0, 0.0)), zero, params)
+        speeds.append(state.nu[0])
     assert all(a > b for a, b in zip(speeds, speeds[1:])), "coasting speed falls all the time"
     # quadratic resistance: u = u0 / (1 + k u0 t / m), about a fifth of u0 after 40 min
     assert 0.0 < speeds[-1] < 0.25 * 5.0, "slowing towards rest, never astern"
 
 
 def test_same_inputs_give_the_same_outputs_to_the_bit(params):
-    state = P.initial_state(params, 2.0, 0.8)
+    state = P.initial_state(params, 2.0, 0.8, NAN)
     inputs = P.PlantInputs(np.array([[0.9, 0.7]]), np.array([[0.5, -0.3]]), np.array([0.1]))
-    a, oa = _run(state, inputs, params, 5.0)
-    b, ob = _run(state, inputs, params, 5.0)
-    assert np.array_equal(a.nu, b.nu) and np.array_equal(a.n, b.n) and np.array_equal(oa.thrust, ob.thrust)
+    a, b = P.Plant([params], [state]), P.Plant([params], [state])
+    oa, ob = _run(a, inputs, 5.0), _run(b, inputs, 5.0)
+    assert a.states == b.states and np.array_equal(oa.thrust, ob.thrust)
 
 
-def test_a_batch_row_equals_the_single_run(cfg, params):
-    batch = P.PlantParams.from_configs([cfg, cfg, cfg])
-    s1 = P.initial_state(params, 2.0, 1.0)
-    s3 = P.initial_state(batch, np.array([[2.0], [1.5], [2.5]]), 1.0)
-    i1 = P.PlantInputs(np.array([[1.0, 1.0]]), np.array([[1.0, 1.0]]), np.zeros(1))
-    i3 = P.PlantInputs(np.ones((3, 2)), np.ones((3, 2)), np.zeros(3))
-    a, _ = _run(s1, i1, params, 3.0)
-    b, _ = _run(s3, i3, batch, 3.0)
-    assert_allclose(b.nu[0], a.nu[0], rtol=1e-12, atol=1e-12)
-    assert_allclose(b.n[0], a.n[0], rtol=1e-12)
+def test_a_batch_row_equals_the_single_run(params):
+    alone = P.Plant([params], [P.initial_state(params, 2.0, 1.0, NAN)])
+    batch = P.Plant([params] * 3, [P.initial_state(params, n, 1.0, NAN) for n in (2.0, 1.5, 2.5)])
+    one = _run(alone, P.PlantInputs(np.ones((1, 2)), np.ones((1, 2)), np.zeros(1)), 3.0)
+    three = _run(batch, P.PlantInputs(np.ones((3, 2)), np.ones((3, 2)), np.zeros(3)), 3.0)
+    assert alone.states[0] == batch.states[0]
+    assert_allclose(three.nu[0], one.nu[0], rtol=0, atol=0)
+
+
+def test_a_batch_of_ships_of_different_steps_is_refused(params):
+    with pytest.raises(ValueError, match="one plant step"):
+        P.Plant([params, params._replace(step=0.02)], [P.initial_state(params, 1.0, 1.0, NAN)] * 2)
 
 
 def test_in_a_turn_the_two_shaftlines_load_differently(params):
     n = 2.6
-    state = P.initial_state(params, n, 1.4)
-    helm = P.PlantInputs(_hold(params, n).engine_signal, np.zeros((1, 2)), np.array([math.radians(35)]))
-    end, out = _run(state, helm, params, 120.0)
-    assert end.nu[0, 2] > 0.0, "starboard helm turns the ship to starboard"
+    plant = P.Plant([params], [P.initial_state(params, n, 1.4, NAN)])
+    out = _run(plant, _hold(params, n, rudder=math.radians(35)), 120.0)
+    assert plant.states[0].nu[2] > 0.0, "starboard helm turns the ship to starboard"
     va_port, va_stbd = out.advance_speed[0]
     assert va_port > va_stbd, "the inner (starboard) propeller sees the lower advance speed"
     assert out.propeller_torque[0, 1] > out.propeller_torque[0, 0]
 
 
 def test_astern_pitch_gives_astern_speed(params):
-    n = 2.0
-    state = P.initial_state(params, n, -0.9)
-    assert state.nu[0, 0] < -1.0
+    assert P.initial_state(params, 2.0, -0.9, NAN).nu[0] < -1.0
+
+
+def test_the_measurement_is_what_the_next_step_reports_and_moves_nothing(params):
+    state = P.initial_state(params, 2.2, 0.9, NAN)._replace(nu=(7.0, 0.4, 0.01), rudder=(0.1, 0.1))
+    plant = P.Plant([params], [state])
+    meas = plant.measure()[0]
+    assert plant.states == (state,)  # measuring does not move the state
+    out = plant.step(P.PlantInputs(np.full((1, 2), 0.5), np.zeros((1, 2)), np.zeros(1)))
+    for j, field in enumerate(("shaft_speed", "pitch_ratio", "engine_torque", "shaft_torque", "engine_speed")):
+        assert np.array_equal(meas[2 * j : 2 * j + 2], getattr(out, field)[0]), field
+
+
+def test_outputs_of_rows_have_one_field_per_output_with_its_shape():
+    rows = np.zeros((4, 3, P.OUT_SIZE))
+    out = P.outputs_of(rows)
+    assert out.nu.shape == out.eta.shape == (4, 3, 3)
+    assert out.time.shape == (4, 3) and out.thrust.shape == (4, 3, 2)
+    assert out.tripped.dtype == bool and out.thrust.dtype == np.float64
+    with pytest.raises(KeyError):
+        P.output_field(rows, "speed")
+
+
+@pytest.fixture(scope="module")
+def crash_stop() -> P.PlantOutputs:
+    """60 s of a crash stop from full ahead of three ships in one batch, the commands held, no automation."""
+    params = [P.plant_params(plant_config("diesel")), P.plant_params(plant_config("gas_turbine")),
+              P.plant_params(plant_config("diesel", "pd1.0"))]  # fmt: skip
+    states = [P.initial_state(p, p.prime_mover.rated_speed / p.shaftline.gear_ratio, 1.4, NAN) for p in params]
+    plant = P.Plant(params, states)
+    # Full astern pitch at once; the diesel keeps its rated setpoint (the propeller unloads through
+    # zero pitch and the governor catches the overspeed), the GT drops to idle, the third ship goes
+    # to 60 % with the helm over: every state moves, both latches' thresholds are neared.
+    commands = np.array([[1.0, 1.0, -1.0, -1.0, 0.0], [0.0, 0.0, -1.0, -1.0, 0.0], [0.6, 0.6, -1.0, -0.8, 0.35]])
+    inputs = P.PlantInputs(commands[:, :2], commands[:, 2:4], commands[:, 4])
+    rows = [plant.step(inputs) for _ in range(6000)]
+    return P.PlantOutputs(*(np.stack([getattr(r, f) for r in rows]) for f in P.PlantOutputs._fields))
+
+
+def test_crash_stop_passes_the_overspeed_latches_and_reverses_the_shafts(crash_stop):
+    out = crash_stop
+    assert out.nu[0, :, 0].min() > 13.0  # full ahead at the start
+    assert np.all(out.thrust[-1] < 0.0)  # astern thrust at the end
+    # With the commands held and no automation the unloaded engines overspeed through zero
+    # pitch: cut-off, then trip, and the astern pitch windmills the shafts into reverse.
+    assert np.all(out.overspeed_cutoff.any(axis=0)) and np.all(out.tripped[-1])
+    assert np.all(out.shaft_speed.min(axis=0) < 0.0)
+    assert out.nu[-1, 2, 2] > 0.0 and np.all(out.nu[-1, :2, 2] == 0.0)  # only the third ship turns

@@ -67,9 +67,9 @@ def thrust_torque_curves(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``thrust_torque`` over arrays of n, Va and P/D broadcast together: (T, Q)."""
     n_, va_, pr_ = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (n, va, pitch_ratio)))
-    out = np.array(
-        [thrust_torque(float(a), float(b), float(c), prop, rho) for a, b, c in zip(n_.ravel(), va_.ravel(), pr_.ravel())]
-    ).reshape(n_.shape + (2,))
+    points = zip(n_.ravel(), va_.ravel(), pr_.ravel())
+    out = np.array([thrust_torque(float(a), float(b), float(c), prop, rho) for a, b, c in points])
+    out = out.reshape(n_.shape + (2,))
     return out[..., 0], out[..., 1]
 
 

@@ -25,7 +25,7 @@ import pytest
 import zenoh
 
 from client_plant._runner_io import idle_inputs
-from client_plant.plant import PlantParams
+from client_plant.plant import Plant, plant_params
 from client_plant.runner import load_plant_config, rest_state
 from offline.coupling import CoupledSystem, CycleSchedule
 from protocol.datavalue import decode
@@ -85,11 +85,11 @@ def _schedule(steps: list[tuple[int, float, int]], cycles: Samples, used: Sample
 
 def _replayed_speed_kn(schedule: CycleSchedule, at_step: int) -> float:
     """Ship speed (kn) at the start of plant step ``at_step`` in the offline replay of ``schedule``."""
-    params = PlantParams.from_configs([load_plant_config(None, PLANT_STEP)])
+    params = plant_params(load_plant_config(None, PLANT_STEP))
     controller = ShipController.from_configs([load_automation(None, CYCLE)])
     controller.set_tuning(delta_rpm=DELTA_RPM)  # written before the lever, it acts only in the slam start
     controller.reset(0.0, 0)
-    system = CoupledSystem(controller, params, rest_state(params))
+    system = CoupledSystem(controller, Plant([params], [rest_state(params)]))
     outs = system.replay(schedule, at_step + 1, idle_inputs())
     return float(outs[at_step].nu[0, 0]) / KNOT
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,7 +12,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from client_plant._runner_io import FieldMap, apply_command, idle_inputs
-from client_plant.plant import PlantParams, step
+from client_plant.plant import OUT_SIZE, PlantParams, outputs_of, plant_params, plant_step, write_outputs
 from client_plant.runner import load_plant_config, rest_state
 from hil_bench.bench import format_table, parse_value
 from runtime.errors import UserError
@@ -33,7 +32,7 @@ PLANT = encode_identity("plant", "test")
 
 @pytest.fixture(scope="module")
 def params() -> PlantParams:
-    return PlantParams.from_configs([load_plant_config(None)])
+    return plant_params(load_plant_config(None))
 
 
 def judge(path_or_key: str, value: object = 1.0, attachment: bytes | None = None, payload: bytes | None = None):
@@ -237,16 +236,23 @@ def test_tags_fall_in_their_group(path: str, group: str) -> None:
 
 
 def plant_outputs(params: PlantParams, n_rpm: float = 150.0, pitch: float = 1.2, u: float = 8.0):
-    state = replace(rest_state(params), nu=np.array([[u, 0.3, 0.01]]), eta=np.array([[120.0, -40.0, -0.2]]))
-    state = replace(state, n=np.full((1, 2), n_rpm / 60.0), pitch_ratio=np.array([[pitch, pitch - 0.1]]))
-    _, out = step(params.step, state, idle_inputs(), params)
-    return out
+    """One step's outputs from a state under way, as an output row and as arrays (B = 1)."""
+    state = rest_state(params)._replace(
+        nu=(u, 0.3, 0.01), eta=(120.0, -40.0, -0.2), n=(n_rpm / 60.0, n_rpm / 60.0), pitch_ratio=(pitch, pitch - 0.1)
+    )
+    _, out = plant_step(params.step, state, IDLE, params)
+    row = np.empty(OUT_SIZE)
+    write_outputs(out, row)
+    return row, outputs_of(row[None, :])
+
+
+IDLE = idle_inputs()._replace(engine_signal=(0.0, 0.0), pitch_command=(0.0, 0.0), rudder_order=0.0)  # one ship's, as floats
 
 
 def test_field_tags_carry_the_plant_outputs_in_engineering_units(params: PlantParams) -> None:
-    out = plant_outputs(params)
+    row, out = plant_outputs(params)
     fields = FieldMap.from_catalogue(CATALOGUE)
-    values = dict(zip(fields.paths, fields.values(out), strict=True))
+    values = dict(zip(fields.paths, fields.values(row)[1], strict=True))
     assert set(values) == {p for p in CATALOGUE if p.startswith("field/")}
     assert_allclose(values["field/port/shaft_speed"], 150.0)
     assert_allclose(values["field/stbd/pitch"], 1.1)
@@ -261,9 +267,9 @@ def test_field_tags_carry_the_plant_outputs_in_engineering_units(params: PlantPa
 
 def test_the_controller_reads_back_exactly_what_the_plant_measured(params: PlantParams) -> None:
     """Plant -> field tags (EU) -> ShaftMeasurements (SI): the offline coupling's numbers, both sides."""
-    out = plant_outputs(params)
+    row, out = plant_outputs(params)
     fields = FieldMap.from_catalogue(CATALOGUE)
-    values = dict(zip(fields.paths, fields.values(out), strict=True))
+    values = dict(zip(fields.paths, fields.values(row)[1], strict=True))
     meas = measurements_from_tags(values.get)
     assert meas is not None
     assert_allclose(meas.shaft_speed, out.shaft_speed, rtol=1e-12)
@@ -283,9 +289,9 @@ def test_no_measurements_until_every_measured_tag_has_a_value() -> None:
 @settings(max_examples=50, deadline=None)
 @given(u=st.floats(-50.0, 50.0), n=st.floats(-600.0, 600.0))
 def test_field_values_never_leave_their_eu_range(params: PlantParams, u: float, n: float) -> None:
-    out = plant_outputs(params, n_rpm=n, u=u)
+    row, _ = plant_outputs(params, n_rpm=n, u=u)
     fields = FieldMap.from_catalogue(CATALOGUE)
-    for path, value in zip(fields.paths, fields.values(out), strict=True):
+    for path, value in zip(fields.paths, fields.values(row)[1], strict=True):
         low, high = CATALOGUE[path].eu_range or (-math.inf, math.inf)
         if not isinstance(value, bool):
             assert low <= value <= high, path
@@ -336,11 +342,11 @@ def test_the_ctrl_tags_of_a_cycle_are_in_engineering_units_and_in_range() -> Non
 
 def test_the_plant_starts_at_rest_at_idle_and_stays_there_without_commands(params: PlantParams) -> None:
     state = rest_state(params)
-    idle_rpm = float(params.prime_mover.governor.idle_speed[0, 0] / params.shaftline.gear_ratio[0, 0] * 60.0)
+    idle_rpm = params.prime_mover.governor.idle_speed / params.shaftline.gear_ratio * 60.0
     for _ in range(500):  # 5 s
-        state, out = step(params.step, state, idle_inputs(), params)
-    assert_allclose(out.shaft_speed * 60.0, idle_rpm, rtol=1e-3)
-    assert abs(out.nu[0, 0]) < 1e-3  # m/s: zero thrust, the ship does not move
+        state, out = plant_step(params.step, state, IDLE, params)
+    assert_allclose(np.array(out.shaft_speed) * 60.0, idle_rpm, rtol=1e-3)
+    assert abs(out.nu[0]) < 1e-3  # m/s: zero thrust, the ship does not move
     assert_allclose(out.thrust, 0.0, atol=50.0)  # N, against ~500 kN at full power
 
 

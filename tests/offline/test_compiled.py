@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from client_plant import kernel as plant_kernel
+from client_plant import plant as P
 from offline.compiled import PARALLEL_FROM_BATCH, run_compiled
 from offline.coupling import run
 from offline.manoeuvres import ManoeuvreResult, crash_stop, prepare, run_manoeuvres, slam_start
@@ -111,9 +111,7 @@ def test_the_system_is_left_where_the_compiled_run_stopped() -> None:
     assert fast_system.plant_steps == slow_system.plant_steps
     for system in (fast_system, slow_system):  # both go on with the reference step
         system.cycle(np.array([-100.0]), np.array([0.0]), np.array([0.0]))
-    np.testing.assert_allclose(
-        plant_kernel.pack_state(fast_system.state), plant_kernel.pack_state(slow_system.state), rtol=1e-9, atol=1e-12
-    )
+    np.testing.assert_allclose(_floats(fast_system.states[0]), _floats(slow_system.states[0]), rtol=1e-9, atol=1e-12)
     fast_ctrl, slow_ctrl = (_floats(list_get(s.controller.kernel_data[0], 0)) for s in (fast_system, slow_system))
     np.testing.assert_allclose(fast_ctrl, slow_ctrl, rtol=1e-9, atol=1e-12)
 
@@ -126,12 +124,17 @@ def _floats(state: tuple) -> list[float]:
     return out
 
 
-def test_the_plant_kernel_and_the_controller_agree_on_the_measurement_layout() -> None:
-    fields_ = ShaftMeasurements._fields
-    for name, field in (("M_SHAFT_SPEED", "shaft_speed"), ("M_PITCH", "pitch"), ("M_ENGINE_TORQUE", "engine_torque"),
-                        ("M_SHAFT_TORQUE", "shaft_torque"), ("M_ENGINE_SPEED", "engine_speed")):
-        assert getattr(plant_kernel, name) == 2 * fields_.index(field), name
-    assert plant_kernel.MEAS_SIZE == ctrl.MEAS_SIZE
+def test_the_plant_and_the_controller_agree_on_the_measurement_layout() -> None:
+    ship = load_ship()
+    params = P.plant_params(ship.plant)
+    plant = P.Plant([params], [P.initial_state(params, 2.0, 1.0, float("nan"))])
+    row = plant.measure()[0]
+    out = plant.step(P.PlantInputs(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1)))
+    plant_names = ("shaft_speed", "pitch_ratio", "engine_torque", "shaft_torque", "engine_speed")
+    assert ShaftMeasurements._fields == ("shaft_speed", "pitch", "engine_torque", "shaft_torque", "engine_speed")
+    for j, name in enumerate(plant_names):  # the controller reads field j of a row at slots 2 j, 2 j + 1
+        np.testing.assert_array_equal(row[2 * j : 2 * j + 2], getattr(out, name)[0], err_msg=name)
+    assert P.MEAS_SIZE == ctrl.MEAS_SIZE
 
 
 def test_the_compiled_run_refuses_a_controller_it_has_no_kernel_for() -> None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import math
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
@@ -24,7 +26,7 @@ def ship():
 
 @pytest.fixture(scope="module")
 def params(ship) -> P.PlantParams:
-    return P.PlantParams.from_configs([ship.plant])
+    return P.plant_params(ship.plant)
 
 
 class _Spy:
@@ -44,11 +46,15 @@ class _Spy:
 
 
 def _slam_start_from_rest(ship, params):
-    """A fresh controller and plant at the lever-0 steady state (for a reference loop written out here)."""
+    """A fresh controller and a plant state at the lever-0 steady state (for a reference loop written out here)."""
     ctrl = ShipController.from_configs([ship.automation])
     n0, phi0 = steady_point(ctrl.params, [0.0], [0])
     ctrl.reset([0.0], [0])
-    return ctrl, P.initial_state(params, n0, phi0)
+    return ctrl, P.initial_state(params, float(n0[0, 0]), float(phi0[0, 0]), math.nan)
+
+
+def _coupled(ctrl, params, state) -> CoupledSystem:
+    return CoupledSystem(ctrl, P.Plant([params], [state]))
 
 
 @settings(max_examples=25, deadline=None)
@@ -60,12 +66,12 @@ def _slam_start_from_rest(ship, params):
     valve=st.floats(-1.0, 1.0),
 )
 def test_measure_gives_exactly_what_the_plant_reports_at_the_start_of_a_step(params, n, pitch, u, signal, valve):
-    state = P.initial_state(params, n, pitch, u)
+    plant = P.Plant([params], [P.initial_state(params, n, pitch, u)])
     commands = P.PlantInputs(np.full((1, 2), signal), np.full((1, 2), valve), np.zeros(1))
     for _ in range(3):  # off the steady state: governor, fuel and shaft moving
-        state, _ = P.step(params.step, state, commands, params)
-    _, out = P.step(params.step, state, commands, params)
-    meas = measure(state, params)
+        plant.step(commands)
+    meas = measure(plant)
+    out = plant.step(commands)
     for got, want in [
         (meas.shaft_speed, out.shaft_speed),
         (meas.pitch, out.pitch_ratio),
@@ -80,24 +86,25 @@ def test_controller_samples_at_its_cycle_start_and_the_plant_holds_its_commands(
     dt, cycles = params.step, 60
     ctrl, state = _slam_start_from_rest(ship, params)
     spy = _Spy(ctrl)
-    system = CoupledSystem(spy, params, state)
+    system = _coupled(spy, params, state)
     m = system.substeps
     series = run(system, BridgeProgram.lever_step([100.0]), cycles * m * dt, sample_interval_s=dt)
 
     # Reference written out: sample with a probe step, then m plant steps with the commands held.
     ref_ctrl, ref_state = _slam_start_from_rest(ship, params)
-    idle = P.PlantInputs(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1))
+    idle = P.PlantInputs((0.0, 0.0), (0.0, 0.0), 0.0)
     ref_n, ref_qs, ref_signal = [], [], []
     for _ in range(cycles):
-        _, probe = P.step(dt, ref_state, idle, params)
-        meas = ShaftMeasurements(probe.shaft_speed, probe.pitch_ratio, probe.engine_torque, probe.shaft_torque)
+        _, probe = P.plant_step(dt, ref_state, idle, params)
+        pair = lambda x: np.array([x])  # noqa: E731  # one ship's (port, stbd) as (1, 2)
+        meas = ShaftMeasurements(pair(probe.shaft_speed), pair(probe.pitch_ratio), pair(probe.engine_torque), pair(probe.shaft_torque))
         c = ref_ctrl.step(ref_ctrl.cycle_time, [100.0], [0], meas)
-        held = P.PlantInputs(c.engine_signal, c.pitch_command, np.zeros(1))
+        held = P.PlantInputs(tuple(c.engine_signal[0]), tuple(c.pitch_command[0]), 0.0)
         for _ in range(m):
-            ref_n.append(ref_state.n)
+            ref_n.append(pair(ref_state.n))
             ref_signal.append(c.engine_signal)
-            ref_state, out = P.step(dt, ref_state, held, params)
-            ref_qs.append(out.shaft_torque)
+            ref_state, out = P.plant_step(dt, ref_state, held, params)
+            ref_qs.append(pair(out.shaft_torque))
 
     steps = cycles * m
     assert series.time_s.shape == (steps + 1,)
@@ -114,7 +121,7 @@ def test_controller_samples_at_its_cycle_start_and_the_plant_holds_its_commands(
 
 def test_commands_change_only_at_cycle_starts(ship, params):
     ctrl, state = _slam_start_from_rest(ship, params)
-    system = CoupledSystem(ctrl, params, state)
+    system = _coupled(ctrl, params, state)
     m = system.substeps
     series = run(system, BridgeProgram.lever_step([100.0]), 3.0, sample_interval_s=params.step)
     s = series.controller.engine_signal[:, 0, 0]
@@ -125,16 +132,16 @@ def test_commands_change_only_at_cycle_starts(ship, params):
 
 def test_recording_interval_is_a_multiple_of_the_plant_step(ship, params):
     ctrl, state = _slam_start_from_rest(ship, params)
-    series = run(CoupledSystem(ctrl, params, state), BridgeProgram.lever_step([100.0]), 4.0, sample_interval_s=0.5)
+    series = run(_coupled(ctrl, params, state), BridgeProgram.lever_step([100.0]), 4.0, sample_interval_s=0.5)
     assert_allclose(series.time_s, np.arange(0.0, 4.0 + 1e-9, 0.5), atol=1e-9)
     with pytest.raises(CouplingError, match="sample interval"):
-        run(CoupledSystem(ctrl, params, state), BridgeProgram.lever_step([100.0]), 1.0, sample_interval_s=0.015)
+        run(_coupled(ctrl, params, state), BridgeProgram.lever_step([100.0]), 1.0, sample_interval_s=0.015)
 
 
 @pytest.mark.parametrize("cycle, substeps", [(0.05, 5), (0.1, 10), (0.01, 1)])
 def test_controller_cycle_runs_an_integer_number_of_plant_steps(ship, params, cycle, substeps):
     ctrl = ShipController.from_configs([set_by_dotted_name(ship.automation, "cycle_time_s", cycle)])
-    system = CoupledSystem(ctrl, params, P.initial_state(params, 1.6, -0.07))
+    system = _coupled(ctrl, params, P.initial_state(params, 1.6, -0.07, math.nan))
     assert system.substeps == substeps
     system.cycle([0.0], [0], [0.0])
     assert_allclose(system.time, cycle, rtol=1e-12)
@@ -144,7 +151,7 @@ def test_controller_cycle_runs_an_integer_number_of_plant_steps(ship, params, cy
 def test_controller_cycle_that_is_not_a_multiple_of_the_plant_step_is_refused(ship, params, cycle):
     ctrl = ShipController.from_configs([set_by_dotted_name(ship.automation, "cycle_time_s", cycle)])
     with pytest.raises(CouplingError, match="not an integer multiple of the plant step"):
-        CoupledSystem(ctrl, params, P.initial_state(params, 1.6, -0.07))
+        _coupled(ctrl, params, P.initial_state(params, 1.6, -0.07, math.nan))
     with pytest.raises(CouplingError):
         steps_per_interval(cycle, 0.01)
 
@@ -190,10 +197,10 @@ def test_plant_and_controller_start_in_steady_state_at_the_starting_lever(ship):
 
 def test_a_replay_on_the_regular_schedule_gives_the_coupled_run_exactly(ship, params) -> None:
     ctrl, state = _slam_start_from_rest(ship, params)
-    coupled = CoupledSystem(ctrl, params, state)
+    coupled = _coupled(ctrl, params, state)
     expected = [out for _ in range(40) for out in coupled.cycle([100.0], [0], [0.0])[1]]  # 2 s of a slam start
     ctrl, state = _slam_start_from_rest(ship, params)
-    system = CoupledSystem(ctrl, params, state)
+    system = _coupled(ctrl, params, state)
     schedule = CycleSchedule.regular(40, system.substeps, 100.0)
     got = system.replay(schedule, 40 * system.substeps, P.PlantInputs(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1)))
     assert len(got) == len(expected)
@@ -201,13 +208,13 @@ def test_a_replay_on_the_regular_schedule_gives_the_coupled_run_exactly(ship, pa
         assert_array_equal(a.nu, b.nu)
         assert_array_equal(a.shaft_speed, b.shaft_speed)
     assert system.plant_steps == coupled.plant_steps
-    assert_array_equal(system.state.nu, coupled.state.nu)
+    assert system.states == coupled.states
 
 
 def test_commands_that_act_a_step_late_in_a_replay_change_the_run_from_that_step_on(ship, params) -> None:
     def run(late: int) -> list[P.PlantOutputs]:
         ctrl, state = _slam_start_from_rest(ship, params)
-        system = CoupledSystem(ctrl, params, state)
+        system = _coupled(ctrl, params, state)
         regular = CycleSchedule.regular(20, system.substeps, 100.0)
         schedule = CycleSchedule(regular.sample_step, regular.apply_step + late, regular.lever_pct)
         idle = P.PlantInputs(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros(1))

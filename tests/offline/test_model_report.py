@@ -86,9 +86,9 @@ def test_steady_states_balance_thrust_and_resistance(report):
     res = _rows(report / "resistance.csv")
     speed = np.array([r["speed_kn"] for r in res])
     drag = np.array([r["resistance_kN"] for r in res])
-    from client_plant.plant import PlantParams
+    from client_plant.plant import plant_params
 
-    t = PlantParams.from_configs([load_ship().plant]).hull.thrust_deduction[0]
+    t = plant_params(load_ship().plant).hull.thrust_deduction
     for r in _rows(report / "steady_state.csv"):
         if abs(r["lever_pct"]) >= 20:
             expected = np.interp(r["ship_speed_kn"], speed, drag)

@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from client_plant import prime_mover as pm
 from client_plant.hull import holtrop_form, holtrop_resistance
-from client_plant.plant import PlantParams
+from client_plant.plant import plant_params
 from offline.robustness import (
     MonteCarloRanges,
     Perturbation,
@@ -64,7 +64,7 @@ def test_fouling_raises_the_hull_friction_by_its_fraction_and_nothing_else(plant
 @pytest.mark.parametrize("d", [0.95, 1.05])
 def test_displacement_scales_the_mass_and_the_draught(plant, d):
     variant = perturbed_plant(plant, Perturbation(displacement=d))
-    base, heavy = PlantParams.from_configs([plant, variant]).hull.mass
+    base, heavy = (plant_params(p).hull.mass for p in (plant, variant))
     assert_allclose(heavy / base, d, rtol=1e-12)
     assert_allclose(variant.hull.draught, d * plant.hull.draught)
     assert holtrop_form(variant.hull).wetted_surface != holtrop_form(plant.hull).wetted_surface
@@ -73,10 +73,9 @@ def test_displacement_scales_the_mass_and_the_draught(plant, d):
 @pytest.mark.parametrize("h", [0.9, 0.97])
 def test_engine_health_lowers_the_engines_torque_limit_by_its_factor(plant, h):
     worn = perturbed_plant(plant, Perturbation(engine_health=h))
-    params = PlantParams.from_configs([plant, worn]).prime_mover
-    n = np.array([[0.8], [0.8]]) * params.rated_speed  # the knee of the torque curve and above
-    q = pm.envelope(np.hstack([n, n * 1.25]), params)
-    assert_allclose(q[1] / q[0], h, rtol=1e-12)
+    base, weak = (plant_params(p).prime_mover for p in (plant, worn))
+    for n in (0.8 * base.rated_speed, 1.0 * base.rated_speed):  # the knee of the torque curve and above
+        assert_allclose(pm.envelope(n, weak) / pm.envelope(n, base), h, rtol=1e-12)
 
 
 @pytest.mark.parametrize(
