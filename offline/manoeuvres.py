@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from client_plant import plant as P
-from client_plant import prime_mover as pm
+from client_plant.governor import signal_for_speed
 from client_plant.config import PlantConfig
 from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, run
 from offline.kpi import Limits, crash_stop_kpis, slam_start_kpis
@@ -295,7 +295,7 @@ def prepare(
     mode = np.array([m.mode for m in manoeuvres])
     n0, phi0 = steady_point(controller.params, start, mode)
     states = [P.initial_state(p, float(n[0]), float(phi[0]), math.nan) for p, n, phi in zip(params, n0, phi0)]
-    signal = np.array([[pm.signal_for_speed(p.shaftline.gear_ratio * s.n[0], p.prime_mover)] * 2 for p, s in zip(params, states)])
+    signal = np.array([[signal_for_speed(p.shaftline.gear_ratio * s.n[0], p.prime_mover.governor)] * 2 for p, s in zip(params, states)])
     controller.reset(start, mode, signal)
     system = CoupledSystem(controller, P.Plant(params, states))
     program = BridgeProgram.lever_step([m.to_lever_pct for m in manoeuvres], mode)

@@ -78,18 +78,18 @@ def speed_power_figure(ss: SteadyState, rated_power_w: float, path: Path) -> Non
 def load_diagram_figure(params: pm.PrimeMoverParams, ss: SteadyState, path: Path) -> None:
     """Engine load diagram: power against engine speed with the envelope and the working points."""
     g = params.governor
-    rated_n, rated_p = float(params.rated_speed.ravel()[0]), float(params.rated_power.ravel()[0])
+    rated_n, rated_p = float(params.rated_speed), float(params.rated_power)
     n = np.linspace(0.3 * rated_n, 1.2 * rated_n, 300)[None, :]
-    max_torque = pm.max_torque_curve(n, params)[0]
-    envelope = pm.envelope(n, params)[0]
+    max_torque = pm.speed_curve(pm.max_torque_curve, n, params)[0]
+    envelope = pm.speed_curve(pm.envelope, n, params)[0]
     fig, ax = plt.subplots(figsize=(8, 5.5))
     x = 100 * n[0] / rated_n
     ax.plot(x, 100 * envelope * 2 * np.pi * n[0] / rated_p, "k-", lw=2.2, label="envelope (governor limit)")
     ax.plot(x, 100 * max_torque * 2 * np.pi * n[0] / rated_p, "k:", lw=1, label="max torque curve")
     ax.axhline(100, color="r", ls="-.", lw=1.2, label="max power line (MCR)")
-    idle = 100 * float(g.idle_speed.ravel()[0]) / rated_n
+    idle = 100 * float(g.idle_speed) / rated_n
     ax.axvline(idle, color="grey", ls="--", lw=1, label=f"idle ({idle:.0f} %)")
-    for frac, name in ((float(g.cutoff_speed.ravel()[0]), "overspeed cut-off"), (float(g.trip_speed.ravel()[0]), "overspeed trip")):
+    for frac, name in ((float(g.cutoff_speed), "overspeed cut-off"), (float(g.trip_speed), "overspeed trip")):
         ax.axvline(100 * frac, color="orange", ls="--", lw=1, label=f"{name} ({100 * frac:.0f} %)")
     ahead = ss.lever_pct >= 0
     ax.plot(100 * ss.engine_speed_rpm[ahead] / 60 / rated_n, 100 * ss.engine_power_kW[ahead] * 1e3 / rated_p, "bo-", label="steady working points, ahead")

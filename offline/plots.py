@@ -144,10 +144,10 @@ def _load_diagram(r: ManoeuvreResult, path: Path, prime_mover: pm.PrimeMoverPara
     fig, ax = plt.subplots(figsize=(8.5, 5.5))
     ax.set_title(_title(r, "engine working points"), fontsize=10)
     if prime_mover is not None:
-        rated_n = float(prime_mover.rated_speed.ravel()[0])
-        rated_p = float(prime_mover.rated_power.ravel()[0])
+        rated_n = float(prime_mover.rated_speed)
+        rated_p = float(prime_mover.rated_power)
         n = np.linspace(0.3 * rated_n, 1.15 * rated_n, 300)[None, :]
-        env = pm.envelope(n, prime_mover)[0]
+        env = pm.speed_curve(pm.envelope, n, prime_mover)[0]
         ax.plot(100 * n[0] / rated_n, 100 * env * 2 * np.pi * n[0] / rated_p, "k-", lw=2, label="envelope (governor limit)")
         ax.axhline(100, color="r", ls="-.", lw=1.2, label="max power line (MCR)")
     else:

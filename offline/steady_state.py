@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from client_plant import plant as P
-from client_plant import prime_mover as pm
+from client_plant.governor import signal_for_speed
 from offline.shipfile import ShipFile
 
 __all__ = ["KN", "LEVER_STEPS", "SteadyState", "steady_states"]
@@ -52,7 +52,7 @@ def steady_states(ship: ShipFile, mode: str = "cruising") -> SteadyState:
         [params] * len(LEVER_STEPS), [P.initial_state(params, float(n[0]), float(phi[0]), math.nan) for n, phi in zip(n_c, phi_c)]
     )
     gear = params.shaftline.gear_ratio
-    signal = np.array([pm.signal_for_speed(gear * float(n[0]), params.prime_mover) for n in n_c])[:, None] + np.zeros((len(n_c), 2))
+    signal = np.array([signal_for_speed(gear * float(n[0]), params.prime_mover.governor) for n in n_c])[:, None] + np.zeros((len(n_c), 2))
     dt = params.step
     out = None
     for _ in range(int(_MAX_SETTLE_S / _CHUNK_S)):

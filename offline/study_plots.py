@@ -238,12 +238,12 @@ def _standard_vs_adaptive(run: StudyRun, path: Path) -> Path:
 def _load_diagram(run: StudyRun, path: Path) -> Path:
     """Power against speed with the envelope and the max power line (paper Fig. 16)."""
     params = plant_params(run.ship.plant).prime_mover
-    rated_n = float(params.rated_speed.ravel()[0])
-    rated_p = float(params.rated_power.ravel()[0])
+    rated_n = float(params.rated_speed)
+    rated_p = float(params.rated_power)
     fig, ax = plt.subplots(figsize=(9.0, 5.8))
     ax.set_title("Slam start: engine working points, standard scheme against the compromise", fontsize=11)
     n = np.linspace(0.3 * rated_n, 1.12 * rated_n, 300)[None, :]
-    env = pm.envelope(n, params)[0]
+    env = pm.speed_curve(pm.envelope, n, params)[0]
     ax.plot(100 * n[0] / rated_n, 100 * env * 2 * np.pi * n[0] / rated_p, "k-", lw=2, label="envelope: max torque, then max power")
     ax.axhline(100, color="r", ls="-.", lw=1.3, label="max power line (MCR)")
     for i, style in zip(_pair(run), ("-", "--"), strict=False):

@@ -11,7 +11,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from client_plant import plant as P
-from client_plant import prime_mover as pm
+from client_plant.governor import signal_for_speed
 from client_plant import ship_motion
 from client_plant.config import PlantConfig
 from client_plant.hull import resistance
@@ -40,7 +40,7 @@ def params() -> P.PlantParams:
 
 def _hold(p: P.PlantParams, n: float, batch: int = 1, rudder: float = 0.0) -> P.PlantInputs:
     """The governor signal that holds shaft speed n (rev/s), the pitch held, the helm at ``rudder`` (rad)."""
-    s = pm.signal_for_speed(p.shaftline.gear_ratio * n, p.prime_mover)
+    s = signal_for_speed(p.shaftline.gear_ratio * n, p.prime_mover.governor)
     return P.PlantInputs(np.full((batch, 2), s), np.zeros((batch, 2)), np.full(batch, rudder))
 
 
