@@ -190,7 +190,7 @@ class DieselConfig(BaseModel):
 
 
 class DieselParams(NamedTuple):
-    """Diesel data of one shaftline (``diesel_params``); fractions refer to the MCR point; the last fields are derived."""
+    """Diesel data of one shaftline (``diesel_params``); fractions of the MCR point; the last fields derived."""
 
     rated_torque: float  # Q_MCR = P_MCR / (2 pi n_rated) (N m)
     rated_speed: float  # n_rated (rev/s)

@@ -175,7 +175,7 @@ class GasTurbineConfig(BaseModel):
 
 
 class GasTurbineParams(NamedTuple):
-    """Gas turbine data of one shaftline (``gas_turbine_params``); fractions refer to the rated point; the last fields are derived."""
+    """Gas turbine data of one shaftline (``gas_turbine_params``); fractions of the rated point; the last fields derived."""
 
     rated_torque: float  # Q_rated = P_rated / (2 pi n_rated) (N m)
     rated_speed: float  # PT n_rated (rev/s)
@@ -326,7 +326,7 @@ def gt_torque(power: float, fuel: float, nu: float, g: GasTurbineParams) -> floa
 
 @kernel
 def gt_steady_ngg(load_torque: float, n_engine: float, g: GasTurbineParams) -> float:
-    """N_gg (-) that gives brake torque load_torque (N m) at PT speed n_engine (rev/s), within [GG idle, the envelope's]."""
+    """N_gg (-) giving brake torque load_torque (N m) at PT speed n_engine (rev/s), within [GG idle, the envelope's]."""
     nu = n_engine / g.rated_speed
     x = ngg_for_power(power_for_torque(load_torque / g.rated_torque, nu, g), g)
     return minimum(maximum(x, g.ngg_idle), limit_ngg(nu, g))
@@ -336,7 +336,7 @@ def gt_steady_ngg(load_torque: float, n_engine: float, g: GasTurbineParams) -> f
 def gas_turbine_share(
     fuel: float, x: float, n_engine: float, g: GasTurbineParams, fuel_max: float
 ) -> KindShare:
-    """The gas turbine's share of a step at fuel flow (-), N_gg x (-) and PT speed n_engine (rev/s); fuel_max (-) the valve's full opening.
+    """The gas turbine's share of a step at fuel flow (-), N_gg x (-), PT speed n_engine (rev/s); fuel_max (-) the valve open.
 
     The governor's output is bounded by [phi_idle, min(phi_ss(limit N_gg), fuel_max)] (never
     below GG idle; the torque limiter), the fuel control leads by K_f on phi_ss(N_gg) within the
@@ -363,7 +363,7 @@ def gas_turbine_share(
 
 @kernel
 def gas_generator_step(dt: float, x: float, fuel: float, tripped: bool, g: GasTurbineParams) -> float:
-    """N_gg (-) after dt (s): N_gg' = (N_ss(phi) - N_gg) / tau_gg at fuel flow fuel (-); tripped, a coast-down to 0 over tau_rundown."""
+    """N_gg (-) after dt (s) of N_gg' = (N_ss(phi) - N_gg) / tau_gg at fuel flow fuel (-); tripped, coasting over tau_rundown."""
     if tripped:  # flame out: the GG coasts down
         return lag_step(x, 0.0, g.gg_rundown_time_constant, dt)
     return lag_step(x, fuel_steady_ngg(fuel, g), g.gg_time_constant, dt)

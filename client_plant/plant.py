@@ -49,6 +49,7 @@ from runtime.scalar import clip
 
 __all__ = [
     "KERNEL_MODULES",
+    "Loads",
     "MEAS_SIZE",
     "OUTPUT_SIZES",
     "OUT_SIZE",
@@ -77,9 +78,9 @@ SIDES = ("port", "stbd")
 
 KERNEL_MODULES = (
     "runtime.scalar",
+    "client_plant.governor",
     "client_plant.diesel",
     "client_plant.gas_turbine",
-    "client_plant.governor",
     "client_plant.prime_mover",
     "client_plant.hull",
     "client_plant.rudder",

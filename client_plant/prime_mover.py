@@ -178,7 +178,7 @@ class PrimeMoverOutputs(NamedTuple):
 
 
 def prime_mover_params(config: PrimeMoverConfig) -> PrimeMoverParams:
-    """The parameters of one ship's prime mover (both kinds' data; the kind flag and top-level fields of the selected one)."""
+    """One ship's prime-mover parameters: both kinds' data, the kind flag and top-level fields of the selected one."""
     sel = config.selected
     diesel, gas_turbine = diesel_params(config.diesel), gas_turbine_params(config.gas_turbine)
     is_gt = config.kind == "gas_turbine"
@@ -280,7 +280,7 @@ def envelope(n_engine: float, params: PrimeMoverParams) -> float:
 
 @kernel
 def envelope_fraction(n_engine: float, torque: float, params: PrimeMoverParams) -> float:
-    """Where a working point (n_engine rev/s, torque N m) sits in the load diagram: QE / QE_max(n) (-), inf where QE_max = 0."""
+    """Where a working point (n_engine rev/s, torque N m) sits in the load diagram: QE / QE_max(n) (-), inf at QE_max = 0."""
     env = envelope(n_engine, params)
     if env > 0.0:
         return torque / env
@@ -299,7 +299,10 @@ def zero_fuel_torque(n_engine: float, params: PrimeMoverParams) -> float:
 def speed_curve(
     curve: Callable[[float, PrimeMoverParams], float], n_engine: npt.ArrayLike, params: PrimeMoverParams
 ) -> npt.NDArray[np.float64]:
-    """A load-diagram kernel (``max_torque_curve``, ``max_power_line``, ``envelope``, ``zero_fuel_torque``) at each speed of an array (rev/s): N m, same shape."""
+    """A load-diagram kernel (``envelope``, ``max_torque_curve``, ...) at each speed of an array (rev/s): N m, same shape.
+
+    For the analysis plots; a plain loop over the scalar kernel, never a second implementation.
+    """
     n = np.asarray(n_engine, dtype=np.float64)
     return np.array([curve(float(v), params) for v in n.ravel()], dtype=np.float64).reshape(n.shape)
 
@@ -344,31 +347,31 @@ def prime_mover_step(
         share = gas_turbine_share(state.fuel, state.gas_generator_speed, n_engine, p.gas_turbine, p.governor.fuel_max)
     else:
         share = diesel_share(state.fuel, state.boost, n_engine, p.diesel, p.governor.fuel_max)
-    gov, g = governor_step(
+    governed, gov = governor_step(
         dt, GovernorState(state.integrator, state.cutoff, state.tripped), signal, n_engine, share.fuel_path, p.governor
     )
-    fuel = lag_step(state.fuel, g.fuel_command, share.tau, dt)
+    fuel = lag_step(state.fuel, gov.fuel_command, share.tau, dt)
     # The slow state of the kind: the diesel's boost lags the fuel burnt, the GT's N_gg the fuel
     # flow's steady speed (a coast-down once tripped); the other kind's is held.
     if is_gt:
         boost = state.boost
-        x = gas_generator_step(dt, state.gas_generator_speed, state.fuel, gov.tripped > 0.5, p.gas_turbine)
+        x = gas_generator_step(dt, state.gas_generator_speed, state.fuel, governed.tripped > 0.5, p.gas_turbine)
     else:
         boost = boost_step(dt, state.boost, share.burnt, p.diesel)
         x = state.gas_generator_speed
-    new = PrimeMoverState(gov.integrator, fuel, boost, x, gov.cutoff, gov.tripped)
+    new = PrimeMoverState(governed.integrator, fuel, boost, x, governed.cutoff, governed.tripped)
     out = PrimeMoverOutputs(
         torque=share.torque,
         power=share.torque * _REV * n_engine,
         fuel=share.burnt,
         fuel_flow=share.flow,
-        fuel_demand=g.fuel_demand,
+        fuel_demand=gov.fuel_demand,
         fuel_limit=share.fuel_path.u_hi,
-        speed_setpoint=g.speed_setpoint,
+        speed_setpoint=gov.speed_setpoint,
         boost=0.0 if is_gt else state.boost,
         gas_generator_speed=state.gas_generator_speed if is_gt else 0.0,
-        at_torque_limit=g.at_torque_limit,
-        overspeed_cutoff=g.overspeed_cutoff,
-        tripped=g.tripped,
+        at_torque_limit=gov.at_torque_limit,
+        overspeed_cutoff=gov.overspeed_cutoff,
+        tripped=gov.tripped,
     )
     return new, out

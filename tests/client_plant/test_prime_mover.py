@@ -133,6 +133,17 @@ def test_fragment_validates_and_holds_the_reference_ratings():
     assert (d.is_gas_turbine, g.is_gas_turbine) == (0.0, 1.0)
 
 
+@pytest.mark.parametrize("ship, flag", [("frigate.toml", 0.0), ("frigate_gt.toml", 1.0)])
+def test_the_reference_ships_prime_movers_hold_steady_at_their_working_point(ship, flag):
+    p = prime_mover_params(load_ship(SHIPS / ship).plant.prime_mover)
+    assert p.is_gas_turbine == flag
+    n = 0.8 * p.rated_speed
+    state = initial_state(p, n, 0.5 * p.rated_torque)
+    new, out = prime_mover_step(DT, state, signal_for_speed(n, p.governor), n, p)
+    assert_allclose(out.torque, 0.5 * p.rated_torque, rtol=1e-12)
+    assert_allclose(new, state, rtol=1e-12, atol=1e-15)
+
+
 def test_params_of_one_ship_are_floats_the_top_level_of_the_selected_kind():
     for kind in ("diesel", "gas_turbine"):
         p = params(kind)
