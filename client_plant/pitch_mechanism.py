@@ -46,19 +46,17 @@ from typing import NamedTuple
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from client_plant.propeller import pitch_angle, pitch_ratio_from_angle
 from runtime.jit import kernel
 from runtime.scalar import clip
 
 __all__ = [
-    "PITCH_SCALE",
     "PitchMechanismConfig",
     "PitchMechanismParams",
     "PitchRate",
     "hydraulic_natural_frequency",
-    "pitch_angle_of",
     "pitch_mechanism_params",
     "pitch_rate",
-    "pitch_ratio_of",
     "pressure_time_constant",
     "step_pitch",
     "step_pitch_at",
@@ -67,10 +65,6 @@ __all__ = [
 # Command magnitude below which the friction direction is blended smoothly (valve dead zone
 # handled by the servo loop; this only keeps the model continuous through u = 0).
 _U_SMOOTH = 0.02
-
-PITCH_SCALE = 0.7 * math.pi
-"""P/D = 0.7 pi tan(theta): the pitch ratio at 0.7R of a blade angle theta."""
-
 
 class PitchMechanismConfig(BaseModel):
     """Hub servo, oil system and blade loads of the pitch change mechanism."""
@@ -142,21 +136,9 @@ def pitch_mechanism_params(
         diameter=float(diameter),
         pitch_ratio_min=float(pitch_ratio_min),
         pitch_ratio_max=float(pitch_ratio_max),
-        pitch_angle_min=pitch_angle_of(float(pitch_ratio_min)),
-        pitch_angle_max=pitch_angle_of(float(pitch_ratio_max)),
+        pitch_angle_min=pitch_angle(float(pitch_ratio_min)),
+        pitch_angle_max=pitch_angle(float(pitch_ratio_max)),
     )
-
-
-@kernel
-def pitch_angle_of(pitch_ratio: float) -> float:
-    """Blade pitch angle theta at 0.7R (rad) of a pitch ratio P/D."""
-    return math.atan(pitch_ratio / PITCH_SCALE)
-
-
-@kernel
-def pitch_ratio_of(theta: float) -> float:
-    """Pitch ratio P/D at 0.7R of a blade pitch angle theta (rad)."""
-    return PITCH_SCALE * math.tan(theta)
 
 
 def hydraulic_natural_frequency(p: PitchMechanismParams) -> float:
@@ -205,10 +187,10 @@ def step_pitch_at(dt: float, theta: float, u: float, n: float, thrust: float, p:
     Takes theta rather than P/D so that the plant step shares the one atan with the propeller.
     """
     rate = pitch_rate(u, theta, n, thrust, p)
-    return pitch_ratio_of(clip(theta + dt * rate.theta_dot, p.pitch_angle_min, p.pitch_angle_max))
+    return pitch_ratio_from_angle(clip(theta + dt * rate.theta_dot, p.pitch_angle_min, p.pitch_angle_max))
 
 
 @kernel
 def step_pitch(dt: float, pitch_ratio: float, u: float, n: float, thrust: float, p: PitchMechanismParams) -> float:
     """The pitch ratio P/D at the end of a plant step of ``dt`` (s), from P/D ``pitch_ratio``."""
-    return step_pitch_at(dt, pitch_angle_of(pitch_ratio), u, n, thrust, p)
+    return step_pitch_at(dt, pitch_angle(pitch_ratio), u, n, thrust, p)

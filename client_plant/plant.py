@@ -40,8 +40,8 @@ from client_plant import prime_mover as pm
 from client_plant import ship_motion
 from client_plant.config import PlantConfig
 from client_plant.hull import HullParams, hull_params, resistance
-from client_plant.pitch_mechanism import PITCH_SCALE, PitchMechanismParams, pitch_mechanism_params, step_pitch_at
-from client_plant.propeller import PropellerParams, propeller_params, thrust_torque, thrust_torque_at
+from client_plant.pitch_mechanism import PitchMechanismParams, pitch_mechanism_params, step_pitch_at
+from client_plant.propeller import PropellerParams, pitch_angle, propeller_params, thrust_torque, thrust_torque_at
 from client_plant.rudder import RudderParams, rudder_params
 from client_plant.shaftline import ShaftlineParams, friction_torque, shaft_torques, shaftline_params
 from runtime.jit import kernel, list_get, ship_list
@@ -208,8 +208,7 @@ def propeller_loads(state: PlantState, p: PlantParams) -> Loads:
     """Advance speeds, blade angles, thrusts and absorbed torques of both propellers at ``state``."""
     u, v, r = state.nu
     va_port, va_stbd = ship_motion.advance_speeds(u, v, r, p.hull)
-    theta_port = math.atan(state.pitch_ratio[0] / PITCH_SCALE)
-    theta_stbd = math.atan(state.pitch_ratio[1] / PITCH_SCALE)
+    theta_port, theta_stbd = pitch_angle(state.pitch_ratio[0]), pitch_angle(state.pitch_ratio[1])
     t_port, q_port = thrust_torque_at(state.n[0], va_port, theta_port, p.propeller, p.rho)
     t_stbd, q_stbd = thrust_torque_at(state.n[1], va_stbd, theta_stbd, p.propeller, p.rho)
     return Loads((va_port, va_stbd), (theta_port, theta_stbd), (t_port, t_stbd), (q_port, q_stbd))

@@ -33,7 +33,7 @@ from server_controller import ship_controller as ctrl
 from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.ship_controller import OUT_SIZE, ShipController, output_field, outputs_of, ship_step_row
 
-__all__ = ["CHUNK_CYCLES", "KERNEL_MODULES", "PARALLEL_FROM_BATCH", "KernelEnd", "run_compiled"]
+__all__ = ["CHUNK_CYCLES", "KERNEL_MODULES", "PARALLEL_FROM_BATCH", "KernelEnd", "end_step", "run_compiled"]
 
 PARALLEL_FROM_BATCH = 8
 """Smallest batch stepped on several threads: below it, starting the threads costs more than they save."""
@@ -53,7 +53,7 @@ _ENGINE_SIGNAL, _PITCH_COMMAND, _LEVER_SPEED_RAMPED, _LEVER_PITCH_RAMPED, _LOGIC
 )
 _LOGIC_STANDARD = float(LOGIC_STANDARD)  # as the output row holds it
 _U = P.output_offset("nu")  # surge speed u (m/s) in a plant output row
-_END_REACHED, _END_TIMED_OUT = 1, 2  # offline.manoeuvres' end reasons
+_END_REACHED, _END_TIMED_OUT = 1, 2  # the end reasons: ended, timed out (0: running)
 
 
 @kernel
@@ -100,33 +100,35 @@ def _record_sample(i: int, b: int, plant_row: np.ndarray, ctrl_row: np.ndarray, 
 
 
 @kernel
-def _manoeuvre_ended(b: int, k: int, t: float, lever: float, u: float, ctrl_row: np.ndarray, end: np.ndarray,
-                     settled: np.ndarray, history: np.ndarray, window: int, tolerance: float) -> int:
-    """``offline.manoeuvres.ManoeuvreEnd.update`` for ship ``b`` at its cycle ``k``: 0 running, 1 reached, 2 timed out.
+def end_step(
+    cycle: int, time_s: float, lever: float, u: float, row: np.ndarray, crash: bool, max_duration_s: float,
+    settled: int, history: np.ndarray, window: int, tolerance: float,
+) -> tuple[int, int]:  # fmt: skip
+    """One controller cycle of a manoeuvre's end criterion (``offline.manoeuvres``' module doc): (settled, reason).
 
-    ``end[b]`` = (crash stop 1.0 / slam start 0.0, max duration (s)); ``settled[b]`` and
-    ``history[b]`` (window + 1 speeds) are the criterion's state, updated here.
+    A crash stop has ended when the ship's surge speed ``u`` (m/s) is at or below zero; a slam
+    start when the controller has been settled (both ramps at the ``lever``, the standard logic
+    in force: ``row`` is the cycle's controller output row) for more than ``window`` cycles and
+    ``u`` has moved by less than ``tolerance`` (m/s) over them. ``settled`` counts the settled
+    cycles so far, ``history`` (window + 1) keeps the speeds of the last cycles (updated in
+    place); ``reason`` 0 running, 1 ended, 2 its ``max_duration_s`` passed at ``time_s`` (s).
     """
     steady_now = True
     for i in range(2):
         steady_now = steady_now and (
-            ctrl_row[_LEVER_SPEED_RAMPED + i] == lever
-            and ctrl_row[_LEVER_PITCH_RAMPED + i] == lever
-            and ctrl_row[_LOGIC + i] == _LOGIC_STANDARD
-        )
-    settled[b] = settled[b] + 1 if steady_now else 0
+            row[_LEVER_SPEED_RAMPED + i] == lever and row[_LEVER_PITCH_RAMPED + i] == lever
+            and row[_LOGIC + i] == _LOGIC_STANDARD
+        )  # fmt: skip
+    settled = settled + 1 if steady_now else 0
     slots = window + 1
-    history[b, k % slots] = u
-    earlier = history[b, (k - window) % slots]
-    if end[b, 0] > 0.5:
-        reached = u <= 0.0
-    else:
-        reached = settled[b] > window and abs(u - earlier) < tolerance
+    history[cycle % slots] = u
+    earlier = history[(cycle - window) % slots]
+    reached = u <= 0.0 if crash else (settled > window and abs(u - earlier) < tolerance)
     if reached:
-        return _END_REACHED
-    if t >= end[b, 1] - 1e-9:
-        return _END_TIMED_OUT
-    return 0
+        return settled, _END_REACHED
+    if time_s >= max_duration_s - 1e-9:
+        return settled, _END_TIMED_OUT
+    return settled, 0
 
 
 @kernel
@@ -153,8 +155,8 @@ def _ship_run(
         if first % every == 0:
             _record_sample((first - base) // every, b, plant_out[0], ctrl_out[b], rec_plant, rec_ctrl)
         if use_end:
-            r = _manoeuvre_ended(b, k, first * dt, lever[b, col], plant_out[0, _U], ctrl_out[b], end, settled,
-                                 history, window, tolerance)
+            settled[b], r = end_step(k, first * dt, lever[b, col], plant_out[0, _U], ctrl_out[b], end[b, 0] > 0.5,
+                                     end[b, 1], settled[b], history[b], window, tolerance)  # fmt: skip
             if r != 0:
                 reason[b] = r
                 last_cycle[b] = k

@@ -38,9 +38,9 @@ import numpy.typing as npt
 from client_plant import plant as P
 from client_plant.governor import signal_for_speed
 from client_plant.config import PlantConfig
+from offline.compiled import end_step, run_compiled
 from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, run
 from offline.kpi import Limits, crash_stop_kpis, slam_start_kpis
-from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.blocks import combinator_lookup
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftlineParams
@@ -71,7 +71,7 @@ MANOEUVRES = (SLAM_START, CRASH_STOP)
 IMO_STOPPING_LENGTHS = 15.0
 """IMO MSC.137(76) Standards for ship manoeuvrability: track reach of the full astern stopping test <= 15 L."""
 
-_END_RUNNING, _END_CRITERION, _END_DURATION = 0, 1, 2
+_END_RUNNING, _END_CRITERION = 0, 1  # end reasons of offline.compiled.end_step (2: timed out)
 
 
 @dataclass(frozen=True)
@@ -166,7 +166,7 @@ class ManoeuvreEnd:
         self._crash = np.array([m.kind == CRASH_STOP for m in manoeuvres])
         self._max = np.array([m.max_duration_s for m in manoeuvres])
         self._window = max(round(criteria.window_s / cycle_time), 1)
-        self._history = np.zeros((self._window + 1, len(manoeuvres)))
+        self._history = np.zeros((len(manoeuvres), self._window + 1))  # each variant's speeds of the last cycles
         self._settled = np.zeros(len(manoeuvres), dtype=np.int64)  # cycles the controller has been settled
         self._cycle = 0
         self.reason = np.full(len(manoeuvres), _END_RUNNING, dtype=np.int64)
@@ -194,27 +194,21 @@ class ManoeuvreEnd:
     def update(
         self, time_s: float, lever_pct: npt.NDArray[np.float64], plant: P.PlantOutputs, controller: ShaftlineOutputs
     ) -> npt.NDArray[np.bool_]:
-        """Advance one cycle at ``time_s`` (s); true where the variant's run has ended."""
-        u = plant.nu[:, 0]
-        lever = lever_pct[:, None]
-        settled = np.all(
-            (controller.lever_speed_ramped == lever)
-            & (controller.lever_pitch_ramped == lever)
-            & (controller.logic == LOGIC_STANDARD),
-            axis=1,
-        )
-        self._settled = np.where(settled, self._settled + 1, 0)
-        slot = self._cycle % (self._window + 1)
-        self._history[slot] = u
-        earlier = self._history[(self._cycle - self._window) % (self._window + 1)]
-        steady = (self._settled > self._window) & (np.abs(u - earlier) < self.criteria.speed_tolerance_m_s)
-        reached = np.where(self._crash, u <= 0.0, steady)
-        timed_out = time_s >= self._max - 1e-9
+        """Advance one cycle at ``time_s`` (s); true where the variant's run has ended (``offline.compiled.end_step``)."""
+        rows = np.stack(
+            [np.asarray(getattr(controller, name), dtype=np.float64) for name in ShaftlineOutputs._fields], axis=1
+        ).reshape(len(self.reason), -1)  # the controller's output rows, (B, OUT_SIZE)
+        ended = np.zeros(len(self.reason), dtype=bool)
+        tolerance = self.criteria.speed_tolerance_m_s
+        for b in range(len(self.reason)):
+            self._settled[b], reason = end_step(
+                self._cycle, time_s, float(lever_pct[b]), float(plant.nu[b, 0]), rows[b], bool(self._crash[b]),
+                float(self._max[b]), int(self._settled[b]), self._history[b], self._window, tolerance,
+            )  # fmt: skip
+            ended[b] = reason != _END_RUNNING
+            if self.reason[b] == _END_RUNNING:
+                self.reason[b] = reason
         self._cycle += 1
-        ended = reached | timed_out
-        self.reason = np.where(
-            self.reason != _END_RUNNING, self.reason, np.where(reached, _END_CRITERION, np.where(timed_out, _END_DURATION, 0))
-        )
         return ended
 
 
@@ -396,8 +390,6 @@ def run_manoeuvres(
     if not compiled:
         series = run(system, program, duration, either or end, sample_interval_s, progress, progress_every_s)
     else:
-        from offline.compiled import run_compiled  # numba's import and the kernels' load only where used
-
         # The manoeuvres' own end is evaluated in the kernel; a caller's criterion in Python.
         series = run_compiled(
             system, program, duration, either, sample_interval_s, progress, progress_every_s,

@@ -8,10 +8,8 @@ from numpy.testing import assert_allclose
 from client_plant.pitch_mechanism import (
     PitchMechanismConfig,
     hydraulic_natural_frequency,
-    pitch_angle_of,
     pitch_mechanism_params,
     pitch_rate,
-    pitch_ratio_of,
     pressure_time_constant,
     step_pitch,
 )
@@ -90,11 +88,6 @@ def test_hydraulic_mode_is_far_faster_than_the_plant_step_which_justifies_the_re
 def test_pressure_time_constant_is_infinite_without_leakage():
     assert math.isinf(pressure_time_constant(pitch_mechanism_params(CFG.model_copy(update={"leakage": 0.0}), 4, 4.2, -1.0, 1.4)))
     assert_allclose(pressure_time_constant(P), 0.06 / (1.4e9 * 2e-12))
-
-
-@given(st.floats(-3.0, 3.0))
-def test_pitch_ratio_and_angle_are_inverse(pr: float):
-    assert_allclose(pitch_ratio_of(pitch_angle_of(pr)), pr, atol=1e-12)
 
 
 @given(st.floats(-1.0, 1.0), st.floats(-0.4, 0.55), st.floats(-4.0, 4.0), st.floats(-1e6, 1e6))

@@ -14,12 +14,22 @@ from runtime.jit import COMPILED, ship_list
 from runtime.switch import PURE_ENV, import_models_as
 
 ROOT = Path(__file__).resolve().parents[2]
-# The controller's behaviour tests, run again uncompiled: the readable reference passes them too.
+# The models' and blocks' behaviour tests, run again uncompiled: the readable reference passes them too.
 PURE_SUBSET = [
     "tests/server_controller/test_blocks.py",
     "tests/server_controller/test_adaptive.py",
     "tests/server_controller/test_shaftline.py",
     "tests/server_controller/test_ship_controller.py",
+    "tests/client_plant/test_hull.py",
+    "tests/client_plant/test_rudder.py",
+    "tests/client_plant/test_ship_motion.py",
+    "tests/client_plant/test_propeller.py",
+    "tests/client_plant/test_pitch_mechanism.py",
+    "tests/client_plant/test_shaftline.py",
+    "tests/client_plant/test_governor.py",
+    "tests/client_plant/test_diesel.py",
+    "tests/client_plant/test_gas_turbine.py",
+    "tests/client_plant/test_prime_mover.py",
 ]
 
 
@@ -42,6 +52,23 @@ def scenario() -> np.ndarray:
         n = n + dt * (0.4 + 3.0 * out.engine_signal - n) / 8.0  # the shaft lags the governor
         phi = phi + dt * 0.1 * out.pitch_command  # the pitch moves at the valve's rate
         rows.append(np.concatenate([np.asarray(f, dtype=np.float64).ravel() for f in out]))
+    return np.array(rows)
+
+
+def plant_scenario() -> np.ndarray:
+    """30 s of the reference ship's plant (diesel) and of its gas-turbine sister, full ahead then astern with the helm over: every output row."""
+    from client_plant import plant as P
+    from client_plant.runner import rest_state
+    from offline.shipfile import load_ship
+
+    params = [P.plant_params(load_ship(ROOT / "ships" / name).plant) for name in ("frigate.toml", "frigate_gt.toml")]
+    plant = P.Plant(params, [rest_state(p) for p in params])
+    rows = []
+    for k in range(3000):
+        ahead = k < 1500
+        signal, valve = (np.full((2, 2), 0.9), np.full((2, 2), 1.0)) if ahead else (np.full((2, 2), 0.1), np.full((2, 2), -1.0))
+        out = plant.step(P.PlantInputs(signal, valve, np.full(2, 0.0 if k < 800 else 0.35)))
+        rows.append(np.concatenate([np.asarray(f, dtype=np.float64).reshape(2, -1) for f in out], axis=1))
     return np.array(rows)
 
 
@@ -73,16 +100,29 @@ def test_the_compiled_controller_gives_what_its_source_gives_uncompiled(tmp_path
     np.testing.assert_allclose(compiled, pure, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.skipif(not COMPILED, reason="compares the compiled models with a process running them uncompiled")
+def test_the_compiled_plant_gives_what_its_source_gives_uncompiled(tmp_path):
+    out = tmp_path / "pure.npy"
+    env = {**os.environ, PURE_ENV: "1"}
+    subprocess.run([sys.executable, __file__, str(out), "plant"], cwd=ROOT, env=env, check=True, timeout=300)
+    pure, compiled = np.load(out), plant_scenario()
+    assert pure.shape == compiled.shape == (3000, 2, 35)
+    assert np.any(compiled[:, :, 12:14] < 0.0) and np.any(compiled[:, :, 12:14] > 0.0)  # thrust ahead, then astern
+    scale = np.max(np.abs(compiled), axis=0) + 1e-9  # each signal's largest value over the run
+    np.testing.assert_allclose(compiled / scale, pure / scale, rtol=0, atol=1e-9)
+
+
 @pytest.mark.skipif(not COMPILED, reason="runs the subset in a process of its own, uncompiled")
-def test_the_controllers_behaviour_tests_pass_uncompiled():
+def test_the_models_behaviour_tests_pass_uncompiled():
     env = {**os.environ, PURE_ENV: "1"}
     run = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *PURE_SUBSET],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
     )
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-2000:]
-    assert " passed" in run.stdout and "skipped" not in run.stdout.splitlines()[-1]
+    last = run.stdout.splitlines()[-1]
+    assert " passed" in last and "failed" not in last and "error" not in last, last  # the skips: compiled-only checks
 
 
 if __name__ == "__main__":
-    np.save(sys.argv[1], scenario())
+    np.save(sys.argv[1], plant_scenario() if sys.argv[2:] == ["plant"] else scenario())
