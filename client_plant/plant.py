@@ -233,13 +233,14 @@ class _Side(NamedTuple):
 @kernel
 def _side_step(
     dt: float, engine: pm.PrimeMoverState, n: float, signal: float, pitch_command: float, theta: float,
-    thrust: float, q_prop: float, p: PlantParams,
+    thrust: float, q_prop: float, prime_mover: pm.PrimeMoverParams, shaftline: ShaftlineParams, inertia: float,
+    pitch_params: PitchMechanismParams,
 ) -> _Side:  # fmt: skip
-    """Prime mover, shaft and pitch of one side over the step."""
-    n_engine = p.shaftline.gear_ratio * n
-    new_engine, eo = pm.prime_mover_step(dt, engine, signal, n_engine, p.prime_mover)
-    shaft = shaft_torques(eo.torque, q_prop, n, p.inertia, p.shaftline)
-    pitch = step_pitch_at(dt, theta, pitch_command, n, thrust, p.pitch)
+    """Prime mover, shaft and pitch of one side over the step (the parameters each takes, not the whole ship's)."""
+    n_engine = shaftline.gear_ratio * n
+    new_engine, eo = pm.prime_mover_step(dt, engine, signal, n_engine, prime_mover)
+    shaft = shaft_torques(eo.torque, q_prop, n, inertia, shaftline)
+    pitch = step_pitch_at(dt, theta, pitch_command, n, thrust, pitch_params)
     return _Side(
         new_engine, shaft.n_dot, pitch, n_engine, eo.torque, shaft.shaft, eo.power, engine.fuel,
         eo.at_torque_limit, eo.overspeed_cutoff, eo.tripped,
@@ -247,10 +248,10 @@ def _side_step(
 
 
 @kernel
-def _steer(dt: float, delta: float, order: float, p: PlantParams) -> float:
-    """The rudder angle (rad) at the end of the step, following the helm order at the gear's rate, within its stops."""
-    target = clip(order, -p.rudder_max, p.rudder_max)
-    return delta + clip(target - delta, -p.rudder_rate * dt, p.rudder_rate * dt)
+def _steer(dt: float, delta: float, order: float, rudder_max: float, rudder_rate: float) -> float:
+    """The rudder angle (rad) at the end of the step, following the helm order at the gear's rate (rad/s), within its stops (rad)."""
+    target = clip(order, -rudder_max, rudder_max)
+    return delta + clip(target - delta, -rudder_rate * dt, rudder_rate * dt)
 
 
 @kernel
@@ -258,10 +259,11 @@ def plant_step_loaded(
     dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams, loads: Loads
 ) -> tuple[PlantState, PlantOutputs]:
     """``plant_step`` with the propeller loads of ``state`` given (``propeller_loads`` of the same state)."""
+    pm_, sh, ip, pi = p.prime_mover, p.shaftline, p.inertia, p.pitch
     port = _side_step(dt, state.engine[0], state.n[0], inputs.engine_signal[0], inputs.pitch_command[0],
-                      loads.theta[0], loads.thrust[0], loads.torque[0], p)  # fmt: skip
+                      loads.theta[0], loads.thrust[0], loads.torque[0], pm_, sh, ip, pi)  # fmt: skip
     stbd = _side_step(dt, state.engine[1], state.n[1], inputs.engine_signal[1], inputs.pitch_command[1],
-                      loads.theta[1], loads.thrust[1], loads.torque[1], p)  # fmt: skip
+                      loads.theta[1], loads.thrust[1], loads.torque[1], pm_, sh, ip, pi)  # fmt: skip
     u, v, r = state.nu
     x, y, psi = state.eta
     du, dv, dr, dx, dy, dpsi = ship_motion.rhs_at(
@@ -273,7 +275,8 @@ def plant_step_loaded(
         (x + dt * dx, y + dt * dy, psi + dt * dpsi),
         (state.n[0] + dt * port.n_dot, state.n[1] + dt * stbd.n_dot),
         (port.pitch_ratio, stbd.pitch_ratio),
-        (_steer(dt, state.rudder[0], inputs.rudder_order, p), _steer(dt, state.rudder[1], inputs.rudder_order, p)),
+        (_steer(dt, state.rudder[0], inputs.rudder_order, p.rudder_max, p.rudder_rate),
+         _steer(dt, state.rudder[1], inputs.rudder_order, p.rudder_max, p.rudder_rate)),  # fmt: skip
         (port.engine, stbd.engine),
         state.time + dt,
     )

@@ -62,8 +62,9 @@ def _ship_cycle(
     xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
 ) -> None:
-    """One controller cycle of ship ``b``: sample, command, m plant steps (m = plant_out.shape[0])."""
-    _ship_cycle_rows(b, dt_c, dt, lever[b], mode[b], rudder[b], xp, xc, pp, pc, meas, ctrl_out, plant_out[:, b])
+    """One controller cycle of ship ``b``: sample, command, m plant steps (m = plant_out.shape[0]); its states in place."""
+    xp[b], xc[b] = _ship_cycle_rows(dt_c, dt, lever[b], mode[b], rudder[b], xp[b], xc[b], pp[b], pc[b], meas[b],
+                                    ctrl_out[b], plant_out[:, b])  # fmt: skip
 
 
 @kernel
@@ -146,12 +147,15 @@ def _ship_run(
     it; ``plant_out`` is this ship's own (m, OUT_SIZE) scratch; ``last_cycle[b]`` is set to the
     cycle in which the ship's run ended (its criterion held, or the last cycle), -1 while it runs.
     """
+    if last_cycle[b] >= 0:
+        return
+    # The ship's states and parameters taken out of their lists once for the chunk, put back at its end.
+    plant, ctrl, plant_params, ctrl_params = xp[b], xc[b], pp[b], pc[b]
     for k in range(k0, k1):
-        if last_cycle[b] >= 0:
-            return
         first = start + k * m
         col = cols[k]
-        _ship_cycle_rows(b, dt_c, dt, lever[b, col], mode[b], rudder[b, col], xp, xc, pp, pc, meas, ctrl_out, plant_out)
+        plant, ctrl = _ship_cycle_rows(dt_c, dt, lever[b, col], mode[b], rudder[b, col], plant, ctrl, plant_params,
+                                       ctrl_params, meas[b], ctrl_out[b], plant_out)  # fmt: skip
         if first % every == 0:
             _record_sample((first - base) // every, b, plant_out[0], ctrl_out[b], rec_plant, rec_ctrl)
         if use_end:
@@ -160,34 +164,33 @@ def _ship_run(
             if r != 0:
                 reason[b] = r
                 last_cycle[b] = k
-                return
+                break
         if k == cycles:
             last_cycle[b] = k
-            return
+            break
         for j in range(1, m):
             if (first + j) % every == 0:
                 _record_sample((first + j - base) // every, b, plant_out[j], ctrl_out[b], rec_plant, rec_ctrl)
+    xp[b], xc[b] = plant, ctrl
 
 
 @kernel
 def _ship_cycle_rows(
-    b: int, dt_c: float, dt: float, lever: float, mode: float, rudder: float,
-    xp: Any, xc: Any, pp: Any, pc: Any,
-    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
-) -> None:
-    """One controller cycle of ship ``b`` with its orders given, its m plant output rows in ``plant_out`` (m, OUT_SIZE)."""
-    state, params = xp[b], pp[b]
-    loads = P.measure_row(state, params, meas[b])
-    xc[b] = ship_step_row(dt_c, xc[b], lever, mode, meas[b], pc[b], ctrl_out[b])
-    c = ctrl_out[b]
+    dt_c: float, dt: float, lever: float, mode: float, rudder: float, plant: P.PlantState, ctrl: Any,
+    plant_params: P.PlantParams, ctrl_params: Any, meas: np.ndarray, ctrl_row: np.ndarray, plant_out: np.ndarray,
+) -> tuple[P.PlantState, Any]:  # fmt: skip
+    """One controller cycle of one ship with its orders given: sample, command, m plant steps, their m output rows in ``plant_out``."""
+    loads = P.measure_row(plant, plant_params, meas)
+    ctrl = ship_step_row(dt_c, ctrl, lever, mode, meas, ctrl_params, ctrl_row)
+    c = ctrl_row
     inputs = P.PlantInputs((c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1]), (c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]), rudder)
     # The first step starts from the sampled state: its propeller loads are the sample's.
-    state, out = P.plant_step_loaded(dt, state, inputs, params, loads)
+    plant, out = P.plant_step_loaded(dt, plant, inputs, plant_params, loads)
     P.write_outputs(out, plant_out[0])
     for j in range(1, plant_out.shape[0]):
-        state, out = P.plant_step(dt, state, inputs, params)
+        plant, out = P.plant_step(dt, plant, inputs, plant_params)
         P.write_outputs(out, plant_out[j])
-    xp[b] = state
+    return plant, ctrl
 
 
 @parallel_kernel

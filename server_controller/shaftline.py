@@ -339,7 +339,8 @@ def shaftline_step(
         dt, state.crash, lever, n, phi, state.phi_ref, phi_astern, settled, p.adaptive, p.crash_stop
     )
     ss_back = ss.released != 0.0
-    state = _hand_back(state, mode, lever, ss_back, ss_back or cs.released != 0.0, p)
+    if ss_back or cs.released != 0.0:
+        state = _hand_back(state, mode, lever, ss_back, True, p)
 
     ramp_n, lever_n = ramp_step(dt, state.ramp_n, lever, p.ramp_speed)
     ramp_phi, lever_phi = ramp_step(dt, state.ramp_phi, lever, p.ramp_pitch)
