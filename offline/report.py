@@ -68,7 +68,7 @@ def note_first_compile() -> None:
     if not kernels_cached(KERNEL_MODULES, "offline.compiled"):
         from rich.console import Console
 
-        Console(stderr=True).print("compiling the simulation kernels: first run only, about 20 s; cached after")
+        Console(stderr=True).print("compiling the models: first run only, about a minute; cached after")
 
 
 class Progress:
