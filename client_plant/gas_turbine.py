@@ -33,7 +33,7 @@ from typing import NamedTuple
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from client_plant.governor import FuelPath, KindShare, check_protection_speeds, lag_step, power_line
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import maximum, minimum
 
 __all__ = [

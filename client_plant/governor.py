@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Protocol
 
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import clip, maximum, minimum
 
 __all__ = [

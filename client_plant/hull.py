@@ -102,7 +102,7 @@ import numpy.typing as npt
 from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import maximum, minimum
 
 __all__ = [

@@ -47,7 +47,7 @@ from typing import NamedTuple
 from pydantic import BaseModel, ConfigDict, Field
 
 from client_plant.propeller import pitch_angle, pitch_ratio_from_angle
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import clip
 
 __all__ = [

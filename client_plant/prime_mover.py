@@ -92,7 +92,7 @@ from client_plant.governor import (
     lag_step,
     power_line,
 )
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import maximum
 
 __all__ = [

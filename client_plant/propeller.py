@@ -87,7 +87,7 @@ from client_plant._propeller_data import (
     KT_POLYNOMIAL,
     FourQuadrantSet,
 )
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import sign
 
 __all__ = [

@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field
 
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import clip, maximum, minimum, sign
 
 __all__ = [

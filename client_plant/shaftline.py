@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 
 __all__ = [
     "ShaftTorques",

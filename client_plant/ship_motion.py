@@ -54,7 +54,7 @@ import numpy.typing as npt
 
 from client_plant.hull import HullParams, hull_forces, propeller_wake_fraction
 from client_plant.rudder import PORT, STARBOARD, RudderParams, rudder_forces, rudder_inflow
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 
 __all__ = [
     "advance_speeds",

@@ -93,11 +93,13 @@ def _cycle_parallel(
 
 
 @kernel
-def _record_sample(i: int, b: int, plant_row: np.ndarray, ctrl_row: np.ndarray, rec_plant: np.ndarray,
+def _record_sample(i: int, plant_rows: np.ndarray, j: int, ctrl_row: np.ndarray, rec_plant: np.ndarray,
                    rec_ctrl: np.ndarray) -> None:
-    """Sample ``i`` of ship ``b``: its plant and controller output rows, into records laid out ship by ship (B, N, ...)."""
-    rec_plant[b, i, :] = plant_row
-    rec_ctrl[b, i, :] = ctrl_row
+    """Sample ``i`` of one ship: plant output row ``j`` of the cycle and the controller's row, into the ship's records (N, ...)."""
+    for q in range(plant_rows.shape[1]):
+        rec_plant[i, q] = plant_rows[j, q]
+    for q in range(ctrl_row.shape[0]):
+        rec_ctrl[i, q] = ctrl_row[q]
 
 
 @kernel
@@ -151,16 +153,22 @@ def _ship_run(
         return
     # The ship's states and parameters taken out of their lists once for the chunk, put back at its end.
     plant, ctrl, plant_params, ctrl_params = xp[b], xc[b], pp[b], pc[b]
+    # This ship's rows of the shared arrays, taken once: a view made every cycle would count
+    # references on the whole array's, which the threads stepping the other ships count on too.
+    meas_b, ctrl_b, history_b, rec_plant_b, rec_ctrl_b = meas[b], ctrl_out[b], history[b], rec_plant[b], rec_ctrl[b]
+    lever_b, rudder_b, mode_b = lever[b], rudder[b], mode[b]
+    plant_out = plant_out.copy()  # the scratch rows of this ship alone, for the same reason
+    crash, longest = end[b, 0] > 0.5, end[b, 1]
     for k in range(k0, k1):
         first = start + k * m
         col = cols[k]
-        plant, ctrl = _ship_cycle_rows(dt_c, dt, lever[b, col], mode[b], rudder[b, col], plant, ctrl, plant_params,
-                                       ctrl_params, meas[b], ctrl_out[b], plant_out)  # fmt: skip
+        plant, ctrl = _ship_cycle_rows(dt_c, dt, lever_b[col], mode_b, rudder_b[col], plant, ctrl, plant_params,
+                                       ctrl_params, meas_b, ctrl_b, plant_out)  # fmt: skip
         if first % every == 0:
-            _record_sample((first - base) // every, b, plant_out[0], ctrl_out[b], rec_plant, rec_ctrl)
+            _record_sample((first - base) // every, plant_out, 0, ctrl_b, rec_plant_b, rec_ctrl_b)
         if use_end:
-            settled[b], r = end_step(k, first * dt, lever[b, col], plant_out[0, _U], ctrl_out[b], end[b, 0] > 0.5,
-                                     end[b, 1], settled[b], history[b], window, tolerance)  # fmt: skip
+            settled[b], r = end_step(k, first * dt, lever_b[col], plant_out[0, _U], ctrl_b, crash, longest,
+                                     settled[b], history_b, window, tolerance)  # fmt: skip
             if r != 0:
                 reason[b] = r
                 last_cycle[b] = k
@@ -170,7 +178,7 @@ def _ship_run(
             break
         for j in range(1, m):
             if (first + j) % every == 0:
-                _record_sample((first + j - base) // every, b, plant_out[j], ctrl_out[b], rec_plant, rec_ctrl)
+                _record_sample((first + j - base) // every, plant_out, j, ctrl_b, rec_plant_b, rec_ctrl_b)
     xp[b], xc[b] = plant, ctrl
 
 

@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 from runtime.switch import PURE_ENV
 
-__all__ = ["COMPILED", "PURE_ENV", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
+__all__ = ["COMPILED", "PURE_ENV", "inline_kernel", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
 
 COMPILED: bool = os.environ.get(PURE_ENV, "") not in ("1", "true", "yes")
 """Whether ``kernel`` compiles (read once, at import)."""
@@ -34,6 +34,7 @@ if COMPILED:
 
     _njit = numba.njit(cache=True, error_model="numpy")
     _njit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
+    _njit_inline = numba.njit(cache=True, error_model="numpy", inline="always")
     prange = numba.prange
 else:
     _List = list  # type: ignore[assignment,misc]
@@ -43,6 +44,11 @@ else:
 def kernel(fn: _F) -> _F:
     """``fn`` compiled by numba (cached), or ``fn`` itself with ``HIL_BENCH_PURE=1``."""
     return _njit(fn) if COMPILED else fn  # type: ignore[no-any-return]
+
+
+def inline_kernel(fn: _F) -> _F:
+    """As ``kernel``, written by numba into each compiled caller instead of called (a block inside a cycle)."""
+    return _njit_inline(fn) if COMPILED else fn  # type: ignore[no-any-return]
 
 
 def parallel_kernel(fn: _F) -> _F:

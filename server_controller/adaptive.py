@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import maximum, minimum
 from server_controller.blocks import IncrementalPIDParams, IncrementalPIDState, incremental_pid_step
 

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from runtime.jit import kernel
+from runtime.jit import inline_kernel as kernel
 from runtime.scalar import clip, maximum, minimum, sign
 
 __all__ = [
