@@ -90,7 +90,7 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-_COMPILE_S: Final = 25  # the plant's code on a cold cache, measured on the project's 2-core machine (25.2 s, benchmarks/model_step.py)
+_COMPILE_S: Final = 20  # the plant's code on a cold cache, measured on the project's 2-core machine (15-19 s, benchmarks/model_step.py)
 
 # Ours: the statistics every 10 steps (10 Hz at the default step) keep the write rate close
 # to the field tags' own; sim time and step count go every step, with the field values.

@@ -150,7 +150,7 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-_COMPILE_S: Final = 20  # the controller's code on a cold cache, measured on the project's 2-core machine (20.1 s)
+_COMPILE_S: Final = 20  # the controller's code on a cold cache, measured on the project's 2-core machine (13-19 s, benchmarks/model_step.py)
 
 REJECTION_EVENT: Final = "write_rejected"
 ALARM_EVENT: Final = "alarm"  # runtime.watchdog's alarm events
