@@ -1,4 +1,4 @@
-"""The HIL bench's commands: the two roles, the router, make-certs, and the tag tools (browse, read, write, watch).
+"""The HIL bench's processes: the two roles, the router and make-certs (the tag tools are ``hil_bench.tools``).
 
 Roles: ``controller_main`` runs the tag server, ``plant_main`` the real-time plant, each in
 the foreground until SIGINT or SIGTERM, after which it closes its session and logs a
@@ -8,61 +8,29 @@ starts them together with the panel, is ``hil_bench.up``.
 Every command that joins the network takes a ``protocol.session.Network``: the zenoh mode
 (peer, or client of a router), a secure directory (``--secure``) and a site's zenoh file
 (``--config``); ``up`` hands the same flags to its children.
-
-The client tools act as an operator, in the manner of asyncua's uals / uaread / uawrite /
-uasubscribe. Each first browses the server (``hil/<bench>/browse``, waiting for a matching
-queryable before its get): no reply within the timeout means the bench is not reachable,
-an UnreachableError (one line, exit 3). ``write`` is the acknowledged write: it prints the
-StatusCode and exits 1 on a Bad one; ``read`` exits 1 when the server refuses the request
-(no such tag); ``watch`` prints one line per sample until Ctrl-C or ``count`` samples.
-Every zenoh session is closed on every way out (``with`` blocks).
 """
 
 from __future__ import annotations
 
-import json
 import logging
-import os
 import sys
 import threading
-import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
-from datetime import datetime, timezone
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Final, TextIO, TypeVar
+from typing import TypeVar
 
 import zenoh
 from pydantic import BaseModel, ValidationError
 
-from runtime.errors import UnreachableError, UserError, describe_validation_error
+from runtime.errors import UserError, describe_validation_error
 from runtime.signals import interruptible, stop_on_signals
-from protocol.catalogue import Catalogue, TagDescriptor, decode_browse
-from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
-from protocol.errors import DecodeError, ProtocolError, SessionError
-from protocol.faults import decode_fault_reply, parse_fault_command
-from protocol.keys import DEFAULT_BENCH, browse_key, fault_key, tag_path_from_key, tag_pattern, write_key
+from protocol.errors import ProtocolError
+from protocol.keys import DEFAULT_BENCH
 from protocol.session import Network, endpoints_of, open_session
-from protocol.status import StatusCode, is_good
 
-__all__ = [
-    "DEFAULT_TIMEOUT_S",
-    "controller_main",
-    "fault_main",
-    "format_table",
-    "make_certs_main",
-    "parse_value",
-    "plant_main",
-    "read_main",
-    "router_main",
-    "tags_main",
-    "watch_main",
-    "write_main",
-]
+__all__ = ["controller_main", "make_certs_main", "plant_main", "router_main"]
 
-DEFAULT_TIMEOUT_S: Final = 3.0  # ours: a loopback server answers in under a millisecond; opening takes ~0.5 s
-_Prepared = TypeVar("_Prepared")  # what a role makes before it goes on the network (its model, its kernels)
-_WATCH_POLL_S: Final = 0.005  # watch's pause between empty polls (s), so Ctrl-C is seen at once
+_Prepared = TypeVar("_Prepared")  # what a role makes before it goes on the network (its model, its code)
 
 
 # ------------------------------------------------------------------------------- roles
@@ -197,311 +165,6 @@ def make_certs_main(
     print(f"  hosts named in every certificate: {', '.join(issued.hosts)}; valid until {issued.not_after:%Y-%m-%d}")
     print(f"  copy {issued.directory} without ca.key to each bench host and add --secure {issued.directory}")
     return 0
-
-
-# ------------------------------------------------------------------------ client tools
-
-
-def tags_main(
-    pattern: str = "**",
-    *,
-    bench: str = DEFAULT_BENCH,
-    connect: str | None = None,
-    timeout: float = DEFAULT_TIMEOUT_S,
-    network: Network | None = None,
-    out: TextIO | None = None,
-) -> int:
-    """Browse: print a table of the tags matching ``pattern`` (path, type, access, unit, range)."""
-    with _tool_session(connect, network) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
-    descriptors = _match(catalogue, pattern)
-    if not descriptors:
-        raise UserError(f"no tag matches {pattern!r}")
-    print(format_table(descriptors), file=out or sys.stdout)
-    return 0
-
-
-def read_main(
-    pattern: str,
-    *,
-    bench: str = DEFAULT_BENCH,
-    connect: str | None = None,
-    timeout: float = DEFAULT_TIMEOUT_S,
-    network: Network | None = None,
-    out: TextIO | None = None,
-) -> int:
-    """Read: one line per tag matching ``pattern``: path, value and unit, status, source time.
-
-    Returns:
-        0, or 1 if the server refused the read (no such tag).
-    """
-    key = _checked(tag_pattern, pattern, bench)
-    with _tool_session(connect, network) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
-        replies = list(session.get(key, timeout=timeout))
-    code = 0
-    lines: list[tuple[int, str]] = []
-    order = {path: i for i, path in enumerate(catalogue)}
-    for reply in replies:
-        if reply.ok is None:
-            code = 1
-            print(_refusal(reply.err.payload if reply.err is not None else None), file=sys.stderr)
-            continue
-        path = tag_path_from_key(reply.ok.key_expr, bench=bench)
-        dv = decode(reply.ok.payload)
-        code = 1 if dv.status is StatusCode.BadNodeIdUnknown else code
-        lines.append((order.get(path, len(order)), _format_sample(path, dv, catalogue.get(path))))
-    for _, line in sorted(lines):
-        print(line, file=out or sys.stdout)
-    if not replies:
-        raise UnreachableError(f"no reply to the read of {pattern!r} within {timeout:g} s")
-    return code
-
-
-def write_main(
-    tag: str,
-    value: str,
-    *,
-    bench: str = DEFAULT_BENCH,
-    connect: str | None = None,
-    timeout: float = DEFAULT_TIMEOUT_S,
-    network: Network | None = None,
-    out: TextIO | None = None,
-) -> int:
-    """Acknowledged write of ``value`` to ``tag``: print the StatusCode (and why); 1 if it is Bad."""
-    key = _checked(write_key, tag, bench)
-    with _tool_session(connect, network) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
-        payload = encode_write_request(parse_value(value, catalogue.get(tag)))
-        replies = list(session.get(key, payload=payload, timeout=timeout))
-    if not replies and network is not None and network.secure is not None:
-        # the server answered the browse a moment ago: in secure mode, silence is access control
-        print(f"BadUserAccessDenied: the network refused the write: the panel certificate may not write {tag}")
-        return 1
-    if not replies:
-        raise UnreachableError(f"no reply to the write of {tag} within {timeout:g} s")
-    reply = replies[0]
-    result = reply.ok.payload if reply.ok is not None else reply.err.payload  # type: ignore[union-attr]
-    try:
-        answer = decode_write_reply(result)
-    except DecodeError as error:
-        raise UserError(f"the server's reply is not a write reply: {error}") from None
-    message = f": {answer.message}" if answer.message else ""
-    print(f"{answer.status.name}{message}", file=out or sys.stdout)
-    return 0 if is_good(answer.status) else 1
-
-
-def watch_main(
-    pattern: str = "**",
-    *,
-    bench: str = DEFAULT_BENCH,
-    connect: str | None = None,
-    timeout: float = DEFAULT_TIMEOUT_S,
-    network: Network | None = None,
-    count: int | None = None,
-    out: TextIO | None = None,
-) -> int:
-    """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples."""
-    key = _checked(tag_pattern, pattern, bench)
-    with stop_on_signals() as stop, _tool_session(connect, network) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
-        subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(4096))
-        try:
-            seen = 0
-            while not stop.is_set() and (count is None or seen < count):
-                sample = subscriber.try_recv()
-                if sample is None:
-                    stop.wait(_WATCH_POLL_S)
-                    continue
-                path = tag_path_from_key(sample.key_expr, bench=bench)
-                line = _format_sample(path, decode(sample.payload), catalogue.get(path))
-                try:
-                    print(line, file=out or sys.stdout, flush=True)
-                except BrokenPipeError:  # the reader went away (`watch ... | head`): a normal end
-                    _silence_stdout()
-                    break
-                seen += 1
-        finally:
-            subscriber.undeclare()
-    return 0
-
-
-def fault_main(
-    words: Sequence[str],
-    *,
-    bench: str = DEFAULT_BENCH,
-    connect: str | None = None,
-    timeout: float = DEFAULT_TIMEOUT_S,
-    network: Network | None = None,
-    out: TextIO | None = None,
-) -> int:
-    """Fault injection: send a fault command to the plant; print its StatusCode and the active faults.
-
-    Returns:
-        0 if the plant took it, 1 if it refused (the StatusCode says why).
-
-    Raises:
-        UserError: a malformed command (before any network).
-        UnreachableError: no plant answered within ``timeout``.
-    """
-    try:
-        request = parse_fault_command(words)
-        key = fault_key(bench=bench)
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
-    with _tool_session(connect, network) as (session, where):
-        querier = session.declare_querier(key, timeout=timeout)
-        try:
-            if not _await(lambda: bool(querier.matching_status.matching), timeout):
-                raise UnreachableError(f"no plant of bench {bench!r} answers fault requests at {where}")
-            replies = [r.ok for r in querier.get(payload=request.model_dump_json()) if r.ok is not None]
-        finally:
-            querier.undeclare()
-    if not replies:
-        raise UnreachableError(f"no reply from the plant of bench {bench!r} within {timeout:g} s")
-    try:
-        reply = decode_fault_reply(replies[0].payload)
-    except DecodeError as error:
-        raise UserError(f"the plant's reply is not a fault reply: {error}") from None
-    stream = out or sys.stdout
-    print(f"{reply.status.name}: {reply.message}" if reply.message else reply.status.name, file=stream)
-    for fault in reply.active:
-        print(f"  active: {fault.describe()}", file=stream)
-    return 0 if is_good(reply.status) else 1
-
-
-def _silence_stdout() -> None:
-    """Point stdout at /dev/null so that the interpreter's final flush does not fail again."""
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.stdout.fileno())
-    os.close(devnull)
-
-
-def parse_value(text: str, descriptor: TagDescriptor | None) -> Scalar:
-    """A command-line value as JSON: ``50`` a number, ``true`` a boolean, an enumeration's name its index.
-
-    Text that is not a JSON scalar is sent as a string, for the server to judge.
-    """
-    if descriptor is not None and descriptor.enum_strings and text in descriptor.enum_strings:
-        return descriptor.enum_strings.index(text)
-    try:
-        value = json.loads(text)
-    except ValueError:
-        return text
-    return value if isinstance(value, (bool, int, float, str)) else text
-
-
-def format_table(descriptors: Sequence[TagDescriptor]) -> str:
-    """The browse table: path, type, access, unit and EU range (or the enumeration's names)."""
-    rows = [("PATH", "TYPE", "ACCESS", "UNIT", "RANGE")]
-    for d in descriptors:
-        if d.enum_strings:
-            span = "|".join(d.enum_strings)
-        elif d.eu_range is not None:
-            span = f"{d.eu_range[0]:g} .. {d.eu_range[1]:g}"
-        else:
-            span = "-"
-        rows.append((d.path, d.data_type, d.access, d.unit, span))
-    widths = [max(len(row[i]) for row in rows) for i in range(4)]
-    return "\n".join(
-        "  ".join([*(cell.ljust(width) for cell, width in zip(row[:4], widths)), row[4]]).rstrip() for row in rows
-    )
-
-
-def _format_sample(path: str, dv: DataValue, descriptor: TagDescriptor | None) -> str:
-    """One line: path, value and unit (an enumeration's name), status, source time, seq."""
-    value: object = "null" if dv.value is None else dv.value
-    if descriptor is not None and descriptor.enum_strings and isinstance(dv.value, int):
-        names = descriptor.enum_strings
-        value = names[dv.value] if 0 <= dv.value < len(names) else dv.value
-    unit = f" {descriptor.unit}" if descriptor is not None and descriptor.unit != "1" and dv.value is not None else ""
-    when = datetime.fromtimestamp(dv.source_ts, tz=timezone.utc).isoformat(timespec="milliseconds")
-    return f"{path}  {value}{unit}  {dv.status.name}  {when}  seq {dv.seq}"
-
-
-def _refusal(payload: zenoh.ZBytes | None) -> str:
-    """The one line of a refused request's error reply."""
-    try:
-        answer = decode_write_reply(payload) if payload is not None else None
-    except DecodeError:
-        answer = None
-    if answer is None:
-        return "the server refused the request"
-    return f"{answer.status.name}: {answer.message}" if answer.message else answer.status.name
-
-
-def _match(catalogue: Catalogue, pattern: str) -> tuple[TagDescriptor, ...]:
-    """The descriptors matching a pattern; a malformed pattern is a UserError."""
-    try:
-        return catalogue.match(pattern)
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
-
-
-def _checked(build: object, path: str, bench: str) -> str:
-    """A key built from the user's path and bench id; a malformed one is a UserError."""
-    try:
-        return build(path, bench=bench)  # type: ignore[operator, no-any-return]
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
-
-
-@contextmanager
-def _tool_session(connect: str | None, network: Network | None) -> Iterator[tuple[zenoh.Session, str]]:
-    """An operator's session that dials ``connect`` (None: the default) and listens on nothing; and where."""
-    net = network or Network()
-    try:
-        config = net.config("operator", listen=(), connect=(connect,) if connect else None)
-        where = ", ".join(endpoints_of(config, "connect")) or "no endpoint"
-        with open_session(config) as session:
-            yield session, where
-    except SessionError as error:  # a client whose router is not up fails at once
-        raise UnreachableError(str(error)) from None
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
-
-
-def _browse(session: zenoh.Session, bench: str, connect: str, timeout: float) -> Catalogue:
-    """The server's catalogue, once its browse queryable is seen.
-
-    Raises:
-        UnreachableError: no browse queryable, or no reply, within ``timeout`` (s).
-    """
-    try:
-        key = browse_key(bench=bench)
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
-    querier = session.declare_querier(key, timeout=timeout)
-    try:
-        if _await(lambda: bool(querier.matching_status.matching), timeout):
-            for reply in querier.get():
-                if reply.ok is not None:
-                    return _catalogue_of(reply.ok.payload)
-    finally:
-        querier.undeclare()
-    raise UnreachableError(f"bench {bench!r} is not reachable at {connect}: no browse reply within {timeout:g} s")
-
-
-def _catalogue_of(payload: zenoh.ZBytes) -> Catalogue:
-    """The catalogue in a browse reply; an invalid one is a UserError."""
-    try:
-        return decode_browse(payload)
-    except DecodeError as error:
-        raise UserError(f"the server's browse reply is not valid: {error}") from None
-
-
-def _await(predicate: object, timeout: float) -> bool:
-    """Poll ``predicate`` until it holds or ``timeout`` (s) passes; no fixed sleep longer than 10 ms."""
-    deadline = time.monotonic() + timeout
-    pause = threading.Event()
-    while not predicate():  # type: ignore[operator]
-        if time.monotonic() >= deadline:
-            return False
-        pause.wait(0.01)
-    return True
-
-
-# ------------------------------------------------------------------------------ common
 
 
 def _validated(config_class: type[BaseModel], /, **values: object) -> BaseModel:

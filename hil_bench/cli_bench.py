@@ -1,6 +1,6 @@
 """Sub-commands of the real-time HIL bench: controller, plant, up, and the tag client tools.
 
-Argument parsing only; the work is in ``hil_bench.bench``. Shared connection flags are
+Argument parsing only; the work is in ``hil_bench.bench`` (the processes) and ``hil_bench.tools`` (the tag tools). Shared connection flags are
 added in one place (``_add_bench``, ``_add_connect``), as zenoh-python's examples do.
 """
 
@@ -16,7 +16,7 @@ from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOIN
 
 __all__ = ["add_bench_commands", "add_network", "network_of"]
 
-_DEFAULT_TIMEOUT_S = 3.0  # the tools' wait for the server (s); hil_bench.bench.DEFAULT_TIMEOUT_S
+_DEFAULT_TIMEOUT_S = 3.0  # the tools' wait for the server (s); hil_bench.tools.DEFAULT_TIMEOUT_S
 
 
 def _controller(args: argparse.Namespace) -> int:
@@ -81,7 +81,7 @@ def _router(args: argparse.Namespace) -> int:
 
 
 def _tags(args: argparse.Namespace) -> int:
-    from hil_bench.bench import tags_main
+    from hil_bench.tools import tags_main
 
     return tags_main(
         args.pattern, bench=args.bench, connect=args.connect, timeout=args.timeout, network=network_of(args)
@@ -89,7 +89,7 @@ def _tags(args: argparse.Namespace) -> int:
 
 
 def _read(args: argparse.Namespace) -> int:
-    from hil_bench.bench import read_main
+    from hil_bench.tools import read_main
 
     return read_main(
         args.pattern, bench=args.bench, connect=args.connect, timeout=args.timeout, network=network_of(args)
@@ -97,7 +97,7 @@ def _read(args: argparse.Namespace) -> int:
 
 
 def _write(args: argparse.Namespace) -> int:
-    from hil_bench.bench import write_main
+    from hil_bench.tools import write_main
 
     return write_main(
         args.tag, args.value, bench=args.bench, connect=args.connect, timeout=args.timeout, network=network_of(args)
@@ -105,7 +105,7 @@ def _write(args: argparse.Namespace) -> int:
 
 
 def _watch(args: argparse.Namespace) -> int:
-    from hil_bench.bench import watch_main
+    from hil_bench.tools import watch_main
 
     return watch_main(
         args.pattern,
@@ -118,7 +118,7 @@ def _watch(args: argparse.Namespace) -> int:
 
 
 def _fault(args: argparse.Namespace) -> int:
-    from hil_bench.bench import fault_main
+    from hil_bench.tools import fault_main
 
     return fault_main(
         args.words, bench=args.bench, connect=args.connect, timeout=args.timeout, network=network_of(args)

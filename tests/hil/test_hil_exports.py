@@ -16,6 +16,7 @@ MODULES = [
     "client_plant.runner",
     "client_plant._runner_io",
     "hil_bench.bench",
+    "hil_bench.tools",
     "hil_bench.cli_bench",
     "hil_bench.up",
     "runtime.errors",

@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose
 from client_plant._runner_io import FieldMap, apply_command, idle_inputs
 from client_plant.plant import OUT_SIZE, PlantParams, outputs_of, plant_params, plant_step, write_outputs
 from client_plant.runner import load_plant_config, rest_state
-from hil_bench.bench import format_table, parse_value
+from hil_bench.tools import format_table, parse_value
 from runtime.errors import UserError
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, decode, encode_write_request
