@@ -15,6 +15,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import select
 import signal
 import struct
 import subprocess
@@ -44,6 +45,8 @@ class Terminal:
     up: subprocess.Popen[bytes]
     master: int | None
     screen: bytearray = field(default_factory=bytearray)
+    closing: threading.Event = field(default_factory=threading.Event)
+    reader: threading.Thread | None = None
 
     def type(self, keys: bytes) -> None:
         """Keys typed on the terminal."""
@@ -51,18 +54,28 @@ class Terminal:
         os.write(self.master, keys)
 
     def close(self) -> None:
-        """Shut the terminal: the master side closed, the kernel hangs the session up."""
+        """Shut the terminal: the master side closed, the kernel hangs the session up.
+
+        The reader is stopped first: a read under way in another thread holds the master open
+        past close(), and the kernel would hang the terminal up only once that read returned.
+        """
+        self.closing.set()
+        if self.reader is not None:
+            self.reader.join(timeout=5.0)
         if self.master is not None:
             os.close(self.master)
             self.master = None
 
 
 def _drain(term: Terminal, master: int) -> None:
-    """Read what the terminal shows until it is closed (a full pty would block the panel)."""
-    while True:
+    """Read what the terminal shows until it is to be closed (a full pty would block the panel)."""
+    while not term.closing.is_set():
+        ready, _, _ = select.select([master], [], [], 0.05)
+        if not ready:
+            continue
         try:
             chunk = os.read(master, 65536)
-        except OSError:  # EIO once every slave is closed, EBADF once we closed the master
+        except OSError:  # EIO once every slave is closed
             return
         if not chunk:
             return
@@ -81,14 +94,13 @@ def terminal(hil, args: list[str], cwd: Path, bench: str) -> Iterator[Terminal]:
     )
     os.close(slave)
     term = Terminal(up, master)
-    reader = threading.Thread(target=_drain, args=(term, master), daemon=True)
-    reader.start()
+    term.reader = threading.Thread(target=_drain, args=(term, master), daemon=True)
+    term.reader.start()
     try:
         yield term
     finally:
         hil.stop_process(up)
         term.close()
-        reader.join(timeout=5.0)
         for pid in processes_of_bench(bench):  # never left behind, even by a failing test
             os.kill(pid, signal.SIGKILL)
 
