@@ -4,13 +4,14 @@ Three figures, all through ``offline.manoeuvres.run_manoeuvres``:
 
 - one crash stop: the marginal cost of a simulated second (start-up excluded), from two runs of
   different length, ``(T_long - T_short) / (wall_long - wall_short)``, each the fastest of
-  ``--repeat`` calls, compiled and numpy;
+  ``--repeat`` calls, through the compiled driver and through the Python loop (``compiled=False``,
+  recorded as "numpy": the numpy models it drove before the one source);
 - a batch: a sweep of ``--batch`` crash-stop variants (the crash-stop threshold n_th over a
   range, standard and adaptive logic alternating), its simulated seconds (each variant's own
   record, to where it ended) per wall second, the whole call included (set-up, run, KPIs);
   the median and the range of ``--repeat`` calls, as the machine's load varies between them;
 - agreement: variants of the batch run alone must give the batch's KPIs exactly, and the
-  compiled run the numpy reference's KPIs to within rounding.
+  compiled driver the Python loop's KPIs to within rounding.
 
 The kernels are compiled (or loaded from numba's cache) by a warm-up run first. Prints its
 figures and merges them into benchmarks/results.json. Not a test: the numbers depend on the
@@ -111,12 +112,13 @@ def main() -> None:
         "agreement": {"batch_vs_alone_kpi_rel": batch_vs_alone, "compiled_vs_numpy_kpi_rel": compiled_vs_numpy},
     }
     for name, f in single.items():
-        print(f"one crash stop, {name:8s}: {f['marginal_sim_s_per_wall_s']:8.0f}x real time beyond start-up"
+        label = "compiled" if name == "compiled" else "Python loop"
+        print(f"one crash stop, {label:11s}: {f['marginal_sim_s_per_wall_s']:8.0f}x real time beyond start-up"
               f" ({f['whole_run_sim_s_per_wall_s']:.0f}x for the whole {_LONG_S:.0f} s call)")
     print(f"batch of {args.batch}: {simulated:9.0f} simulated s in {min(walls):.2f}-{max(walls):.2f} s wall:"
           f" {np.median(rates):8.0f} simulated s per wall s (median of {args.repeat}; {rates[0]:.0f}-{rates[-1]:.0f})")
     print(f"KPIs: batch against alone, largest relative difference {batch_vs_alone:.2e};"
-          f" compiled against numpy {compiled_vs_numpy:.2e}")
+          f" the compiled driver against the Python loop {compiled_vs_numpy:.2e}")
     command = f"python benchmarks/offline_speed.py --batch {args.batch} --duration {args.duration:g} --repeat {args.repeat}"
     record("offline_speed", {**stamp(command), **figures})
 

@@ -32,7 +32,7 @@ from typing import NamedTuple
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from client_plant.governor import FuelPath, KindShare, check_protection_speeds, lag_step, power_line
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import clip, maximum, minimum
 
 __all__ = [
@@ -241,7 +241,7 @@ def diesel_params(c: DieselConfig) -> DieselParams:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def diesel_max_torque(nu: float, d: DieselParams) -> float:
     """Max torque curve (-): linear from the torque at idle to the knee speed, flat at QE_lim = Q_MCR above."""
     rise = (nu - d.idle_fraction) / (d.torque_limit_knee_speed - d.idle_fraction)
@@ -249,20 +249,20 @@ def diesel_max_torque(nu: float, d: DieselParams) -> float:
     return minimum(maximum(q, d.torque_limit_at_idle), 1.0)
 
 
-@kernel
+@inline_kernel
 def diesel_envelope(nu: float, d: DieselParams) -> float:
     """Envelope QE_max / Q_MCR (-): min(max torque curve, max power line 1/nu)."""
     return minimum(diesel_max_torque(nu, d), power_line(nu))
 
 
-@kernel
+@inline_kernel
 def diesel_friction(nu: float, d: DieselParams) -> float:
     """Friction torque (-) opposing rotation: Q_f = f0 sgn(nu) + (f1 - f0) nu |nu|, sgn smoothed over 1 % of rated."""
     sgn = clip(nu / _FRICTION_SMOOTHING, -1.0, 1.0)
     return d.friction_at_zero_speed * sgn + (d.friction_at_rated_speed - d.friction_at_zero_speed) * nu * abs(nu)
 
 
-@kernel
+@inline_kernel
 def diesel_torque_gain(nu: float, d: DieselParams) -> float:
     """Torque per unit fuel (-): (Q_i / Q_MCR) eta(nu), Q_i = Q_MCR (1 + f1) so that f = 1 gives MCR.
 
@@ -282,7 +282,7 @@ class DieselMap(NamedTuple):
     firing: bool  # the engine turns fast enough to fire
 
 
-@kernel
+@inline_kernel
 def diesel_map(nu: float, d: DieselParams) -> DieselMap:
     """The map at speed fraction nu (-); u_Q = (QE_max + Q_f) / gain, not below 0."""
     gain = diesel_torque_gain(nu, d)
@@ -291,7 +291,7 @@ def diesel_map(nu: float, d: DieselParams) -> DieselMap:
     return DieselMap(gain, friction, fuel_limit, nu * d.rated_speed >= d.min_firing_speed)
 
 
-@kernel
+@inline_kernel
 def diesel_burnt(fuel: float, m: DieselMap) -> float:
     """Fuel burnt (-): the rack under the injection quantity limit u_Q; none below the firing speed."""
     if m.firing:
@@ -299,13 +299,13 @@ def diesel_burnt(fuel: float, m: DieselMap) -> float:
     return 0.0
 
 
-@kernel
+@inline_kernel
 def diesel_torque(burnt: float, m: DieselMap, d: DieselParams) -> float:
     """QE = Q_MCR (f (Q_i / Q_MCR) eta(nu) - Q_f(nu)) (N m) of the fuel burnt f (-)."""
     return d.rated_torque * (burnt * m.gain - m.friction)
 
 
-@kernel
+@inline_kernel
 def diesel_lag(nu: float, d: DieselParams) -> float:
     """Fuel-to-torque time constant (s): rack lag plus the mean combustion delay.
 
@@ -319,7 +319,7 @@ def diesel_lag(nu: float, d: DieselParams) -> float:
     return d.rack_time_constant + 1.0 / (2.0 * n) + 1.0 / (d.cylinders * n)
 
 
-@kernel
+@inline_kernel
 def smoke_limit(boost: float, d: DieselParams) -> float:
     """Charge-air (smoke) limiter u_b = b0 + (b1 - b0) boost (-) of the boost (-, 0 none, 1 at MCR)."""
     return d.smoke_fuel_at_zero_boost + (d.smoke_fuel_at_full_boost - d.smoke_fuel_at_zero_boost) * boost
@@ -330,14 +330,14 @@ def smoke_limit(boost: float, d: DieselParams) -> float:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def diesel_brake_torque(fuel: float, n_engine: float, d: DieselParams) -> float:
     """Brake torque QE (N m) with the rack at fuel (-) and the engine at n_engine (rev/s)."""
     m = diesel_map(n_engine / d.rated_speed, d)
     return diesel_torque(diesel_burnt(fuel, m), m, d)
 
 
-@kernel
+@inline_kernel
 def diesel_steady_fuel(load_torque: float, n_engine: float, d: DieselParams) -> float:
     """Rack (-) that gives brake torque load_torque (N m) at n_engine (rev/s), clipped to [0, u_Q]."""
     m = diesel_map(n_engine / d.rated_speed, d)
@@ -345,7 +345,7 @@ def diesel_steady_fuel(load_torque: float, n_engine: float, d: DieselParams) -> 
     return minimum(maximum(f, 0.0), m.fuel_limit)
 
 
-@kernel
+@inline_kernel
 def diesel_share(fuel: float, boost: float, n_engine: float, d: DieselParams, fuel_max: float) -> KindShare:
     """The diesel's share of a step at rack fuel (-), boost (-) and n_engine (rev/s); fuel_max (-) the saturation.
 
@@ -365,7 +365,7 @@ def diesel_share(fuel: float, boost: float, n_engine: float, d: DieselParams, fu
     )
 
 
-@kernel
+@inline_kernel
 def boost_step(dt: float, boost: float, burnt: float, d: DieselParams) -> float:
     """The boost (-) after dt (s) of boost' = (f - boost) / tau_b, f the fuel burnt (-) over the step."""
     return lag_step(boost, burnt, d.boost_time_constant, dt)

@@ -33,7 +33,7 @@ from typing import NamedTuple
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from client_plant.governor import FuelPath, KindShare, check_protection_speeds, lag_step, power_line
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import maximum, minimum
 
 __all__ = [
@@ -234,7 +234,7 @@ def gas_turbine_params(c: GasTurbineConfig) -> GasTurbineParams:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def gas_power(x: float, g: GasTurbineParams) -> float:
     """Gas power g(x) (-): g_i + (1 - g_i) ((x - x_i)/(1 - x_i))^p above idle, linear to 0 at x_s below."""
     g_i = g.gas_power_at_idle
@@ -244,7 +244,7 @@ def gas_power(x: float, g: GasTurbineParams) -> float:
     return g_i * maximum(x - g.ngg_self_sustaining, 0.0) / (g.ngg_idle - g.ngg_self_sustaining)
 
 
-@kernel
+@inline_kernel
 def ngg_for_power(power: float, g: GasTurbineParams) -> float:
     """Inverse of g(x): the N_gg (-) giving gas power power (-); power <= 0 maps to the self-sustaining speed."""
     g_i = g.gas_power_at_idle
@@ -254,43 +254,43 @@ def ngg_for_power(power: float, g: GasTurbineParams) -> float:
     return g.ngg_self_sustaining + (g.ngg_idle - g.ngg_self_sustaining) * maximum(power, 0.0) / g_i
 
 
-@kernel
+@inline_kernel
 def pt_line(nu: float, g: GasTurbineParams) -> float:
     """Free-power-turbine line (-): torque per unit gas power, k - (k - 1) nu (k at stall, 1 at rated)."""
     return g.stall_torque_ratio - (g.stall_torque_ratio - 1.0) * nu
 
 
-@kernel
+@inline_kernel
 def willans_fuel(power: float, g: GasTurbineParams) -> float:
     """The Willans line phi_0 + (1 - phi_0) power (-): fuel flow for a gas power (-)."""
     return g.fuel_at_zero_power + (1.0 - g.fuel_at_zero_power) * power
 
 
-@kernel
+@inline_kernel
 def gt_steady_fuel(x: float, g: GasTurbineParams) -> float:
     """Fuel flow (-) that holds N_gg = x (-) steady, phi_ss(x) = phi_0 + (1 - phi_0) g(x)."""
     return willans_fuel(gas_power(x, g), g)
 
 
-@kernel
+@inline_kernel
 def fuel_steady_ngg(fuel: float, g: GasTurbineParams) -> float:
     """N_ss(phi) (-): the N_gg at which the fuel flow fuel (-) is steady, inverse of the Willans line."""
     return ngg_for_power((fuel - g.fuel_at_zero_power) / (1.0 - g.fuel_at_zero_power), g)
 
 
-@kernel
+@inline_kernel
 def gt_max_torque(nu: float, g: GasTurbineParams) -> float:
     """Max torque curve (-), without the power line: min(QE_lim, PT line at max N_gg), not below zero."""
     return maximum(minimum(g.max_torque, g.gas_power_at_max * pt_line(nu, g)), 0.0)
 
 
-@kernel
+@inline_kernel
 def gt_envelope(nu: float, g: GasTurbineParams) -> float:
     """Envelope QE_max / Q_rated (-): min(QE_lim, max power line, PT line at max N_gg), not below zero."""
     return maximum(minimum(gt_max_torque(nu, g), power_line(nu)), 0.0)
 
 
-@kernel
+@inline_kernel
 def power_for_torque(q: float, nu: float, g: GasTurbineParams) -> float:
     """Gas power g (-) that gives torque fraction q (-) at speed fraction nu (-); 0 beyond the runaway speed."""
     line = pt_line(nu, g)
@@ -299,13 +299,13 @@ def power_for_torque(q: float, nu: float, g: GasTurbineParams) -> float:
     return 0.0
 
 
-@kernel
+@inline_kernel
 def limit_ngg(nu: float, g: GasTurbineParams) -> float:
     """N_gg (-) at which the PT gives the envelope torque at speed fraction nu (-), at most N_gg,max."""
     return minimum(ngg_for_power(power_for_torque(gt_envelope(nu, g), nu, g), g), g.ngg_max)
 
 
-@kernel
+@inline_kernel
 def gt_torque(power: float, fuel: float, nu: float, g: GasTurbineParams) -> float:
     """QE = Q_rated g (k - (k - 1) nu) (N m) of gas power g(N_gg) (-) with the flame lit, 0 after a flame-out.
 
@@ -324,7 +324,7 @@ def gt_torque(power: float, fuel: float, nu: float, g: GasTurbineParams) -> floa
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def gt_steady_ngg(load_torque: float, n_engine: float, g: GasTurbineParams) -> float:
     """N_gg (-) giving brake torque load_torque (N m) at PT speed n_engine (rev/s), within [GG idle, the envelope's]."""
     nu = n_engine / g.rated_speed
@@ -332,7 +332,7 @@ def gt_steady_ngg(load_torque: float, n_engine: float, g: GasTurbineParams) -> f
     return minimum(maximum(x, g.ngg_idle), limit_ngg(nu, g))
 
 
-@kernel
+@inline_kernel
 def gas_turbine_share(
     fuel: float, x: float, n_engine: float, g: GasTurbineParams, fuel_max: float
 ) -> KindShare:
@@ -361,7 +361,7 @@ def gas_turbine_share(
     )
 
 
-@kernel
+@inline_kernel
 def gas_generator_step(dt: float, x: float, fuel: float, tripped: bool, g: GasTurbineParams) -> float:
     """N_gg (-) after dt (s) of N_gg' = (N_ss(phi) - N_gg) / tau_gg at fuel flow fuel (-); tripped, coasting over tau_rundown."""
     if tripped:  # flame out: the GG coasts down

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Protocol
 
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import clip, maximum, minimum
 
 __all__ = [
@@ -160,7 +160,7 @@ def governor_params(c: GovernedConfig) -> GovernorParams:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def power_line(nu: float) -> float:
     """Max power line as a torque fraction (-), 1/nu; infinite at standstill (nu <= 1e-9)."""
     if nu > _STANDSTILL:
@@ -168,7 +168,7 @@ def power_line(nu: float) -> float:
     return math.inf
 
 
-@kernel
+@inline_kernel
 def lag_step(x: float, target: float, tau: float, dt: float) -> float:
     """Exact step over dt (s) of x' = (target - x) / tau (tau in s) with the target held: stable for any dt."""
     return target + (x - target) * math.exp(-dt / tau)
@@ -179,20 +179,20 @@ def lag_step(x: float, target: float, tau: float, dt: float) -> float:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def speed_setpoint(signal: float, params: GovernorParams) -> float:
     """Governor speed setpoint n_set = n_idle + S (n_rated - n_idle) (rev/s), S (-) clipped to [0, 1]."""
     s = clip(signal, 0.0, 1.0)
     return params.idle_speed + s * (params.rated_speed - params.idle_speed)
 
 
-@kernel
+@inline_kernel
 def signal_for_speed(n_engine: float, params: GovernorParams) -> float:
     """Engine signal S (-) whose setpoint is n_engine (rev/s), clipped to [0, 1]."""
     return clip((n_engine - params.idle_speed) / (params.rated_speed - params.idle_speed), 0.0, 1.0)
 
 
-@kernel
+@inline_kernel
 def _latches(state: GovernorState, nu: float, params: GovernorParams) -> tuple[bool, bool]:
     """Overspeed cut-off with hysteresis and the latched trip at speed fraction nu (-)."""
     cut = nu > params.cutoff_speed or (state.cutoff > 0.5 and nu > params.release_speed)
@@ -200,7 +200,7 @@ def _latches(state: GovernorState, nu: float, params: GovernorParams) -> tuple[b
     return cut, trip
 
 
-@kernel
+@inline_kernel
 def governor_step(
     dt: float,
     state: GovernorState,

@@ -102,7 +102,7 @@ import numpy.typing as npt
 from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import maximum, minimum
 
 __all__ = [
@@ -477,7 +477,7 @@ def hull_params(config: HullConfig) -> HullParams:
     )
 
 
-@kernel
+@inline_kernel
 def resistance(u: float, hull: HullParams) -> float:
     """Hull resistance R (N) at surge speed u (m/s), positive opposing ahead motion: ``R = c k(|u|) u |u|``.
 
@@ -499,7 +499,7 @@ def resistance(u: float, hull: HullParams) -> float:
     return factor * k * u * speed
 
 
-@kernel
+@inline_kernel
 def propeller_wake_fraction(u: float, v: float, r: float, hull: HullParams) -> float:
     """Effective wake fraction w_P (-) at the propellers at nu = (u, v, r), with the drift/yaw correction.
 
@@ -513,7 +513,7 @@ def propeller_wake_fraction(u: float, v: float, r: float, hull: HullParams) -> f
     return hull.wake_fraction * math.exp(-4.0 * (beta_p * beta_p))
 
 
-@kernel
+@inline_kernel
 def _crossflow_sums(v: float, r: float, hull: HullParams) -> tuple[float, float]:
     """Midpoint-rule sums over the strips of ``|v + x r| (v + x r) dx`` and of x times it (m3/s2, m4/s2)."""
     xs = hull.strip_x
@@ -535,7 +535,7 @@ def _crossflow_sums(v: float, r: float, hull: HullParams) -> tuple[float, float]
     return w * ((d0 + d1) + (d2 + d3)), w * ((m0 + m1) + (m2 + m3))
 
 
-@kernel
+@inline_kernel
 def hull_forces(u: float, v: float, r: float, hull: HullParams) -> tuple[float, float, float]:
     """Hull forces tau_H = (X_H, Y_H, N_H) (N, N, N m) at nu = (u, v, r), C_A's share excluded.
 

@@ -47,7 +47,7 @@ from typing import NamedTuple
 from pydantic import BaseModel, ConfigDict, Field
 
 from client_plant.propeller import pitch_angle, pitch_ratio_from_angle
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import clip
 
 __all__ = [
@@ -152,7 +152,7 @@ def pressure_time_constant(p: PitchMechanismParams) -> float:
     return p.chamber_volume / (p.oil_bulk_modulus * p.leakage) if p.leakage > 0.0 else math.inf
 
 
-@kernel
+@inline_kernel
 def pitch_rate(u: float, theta: float, n: float, thrust: float, p: PitchMechanismParams) -> PitchRate:
     """Quasi-static blade angle rate theta' (rad/s) of the reduced eqs. 11-12.
 
@@ -180,7 +180,7 @@ def pitch_rate(u: float, theta: float, n: float, thrust: float, p: PitchMechanis
     return PitchRate(theta_dot, load_pressure, margin <= 0.0)
 
 
-@kernel
+@inline_kernel
 def step_pitch_at(dt: float, theta: float, u: float, n: float, thrust: float, p: PitchMechanismParams) -> float:
     """The pitch ratio P/D at the end of a plant step of ``dt`` (s) from blade angle ``theta`` (rad); the hub's stops bound it.
 
@@ -190,7 +190,7 @@ def step_pitch_at(dt: float, theta: float, u: float, n: float, thrust: float, p:
     return pitch_ratio_from_angle(clip(theta + dt * rate.theta_dot, p.pitch_angle_min, p.pitch_angle_max))
 
 
-@kernel
+@inline_kernel
 def step_pitch(dt: float, pitch_ratio: float, u: float, n: float, thrust: float, p: PitchMechanismParams) -> float:
     """The pitch ratio P/D at the end of a plant step of ``dt`` (s), from P/D ``pitch_ratio``."""
     return step_pitch_at(dt, pitch_angle(pitch_ratio), u, n, thrust, p)

@@ -92,7 +92,7 @@ from client_plant.governor import (
     lag_step,
     power_line,
 )
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import maximum
 
 __all__ = [
@@ -200,7 +200,7 @@ def prime_mover_params(config: PrimeMoverConfig) -> PrimeMoverParams:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def initial_state(params: PrimeMoverParams, n_engine: float, load_torque: float = 0.0) -> PrimeMoverState:
     """Steady state at engine speed n_engine (rev/s) delivering brake torque load_torque (N m).
 
@@ -217,7 +217,7 @@ def initial_state(params: PrimeMoverParams, n_engine: float, load_torque: float 
     return PrimeMoverState(fuel, fuel, fuel, g.ngg_idle, 0.0, 0.0)
 
 
-@kernel
+@inline_kernel
 def stopped_state(params: PrimeMoverParams) -> PrimeMoverState:
     """Engine shut down: no fuel, GG at rest, the trip latch set so it stays off until ``reset_trip``.
 
@@ -227,13 +227,13 @@ def stopped_state(params: PrimeMoverParams) -> PrimeMoverState:
     return PrimeMoverState(0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 
 
-@kernel
+@inline_kernel
 def reset_trip(state: PrimeMoverState) -> PrimeMoverState:
     """Operator reset of the overspeed trip latch; the cut-off latch is left as it is."""
     return PrimeMoverState(state.integrator, state.fuel, state.boost, state.gas_generator_speed, state.cutoff, 0.0)
 
 
-@kernel
+@inline_kernel
 def rotating_inertia(params: PrimeMoverParams) -> float:
     """Engine (or PT rotor) plus coupling inertia at engine speed (kg m2), for the plant to reflect."""
     return params.inertia + params.coupling_inertia
@@ -244,7 +244,7 @@ def rotating_inertia(params: PrimeMoverParams) -> float:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def max_torque_curve(n_engine: float, params: PrimeMoverParams) -> float:
     """Max torque curve of the load diagram at n_engine (rev/s), without the power line (N m).
 
@@ -258,13 +258,13 @@ def max_torque_curve(n_engine: float, params: PrimeMoverParams) -> float:
     return d.rated_torque * diesel_max_torque(n_engine / d.rated_speed, d)
 
 
-@kernel
+@inline_kernel
 def max_power_line(n_engine: float, params: PrimeMoverParams) -> float:
     """Torque on the max power line at n_engine (rev/s), P_max / (2 pi n) (N m); infinite at n = 0."""
     return params.rated_torque * power_line(n_engine / params.rated_speed)
 
 
-@kernel
+@inline_kernel
 def envelope(n_engine: float, params: PrimeMoverParams) -> float:
     """Engine load diagram: the max brake torque QE_max(n) the governor allows at n_engine (rev/s) (N m).
 
@@ -278,7 +278,7 @@ def envelope(n_engine: float, params: PrimeMoverParams) -> float:
     return d.rated_torque * maximum(diesel_envelope(n_engine / d.rated_speed, d), 0.0)
 
 
-@kernel
+@inline_kernel
 def envelope_fraction(n_engine: float, torque: float, params: PrimeMoverParams) -> float:
     """Where a working point (n_engine rev/s, torque N m) sits in the load diagram: QE / QE_max(n) (-), inf at QE_max = 0."""
     env = envelope(n_engine, params)
@@ -287,7 +287,7 @@ def envelope_fraction(n_engine: float, torque: float, params: PrimeMoverParams) 
     return math.inf
 
 
-@kernel
+@inline_kernel
 def zero_fuel_torque(n_engine: float, params: PrimeMoverParams) -> float:
     """Brake torque at n_engine (rev/s) with no fuel and, for a GT, the gas generator stopped (N m): the least QE."""
     if params.is_gas_turbine > 0.5:
@@ -312,7 +312,7 @@ def speed_curve(
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def brake_torque(state: PrimeMoverState, n_engine: float, params: PrimeMoverParams) -> float:
     """Brake torque QE (N m at the engine flange) of a state at engine speed n_engine (rev/s)."""
     if params.is_gas_turbine > 0.5:
@@ -321,7 +321,7 @@ def brake_torque(state: PrimeMoverState, n_engine: float, params: PrimeMoverPara
     return diesel_brake_torque(state.fuel, n_engine, params.diesel)
 
 
-@kernel
+@inline_kernel
 def prime_mover_step(
     dt: float,
     state: PrimeMoverState,

@@ -87,7 +87,7 @@ from client_plant._propeller_data import (
     KT_POLYNOMIAL,
     FourQuadrantSet,
 )
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import sign
 
 __all__ = [
@@ -270,19 +270,19 @@ def _shared_section_table(config: PropellerConfig) -> ComplexArray:
 # ----------------------------------------------------------------------------------------------
 
 
-@kernel
+@inline_kernel
 def pitch_angle(pitch_ratio: float) -> float:
     """Pitch angle of the 0.7R section, ``theta = atan(P/D / (0.7 pi))`` (rad), P/D (-) at 0.7R."""
     return math.atan(pitch_ratio / _PITCH_SCALE)
 
 
-@kernel
+@inline_kernel
 def pitch_ratio_from_angle(theta: float) -> float:
     """Inverse of :func:`pitch_angle`: ``P/D = 0.7 pi tan(theta)`` (-), theta in rad."""
     return _PITCH_SCALE * math.tan(theta)
 
 
-@kernel
+@inline_kernel
 def section(alpha: float, prop: PropellerParams) -> tuple[float, float]:
     """Equivalent 0.7R section characteristic (CL, CD) (-) of the design blade at attack angle alpha (rad).
 
@@ -306,7 +306,7 @@ def section(alpha: float, prop: PropellerParams) -> tuple[float, float]:
     return lower.real + frac * (upper.real - lower.real), lower.imag + frac * (upper.imag - lower.imag)
 
 
-@kernel
+@inline_kernel
 def _open_water_at(beta: float, theta: float, prop: PropellerParams) -> tuple[float, float]:
     """``open_water`` at the blade pitch angle theta (rad) instead of P/D."""
     cl, cd = section(theta - beta, prop)
@@ -315,7 +315,7 @@ def _open_water_at(beta: float, theta: float, prop: PropellerParams) -> tuple[fl
     return cl * cos_b - cd * sin_b, _LEVER * (cl * sin_b + cd * cos_b)
 
 
-@kernel
+@inline_kernel
 def open_water(beta: float, pitch_ratio: float, prop: PropellerParams) -> tuple[float, float]:
     """Four-quadrant open-water coefficients (CT*, CQ*) (-) at any pitch.
 
@@ -329,7 +329,7 @@ def open_water(beta: float, pitch_ratio: float, prop: PropellerParams) -> tuple[
     return _open_water_at(beta, pitch_angle(pitch_ratio), prop)
 
 
-@kernel
+@inline_kernel
 def thrust_torque_at(n: float, va: float, theta: float, prop: PropellerParams, rho: float) -> tuple[float, float]:
     """:func:`thrust_torque` at the blade pitch angle theta = atan(P/D / 0.7 pi) (rad), shared with the pitch step."""
     v_t = _PITCH_SCALE * n * prop.diameter
@@ -342,7 +342,7 @@ def thrust_torque_at(n: float, va: float, theta: float, prop: PropellerParams, r
     return thrust, _LEVER * prop.diameter * torque
 
 
-@kernel
+@inline_kernel
 def thrust_torque(n: float, va: float, pitch_ratio: float, prop: PropellerParams, rho: float) -> tuple[float, float]:
     """Propeller thrust T (N) and absorbed torque Q (N m), quasi-steady, all four quadrants.
 
@@ -364,7 +364,7 @@ def thrust_torque(n: float, va: float, pitch_ratio: float, prop: PropellerParams
     return thrust_torque_at(n, va, pitch_angle(pitch_ratio), prop, rho)
 
 
-@kernel
+@inline_kernel
 def zero_thrust_pitch_ratio(beta: float, prop: PropellerParams) -> float:
     """Zero-thrust pitch phi_0 (P/D at 0.7R, -) at a given beta (rad), within the hub's range.
 

@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field
 
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import clip, maximum, minimum, sign
 
 __all__ = [
@@ -172,13 +172,13 @@ def rudder_params(config: RudderConfig) -> RudderParams:
     return RudderParams(lift_slope=slope, **fields)
 
 
-@kernel
+@inline_kernel
 def side_sign(side: int) -> float:
     """y_i / |y| (-): -1.0 port (side 0), +1.0 starboard (side 1)."""
     return -1.0 if side == PORT else 1.0
 
 
-@kernel
+@inline_kernel
 def normal_force_coefficient(alpha: float, rudder: RudderParams) -> float:
     """Normal-force coefficient C_N(alpha) (-) at the attack angle alpha (rad), odd in alpha, with the stall fade.
 
@@ -190,13 +190,13 @@ def normal_force_coefficient(alpha: float, rudder: RudderParams) -> float:
     return (1.0 - fade) * attached + fade * rudder.post_stall_normal_coefficient * sign(alpha)
 
 
-@kernel
+@inline_kernel
 def _signed_square(x: float) -> float:
     """x |x|: a square that keeps the direction of the flow."""
     return x * abs(x)
 
 
-@kernel
+@inline_kernel
 def rudder_inflow(
     va: float, thrust: float, v: float, r: float, rudder: RudderParams, rho: float, diameter: float
 ) -> RudderInflow:
@@ -224,7 +224,7 @@ def rudder_inflow(
     return RudderInflow(u_r, v_r)
 
 
-@kernel
+@inline_kernel
 def rudder_forces(
     delta: float, u_r: float, v_r: float, side: int, rudder: RudderParams, rho: float
 ) -> RudderForces:

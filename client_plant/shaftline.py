@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 
 __all__ = [
     "ShaftTorques",
@@ -84,7 +84,7 @@ def shaftline_params(config: ShaftlineConfig, gear_ratio: float) -> ShaftlinePar
     return ShaftlineParams(gear_ratio=float(gear_ratio), **{k: float(getattr(config, k)) for k in ShaftlineConfig.model_fields})
 
 
-@kernel
+@inline_kernel
 def gear_torque(qe: float, n: float, p: ShaftlineParams) -> float:
     """Engine torque QE (N m at the engine) delivered to the shaft through the gearbox (N m).
 
@@ -96,13 +96,13 @@ def gear_torque(qe: float, n: float, p: ShaftlineParams) -> float:
     return p.gear_ratio * qe / p.gear_efficiency
 
 
-@kernel
+@inline_kernel
 def friction_torque(n: float, p: ShaftlineParams) -> float:
     """Shaftline friction Qf (N m) at shaft speed n (rev/s), opposing rotation, smooth through n = 0."""
     return -(p.friction_static * math.tanh(n / _FRICTION_SMOOTHING_REV_S) + p.friction_viscous * n)
 
 
-@kernel
+@inline_kernel
 def shaft_torques(qe: float, q_prop: float, n: float, inertia_total: float, p: ShaftlineParams) -> ShaftTorques:
     """Shaft acceleration from 2 pi Ip dn/dt = QE + QP + Qf (QP = -Q), and the torques measured.
 

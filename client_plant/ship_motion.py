@@ -54,7 +54,7 @@ import numpy.typing as npt
 
 from client_plant.hull import HullParams, hull_forces, propeller_wake_fraction
 from client_plant.rudder import PORT, STARBOARD, RudderParams, rudder_forces, rudder_inflow
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 
 __all__ = [
     "advance_speeds",
@@ -73,7 +73,7 @@ Rates = tuple[float, float, float, float, float, float]  # (u', v', r', x', y', 
 Vector3 = tuple[float, float, float]  # (X, Y, N) (N, N, N m), or (x', y', psi')
 
 
-@kernel
+@inline_kernel
 def _mass_terms(hull: HullParams) -> tuple[float, float, float, float]:
     """m11, m22, m23, m33 of M = M_RB + M_A (kg, kg, kg m, kg m2)."""
     return (
@@ -90,7 +90,7 @@ def mass_matrix(hull: HullParams) -> npt.NDArray[np.float64]:
     return np.array([[m11, 0.0, 0.0], [0.0, m22, m23], [0.0, m23, m33]])
 
 
-@kernel
+@inline_kernel
 def _coriolis_terms(u: float, v: float, r: float, hull: HullParams) -> tuple[float, float]:
     """The entries c13 = -m22 v - m23 r (kg/s) and c23 = m11 u (kg/s) of C(nu); c31 = -c13, c32 = -c23."""
     m11, m22, m23, _ = _mass_terms(hull)
@@ -103,14 +103,14 @@ def coriolis_matrix(u: float, v: float, r: float, hull: HullParams) -> npt.NDArr
     return np.array([[0.0, 0.0, c13], [0.0, 0.0, c23], [-c13, -c23, 0.0]])
 
 
-@kernel
+@inline_kernel
 def coriolis_force(u: float, v: float, r: float, hull: HullParams) -> Vector3:
     """C(nu) nu (N, N, N m) at nu = (u, v, r): ``(c13 r, c23 r, -c13 u - c23 v)``, no work done."""
     c13, c23 = _coriolis_terms(u, v, r, hull)
     return c13 * r, c23 * r, -c13 * u - c23 * v
 
 
-@kernel
+@inline_kernel
 def advance_speeds(u: float, v: float, r: float, hull: HullParams) -> tuple[float, float]:
     """Advance speeds (Va_port, Va_stbd) (m/s) at the propellers, from the local hull velocity at nu = (u, v, r).
 
@@ -128,7 +128,7 @@ def advance_speeds(u: float, v: float, r: float, hull: HullParams) -> tuple[floa
     return va_port, va_stbd
 
 
-@kernel
+@inline_kernel
 def propeller_forces(t_port: float, t_stbd: float, hull: HullParams) -> Vector3:
     """tau_P (N, N, N m) of the thrusts T (N, positive ahead): ``X_P = (1 - t) sum T_i``, ``N_P = -(1 - t) sum y_i T_i``."""
     share = 1.0 - hull.thrust_deduction
@@ -137,7 +137,7 @@ def propeller_forces(t_port: float, t_stbd: float, hull: HullParams) -> Vector3:
     return e_port + e_stbd, 0.0, hull.propeller_y * (e_port - e_stbd)
 
 
-@kernel
+@inline_kernel
 def rudders_force(
     v: float,
     r: float,
@@ -173,7 +173,7 @@ def rudders_force(
     return port.x + stbd.x, port.y + stbd.y, port.n + stbd.n
 
 
-@kernel
+@inline_kernel
 def ship_forces(
     u: float,
     v: float,
@@ -197,14 +197,14 @@ def ship_forces(
     return x_h + x_p + x_r, y_h + y_p + y_r, n_h + n_p + n_r
 
 
-@kernel
+@inline_kernel
 def kinematics(u: float, v: float, r: float, psi: float) -> Vector3:
     """eta_dot = R(psi) nu (m/s, m/s, rad/s): ``(u cos psi - v sin psi, u sin psi + v cos psi, r)``."""
     c, s = math.cos(psi), math.sin(psi)
     return u * c - v * s, u * s + v * c, r
 
 
-@kernel
+@inline_kernel
 def rhs(
     u: float,
     v: float,
@@ -242,7 +242,7 @@ def rhs(
     return rhs_at(u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder)
 
 
-@kernel
+@inline_kernel
 def rhs_at(
     u: float,
     v: float,

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
@@ -275,7 +275,7 @@ def _rows(obj: D, upto: int, b: int) -> D:
 class TimeSeries:
     """A recorded run of B variants: each field with a leading time axis (N, B, ...).
 
-    ``plant`` and ``controller`` are the plant's and controller's output dataclasses whose
+    ``plant`` and ``controller`` are the plant's and controller's output NamedTuples whose
     fields carry the time axis in front; ``lever_pct`` (%), ``mode`` (N, B). A variant's record
     ends at ``end_index`` (inclusive): where its stop criterion first held (``stopped``; a
     criterion may include a time limit of its own) or, if it never did, at the run's end.
@@ -338,12 +338,12 @@ class Recorder:
 
 
 def _names(obj: Any) -> tuple[str, ...]:
-    """The field names of a dataclass (the plant's outputs) or a NamedTuple (the controller's), class or instance."""
-    return obj._fields if hasattr(obj, "_fields") else tuple(f.name for f in fields(obj))
+    """The field names of an output NamedTuple, class or instance."""
+    return tuple(obj._fields)
 
 
 def _flatten(prefix: str, obj: Any) -> dict[str, np.ndarray]:
-    """The fields of a dataclass or NamedTuple of arrays as ``prefix.name`` entries."""
+    """The fields of a NamedTuple of arrays as ``prefix.name`` entries."""
     return {f"{prefix}.{name}": getattr(obj, name) for name in _names(obj)}
 
 

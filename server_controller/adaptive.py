@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import maximum, minimum
 from server_controller.blocks import IncrementalPIDParams, IncrementalPIDState, incremental_pid_step
 
@@ -105,19 +105,19 @@ class LeverTriggerState(NamedTuple):
     since: float
 
 
-@kernel
+@inline_kernel
 def lever_trigger_reset(lever_pct: float) -> LeverTriggerState:
     """A lever held at ``lever_pct`` (%), with no pending movement."""
     return LeverTriggerState(lever_pct, math.inf)
 
 
-@kernel
+@inline_kernel
 def lever_at_stop(lever_pct: float, params: LeverTriggerParams) -> bool:
     """Whether the lever (%) is at the trigger's end stop."""
     return params.direction * lever_pct >= 100.0 - LEVER_END_TOLERANCE_PCT
 
 
-@kernel
+@inline_kernel
 def lever_trigger_step(
     dt: float, state: LeverTriggerState, lever_pct: float, params: LeverTriggerParams
 ) -> tuple[LeverTriggerState, bool]:
@@ -177,13 +177,13 @@ class SlamStartOutputs(NamedTuple):
     released: float
 
 
-@kernel
+@inline_kernel
 def slam_start_reset(lever_pct: float) -> SlamStartState:
     """Inactive, with the lever history starting at ``lever_pct`` (%)."""
     return SlamStartState(lever_trigger_reset(lever_pct), _IDLE, False, 0.0, 0.0, 0.0)
 
 
-@kernel
+@inline_kernel
 def slam_start_resume(state: SlamStartState) -> SlamStartState:
     """The logic taken up again in phase 1 (a controller's warm restart).
 
@@ -195,7 +195,7 @@ def slam_start_resume(state: SlamStartState) -> SlamStartState:
     return SlamStartState(state.trigger, _IDLE, True, 1.0, state.n_bar, state.base)
 
 
-@kernel
+@inline_kernel
 def slam_start_step(
     dt: float,
     state: SlamStartState,
@@ -293,13 +293,13 @@ class CrashStopOutputs(NamedTuple):
     released: float
 
 
-@kernel
+@inline_kernel
 def crash_stop_reset(lever_pct: float) -> CrashStopState:
     """Inactive, with the lever history starting at ``lever_pct`` (%)."""
     return CrashStopState(lever_trigger_reset(lever_pct), _IDLE, False, 0.0, 0.0)
 
 
-@kernel
+@inline_kernel
 def crash_stop_resume(state: CrashStopState, pitch_setpoint: float) -> CrashStopState:
     """The logic taken up again in phase 1 from ``pitch_setpoint`` (P/D), a controller's warm restart.
 
@@ -312,7 +312,7 @@ def crash_stop_resume(state: CrashStopState, pitch_setpoint: float) -> CrashStop
     return CrashStopState(state.trigger, _IDLE, True, 1.0, pitch_setpoint)
 
 
-@kernel
+@inline_kernel
 def crash_stop_step(
     dt: float,
     state: CrashStopState,
@@ -367,7 +367,7 @@ def crash_stop_step(
     return CrashStopState(trigger, dec, active, phase, base), out
 
 
-@kernel
+@inline_kernel
 def _flag(b: bool) -> float:
     """A flag as the 0.0 / 1.0 of the outputs."""
     return 1.0 if b else 0.0

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from runtime.jit import inline_kernel as kernel
+from runtime.jit import inline_kernel
 from runtime.scalar import clip, maximum, minimum, sign
 
 __all__ = [
@@ -81,7 +81,7 @@ _N_LEVER = 21  # telegraph steps of a combinator table
 _LEVER_STEP_PCT = 10.0  # spacing of the telegraph steps (%)
 
 
-@kernel
+@inline_kernel
 def move_toward(value: float, target: float, max_step: float) -> float:
     """Move ``value`` toward ``target`` by at most ``max_step`` (>= 0), landing on it exactly."""
     if abs(target - value) <= max_step:
@@ -89,7 +89,7 @@ def move_toward(value: float, target: float, max_step: float) -> float:
     return value + sign(target - value) * max_step
 
 
-@kernel
+@inline_kernel
 def mode_code(mode: float) -> int:
     """Propulsion mode as a code: 1 manoeuvring (any value >= 0.5), else 0 cruising."""
     return 1 if mode >= 0.5 else 0
@@ -98,13 +98,13 @@ def mode_code(mode: float) -> int:
 # --------------------------------------------------------------------------- lever tables
 
 
-@kernel
+@inline_kernel
 def _lever_point(j: int) -> float:
     """``LEVER_POINTS_PCT[j]`` (%): the telegraph steps are integers, so this is exact."""
     return -100.0 + _LEVER_STEP_PCT * j
 
 
-@kernel
+@inline_kernel
 def lookup_table(lever_pct: float, table: FloatArray) -> float:
     """Linear interpolation of a 21-point lever table at ``lever_pct`` (%, clipped to [-100, 100]).
 
@@ -120,7 +120,7 @@ def lookup_table(lever_pct: float, table: FloatArray) -> float:
     return y0 + frac * (table[min(j + 1, 20)] - y0)
 
 
-@kernel
+@inline_kernel
 def _segment_lever(y: FloatArray, seg: int, v: float) -> float:
     """Lever (%) where segment ``seg`` of table ``y`` reaches ``v`` (clipped to the segment)."""
     rise = y[seg + 1] - y[seg]
@@ -128,7 +128,7 @@ def _segment_lever(y: FloatArray, seg: int, v: float) -> float:
     return _lever_point(seg) + _LEVER_STEP_PCT * clip(frac, 0.0, 1.0)
 
 
-@kernel
+@inline_kernel
 def nondecreasing_table_inverse(value: float, table: FloatArray, hint_pct: float) -> float:
     """The lever (%) at which a non-decreasing 21-point table takes ``value``, nearest ``hint_pct``.
 
@@ -213,7 +213,7 @@ def pitch_channel(slopes: npt.ArrayLike) -> RampParams:
     return ramp_params(LEVER_POINTS_PCT, slopes, slopes)
 
 
-@kernel
+@inline_kernel
 def _search(edges: FloatArray, y: float, right: bool) -> int:
     """``np.searchsorted(edges, y, side)``: the edges below y (``right``: at or below); NaN sorts last."""
     n = edges.shape[0]
@@ -229,7 +229,7 @@ def _search(edges: FloatArray, y: float, right: bool) -> int:
     return lo
 
 
-@kernel
+@inline_kernel
 def ramp_step(dt: float, state: RampState, target: float, params: RampParams) -> tuple[RampState, float]:
     """Rate limiter whose slope is chosen by the current output's range and direction of change.
 
@@ -284,20 +284,20 @@ class CombinatorState(NamedTuple):
     o_phi: float
 
 
-@kernel
+@inline_kernel
 def combinator_end(table: FloatArray, mode: float, lever_pct: float) -> float:
     """A (2, 21) combinator table's value in ``mode`` at the end stop of ``lever_pct``'s sign."""
     return table[mode_code(mode), 0 if lever_pct < 0.0 else 20]
 
 
-@kernel
+@inline_kernel
 def combinator_lookup(lever_n: float, lever_phi: float, mode: float, params: CombinatorParams) -> tuple[float, float]:
     """Pure table values (n_c rev/s, phi_c P/D) at the given levers (%) and mode, no offsets."""
     m = mode_code(mode)
     return lookup_table(lever_n, params.shaft_speed[m]), lookup_table(lever_phi, params.pitch[m])
 
 
-@kernel
+@inline_kernel
 def combinator_step(
     dt: float, state: CombinatorState, lever_n: float, lever_phi: float, mode: float, params: CombinatorParams
 ) -> tuple[CombinatorState, tuple[float, float]]:
@@ -322,7 +322,7 @@ def combinator_step(
     return CombinatorState(float(mode_code(mode)), o_n, o_phi), (n_new + o_n, phi_new + o_phi)
 
 
-@kernel
+@inline_kernel
 def combinator_align(
     state: CombinatorState,
     mode: float,
@@ -357,7 +357,7 @@ def combinator_align(
     return CombinatorState(float(mode_code(mode)), o_n, o_phi)
 
 
-@kernel
+@inline_kernel
 def combinator_lever_for_pitch(phi: float, mode: float, hint_pct: float, params: CombinatorParams) -> float:
     """Lever (%) whose table pitch is ``phi`` (P/D), nearest ``hint_pct`` where the table is flat."""
     return nondecreasing_table_inverse(phi, params.pitch[mode_code(mode)], hint_pct)
@@ -403,13 +403,13 @@ class PIDOutputs(NamedTuple):
     measurement: float
 
 
-@kernel
+@inline_kernel
 def pid_reset(integral: float) -> PIDState:
     """A PID's state with integral term ``integral`` (output units) and no measurement history."""
     return PIDState(integral, 0.0, math.nan)
 
 
-@kernel
+@inline_kernel
 def pid_evaluate(dt: float, state: PIDState, setpoint: float, measurement: float, params: PIDParams) -> PIDOutputs:
     """PID of eq. 1 with derivative on the measurement, filtered: the outputs of this cycle, to ``pid_commit``.
 
@@ -435,7 +435,7 @@ def pid_evaluate(dt: float, state: PIDState, setpoint: float, measurement: float
     return PIDOutputs(pe, state.i, d, u, clip(u, params.u_min, params.u_max), e, y)
 
 
-@kernel
+@inline_kernel
 def pid_commit(dt: float, state: PIDState, out: PIDOutputs, applied: float, params: PIDParams) -> PIDState:
     """Finish the cycle evaluated as ``out``: integrate, with back-calculation from the output ``applied``.
 
@@ -455,7 +455,7 @@ def pid_commit(dt: float, state: PIDState, out: PIDOutputs, applied: float, para
     return PIDState(state.i + dt * params.ki * out.error + gain * (applied - out.u), out.d, out.measurement)
 
 
-@kernel
+@inline_kernel
 def pid_step(
     dt: float, state: PIDState, setpoint: float, measurement: float, params: PIDParams
 ) -> tuple[PIDState, PIDOutputs]:
@@ -496,7 +496,7 @@ class MinSelectOutputs(NamedTuple):
     forced: float
 
 
-@kernel
+@inline_kernel
 def _argmin3(t1: float, t2: float, t3: float) -> int:
     """``np.argmin`` of three floats: the first smallest, or the first NaN."""
     best, v = 0, t1
@@ -507,13 +507,13 @@ def _argmin3(t1: float, t2: float, t3: float) -> int:
     return best
 
 
-@kernel
+@inline_kernel
 def min_select_reset(output: float, ff1: float, ff2: float, ff3: float) -> MinSelectState:
     """A bumpless start at S = ``output``: every PID's integral set to ``output - ff_i``."""
     return MinSelectState(pid_reset(output - ff1), pid_reset(output - ff2), pid_reset(output - ff3))
 
 
-@kernel
+@inline_kernel
 def min_select_step(
     dt: float,
     state: MinSelectState,
@@ -572,13 +572,13 @@ class PitchReductionParams(NamedTuple):
     shaft_torque_limit: float
 
 
-@kernel
+@inline_kernel
 def pitch_reduction_pid(params: PitchReductionParams) -> PIDParams:
     """The PID of eq. 6 with the saturation of eq. 7, [0, delta_phi]."""
     return PIDParams(params.kp, params.ki, params.kd, params.t_filter, params.kaw, 0.0, params.delta_phi)
 
 
-@kernel
+@inline_kernel
 def pitch_reduction_step(
     dt: float, state: PIDState, shaft_torque: float, params: PitchReductionParams
 ) -> tuple[PIDState, PIDOutputs]:
@@ -607,7 +607,7 @@ class PitchServoParams(NamedTuple):
     dead_band: float
 
 
-@kernel
+@inline_kernel
 def pitch_servo_law(pitch_setpoint: float, pitch: float, params: PitchServoParams) -> float:
     """Pitch servo loop: valve command u_pitch = clip(K dz(phi_sp - phi), -1, 1), static.
 
@@ -642,7 +642,7 @@ class IncrementalPIDState(NamedTuple):
     e2: float
 
 
-@kernel
+@inline_kernel
 def incremental_pid_step(
     dt: float, state: IncrementalPIDState, error: float, lo: float, hi: float, run: bool, params: IncrementalPIDParams
 ) -> tuple[IncrementalPIDState, float]:

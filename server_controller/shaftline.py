@@ -290,16 +290,12 @@ def shaftline_reset(
 
 
 @kernel
-def _hand_back(
-    state: ShaftlineState, mode: float, lever: float, speed: bool, pitch: bool, params: ShaftlineParams
-) -> ShaftlineState:
-    """Give the setpoints back to the ramps and combinator without a jump (see the module doc)."""
-    if not pitch:
-        return state
+def _hand_back(state: ShaftlineState, mode: float, lever: float, speed: bool, params: ShaftlineParams) -> ShaftlineState:
+    """Give the pitch setpoint (and with ``speed`` the shaft speed's) back to the ramps and combinator without a jump (see the module doc)."""
     seed = combinator_lever_for_pitch(state.phi_ref, mode, lever, params.combinator)
     ramp_n = RampState(seed) if speed else state.ramp_n
     comb = combinator_align(
-        state.comb, mode, ramp_n.y, seed, state.n_sp, state.phi_ref, speed, pitch, params.combinator
+        state.comb, mode, ramp_n.y, seed, state.n_sp, state.phi_ref, speed, True, params.combinator
     )
     return ShaftlineState(
         ramp_n, RampState(seed), comb, state.governor, state.reduction, state.slam, state.crash, state.n_sp,
@@ -340,7 +336,7 @@ def shaftline_step(
     )
     ss_back = ss.released != 0.0
     if ss_back or cs.released != 0.0:
-        state = _hand_back(state, mode, lever, ss_back, True, p)
+        state = _hand_back(state, mode, lever, ss_back, p)
 
     ramp_n, lever_n = ramp_step(dt, state.ramp_n, lever, p.ramp_speed)
     ramp_phi, lever_phi = ramp_step(dt, state.ramp_phi, lever, p.ramp_pitch)

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from client_plant._runner_io import FieldMap, apply_command, idle_inputs
-from client_plant.plant import OUT_SIZE, PlantParams, outputs_of, plant_params, plant_step, write_outputs
+from client_plant.plant import OUT_SIZE, PlantInputs, PlantParams, outputs_of, plant_params, plant_step, write_outputs
 from client_plant.runner import load_plant_config, rest_state
 from hil_bench.tools import format_table, parse_value
 from runtime.errors import UserError
@@ -246,7 +246,7 @@ def plant_outputs(params: PlantParams, n_rpm: float = 150.0, pitch: float = 1.2,
     return row, outputs_of(row[None, :])
 
 
-IDLE = idle_inputs()._replace(engine_signal=(0.0, 0.0), pitch_command=(0.0, 0.0), rudder_order=0.0)  # one ship's, as floats
+IDLE = PlantInputs((0.0, 0.0), (0.0, 0.0), 0.0)  # one ship's idle commands, as floats
 
 
 def test_field_tags_carry_the_plant_outputs_in_engineering_units(params: PlantParams) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import fields, is_dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +26,7 @@ def _same_series(a: ManoeuvreResult, b: ManoeuvreResult, rtol: float) -> None:
     np.testing.assert_array_equal(sa.time_s, sb.time_s)
     for group in ("plant", "controller"):
         ga, gb = getattr(sa, group), getattr(sb, group)
-        for name in [f.name for f in fields(ga)] if is_dataclass(ga) else ga._fields:
+        for name in ga._fields:
             x, y = getattr(ga, name), getattr(gb, name)
             assert x.dtype == y.dtype, f"{group}.{name}"
             if x.dtype.kind == "f":

@@ -73,7 +73,12 @@ def plant_scenario() -> np.ndarray:
 
 
 def test_the_models_are_compiled_unless_the_switch_says_otherwise():
+    from client_plant.plant import plant_step
+    from server_controller.blocks import ramp_step
+
     assert COMPILED == (os.environ.get(PURE_ENV) != "1")
+    for fn in (ramp_step, plant_step):  # a numba dispatcher keeps the source as py_func; the source is a plain function
+        assert hasattr(fn, "py_func") == COMPILED, fn
 
 
 def test_choosing_the_models_sets_or_clears_the_switch(monkeypatch):
