@@ -44,7 +44,7 @@ from client_plant.pitch_mechanism import PitchMechanismParams, pitch_mechanism_p
 from client_plant.propeller import PropellerParams, pitch_angle, propeller_params, thrust_torque, thrust_torque_at
 from client_plant.rudder import RudderParams, rudder_params
 from client_plant.shaftline import ShaftlineParams, friction_torque, shaft_torques, shaftline_params
-from runtime.jit import kernel, list_get, ship_list
+from runtime.jit import inline_kernel, kernel, list_get, ship_list
 from runtime.scalar import clip
 
 __all__ = [
@@ -203,7 +203,7 @@ class Loads(NamedTuple):
     torque: Pair
 
 
-@kernel
+@inline_kernel
 def propeller_loads(state: PlantState, p: PlantParams) -> Loads:
     """Advance speeds, blade angles, thrusts and absorbed torques of both propellers at ``state``."""
     u, v, r = state.nu
@@ -247,7 +247,7 @@ def _side_step(
     )  # fmt: skip
 
 
-@kernel
+@inline_kernel
 def _steer(dt: float, delta: float, order: float, rudder_max: float, rudder_rate: float) -> float:
     """The rudder angle (rad) at the end of the step, following the helm order at the gear's rate (rad/s), within its stops (rad)."""
     target = clip(order, -rudder_max, rudder_max)
@@ -290,13 +290,13 @@ def plant_step_loaded(
     return new, out
 
 
-@kernel
+@inline_kernel
 def plant_step(dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams) -> tuple[PlantState, PlantOutputs]:
     """Advance one ship by one fixed step ``dt`` (s); the new state and the outputs measured at the step's start."""
     return plant_step_loaded(dt, state, inputs, p, propeller_loads(state, p))
 
 
-@kernel
+@inline_kernel
 def measure_row(state: PlantState, p: PlantParams, meas: np.ndarray) -> Loads:
     """What the automation reads at ``state`` into ``meas`` (MEAS_SIZE): n, P/D, QE, QS, engine speed, 2 slots each.
 
@@ -321,7 +321,7 @@ def measure_row(state: PlantState, p: PlantParams, meas: np.ndarray) -> Loads:
 # ------------------------------------------------------------------------------- rows
 
 
-@kernel
+@inline_kernel
 def _put(row: np.ndarray, k: int, values: Any) -> int:
     """``values`` (a tuple of floats) into ``row`` from slot ``k``; the next free slot."""
     for j in range(len(values)):
@@ -329,7 +329,7 @@ def _put(row: np.ndarray, k: int, values: Any) -> int:
     return k + len(values)
 
 
-@kernel
+@inline_kernel
 def write_outputs(out: PlantOutputs, row: np.ndarray) -> None:
     """A step's outputs into an output row (OUT_SIZE), in ``PlantOutputs`` field order."""
     k = 0
@@ -342,13 +342,13 @@ def write_outputs(out: PlantOutputs, row: np.ndarray) -> None:
     row[k] = out.time
 
 
-@kernel
+@inline_kernel
 def _inputs(commands: np.ndarray) -> PlantInputs:
     """A command row (5: S port, S stbd, u port, u stbd, helm order (rad)) as the step's inputs."""
     return PlantInputs((commands[0], commands[1]), (commands[2], commands[3]), commands[4])
 
 
-@kernel
+@inline_kernel
 def plant_step_row(dt: float, state: PlantState, commands: np.ndarray, p: PlantParams, row: np.ndarray) -> PlantState:
     """``plant_step`` from a command row, its outputs written into ``row``: the drivers' and the stepper's form."""
     state, out = plant_step(dt, state, _inputs(commands), p)

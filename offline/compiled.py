@@ -2,14 +2,14 @@
 
 ``run_compiled`` takes the same ``CoupledSystem`` and gives the same ``TimeSeries`` as
 ``offline.coupling.run``, cycle for cycle: the controller samples the plant at its cycle
-start (``plant_measure``), steps once (``controller_step``), then the plant steps m = T / dt
+start (``measure_row``), steps once (``ship_step_row``), then the plant steps m = T / dt
 times with the commands held (``plant_step``), every ship of the batch in one call
 (``prange`` over the ships once the batch is large enough to pay for the threads).
-The numpy models stay the reference; the kernels mirror them one ship at a time
-(``client_plant.kernel``, ``server_controller.kernel``) and tests pin them together. Every
-kernel is compiled with numba's ``error_model="numpy"``: a division by zero gives inf or NaN
-as numpy does, rather than Python's exception, and the divisions lose their checks (the
-controller cycle took half the time once they went).
+The plant's and the controller's own step functions do the work (``client_plant.plant``,
+``server_controller.ship_controller``), the same the real-time plant and the tag server call;
+this driver adds the loop over cycles and ships, the recording and the end criterion. Compiled
+with numba's ``error_model="numpy"`` (``runtime.jit``): a division by zero gives inf or NaN as
+numpy does, and the divisions lose their checks.
 
 What stays in Python is what a caller may change: the bridge program, the stop criteria
 (evaluated every cycle on the sampled outputs, as ``run`` does), the recording and the
@@ -27,7 +27,7 @@ import numpy as np
 
 from client_plant import plant as P
 from offline.coupling import BridgeProgram, CoupledSystem, Recorder, RunTiming, StopCriterion, TimeSeries
-from runtime.jit import kernel, parallel_kernel, prange
+from runtime.jit import inline_kernel, kernel, parallel_kernel, prange
 from runtime.kernel_cache import refresh_kernel_caches
 from server_controller import ship_controller as ctrl
 from server_controller.adaptive import LOGIC_STANDARD
@@ -92,7 +92,7 @@ def _cycle_parallel(
             _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
 
-@kernel
+@inline_kernel
 def _record_sample(i: int, plant_rows: np.ndarray, j: int, ctrl_row: np.ndarray, rec_plant: np.ndarray,
                    rec_ctrl: np.ndarray) -> None:
     """Sample ``i`` of one ship: plant output row ``j`` of the cycle and the controller's row, into the ship's records (N, ...)."""
@@ -102,7 +102,7 @@ def _record_sample(i: int, plant_rows: np.ndarray, j: int, ctrl_row: np.ndarray,
         rec_ctrl[i, q] = ctrl_row[q]
 
 
-@kernel
+@inline_kernel
 def end_step(
     cycle: int, time_s: float, lever: float, u: float, row: np.ndarray, crash: bool, max_duration_s: float,
     settled: int, history: np.ndarray, window: int, tolerance: float,

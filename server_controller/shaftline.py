@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from runtime.jit import kernel
+from runtime.jit import inline_kernel, kernel
 from runtime.scalar import clip
 from server_controller.adaptive import (
     LOGIC_CRASH_STOP,
@@ -246,7 +246,7 @@ def _tracking_gain(section: Any) -> float:
 # ----------------------------------------------------------------------- the cycle
 
 
-@kernel
+@inline_kernel
 def speed_feedforward(n_setpoint: float, params: ShaftlineParams) -> float:
     """S_ff = (n_sp i_gear - n_idle) / (n_rated - n_idle) for n_sp (rev/s), where switched on (ours), else 0."""
     if not params.feedforward:
@@ -289,7 +289,7 @@ def shaftline_reset(
     )  # fmt: skip
 
 
-@kernel
+@inline_kernel
 def _hand_back(state: ShaftlineState, mode: float, lever: float, speed: bool, params: ShaftlineParams) -> ShaftlineState:
     """Give the pitch setpoint (and with ``speed`` the shaft speed's) back to the ramps and combinator without a jump (see the module doc)."""
     seed = combinator_lever_for_pitch(state.phi_ref, mode, lever, params.combinator)

@@ -27,7 +27,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from runtime.jit import COMPILED, PURE_ENV, kernel, list_get, list_set, ship_list
+from runtime.jit import COMPILED, PURE_ENV, inline_kernel, kernel, list_get, list_set, ship_list
 from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import (
@@ -103,13 +103,13 @@ class Resume:
 # ------------------------------------------------------------------------ the cycle
 
 
-@kernel
+@inline_kernel
 def _side(meas: np.ndarray, i: int) -> ShaftMeasurements:
     """Side ``i``'s measurements from a measurement row."""
     return ShaftMeasurements(meas[i], meas[2 + i], meas[4 + i], meas[6 + i], meas[8 + i])
 
 
-@kernel
+@inline_kernel
 def ship_step(
     dt: float, state: ShipState, lever_pct: float, mode: float, meas: np.ndarray, params: ShaftlineParams
 ) -> tuple[ShipState, tuple[ShaftlineOutputs, ShaftlineOutputs]]:
@@ -119,7 +119,7 @@ def ship_step(
     return ShipState(port, stbd), (o0, o1)
 
 
-@kernel
+@inline_kernel
 def ship_step_row(
     dt: float, state: ShipState, lever_pct: float, mode: float, meas: np.ndarray, params: ShaftlineParams, out: np.ndarray
 ) -> ShipState:
