@@ -256,22 +256,24 @@ def slam_start_step(
 
 
 class CrashStopParams(NamedTuple):
-    """Crash stop: trigger, phi_0 (P/D), n_th as ``threshold_speed`` (rev/s), pitch PID."""
+    """Crash stop: trigger, phi_0 (P/D), n_th as ``threshold_speed`` (rev/s), pitch PID, the idle switch's band (rev/s)."""
 
     trigger: LeverTriggerParams
     zero_thrust_pitch: float
     threshold_speed: float
     pid: IncrementalPIDParams
+    idle_band: float = 0.0  # the idle switch releases only once n < n_th - idle_band (ours)
 
 
 class CrashStopState(NamedTuple):
-    """Trigger, pitch-decrement PID, whether in force, phase (0.0, 1.0, 2.0), phi_c(t0) (P/D)."""
+    """Trigger, pitch-decrement PID, whether in force, phase (0.0, 1.0, 2.0), phi_c(t0) (P/D), whether the engine idles."""
 
     trigger: LeverTriggerState
     dec: IncrementalPIDState
     active: bool
     phase: float
     base: float
+    idling: bool
 
 
 class CrashStopOutputs(NamedTuple):
@@ -296,7 +298,7 @@ class CrashStopOutputs(NamedTuple):
 @inline_kernel
 def crash_stop_reset(lever_pct: float) -> CrashStopState:
     """Inactive, with the lever history starting at ``lever_pct`` (%)."""
-    return CrashStopState(lever_trigger_reset(lever_pct), _IDLE, False, 0.0, 0.0)
+    return CrashStopState(lever_trigger_reset(lever_pct), _IDLE, False, 0.0, 0.0, False)
 
 
 @inline_kernel
@@ -309,7 +311,7 @@ def crash_stop_resume(state: CrashStopState, pitch_setpoint: float) -> CrashStop
     phase 2 if the pitch is already astern of phi_0, and hands back if the lever is no longer
     at -100 % or the adaptive logics are off, as a running logic would.
     """
-    return CrashStopState(state.trigger, _IDLE, True, 1.0, pitch_setpoint)
+    return CrashStopState(state.trigger, _IDLE, True, 1.0, pitch_setpoint, False)
 
 
 @inline_kernel
@@ -333,6 +335,11 @@ def crash_stop_step(
         e(t)   = min(n(t) - n_th, 0)
         phi_sp = phi_c(t0) + max(dphi_PID(e), phi_astern - phi_c(t0))
         S      = 0 (idle) if n > n_th, else the usual speed regulation
+
+    The idle switch has hysteresis (ours): once idling, the engine idles until n < n_th - band
+    (``params.idle_band``, rev/s). Without it the switch chatters where the governor's setpoint
+    lies above n_th (the astern combinator speed): it drives the shaft over n_th, the idle
+    drops it back, some 50 switches in a crash stop. The pitch PID keeps the paper's error.
 
     The pitch may decrease only while n <= n_th and freezes while n > n_th (ours, PAPER_NOTES
     4: the mirror of slam start, and the paper's Fig. 20 freezing at the start, when the
@@ -360,11 +367,11 @@ def crash_stop_step(
     dec, du = incremental_pid_step(dt, dec, error, room, 0.0, run, params.pid)
     setpoint = minimum(pitch_astern, base) if du <= room else base + du  # the floor exactly
     released = (exit_ and state.phase == 1.0) or leave
-    idle = run and n > params.threshold_speed
+    idle = run and (n > params.threshold_speed or (state.idling and n >= params.threshold_speed - params.idle_band))
     out = CrashStopOutputs(
         _flag(active), phase, setpoint, _flag(idle), error, _flag(fired), _flag(exit_), _flag(released)
     )
-    return CrashStopState(trigger, dec, active, phase, base), out
+    return CrashStopState(trigger, dec, active, phase, base, idle), out
 
 
 @inline_kernel

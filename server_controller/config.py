@@ -325,6 +325,12 @@ class CrashStopConfig(_Section):
         description="shaft speed threshold n_th (rpm at the propeller)",
         json_schema_extra=_tag("adaptive_primary"),
     )
+    idle_band_rpm: float = Field(
+        default=0.0,
+        ge=0.0,
+        description="hysteresis of the idle switch: once idling above n_th, the engine idles until the shaft "
+        "falls below n_th minus this (rpm at the propeller; 0: the paper's bare switch)",
+    )
     kp: float = Field(
         ge=0.0,
         description="proportional gain of the pitch PID on n - n_th (P/D per rev/s, s/rev)",

@@ -213,6 +213,7 @@ def shaftline_params(c: AutomationConfig) -> ShaftlineParams:
             zero_thrust_pitch=float(c.zero_thrust_pitch_ratio),
             threshold_speed=cs.threshold_rpm * _RPM,
             pid=IncrementalPIDParams(float(cs.kp), float(cs.ki), float(cs.kd), -1.0),
+            idle_band=cs.idle_band_rpm * _RPM,
         ),
         engine_torque_limit=float(c.limits.engine_torque_limit_nm),
         shaft_torque_limit=float(c.limits.shaft_torque_limit_nm),

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from server_controller.adaptive import (
@@ -60,12 +62,13 @@ def slam_start(window: float = 0.0, kp: float = 0.0, start: float = 0.0) -> Step
     return Stepped(slam_start_step, slam_start_reset(start), prm)
 
 
-def crash_stop(window: float = 0.0, start: float = 100.0) -> Stepped:
+def crash_stop(window: float = 0.0, start: float = 100.0, idle_band: float = 0.0) -> Stepped:
     prm = CrashStopParams(
         trigger=LeverTriggerParams(-1.0, 20.0, window),
         zero_thrust_pitch=PHI_0,
         threshold_speed=N_TH,
         pid=IncrementalPIDParams(0.0, KI_CRASH, 0.0, -1.0),
+        idle_band=idle_band,
     )
     return Stepped(crash_stop_step, crash_stop_reset(start), prm)
 
@@ -238,6 +241,49 @@ def test_crash_stop_decreases_the_pitch_by_the_integral_below_the_threshold_and_
     assert_allclose(out.pitch_setpoint, 1.4 - KI_CRASH * DT * below.sum(), rtol=1e-9)
     at = crash_step(cs, n=N_TH)  # n = n_th: neither idle nor pitch change
     assert not at.idle and at.pitch_setpoint == out.pitch_setpoint
+
+
+BAND = 5.0 / 60.0  # an idle band of 5 rpm
+
+
+def test_crash_stop_idle_switch_with_a_band_releases_only_below_n_th_minus_the_band():
+    cs = crash_stop(idle_band=BAND)
+    assert crash_step(cs, n=N_TH + 0.1).idle  # the trigger's cycle, above n_th
+    for n in np.linspace(N_TH, N_TH - BAND, 50):  # down through the band: still idling
+        assert crash_step(cs, n=n).idle
+    assert not crash_step(cs, n=N_TH - BAND - 1e-6).idle
+    assert not crash_step(cs, n=N_TH - 1e-6).idle  # back up within the band: regulating
+    assert not crash_step(cs, n=N_TH).idle
+    assert crash_step(cs, n=N_TH + 1e-6).idle  # over n_th again: idling
+
+
+def test_crash_stop_idle_band_leaves_the_pitch_law_as_the_paper_has_it():
+    banded, bare = crash_stop(idle_band=BAND), crash_stop()
+    speeds = [3.3, *np.linspace(N_TH, N_TH - 0.3, 40)]
+    for n in speeds:
+        a, b = crash_step(banded, n=n), crash_step(bare, n=n)
+        assert a.pitch_setpoint == b.pitch_setpoint and a.error == b.error
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    band=st.floats(0.0, 0.5),
+    speeds=st.lists(st.floats(N_TH - 0.7, N_TH + 0.7), min_size=2, max_size=60),
+)
+def test_crash_stop_idle_switch_engages_only_above_n_th_and_releases_only_below_the_band(band, speeds):
+    cs = crash_stop(idle_band=band)
+    idle = False
+    for n in speeds:  # the pitch stays ahead of phi_0: phase 1 throughout
+        out = crash_step(cs, n=n, pitch=1.0)
+        assert out.phase == 1
+        now = bool(out.idle)
+        if now and not idle:
+            assert n > N_TH
+        if idle and not now:
+            assert n < N_TH - band
+        if n > N_TH:
+            assert now
+        idle = now
 
 
 def test_crash_stop_pitch_setpoint_never_goes_below_full_astern():
