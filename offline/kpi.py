@@ -29,6 +29,8 @@ import numpy as np
 
 __all__ = [
     "CRASH_STOP_KPIS",
+    "EngineTrip",
+    "engine_trips",
     "SLAM_START_KPIS",
     "Limits",
     "crash_stop_kpis",
@@ -62,6 +64,44 @@ class Limits:
     engine_torque: float  # QE_lim, max continuous engine torque (N m)
     thrust_bearing: float  # thrust-bearing design load (N)
     length: float  # Lpp (m), for the stopping distance in ship lengths
+
+
+SIDES = ("port", "starboard")
+
+
+@dataclass(frozen=True)
+class EngineTrip:
+    """An engine's overspeed trip in a run: which side, when (s), and the engine speed that tripped it (% of rated)."""
+
+    side: str
+    time_s: float
+    cause: str  # the model's only trip: "overspeed" (fuel shut off, latched)
+    engine_speed_pct: float  # the highest engine speed up to the trip (% of rated)
+
+    def text(self) -> str:
+        """One line for a summary or a report."""
+        return f"{self.side} engine tripped at {self.time_s:.1f} s: {self.cause}, {self.engine_speed_pct:.0f} % of rated speed"
+
+
+def engine_trips(t: np.ndarray, tripped: np.ndarray, engine_speed: np.ndarray, rated_speed: float) -> tuple[EngineTrip, ...]:
+    """The sides whose trip latched during the record, in the order they tripped.
+
+    Args:
+        t: time (s), shape (N,).
+        tripped: the trip latch of each side (bool or 0/1), shape (N, sides).
+        engine_speed: engine speed (rev/s), shape (N, sides).
+        rated_speed: the engine's rated speed (rev/s).
+    """
+    latch = np.asarray(tripped).reshape(len(t), -1) > 0.5
+    speed = np.asarray(engine_speed, dtype=float).reshape(len(t), -1)
+    trips = []
+    for side in range(latch.shape[1]):
+        on = np.flatnonzero(latch[:, side])
+        if on.size and on[0] > 0:  # a latch already set at the start is not this run's trip
+            k = int(on[0])
+            peak = float(np.max(speed[: k + 1, side]))
+            trips.append(EngineTrip(SIDES[side], float(t[k] - t[0]), "overspeed", 100.0 * peak / rated_speed))
+    return tuple(sorted(trips, key=lambda trip: trip.time_s))
 
 
 def _first_time(t: np.ndarray, mask: np.ndarray) -> float:

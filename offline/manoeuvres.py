@@ -40,7 +40,7 @@ from client_plant.governor import signal_for_speed
 from client_plant.config import PlantConfig
 from offline.compiled import end_step, run_compiled
 from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, run
-from offline.kpi import Limits, crash_stop_kpis, slam_start_kpis
+from offline.kpi import EngineTrip, Limits, crash_stop_kpis, engine_trips, slam_start_kpis
 from server_controller.blocks import combinator_lookup
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftlineParams
@@ -232,7 +232,8 @@ class References:
     ``full_ahead_speed`` (m/s): steady ship speed at lever +100 %, from the thrust-resistance
     balance at the full-ahead combinator point (the equilibrium model-report integrates to);
     ``full_ahead_shaft_speed`` (rev/s) and ``design_pitch`` (P/D): the combinator at +100 %;
-    ``engine_torque_limit`` QE_lim (N m), ``thrust_bearing_limit`` (N), ``length`` Lpp (m).
+    ``engine_torque_limit`` QE_lim (N m), ``thrust_bearing_limit`` (N), ``length`` Lpp (m),
+    ``engine_rated_speed`` (rev/s at the engine, the overspeed trip's reference).
     """
 
     full_ahead_speed: np.ndarray
@@ -241,6 +242,7 @@ class References:
     engine_torque_limit: np.ndarray
     thrust_bearing_limit: np.ndarray
     length: np.ndarray
+    engine_rated_speed: np.ndarray
 
     def limits(self, b: int) -> Limits:
         """The KPI limits of variant ``b``."""
@@ -266,6 +268,7 @@ def _references(
         engine_torque_limit=np.array([a.limits.engine_torque_limit_nm for a in automations]),
         thrust_bearing_limit=np.array([a.limits.thrust_bearing_limit_n for a in automations]),
         length=np.array([p.hull.length_pp for p in plants]),
+        engine_rated_speed=np.array([p.prime_mover.rated_speed for p in params]),
     )
 
 
@@ -306,7 +309,7 @@ class ManoeuvreResult:
 
     ``logic`` is "adaptive" or "standard" (the automation's switch); ``ended_by`` "steady"
     (slam start), "at rest" (crash stop), "duration" or "decided" (a caller's stop criterion);
-    ``references`` the maxima (B = 1).
+    ``references`` the maxima (B = 1); ``trips`` the engines that tripped, in order.
     """
 
     manoeuvre: Manoeuvre
@@ -315,6 +318,7 @@ class ManoeuvreResult:
     kpis: dict[str, float]
     ended_by: str
     references: References
+    trips: tuple[EngineTrip, ...] = ()
 
 
 def _kpis(m: Manoeuvre, s: TimeSeries, refs: References) -> dict[str, float]:
@@ -403,6 +407,7 @@ def run_manoeuvres(
         if either is not None and either.decided[b]:
             ended_by = "decided"
         logic = "adaptive" if automations[b].adaptive else "standard"
-        results.append(ManoeuvreResult(m, logic, one, _kpis(m, one, r), ended_by, r))
+        trips = engine_trips(one.time_s, one.plant.tripped[:, 0], one.plant.engine_speed[:, 0], float(r.engine_rated_speed[0]))
+        results.append(ManoeuvreResult(m, logic, one, _kpis(m, one, r), ended_by, r, trips))
     return results
 

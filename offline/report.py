@@ -7,7 +7,8 @@ Files of ``hil-bench study KIND --out DIR`` (DESIGN.md):
                  ``time_on_engine_limit_s`` (crash stop), ``longest_engine_limit_s``, ``ended_by``,
                  ``end_time_s`` and ``feasible`` (within ``offline.study.DesignLimits``); a KPI
                  not reached within the run is empty.
-    report.md    the KPI table, the compromise and why, the paper's findings checked, the
+    report.md    the KPI table, the engine trips (side, time, cause), the compromise and why,
+                 the paper's findings checked, the
                  figures inline, the parameter count, the Monte Carlo percentiles if any.
     *.png        ``offline.study_plots.STUDY_FIGURES`` (and monte_carlo.png).
 
@@ -227,6 +228,17 @@ def _kpi_table(run: StudyRun) -> str:
     return markdown_table(columns, rows)
 
 
+def _trips_section(run: StudyRun) -> str:
+    """Which engine of which variant tripped, when and why; or that none did."""
+    lines = [
+        f"- {variant.name}: {trip.text()}"
+        for variant, result in zip(run.variants, run.results)
+        for trip in result.trips
+    ]
+    body = "\n".join(lines) if lines else "No engine tripped in any variant."
+    return "## Engine trips\n\n" + body
+
+
 def _limits_text(limits: DesignLimits) -> str:
     return (
         f"engine torque at most {limits.max_engine_torque_pct:g} % of QE_lim, thrust at most "
@@ -440,6 +452,7 @@ def study_markdown(run: StudyRun, figures: Sequence[Path], mc_figure: Path | Non
         intro,
         "## KPIs\n\n" + _kpi_table(run) + "\n\n`longest_engine_limit_s`: longest unbroken stretch on the governor's "
         "torque or smoke limit; `feasible`: within the design limits below.",
+        _trips_section(run),
         _compromise_section(run),
         _findings_section(run),
         _figures_section(run, figures),
@@ -490,6 +503,8 @@ def study_summary(run: StudyRun, paths: Sequence[Path]) -> str:
         lines.append("compromise: none within the design limits")
     for f in findings(run):
         lines.append(f"  [{'holds' if f.holds else 'does not hold'}] {f.claim}")
+    for variant, result in zip(run.variants, run.results):
+        lines.extend(f"  {variant.name}: {trip.text()}" for trip in result.trips)
     lines.append(f"written to {paths[0].parent} ({len(paths)} files)")
     return "\n".join(lines)
 

@@ -14,8 +14,10 @@ runs ``offline.manoeuvres`` (pure) with a progress bar, and writes:
                     or smoke limiter clips the fuel), selected_pid (1 S1 speed, 2 S2 engine
                     torque, 3 S3 shaft torque), idle_forced_flag (crash stop, n > n_th),
                     overspeed_cutoff_flag, tripped_flag; then sway_speed_m_s, heading_deg.
-    kpi.json        the KPIs of DESIGN.md, the run's context, ``params`` (every automation tuning
-                    parameter in force, by dotted name) and ``wall_time_s``.
+    kpi.json        the KPIs of DESIGN.md, the run's context, ``engine_trips`` (each engine that
+                    tripped: side, time_s, cause, engine_speed_pct of rated; empty when none),
+                    ``params`` (every automation tuning parameter in force, by dotted name) and
+                    ``wall_time_s``. The summary on the terminal names the trips too.
     *.png           the figures of ``offline.plots``.
 
 Mistakes (unknown ``--set`` name, bad value, cycle times that do not couple) are one-line
@@ -24,6 +26,7 @@ Mistakes (unknown ``--set`` name, bad value, cycle times that do not couple) are
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -233,6 +236,7 @@ def kpi_record(
         "initial_speed_kn": float(s.plant.nu[0, 0, 0] / _KN),
     }
     record |= {k: _json_number(v) for k, v in result.kpis.items()}
+    record["engine_trips"] = [dataclasses.asdict(trip) for trip in result.trips]
     record["params"] = tuning_parameters(automation)
     record["wall_time_s"] = wall_time_s
     return record
@@ -248,6 +252,7 @@ def _summary(result: ManoeuvreResult, wall_time_s: float, out: Path) -> str:
     width = max(len(k) for k in result.kpis)
     for k, v in result.kpis.items():
         lines.append(f"  {k:<{width}}  {v:10.2f}" if math.isfinite(v) else f"  {k:<{width}}  {'not reached':>10}")
+    lines.extend(f"  {trip.text()}" for trip in result.trips)
     lines.append(f"written to {out}")
     return "\n".join(lines)
 

@@ -192,9 +192,10 @@ def test_kpis_csv_has_one_row_per_variant_with_the_documented_columns(studies, k
 def test_report_md_holds_the_kpi_table_the_compromise_the_findings_and_every_figure_inline(studies, kind):
     _, _, _, out = studies[kind]
     text = (out / "report.md").read_text()
-    for section in ("## KPIs", "## The compromise", "## The paper's findings on this ship", "## Figures",
-                    "## Parameters to tune"):
+    for section in ("## KPIs", "## Engine trips", "## The compromise", "## The paper's findings on this ship",
+                    "## Figures", "## Parameters to tune"):
         assert section in text, section
+    assert "No engine tripped in any variant." in text  # runs of 4 s: no engine reaches its trip
     inline = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     for name, _ in STUDY_FIGURES[kind]:
         assert name in inline, name

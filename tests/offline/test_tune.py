@@ -122,6 +122,7 @@ def _refs(b=1):
     return References(
         full_ahead_speed=14.0 * ones, full_ahead_shaft_speed=2.9 * ones, design_pitch=1.4 * ones,
         engine_torque_limit=83037.0 * ones, thrust_bearing_limit=700e3 * ones, length=128.0 * ones,
+        engine_rated_speed=19.17 * ones,
     )
 
 
