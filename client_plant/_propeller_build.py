@@ -1,0 +1,290 @@
+"""Design time of the propeller model: the table of CT*, CQ* over beta and pitch, built once per blade.
+
+``client_plant.propeller`` looks the coefficients up at run time; this module makes the table
+from the two measured four-quadrant sets of the B4-70 blade (``client_plant._propeller_data``)
+and a blade-element model that carries them to the pitches they do not cover. Ordinary numpy,
+evaluated once per distinct blade (about a second); nothing here runs in a step.
+
+The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0.7 pi))``):
+
+- ``theta(1.0) <= theta <= theta(1.4)``: the two sets, linearly interpolated in theta at each
+  beta. Exact at both: the sets are FPP blades of constant pitch, and the CPP's blade turned to
+  the other set's pitch differs from it by less than 2 deg of pitch angle at any radius.
+- below P/D 1.0 (reduced and astern pitch) and above 1.4: the nearest set plus the change the
+  blade-element model predicts from that set's pitch to theta, at the same beta::
+
+      C(beta, theta) = C_set(beta) + C_be(beta, theta) - C_be(beta, theta_set)
+
+  so the measured set is kept exactly at its own pitch and the model supplies only the
+  dependence on pitch.
+
+The blade-element model (ours, a textbook blade-element momentum model):
+
+- 16 radial strips from 0.2R to R of the CPP's blade as built (design P/D, with the 4-bladed
+  B-series' pitch reduction toward the hub, linear from 80 % at 0.2R to 100 % at 0.5R, after
+  Kuiper 1992), turned rigidly about the spindle: every radius changes its pitch angle by the
+  same amount. At full astern the root then pushes ahead while the tip pulls astern, which is
+  why a CPP gives less astern thrust than ahead thrust for the same power.
+- chord of the B4-70 (Kuiper 1992, ``c Z / (D AE/A0)`` at r/R 0.2 ... 1.0);
+- per annulus, the axial induced velocity u at the disc from momentum theory,
+  ``dT = 4 pi r rho u |Va + u| dr`` with Prandtl's tip loss, and in the windmill-brake states
+  (thrust against the flow, a crash stop's) Glauert's empirical branch as Buhl (2005, NREL/TP-
+  500-36834) writes it, ``CT = 8/9 + (4 - 40/9) a + (50/9 - 4) a^2`` for a = -u/Va above 0.4,
+  a capped at 1. The correction fades out over |beta| 70-90 deg (shaft near stop) and is not
+  applied with the shaft turning astern, where the flow through the disc has no momentum
+  description (there the strips see the undisturbed flow);
+- one section characteristic for every strip: the equivalent 0.7R section of the measured set,
+  ``CL + i CD = (CT* + i CQ*/0.35) exp(-i beta_e) (Vr / Ve)^2`` at ``alpha_e = theta - beta_e``,
+  beta_e the inflow angle with the induced velocity, from the set's states with the shaft
+  turning ahead; scaled by two factors that make the strips reproduce the set's own bollard
+  CT* and CQ*.
+
+Its checks, measured (tests/client_plant/test_propeller_build.py pins them):
+- each set predicted from the other (leave one out) at bollard: P/D 1.0 from the 1.4 set
+  (downward, the direction the table uses): CT* -2.0 %, CQ* +0.9 %. P/D 1.4 from the 1.0 set:
+  CT* -9 %, CQ* -18 %: the 1.0 set holds no attack angle above its bollard state's, and past it
+  this section is the straight line to the stalled section (a lower bound); the table never
+  extrapolates upward for a hub that stops at 1.4;
+- first quadrant against the B-series polynomials (blade built at P/D 1.4 turned down, J from 0
+  to 0.85 P/D, error over the polynomial's bollard value): KT within 6.3 % at P/D 0.8, 9.8 %
+  at 0.6, 11.5 % at 0.5; KQ within 3.1, 8.9 and 14.8 %, above the polynomial at high J (a turned
+  CPP blade keeps its root at a higher pitch than a blade built to that pitch);
+- full astern (P/D -1.0) bollard thrust 0.88 of full ahead (P/D 1.4) at equal power, 0.84 at
+  P/D -0.6.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from client_plant._propeller_data import B4_70_PD10, B4_70_PD14, FourQuadrantSet
+
+__all__ = [
+    "BETA_NODES",
+    "blade_element_coefficients",
+    "coefficient_table",
+    "fourier_open_water",
+    "induced_velocity",
+    "pitch_angle_of",
+    "theta_nodes",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+_LEVER = 0.35  # 0.7R over D: the lever of the tangential force in CQ* (-)
+_PITCH_SCALE = 0.7 * math.pi  # P/D = 0.7 pi tan(theta) (-)
+
+BETA_NODES = 360
+"""Grid intervals of the table over one period of beta (1 deg)."""
+
+_THETA_STEP_MAX = math.radians(1.0)  # the widest pitch-angle step of the table (rad)
+
+# B4 chord c Z / (D AE/A0) at r/R (Kuiper 1992, "The Wageningen Propeller Series", table 2.1).
+_CHORD_X = np.array([0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
+_CHORD_K = np.array([1.662, 1.882, 2.050, 2.152, 2.187, 2.144, 1.970, 1.582, 0.0])
+_STRIPS = 16
+_X = 0.2 + (np.arange(_STRIPS) + 0.5) * (0.8 / _STRIPS)  # strip centres r/R
+_DX = 0.8 / _STRIPS
+_FADE = (math.radians(70.0), math.radians(90.0))  # |beta| over which the induced velocity fades out
+_BISECTION_STEPS = 24  # of the strips' inflow angles: 90 deg / 2**24 (5e-6 rad), far below the table's steps
+_PHI_LIMIT = math.pi / 2 - 1e-3  # the bracket of a strip's inflow angle (rad)
+
+
+def pitch_angle_of(pitch_ratio: float) -> float:
+    """``theta = atan(P/D / (0.7 pi))`` (rad) of the 0.7R section."""
+    return math.atan(pitch_ratio / _PITCH_SCALE)
+
+
+def fourier_open_water(beta: npt.ArrayLike, data: FourQuadrantSet) -> tuple[FloatArray, FloatArray]:
+    """A four-quadrant Fourier set evaluated directly, all its harmonics: (CT*, CQ*) (-) at beta (rad)."""
+    b = np.asarray(beta, dtype=float)
+    kb = b[..., None] * np.arange(len(data.cos_thrust))
+    cos_kb, sin_kb = np.cos(kb), np.sin(kb)
+    ct = data.ct_scale * (cos_kb @ np.array(data.cos_thrust) + sin_kb @ np.array(data.sin_thrust))
+    cq = data.cq_scale * (cos_kb @ np.array(data.cos_torque) + sin_kb @ np.array(data.sin_torque))
+    return ct, cq
+
+
+def induced_velocity(ct: npt.ArrayLike, va: npt.ArrayLike) -> FloatArray:
+    """Axial induced velocity u at the disc (per Vr) of a loading CT* (per 0.5 rho Vr^2 A) at advance speed Va (per Vr).
+
+    Thrust with the flow (or at Va = 0): momentum, ``u |Va + u| = CT*/4``, u of the thrust's
+    sign. Thrust against the flow (the windmill-brake states): a = -u/Va from
+    ``CT*/Va^2 = -4 a (1 - a)`` up to a = 0.4 and Glauert's branch as Buhl writes it above,
+    a capped at 1 (module doc).
+    """
+    ct_, va_ = np.broadcast_arrays(np.asarray(ct, dtype=float), np.asarray(va, dtype=float))
+    m = np.abs(va_)
+    normal = ct_ * va_ >= 0.0
+    u_normal = np.sign(ct_) * (np.sqrt(m * m + np.abs(ct_)) - m) / 2.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        brake = np.where(m > 0.0, np.abs(ct_) / (m * m), np.inf)
+    a_low = (1.0 - np.sqrt(np.clip(1.0 - brake, 0.0, None))) / 2.0
+    k2, k1 = 50.0 / 9.0 - 4.0, 4.0 - 40.0 / 9.0  # Buhl's a^2 and a coefficients
+    disc = k1 * k1 - 4.0 * k2 * (8.0 / 9.0 - brake)
+    a_high = (-k1 + np.sqrt(np.clip(disc, 0.0, None))) / (2.0 * k2)
+    a = np.where(brake <= 0.96, a_low, np.minimum(a_high, 1.0))
+    return np.where(normal, u_normal, -a * va_)
+
+
+def _fade(beta: FloatArray) -> FloatArray:
+    """1 for |beta| <= 70 deg, a raised cosine to 0 at 90 deg and beyond: the share of the induced velocity kept."""
+    x = np.clip((np.abs(beta) - _FADE[0]) / (_FADE[1] - _FADE[0]), 0.0, 1.0)
+    return 0.5 * (1.0 + np.cos(np.pi * x))
+
+
+class _Section:
+    """The equivalent section of a measured set over the whole circle of attack angles, and the strips' two scales.
+
+    Three pieces, joined where they meet (ours):
+    - the set's states with the shaft ahead and the flow ahead (0 <= beta < 90 deg: propeller
+      and windmill-brake states) at their effective attack angles alpha_e = theta - beta_e;
+    - its states with the shaft astern (90 <= beta <= 270 deg) at alpha = theta - beta, where
+      no induced velocity is taken (module doc);
+    - between the bollard state's alpha_e and theta + 90 deg (flow from astern on a shaft
+      turning ahead, whose momentum balance has no solution of one sign: the fourth quadrant's
+      states), a straight line in CL and CD between the two ends: past the section's stall.
+    """
+
+    def __init__(self, data: FourQuadrantSet, pitch_ratio: float) -> None:
+        """The table of CL + i CD on a 0.1 deg grid of alpha, from ``data`` measured at ``pitch_ratio``."""
+        theta = pitch_angle_of(pitch_ratio)
+        ahead = np.linspace(0.0, _FADE[1], 901)[:-1]
+        ct, cq = fourier_open_water(ahead, data)
+        va, vt = np.sin(ahead), np.cos(ahead)
+        u = _fade(ahead) * induced_velocity(ct, va)
+        beta_e = np.arctan2(va + u, vt)
+        coef_ahead = (ct + 1j * cq / _LEVER) * np.exp(-1j * beta_e) / ((va + u) ** 2 + vt**2)
+        astern = np.linspace(_FADE[1], 1.5 * math.pi, 1801)
+        ct, cq = fourier_open_water(astern, data)
+        coef_astern = (ct + 1j * cq / _LEVER) * np.exp(-1j * astern)
+        # alpha rising: the astern states (theta - 270 ... theta - 90 deg), the ahead states
+        # (theta - 90 deg ... the bollard alpha_e), then the straight line to theta + 90 deg,
+        # which is theta - 270 deg a period on.
+        alpha = np.concatenate([theta - astern[::-1], (theta - beta_e)[::-1], [theta - astern[0] + 2.0 * math.pi]])
+        coef = np.concatenate([coef_astern[::-1], coef_ahead[::-1], [coef_astern[-1]]])
+        if not np.all(np.diff(alpha) > 0.0):
+            raise ValueError(f"set {data.name}: the effective attack angle is not monotonic in beta")
+        self._start = float(alpha[0])
+        grid = self._start + np.arange(3601) * (2.0 * math.pi / 3600)
+        self._table = np.interp(grid, alpha, coef.real) + 1j * np.interp(grid, alpha, coef.imag)
+        self._table[-1] = self._table[0]
+        self.lift_scale, self.drag_scale = 1.0, 1.0
+
+    def lift_drag(self, alpha: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(CL, CD) of a strip at attack angle alpha (rad, any period), scaled."""
+        x = np.mod(alpha - self._start, 2.0 * math.pi) / (2.0 * math.pi / 3600)
+        j = np.minimum(np.floor(x).astype(np.int64), 3599)
+        frac = x - j
+        c = self._table[j] + frac * (self._table[j + 1] - self._table[j])
+        return self.lift_scale * c.real, self.drag_scale * c.imag
+
+
+def _strip_geometry(design_pitch_ratio: float, theta: npt.ArrayLike) -> FloatArray:
+    """Pitch angle (rad) of every strip (last axis) of the blade built at ``design_pitch_ratio``, turned so that 0.7R sits at theta."""
+    local = design_pitch_ratio * np.interp(_X, [0.2, 0.5, 1.0], [0.8, 1.0, 1.0])
+    turn = np.asarray(theta, dtype=float)[..., None] - pitch_angle_of(design_pitch_ratio)
+    return np.arctan(local / (math.pi * _X)) + turn
+
+
+def blade_element_coefficients(
+    beta: npt.ArrayLike, theta: npt.ArrayLike, design_pitch_ratio: float, section: _Section
+) -> tuple[FloatArray, FloatArray]:
+    """(CT*, CQ*) (-) of the strips at beta (rad) and 0.7R pitch angle theta (rad), broadcast together."""
+    beta, theta = np.broadcast_arrays(np.asarray(beta, dtype=float), np.asarray(theta, dtype=float))
+    b = beta[..., None]
+    va = np.sin(b) * np.ones_like(_X)  # per Vr at 0.7R
+    vt = np.cos(b) * _X / 0.7
+    chord = np.interp(_X, _CHORD_X, _CHORD_K) * 0.70 / 4.0  # c / D of the B4-70
+    geometry = _strip_geometry(design_pitch_ratio, theta)
+    solidity = chord * 4.0 / (math.pi * _X)  # c Z / (2 pi r), r = x D / 2
+    tip = 4.0 * (1.0 - _X) / (2.0 * _X)  # Prandtl's Z (R - r) / (2 r), over sin(phi)
+
+    def loads(phi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        u = vt * np.tan(phi) - va
+        w2 = (va + u) ** 2 + vt**2
+        cl, cd = section.lift_drag(geometry - phi)
+        c, s = np.cos(phi), np.sin(phi)
+        return u, solidity * w2 * (cl * c - cd * s), solidity * w2 * (cl * s + cd * c)
+
+    phi0 = np.arctan2(va, vt)
+    ahead = np.abs(phi0) < _PHI_LIMIT
+    keep = np.where(ahead, _fade(b), 0.0) * np.ones_like(_X)
+
+    def residual(phi: FloatArray) -> FloatArray:
+        u, ct, _ = loads(phi)
+        f = 2.0 / np.pi * np.arccos(np.exp(-tip / np.maximum(np.abs(np.sin(phi)), 1e-3)))
+        return keep * induced_velocity(ct / np.maximum(f, 0.05), va) - u
+
+    lo = np.where(residual(phi0) > 0.0, phi0, -_PHI_LIMIT)
+    hi = np.where(lo == phi0, _PHI_LIMIT, phi0)
+    for _ in range(_BISECTION_STEPS):
+        mid = 0.5 * (lo + hi)
+        up = residual(mid) > 0.0
+        lo, hi = np.where(up, mid, lo), np.where(up, hi, mid)
+    phi = np.where(ahead, 0.5 * (lo + hi), phi0)
+    _, ct_ann, cq_ann = loads(phi)
+    weight = 8.0 * (_X / 2.0) * (_DX / 2.0)  # 2 pi r dr / A0, D = 1
+    return np.sum(ct_ann * weight, axis=-1), np.sum(cq_ann * weight * _X / 2.0, axis=-1)
+
+
+def _scaled_section(data: FourQuadrantSet, design_pitch_ratio: float) -> _Section:
+    """The set's section, scaled so that the strips give the set's own bollard CT* and CQ* at its pitch."""
+    section = _Section(data, data.pitch_ratio)
+    theta = pitch_angle_of(data.pitch_ratio)
+    ct0, cq0 = (float(v[0]) for v in fourier_open_water(np.zeros(1), data))
+    for _ in range(40):  # a fixed point: each scale moves its coefficient nearly alone
+        ct, cq = blade_element_coefficients(np.zeros(1), theta, design_pitch_ratio, section)
+        section.lift_scale *= (ct0 / float(ct[0])) ** 0.8
+        ct, cq = blade_element_coefficients(np.zeros(1), theta, design_pitch_ratio, section)
+        section.drag_scale *= (cq0 / float(cq[0])) ** 0.8
+    return section
+
+
+def theta_nodes(pitch_ratio_min: float, pitch_ratio_max: float) -> FloatArray:
+    """The table's pitch-angle nodes (rad): evenly spaced over the hub's range, at most 1 deg apart."""
+    lo, hi = pitch_angle_of(pitch_ratio_min), pitch_angle_of(pitch_ratio_max)
+    count = max(int(math.ceil((hi - lo) / _THETA_STEP_MAX)), 1) + 1
+    return np.linspace(lo, hi, count)
+
+
+class _Extension:
+    """The nearest set at its own pitch and the strips' change from there: ``C_set + C_be(theta) - C_be(theta_set)``."""
+
+    def __init__(self, data: FourQuadrantSet, beta: FloatArray, design_pitch_ratio: float) -> None:
+        """Everything that does not depend on the pitch asked for: the set, its section and the strips at its pitch."""
+        self.beta, self.design = beta, design_pitch_ratio
+        self.section = _scaled_section(data, design_pitch_ratio)
+        measured = np.stack(fourier_open_water(beta, data), axis=-1)
+        self.base = measured - np.stack(
+            blade_element_coefficients(beta, pitch_angle_of(data.pitch_ratio), design_pitch_ratio, self.section), axis=-1
+        )
+
+    def at(self, theta: FloatArray) -> FloatArray:
+        """(CT*, CQ*) at every beta at each pitch angle of theta (rad, (n,)), shape (n, len(beta), 2)."""
+        strips = blade_element_coefficients(self.beta[None, :], theta[:, None], self.design, self.section)
+        return self.base + np.stack(strips, axis=-1)
+
+
+def _rows(beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float) -> FloatArray:
+    """(CT*, CQ*) at every beta and pitch angle, shape (len(thetas), len(beta), 2)."""
+    low, high = B4_70_PD10, B4_70_PD14
+    th_low, th_high = pitch_angle_of(low.pitch_ratio), pitch_angle_of(high.pitch_ratio)
+    a, b = np.stack(fourier_open_water(beta, low), axis=-1), np.stack(fourier_open_water(beta, high), axis=-1)
+    w = np.clip((thetas - th_low) / (th_high - th_low), 0.0, 1.0)[:, None, None]
+    out = (1.0 - w) * a + w * b  # the sets, interpolated between their pitches
+    for data, where in ((low, thetas < th_low), (high, thetas > th_high)):
+        if np.any(where):
+            out[where] = _Extension(data, beta, design_pitch_ratio).at(thetas[where])
+    return out
+
+
+def coefficient_table(design_pitch_ratio: float, pitch_ratio_min: float, pitch_ratio_max: float) -> FloatArray:
+    """CT*, CQ* (-) at every node: shape (n_theta, BETA_NODES + 1, 2), beta_j = -pi + j 2 pi / BETA_NODES (node N repeats node 0)."""
+    beta = -math.pi + np.arange(BETA_NODES + 1) * (2.0 * math.pi / BETA_NODES)
+    table = _rows(beta, theta_nodes(pitch_ratio_min, pitch_ratio_max), design_pitch_ratio)
+    table[:, -1] = table[:, 0]  # exact periodicity
+    return table

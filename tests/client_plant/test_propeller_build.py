@@ -1,0 +1,116 @@
+"""The propeller table at every pitch: the measured sets where they are, the blade-element extension elsewhere, and its checks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from client_plant._propeller_build import (
+    BETA_NODES,
+    _Extension,
+    coefficient_table,
+    fourier_open_water,
+    induced_velocity,
+    pitch_angle_of,
+    theta_nodes,
+)
+from client_plant._propeller_data import B4_70_PD10, B4_70_PD14
+from client_plant.propeller import _kt_factor, b_series_kt_kq
+
+BETA = -math.pi + np.arange(BETA_NODES + 1) * (2.0 * math.pi / BETA_NODES)
+BOLLARD = np.zeros(1)
+
+
+@pytest.fixture(scope="module")
+def table() -> np.ndarray:
+    """The reference frigate's table: blade built at P/D 1.4, hub from -1.0 to 1.4."""
+    return coefficient_table(1.4, -1.0, 1.4)
+
+
+def _set(data) -> np.ndarray:
+    return np.stack(fourier_open_water(BETA, data), axis=-1)
+
+
+# --------------------------------------------------------------- induced velocity
+
+
+@settings(max_examples=200, deadline=None)
+@given(ct=st.floats(0.0, 3.0), va=st.floats(0.0, 1.0), sign=st.sampled_from([1.0, -1.0]))
+def test_induced_velocity_balances_momentum_when_the_thrust_goes_with_the_flow(ct, va, sign):
+    u = float(induced_velocity(sign * ct, sign * va))
+    assert u * abs(sign * va + u) == pytest.approx(sign * ct / 4.0, abs=1e-12)
+    assert u == 0.0 or math.copysign(1.0, u) == sign
+
+
+@settings(max_examples=200, deadline=None)
+@given(ct=st.floats(1e-6, 5.0), va=st.floats(1e-3, 1.0))
+def test_induced_velocity_against_the_flow_slows_it_by_at_most_the_flow_itself(ct, va):
+    u = float(induced_velocity(-ct, va))  # a braking disc: thrust astern, flow ahead
+    assert -va - 1e-15 <= u <= 0.0
+
+
+def test_induced_velocity_joins_glauert_branch_continuously():
+    va = 0.5
+    just_below, just_above = induced_velocity(-0.96 * va**2 * np.array([1 - 1e-9, 1 + 1e-9]), va)
+    assert just_below == pytest.approx(-0.4 * va, abs=1e-6) and just_above == pytest.approx(-0.4 * va, abs=1e-6)
+    assert float(induced_velocity(-2.0 * va**2, va)) == pytest.approx(-va)  # a = 1 at CT = 2
+
+
+# ------------------------------------------------------------------- the table
+
+
+def test_table_nodes_span_the_hub_at_most_one_degree_apart():
+    nodes = theta_nodes(-1.0, 1.4)
+    assert nodes[0] == pytest.approx(pitch_angle_of(-1.0)) and nodes[-1] == pytest.approx(pitch_angle_of(1.4))
+    assert np.all(np.diff(nodes) <= math.radians(1.0) + 1e-12)
+
+
+def test_table_is_the_measured_set_at_its_pitch_and_periodic_in_beta(table):
+    assert_allclose(table[-1], _set(B4_70_PD14), atol=1e-12)  # the hub's full ahead is P/D 1.4
+    assert_allclose(table[:, 0], table[:, -1], atol=0.0)
+    assert np.all(np.isfinite(table))
+
+
+def test_between_the_sets_the_table_interpolates_them_in_pitch_angle():
+    nodes = theta_nodes(1.0, 1.4)
+    table = coefficient_table(1.4, 1.0, 1.4)
+    w = (nodes - nodes[0]) / (nodes[-1] - nodes[0])
+    expected = (1.0 - w)[:, None, None] * _set(B4_70_PD10) + w[:, None, None] * _set(B4_70_PD14)
+    assert_allclose(table, expected, atol=1e-12)
+
+
+def test_bollard_thrust_rises_with_pitch_over_the_hub(table):
+    bollard = table[:, BETA_NODES // 2, 0]  # beta = 0
+    assert np.all(np.diff(bollard) > 0.0)
+
+
+# --------------------------------------------------------------- the checks
+
+
+def test_the_extension_predicts_the_pd_1_0_set_from_the_pd_1_4_set_within_5_percent_at_bollard():
+    # Leave one out, downward as the table extends: the P/D 1.0 blade from the 1.4 set alone.
+    ct, cq = _Extension(B4_70_PD14, BOLLARD, 1.0).at(np.array([pitch_angle_of(1.0)]))[0, 0]
+    ct_set, cq_set = (float(v[0]) for v in fourier_open_water(BOLLARD, B4_70_PD10))
+    assert ct == pytest.approx(ct_set, rel=0.05) and cq == pytest.approx(cq_set, rel=0.05)
+
+
+@pytest.mark.parametrize("pitch, bound", [(0.6, 0.10), (0.8, 0.10)])
+def test_first_quadrant_thrust_at_reduced_pitch_is_within_10_percent_of_the_b_series(pitch, bound):
+    j = np.linspace(0.0, 0.85 * pitch, 8)
+    beta = np.arctan2(j, 0.7 * math.pi)
+    ct, cq = np.moveaxis(_Extension(B4_70_PD10, beta, 1.4).at(np.array([pitch_angle_of(pitch)]))[0], -1, 0)
+    kt, _ = b_series_kt_kq(j, pitch, 0.70, 4)
+    assert np.max(np.abs(ct * _kt_factor(j) - kt)) < bound * kt[0]
+
+
+def test_full_astern_gives_less_bollard_thrust_than_full_ahead_at_equal_power(table):
+    # At bollard, equal power P ~ CQ* n^3 gives a thrust ~ CT* / CQ*^(2/3).
+    astern, ahead = table[0, BETA_NODES // 2], table[-1, BETA_NODES // 2]
+    assert astern[0] < 0.0 < astern[1]  # astern thrust, torque absorbed
+    ratio = (-astern[0] / astern[1] ** (2 / 3)) / (ahead[0] / ahead[1] ** (2 / 3))
+    assert 0.5 < ratio < 1.0
