@@ -10,13 +10,13 @@ The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0
 - ``theta(1.0) <= theta <= theta(1.4)``: the two sets, linearly interpolated in theta at each
   beta. Exact at both: the sets are FPP blades of constant pitch, and the CPP's blade turned to
   the other set's pitch differs from it by less than 2 deg of pitch angle at any radius.
-- below P/D 1.0 (reduced and astern pitch) and above 1.4: the nearest set plus the change the
-  blade-element model predicts from that set's pitch to theta, at the same beta::
+- below P/D 1.0 (reduced and astern pitch) and above 1.4: the blade-element model at theta
+  plus the nearest set's departure from it at the set's own pitch, at the same beta::
 
-      C(beta, theta) = C_set(beta) + C_be(beta, theta) - C_be(beta, theta_set)
+      C(beta, theta) = C_be(beta, theta) + (C_set(beta) - C_be(beta, theta_set)) w(theta)
 
-  so the measured set is kept exactly at its own pitch and the model supplies only the
-  dependence on pitch.
+  so the measured set is kept exactly at its own pitch; below P/D 1.0 the departure fades out
+  by zero pitch (``SetExtension``).
 
 The blade-element model (ours, a textbook blade-element momentum model):
 
@@ -27,12 +27,11 @@ The blade-element model (ours, a textbook blade-element momentum model):
   why a CPP gives less astern thrust than ahead thrust for the same power.
 - chord of the B4-70 (Kuiper 1992, ``c Z / (D AE/A0)`` at r/R 0.2 ... 1.0);
 - per annulus, the axial induced velocity u at the disc from momentum theory,
-  ``dT = 4 pi r rho u |Va + u| dr`` with Prandtl's tip loss, and in the windmill-brake states
-  (thrust against the flow, a crash stop's) Glauert's empirical branch as Buhl (2005, NREL/TP-
-  500-36834) writes it, ``CT = 8/9 + (4 - 40/9) a + (50/9 - 4) a^2`` for a = -u/Va above 0.4,
-  a capped at 1. The correction fades out over |beta| 70-90 deg (shaft near stop) and is not
-  applied with the shaft turning astern, where the flow through the disc has no momentum
-  description (there the strips see the undisturbed flow);
+  ``dT = 4 pi r rho u |Va + u| dr`` with Prandtl's tip loss, its windmill-brake branch for a
+  thrust against a fast flow, and a bridge through the vortex-ring state between them
+  (``induced_velocity``).
+  The correction fades out over |beta| 70-90 deg (shaft near stop) and is not applied with the
+  shaft turning astern (there the strips see the undisturbed flow);
 - one section characteristic for every strip: the equivalent 0.7R section of the measured set,
   ``CL + i CD = (CT* + i CQ*/0.35) exp(-i beta_e) (Vr / Ve)^2`` at ``alpha_e = theta - beta_e``,
   beta_e the inflow angle with the induced velocity, from the set's states with the shaft
@@ -46,11 +45,16 @@ Its checks, measured (tests/client_plant/test_propeller_build.py pins them):
   this section is the straight line to the stalled section (a lower bound); the table never
   extrapolates upward for a hub that stops at 1.4;
 - first quadrant against the B-series polynomials (blade built at P/D 1.4 turned down, J from 0
-  to 0.85 P/D, error over the polynomial's bollard value): KT within 6.3 % at P/D 0.8, 9.8 %
-  at 0.6, 11.5 % at 0.5; KQ within 3.1, 8.9 and 14.8 %, above the polynomial at high J (a turned
-  CPP blade keeps its root at a higher pitch than a blade built to that pitch);
-- full astern (P/D -1.0) bollard thrust 0.88 of full ahead (P/D 1.4) at equal power, 0.84 at
-  P/D -0.6.
+  to 0.85 P/D, error over the polynomial's bollard value): KT within 3.1 % at P/D 1.0, 5.6 %
+  at 0.8, 7.5 % at 0.6, 7.7 % at 0.5; KQ within 1.3, 3.3, 8.7 and 14.4 %, above the polynomial
+  near bollard at low pitch (a turned CPP blade keeps its root at a higher pitch than a blade
+  built to that pitch);
+- full astern (P/D -1.0) bollard thrust 0.80 of full ahead (P/D 1.4) at equal power;
+- the zero-thrust pitch at bollard, -0.051, has a thrust falling with beta through beta = 0
+  (a stable rest: sternway gives ahead thrust).
+
+The bollard CQ* over pitch has a kink at P/D 1.0, where the extension's slope meets the
+interpolation between the sets (continuous in value, not in slope).
 """
 
 from __future__ import annotations
@@ -64,6 +68,7 @@ from client_plant._propeller_data import B4_70_PD10, B4_70_PD14, FourQuadrantSet
 
 __all__ = [
     "BETA_NODES",
+    "SetExtension",
     "blade_element_coefficients",
     "coefficient_table",
     "fourier_open_water",
@@ -111,23 +116,31 @@ def fourier_open_water(beta: npt.ArrayLike, data: FourQuadrantSet) -> tuple[Floa
 def induced_velocity(ct: npt.ArrayLike, va: npt.ArrayLike) -> FloatArray:
     """Axial induced velocity u at the disc (per Vr) of a loading CT* (per 0.5 rho Vr^2 A) at advance speed Va (per Vr).
 
-    Thrust with the flow (or at Va = 0): momentum, ``u |Va + u| = CT*/4``, u of the thrust's
-    sign. Thrust against the flow (the windmill-brake states): a = -u/Va from
-    ``CT*/Va^2 = -4 a (1 - a)`` up to a = 0.4 and Glauert's branch as Buhl writes it above,
-    a capped at 1 (module doc).
+    In the helicopter's terms (Leishman 2006, ch. 2): hover induced velocity ``v_h = sqrt(|CT*|/4)``
+    and ``x = V / v_h`` with V = Va sign(CT*), the flow's speed in the thrust's sense; u has the
+    thrust's sign and ``|u| = v_h f(x)``:
+
+    - x >= 0 (thrust with the flow, the propeller's normal state): momentum theory,
+      ``f = (-x + sqrt(x^2 + 4)) / 2``;
+    - x <= -2 (thrust against a fast flow, the windmill-brake state of a crash stop's first
+      seconds): momentum theory's other branch, ``f = (-x - sqrt(x^2 - 4)) / 2``;
+    - -2 < x < 0 (the vortex-ring state, where momentum theory has no solution): the normal
+      branch's own continuation down to x = -1, where it gives 1.62 (the measured vortex-ring
+      curves peak at about 1.5-1.8 there), then a straight line to the windmill branch's 1.0
+      at x = -2 (ours). Continuous everywhere, smooth through hover (x = 0), so the thrust
+      near zero pitch keeps its sign across Va = 0.
     """
     ct_, va_ = np.broadcast_arrays(np.asarray(ct, dtype=float), np.asarray(va, dtype=float))
-    m = np.abs(va_)
-    normal = ct_ * va_ >= 0.0
-    u_normal = np.sign(ct_) * (np.sqrt(m * m + np.abs(ct_)) - m) / 2.0
+    v_h = np.sqrt(np.abs(ct_) / 4.0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        brake = np.where(m > 0.0, np.abs(ct_) / (m * m), np.inf)
-    a_low = (1.0 - np.sqrt(np.clip(1.0 - brake, 0.0, None))) / 2.0
-    k2, k1 = 50.0 / 9.0 - 4.0, 4.0 - 40.0 / 9.0  # Buhl's a^2 and a coefficients
-    disc = k1 * k1 - 4.0 * k2 * (8.0 / 9.0 - brake)
-    a_high = (-k1 + np.sqrt(np.clip(disc, 0.0, None))) / (2.0 * k2)
-    a = np.where(brake <= 0.96, a_low, np.minimum(a_high, 1.0))
-    return np.where(normal, u_normal, -a * va_)
+        x = np.where(v_h > 0.0, va_ * np.sign(ct_) / v_h, 0.0)
+    with np.errstate(all="ignore"):  # written so that a large |x| neither overflows nor cancels: x * x = inf is harmless here
+        normal = 2.0 / (x + np.hypot(x, 2.0))
+        windmill = 2.0 / (-x + np.abs(x) * np.sqrt(np.clip(1.0 - 4.0 / (x * x), 0.0, None)))
+    at_minus_one = (1.0 + math.sqrt(5.0)) / 2.0
+    ring = at_minus_one + (x + 1.0) * (at_minus_one - 1.0)  # 1.62 at x = -1 to 1.0 at x = -2
+    f = np.where(x >= -1.0, normal, np.where(x <= -2.0, windmill, ring))
+    return np.sign(ct_) * v_h * f
 
 
 def _fade(beta: FloatArray) -> FloatArray:
@@ -140,8 +153,10 @@ class _Section:
     """The equivalent section of a measured set over the whole circle of attack angles, and the strips' two scales.
 
     Three pieces, joined where they meet (ours):
-    - the set's states with the shaft ahead and the flow ahead (0 <= beta < 90 deg: propeller
-      and windmill-brake states) at their effective attack angles alpha_e = theta - beta_e;
+    - the set's states with the shaft ahead and the flow ahead (0 <= beta < 90 deg): the
+      propeller states at their effective attack angles alpha_e = theta - beta_e, the braking
+      states beyond zero thrust at alpha = theta - beta (no induced velocity, continuous at zero
+      thrust where it vanishes);
     - its states with the shaft astern (90 <= beta <= 270 deg) at alpha = theta - beta, where
       no induced velocity is taken (module doc);
     - between the bollard state's alpha_e and theta + 90 deg (flow from astern on a shaft
@@ -155,7 +170,10 @@ class _Section:
         ahead = np.linspace(0.0, _FADE[1], 901)[:-1]
         ct, cq = fourier_open_water(ahead, data)
         va, vt = np.sin(ahead), np.cos(ahead)
-        u = _fade(ahead) * induced_velocity(ct, va)
+        # Induced velocity only where the set's thrust goes with the flow: in the braking states
+        # it nearly stops the flow through the disc, and dividing their coefficients by the small
+        # (Ve/Vr)^2 that leaves would inflate the section there.
+        u = np.where(ct * va >= 0.0, _fade(ahead) * induced_velocity(ct, va), 0.0)
         beta_e = np.arctan2(va + u, vt)
         coef_ahead = (ct + 1j * cq / _LEVER) * np.exp(-1j * beta_e) / ((va + u) ** 2 + vt**2)
         astern = np.linspace(_FADE[1], 1.5 * math.pi, 1801)
@@ -203,15 +221,16 @@ def blade_element_coefficients(
     solidity = chord * 4.0 / (math.pi * _X)  # c Z / (2 pi r), r = x D / 2
     tip = 4.0 * (1.0 - _X) / (2.0 * _X)  # Prandtl's Z (R - r) / (2 r), over sin(phi)
 
+    phi0 = np.arctan2(va, vt)
+    ahead = np.abs(phi0) < _PHI_LIMIT
+
     def loads(phi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        u = vt * np.tan(phi) - va
+        u = np.where(ahead, vt * np.tan(np.where(ahead, phi, 0.0)) - va, 0.0)
         w2 = (va + u) ** 2 + vt**2
         cl, cd = section.lift_drag(geometry - phi)
         c, s = np.cos(phi), np.sin(phi)
         return u, solidity * w2 * (cl * c - cd * s), solidity * w2 * (cl * s + cd * c)
 
-    phi0 = np.arctan2(va, vt)
-    ahead = np.abs(phi0) < _PHI_LIMIT
     keep = np.where(ahead, _fade(b), 0.0) * np.ones_like(_X)
 
     def residual(phi: FloatArray) -> FloatArray:
@@ -251,22 +270,64 @@ def theta_nodes(pitch_ratio_min: float, pitch_ratio_max: float) -> FloatArray:
     return np.linspace(lo, hi, count)
 
 
-class _Extension:
-    """The nearest set at its own pitch and the strips' change from there: ``C_set + C_be(theta) - C_be(theta_set)``."""
+def _rotated_set(data: FourQuadrantSet, beta: FloatArray, theta: FloatArray) -> FloatArray:
+    """The set's blade as one 0.7R section turned to theta, no induced velocity: (CT*, CQ*), shape of the broadcast + (2,).
+
+    ``CL + i CD`` is read off the set at ``beta_s = theta_set - alpha`` for ``alpha = theta - beta``
+    and rotated back with the actual beta; at the set's own pitch it is the set.
+    """
+    th_set = pitch_angle_of(data.pitch_ratio)
+    beta_s = th_set - (theta - beta)
+    ct, cq = fourier_open_water(beta_s, data)
+    coef = (ct + 1j * cq / _LEVER) * np.exp(1j * (beta - beta_s))
+    return np.stack([coef.real, _LEVER * coef.imag], axis=-1)
+
+
+def _astern_share(beta: FloatArray) -> FloatArray:
+    """0 for |beta| <= 70 deg, a raised cosine to 1 at 90 deg and beyond: the share of the single turned section."""
+    return 1.0 - _fade(np.angle(np.exp(1j * beta)))
+
+
+class SetExtension:
+    """The nearest set at its own pitch, carried to theta by the blade-element model (module doc).
+
+    ``C = C_be(theta) + (C_set - C_be(theta_set)) w(theta)``: the strips' own coefficients plus
+    the set's departure from them, kept in full at the set's pitch. Below the P/D 1.0 set that
+    departure fades out linearly to zero pitch (w = theta / theta_set, 0 below): it belongs to
+    that blade's loading (its bollard hump and fourth-quadrant dip), which a blade turned to zero
+    thrust no longer has, and carried further it would give the zero-thrust pitch a thrust that
+    rises with sternway. Above the P/D 1.4 set it is kept whole (w = 1).
+
+    With the shaft stopped or turning astern (|beta| >= 90 deg: a tripped engine's shaft, held
+    by the flow or driven backwards) the coefficients are those of the set's blade as a single
+    0.7R section turned about the spindle, without induced velocity: the strips' momentum
+    balance has no description there, and their section would be read far outside the states it
+    came from (at 90 deg they give a locked propeller at zero pitch 1.6 times the drag of a flat
+    plate of the blade's area; the turned section 1.0 times). Between 70 and 90 deg the two are
+    blended, as the induced velocity fades out.
+    """
 
     def __init__(self, data: FourQuadrantSet, beta: FloatArray, design_pitch_ratio: float) -> None:
         """Everything that does not depend on the pitch asked for: the set, its section and the strips at its pitch."""
-        self.beta, self.design = beta, design_pitch_ratio
+        self.data, self.beta, self.design = data, beta, design_pitch_ratio
         self.section = _scaled_section(data, design_pitch_ratio)
-        measured = np.stack(fourier_open_water(beta, data), axis=-1)
-        self.base = measured - np.stack(
-            blade_element_coefficients(beta, pitch_angle_of(data.pitch_ratio), design_pitch_ratio, self.section), axis=-1
-        )
+        self.theta_set = pitch_angle_of(data.pitch_ratio)
+        strips_here = np.stack(blade_element_coefficients(beta, self.theta_set, design_pitch_ratio, self.section), axis=-1)
+        self.departure = np.stack(fourier_open_water(beta, data), axis=-1) - strips_here
+        self.share = _astern_share(beta)[:, None]
+
+    def _kept(self, theta: FloatArray) -> FloatArray:
+        """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1)."""
+        if self.theta_set > pitch_angle_of(1.2):  # the upper set: kept whole
+            return np.ones((len(theta), 1, 1))
+        return np.clip(theta / self.theta_set, 0.0, 1.0)[:, None, None]
 
     def at(self, theta: FloatArray) -> FloatArray:
         """(CT*, CQ*) at every beta at each pitch angle of theta (rad, (n,)), shape (n, len(beta), 2)."""
-        strips = blade_element_coefficients(self.beta[None, :], theta[:, None], self.design, self.section)
-        return self.base + np.stack(strips, axis=-1)
+        strips = np.stack(blade_element_coefficients(self.beta[None, :], theta[:, None], self.design, self.section), axis=-1)
+        by_strips = strips + self.departure * self._kept(theta)
+        by_section = _rotated_set(self.data, self.beta[None, :], theta[:, None])
+        return (1.0 - self.share) * by_strips + self.share * by_section
 
 
 def _rows(beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float) -> FloatArray:
@@ -278,7 +339,7 @@ def _rows(beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float) -> Fl
     out = (1.0 - w) * a + w * b  # the sets, interpolated between their pitches
     for data, where in ((low, thetas < th_low), (high, thetas > th_high)):
         if np.any(where):
-            out[where] = _Extension(data, beta, design_pitch_ratio).at(thetas[where])
+            out[where] = SetExtension(data, beta, design_pitch_ratio).at(thetas[where])
     return out
 
 

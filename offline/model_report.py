@@ -3,6 +3,8 @@
 Writes to the output directory:
     open_water.csv      pitch_ratio,beta_deg,ct_star,cq_star   (four quadrants, every pitch)
     b_series_check.csv  J,kt_model,kt_b_series,kq_model,kq_b_series (design pitch, first quadrant)
+    propeller_checks.csv check,quantity,model,reference,error_pct,bound_pct,holds: the propeller
+                        model against its data (offline.propeller_checks), and propeller_checks.png
     propeller.json      blades, area_ratio, design_pitch_ratio, diameter_m
     steady_state.csv    one row per telegraph step, found by integrating the plant to equilibrium
     resistance.csv      speed_kn,resistance_kN (ahead and astern)
@@ -19,9 +21,11 @@ import numpy as np
 
 from client_plant import plant as P
 from client_plant.hull import resistance
-from client_plant.propeller import b_series_kt_kq, kt_kq, open_water_curves
+from client_plant._propeller_data import B4_70_PD10, B4_70_PD14
+from client_plant.propeller import b_series_kt_kq, fourier_open_water, kt_kq, open_water_curves
 from runtime.errors import UserError
 from offline import model_report_plots as plots
+from offline.propeller_checks import CHECK_HEADER, b_series_curves, leave_one_out_curves, propeller_checks
 from offline.shipfile import ShipFile, load_ship
 from offline.steady_state import KN, SteadyState, steady_states
 
@@ -60,6 +64,25 @@ def _b_series_check(ship: ShipFile, params: P.PlantParams, out: Path) -> np.ndar
     return rows
 
 
+def _propeller_checks(ship: ShipFile, params: P.PlantParams, out: Path) -> int:
+    """propeller_checks.csv and .png; the number of checks that do not hold."""
+    prop, cfg = params.propeller, ship.plant.propeller
+    checks = propeller_checks(prop, cfg.blades, cfg.area_ratio)
+    with (out / "propeller_checks.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CHECK_HEADER)
+        for c in checks:
+            w.writerow([f"{x:.6g}" if isinstance(x, float) else str(x).lower() if isinstance(x, bool) else x for x in c.row()])
+    beta = np.radians(np.arange(-180.0, 180.01, 1.0))
+    sets = {f"P/D {d.pitch_ratio:g}": (fourier_open_water(beta, d)[0], open_water_curves(beta, d.pitch_ratio, prop)[0])
+            for d in (B4_70_PD10, B4_70_PD14)}
+    pitch = np.linspace(cfg.pitch_ratio_min, cfg.pitch_ratio_max, 97)
+    bollard = np.column_stack(open_water_curves(np.zeros_like(pitch), pitch, prop))
+    plots.propeller_checks_figure(beta, sets, leave_one_out_curves(beta), b_series_curves(prop, cfg.blades, cfg.area_ratio),
+                                  pitch, bollard, out / "propeller_checks.png")
+    return sum(not c.holds for c in checks)
+
+
 def _resistance(params: P.PlantParams, out: Path) -> np.ndarray:
     speed_kn = np.arange(-18.0, 32.01, 0.5)
     r = np.array([resistance(v * KN, params.hull) for v in speed_kn])
@@ -90,6 +113,7 @@ def main(ship: Path | None, out: Path) -> int:
     params = P.plant_params(shipfile.plant)
     _, _, curves = _open_water(shipfile, params, out)
     _b_series_check(shipfile, params, out)
+    failing = _propeller_checks(shipfile, params, out)
     prop = shipfile.plant.propeller
     (out / "propeller.json").write_text(json.dumps({
         "blades": prop.blades, "area_ratio": prop.area_ratio,
@@ -100,4 +124,6 @@ def main(ship: Path | None, out: Path) -> int:
     _write_steady(ss, out)
     _figures(shipfile, params, curves, res, ss, out)
     print(f"model report of {shipfile.name} written to {out}")
+    if failing:
+        print(f"  {failing} propeller check(s) outside their bounds: see propeller_checks.csv")
     return 0

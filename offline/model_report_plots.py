@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 from client_plant import prime_mover as pm  # noqa: E402
 from offline.steady_state import SteadyState  # noqa: E402
 
-__all__ = ["open_water_figure", "resistance_figure", "speed_power_figure", "load_diagram_figure"]
+__all__ = ["open_water_figure", "propeller_checks_figure", "resistance_figure", "speed_power_figure", "load_diagram_figure"]
 
 
 def _save(fig: plt.Figure, path: Path) -> None:
@@ -100,4 +100,38 @@ def load_diagram_figure(params: pm.PrimeMoverParams, ss: SteadyState, path: Path
     ax.set_title("Engine load diagram")
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def propeller_checks_figure(
+    beta: np.ndarray, sets: dict, leave_one_out: dict, b_series: dict, pitch: np.ndarray, bollard: np.ndarray, path: Path
+) -> None:
+    """The propeller model's checks: the sets, leave one out, the B-series at reduced pitch, bollard thrust over the hub."""
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9))
+    deg = np.degrees(beta)
+    ax = axes[0, 0]
+    for name, (measured, model) in sets.items():
+        ax.plot(deg, measured, lw=2.5, alpha=0.4, label=f"{name} set")
+        ax.plot(deg, model, lw=1.0, ls="--", label=f"{name} model")
+    ax.set(title="At the measured pitches: model and set", xlabel="beta (deg)", ylabel="CT* (-)")
+    ax = axes[0, 1]
+    for name, (measured, predicted) in leave_one_out.items():
+        ax.plot(deg, measured, lw=2.5, alpha=0.4, label=f"{name} set")
+        ax.plot(deg, predicted, lw=1.0, ls="--", label=f"{name} from the other set alone")
+    ax.set(title="Leave one out", xlabel="beta (deg)", ylabel="CT* (-)", xlim=(-40, 70))
+    ax = axes[1, 0]
+    for p, (j, kt, kt_b, kq, kq_b) in b_series.items():
+        line = ax.plot(j, kt, label=f"P/D {p:g} model")[0]
+        ax.plot(j, kt_b, color=line.get_color(), ls=":", label=f"P/D {p:g} B-series")
+        ax.plot(j, 10 * kq, color=line.get_color(), lw=0.8)
+        ax.plot(j, 10 * kq_b, color=line.get_color(), lw=0.8, ls=":")
+    ax.set(title="Reduced pitch against the B-series (KT; 10 KQ thin)", xlabel="J (-)", ylabel="KT, 10 KQ (-)", ylim=(0, None))
+    ax = axes[1, 1]
+    ax.plot(pitch, bollard[:, 0], label="CT*")
+    ax.plot(pitch, 10 * bollard[:, 1], label="10 CQ*")
+    ax.set(title="Bollard coefficients over the hub's range", xlabel="P/D (-)", ylabel="(-)")
+    for ax in axes.ravel():
+        ax.axhline(0, color="k", lw=0.6)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
     _save(fig, path)

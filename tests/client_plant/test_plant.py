@@ -25,10 +25,10 @@ SHIPS = Path(__file__).resolve().parents[2] / "ships"
 
 @cache
 def plant_config(kind: str = "diesel", variant: str = "") -> PlantConfig:
-    """The plant section of ships/frigate.toml (diesel) or ships/frigate_gt.toml (gas turbine); "pd1.0": the P/D 1.0 blade."""
+    """The plant section of ships/frigate.toml (diesel) or ships/frigate_gt.toml (gas turbine); "pd1.0": a blade built at P/D 1.0."""
     cfg = load_ship(SHIPS / ("frigate.toml" if kind == "diesel" else "frigate_gt.toml")).plant
     if variant == "pd1.0":
-        blade = cfg.propeller.model_copy(update={"design_pitch_ratio": 1.0, "four_quadrant_set": "b4-70_pd1.0"})
+        blade = cfg.propeller.model_copy(update={"design_pitch_ratio": 1.0})
         cfg = cfg.model_copy(update={"propeller": blade})
     return cfg
 
@@ -164,12 +164,15 @@ def crash_stop() -> P.PlantOutputs:
     return P.PlantOutputs(*(np.stack([getattr(r, f) for r in rows]) for f in P.PlantOutputs._fields))
 
 
-def test_crash_stop_passes_the_overspeed_latches_and_reverses_the_shafts(crash_stop):
+def test_crash_stop_with_commands_held_cuts_off_both_engines_and_trips_the_idling_gas_turbine(crash_stop):
     out = crash_stop
     assert out.nu[0, :, 0].min() > 13.0  # full ahead at the start
     assert np.all(out.thrust[-1] < 0.0)  # astern thrust at the end
-    # With the commands held and no automation the unloaded engines overspeed through zero
-    # pitch: cut-off, then trip, and the astern pitch windmills the shafts into reverse.
-    assert np.all(out.overspeed_cutoff.any(axis=0)) and np.all(out.tripped[-1])
-    assert np.all(out.shaft_speed.min(axis=0) < 0.0)
+    # Full astern pitch at once and no automation: the windmilling propeller overspeeds both
+    # engines through zero pitch. The diesel, fuelled at its rated setpoint, is held by its
+    # cut-off (below its 115 % trip); the idling gas turbine's power turbine passes its 110 %
+    # trip, and the astern pitch then windmills its shafts into reverse.
+    assert np.all(out.overspeed_cutoff[:, :2].any(axis=0))
+    assert not out.tripped[-1][0].any() and out.shaft_speed[:, 0].min() > 0.0
+    assert np.all(out.tripped[-1][1]) and np.all(out.shaft_speed[:, 1].min(axis=0) < 0.0)
     assert out.nu[-1, 2, 2] > 0.0 and np.all(out.nu[-1, :2, 2] == 0.0)  # only the third ship turns

@@ -13,12 +13,12 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
+from client_plant._propeller_build import coefficient_table, theta_nodes
 from client_plant._propeller_data import B4_70_PD10, B4_70_PD14, FOUR_QUADRANT_SETS
 from client_plant.propeller import (
     PropellerConfig,
     PropellerParams,
     b_series_kt_kq,
-    design_open_water,
     fourier_open_water,
     kt_kq,
     open_water,
@@ -26,8 +26,6 @@ from client_plant.propeller import (
     pitch_angle,
     pitch_ratio_from_angle,
     propeller_params,
-    section,
-    section_lift_drag,
     thrust_torque,
     thrust_torque_at,
     zero_thrust_pitch_ratio,
@@ -45,10 +43,9 @@ REFERENCE = dict(
     design_pitch_ratio=1.4,
     pitch_ratio_min=-1.0,
     pitch_ratio_max=1.4,
-    four_quadrant_set="b4-70_pd1.4",
 )
-# The same construction anchored on the P/D 1.0 blade and its own set.
-PD10 = dict(REFERENCE, design_pitch_ratio=1.0, four_quadrant_set="b4-70_pd1.0")
+# A blade built at P/D 1.0 on the same hub.
+PD10 = dict(REFERENCE, design_pitch_ratio=1.0)
 
 
 def config(**overrides: object) -> PropellerConfig:
@@ -109,46 +106,35 @@ def test_four_quadrant_sets_are_keyed_by_their_names() -> None:
 # --- design pitch -----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("design", [1.4, 1.0])
-def test_first_quadrant_at_design_pitch_is_within_5_percent_of_b_series(design: float) -> None:
-    J = np.linspace(0.0, 1.6, 33)
-    kt_ref, kq_ref = b_series_kt_kq(J, design, 0.70, 4)
-    valid = kt_ref > 0.03  # down to where KT falls below about 0.03
-    assert valid.sum() >= 15
-    kt, kq = kt_kq(J[valid], design, params(design))
-    assert_allclose(kt, kt_ref[valid], rtol=0.05)
-    assert_allclose(kq, kq_ref[valid], rtol=0.05)
+@pytest.mark.parametrize("set_, pitch", [(B4_70_PD10, 1.0), (B4_70_PD14, 1.4)])
+def test_at_the_measured_pitches_the_model_is_the_measured_set_within_2_percent(set_, pitch) -> None:
+    beta = np.linspace(-np.pi, np.pi, 7201)
+    ct, cq = open_water_curves(beta, pitch, params())
+    ct_ref, cq_ref = fourier_open_water(beta, set_)
+    # 2 % of each curve's range over the circle: the table's 1 deg steps in beta and pitch
+    assert np.max(np.abs(ct - ct_ref)) < 0.02 * np.ptp(ct_ref)
+    assert np.max(np.abs(cq - cq_ref)) < 0.02 * np.ptp(cq_ref)
+    bollard = np.argmin(np.abs(beta))
+    assert ct[bollard] == pytest.approx(ct_ref[bollard], rel=0.02)
+    assert cq[bollard] == pytest.approx(cq_ref[bollard], rel=0.02)
 
 
-@pytest.mark.parametrize("design", [1.4, 1.0])
-def test_design_pitch_reproduces_the_design_curve_over_the_whole_circle(design: float) -> None:
-    beta = np.linspace(-np.pi, np.pi, 20001)
-    ct, cq = open_water_curves(beta, design, params(design))
-    ct_ref, cq_ref = design_open_water(beta, config(**(REFERENCE if design == 1.4 else PD10)))
-    assert_allclose(ct, ct_ref, atol=1e-4)
-    assert_allclose(cq, cq_ref, atol=3e-5)
+def test_the_lookup_gives_the_table_at_its_nodes() -> None:
+    p = params()
+    nodes = theta_nodes(-1.0, 1.4)
+    beta = -np.pi + np.arange(361) * (2.0 * np.pi / 360)
+    for i in (0, 17, len(nodes) - 1):
+        for j in (0, 90, 180, 359):
+            assert_allclose(open_water(beta[j], pitch_ratio_from_angle(nodes[i]), p), p.coefficients[i, j], atol=1e-12)
 
 
-def test_design_curve_is_the_fourier_set_away_from_the_first_quadrant() -> None:
-    # Windows: [-5 deg, 0] and [beta_0, beta_0 + 2 deg], beta_0 = 34.1 deg at P/D 1.4.
-    beta = np.concatenate(
-        [np.linspace(-np.pi, -5.01 * DEG, 500), np.linspace(36.2 * DEG, np.pi, 500)]
-    )
-    assert_allclose(
-        design_open_water(beta, config()), fourier_open_water(beta, B4_70_PD14), atol=1e-15
-    )
-
-
-def test_design_curve_has_no_kink_at_the_blend_window_edges() -> None:
-    # Raised-cosine windows: the slope just inside and just outside each edge agree.
-    J = np.linspace(1.0, 2.0, 100001)
-    (J_0,) = zero_crossings_down(J, b_series_kt_kq(J, 1.4, 0.70, 4)[0])
-    beta_0 = np.arctan2(J_0, 0.7 * np.pi)  # where the polynomial's KT falls through zero
-    h = 1e-5
-    for edge in (-5.0 * DEG, 0.0, beta_0, beta_0 + 2.0 * DEG):
-        ct_minus, ct_0, ct_plus = design_open_water(edge + np.array([-h, 0.0, h]), config())[0]
-        left, right = (ct_0 - ct_minus) / h, (ct_plus - ct_0) / h
-        assert abs(left - right) < 2e-3, edge / DEG
+def test_first_quadrant_at_design_pitch_is_within_7_percent_of_b_series_up_to_full_power() -> None:
+    # The measured P/D 1.4 set against the polynomial: KT 6.5 % low near J 0.2, 5.5 % high at J 1.1.
+    J = np.linspace(0.0, 1.1, 23)
+    kt_ref, kq_ref = b_series_kt_kq(J, 1.4, 0.70, 4)
+    kt, kq = kt_kq(J, 1.4, params())
+    assert_allclose(kt, kt_ref, rtol=0.07)
+    assert_allclose(kq, kq_ref, rtol=0.05)
 
 
 # --- signs, quadrants, pitch ------------------------------------------------------------------
@@ -190,13 +176,13 @@ def test_bollard_thrust_rises_with_pitch_over_the_hub_range() -> None:
     assert np.all(np.diff(T) > 0.0)
 
 
-def test_bollard_thrust_is_b_series_thrust_in_newtons() -> None:
+def test_thrust_at_design_pitch_is_kt_rho_n2_d4_in_newtons() -> None:
     # Dimensional check at design pitch: T = KT rho n^2 D^4, Q = KQ rho n^2 D^5 (J = 0 and 0.8).
     n, D = 200.0 / 60.0, 4.2
-    kt, kq = b_series_kt_kq(np.array([0.0, 0.8]), 1.4, 0.70, 4)
+    kt, kq = kt_kq(np.array([0.0, 0.8]), 1.4, params())
     T, Q = thrust_torque_curves(n, np.array([0.0, 0.8]) * n * D, 1.4, params(), RHO)
-    assert_allclose(T, kt * RHO * n**2 * D**4, rtol=1e-4)
-    assert_allclose(Q, kq * RHO * n**2 * D**5, rtol=1e-4)
+    assert_allclose(T, kt * RHO * n**2 * D**4, rtol=1e-12)
+    assert_allclose(Q, kq * RHO * n**2 * D**5, rtol=1e-12)
 
 
 @pytest.mark.parametrize("beta_deg", [-10.0, 0.0, 10.0, 20.0, 30.0, 180.0])
@@ -308,25 +294,41 @@ def test_thrust_is_smooth_through_zero_shaft_speed(va: float) -> None:
 # --- parameters of one ship, pitch angle, NaN -----------------------------------------------
 
 
-def test_parameters_are_one_ships_floats_and_its_own_section_table() -> None:
+def test_parameters_are_one_ships_floats_and_its_own_table() -> None:
     p = propeller_params(config(diameter=3.9))
     assert isinstance(p, tuple) and not hasattr(p, "table_index")
-    assert all(type(getattr(p, f)) is float for f in p._fields if f != "section_table")
+    assert all(type(getattr(p, f)) is float for f in p._fields if f != "coefficients")
     assert p.diameter == 3.9 and p.blades == 4.0 and p.pitch_ratio_min == -1.0
     assert_allclose(p.disc_area, np.pi * 3.9**2 / 4.0, rtol=1e-15)
-    table = p.section_table
-    assert table.shape == (3601,) and table.dtype == np.complex128 and table.flags.c_contiguous
-    assert_allclose(p.alpha_step * (table.shape[0] - 1), 2.0 * np.pi, rtol=1e-15)
-    assert table[-1] == table[0]  # node N repeats node 0: exactly periodic
+    table = p.coefficients
+    assert table.shape == (len(theta_nodes(-1.0, 1.4)), 361, 2) and table.dtype == np.float64
+    assert table.flags.c_contiguous
+    assert_allclose(p.beta_step * (table.shape[1] - 1), 2.0 * np.pi, rtol=1e-15)
+    assert np.all(table[:, -1] == table[:, 0])  # node N repeats node 0: exactly periodic
+    assert_allclose(p.theta_min + p.theta_step * (table.shape[0] - 1), pitch_angle(1.4), rtol=1e-12)
 
 
-def test_alike_blades_share_one_read_only_section_table() -> None:
+def test_alike_blades_share_one_read_only_table() -> None:
     a, b, c = (propeller_params(cfg) for cfg in (config(), config(diameter=3.9), config(**PD10)))
-    assert a.section_table is b.section_table  # the diameter and the hub's range do not matter
-    assert c.section_table is not a.section_table
-    assert not a.section_table.flags.writeable
+    assert a.coefficients is b.coefficients  # the diameter does not matter
+    assert c.coefficients is not a.coefficients
+    assert not a.coefficients.flags.writeable
     with pytest.raises(ValueError):
-        a.section_table[0] = 0.0
+        a.coefficients[0, 0, 0] = 0.0
+
+
+def test_table_between_nodes_is_within_rounding_of_the_model_it_samples() -> None:
+    # Half a node in beta and pitch: the bilinear lookup against the model on a grid twice as fine.
+    fine = coefficient_table(1.4, -1.0, 1.4)  # the same nodes
+    p = params()
+    beta = -np.pi + (np.arange(360) + 0.5) * (2.0 * np.pi / 360)
+    i = 20
+    theta = p.theta_min + (i + 0.5) * p.theta_step
+    mid = np.array([open_water(b, pitch_ratio_from_angle(theta), p) for b in beta])
+    corners = 0.25 * (fine[i, :-1] + fine[i, 1:] + fine[i + 1, :-1] + fine[i + 1, 1:])
+    assert_allclose(mid, corners, atol=1e-12)  # bilinear at the cell's centre: the mean of its corners
+    span = np.ptp(fine[..., 0])
+    assert np.max(np.abs(np.diff(fine[..., 0], axis=1))) < 0.05 * span  # no cell jumps
 
 
 def test_variants_differ_only_where_their_parameters_do() -> None:
@@ -357,9 +359,8 @@ def test_thrust_torque_at_the_pitch_angle_is_thrust_torque(n: float, va: float, 
 def test_a_nan_input_gives_nan_out_never_a_read_outside_the_table() -> None:
     # A failed sensor: NaN propagates as numpy's would, in the compiled code as in the source.
     nan = float("nan")
-    for alpha in (nan, np.inf, -np.inf, 1e300):
-        assert all(np.isnan(section(alpha, params())))
-    assert all(np.isnan(open_water(nan, 1.0, params())))
+    for beta in (nan, np.inf, -np.inf, 1e300):
+        assert all(np.isnan(open_water(beta, 1.0, params())))
     assert all(np.isnan(open_water(0.3, nan, params())))
     assert all(np.isnan(thrust_torque(3.0, 5.0, nan, params(), RHO)))
     assert all(np.isnan(thrust_torque(nan, 5.0, 1.0, params(), RHO)))
@@ -371,8 +372,6 @@ def test_vectorising_helpers_keep_their_inputs_shape_and_call_the_scalar_functio
     ct, cq = open_water_curves(beta, np.array([[-1.0], [0.5], [1.4]]), params())
     assert ct.shape == cq.shape == (3, 4)
     assert ct[1, 2] == open_water(beta[1, 2], 0.5, params())[0]
-    cl, cd = section_lift_drag(beta, params())
-    assert cl.shape == (3, 4) and cd[2, 3] == section(beta[2, 3], params())[1]
     kt, _ = kt_kq(np.array([[0.0, 0.5]]), 1.4, params())  # as offline/model_report.py calls it
     assert kt.shape == (1, 2)
     beta_before = beta.copy()
@@ -380,66 +379,25 @@ def test_vectorising_helpers_keep_their_inputs_shape_and_call_the_scalar_functio
     assert_allclose(beta, beta_before, atol=0.0)  # inputs untouched
 
 
-# --- off-design pitch, validated against an independent set ------------------------------------
+# --- off design --------------------------------------------------------------------------------
 
 
-def test_design_blade_turned_to_pd_1_0_agrees_broadly_with_the_pd_1_0_set() -> None:
-    """The P/D 1.4 blade turned to theta(P/D 1.0) against the B4-70 P/D 1.0 four-quadrant set.
-
-    A turned CPP blade is not a B-series blade of P/D 1.0 (its pitch falls towards the tip),
-    and the single 0.7R section carries the induced velocities of the design loading: expect
-    the same shape and zero-thrust angle, not equality.
-    """
-    beta = np.linspace(-np.pi, np.pi, 7201)
-    ct, cq = open_water_curves(beta, 1.0, params(1.4))
-    ct_ref, cq_ref = fourier_open_water(beta, B4_70_PD10)
-    first = (beta >= 0.0) & (beta <= 60.0 * DEG)
-    (beta_0,) = zero_crossings_down(beta[first], ct[first])
-    (beta_0_ref,) = zero_crossings_down(beta[first], ct_ref[first])
-    bollard = ct[3600] / ct_ref[3600] - 1.0
-    bollard_q = cq[3600] / cq_ref[3600] - 1.0
-    corr_t = np.corrcoef(ct, ct_ref)[0, 1]
-    corr_q = np.corrcoef(cq, cq_ref)[0, 1]
-    rms_t = np.sqrt(np.mean((ct - ct_ref) ** 2))
-    print(
-        f"\nP/D 1.4 blade at P/D 1.0 vs P/D 1.0 set: zero-thrust beta {beta_0 / DEG:.2f} vs "
-        f"{beta_0_ref / DEG:.2f} deg; bollard CT* {ct[3600]:.4f} vs {ct_ref[3600]:.4f} "
-        f"({100 * bollard:+.0f} %), CQ* {cq[3600]:.4f} vs {cq_ref[3600]:.4f} "
-        f"({100 * bollard_q:+.0f} %); correlation CT* {corr_t:.3f}, CQ* {corr_q:.3f}; "
-        f"rms CT* difference {rms_t:.3f}"
-    )
-    assert abs(beta_0 - beta_0_ref) < 2.0 * DEG
-    assert abs(bollard) < 0.35 and abs(bollard_q) < 0.35
-    assert corr_t > 0.95 and corr_q > 0.95
-    # the same sign in the middle of each quadrant (ahead, and the three reversed ones)
-    for b in (-135.0, -45.0, 10.0, 135.0):
-        i = np.argmin(np.abs(beta - b * DEG))
-        assert np.sign(ct[i]) == np.sign(ct_ref[i])
+def test_astern_pitch_gives_less_bollard_thrust_than_ahead_pitch_at_equal_power() -> None:
+    # At bollard, equal power P ~ CQ* n^3 gives a thrust ~ CT* / CQ*^(2/3).
+    (ct_a, cq_a), (ct_h, cq_h) = open_water(0.0, -1.0, params()), open_water(0.0, 1.4, params())
+    assert ct_a < 0.0 < cq_a
+    assert (-ct_a / cq_a ** (2 / 3)) < (ct_h / cq_h ** (2 / 3))
 
 
-def test_pd_1_0_blade_turned_to_pd_1_4_finds_the_pd_1_4_zero_thrust_angle() -> None:
-    beta = np.linspace(0.0, 60.0 * DEG, 6001)
-    ct, cq = open_water_curves(beta, 1.4, params(1.0))
-    ct_ref, _ = fourier_open_water(beta, B4_70_PD14)
-    (beta_0,) = zero_crossings_down(beta, ct)
-    (beta_0_ref,) = zero_crossings_down(beta, ct_ref)
-    print(
-        f"\nP/D 1.0 blade at P/D 1.4 vs P/D 1.4 set: zero-thrust beta {beta_0 / DEG:.2f} vs "
-        f"{beta_0_ref / DEG:.2f} deg; bollard CT* {ct[0]:.4f} vs {ct_ref[0]:.4f}"
-    )
-    assert abs(beta_0 - beta_0_ref) < 2.0 * DEG
+def test_reduced_pitch_first_quadrant_thrust_is_within_10_percent_of_the_b_series() -> None:
+    for pitch in (0.6, 0.8, 1.0):
+        J = np.linspace(0.0, 0.85 * pitch, 8)
+        kt, _ = kt_kq(J, pitch, params())
+        kt_ref, _ = b_series_kt_kq(J, pitch, 0.70, 4)
+        assert np.max(np.abs(kt - kt_ref)) < 0.10 * kt_ref[0], pitch
 
 
-# --- section, pitch angle, configuration ------------------------------------------------------
-
-
-def test_section_rotated_by_beta_gives_the_open_water_coefficients() -> None:
-    beta = np.linspace(-np.pi, np.pi, 361)
-    pitch = 0.6
-    cl, cd = section_lift_drag(pitch_angle(pitch) - beta, params())
-    ct, cq = open_water_curves(beta, pitch, params())
-    assert_allclose(ct, cl * np.cos(beta) - cd * np.sin(beta), atol=1e-14)
-    assert_allclose(cq / 0.35, cl * np.sin(beta) + cd * np.cos(beta), atol=1e-14)
+# --- pitch angle, configuration ---------------------------------------------------------------
 
 
 @given(st.floats(-3.0, 3.0))
@@ -456,11 +414,12 @@ def test_pitch_angle_at_design_pitch() -> None:
 @pytest.mark.parametrize(
     "overrides",
     [
-        dict(blades=5),  # the set is a four-bladed blade
-        dict(design_pitch_ratio=1.2),  # too far from the set's P/D 1.4
+        dict(blades=5),  # the sets are of a four-bladed blade
+        dict(area_ratio=0.55),  # and of AE/A0 0.70
         dict(pitch_ratio_min=0.1),  # no astern pitch
         dict(pitch_ratio_max=1.3),  # full ahead below design pitch
-        dict(four_quadrant_set="b4-70_pd2.0"),  # unknown set
+        dict(pitch_ratio_max=1.5),  # above the highest measured set
+        dict(four_quadrant_set="b4-70_pd1.4"),  # the one-set model's field, gone
         dict(colour="red"),  # unknown field
     ],
 )

@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 
 from client_plant._propeller_build import (
     BETA_NODES,
-    _Extension,
+    SetExtension,
     coefficient_table,
     fourier_open_water,
     induced_velocity,
@@ -48,17 +48,18 @@ def test_induced_velocity_balances_momentum_when_the_thrust_goes_with_the_flow(c
 
 
 @settings(max_examples=200, deadline=None)
-@given(ct=st.floats(1e-6, 5.0), va=st.floats(1e-3, 1.0))
-def test_induced_velocity_against_the_flow_slows_it_by_at_most_the_flow_itself(ct, va):
-    u = float(induced_velocity(-ct, va))  # a braking disc: thrust astern, flow ahead
-    assert -va - 1e-15 <= u <= 0.0
+@given(ct=st.floats(1e-6, 5.0), more=st.floats(1e-6, 1.0), va=st.floats(1e-3, 1.0))
+def test_induced_velocity_against_the_flow_grows_with_the_thrust(ct, more, va):
+    u, u_more = induced_velocity(np.array([-ct, -ct - more]), va)  # a braking disc: thrust astern, flow ahead
+    assert u_more < u < 0.0
 
 
-def test_induced_velocity_joins_glauert_branch_continuously():
-    va = 0.5
-    just_below, just_above = induced_velocity(-0.96 * va**2 * np.array([1 - 1e-9, 1 + 1e-9]), va)
-    assert just_below == pytest.approx(-0.4 * va, abs=1e-6) and just_above == pytest.approx(-0.4 * va, abs=1e-6)
-    assert float(induced_velocity(-2.0 * va**2, va)) == pytest.approx(-va)  # a = 1 at CT = 2
+def test_induced_velocity_against_the_flow_has_the_light_loading_and_the_bollard_limits():
+    va = 0.4
+    assert float(induced_velocity(-1e-6, va)) == pytest.approx(-1e-6 / (4.0 * va), rel=1e-4)
+    for ct in (-0.3, 0.3):  # as Va -> 0 from the braking side: the bollard state of either sign
+        assert float(induced_velocity(ct, -np.sign(ct) * 1e-9)) == pytest.approx(float(induced_velocity(ct, 0.0)), abs=1e-6)
+    assert float(induced_velocity(-0.3, 0.0)) == pytest.approx(-np.sqrt(0.3 / 4.0))
 
 
 # ------------------------------------------------------------------- the table
@@ -94,7 +95,7 @@ def test_bollard_thrust_rises_with_pitch_over_the_hub(table):
 
 def test_the_extension_predicts_the_pd_1_0_set_from_the_pd_1_4_set_within_5_percent_at_bollard():
     # Leave one out, downward as the table extends: the P/D 1.0 blade from the 1.4 set alone.
-    ct, cq = _Extension(B4_70_PD14, BOLLARD, 1.0).at(np.array([pitch_angle_of(1.0)]))[0, 0]
+    ct, cq = SetExtension(B4_70_PD14, BOLLARD, 1.0).at(np.array([pitch_angle_of(1.0)]))[0, 0]
     ct_set, cq_set = (float(v[0]) for v in fourier_open_water(BOLLARD, B4_70_PD10))
     assert ct == pytest.approx(ct_set, rel=0.05) and cq == pytest.approx(cq_set, rel=0.05)
 
@@ -103,7 +104,7 @@ def test_the_extension_predicts_the_pd_1_0_set_from_the_pd_1_4_set_within_5_perc
 def test_first_quadrant_thrust_at_reduced_pitch_is_within_10_percent_of_the_b_series(pitch, bound):
     j = np.linspace(0.0, 0.85 * pitch, 8)
     beta = np.arctan2(j, 0.7 * math.pi)
-    ct, cq = np.moveaxis(_Extension(B4_70_PD10, beta, 1.4).at(np.array([pitch_angle_of(pitch)]))[0], -1, 0)
+    ct, cq = np.moveaxis(SetExtension(B4_70_PD10, beta, 1.4).at(np.array([pitch_angle_of(pitch)]))[0], -1, 0)
     kt, _ = b_series_kt_kq(j, pitch, 0.70, 4)
     assert np.max(np.abs(ct * _kt_factor(j) - kt)) < bound * kt[0]
 

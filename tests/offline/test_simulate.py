@@ -178,14 +178,15 @@ def test_simulate_writes_the_kpis_every_parameter_in_force_and_the_wall_time(cli
 def test_simulate_names_an_engine_trip_in_kpi_json_and_the_summary(tmp_path, cli_runs):
     out = tmp_path / "standard"
     stdout = io.StringIO()
-    with contextlib.redirect_stdout(stdout):  # the standard crash stop overspeeds the idling engines
-        rc = main(["simulate", "crash-stop", "--logic", "standard", "--duration", "30", "--out", str(out)])
+    gt = str(Path(__file__).resolve().parents[2] / "ships" / "frigate_gt.toml")
+    with contextlib.redirect_stdout(stdout):  # the windmilling propeller overspeeds the gas turbines' idling PTs
+        rc = main(["simulate", "crash-stop", "--logic", "standard", "--ship", gt, "--duration", "30", "--out", str(out)])
     assert rc == 0
     trips = json.loads((out / "kpi.json").read_text())["engine_trips"]
     assert sorted(trip["side"] for trip in trips) == ["port", "starboard"]
     for trip in trips:
         assert trip["cause"] == "overspeed" and 0.0 < trip["time_s"] < 30.0
-        assert trip["engine_speed_pct"] >= 115.0  # the diesel's trip setting, 1.15 of rated
+        assert trip["engine_speed_pct"] >= 110.0  # the power turbine's trip setting, 1.10 of rated
         assert f"{trip['side']} engine tripped at {trip['time_s']:.1f} s: overspeed" in stdout.getvalue()
     _, adaptive_stdout, adaptive = cli_runs["crash-stop", "adaptive"]
     assert json.loads((adaptive / "kpi.json").read_text())["engine_trips"] == []

@@ -1,0 +1,134 @@
+"""The propeller model's checks against its data: what `hil-bench model-report` writes to propeller_checks.csv and .png.
+
+Four checks of the table ``client_plant.propeller`` looks up (``client_plant._propeller_build``):
+
+- **sets**: at P/D 1.0 and 1.4 the model is the measured four-quadrant set, within 2 % of each
+  curve's range over the whole circle (the table's 1 deg steps);
+- **leave one out**: each set predicted at bollard by the extension from the other alone,
+  within 5 %. Downward (P/D 1.0 from the 1.4 set) is how the table extends below 1.0; upward
+  (1.4 from 1.0) it never extends on a hub that stops at 1.4, and is shown for what it says of
+  the extension;
+- **B-series**: the first quadrant at P/D 0.5 ... 1.0 against the Wageningen polynomials,
+  within 10 % of the polynomial's bollard value (J from 0 to 0.85 P/D);
+- **astern**: full astern bollard thrust below full ahead's at equal power (``CT* / CQ*^(2/3)``).
+
+A check that fails is reported as failing, with the number: the model is not tuned to pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from client_plant._propeller_build import SetExtension, fourier_open_water, pitch_angle_of
+from client_plant._propeller_data import B4_70_PD10, B4_70_PD14
+from client_plant.propeller import PropellerParams, b_series_kt_kq, kt_kq, open_water_curves
+
+__all__ = ["CHECK_HEADER", "PropellerCheck", "b_series_curves", "leave_one_out_curves", "propeller_checks"]
+
+CHECK_HEADER = ["check", "quantity", "model", "reference", "error_pct", "bound_pct", "holds"]
+
+_B_SERIES_PITCHES = (0.5, 0.6, 0.8, 1.0)
+_BOLLARD = np.zeros(1)
+
+
+@dataclass(frozen=True)
+class PropellerCheck:
+    """One row of propeller_checks.csv: a quantity of the model against its reference, the error and its bound (%)."""
+
+    check: str
+    quantity: str
+    model: float
+    reference: float
+    error_pct: float
+    bound_pct: float
+
+    @property
+    def holds(self) -> bool:
+        """Within its bound."""
+        return abs(self.error_pct) <= self.bound_pct
+
+    def row(self) -> list[object]:
+        """The CSV row, in CHECK_HEADER's order."""
+        return [self.check, self.quantity, self.model, self.reference, self.error_pct, self.bound_pct, self.holds]
+
+
+def _relative(model: float, reference: float, bound: float, check: str, quantity: str) -> PropellerCheck:
+    return PropellerCheck(check, quantity, model, reference, 100.0 * (model / reference - 1.0), bound)
+
+
+def _sets(prop: PropellerParams) -> list[PropellerCheck]:
+    beta = np.linspace(-np.pi, np.pi, 1441)
+    checks = []
+    for data in (B4_70_PD10, B4_70_PD14):
+        model = open_water_curves(beta, data.pitch_ratio, prop)
+        for name, m, ref in zip(("CT*", "CQ*"), model, fourier_open_water(beta, data)):
+            worst = float(np.max(np.abs(m - ref)))
+            checks.append(PropellerCheck(
+                "sets", f"P/D {data.pitch_ratio:g}: largest |model - set| of {name} over the circle, % of its range",
+                worst, float(np.ptp(ref)), 100.0 * worst / float(np.ptp(ref)), 2.0,
+            ))
+    return checks
+
+
+def _leave_one_out() -> list[PropellerCheck]:
+    checks = []
+    for target, source, direction in ((B4_70_PD10, B4_70_PD14, "downward"), (B4_70_PD14, B4_70_PD10, "upward")):
+        theta = np.array([pitch_angle_of(target.pitch_ratio)])
+        ct, cq = SetExtension(source, _BOLLARD, target.pitch_ratio).at(theta)[0, 0]
+        ref_ct, ref_cq = (float(v[0]) for v in fourier_open_water(_BOLLARD, target))
+        label = f"P/D {target.pitch_ratio:g} from the P/D {source.pitch_ratio:g} set ({direction}), bollard"
+        checks.append(_relative(float(ct), ref_ct, 5.0, "leave one out", f"{label} CT*"))
+        checks.append(_relative(float(cq), ref_cq, 5.0, "leave one out", f"{label} CQ*"))
+    return checks
+
+
+def _b_series(prop: PropellerParams, blades: int, area_ratio: float) -> list[PropellerCheck]:
+    checks = []
+    for pitch in _B_SERIES_PITCHES:
+        j = np.linspace(0.0, 0.85 * pitch, 18)
+        model = kt_kq(j, pitch, prop)
+        for name, m, ref in zip(("KT", "KQ"), model, b_series_kt_kq(j, pitch, area_ratio, blades)):
+            k = int(np.argmax(np.abs(m - ref)))
+            checks.append(PropellerCheck(
+                "B-series", f"P/D {pitch:g}: {name} at J {j[k]:.2f}, error % of the polynomial's bollard value",
+                float(m[k]), float(ref[k]), 100.0 * float(m[k] - ref[k]) / float(ref[0]), 10.0,
+            ))
+    return checks
+
+
+def _astern(prop: PropellerParams) -> list[PropellerCheck]:
+    (ct_a, cq_a), (ct_h, cq_h) = (open_water_curves(_BOLLARD, p, prop) for p in (prop.pitch_ratio_min, prop.pitch_ratio_max))
+    astern = float(-ct_a[0] / cq_a[0] ** (2.0 / 3.0))
+    ahead = float(ct_h[0] / cq_h[0] ** (2.0 / 3.0))
+    return [PropellerCheck(
+        "astern", f"bollard thrust at equal power, P/D {prop.pitch_ratio_min:g} over P/D {prop.pitch_ratio_max:g}"
+        " (0: must be below ahead)", astern / ahead, 1.0, max(100.0 * (astern / ahead - 1.0), 0.0), 0.0,
+    )]
+
+
+def propeller_checks(prop: PropellerParams, blades: int, area_ratio: float) -> list[PropellerCheck]:
+    """Every check of the module doc, in order."""
+    return [*_sets(prop), *_leave_one_out(), *_b_series(prop, blades, area_ratio), *_astern(prop)]
+
+
+def leave_one_out_curves(beta: npt.NDArray[np.float64]) -> dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
+    """CT* over beta (rad) of each set and of its prediction from the other set alone, for the figure."""
+    out = {}
+    for target, source in ((B4_70_PD10, B4_70_PD14), (B4_70_PD14, B4_70_PD10)):
+        predicted = SetExtension(source, beta, target.pitch_ratio).at(np.array([pitch_angle_of(target.pitch_ratio)]))[0]
+        out[f"P/D {target.pitch_ratio:g}"] = (fourier_open_water(beta, target)[0], predicted[:, 0])
+    return out
+
+
+def b_series_curves(prop: PropellerParams, blades: int, area_ratio: float) -> dict[float, tuple[npt.NDArray[np.float64], ...]]:
+    """(J, KT model, KT B-series, KQ model, KQ B-series) per checked pitch, for the figure."""
+    out = {}
+    for pitch in _B_SERIES_PITCHES:
+        j = np.linspace(0.0, 0.95 * pitch + 0.1, 40)
+        kt, kq = kt_kq(j, pitch, prop)
+        kt_b, kq_b = b_series_kt_kq(j, pitch, area_ratio, blades)
+        out[pitch] = (j, kt, kt_b, kq, kq_b)
+    return out
