@@ -302,7 +302,10 @@ def _compromise_section(run: StudyRun) -> str:
     if std is not None and spec.kind != SLAM_START:
         lines += ["", (
             "The standard scheme: " + (
-                f"stops in {std['stopping_time_s']:.1f} s over {std['stopping_distance_lengths']:.2f} ship lengths."
+                f"stops in {std['stopping_time_s']:.1f} s over {std['stopping_distance_lengths']:.2f} ship lengths, "
+                f"the shaft at {std['max_shaft_speed_rpm']:.1f} rpm at most, astern thrust "
+                f"{std['peak_thrust_pct']:.1f} % of the thrust-bearing limit."
+                + _standard_against_compromise(run, std)
                 if math.isfinite(std["stopping_time_s"]) else
                 f"not at rest after {std['end_time_s']:.0f} s: the windmilling propeller drives the idling engine to "
                 f"{std['max_shaft_speed_rpm']:.1f} rpm at the shaft, the governor's overspeed cut-off and then its trip act, "
@@ -311,6 +314,21 @@ def _compromise_section(run: StudyRun) -> str:
             )
         )]
     return "\n".join(lines)
+
+
+def _standard_against_compromise(run: StudyRun, std: dict[str, Any]) -> str:
+    """Where the standard crash stop beats the compromise: the paper's case for the logic does not show."""
+    if run.compromise is None:
+        return ""
+    best = run.rows[run.compromise]
+    tripped = any(r.trips for v, r in zip(run.variants, run.results) if v.logic == "standard")
+    if tripped or not std["stopping_distance_m"] < best["stopping_distance_m"]:
+        return ""
+    return (
+        f" That is a shorter stop than the compromise's ({best['stopping_distance_lengths']:.2f} ship lengths) with no "
+        "overspeed trip: the paper's argument for the crash-stop logic, a windmilling propeller that overspeeds the "
+        "idling engine under the standard scheme, does not show on this ship and propeller model."
+    )
 
 
 def _findings_section(run: StudyRun) -> str:

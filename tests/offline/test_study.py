@@ -261,3 +261,22 @@ def test_the_help_text_names_the_studies_defaults_and_the_seed():
     for kind, spec in STUDIES.items():
         assert parse_values(cli_offline._STUDY_VALUES[kind].split(" ")[0], spec) == spec.defaults
     assert cli_offline._DEFAULT_SEED == DEFAULT_SEED
+
+
+def test_report_says_when_the_standard_crash_stop_beats_the_compromise_without_a_trip():
+    from types import SimpleNamespace
+
+    from offline.kpi import EngineTrip
+    from offline.report import _standard_against_compromise
+
+    std = {"stopping_distance_m": 470.0}
+    rows = ({"stopping_distance_m": 470.0}, {"stopping_distance_m": 640.0, "stopping_distance_lengths": 5.0})
+    variants = (SimpleNamespace(logic="standard"), SimpleNamespace(logic="adaptive"))
+    clean = SimpleNamespace(compromise=1, rows=rows, variants=variants, results=(SimpleNamespace(trips=()),) * 2)
+    assert "does not show on this ship" in _standard_against_compromise(clean, std)
+    trip = EngineTrip("port", 18.0, "overspeed", 116.0)
+    tripped = SimpleNamespace(compromise=1, rows=rows, variants=variants,
+                              results=(SimpleNamespace(trips=(trip,)), SimpleNamespace(trips=())))
+    assert _standard_against_compromise(tripped, std) == ""
+    assert _standard_against_compromise(clean, {"stopping_distance_m": 700.0}) == ""
+    assert _standard_against_compromise(SimpleNamespace(compromise=None), std) == ""
