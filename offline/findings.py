@@ -185,6 +185,7 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
     lengths = [float(r["stopping_distance_lengths"]) for r in rows]
     unrest = [_signal_unrest(run.results[i]) for i in idx]
     rising = len(unrest) > 1 and all(a[0] < b[0] for a, b in zip(unrest, unrest[1:]))
+    band = float(run.variants[idx[0]].automation.crash_stop.idle_band_rpm) if idx else 0.0
     return [
         Finding(
             "A larger n_th gives a shorter stopping distance and time.",
@@ -223,10 +224,16 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
             + ", ".join(f"{run.variants[i].param_value:g} rpm: {100 * f[1]:.0f} %" for i, f in zip(idx, freeze, strict=True))
             + ".",
             "At the start the idling shaft runs above n_th and the setpoint holds the design pitch until the shaft has "
-            "run down to the threshold (the higher n_th, the sooner). Near phi_0 the setpoint freezes intermittently, "
-            "whenever the shaft speed cycles above n_th as the engine switches between idle and speed regulation. At "
-            "phi_0 itself the logic hands the pitch to the combinator's astern ramp without a hold, whereas the paper's "
-            "Fig. 20 shows one there from its change of setpoint calculation.",
+            "run down to the threshold (the higher n_th, the sooner). "
+            + "Near phi_0 the setpoint freezes whenever the shaft runs above n_th again, which happens when the "
+            "governor, regulating towards the astern combinator speed above n_th, drives it back over"
+            + (
+                f"; the idle switch's hysteresis (idle_band_rpm = {band:g}) makes that rarer, the more so the closer "
+                "n_th lies below that speed (the frozen shares above). "
+                if band > 0.0 else ". "
+            )
+            + "At phi_0 itself the logic hands the pitch to the combinator's astern ramp without a hold, whereas the "
+            "paper's Fig. 20 shows one there from its change of setpoint calculation.",
         ),
         Finding(
             "A higher threshold makes the engine signal less stable while the engine accelerates (larger swings of S).",
@@ -236,9 +243,15 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
             + "; idle switches per minute: "
             + ", ".join(f"{run.variants[i].param_value:g} rpm: {u[1]:.0f}" for i, u in zip(idx, unrest, strict=True))
             + ".",
-            "The logic idles the engine whenever n > n_th and hands it back to speed regulation below, with no "
-            "hysteresis, so S switches between 0 and the regulated value about once a second for most of the stop; "
-            "a higher threshold gives larger swings but fewer switches.",
+            "S swings between 0 and the regulated value each time the idle switch toggles (the idle switches per "
+            "minute above): the logic idles the engine whenever n > n_th and hands it back to speed regulation, whose "
+            "setpoint (the astern combinator speed) lies above n_th"
+            + (
+                f"; the hysteresis (idle_band_rpm = {band:g}) keeps the engine idling until the shaft "
+                "has fallen below n_th - band, which cuts the toggling the more, the closer n_th lies below that speed."
+                if band > 0.0 else
+                ", with no hysteresis; a higher threshold gives larger swings but fewer switches."
+            ),
         ),
     ]
 

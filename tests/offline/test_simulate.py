@@ -97,6 +97,20 @@ def test_adaptive_crash_stop_keeps_the_windmilling_shaft_below_its_full_ahead_sp
     assert not np.any(r.series.plant.overspeed_cutoff)
 
 
+SHIP_FILES = sorted((Path(__file__).resolve().parents[2] / "ships").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SHIP_FILES, ids=[p.stem for p in SHIP_FILES])
+def test_every_ship_file_completes_both_manoeuvres_with_the_adaptive_logic(path):
+    ship = load_ship(path)
+    ss = steady_states(ship)
+    full_ahead_kn = float(ss.ship_speed_kn[ss.lever_pct == 100.0][0])
+    slam, crash = run_manoeuvres([ship.plant] * 2, [ship.automation] * 2, [slam_start(), crash_stop()])
+    assert slam.ended_by == "steady" and abs(slam.kpis["final_speed_kn"] / full_ahead_kn - 1.0) < 0.05
+    assert crash.ended_by == "at rest" and crash.kpis["stopping_distance_lengths"] < 15.0
+    assert not crash.trips and not slam.trips
+
+
 def test_manoeuvres_start_from_the_steady_state_of_their_starting_lever(runs, ship, model_report_full_ahead_kn):
     table = ship.automation.combinator.cruising
     slam, crash = runs["slam-adaptive"].series, runs["crash-adaptive"].series
