@@ -186,6 +186,15 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
     unrest = [_signal_unrest(run.results[i]) for i in idx]
     rising = len(unrest) > 1 and all(a[0] < b[0] for a, b in zip(unrest, unrest[1:]))
     band = float(run.variants[idx[0]].automation.crash_stop.idle_band_rpm) if idx else 0.0
+    rising_at_rest = (  # the explanation where the peaks come as the ship comes to rest
+        "in the last second, as the ship comes to rest, where the crash stop and its KPIs end: the pitch has "
+        "passed phi_0, the combinator drives it astern and the engine is still accelerating to the combinator's "
+        "astern speed (the loads go on rising after the stop, as the ship gathers sternway). They measure how far "
+        f"that acceleration has got, which depends on the ship speed when the pitch passes phi_0 ({at_phi0}) and "
+        f"the time from then to rest ({to_rest}), neither of which is monotonic in n_th. A threshold well above the "
+        "windmilling speed of the design-pitch propeller at full speed cuts the pitch at once and sends it astern on "
+        "a ship still running fast, and the astern thrust rises steeply."
+    )
     return [
         Finding(
             "A larger n_th gives a shorter stopping distance and time.",
@@ -200,15 +209,14 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
             spread_t <= 10.0 and spread_q <= 10.0,
             f"peak astern thrust {_series_of(run, 'peak_thrust_pct')} % (spread {spread_t:.1f} points); peak engine "
             f"torque {_series_of(run, 'peak_engine_torque_pct')} % (spread {spread_q:.1f} points).",
-            f"For {sum(_peaks_at_rest(run.results[i]) for i in idx)} of {len(idx)} thresholds both peaks are reached "
-            "in the last second, as the ship comes to rest, where the crash stop and its KPIs end: the pitch has "
-            "passed phi_0, the combinator drives it astern and the engine is still "
-            "accelerating to the combinator's astern speed (the loads go on rising after the stop, as the ship "
-            "gathers sternway). They measure how far that acceleration has got, which depends on the ship speed "
-            f"when the pitch passes phi_0 ({at_phi0}) and the time from then to rest ({to_rest}), neither of which "
-            "is monotonic in n_th. A threshold well above the windmilling speed of the design-pitch propeller at "
-            "full speed (about 123 rpm on the reference ship) cuts the pitch at once and sends it astern on a ship "
-            "still running fast, and the astern thrust rises steeply (try --values 125,127,130,140).",
+            (
+                f"For {at_rest} of {len(idx)} thresholds both peaks are reached "
+                + rising_at_rest
+                if (at_rest := sum(_peaks_at_rest(run.results[i]) for i in idx)) else
+                "For every threshold both peaks come before the ship is at rest, inside the KPIs' window (from the "
+                "lever order to rest, `load_window_s` in `simulate crash-stop`'s kpi.json): the astern thrust and the "
+                "engine torque peak while the ship still runs ahead and fall in the sternway that follows."
+            ),
         ),
         Finding(
             "Every threshold stops the ship within the requirement (IMO MSC.137(76): head reach at most 15 ship lengths).",

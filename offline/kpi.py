@@ -34,6 +34,7 @@ __all__ = [
     "SLAM_START_KPIS",
     "Limits",
     "crash_stop_kpis",
+    "crash_stop_load_window",
     "engine_limit_time",
     "slam_start_kpis",
 ]
@@ -214,3 +215,22 @@ def crash_stop_kpis(
         "peak_engine_torque_pct": float(100.0 * np.max(torque) / limits.engine_torque),
         "max_shaft_speed_rpm": float(60.0 * np.max(speed)),
     }
+
+
+def crash_stop_load_window(
+    t: np.ndarray, u: np.ndarray, engine_torque: np.ndarray, thrust: np.ndarray, propeller_torque: np.ndarray | None = None
+) -> dict[str, float]:
+    """Where a crash stop's load KPIs are taken and where their peaks lie (s from the record's start).
+
+    ``load_window_s``: the KPIs' window, from the lever order to rest (or the record's end);
+    ``peak_thrust_at_s``, ``peak_engine_torque_at_s``: when ``crash_stop_kpis``' peaks occur in it.
+    A peak at the window's end would say that the loads were still rising at rest.
+    """
+    stop_idx = np.flatnonzero(u <= 0.0)
+    end = int(stop_idx[0]) if stop_idx.size else len(t) - 1
+    upto = slice(0, end + 1)
+    q = np.ones_like(engine_torque) if propeller_torque is None else np.asarray(propeller_torque)
+    torque = _after_windmilling(np.asarray(engine_torque)[upto], q[upto])
+    astern = np.maximum(-np.asarray(thrust)[upto], 0.0)
+    at = lambda a: float(t[int(np.argmax(np.max(a.reshape(len(a), -1), axis=1)))] - t[0])  # noqa: E731
+    return {"load_window_s": float(t[end] - t[0]), "peak_thrust_at_s": at(astern), "peak_engine_torque_at_s": at(torque)}

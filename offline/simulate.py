@@ -14,7 +14,9 @@ runs ``offline.manoeuvres`` (pure) with a progress bar, and writes:
                     or smoke limiter clips the fuel), selected_pid (1 S1 speed, 2 S2 engine
                     torque, 3 S3 shaft torque), idle_forced_flag (crash stop, n > n_th),
                     overspeed_cutoff_flag, tripped_flag; then sway_speed_m_s, heading_deg.
-    kpi.json        the KPIs of DESIGN.md, the run's context, ``engine_trips`` (each engine that
+    kpi.json        the KPIs of DESIGN.md, the run's context, for a crash stop the loads' window
+                    (``load_window_s``, from the lever order to rest) and when their peaks
+                    occur in it (``peak_thrust_at_s``, ``peak_engine_torque_at_s``), ``engine_trips`` (each engine that
                     tripped: side, time_s, cause, engine_speed_pct of rated; empty when none),
                     ``params`` (every automation tuning parameter in force, by dotted name) and
                     ``wall_time_s``. The summary on the terminal names the trips too.
@@ -39,7 +41,8 @@ import numpy as np
 from client_plant.plant import plant_params
 from runtime.errors import UserError
 from offline.coupling import CouplingError, steps_per_interval
-from offline.manoeuvres import Manoeuvre, ManoeuvreResult, manoeuvre, run_manoeuvres
+from offline.kpi import crash_stop_load_window
+from offline.manoeuvres import CRASH_STOP, Manoeuvre, ManoeuvreResult, manoeuvre, run_manoeuvres
 from offline.shipfile import ShipFile, load_ship
 from server_controller.adaptive import logic_names
 from server_controller.config import (
@@ -236,6 +239,9 @@ def kpi_record(
         "initial_speed_kn": float(s.plant.nu[0, 0, 0] / _KN),
     }
     record |= {k: _json_number(v) for k, v in result.kpis.items()}
+    if m.kind == CRASH_STOP:
+        p = s.plant
+        record |= crash_stop_load_window(s.time_s, p.nu[:, 0, 0], p.engine_torque[:, 0], p.thrust[:, 0], p.propeller_torque[:, 0])
     record["engine_trips"] = [dataclasses.asdict(trip) for trip in result.trips]
     record["params"] = tuning_parameters(automation)
     record["wall_time_s"] = wall_time_s

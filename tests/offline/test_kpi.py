@@ -40,3 +40,18 @@ def test_engine_trip_text_says_side_time_cause_and_speed():
     assert EngineTrip("port", 18.3, "overspeed", 115.04).text() == (
         "port engine tripped at 18.3 s: overspeed, 115 % of rated speed"
     )
+
+
+def test_crash_stop_load_window_ends_at_rest_and_says_when_the_peaks_occur():
+    from offline.kpi import crash_stop_load_window
+
+    t = np.arange(0.0, 10.0, 1.0) + 5.0
+    u = np.array([5.0, 4.0, 3.0, 2.0, 1.0, 0.5, -0.1, -0.5, -1.0, -1.5])  # at rest in sample 6
+    thrust = np.zeros((10, 2))
+    thrust[3] = [-4e5, -3e5]  # the astern peak inside the window
+    thrust[8] = [-9e5, -9e5]  # larger, but after rest: not a load of the stop
+    torque = np.zeros((10, 2))
+    torque[5, 1] = 5e4
+    assert crash_stop_load_window(t, u, torque, thrust) == {
+        "load_window_s": 6.0, "peak_thrust_at_s": 3.0, "peak_engine_torque_at_s": 5.0,
+    }

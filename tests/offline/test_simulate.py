@@ -91,6 +91,23 @@ def test_crash_stop_brings_the_ship_to_rest_within_15_ship_lengths(runs, ship):
     assert_allclose(r.kpis["stopping_time_s"], r.series.time_s[-1])
 
 
+def test_crash_stop_loads_peak_before_rest_and_fall_in_the_sternway_after_it(ship):
+    # The KPIs' window ends at rest: it must hold the peaks, not cut loads still rising there.
+    from offline.compiled import run_compiled
+    from offline.kpi import crash_stop_load_window
+    from offline.manoeuvres import prepare
+
+    system, program, _, refs = prepare([ship.plant], [ship.automation], [crash_stop(max_duration_s=150.0)])
+    s = run_compiled(system, program, 150.0, None, None, None, 1.0, end=None)  # on past rest
+    t, u, thrust = s.time_s, s.plant.nu[:, 0, 0], s.plant.thrust[:, 0]
+    window = crash_stop_load_window(t, u, s.plant.engine_torque[:, 0], thrust, s.plant.propeller_torque[:, 0])
+    assert window["peak_thrust_at_s"] < window["load_window_s"] - 1.0
+    assert window["peak_engine_torque_at_s"] < window["load_window_s"] - 1.0
+    rest = int(np.argmax(u <= 0.0))
+    after = (t > t[rest]) & (t <= t[rest] + 30.0)
+    assert np.max(-thrust[after]) < np.max(-thrust[: rest + 1])  # 30 s of sternway add no larger astern thrust
+
+
 def test_adaptive_crash_stop_keeps_the_windmilling_shaft_below_its_full_ahead_speed(runs):
     r = runs["crash-adaptive"]
     assert r.kpis["max_shaft_speed_rpm"] <= 60.0 * r.references.full_ahead_shaft_speed[0] + 1e-6
