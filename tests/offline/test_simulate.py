@@ -108,6 +108,23 @@ def test_crash_stop_loads_peak_before_rest_and_fall_in_the_sternway_after_it(shi
     assert np.max(-thrust[after]) < np.max(-thrust[: rest + 1])  # 30 s of sternway add no larger astern thrust
 
 
+def test_pitch_reduction_acts_where_the_shaft_limit_lies_within_the_engines_reach(ship, runs):
+    # The reference shafting's QS_lim (110 % of the full-power torque) lies above what the
+    # engine can deliver: the reduction never acts. A lighter shafting (QS_lim 90 % of it) calls
+    # for it, and the reduction then holds the shaft torque at its limit.
+    for name in ("slam-standard", "slam-adaptive"):
+        assert np.all(runs[name].series.controller.pitch_reduction == 0.0)
+        assert np.max(runs[name].series.plant.shaft_torque) < ship.automation.limits.shaft_torque_limit_nm
+    from server_controller.config import set_by_dotted_name
+
+    limit = 0.9 * 539800.0
+    light = set_by_dotted_name(ship.automation, "limits.shaft_torque_limit_nm", limit)
+    r = run_manoeuvres([ship.plant], [light], [slam_start(max_duration_s=200.0)])[0]
+    reduction, torque = r.series.controller.pitch_reduction[:, 0], r.series.plant.shaft_torque[:, 0]
+    assert np.max(reduction) > 0.0 and np.all(reduction <= light.pitch_reduction.delta_phi + 1e-12)
+    assert np.max(torque) < 1.03 * limit  # held within 3 % of the limit, where the engine would give 109 %
+
+
 def test_adaptive_crash_stop_keeps_the_windmilling_shaft_below_its_full_ahead_speed(runs):
     r = runs["crash-adaptive"]
     assert r.kpis["max_shaft_speed_rpm"] <= 60.0 * r.references.full_ahead_shaft_speed[0] + 1e-6
