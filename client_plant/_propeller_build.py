@@ -3,7 +3,7 @@
 ``client_plant.propeller`` looks the coefficients up at run time; this module makes the table
 from the two measured four-quadrant sets of the B4-70 blade (``client_plant._propeller_data``)
 and a blade-element model that carries them to the pitches they do not cover. Ordinary numpy,
-evaluated once per distinct blade (about a second); nothing here runs in a step.
+evaluated once per distinct blade (about 2.5 s); nothing here runs in a step.
 
 The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0.7 pi))``):
 
@@ -30,8 +30,9 @@ The blade-element model (ours, a textbook blade-element momentum model):
   ``dT = 4 pi r rho u |Va + u| dr`` with Prandtl's tip loss, its windmill-brake branch for a
   thrust against a fast flow, and a bridge through the vortex-ring state between them
   (``induced_velocity``).
-  The correction fades out over |beta| 70-90 deg (shaft near stop) and is not applied with the
-  shaft turning astern (there the strips see the undisturbed flow);
+  The correction fades out over |beta| 70-90 deg (shaft near stop), where the coefficients pass
+  to the set's blade as a single turned section for a stopped or reversed shaft
+  (``SetExtension``);
 - one section characteristic for every strip: the equivalent 0.7R section of the measured set,
   ``CL + i CD = (CT* + i CQ*/0.35) exp(-i beta_e) (Vr / Ve)^2`` at ``alpha_e = theta - beta_e``,
   beta_e the inflow angle with the induced velocity, from the set's states with the shaft
