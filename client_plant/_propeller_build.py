@@ -97,6 +97,7 @@ _DX = 0.8 / _STRIPS
 _FADE = (math.radians(70.0), math.radians(90.0))  # |beta| over which the induced velocity fades out
 _BISECTION_STEPS = 24  # of the strips' inflow angles: 90 deg / 2**24 (5e-6 rad), far below the table's steps
 _PHI_LIMIT = math.pi / 2 - 1e-3  # the bracket of a strip's inflow angle (rad)
+_CALIBRATION_STEPS = 12  # Newton steps on the section's two scales: 4-5 reach 1e-10
 
 
 def pitch_angle_of(pitch_ratio: float) -> float:
@@ -252,15 +253,27 @@ def blade_element_coefficients(
 
 
 def _scaled_section(data: FourQuadrantSet, design_pitch_ratio: float) -> _Section:
-    """The set's section, scaled so that the strips give the set's own bollard CT* and CQ* at its pitch."""
+    """The set's section, scaled so that the strips give the set's own bollard CT* and CQ* at its pitch.
+
+    Newton's method on the two scales, its Jacobian by differences: both coefficients depend on
+    both scales (the lift carries torque too) and, through the induced velocity, not linearly.
+    """
     section = _Section(data, data.pitch_ratio)
     theta = pitch_angle_of(data.pitch_ratio)
-    ct0, cq0 = (float(v[0]) for v in fourier_open_water(np.zeros(1), data))
-    for _ in range(40):  # a fixed point: each scale moves its coefficient nearly alone
-        ct, cq = blade_element_coefficients(np.zeros(1), theta, design_pitch_ratio, section)
-        section.lift_scale *= (ct0 / float(ct[0])) ** 0.8
-        ct, cq = blade_element_coefficients(np.zeros(1), theta, design_pitch_ratio, section)
-        section.drag_scale *= (cq0 / float(cq[0])) ** 0.8
+    target = np.array([float(v[0]) for v in fourier_open_water(np.zeros(1), data)])
+
+    def error(scales: FloatArray) -> FloatArray:
+        section.lift_scale, section.drag_scale = float(scales[0]), float(scales[1])
+        return np.array([float(v[0]) for v in blade_element_coefficients(np.zeros(1), theta, design_pitch_ratio, section)]) / target - 1.0
+
+    scales = np.ones(2)
+    for _ in range(_CALIBRATION_STEPS):
+        e = error(scales)
+        if np.max(np.abs(e)) < 1e-10:
+            break
+        jacobian = np.column_stack([(error(scales * (1.0 + 1e-4 * np.eye(2)[k])) - e) / (1e-4 * scales[k]) for k in range(2)])
+        scales = scales - np.linalg.solve(jacobian, e)
+    error(scales)  # leaves the section at the scales found
     return section
 
 
