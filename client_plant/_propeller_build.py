@@ -3,7 +3,7 @@
 ``client_plant.propeller`` looks the coefficients up at run time; this module makes the table
 from the two measured four-quadrant sets of the B4-70 blade (``client_plant._propeller_data``)
 and a blade-element model that carries them to the pitches they do not cover. Ordinary numpy,
-evaluated once per distinct blade (about 2.5 s); nothing here runs in a step.
+evaluated once per distinct blade (about 1.3 s); nothing here runs in a step.
 
 The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0.7 pi))``):
 
@@ -95,7 +95,7 @@ _STRIPS = 16
 _X = 0.2 + (np.arange(_STRIPS) + 0.5) * (0.8 / _STRIPS)  # strip centres r/R
 _DX = 0.8 / _STRIPS
 _FADE = (math.radians(70.0), math.radians(90.0))  # |beta| over which the induced velocity fades out
-_BISECTION_STEPS = 24  # of the strips' inflow angles: 90 deg / 2**24 (5e-6 rad), far below the table's steps
+_BISECTION_STEPS = 20  # of the strips' inflow angles: 90 deg / 2**20 (1.5e-6 rad), far below the table's steps
 _PHI_LIMIT = math.pi / 2 - 1e-3  # the bracket of a strip's inflow angle (rad)
 _CALIBRATION_STEPS = 12  # Newton steps on the section's two scales: 4-5 reach 1e-10
 
@@ -326,9 +326,13 @@ class SetExtension:
         self.data, self.beta, self.design = data, beta, design_pitch_ratio
         self.section = _scaled_section(data, design_pitch_ratio)
         self.theta_set = pitch_angle_of(data.pitch_ratio)
-        strips_here = np.stack(blade_element_coefficients(beta, self.theta_set, design_pitch_ratio, self.section), axis=-1)
-        self.departure = np.stack(fourier_open_water(beta, data), axis=-1) - strips_here
         self.share = _astern_share(beta)[:, None]
+        self.ahead = self.share[:, 0] < 1.0  # where the strips count at all (the strips are the cost)
+        strips_here = np.zeros((len(beta), 2))
+        strips_here[self.ahead] = np.stack(
+            blade_element_coefficients(beta[self.ahead], self.theta_set, design_pitch_ratio, self.section), axis=-1
+        )
+        self.departure = np.stack(fourier_open_water(beta, data), axis=-1) - strips_here
 
     def _kept(self, theta: FloatArray) -> FloatArray:
         """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1)."""
@@ -338,7 +342,10 @@ class SetExtension:
 
     def at(self, theta: FloatArray) -> FloatArray:
         """(CT*, CQ*) at every beta at each pitch angle of theta (rad, (n,)), shape (n, len(beta), 2)."""
-        strips = np.stack(blade_element_coefficients(self.beta[None, :], theta[:, None], self.design, self.section), axis=-1)
+        strips = np.zeros((len(theta), len(self.beta), 2))
+        strips[:, self.ahead] = np.stack(
+            blade_element_coefficients(self.beta[None, self.ahead], theta[:, None], self.design, self.section), axis=-1
+        )
         by_strips = strips + self.departure * self._kept(theta)
         by_section = _rotated_set(self.data, self.beta[None, :], theta[:, None])
         return (1.0 - self.share) * by_strips + self.share * by_section
