@@ -97,6 +97,7 @@ _DX = 0.8 / _STRIPS
 _FADE = (math.radians(70.0), math.radians(90.0))  # |beta| over which the induced velocity fades out
 _BISECTION_STEPS = 20  # of the strips' inflow angles: 90 deg / 2**20 (1.5e-6 rad), far below the table's steps
 _PHI_LIMIT = math.pi / 2 - 1e-3  # the bracket of a strip's inflow angle (rad)
+_LOWER_SET = B4_70_PD10  # the set the table carries down to astern pitch (``SetExtension``)
 _CALIBRATION_STEPS = 12  # Newton steps on the section's two scales: 4-5 reach 1e-10
 
 
@@ -151,6 +152,15 @@ def _fade(beta: FloatArray) -> FloatArray:
     return 0.5 * (1.0 + np.cos(np.pi * x))
 
 
+def _section_of(ct: FloatArray, cq: FloatArray, beta_e: FloatArray, speed2: FloatArray | float = 1.0) -> npt.NDArray[np.complex128]:
+    """``CL + i CD = (CT* + i CQ*/0.35) exp(-i beta_e) / (Ve/Vr)^2``: the 0.7R section's force coefficients in its own flow.
+
+    The blade force at 0.7R resolved normal to (lift) and along (drag) the flow it meets, at the
+    inflow angle beta_e and speed Ve; ``speed2 = (Ve/Vr)^2`` (1: the undisturbed flow).
+    """
+    return (ct + 1j * cq / _LEVER) * np.exp(-1j * beta_e) / speed2
+
+
 class _Section:
     """The equivalent section of a measured set over the whole circle of attack angles, and the strips' two scales.
 
@@ -177,10 +187,10 @@ class _Section:
         # (Ve/Vr)^2 that leaves would inflate the section there.
         u = np.where(ct * va >= 0.0, _fade(ahead) * induced_velocity(ct, va), 0.0)
         beta_e = np.arctan2(va + u, vt)
-        coef_ahead = (ct + 1j * cq / _LEVER) * np.exp(-1j * beta_e) / ((va + u) ** 2 + vt**2)
+        coef_ahead = _section_of(ct, cq, beta_e, (va + u) ** 2 + vt**2)
         astern = np.linspace(_FADE[1], 1.5 * math.pi, 1801)
         ct, cq = fourier_open_water(astern, data)
-        coef_astern = (ct + 1j * cq / _LEVER) * np.exp(-1j * astern)
+        coef_astern = _section_of(ct, cq, astern)
         # alpha rising: the astern states (theta - 270 ... theta - 90 deg), the ahead states
         # (theta - 90 deg ... the bollard alpha_e), then the straight line to theta + 90 deg,
         # which is theta - 270 deg a period on.
@@ -292,8 +302,7 @@ def _rotated_set(data: FourQuadrantSet, beta: FloatArray, theta: FloatArray) -> 
     """
     th_set = pitch_angle_of(data.pitch_ratio)
     beta_s = th_set - (theta - beta)
-    ct, cq = fourier_open_water(beta_s, data)
-    coef = (ct + 1j * cq / _LEVER) * np.exp(1j * (beta - beta_s))
+    coef = _section_of(*fourier_open_water(beta_s, data), beta_s) * np.exp(1j * beta)  # rotated to the actual flow
     return np.stack([coef.real, _LEVER * coef.imag], axis=-1)
 
 
@@ -336,7 +345,7 @@ class SetExtension:
 
     def _kept(self, theta: FloatArray) -> FloatArray:
         """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1)."""
-        if self.theta_set > pitch_angle_of(1.2):  # the upper set: kept whole
+        if self.data is not _LOWER_SET:  # the set the table carries up: kept whole
             return np.ones((len(theta), 1, 1))
         return np.clip(theta / self.theta_set, 0.0, 1.0)[:, None, None]
 
@@ -353,7 +362,7 @@ class SetExtension:
 
 def _rows(beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float) -> FloatArray:
     """(CT*, CQ*) at every beta and pitch angle, shape (len(thetas), len(beta), 2)."""
-    low, high = B4_70_PD10, B4_70_PD14
+    low, high = _LOWER_SET, B4_70_PD14
     th_low, th_high = pitch_angle_of(low.pitch_ratio), pitch_angle_of(high.pitch_ratio)
     a, b = np.stack(fourier_open_water(beta, low), axis=-1), np.stack(fourier_open_water(beta, high), axis=-1)
     w = np.clip((thetas - th_low) / (th_high - th_low), 0.0, 1.0)[:, None, None]

@@ -150,7 +150,7 @@ class PropellerParams(NamedTuple):
     beta_step: float  # between its columns (rad)
 
 
-# Tables already built, by blade and hub (_blade_key): building one takes a few seconds, so
+# Tables already built, by blade and hub (_blade_key): building one takes about a second, so
 # ships alike share one read-only array.
 _TABLES: dict[tuple[float, float, float], FloatArray] = {}
 

@@ -186,7 +186,9 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
     unrest = [_signal_unrest(run.results[i]) for i in idx]
     rising = len(unrest) > 1 and all(a[0] < b[0] for a, b in zip(unrest, unrest[1:]))
     band = float(run.variants[idx[0]].automation.crash_stop.idle_band_rpm) if idx else 0.0
-    rising_at_rest = (  # the explanation where the peaks come as the ship comes to rest
+    at_rest = sum(_peaks_at_rest(run.results[i]) for i in idx)
+    peaks_where = (
+        f"For {at_rest} of {len(idx)} thresholds both peaks are reached "
         "in the last second, as the ship comes to rest, where the crash stop and its KPIs end: the pitch has "
         "passed phi_0, the combinator drives it astern and the engine is still accelerating to the combinator's "
         "astern speed (the loads go on rising after the stop, as the ship gathers sternway). They measure how far "
@@ -194,6 +196,10 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
         f"the time from then to rest ({to_rest}), neither of which is monotonic in n_th. A threshold well above the "
         "windmilling speed of the design-pitch propeller at full speed cuts the pitch at once and sends it astern on "
         "a ship still running fast, and the astern thrust rises steeply."
+        if at_rest else
+        "For every threshold both peaks come before the ship is at rest, inside the KPIs' window (from the "
+        "lever order to rest, `load_window_s` in `simulate crash-stop`'s kpi.json): the astern thrust and the "
+        "engine torque peak while the ship still runs ahead and fall in the sternway that follows."
     )
     return [
         Finding(
@@ -209,14 +215,7 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
             spread_t <= 10.0 and spread_q <= 10.0,
             f"peak astern thrust {_series_of(run, 'peak_thrust_pct')} % (spread {spread_t:.1f} points); peak engine "
             f"torque {_series_of(run, 'peak_engine_torque_pct')} % (spread {spread_q:.1f} points).",
-            (
-                f"For {at_rest} of {len(idx)} thresholds both peaks are reached "
-                + rising_at_rest
-                if (at_rest := sum(_peaks_at_rest(run.results[i]) for i in idx)) else
-                "For every threshold both peaks come before the ship is at rest, inside the KPIs' window (from the "
-                "lever order to rest, `load_window_s` in `simulate crash-stop`'s kpi.json): the astern thrust and the "
-                "engine torque peak while the ship still runs ahead and fall in the sternway that follows."
-            ),
+            peaks_where,
         ),
         Finding(
             "Every threshold stops the ship within the requirement (IMO MSC.137(76): head reach at most 15 ship lengths).",

@@ -172,6 +172,29 @@ def _after_windmilling(values: np.ndarray, propeller_torque: np.ndarray) -> np.n
     return np.where(started | never, values, -np.inf)
 
 
+@dataclass(frozen=True)
+class _CrashStopWindow:
+    """A crash stop's load window (samples 0 ... end, to rest or the record's end) and its loads."""
+
+    end: int
+    stopped: bool
+    propeller_torque: np.ndarray  # Q over the window, the windmilling test's input
+    torque: np.ndarray  # QE from the first windmilling sample on, -inf before (N, sides)
+    astern: np.ndarray  # max(-T, 0) (N, sides)
+
+
+def _crash_stop_window(
+    u: np.ndarray, engine_torque: np.ndarray, thrust: np.ndarray, propeller_torque: np.ndarray | None
+) -> _CrashStopWindow:
+    """Where a crash stop's load KPIs are taken, and the loads they are taken over."""
+    stop_idx = np.flatnonzero(u <= 0.0)
+    end = int(stop_idx[0]) if stop_idx.size else len(u) - 1
+    upto = slice(0, end + 1)
+    q = (np.ones_like(engine_torque) if propeller_torque is None else np.asarray(propeller_torque))[upto]
+    torque = _after_windmilling(np.asarray(engine_torque)[upto], q)
+    return _CrashStopWindow(end, bool(stop_idx.size), q, torque, np.maximum(-np.asarray(thrust)[upto], 0.0))
+
+
 def crash_stop_kpis(
     t: np.ndarray,
     u: np.ndarray,
@@ -198,21 +221,15 @@ def crash_stop_kpis(
         propeller_torque: absorbed torque Q (N m), shape (N, sides), positive in ahead running;
             None counts the engine torque and shaft speed over the whole record.
     """
-    stop_idx = np.flatnonzero(u <= 0.0)
-    end = int(stop_idx[0]) if stop_idx.size else len(t) - 1
-    stopped = bool(stop_idx.size)
-    upto = slice(0, end + 1)
-    distance = float(x[end] - x[0]) if stopped else float("nan")
-    q = np.ones_like(engine_torque) if propeller_torque is None else np.asarray(propeller_torque)
-    torque = _after_windmilling(np.asarray(engine_torque)[upto], q[upto])
-    speed = _after_windmilling(np.asarray(shaft_speed)[upto], q[upto])
-    astern = np.maximum(-np.asarray(thrust)[upto], 0.0)
+    w = _crash_stop_window(u, engine_torque, thrust, propeller_torque)
+    distance = float(x[w.end] - x[0]) if w.stopped else float("nan")
+    speed = _after_windmilling(np.asarray(shaft_speed)[: w.end + 1], w.propeller_torque)
     return {
-        "stopping_time_s": float(t[end] - t[0]) if stopped else float("nan"),
+        "stopping_time_s": float(t[w.end] - t[0]) if w.stopped else float("nan"),
         "stopping_distance_m": distance,
         "stopping_distance_lengths": distance / limits.length,
-        "peak_thrust_pct": float(100.0 * np.max(astern) / limits.thrust_bearing),
-        "peak_engine_torque_pct": float(100.0 * np.max(torque) / limits.engine_torque),
+        "peak_thrust_pct": float(100.0 * np.max(w.astern) / limits.thrust_bearing),
+        "peak_engine_torque_pct": float(100.0 * np.max(w.torque) / limits.engine_torque),
         "max_shaft_speed_rpm": float(60.0 * np.max(speed)),
     }
 
@@ -226,11 +243,6 @@ def crash_stop_load_window(
     ``peak_thrust_at_s``, ``peak_engine_torque_at_s``: when ``crash_stop_kpis``' peaks occur in it.
     A peak at the window's end would say that the loads were still rising at rest.
     """
-    stop_idx = np.flatnonzero(u <= 0.0)
-    end = int(stop_idx[0]) if stop_idx.size else len(t) - 1
-    upto = slice(0, end + 1)
-    q = np.ones_like(engine_torque) if propeller_torque is None else np.asarray(propeller_torque)
-    torque = _after_windmilling(np.asarray(engine_torque)[upto], q[upto])
-    astern = np.maximum(-np.asarray(thrust)[upto], 0.0)
+    w = _crash_stop_window(u, engine_torque, thrust, propeller_torque)
     at = lambda a: float(t[int(np.argmax(np.max(a.reshape(len(a), -1), axis=1)))] - t[0])  # noqa: E731
-    return {"load_window_s": float(t[end] - t[0]), "peak_thrust_at_s": at(astern), "peak_engine_torque_at_s": at(torque)}
+    return {"load_window_s": float(t[w.end] - t[0]), "peak_thrust_at_s": at(w.astern), "peak_engine_torque_at_s": at(w.torque)}

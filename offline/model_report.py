@@ -15,28 +15,35 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from client_plant import plant as P
 from client_plant.hull import resistance
-from client_plant._propeller_data import B4_70_PD10, B4_70_PD14
-from client_plant.propeller import b_series_kt_kq, fourier_open_water, kt_kq, open_water_curves
+from client_plant.propeller import b_series_kt_kq, kt_kq, open_water_curves
 from runtime.errors import UserError
 from offline import model_report_plots as plots
-from offline.propeller_checks import CHECK_HEADER, b_series_curves, leave_one_out_curves, propeller_checks
+from offline.propeller_checks import CHECK_HEADER, b_series_curves, leave_one_out_curves, propeller_checks, set_curves
 from offline.shipfile import ShipFile, load_ship
 from offline.steady_state import KN, SteadyState, steady_states
 
 __all__ = ["main"]
 
-def _write_csv(path: Path, header: list[str], rows: list[list[float]] | np.ndarray) -> None:
+def _cell(x: object) -> str:
+    """A CSV cell: numbers to 6 digits, flags as true/false, text as it is."""
+    if isinstance(x, (bool, np.bool_)):
+        return "true" if x else "false"
+    return x if isinstance(x, str) else f"{x:.6g}"
+
+
+def _write_csv(path: Path, header: list[str], rows: Sequence[Sequence[object]] | np.ndarray) -> None:
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(header)
         for row in rows:
-            w.writerow([f"{x:.6g}" for x in row])
+            w.writerow([_cell(x) for x in row])
 
 
 def _open_water(ship: ShipFile, params: P.PlantParams, out: Path) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -68,17 +75,11 @@ def _propeller_checks(ship: ShipFile, params: P.PlantParams, out: Path) -> int:
     """propeller_checks.csv and .png; the number of checks that do not hold."""
     prop, cfg = params.propeller, ship.plant.propeller
     checks = propeller_checks(prop, cfg.blades, cfg.area_ratio)
-    with (out / "propeller_checks.csv").open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(CHECK_HEADER)
-        for c in checks:
-            w.writerow([f"{x:.6g}" if isinstance(x, float) else str(x).lower() if isinstance(x, bool) else x for x in c.row()])
+    _write_csv(out / "propeller_checks.csv", CHECK_HEADER, [c.row() for c in checks])
     beta = np.radians(np.arange(-180.0, 180.01, 1.0))
-    sets = {f"P/D {d.pitch_ratio:g}": (fourier_open_water(beta, d)[0], open_water_curves(beta, d.pitch_ratio, prop)[0])
-            for d in (B4_70_PD10, B4_70_PD14)}
     pitch = np.linspace(cfg.pitch_ratio_min, cfg.pitch_ratio_max, 97)
     bollard = np.column_stack(open_water_curves(np.zeros_like(pitch), pitch, prop))
-    plots.propeller_checks_figure(beta, sets, leave_one_out_curves(beta), b_series_curves(prop, cfg.blades, cfg.area_ratio),
+    plots.propeller_checks_figure(beta, set_curves(beta, prop), leave_one_out_curves(beta), b_series_curves(prop, cfg.blades, cfg.area_ratio),
                                   pitch, bollard, out / "propeller_checks.png")
     return sum(not c.holds for c in checks)
 

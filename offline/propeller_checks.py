@@ -26,7 +26,7 @@ from client_plant._propeller_build import SetExtension, fourier_open_water, pitc
 from client_plant._propeller_data import B4_70_PD10, B4_70_PD14
 from client_plant.propeller import PropellerParams, b_series_kt_kq, kt_kq, open_water_curves
 
-__all__ = ["CHECK_HEADER", "PropellerCheck", "b_series_curves", "leave_one_out_curves", "propeller_checks"]
+__all__ = ["CHECK_HEADER", "PropellerCheck", "b_series_curves", "leave_one_out_curves", "propeller_checks", "set_curves"]
 
 CHECK_HEADER = ["check", "quantity", "model", "reference", "error_pct", "bound_pct", "holds"]
 
@@ -112,6 +112,14 @@ def _astern(prop: PropellerParams) -> list[PropellerCheck]:
 def propeller_checks(prop: PropellerParams, blades: int, area_ratio: float) -> list[PropellerCheck]:
     """Every check of the module doc, in order."""
     return [*_sets(prop), *_leave_one_out(), *_b_series(prop, blades, area_ratio), *_astern(prop)]
+
+
+def set_curves(beta: npt.NDArray[np.float64], prop: PropellerParams) -> dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
+    """CT* over beta (rad) of each measured set and of the model at its pitch, for the figure."""
+    return {
+        f"P/D {d.pitch_ratio:g}": (fourier_open_water(beta, d)[0], open_water_curves(beta, d.pitch_ratio, prop)[0])
+        for d in (B4_70_PD10, B4_70_PD14)
+    }
 
 
 def leave_one_out_curves(beta: npt.NDArray[np.float64]) -> dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:

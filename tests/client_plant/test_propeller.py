@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
-from client_plant._propeller_build import coefficient_table, theta_nodes
+from client_plant._propeller_build import theta_nodes
 from client_plant._propeller_data import B4_70_PD10, B4_70_PD14, FOUR_QUADRANT_SETS
 from client_plant.propeller import (
     PropellerConfig,
@@ -317,18 +317,18 @@ def test_alike_blades_share_one_read_only_table() -> None:
         a.coefficients[0, 0, 0] = 0.0
 
 
-def test_table_between_nodes_is_within_rounding_of_the_model_it_samples() -> None:
-    # Half a node in beta and pitch: the bilinear lookup against the model on a grid twice as fine.
-    fine = coefficient_table(1.4, -1.0, 1.4)  # the same nodes
+def test_lookup_is_bilinear_within_each_cell_and_no_cell_jumps() -> None:
+    # At a cell's centre, half a node in beta and in pitch, the lookup is the mean of the cell's corners.
     p = params()
+    table = p.coefficients
     beta = -np.pi + (np.arange(360) + 0.5) * (2.0 * np.pi / 360)
     i = 20
     theta = p.theta_min + (i + 0.5) * p.theta_step
     mid = np.array([open_water(b, pitch_ratio_from_angle(theta), p) for b in beta])
-    corners = 0.25 * (fine[i, :-1] + fine[i, 1:] + fine[i + 1, :-1] + fine[i + 1, 1:])
+    corners = 0.25 * (table[i, :-1] + table[i, 1:] + table[i + 1, :-1] + table[i + 1, 1:])
     assert_allclose(mid, corners, atol=1e-12)  # bilinear at the cell's centre: the mean of its corners
-    span = np.ptp(fine[..., 0])
-    assert np.max(np.abs(np.diff(fine[..., 0], axis=1))) < 0.05 * span  # no cell jumps
+    span = np.ptp(table[..., 0])
+    assert np.max(np.abs(np.diff(table[..., 0], axis=1))) < 0.05 * span  # no cell jumps
 
 
 def test_variants_differ_only_where_their_parameters_do() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from offline.kpi import EngineTrip, engine_trips
+from offline.kpi import EngineTrip, crash_stop_load_window, engine_trips
 
 RATED = 19.0  # rev/s at the engine
 
@@ -43,8 +43,6 @@ def test_engine_trip_text_says_side_time_cause_and_speed():
 
 
 def test_crash_stop_load_window_ends_at_rest_and_says_when_the_peaks_occur():
-    from offline.kpi import crash_stop_load_window
-
     t = np.arange(0.0, 10.0, 1.0) + 5.0
     u = np.array([5.0, 4.0, 3.0, 2.0, 1.0, 0.5, -0.1, -0.5, -1.0, -1.5])  # at rest in sample 6
     thrust = np.zeros((10, 2))

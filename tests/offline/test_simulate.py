@@ -13,9 +13,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from hil_bench.cli import main
-from offline.manoeuvres import EndCriteria, crash_stop, run_manoeuvres, slam_start
+from offline.compiled import run_compiled
+from offline.kpi import crash_stop_load_window
+from offline.manoeuvres import EndCriteria, crash_stop, prepare, run_manoeuvres, slam_start
 from offline.steady_state import steady_states
 from offline.shipfile import load_ship
+from server_controller.config import set_by_dotted_name
 
 KN = 1852.0 / 3600.0
 SLAM_KPIS = {"time_to_95pct_speed_s", "final_speed_kn", "peak_engine_torque_pct", "peak_thrust_pct", "time_on_engine_limit_s"}
@@ -93,10 +96,6 @@ def test_crash_stop_brings_the_ship_to_rest_within_15_ship_lengths(runs, ship):
 
 def test_crash_stop_loads_peak_before_rest_and_fall_in_the_sternway_after_it(ship):
     # The KPIs' window ends at rest: it must hold the peaks, not cut loads still rising there.
-    from offline.compiled import run_compiled
-    from offline.kpi import crash_stop_load_window
-    from offline.manoeuvres import prepare
-
     system, program, _, refs = prepare([ship.plant], [ship.automation], [crash_stop(max_duration_s=150.0)])
     s = run_compiled(system, program, 150.0, None, None, None, 1.0, end=None)  # on past rest
     t, u, thrust = s.time_s, s.plant.nu[:, 0, 0], s.plant.thrust[:, 0]
@@ -115,8 +114,6 @@ def test_pitch_reduction_acts_where_the_shaft_limit_lies_within_the_engines_reac
     for name in ("slam-standard", "slam-adaptive"):
         assert np.all(runs[name].series.controller.pitch_reduction == 0.0)
         assert np.max(runs[name].series.plant.shaft_torque) < ship.automation.limits.shaft_torque_limit_nm
-    from server_controller.config import set_by_dotted_name
-
     limit = 0.9 * 539800.0
     light = set_by_dotted_name(ship.automation, "limits.shaft_torque_limit_nm", limit)
     r = run_manoeuvres([ship.plant], [light], [slam_start(max_duration_s=200.0)])[0]

@@ -8,6 +8,7 @@ import io
 import math
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,7 +18,8 @@ from numpy.testing import assert_allclose, assert_equal
 
 from hil_bench.cli import main
 from runtime.errors import UserError
-from offline.kpi import CRASH_STOP_KPIS, SLAM_START_KPIS, Limits, crash_stop_kpis, engine_limit_time
+from offline.kpi import CRASH_STOP_KPIS, SLAM_START_KPIS, EngineTrip, Limits, crash_stop_kpis, engine_limit_time
+from offline.report import _standard_against_compromise
 from offline.shipfile import load_ship
 from offline.study import (
     CRASH_STOP_STUDY,
@@ -264,11 +266,6 @@ def test_the_help_text_names_the_studies_defaults_and_the_seed():
 
 
 def test_report_says_when_the_standard_crash_stop_beats_the_compromise_without_a_trip():
-    from types import SimpleNamespace
-
-    from offline.kpi import EngineTrip
-    from offline.report import _standard_against_compromise
-
     std = {"stopping_distance_m": 470.0}
     rows = ({"stopping_distance_m": 470.0}, {"stopping_distance_m": 640.0, "stopping_distance_lengths": 5.0})
     variants = (SimpleNamespace(logic="standard"), SimpleNamespace(logic="adaptive"))
