@@ -36,7 +36,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -51,6 +51,7 @@ from textual.widgets import Footer, Input, TabbedContent, TabPane
 from dashboard_tui.alarms import Level, annunciators
 from dashboard_tui.link import BenchLink
 from dashboard_tui.replay import LogReplay
+from dashboard_tui.role_logs import RoleLogTail
 from dashboard_tui.screens import ConfirmCrashStop, FaultScreen, TuningScreen
 from dashboard_tui.source import Source
 from dashboard_tui.state import EVERY_SAMPLE_PATHS, PanelState
@@ -206,6 +207,7 @@ class OperatorPanel(App[int]):
         source: Source,
         *,
         logger: TagLogger | None = None,
+        role_logs: RoleLogTail | None = None,
         refresh_hz: float = DEFAULT_REFRESH_HZ,
         handle_sigterm: bool = False,
         on_hangup: Callable[[], None] | None = None,
@@ -216,6 +218,8 @@ class OperatorPanel(App[int]):
         Args:
             source: what to display (and write to, unless read-only).
             logger: the tag logger running beside the panel, if any.
+            role_logs: the roles' log files followed (``up``'s controller and plant): their lines
+                in the events pane.
             refresh_hz: how often the source is drained and the screen redrawn (Hz).
             handle_sigterm: quit cleanly on SIGTERM (when run as a program, not in tests).
             on_hangup: called on SIGHUP (the terminal went away), instead of a normal exit.
@@ -224,6 +228,7 @@ class OperatorPanel(App[int]):
         super().__init__()
         self.source = source
         self.logger = logger
+        self.role_logs = role_logs
         self.state = PanelState()
         self.refresh_hz = refresh_hz
         self.window_index = TREND_WINDOWS_S.index(300.0)
@@ -268,6 +273,8 @@ class OperatorPanel(App[int]):
         batch = self.source.drain()
         now = self.source.now()
         self.state.apply(batch, now)
+        if self.role_logs is not None:
+            self.state.apply_role_lines(self.role_logs.drain())
         slow = full or started - self._slow_drawn_at >= 1.0 / SLOW_VIEWS_HZ
         if self._main.views is not None:
             self._show(self._main.views, now, slow)
@@ -434,6 +441,7 @@ def run_panel(
     log_max_bytes: int | None = None,
     refresh_hz: float = DEFAULT_REFRESH_HZ,
     network: Network | None = None,
+    role_logs: Mapping[str, Path] | None = None,
 ) -> int:
     """Run the operator panel on a live bench until the operator quits; the exit code.
 
@@ -444,6 +452,7 @@ def run_panel(
         log_max_bytes: rotate the log past this size (bytes).
         refresh_hz: screen refresh rate (Hz).
         network: zenoh mode, secure directory (the panel's certificate) and site file.
+        role_logs: the log file of each role ``up`` started, followed into the events pane.
 
     Raises:
         UserError: a bad bench id, endpoint, secure directory or zenoh file, or a session
@@ -460,17 +469,23 @@ def run_panel(
         raise UserError(str(error)) from None
     try:
         with open_session(config) as session:
-            return _run_live(session, bench, endpoints, log_config, refresh_hz)
+            return _run_live(session, bench, endpoints, log_config, refresh_hz, role_logs or {})
     except ProtocolError as error:
         raise UserError(str(error)) from None
 
 
 def _run_live(
-    session: object, bench: str, endpoints: list[str], log_config: LoggerConfig | None, refresh_hz: float
+    session: object,
+    bench: str,
+    endpoints: list[str],
+    log_config: LoggerConfig | None,
+    refresh_hz: float,
+    role_logs: Mapping[str, Path],
 ) -> int:
     """The panel on an open session, with the logger beside it; everything undeclared on the way out."""
     link = BenchLink(session, bench, connect=endpoints, every_sample=EVERY_SAMPLE_PATHS)  # type: ignore[arg-type]
     logger = TagLogger(session, log_config) if log_config is not None else None  # type: ignore[arg-type]
+    tail = RoleLogTail(role_logs) if role_logs else None
 
     def hang_up() -> None:
         # Textual 8's shutdown waits forever on a terminal that is gone (its writer queue never
@@ -493,11 +508,21 @@ def _run_live(
     try:
         if logger is not None:
             logger.start()
+        if tail is not None:
+            tail.start()
         panel = OperatorPanel(
-            link, logger=logger, refresh_hz=refresh_hz, handle_sigterm=True, on_hangup=hang_up, on_terminate=terminate
+            link,
+            logger=logger,
+            role_logs=tail,
+            refresh_hz=refresh_hz,
+            handle_sigterm=True,
+            on_hangup=hang_up,
+            on_terminate=terminate,
         )
         result = panel.run()
     finally:
+        if tail is not None:
+            tail.close()
         if logger is not None:
             summary = logger.stop().describe()
             try:

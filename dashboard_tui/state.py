@@ -14,22 +14,41 @@ moves three steps, and a rejected write falls back to what the server holds.
 
 from __future__ import annotations
 
+import logging
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Final
 
 from dashboard_tui.alarms import WATCHED_PATHS, AlarmWatcher, Level, PanelEvent, event_from_presence, event_from_server
+from dashboard_tui.role_logs import RoleLogLine
 from dashboard_tui.source import Batch, TagSample, WriteOutcome
 from dashboard_tui.trends import TrendSet
 from protocol.catalogue import Catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode, is_good
+from runtime.role_log import parse_compile_notice
 
 __all__ = ["DEFAULT_LOGIC_NAMES", "EVERY_SAMPLE_PATHS", "PanelState", "RateMeter", "TagRow"]
 
 DEFAULT_LOGIC_NAMES: Final = ("standard", "slam_start", "crash_stop")  # ctrl/logic until the catalogue says
 _RATE_WINDOW_S: Final = 2.0  # samples/s averaged over this long: steady to read, quick to follow
 _GOOD: Final = frozenset(code for code in StatusCode if is_good(code))  # is_good builds an enum per call: slow
+
+_LOG_LEVELS: Final = {
+    logging.DEBUG: Level.INFO,
+    logging.INFO: Level.INFO,
+    logging.WARNING: Level.WARNING,
+    logging.ERROR: Level.ALARM,
+    logging.CRITICAL: Level.ALARM,
+}
+
+
+def _is_progress(text: str) -> bool:
+    """Whether a role's message is a compile's progress line (shown in the header, not as an event)."""
+    notice = parse_compile_notice(text)
+    return notice is not None and notice.phase == "progress"
+
 
 EVERY_SAMPLE_PATHS: Final = frozenset(TrendSet.for_charts().paths) | WATCHED_PATHS
 """The tags whose every sample the panel uses (trends, alarm edges); of the others the latest per refresh is enough."""
@@ -108,6 +127,15 @@ class PanelState:
         received = len(batch.tags) + batch.superseded
         self.samples_total += received
         self.rate.add(now, received)
+
+    def apply_role_lines(self, lines: Iterable[RoleLogLine]) -> None:
+        """Take in what the roles wrote to their log files: each line an event (a compile's progress lines excepted)."""
+        for item in lines:
+            line = item.line
+            if _is_progress(line.text):
+                continue
+            level = _LOG_LEVELS.get(line.level, Level.WARNING)  # stray output (no level): a traceback, an error
+            self.events.append(PanelEvent(item.time, level, item.role, f"{item.role}: {line.text}"))
 
     def _apply_tag(self, sample: TagSample) -> None:
         """The latest value of a tag, its trend, and the events its change raises."""

@@ -23,6 +23,7 @@ import zenoh
 from pydantic import BaseModel, ValidationError
 
 from runtime.errors import UserError, describe_validation_error
+from runtime.role_log import file_handler
 from runtime.signals import interruptible, stop_on_signals
 from protocol.errors import ProtocolError
 from protocol.keys import DEFAULT_BENCH
@@ -51,11 +52,13 @@ def controller_main(
     spin: float = 0.0,
     network: Network | None = None,
     model: str = "compiled",
+    log_file: Path | None = None,
 ) -> int:
     """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop.
 
     ``listen`` None: the default endpoint (tcp/127.0.0.1:7447, tls/ in secure mode) or the
-    zenoh file's; ``connect`` empty: none, or the zenoh file's.
+    zenoh file's; ``connect`` empty: none, or the zenoh file's. ``log_file``: the log lines go
+    there (``runtime.role_log``'s format) instead of stderr.
     """
     from server_controller.tag_server import TagServerConfig, describe_stats, prepare_controller, run_tag_server
 
@@ -79,6 +82,7 @@ def controller_main(
         "controller",
         lambda: prepare_controller(config),  # type: ignore[arg-type]
         lambda stop, prepared: describe_stats(run_tag_server(config, stop, prepared)),  # type: ignore[arg-type]
+        log_file,
     )
 
 
@@ -120,10 +124,12 @@ def plant_main(
     spin: float = 0.0,
     network: Network | None = None,
     model: str = "compiled",
+    log_file: Path | None = None,
 ) -> int:
     """Run the real-time plant until SIGINT/SIGTERM; 0 on a clean stop.
 
     ``connect`` None: the controller's default endpoint (tls/ in secure mode) or the zenoh file's.
+    ``log_file``: the log lines go there (``runtime.role_log``'s format) instead of stderr.
     """
     from client_plant.runner import PlantRunnerConfig, describe_stats, prepare_plant, run_plant
 
@@ -145,6 +151,7 @@ def plant_main(
         "plant",
         lambda: prepare_plant(config),  # type: ignore[arg-type]
         lambda stop, prepared: describe_stats(run_plant(config, stop, prepared)),  # type: ignore[arg-type]
+        log_file,
     )
 
 
@@ -179,14 +186,19 @@ def _validated(config_class: type[BaseModel], /, **values: object) -> BaseModel:
         raise UserError(describe_validation_error(error)) from None
 
 
-def _run_role(role: str, prepare: Callable[[], _Prepared], run: Callable[[threading.Event, _Prepared], str]) -> int:
-    """Prepare a role, then run it until SIGINT/SIGTERM with its log lines prefixed; log the summary ``run`` returns; 0.
+def _run_role(
+    role: str,
+    prepare: Callable[[], _Prepared],
+    run: Callable[[threading.Event, _Prepared], str],
+    log_file: Path | None = None,
+) -> int:
+    """Prepare a role, then run it until SIGINT/SIGTERM with its log lines prefixed (or in ``log_file``); log the summary ``run`` returns; 0.
 
     ``prepare`` (the ship loaded, kernels compiled: up to some 15 s on a cold cache) runs before
     the signals are taken over, so that Ctrl-C stops it at once (KeyboardInterrupt, exit 130)
     instead of being noticed only when the compile is over.
     """
-    log = _role_logging(role)
+    log = _role_logging(role, log_file)
     with interruptible():
         prepared = prepare()
     with stop_on_signals() as stop:
@@ -195,10 +207,17 @@ def _run_role(role: str, prepare: Callable[[], _Prepared], run: Callable[[thread
     return 0
 
 
-def _role_logging(role: str) -> logging.Logger:
-    """Log lines of the role's modules to stderr, prefixed with the role."""
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter(f"hil-bench {role}: %(message)s"))
+def _role_logging(role: str, log_file: Path | None = None) -> logging.Logger:
+    """Log lines of the role's modules to stderr, prefixed with the role; or to ``log_file``, each with its time and level."""
+    handler: logging.Handler
+    if log_file is None:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter(f"hil-bench {role}: %(message)s"))
+    else:
+        try:
+            handler = file_handler(log_file)
+        except OSError as error:
+            raise UserError(f"--log-file {log_file}: {error.strerror}") from None
     root = logging.getLogger()
     root.handlers[:] = [handler]
     root.setLevel(logging.INFO)

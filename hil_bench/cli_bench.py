@@ -38,6 +38,7 @@ def _controller(args: argparse.Namespace) -> int:
         spin=args.spin_ms / 1e3,
         network=network_of(args),
         model=args.model,
+        log_file=args.log_file,
     )
 
 
@@ -57,6 +58,7 @@ def _plant(args: argparse.Namespace) -> int:
         spin=args.spin_ms / 1e3,
         network=network_of(args),
         model=args.model,
+        log_file=args.log_file,
     )
 
 
@@ -250,6 +252,17 @@ def _add_model(p: argparse.ArgumentParser, default: str, what: str) -> None:
     p.add_argument("--model", choices=("compiled", "numpy"), default=default, help=what)
 
 
+def _add_log_file(p: argparse.ArgumentParser) -> None:
+    """--log-file, for the two cyclic roles (what `up` gives them while its panel has the terminal)."""
+    p.add_argument(
+        "--log-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="append the log lines to FILE, each with its UTC time and level, instead of writing them to stderr",
+    )
+
+
 def _add_rt_priority(p: argparse.ArgumentParser) -> None:
     """--rt-priority, for the two cyclic roles."""
     p.add_argument(
@@ -320,6 +333,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "the controller's code: compiled (default; some 35 us a cycle, loaded from numba's cache in about a second) "
         "or the same source run uncompiled by Python and numpy (the readable reference, about 1 ms a cycle)",
     )
+    _add_log_file(p)
     p.set_defaults(handler=_controller)
 
     p = sub.add_parser("plant", help="the real-time plant, a client of the tag server")
@@ -335,6 +349,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "the plant's code: compiled (default, some 10 us a step) or the same source run uncompiled by Python "
         "(the readable reference, too slow for the real time)",
     )
+    _add_log_file(p)
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")

@@ -57,7 +57,18 @@ def _panel(args: argparse.Namespace) -> int:
         log_max_bytes=args.log_max_bytes,
         refresh_hz=args.refresh,
         network=network_of(args),
+        role_logs=dict(args.role_log or ()),
     )
+
+
+def _role_log(text: str) -> tuple[str, Path]:
+    """A --role-log ROLE=FILE (argparse type)."""
+    from dashboard_tui.role_logs import parse_role_log_option
+
+    try:
+        return parse_role_log_option(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _log(args: argparse.Namespace) -> int:
@@ -101,6 +112,15 @@ def add_panel_commands(sub: argparse._SubParsersAction) -> None:
         "--log-max-bytes", type=_size, default=None, metavar="SIZE", help="rotate the log past SIZE (e.g. 50M)"
     )
     p.add_argument("--refresh", type=_positive_float, default=5.0, metavar="HZ", help="screen refresh rate (default 5)")
+    p.add_argument(
+        "--role-log",
+        type=_role_log,
+        action="append",
+        default=None,
+        metavar="ROLE=FILE",
+        help="follow a role's log file (a controller or plant started with --log-file): its lines in the events "
+        "pane, its start in the header (repeatable; up gives its panel both)",
+    )
     p.set_defaults(handler=_panel)
 
     p = sub.add_parser(

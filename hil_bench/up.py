@@ -32,16 +32,23 @@ from protocol.errors import ProtocolError
 from protocol.keys import DEFAULT_BENCH
 from protocol.session import Network, validate_endpoint
 
-__all__ = ["default_log_path", "up_main"]
+__all__ = ["default_log_path", "role_log_path", "up_main"]
 
 _GRACE_S: Final = 5.0  # ours: a child closes its zenoh session in well under a second
 _POLL_S: Final = 0.2  # how often `up` looks at its children (s)
+_ROLES: Final = ("controller", "plant")
+_LAST_LINES: Final = 8  # of a role that failed, the lines of its log shown on the terminal
 
 
 def default_log_path(bench: str) -> Path:
     """Where `up` logs by default: logs/<bench>-<UTC time>.csv in the working directory."""
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     return Path("logs") / f"{bench}-{stamp}.csv"
+
+
+def role_log_path(log: Path, role: str) -> Path:
+    """Where a role writes its log lines while `up`'s panel has the terminal: beside the tag log, ``<stem>.<role>.log``."""
+    return log.with_name(f"{log.stem}.{role}.log")
 
 
 def up_main(
@@ -53,11 +60,14 @@ def up_main(
     time_scale: float = 1.0,
     log: Path | None = None,
     network: Network | None = None,
+    role_logs: Path | None = None,
 ) -> int:
     """Controller and plant as child processes, the panel in the foreground; stop all on exit.
 
     The panel (or, headless, the tag logger) is a child too, on the same terminal: quitting
-    the panel stops the bench. With ``log`` every exchanged tag goes to that CSV.
+    the panel stops the bench. With ``log`` every exchanged tag goes to that CSV. With the
+    panel, the roles write their output to ``role_log_path(role_logs or log, role)`` (never
+    over the panel), and the panel shows their lines in its events pane.
 
     Returns:
         0 after a stop by signal or by quitting the panel, 1 if a role ended by itself or the
@@ -83,11 +93,12 @@ def up_main(
         "plant": [*cli, "plant", "--connect", connect, *common, *net_args],
     }
     log_args: list[str] = []
-    if log is not None:
+    files = {role: role_log_path(role_logs or log or default_log_path(bench), role) for role in _ROLES} if panel else {}
+    for directory in {path.parent for path in (log, *files.values()) if path is not None}:
         try:
-            log.parent.mkdir(parents=True, exist_ok=True)
+            directory.mkdir(parents=True, exist_ok=True)
         except OSError as err:
-            raise UserError(f"cannot create the log directory {log.parent}: {err.strerror}") from None
+            raise UserError(f"cannot create the log directory {directory}: {err.strerror}") from None
     _say(f"hil-bench up: bench {bench!r} on {listen}; Ctrl-C stops it")
     if log is not None:
         _say(f"hil-bench up: logging every exchanged tag to {log}")
@@ -95,14 +106,15 @@ def up_main(
     children: dict[str, subprocess.Popen[bytes]] = {}
     foreground = None
     if panel:
-        foreground = ("panel", [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *net_args])
+        followed = [f"--role-log={role}={path}" for role, path in files.items()]
+        foreground = ("panel", [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *followed, *net_args])
     elif log is not None:
         foreground = ("logger", [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *net_args])
     env = {**os.environ, PARENT_ENV: str(os.getpid())}  # each child stops when this process dies
     with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
         try:
             for role, command in commands.items():
-                children[role] = subprocess.Popen(command, start_new_session=True, env=env)
+                children[role] = _start_role(command, files.get(role), env)
             if foreground is not None:
                 # the panel keeps the terminal: same session, so it gets the keyboard
                 children[foreground[0]] = subprocess.Popen(foreground[1], env=env)
@@ -111,10 +123,46 @@ def up_main(
             _stop_children(children)
     if log is not None:
         _say(f"hil-bench up: tag log written to {log}")
+    if files:
+        _say(f"hil-bench up: the roles' output is in {', '.join(str(path) for path in files.values())}")
     if ended is None or (panel and ended == ("panel", 0)):
         return 0
     _say(f"hil-bench up: the {ended[0]} ended with code {ended[1]}; stopped the bench")
+    if ended[0] in files:
+        _say_last_lines(ended[0], files[ended[0]])
     return 1
+
+
+def _start_role(command: list[str], log_file: Path | None, env: dict[str, str]) -> subprocess.Popen[bytes]:
+    """A role in a session of its own; with ``log_file``, its log lines and all its output go there, not to the terminal."""
+    if log_file is None:
+        return subprocess.Popen(command, start_new_session=True, env=env, stdin=subprocess.DEVNULL)
+    try:
+        log_file.write_bytes(b"")  # a new run's log starts empty, as its tag log does
+        # Appending, as the role's own handler does: its stray output (a traceback) never writes over a line.
+        with log_file.open("ab") as output:
+            return subprocess.Popen(
+                [*command, "--log-file", str(log_file)],
+                start_new_session=True,
+                env=env,
+                stdin=subprocess.DEVNULL,
+                stdout=output,
+                stderr=output,
+            )
+    except OSError as err:
+        raise UserError(f"cannot write the role's log {log_file}: {err.strerror}") from None
+
+
+def _say_last_lines(role: str, log_file: Path) -> None:
+    """The last lines of a role's log on the terminal: why it ended, where the panel had hidden it."""
+    try:
+        lines = log_file.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return
+    if lines:
+        _say(f"hil-bench up: the last lines of {log_file}:")
+        for line in lines[-_LAST_LINES:]:
+            _say(f"  {line}")
 
 
 def _say(line: str) -> None:

@@ -29,11 +29,14 @@ import ast
 import hashlib
 import logging
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import TypeVar
 from importlib.util import find_spec
 from pathlib import Path
+
+from runtime.role_log import COMPILED, COMPILING, COMPILING_PROGRESS
 
 __all__ = ["compiled_with_notice", "kernel_sources", "kernels_cached", "refresh_kernel_caches"]
 
@@ -41,6 +44,7 @@ _Made = TypeVar("_Made")
 _STAMP_SUFFIX = ".kernel-sources.sha256"
 _OLD_GROUP_STAMPS = "kernels-*.sha256"  # one stamp per group, before the stamps were per module
 _SHARED_PACKAGES = frozenset({__name__.split(".")[0], "protocol"})  # what every side may import
+_PROGRESS_S = 5.0  # ours: a compile's progress line every 5 s, often enough to see it move, rarely enough to read
 
 
 def _source(module: str) -> Path:
@@ -184,11 +188,63 @@ def kernels_cached(modules: Sequence[str], entry: str | None = None) -> bool:
     return all(any(_cache_dir(s).glob(f"{s.stem}.*.nbi")) for s in sources)
 
 
-def compiled_with_notice(log: logging.Logger, role: str, about_s: int, make: Callable[[], _Made]) -> _Made:
-    """``make()``, which compiles ``role``'s kernels first, said on ``log`` before (how long, Ctrl-C stops) and after (how long it took)."""
-    log.info("compiling the %s's kernels: first run only, about %d s; cached after (Ctrl-C stops)", role, about_s)
+def compiled_with_notice(
+    log: logging.Logger, role: str, about_s: int, make: Callable[[], _Made], *, progress_s: float = _PROGRESS_S
+) -> _Made:
+    """``make()``, which compiles ``role``'s kernels first, said on ``log``: before (how long, Ctrl-C stops), every ``progress_s`` meanwhile (how many functions so far) and after (how long it took).
+
+    The lines are ``runtime.role_log``'s COMPILING, COMPILING_PROGRESS and COMPILED, which the
+    panel of ``up`` reads back from the role's log file to show the start.
+    """
+    log.info(COMPILING.format(role=role, about_s=about_s))
     started = time.monotonic()
-    made = make()
-    log.info("compiled the %s's kernels in %.1f s", role, time.monotonic() - started)
+    compiled = _CompileCounter()
+    done = threading.Event()
+
+    def report() -> None:
+        while not done.wait(progress_s):
+            log.info(COMPILING_PROGRESS.format(role=role, functions=compiled.count, elapsed_s=time.monotonic() - started))
+
+    reporter = threading.Thread(target=report, name=f"{role}-compile-progress", daemon=True)
+    with compiled:
+        reporter.start()
+        try:
+            made = make()
+        finally:
+            done.set()
+            reporter.join()
+    log.info(COMPILED.format(role=role, elapsed_s=time.monotonic() - started))
     return made
 
+
+class _CompileCounter:
+    """Counts the functions numba compiles while it is entered (numba's ``numba:compile`` events); 0 without numba."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._listener: object | None = None
+
+    def __enter__(self) -> _CompileCounter:
+        try:
+            from numba.core import event
+        except ImportError:  # the models run uncompiled: nothing to count
+            return self
+        counter = self
+
+        class _Listener(event.Listener):  # type: ignore[misc]
+            def on_start(self, _event: object) -> None:
+                pass
+
+            def on_end(self, _event: object) -> None:
+                counter.count += 1
+
+        self._listener = _Listener()
+        event.register("numba:compile", self._listener)
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        if self._listener is not None:
+            from numba.core import event
+
+            event.unregister("numba:compile", self._listener)
+            self._listener = None

@@ -47,6 +47,7 @@ MODULES = [
     "offline.compare_command",
     "offline.compare_plots",
     "runtime.kernel_cache",
+    "runtime.role_log",
     "runtime.browse",
     "runtime.section",
     "opcua_gateway",

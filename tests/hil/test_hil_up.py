@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import pyte
 import pytest
 from support import processes_of_bench
 
@@ -36,17 +37,50 @@ from runtime.signals import PARENT_ENV
 # Make the inherited terminal the controlling one (the child is a session leader), then exec.
 _TRAMPOLINE = "import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); os.execv(sys.argv[1], sys.argv[1:])"
 _ROWS, _COLS = 50, 170
+_LEAVE_ALTERNATE_SCREEN = b"\x1b[?1049l"  # a full-screen program quitting (xterm's private mode 1049)
 
 
 @dataclass
 class Terminal:
-    """`up` on a pseudo-terminal: its process, the master side, and what it has drawn so far."""
+    """`up` on a pseudo-terminal: its process, the master side, what it has drawn so far, and that drawn as a user sees it.
+
+    ``display`` is the screen after every chunk read, through a terminal emulator (pyte);
+    ``unclean`` the first screens, once the panel is drawn, whose frame is not the panel's
+    (a header, tab bar or key bar written over) or that show a line of the roles.
+    """
 
     up: subprocess.Popen[bytes]
     master: int | None
     screen: bytearray = field(default_factory=bytearray)
     closing: threading.Event = field(default_factory=threading.Event)
     reader: threading.Thread | None = None
+    emulator: pyte.Screen = field(default_factory=lambda: pyte.Screen(_COLS, _ROWS))
+    display: list[str] = field(default_factory=list)
+    panel_seen: bool = False
+    panel_gone: bool = False
+    unclean: list[list[str]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._stream = pyte.ByteStream(self.emulator)
+
+    def feed(self, chunk: bytes) -> None:
+        """What the terminal was sent: drawn on the emulator, the panel's screens checked until it leaves them."""
+        self.screen += chunk
+        drawn, leaves, after = chunk.partition(_LEAVE_ALTERNATE_SCREEN)  # the panel quitting: the shell's lines follow
+        self._stream.feed(drawn)
+        self.display = list(self.emulator.display)
+        if not self.panel_gone and _is_panel(self.display):
+            self.panel_seen = True
+            if _unclean(self.display) and len(self.unclean) < 3:
+                self.unclean.append(self.display)
+        if leaves:
+            self.panel_gone = self.panel_seen
+            self._stream.feed(after)
+            self.display = list(self.emulator.display)
+
+    def shows(self, text: str) -> bool:
+        """Whether ``text`` is on the screen now."""
+        return any(text in line for line in self.display)
 
     def type(self, keys: bytes) -> None:
         """Keys typed on the terminal."""
@@ -79,7 +113,7 @@ def _drain(term: Terminal, master: int) -> None:
             return
         if not chunk:
             return
-        term.screen += chunk
+        term.feed(chunk)
 
 
 @contextmanager
@@ -103,6 +137,16 @@ def terminal(hil, args: list[str], cwd: Path, bench: str) -> Iterator[Terminal]:
         term.close()
         for pid in processes_of_bench(bench):  # never left behind, even by a failing test
             os.kill(pid, signal.SIGKILL)
+
+
+def _is_panel(display: list[str]) -> bool:
+    """Whether the screen is the panel's (its header's first words in the top line)."""
+    return display[0].startswith(" HIL BENCH ")
+
+
+def _unclean(display: list[str]) -> bool:
+    """A panel screen with something not the panel's on it: its tab bar written over, a line of a role's."""
+    return not display[2].startswith(" Overview [1]  Tags [2]") or any("hil-bench " in line for line in display)
 
 
 def _role_of(pid: int) -> str:
@@ -195,6 +239,24 @@ def test_up_without_a_panel_leaves_no_process_of_its_bench_however_it_ends(
     bench, log, _, returned = _end_up(hil, tmp_path, False, ending)
     assert code is None or returned == code
     _assert_log_whole(log, bench)
+
+
+def test_up_keeps_the_roles_output_off_its_panel_and_shows_their_lines_in_the_events_pane(hil, tmp_path: Path) -> None:
+    bench, log = f"r{hil.free_endpoint().rsplit(':', 1)[1]}", tmp_path / "tags.csv"
+    args = ["up", "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
+    with terminal(hil, args, tmp_path, bench) as term:
+        _started(hil, term, bench, log, "panel")
+        assert hil.wait_until(lambda: term.shows("controller: plant present"), timeout=30.0), "\n".join(term.display)
+        term.type(b"\x03")
+        assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0)
+        assert term.up.wait(timeout=10.0) == 0
+    assert term.panel_seen and term.unclean == [], "\n".join(term.unclean[0] if term.unclean else [])
+    for role, says in (("controller", "plant present"), ("plant", "controller present")):
+        lines = (tmp_path / f"tags.{role}.log").read_text().splitlines()
+        assert any(line.endswith(f" INFO {says}") for line in lines), lines
+        assert " INFO stopped: " in lines[-1]  # the role's summary, in its file: stopped as a clean stop
+        assert f"hil-bench {role}:".encode() not in term.screen  # not a line of it on the terminal
+    assert b"the roles' output is in" in term.screen  # up says where, once its panel is gone
 
 
 def test_a_child_of_up_that_finds_up_gone_at_its_start_stops_at_once(hil, tmp_path: Path) -> None:
