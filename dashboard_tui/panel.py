@@ -255,6 +255,10 @@ class OperatorPanel(App[int]):
         if self._on_hangup is not None:
             loop.add_signal_handler(signal.SIGHUP, self._on_hangup)
 
+    def action_help_quit(self) -> None:
+        """Ctrl-C wherever Textual would only hint at ctrl+q (its system binding, e.g. should a widget take the key first): quit."""
+        self.exit()
+
     def _terminate(self) -> None:
         """SIGTERM: what must be saved first, then the normal exit."""
         if self._on_terminate is not None:

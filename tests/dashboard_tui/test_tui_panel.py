@@ -7,6 +7,7 @@ import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 
+import pytest
 from textual.pilot import Pilot
 from textual.widgets import Input, Static, TabbedContent
 
@@ -266,3 +267,35 @@ def test_a_refresh_after_the_screens_are_gone_on_exit_does_nothing_harmful() -> 
     app = asyncio.run(main())
     assert app.screen_stack == []
     app.refresh_panel(full=True)  # the tick that once raised ScreenStackError
+
+
+@pytest.mark.parametrize(
+    "keys",
+    [
+        (),
+        ("slash", "f"),  # typing in the tag filter
+        ("2", "tab"),  # the tag table focused
+        ("t",),  # the tuning editor, its first field focused
+        ("x",),  # fault injection
+        ("a",),  # the crash stop's confirmation
+        ("ctrl+p",),  # Textual's command palette
+    ],
+)
+def test_ctrl_c_quits_the_panel_from_every_screen_and_field(keys: tuple[str, ...]) -> None:
+    # `up` says "Ctrl-C stops it": the panel, in the foreground, must quit on it, wherever the focus is.
+    source = ScriptedSource(batches=[values(op__lever=50.0)])
+    shown: list[object] = []
+
+    async def main() -> OperatorPanel:
+        app = OperatorPanel(source, refresh_hz=5.0)
+        app.notify = lambda *args, **kwargs: shown.append(args)  # type: ignore[method-assign]
+        async with app.run_test(size=SIZE) as pilot:
+            await pilot.pause()
+            await pilot.press(*keys)
+            await pilot.press("ctrl+c")
+            await pilot.pause()
+            assert not app.is_running
+        return app
+
+    app = asyncio.run(main())
+    assert app.return_code == 0 and shown == []  # no "Press ctrl+q to quit" hint
