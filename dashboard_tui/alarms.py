@@ -32,7 +32,7 @@ Pure: values and times in, events out.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any, Final
@@ -304,6 +304,7 @@ def annunciators(
     value: Mapping[str, Scalar | None],
     presence: Mapping[str, bool],
     logger_dropped: int = 0,
+    starting: Collection[str] = (),
 ) -> tuple[Annunciator, ...]:
     """The annunciator tiles for the current tag values, roles present and logger drops.
 
@@ -311,6 +312,8 @@ def annunciators(
         value: the latest value of each tag path (missing: not received yet).
         presence: which roles' liveliness tokens are present.
         logger_dropped: samples the tag logger has dropped so far.
+        starting: the roles whose start is under way: their tiles say so, dark, rather than
+            alarm that they are not there yet.
     """
     tiles: list[Annunciator] = []
     for side in SIDES:
@@ -331,8 +334,15 @@ def annunciators(
         acting = isinstance(reduction, (int, float)) and float(reduction) > PITCH_REDUCTION_ACTING_PD
         tiles.append(Annunciator(f"{side.upper()} PITCH RED", Level.WARNING, acting))
     plant_alive = value.get("diag/ctrl/plant_alive")
-    tiles.append(Annunciator("PLANT DATA", Level.ALARM, plant_alive is False or not presence.get("plant", False)))
-    tiles.append(Annunciator("CONTROLLER", Level.ALARM, not presence.get("controller", False)))
+    lost = {
+        "plant": plant_alive is False or not presence.get("plant", False),
+        "controller": not presence.get("controller", False),
+    }
+    for role, label in (("plant", "PLANT DATA"), ("controller", "CONTROLLER")):
+        if role in starting:
+            tiles.append(Annunciator(label, Level.ALARM, False, "starting"))
+        else:
+            tiles.append(Annunciator(label, Level.ALARM, lost[role]))
     tiles.append(
         Annunciator("LOG DROPS", Level.WARNING, logger_dropped > 0, str(logger_dropped) if logger_dropped else "")
     )

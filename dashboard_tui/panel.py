@@ -229,7 +229,7 @@ class OperatorPanel(App[int]):
         self.source = source
         self.logger = logger
         self.role_logs = role_logs
-        self.state = PanelState()
+        self.state = PanelState(starting=role_logs.roles if role_logs is not None else ())
         self.refresh_hz = refresh_hz
         self.window_index = TREND_WINDOWS_S.index(300.0)
         self.filter_text = ""
@@ -297,7 +297,8 @@ class OperatorPanel(App[int]):
             for chart in views.charts if slow else ():
                 chart.show(state.trends, now, span)
             dropped = self.logger.stats().dropped if self.logger is not None else 0
-            views.annunciators.show(annunciators(state.values, state.presence, dropped))
+            starting = state.start if state.starting else ()
+            views.annunciators.show(annunciators(state.values, state.presence, dropped, starting))
             views.events.show(state.events)
         elif active == "tags" and slow:
             views.table.show(state.tags, state.catalogue, now, self.filter_text)

@@ -15,8 +15,9 @@ moves three steps, and a rejected write falls back to what the server holds.
 from __future__ import annotations
 
 import logging
+import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -27,14 +28,24 @@ from dashboard_tui.trends import TrendSet
 from protocol.catalogue import Catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode, is_good
-from runtime.role_log import parse_compile_notice
+from runtime.role_log import CompileNotice, parse_compile_notice
 
-__all__ = ["DEFAULT_LOGIC_NAMES", "EVERY_SAMPLE_PATHS", "PanelState", "RateMeter", "TagRow"]
+__all__ = [
+    "DEFAULT_LOGIC_NAMES",
+    "EVERY_SAMPLE_PATHS",
+    "START_SETTLE_MAX_S",
+    "START_SETTLE_S",
+    "PanelState",
+    "RateMeter",
+    "RoleStart",
+    "TagRow",
+]
 
 DEFAULT_LOGIC_NAMES: Final = ("standard", "slam_start", "crash_stop")  # ctrl/logic until the catalogue says
 _RATE_WINDOW_S: Final = 2.0  # samples/s averaged over this long: steady to read, quick to follow
 _GOOD: Final = frozenset(code for code in StatusCode if is_good(code))  # is_good builds an enum per call: slow
 
+_ROLE_LINE_CHARS: Final = 110  # of a role's line in the events pane (three of its lines at most); the whole line is in the file
 _LOG_LEVELS: Final = {
     logging.DEBUG: Level.INFO,
     logging.INFO: Level.INFO,
@@ -44,11 +55,12 @@ _LOG_LEVELS: Final = {
 }
 
 
-def _is_progress(text: str) -> bool:
-    """Whether a role's message is a compile's progress line (shown in the header, not as an event)."""
-    notice = parse_compile_notice(text)
-    return notice is not None and notice.phase == "progress"
-
+# Ours: the first seconds of the plant's data carry the start's transients (the governors on
+# their limit for a step, a late first step); 2 s after the controller first has the plant's
+# data the bench is running. 10 s after every role is present: a plant that does not feed
+# the controller by then is not starting but failing, and its alarms must show.
+START_SETTLE_S: Final = 2.0
+START_SETTLE_MAX_S: Final = 10.0
 
 EVERY_SAMPLE_PATHS: Final = frozenset(TrendSet.for_charts().paths) | WATCHED_PATHS
 """The tags whose every sample the panel uses (trends, alarm edges); of the others the latest per refresh is enough."""
@@ -62,6 +74,26 @@ class TagRow:
     recv_time: float  # unix s
     error: str | None
     samples: int
+
+
+@dataclass
+class RoleStart:
+    """How the start of a role the panel waits for goes, from its log lines (``runtime.role_log``)."""
+
+    compiling_since: float | None = None  # unix s; None: no compile said (yet)
+    functions: int | None = None  # compiled so far, from its latest progress line
+    compiled_in_s: float | None = None  # how long its compile took, once done
+
+    def describe(self, role: str, now: float, present: bool) -> str:
+        """One phrase: what the role is doing, e.g. ``plant starting: compiling its kernels (first run only), 12 s``."""
+        if present:
+            return f"{role} up"
+        if self.compiled_in_s is not None:
+            return f"{role} starting: kernels compiled in {self.compiled_in_s:.0f} s, connecting"
+        if self.compiling_since is not None:
+            done = f", {self.functions} functions" if self.functions else ""
+            return f"{role} starting: compiling its kernels (first run only), {max(now - self.compiling_since, 0.0):.0f} s{done}"
+        return f"{role} starting"
 
 
 class RateMeter:
@@ -91,8 +123,19 @@ class RateMeter:
 class PanelState:
     """Everything the panel shows, updated from drained batches."""
 
-    def __init__(self, *, trends: TrendSet | None = None, max_events: int = 500) -> None:
-        """An empty state: no catalogue, no tag, no event yet."""
+    def __init__(
+        self, *, trends: TrendSet | None = None, max_events: int = 500, starting: Sequence[str] = ()
+    ) -> None:
+        """An empty state: no catalogue, no tag, no event yet.
+
+        Args:
+            trends: the trend buffers (default: those of the panel's charts).
+            max_events: how many events the list keeps.
+            starting: the roles being started with the panel (``up``'s controller and plant):
+                until they are up and the controller has the plant's data (and
+                ``START_SETTLE_S`` more), the alarms a start raises are held back and the
+                header says how their start goes.
+        """
         self.catalogue: Catalogue | None = None
         self.tags: dict[str, TagRow] = {}
         self.values: dict[str, Scalar | None] = {}  # latest value per path, for quick lookups
@@ -104,6 +147,10 @@ class PanelState:
         self.samples_total = 0
         self.finished = False
         self.rate = RateMeter()
+        self.start: dict[str, RoleStart] = {role: RoleStart() for role in starting}
+        self.starting = bool(starting)  # the start is under way: its alarms held back
+        self._all_up_at: float | None = None  # when every role of the start was first present (unix s)
+        self._fed_at: float | None = None  # when the controller first had the plant's data after that
         self._watcher = AlarmWatcher()
 
     # -------------------------------------------------------------------- updates
@@ -123,6 +170,8 @@ class PanelState:
             self.presence[change.role] = change.present
         for outcome in batch.writes:
             self._apply_outcome(outcome)
+        if self.starting:
+            self._follow_start(now)
         self.finished = self.finished or batch.finished
         received = len(batch.tags) + batch.superseded
         self.samples_total += received
@@ -132,10 +181,14 @@ class PanelState:
         """Take in what the roles wrote to their log files: each line an event (a compile's progress lines excepted)."""
         for item in lines:
             line = item.line
-            if _is_progress(line.text):
+            notice = parse_compile_notice(line.text)
+            if notice is not None and item.role in self.start:
+                self._note_compile(self.start[item.role], notice, line.time or item.time)
+            if notice is not None and notice.phase == "progress":
                 continue
             level = _LOG_LEVELS.get(line.level, Level.WARNING)  # stray output (no level): a traceback, an error
-            self.events.append(PanelEvent(item.time, level, item.role, f"{item.role}: {line.text}"))
+            text = line.text if len(line.text) <= _ROLE_LINE_CHARS else line.text[: _ROLE_LINE_CHARS - 1] + "…"
+            self.events.append(PanelEvent(item.time, level, item.role, f"{item.role}: {text}"))
 
     def _apply_tag(self, sample: TagSample) -> None:
         """The latest value of a tag, its trend, and the events its change raises."""
@@ -153,7 +206,42 @@ class PanelState:
         self.values[sample.path] = value
         if sample.value is not None and sample.value.status in _GOOD:
             self.trends.add(sample.path, sample.recv_time, value)
-        self.events.extend(self._watcher.observe(sample.path, sample.value, sample.recv_time))
+        if not self.starting:  # a start's own alarms (data not there yet, first-step transients) held back
+            self.events.extend(self._watcher.observe(sample.path, sample.value, sample.recv_time))
+
+    @staticmethod
+    def _note_compile(start: RoleStart, notice: CompileNotice, t: float) -> None:
+        """A role's compile notice: started, how far, done."""
+        if notice.phase == "compiling":
+            start.compiling_since = t
+        elif notice.phase == "progress":
+            start.functions = notice.functions
+            if start.compiling_since is None and notice.elapsed_s is not None:
+                start.compiling_since = t - notice.elapsed_s
+        else:
+            start.compiled_in_s = notice.elapsed_s
+
+    def _follow_start(self, now: float) -> None:
+        """End the start once every role is up and the plant's data have flowed a while: the alarms are watched from there on, afresh."""
+        if not all(self.presence.get(role) for role in self.start):
+            self._all_up_at = self._fed_at = None
+            return
+        if self._all_up_at is None:
+            self._all_up_at = now
+        if self._fed_at is None and self.values.get("diag/ctrl/plant_alive") is True:
+            self._fed_at = now  # the controller has the plant's data: the plant steps
+        fed_for = now - self._fed_at if self._fed_at is not None else -math.inf
+        if fed_for >= START_SETTLE_S or now - self._all_up_at >= START_SETTLE_MAX_S:
+            # Watched afresh: a condition still there (a Bad group, a trip) is raised by its next sample.
+            self.starting = False
+            self._watcher = AlarmWatcher()
+            self.events.append(PanelEvent(now, Level.INFO, "panel", f"{' and '.join(self.start)} running"))
+
+    def start_line(self, now: float) -> str:
+        """How the start goes, a phrase per role (empty once the start is over)."""
+        if not self.starting:
+            return ""
+        return "  ·  ".join(start.describe(role, now, bool(self.presence.get(role))) for role, start in self.start.items())
 
     def _apply_outcome(self, outcome: WriteOutcome) -> None:
         """A write came back: no longer in flight, and a line in the event list."""

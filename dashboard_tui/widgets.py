@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import fnmatch
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from datetime import datetime
 from typing import Final, TypeAlias
 
@@ -177,6 +177,13 @@ class HeaderBar(LinesView):
         top = Text.assemble(("HIL BENCH ", "bold"), (description, "cyan"))
         if read_only:
             top.append("   REPLAY: READ-ONLY, WRITES DISABLED", style="bold black on magenta")
+        roles = self._roles(state.presence, state.start if state.starting else {})
+        if state.starting:  # what the roles are doing, not the data they have not sent yet
+            middle = Text.assemble(("LOGIC ", "bold"), ("  STARTING  ", "bold black on cyan"))
+            middle.append("  " + state.start_line(now), style="bold cyan")
+            clock = Text(datetime.fromtimestamp(now).strftime("%H:%M:%S"), style="bold")
+            self.set_lines([_spread(top, roles, width), _spread(middle, clock, width)])
+            return
         middle = Text.assemble(("LOGIC ", "bold"), banner, ("  " + sides, "dim"))
         status = Text.assemble(
             ("MODE ", "bold"),
@@ -187,14 +194,17 @@ class HeaderBar(LinesView):
             (_sim_time(state), "dim"),
             ("   " + datetime.fromtimestamp(now).strftime("%H:%M:%S"), "bold"),
         )
-        self.set_lines([_spread(top, self._roles(state.presence), width), _spread(middle, status, width)])
+        self.set_lines([_spread(top, roles, width), _spread(middle, status, width)])
 
     @staticmethod
-    def _roles(presence: Mapping[str, bool]) -> Text:
-        """A dot per role: green present, red gone, dim never seen."""
+    def _roles(presence: Mapping[str, bool], starting: Collection[str] = ()) -> Text:
+        """A dot per role: green present, yellow starting, red gone, dim never seen."""
         out = Text()
         for role in _ROLES:
             seen = presence.get(role)
+            if not seen and role in starting:
+                out.append(f"◐ {role}  ", style="bold yellow")
+                continue
             style = "bold green" if seen else ("bold red" if seen is False else "dim")
             out.append("● " if seen else "○ ", style=style)
             out.append(f"{role}  ", style=style if seen is not None else "dim")

@@ -20,6 +20,7 @@ kernels: N functions compiled in T s``, then ``compiled the plant's kernels in T
 
 from __future__ import annotations
 
+import calendar
 import logging
 import re
 import time
@@ -80,6 +81,7 @@ class RoleLine:
 
     level: int | None  # logging's level, None for a line not written by the role's logger
     text: str  # the message, without the time, the level or a ``hil-bench <role>: `` prefix
+    time: float | None = None  # when it was written (unix s), None for a line without a time
 
 
 def parse_role_line(line: str) -> RoleLine:
@@ -88,7 +90,8 @@ def parse_role_line(line: str) -> RoleLine:
     match = _LINE.match(line)
     if match is None:
         return RoleLine(None, _PREFIX.sub("", line, count=1))
-    return RoleLine(logging.getLevelName(match["level"]), _PREFIX.sub("", match["text"], count=1))
+    stamp = calendar.timegm(time.strptime(match["time"][:19], "%Y-%m-%dT%H:%M:%S")) + int(match["time"][20:23]) / 1e3
+    return RoleLine(logging.getLevelName(match["level"]), _PREFIX.sub("", match["text"], count=1), stamp)
 
 
 @dataclass(frozen=True)

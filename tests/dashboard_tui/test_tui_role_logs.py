@@ -9,7 +9,7 @@ from pathlib import Path
 from dashboard_tui.panel import OperatorPanel
 from dashboard_tui.role_logs import RoleLogTail, parse_role_log_option
 from dashboard_tui.source import Batch
-from dashboard_tui.widgets import EventList
+from dashboard_tui.widgets import AnnunciatorStrip, EventList, HeaderBar
 
 LINE = "2026-12-24T01:07:11.123Z {level} {text}\n"
 
@@ -82,3 +82,27 @@ def test_the_panel_shows_the_roles_lines_in_its_events_pane_but_not_a_compiles_p
     assert "WARN  plant: overrun at step 812" in shown
     assert "WARN  plant: error: no controller" in shown
     assert "functions compiled" not in shown
+
+
+def test_while_the_roles_start_the_header_says_what_they_do_and_no_tile_alarms(tmp_path: Path) -> None:
+    controller, plant = tmp_path / "c.log", tmp_path / "p.log"
+    controller.write_text(LINE.format(level="INFO", text="compiled the controller's kernels in 14.2 s"))
+    plant.write_text(LINE.format(level="INFO", text="compiling the plant's kernels: first run only, about 20 s; cached"))
+    tail = RoleLogTail({"controller": controller, "plant": plant})
+    tail.poll()
+
+    async def main() -> tuple[list[str], list[str]]:
+        app = OperatorPanel(_Quiet(), role_logs=tail)  # type: ignore[arg-type]
+        async with app.run_test(size=(200, 50)) as pilot:
+            await pilot.pause()
+            app.refresh_panel(full=True)
+            return [line.plain for line in app.query_one(HeaderBar).lines], [
+                line.plain for line in app.query_one(AnnunciatorStrip).lines
+            ]
+
+    header, tiles = asyncio.run(main())
+    assert "STARTING" in header[1] and "NO DATA" not in header[1]
+    assert "controller starting: kernels compiled in 14 s, connecting" in header[1]
+    assert "plant starting: compiling its kernels (first run only), " in header[1]
+    assert "◐ controller" in header[0] and "◐ plant" in header[0]
+    assert "PLANT DATA starting" in tiles[-2] and "CONTROLLER starting" in tiles[-2]

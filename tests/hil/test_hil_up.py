@@ -15,6 +15,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import re
 import select
 import signal
 import struct
@@ -38,6 +39,7 @@ from runtime.signals import PARENT_ENV
 _TRAMPOLINE = "import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); os.execv(sys.argv[1], sys.argv[1:])"
 _ROWS, _COLS = 50, 170
 _LEAVE_ALTERNATE_SCREEN = b"\x1b[?1049l"  # a full-screen program quitting (xterm's private mode 1049)
+_ALARM = re.compile(r"\d\d:\d\d:\d\d ALARM")  # an alarm in the events pane
 
 
 @dataclass
@@ -59,6 +61,7 @@ class Terminal:
     panel_seen: bool = False
     panel_gone: bool = False
     unclean: list[list[str]] = field(default_factory=list)
+    alarms: list[str] = field(default_factory=list)  # every alarm line the events pane showed
 
     def __post_init__(self) -> None:
         self._stream = pyte.ByteStream(self.emulator)
@@ -73,6 +76,7 @@ class Terminal:
             self.panel_seen = True
             if _unclean(self.display) and len(self.unclean) < 3:
                 self.unclean.append(self.display)
+            self.alarms += [line for line in self.display if _ALARM.search(line) and line not in self.alarms]
         if leaves:
             self.panel_gone = self.panel_seen
             self._stream.feed(after)
@@ -117,11 +121,11 @@ def _drain(term: Terminal, master: int) -> None:
 
 
 @contextmanager
-def terminal(hil, args: list[str], cwd: Path, bench: str) -> Iterator[Terminal]:
+def terminal(hil, args: list[str], cwd: Path, bench: str, env: dict[str, str] | None = None) -> Iterator[Terminal]:
     """``hil-bench ARGS`` as the session leader of a new pseudo-terminal; every process of ``bench`` stopped on exit."""
     master, slave = os.openpty()
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", _ROWS, _COLS, 0, 0))
-    env = {**os.environ, "TERM": "xterm-256color", "COLUMNS": str(_COLS), "LINES": str(_ROWS)}
+    env = {**os.environ, "TERM": "xterm-256color", "COLUMNS": str(_COLS), "LINES": str(_ROWS), **(env or {})}
     up = subprocess.Popen(
         [sys.executable, "-c", _TRAMPOLINE, *hil.CLI, *args],
         stdin=slave, stdout=slave, stderr=slave, start_new_session=True, env=env, cwd=cwd,
@@ -246,7 +250,9 @@ def test_up_keeps_the_roles_output_off_its_panel_and_shows_their_lines_in_the_ev
     args = ["up", "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
     with terminal(hil, args, tmp_path, bench) as term:
         _started(hil, term, bench, log, "panel")
-        assert hil.wait_until(lambda: term.shows("controller: plant present"), timeout=30.0), "\n".join(term.display)
+        assert hil.wait_until(lambda: term.shows("info  controller and plant running"), timeout=30.0)
+        assert term.shows("controller: plant present"), "\n".join(term.display)
+        assert term.alarms == []  # the start raised none
         term.type(b"\x03")
         assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0)
         assert term.up.wait(timeout=10.0) == 0
@@ -257,6 +263,24 @@ def test_up_keeps_the_roles_output_off_its_panel_and_shows_their_lines_in_the_ev
         assert " INFO stopped: " in lines[-1]  # the role's summary, in its file: stopped as a clean stop
         assert f"hil-bench {role}:".encode() not in term.screen  # not a line of it on the terminal
     assert b"the roles' output is in" in term.screen  # up says where, once its panel is gone
+
+
+def test_up_on_a_cold_kernel_cache_says_the_roles_compile_raises_no_alarm_and_ctrl_c_stops_it(hil, tmp_path: Path) -> None:
+    # A first run: numba's cache empty, both roles compile for tens of seconds before they join.
+    bench, log = f"k{hil.free_endpoint().rsplit(':', 1)[1]}", tmp_path / "tags.csv"
+    args = ["up", "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
+    with terminal(hil, args, tmp_path, bench, env={"NUMBA_CACHE_DIR": str(tmp_path / "numba")}) as term:
+        compiling = "starting: compiling its kernels (first run only), "
+        drawn = lambda: term.shows(compiling) and term.shows("PLANT DATA starting") and term.shows("CONTROLLER starting")  # noqa: E731
+        assert hil.wait_until(drawn, timeout=60.0), "\n".join(term.display)
+        assert term.shows("STARTING") and not term.shows("NO DATA")
+        assert term.alarms == []  # from the first screen on
+        term.type(b"\x03")
+        assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0)
+        assert term.up.wait(timeout=10.0) == 0
+    assert term.panel_seen and term.unclean == [], "\n".join(term.unclean[0] if term.unclean else [])
+    assert log.read_text().splitlines()[0] == ",".join(LOG_COLUMNS)  # the log is whole, if short
+    assert json.loads(meta_path(log).read_text())["stopped"] is not None
 
 
 def test_a_child_of_up_that_finds_up_gone_at_its_start_stops_at_once(hil, tmp_path: Path) -> None:

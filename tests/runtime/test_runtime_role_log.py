@@ -56,3 +56,8 @@ def test_a_line_not_of_the_roles_logger_has_no_level_and_loses_its_command_prefi
 )
 def test_the_compile_notices_read_back_as_written(text: str, notice: CompileNotice | None) -> None:
     assert parse_compile_notice(text) == notice
+
+
+def test_a_line_is_dated_by_the_utc_time_it_was_written() -> None:
+    line = parse_role_line("2026-12-24T01:07:11.123Z INFO plant present")
+    assert line.time == pytest.approx(1798074431.123)  # date -u -d 2026-12-24T01:07:11 +%s
