@@ -87,7 +87,7 @@ class PlantStepper:
 
 def compiles_first(model: str = "compiled") -> bool:
     """Whether making the stepper compiles its code first (seconds, once: not in numba's cache)."""
-    return model == "compiled" and COMPILED and not kernels_cached(KERNEL_MODULES)
+    return model == "compiled" and COMPILED and not kernels_cached(KERNEL_MODULES, __name__)
 
 
 def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, state: P.PlantState) -> PlantStepper:

@@ -301,7 +301,7 @@ class ShipController:
 
 def compiles_first(model: str = "compiled") -> bool:
     """Whether making the controller compiles its code first (seconds, once: not in numba's cache)."""
-    return model == "compiled" and COMPILED and not kernels_cached(KERNEL_MODULES)
+    return model == "compiled" and COMPILED and not kernels_cached(KERNEL_MODULES, __name__)
 
 
 def make_controller(model: Literal["compiled", "numpy"], config: AutomationConfig) -> ShipController:

@@ -97,6 +97,14 @@ def test_a_signal_while_the_stop_event_is_busy_still_stops_the_loop() -> None:
     assert result.stdout.strip() == "stopped", result.stderr
 
 
+@pytest.mark.parametrize(("role", "module"), [("plant", "client_plant.stepper"), ("controller", "server_controller.ship_controller")])
+def test_a_role_whose_kernels_are_cached_does_not_say_it_compiles(role: str, module: str) -> None:
+    # The test session compiled both (tests/conftest.py): a start loads them, and must not claim a first run.
+    script = f"from {module} import compiles_first; print(compiles_first())"
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert result.stdout.strip() == "False", result.stderr
+
+
 @pytest.mark.parametrize(
     ("role", "args", "sig", "code"),
     [
