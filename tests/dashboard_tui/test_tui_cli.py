@@ -20,6 +20,7 @@ PUBLIC_MODULES = [
     "dashboard_tui.panel",
     "dashboard_tui.plot",
     "dashboard_tui.replay",
+    "dashboard_tui.role_logs",
     "dashboard_tui.screens",
     "dashboard_tui.source",
     "dashboard_tui.state",
