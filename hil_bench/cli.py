@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
-from typing import Final
+from typing import Final, NoReturn
 
 from hil_bench.cli_bench import add_bench_commands
 from hil_bench.cli_offline import add_offline_commands
@@ -28,9 +28,17 @@ def _outlive_no_up(command: str) -> None:
         raise
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, its mistakes said in one line (its usage is --help's)."""
+
+    def error(self, message: str) -> NoReturn:
+        """One line naming the mistake and where the options are; exit 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hil-bench",
         description="Ship propulsion control bench: twin-screw CPP ship, slam start and crash stop.",
     )

@@ -235,12 +235,29 @@ def _add_watchdog(p: argparse.ArgumentParser, name: str, what: str, stale: float
     )
 
 
+_MAX_TIME_SCALE = 1000.0  # the roles' bound (TagServerConfig, PlantRunnerConfig)
+
+
+def _time_scale(text: str) -> float:
+    """A --time-scale K: a number above 0, at most 1000 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 < value <= _MAX_TIME_SCALE:
+        raise argparse.ArgumentTypeError(
+            f"{text} is not a time scale: K simulated seconds per wall second, above 0 and at most "
+            f"{_MAX_TIME_SCALE:g} (1: the wall clock's pace)"
+        )
+    return value
+
+
 def _add_run(p: argparse.ArgumentParser) -> None:
     """--ship and --time-scale, shared by the roles and up."""
     p.add_argument("--ship", type=Path, default=None, help="ship file (TOML); default: the packaged reference frigate")
     p.add_argument(
         "--time-scale",
-        type=float,
+        type=_time_scale,
         default=1.0,
         metavar="K",
         help="run K times faster than the wall clock (simulated steps unchanged; default 1)",

@@ -15,8 +15,10 @@ as on any SIGTERM, its session closed and its log flushed.
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -25,7 +27,9 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Final
 
-from runtime.errors import UserError
+from pydantic import ValidationError
+
+from runtime.errors import UserError, describe_validation_error
 from runtime.signals import PARENT_ENV, stop_on_signals
 from protocol.security import CA_KEY
 from protocol.errors import ProtocolError
@@ -77,6 +81,8 @@ def up_main(
     listen = listen or net.default_listen("controller")[0]
     connect = _loopback_of(listen)
     _check_network(net)
+    _check_roles(bench, listen, connect, ship, time_scale, net)
+    _check_port_free(listen)
     if net.secure is not None and (net.secure / CA_KEY).exists():
         _say(
             f"hil-bench up: warning: {net.secure / CA_KEY} is in the secure directory: whoever can read it can "
@@ -216,6 +222,53 @@ def _check_network(net: Network) -> None:
             net.config(role, listen=(), connect=())
     except ProtocolError as error:
         raise UserError(str(error)) from None
+
+
+def _check_roles(bench: str, listen: str, connect: str, ship: Path | None, time_scale: float, net: Network) -> None:
+    """Refuse what the controller or the plant would refuse (the bench id, the time scale, the ship file) before anything starts.
+
+    Each role checks it too, but only once started, each in its own words and after `up` has
+    made its log files: here it is one line and nothing is left behind.
+    """
+    from client_plant.runner import PlantRunnerConfig, load_plant_config
+    from server_controller.tag_server import TagServerConfig, load_automation
+
+    try:
+        TagServerConfig(bench=bench, listen=(listen,), ship=ship, time_scale=time_scale, network=net)
+        PlantRunnerConfig(bench=bench, connect=(connect,), ship=ship, time_scale=time_scale, network=net)
+    except ValidationError as error:
+        raise UserError(describe_validation_error(error)) from None
+    load_automation(ship)
+    load_plant_config(ship)
+
+
+def _check_port_free(listen: str) -> None:
+    """Refuse a listen endpoint whose TCP port is taken, naming it and how to pick another.
+
+    The controller would fail on it too, with zenoh's words and after its kernels loaded.
+    """
+    proto, _, address = listen.partition("/")
+    if proto not in ("tcp", "tls"):
+        return  # zenoh's other links: the controller says it
+    host, _, port = address.rpartition(":")
+    host = host.strip("[]")
+    try:
+        infos = socket.getaddrinfo(host, int(port), type=socket.SOCK_STREAM)
+    except (OSError, ValueError):
+        return  # not resolvable here: the controller says it
+    family, kind, _, _, where = infos[0]
+    with socket.socket(family, kind) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as zenoh's listener: a TIME_WAIT port is free
+        try:
+            probe.bind(where)
+        except OSError as error:
+            if error.errno == errno.EADDRINUSE:
+                raise UserError(
+                    f"{listen} is in use: another bench (or program) listens on port {port}; run this one on "
+                    f"another port with --listen {proto}/{address.rpartition(':')[0]}:PORT and its own id with --bench ID"
+                ) from None
+            if error.errno == errno.EADDRNOTAVAIL:
+                raise UserError(f"--listen {listen}: {host} is not an address of this host") from None
 
 
 def _loopback_of(listen: str) -> str:

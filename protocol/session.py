@@ -339,7 +339,13 @@ def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
         session = zenoh.open(config)
     except zenoh.ZError as error:
         # zenoh appends the Rust source location (" at /root/.cargo/...rs:447."): not for users
-        reason = re.sub(r"\s+at \S+\.rs:\d+\.?\s*$", "", str(error)).strip()
+        reason = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(error)).strip()
+        in_use = re.search(r"bound to (\S+?): \[.*Address already in use", reason)
+        if in_use is not None:
+            raise SessionError(
+                f"cannot listen on {in_use[1]}: the port is in use (another bench or program listens there); "
+                "pick another port with --listen"
+            ) from None
         raise SessionError(f"cannot open a zenoh session: {reason}") from None
     try:
         yield session

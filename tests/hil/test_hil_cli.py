@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import textwrap
@@ -58,7 +59,7 @@ def test_a_tool_says_in_one_line_that_the_bench_is_not_reachable(absent, tool: s
         (["write", "op/*", "1"], "no wildcard"),
         (["read", "op lever"], "invalid chunk"),
         (["controller", "--listen", "tcp/nowhere"], "invalid endpoint"),
-        (["plant", "--time-scale", "0"], "time_scale"),
+        (["plant", "--time-scale", "0"], "argument --time-scale: 0 is not a time scale"),
         (["plant", "--rt-priority", "0"], "rt_priority"),
         (["controller", "--rt-priority", "100"], "rt_priority"),
         (["plant", "--spin-ms", "4", "--time-scale", "10"], "a spin of 4 ms"),
@@ -75,7 +76,48 @@ def test_a_malformed_request_is_a_user_error_before_any_network(hil, args: list[
 def test_a_spin_outside_its_range_is_refused_by_the_parser(hil, value: str, message: str) -> None:
     result = subprocess.run([*hil.CLI, "plant", "--spin-ms", value], capture_output=True, text=True, timeout=30)
     assert result.returncode == 2
-    assert result.stderr.splitlines()[-1] == f"hil-bench plant: error: argument --spin-ms: {message}"
+    assert result.stderr.splitlines() == [f"hil-bench plant: error: argument --spin-ms: {message} (see hil-bench plant --help)"]
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["--time-scale", "0"], "argument --time-scale: 0 is not a time scale"),
+        (["--time-scale", "nan"], "argument --time-scale: nan is not a time scale"),
+        (["--ship", "broken.toml"], "ship file broken.toml: "),
+        (["--ship", "missing.toml"], "ship file missing.toml: not found"),
+        (["--bench", "a b"], "invalid bench id 'a b'"),
+    ],
+)
+def test_up_refuses_a_bad_argument_or_ship_file_in_one_line_before_it_starts_anything(
+    hil, tmp_path: Path, args: list[str], said: str
+) -> None:
+    (tmp_path / "broken.toml").write_text("[plant]\nfoo = 1\n")
+    command = [*hil.CLI, "up", "--no-panel", "--listen", hil.free_endpoint(), *args]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert result.returncode == 2
+    assert len(result.stderr.splitlines()) == 1 and said in result.stderr, result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.toml"]  # no log, no folder left behind
+
+
+def test_up_and_the_controller_on_a_busy_port_say_which_and_how_to_pick_another(hil, tmp_path: Path) -> None:
+    endpoint = hil.free_endpoint()
+    host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
+    with socket.create_server((host, int(port))):  # another program holds the port
+        up = subprocess.run(
+            [*hil.CLI, "up", "--listen", endpoint], capture_output=True, text=True, timeout=60, cwd=tmp_path
+        )
+        alone = subprocess.run([*hil.CLI, "controller", "--listen", endpoint], capture_output=True, text=True, timeout=60)
+    assert up.returncode == 2 and list(tmp_path.iterdir()) == []
+    assert up.stderr.splitlines() == [
+        f"hil-bench up: error: {endpoint} is in use: another bench (or program) listens on port {port}; run this one on "
+        f"another port with --listen tcp/{host}:PORT and its own id with --bench ID"
+    ]
+    assert alone.returncode == 2
+    assert alone.stderr.splitlines()[-1] == (
+        f"hil-bench controller: error: cannot listen on {endpoint}: the port is in use (another bench or program "
+        "listens there); pick another port with --listen"
+    )
 
 
 def test_a_signal_while_the_stop_event_is_busy_still_stops_the_loop() -> None:

@@ -213,8 +213,11 @@ def test_open_session_on_a_busy_port_is_a_session_error() -> None:
         holder.bind(("127.0.0.1", 0))
         holder.listen()
         busy = f"tcp/127.0.0.1:{holder.getsockname()[1]}"
-        with pytest.raises(SessionError, match="cannot open"), open_session(make_config("controller", listen=[busy])):
+        with pytest.raises(SessionError) as raised, open_session(make_config("controller", listen=[busy])):
             pass
+    said = str(raised.value)
+    assert said.startswith(f"cannot listen on {busy}: the port is in use") and "--listen" in said
+    assert ".rs" not in said and "os error" not in said  # zenoh's Rust source location and errno: not for users
 
 
 def test_three_peers_form_a_mesh_and_see_each_others_publications(
