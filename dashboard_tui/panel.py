@@ -52,7 +52,7 @@ from dashboard_tui.alarms import Level, annunciators
 from dashboard_tui.link import BenchLink
 from dashboard_tui.replay import LogReplay
 from dashboard_tui.role_logs import RoleLogTail
-from dashboard_tui.screens import ConfirmCrashStop, FaultScreen, TuningScreen
+from dashboard_tui.screens import ConfirmCrashStop, FaultScreen, KeysScreen, TuningScreen
 from dashboard_tui.source import Source
 from dashboard_tui.state import EVERY_SAMPLE_PATHS, PanelState
 from dashboard_tui.taglog import LoggerConfig, TagLogger
@@ -78,6 +78,7 @@ from protocol.status import severity
 
 __all__ = [
     "DEFAULT_REFRESH_HZ",
+    "FilterInput",
     "HELM_LIMIT_DEG",
     "HELM_STEP_DEG",
     "SLOW_VIEWS_HZ",
@@ -115,6 +116,16 @@ class _Views:
     status: StatusLine
 
 
+class FilterInput(Input):
+    """The tag table's filter: what is typed is the filter's (digits and letters too) until Enter or Esc."""
+
+    BINDINGS = [Binding("escape", "leave", "Back to the keys")]
+
+    def action_leave(self) -> None:
+        """Esc: the keys are the panel's again (the table has the focus), the filter stays as typed."""
+        self.post_message(self.Submitted(self, self.value))
+
+
 class PanelScreen(Screen[None]):
     """The panel's main screen: its layout and its keys (the actions are the app's)."""
 
@@ -127,16 +138,17 @@ class PanelScreen(Screen[None]):
         Binding("s", "app.lever('stop')", "Stop"),
         Binding("a", "app.lever('full_astern')", "Full astern"),
         Binding("m", "app.toggle_mode", "Mode"),
-        Binding("left_square_bracket", "app.helm(-1)", "Helm port", show=False),
-        Binding("right_square_bracket", "app.helm(1)", "Helm stbd", show=False),
-        Binding("backslash", "app.helm(0)", "Midships", show=False),
+        Binding("left_square_bracket", "app.helm(-1)", "Port", key_display="["),
+        Binding("right_square_bracket", "app.helm(1)", "Stbd", key_display="]"),
+        Binding("backslash", "app.helm(0)", "Midships", key_display="\\"),
         Binding("t", "app.tuning", "Tuning"),
         Binding("x", "app.faults", "Faults"),
         Binding("slash", "app.filter", "Filter"),
         Binding("w", "app.trend_window", "Window"),
-        Binding("1", "app.tab('overview')", "Overview", show=False),
-        Binding("2", "app.tab('tags')", "Tags", show=False),
-        Binding("p", "app.pause", "Pause", show=False),
+        Binding("1", "app.tab('overview')", "Overview tab", show=False),
+        Binding("2", "app.tab('tags')", "Tags tab", show=False),
+        Binding("p", "app.pause", "Pause or resume a replay", show=False),
+        Binding("question_mark", "app.keys", "Keys", key_display="?"),
     ]
 
     def compose(self) -> ComposeResult:
@@ -153,13 +165,19 @@ class PanelScreen(Screen[None]):
                         yield AnnunciatorStrip(id="annunciators")
                         yield EventList(id="events")
             with TabPane("Tags [2]", id="tags"):
-                yield Input(
-                    placeholder="filter: a substring, or a glob such as field/*/pitch (Enter: back to the table)",
+                yield FilterInput(
+                    placeholder="filter: a substring, or a glob such as field/*/pitch (Enter or Esc: back to the keys)",
                     id="filter",
                 )
                 yield TagTable(id="table")
         yield StatusLine(id="status")
         yield Footer()
+
+    def active_bindings_help(self) -> list[tuple[str, str]]:
+        """Every key of the panel and what it does, in the order of its bindings (the help screen's list)."""
+        keys = [(b.key_display or b.key, b.description) for b in self.BINDINGS if isinstance(b, Binding)]
+        keys.append(("q / Ctrl-C", "Quit (up: stops the bench)"))
+        return keys
 
     def on_mount(self) -> None:
         """Titles, and the widgets the app updates (found once: the app's own queries search the active screen)."""
@@ -381,6 +399,10 @@ class OperatorPanel(App[int]):
         target = 0.0 if direction == 0 else min(max(angle + direction * HELM_STEP_DEG, -HELM_LIMIT_DEG), HELM_LIMIT_DEG)
         if target != angle:
             self.request_write("op/rudder", target)
+
+    def action_keys(self) -> None:
+        """Show every key of the panel."""
+        self.push_screen(KeysScreen(self._main.active_bindings_help()))
 
     def action_tuning(self) -> None:
         """Open the tuning editor."""

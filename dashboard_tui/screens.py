@@ -24,7 +24,7 @@ from dashboard_tui.widgets import SEVERITY_STYLES, format_value
 from protocol.faults import FaultCommandError, FaultReply, FaultRequest, parse_fault_command
 from protocol.status import severity
 
-__all__ = ["TUNING_PATHS", "ConfirmCrashStop", "FaultScreen", "TuningScreen", "parse_number"]
+__all__ = ["TUNING_PATHS", "ConfirmCrashStop", "FaultScreen", "KeysScreen", "TuningScreen", "parse_number"]
 
 TUNING_PATHS: Final = ("op/tuning/delta_rpm", "op/tuning/n_th", "op/tuning/delta_phi")
 """The adaptive logics' tuning parameters (PAPER_NOTES.md sections 2-4): delta_rpm, n_th, delta_phi."""
@@ -216,6 +216,44 @@ class FaultScreen(ModalScreen[None]):
     def action_close(self) -> None:
         """Back to the panel."""
         self.dismiss(None)
+
+
+class KeysScreen(ModalScreen[None]):
+    """Every key of the panel, and those of its windows: ``?`` opens it, Esc or ``?`` closes it."""
+
+    BINDINGS = [Binding("escape,question_mark", "close", "Close")]
+    DEFAULT_CSS = """
+    KeysScreen { align: center middle; }
+    KeysScreen > Vertical {
+        width: 80; height: auto; padding: 1 2; border: thick $primary; background: $surface;
+    }
+    """
+
+    def __init__(self, keys: Sequence[tuple[str, str]]) -> None:
+        """A list of ``keys``: what is pressed and what it does."""
+        super().__init__()
+        self._keys = keys
+
+    def compose(self) -> ComposeResult:
+        """The panel's keys, then those of the tag filter and the windows."""
+        text = Text("KEYS  (Esc or ?: close)\n\n", style="bold")
+        for key, what in (*self._keys, *WINDOW_KEYS):
+            text.append(f"{key:>14}  ", style="bold cyan")
+            text.append(f"{what}\n")
+        with Vertical():
+            yield Static(text, id="keys")
+
+    def action_close(self) -> None:
+        """Back to the panel."""
+        self.dismiss(None)
+
+
+WINDOW_KEYS: Final = (
+    ("Enter / Esc", "in the tag filter: back to the keys (the filter stays as typed)"),
+    ("Enter", "in the tuning editor: write the field's value; in the crash stop's question: go ahead"),
+    ("Esc", "close the tuning editor, fault injection or this list; cancel a crash stop (n too)"),
+)
+"""The keys of the panel's input fields and windows, beside the panel's own."""
 
 
 FAULT_HELP: Final = (

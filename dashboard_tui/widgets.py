@@ -240,12 +240,44 @@ class TelegraphView(LinesView):
         ramp_rows = {side: nearest_step(v) for side, v in ramped.items() if v is not None}
         for step in reversed(LEVER_STEPS_PCT):
             lines.append(_telegraph_row(step, at_server, at_order, ramp_rows))
-        lines.append(Text())
+        lines += [Text(), *_helm_lines(state), Text()]
         if read_only:
             lines.append(Text("read-only replay", style="bold magenta"))
         else:
-            lines += [Text("+ / -  one step (10 %)", style="dim"), Text("f ahead  s stop  a astern", style="dim")]
+            lines += [
+                Text("+ / -  one step (10 %)", style="dim"),
+                Text("f ahead  s stop  a astern", style="dim"),
+                Text("[ port  ] stbd  \\ midships", style="dim"),
+                Text("?  every key", style="dim"),
+            ]
         self.set_lines(lines)
+
+
+def _helm_lines(state: PanelState) -> list[Text]:
+    """The helm order (and one in flight), each rudder's angle, the heading and the rate of turn."""
+    order = state.number("op/rudder")
+    line = Text.assemble(("HELM   ", "bold"), (_angle(order), "bold white"))
+    if "op/rudder" in state.pending:
+        wanted = state.reference("op/rudder")
+        line.append(f"  -> {_angle(float(wanted))}" if isinstance(wanted, (int, float)) else "", style="bold yellow")
+    rudders = Text("rudder ", style="dim")
+    for side, style in (("port", "red"), ("stbd", "green")):
+        angle = state.number(f"field/{side}/rudder_angle")
+        rudders.append(f"{side[0].upper()} {angle:+5.1f}°  " if angle is not None else f"{side[0].upper()}   —    ", style=style)
+    heading, rate = state.number("field/ship/heading"), state.number("field/ship/yaw_rate")
+    course = Text.assemble(("HEADING ", "bold"), (f"{heading:05.1f}°" if heading is not None else "—", "bold white"))
+    if rate is not None:
+        course.append(f"  {rate:+.2f}°/s", style="dim")
+    return [line, rudders, course]
+
+
+def _angle(value: float | None) -> str:
+    """A helm angle as a helmsman says it: midships, or degrees to port or starboard."""
+    if value is None:
+        return "—"
+    if abs(value) < 0.05:
+        return "midships"
+    return f"{abs(value):.0f}° {'stbd' if value > 0 else 'port'}"
 
 
 def _percent(value: float | None) -> str:

@@ -12,7 +12,7 @@ from textual.pilot import Pilot
 from textual.widgets import Input, Static, TabbedContent
 
 from dashboard_tui.panel import OperatorPanel
-from dashboard_tui.screens import ConfirmCrashStop, TuningScreen
+from dashboard_tui.screens import ConfirmCrashStop, KeysScreen, TuningScreen
 from dashboard_tui.source import Batch, TagSample, WriteOutcome
 from dashboard_tui.widgets import EventList, HeaderBar, TagTable, TelegraphView
 from protocol.tag_table import default_catalogue
@@ -299,3 +299,49 @@ def test_ctrl_c_quits_the_panel_from_every_screen_and_field(keys: tuple[str, ...
 
     app = asyncio.run(main())
     assert app.return_code == 0 and shown == []  # no "Press ctrl+q to quit" hint
+
+
+def test_the_filter_takes_digits_and_esc_gives_the_keys_back() -> None:
+    source = ScriptedSource(batches=[values(op__lever=20.0)])
+
+    async def scenario(app: OperatorPanel, pilot: Pilot[int]) -> None:
+        await pilot.press("slash", "1", "2")
+        assert app.query_one("#filter", Input).value == "12"  # typed into the filter, as the footer says
+        footer = {b.binding.description for b in app.active_bindings.values() if b.binding.show}
+        assert "Back to the keys" in footer
+        await pilot.press("escape")
+        assert not isinstance(app.focused, Input)
+        await pilot.press("1")  # a key of the panel again
+        assert app.query_one(TabbedContent).active == "overview"
+
+    run(source, scenario)
+
+
+def test_every_key_is_on_the_key_bar_or_the_keys_screen_and_the_helm_shows_with_the_heading() -> None:
+    source = ScriptedSource(
+        batches=[
+            values(
+                op__rudder=10.0,
+                field__port__rudder_angle=8.0,
+                field__stbd__rudder_angle=8.5,
+                field__ship__heading=45.3,
+                field__ship__yaw_rate=0.25,
+            )
+        ]
+    )
+
+    async def scenario(app: OperatorPanel, pilot: Pilot[int]) -> None:
+        shown = {b.binding.key_display for b in app.active_bindings.values() if b.binding.show}
+        assert {"[", "]", "\\", "?"} <= shown  # the helm keys and the list of all keys, on the key bar
+        telegraph = "\n".join(line.plain for line in app.query_one(TelegraphView).lines)
+        assert "HELM   10° stbd" in telegraph and "P  +8.0°" in telegraph and "S  +8.5°" in telegraph
+        assert "HEADING 045.3°  +0.25°/s" in telegraph
+        await pilot.press("question_mark")
+        assert isinstance(app.screen, KeysScreen)
+        listed = str(app.screen.query_one("#keys", Static).render())
+        for key, what in (("[", "Port"), ("\\", "Midships"), ("1", "Overview tab"), ("p", "Pause"), ("Esc", "")):
+            assert key in listed and what in listed
+        await pilot.press("question_mark")
+        assert not isinstance(app.screen, KeysScreen)
+
+    run(source, scenario)
