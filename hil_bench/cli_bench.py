@@ -11,7 +11,7 @@ from pathlib import Path
 
 from hil_bench.up import default_log_path
 from runtime.switch import import_models_as
-from protocol.keys import DEFAULT_BENCH
+from protocol.keys import DEFAULT_BENCH, PATTERN_SYNTAX
 from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOINT, Network
 
 __all__ = ["add_bench_commands", "add_network", "network_of"]
@@ -434,9 +434,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     for name, help_text, handler in tools:
         p = sub.add_parser(name, help=help_text)
         if name == "read":
-            p.add_argument("pattern", metavar="TAG|PATTERN", help="a tag path or a pattern with * and **")
+            p.add_argument("pattern", metavar="TAG|PATTERN", help=f"a tag path, or a pattern: {PATTERN_SYNTAX}")
         else:
-            p.add_argument("pattern", nargs="?", default="**", metavar="PATTERN", help="tag pattern (default **)")
+            p.add_argument(
+                "pattern", nargs="?", default="**", metavar="PATTERN", help=f"default ** (every tag); {PATTERN_SYNTAX}"
+            )
         if name == "watch":
             p.add_argument("--count", type=int, default=None, metavar="N", help="stop after N samples")
         _add_client(p)

@@ -28,7 +28,7 @@ from protocol.catalogue import Catalogue, TagDescriptor
 from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, ProtocolError, SessionError
 from protocol.faults import decode_fault_reply, parse_fault_command
-from protocol.keys import DEFAULT_BENCH, fault_key, tag_path_from_key, tag_pattern, write_key
+from protocol.keys import DEFAULT_BENCH, PATTERN_SYNTAX, fault_key, tag_path_from_key, tag_pattern, write_key
 from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode, is_good
 
@@ -59,10 +59,9 @@ def tags_main(
     """Browse: print a table of the tags matching ``pattern`` (path, type, access, unit, range)."""
     with _tool_session(connect, network) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
-    descriptors = _match(catalogue, pattern)
-    if not descriptors:
-        raise UserError(f"no tag matches {pattern!r}")
+    descriptors = _matching(catalogue, pattern)
     print(format_table(descriptors), file=out or sys.stdout)
+    _say_matched(catalogue, pattern, descriptors)
     return 0
 
 
@@ -83,6 +82,8 @@ def read_main(
     key = _checked(tag_pattern, pattern, bench)
     with _tool_session(connect, network) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
+        if _is_pattern(pattern):  # a wildcard matching nothing is a mistake; one path is the server's to answer
+            _say_matched(catalogue, pattern, _matching(catalogue, pattern), narrow_only=True)
         replies = list(session.get(key, timeout=timeout))
     code = 0
     lines: list[tuple[int, str]] = []
@@ -94,7 +95,9 @@ def read_main(
             continue
         path = tag_path_from_key(reply.ok.key_expr, bench=bench)
         dv = decode(reply.ok.payload)
-        code = 1 if dv.status is StatusCode.BadNodeIdUnknown else code
+        if dv.status is StatusCode.BadNodeIdUnknown:
+            code = 1
+            print(f"no tag {path!r} on this bench{_suggestion(catalogue, path)}", file=sys.stderr)
         lines.append((order.get(path, len(order)), _format_sample(path, dv, catalogue.get(path))))
     for _, line in sorted(lines):
         print(line, file=out or sys.stdout)
@@ -150,6 +153,7 @@ def watch_main(
     key = _checked(tag_pattern, pattern, bench)
     with stop_on_signals() as stop, _tool_session(connect, network) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
+        _say_matched(catalogue, pattern, _matching(catalogue, pattern), watching=True)
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(4096))
         try:
             seen = 0
@@ -273,6 +277,57 @@ def _refusal(payload: zenoh.ZBytes | None) -> str:
     if answer is None:
         return "the server refused the request"
     return f"{answer.status.name}: {answer.message}" if answer.message else answer.status.name
+
+
+_SHOWN: Final = 4  # tags named in a suggestion or a summary
+
+
+def _is_pattern(pattern: str) -> bool:
+    """Whether a path has a wildcard chunk."""
+    return any(chunk in ("*", "**") for chunk in pattern.split("/"))
+
+
+def _matching(catalogue: Catalogue, pattern: str) -> tuple[TagDescriptor, ...]:
+    """The tags a pattern matches; none is a UserError that says what a pattern is and what might be meant."""
+    descriptors = _match(catalogue, pattern)
+    if not descriptors:
+        raise UserError(f"no tag matches {pattern!r}{_suggestion(catalogue, pattern)}; {PATTERN_SYNTAX}")
+    return descriptors
+
+
+def _suggestion(catalogue: Catalogue, pattern: str) -> str:
+    """`` (did you mean op/lever?)``: the tags whose paths hold every word of the pattern, or nothing."""
+    words = [chunk.lower() for chunk in pattern.split("/") if chunk not in ("*", "**")]
+    close = [path for path in catalogue if words and all(word in path.lower() for word in words)]
+    close.sort(key=lambda path: not set(words) <= set(path.lower().split("/")))  # whole chunks first: op/lever for lever
+    if not close:
+        return ""
+    more = f" or {len(close) - _SHOWN} more" if len(close) > _SHOWN else ""
+    return f" (did you mean {', '.join(close[:_SHOWN])}{more}?)"
+
+
+def _say_matched(
+    catalogue: Catalogue, pattern: str, matched: Sequence[TagDescriptor], *, watching: bool = False, narrow_only: bool = False
+) -> None:
+    """On stderr (stdout stays the data): what the pattern matched, and the tags a ``*`` left out that ``**`` takes.
+
+    ``watching``: name the tags (watch prints nothing until a sample comes); ``narrow_only``:
+    say nothing unless a ``*`` left some out.
+    """
+    wider = "/".join("**" if chunk == "*" else chunk for chunk in pattern.split("/"))
+    left_out = [d.path for d in _match(catalogue, wider) if d not in matched] if wider != pattern else []
+    if narrow_only and not left_out:
+        return
+    count = f"{len(matched)} tag{'s' if len(matched) != 1 else ''}"
+    if watching:
+        names = ", ".join(d.path for d in matched[:_SHOWN]) + (", ..." if len(matched) > _SHOWN else "")
+        line = f"watching {count} of {pattern!r}: {names}"
+    else:
+        line = f"{count} match {pattern!r}"
+    if left_out:
+        examples = ", ".join(left_out[:2]) + (", ..." if len(left_out) > 2 else "")
+        line += f"; * is one chunk: {wider!r} also takes {len(left_out)} more ({examples})"
+    print(line, file=sys.stderr)
 
 
 def _match(catalogue: Catalogue, pattern: str) -> tuple[TagDescriptor, ...]:

@@ -39,6 +39,7 @@ __all__ = [
     "DEFAULT_BENCH",
     "KEY_ROOT",
     "MAX_TAG_PATH_LENGTH",
+    "PATTERN_SYNTAX",
     "KeyKind",
     "ParsedKey",
     "alive_key",
@@ -60,6 +61,12 @@ __all__ = [
     "write_pattern",
     "writes_key",
 ]
+
+PATTERN_SYNTAX: Final = (
+    "a pattern is a tag path whose chunks may be * (one chunk: op/* is op/lever but not op/tuning/n_th) "
+    "or ** (any chunks: op/** is every op/ tag, **/pitch every pitch)"
+)
+"""What a tag pattern is, in the words the tools say it."""
 
 KEY_ROOT: Final = "hil"
 DEFAULT_BENCH: Final = "bench"

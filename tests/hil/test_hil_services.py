@@ -282,3 +282,25 @@ def test_each_cycle_frame_carries_exactly_the_ctrl_datavalues_of_its_cycle(hil, 
     finally:
         frames.undeclare()
         tags.undeclare()
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "said"),
+    [
+        (["tags", "lever"], 2, "error: no tag matches 'lever' (did you mean op/lever, ctrl/port/lever_ramped, "),
+        (["watch", "nothing/here"], 2, "error: no tag matches 'nothing/here'; a pattern is a tag path"),
+        (["read", "field/*/nothing"], 2, "error: no tag matches 'field/*/nothing'"),
+        (["read", "op/levr"], 1, "no tag 'op/levr' on this bench"),
+        (["tags", "op/*"], 0, "match 'op/*'; * is one chunk: 'op/**' also takes 3 more (op/tuning/delta_rpm, "),
+        (["read", "op/*"], 0, "; * is one chunk: 'op/**' also takes 3 more"),
+        (["watch", "field/*/pitch", "--count", "2"], 0, "watching 2 tags of 'field/*/pitch': field/port/pitch, field/stbd/pitch"),
+    ],
+)
+def test_the_tools_say_what_a_pattern_matched_and_a_pattern_matching_nothing_is_an_error(
+    hil, server, args: list[str], code: int, said: str
+) -> None:
+    result = subprocess.run(
+        [*hil.CLI, *args, "--connect", server.endpoint, "--bench", server.bench], capture_output=True, text=True, timeout=30
+    )
+    assert result.returncode == code, result.stderr
+    assert said in result.stderr and len(result.stderr.splitlines()) == 1, result.stderr
