@@ -58,6 +58,7 @@ from protocol.keys import (
     write_key,
 )
 from protocol.roles import encode_identity
+from protocol.session import zenoh_reason
 from protocol.status import StatusCode
 
 __all__ = ["DEFAULT_RING", "BenchLink"]
@@ -230,7 +231,7 @@ class BenchLink:
         except (KeyLayoutError, EncodeError) as error:
             status, message = StatusCode.BadInvalidArgument, str(error)
         except zenoh.ZError as error:
-            status, message = StatusCode.BadCommunicationError, str(error)
+            status, message = StatusCode.BadCommunicationError, zenoh_reason(error)
         self._outcomes.append(WriteOutcome(path, value, status, message, self._clock()))
 
     def _acknowledged_write(self, path: str, value: Scalar) -> tuple[StatusCode, str]:
@@ -261,7 +262,7 @@ class BenchLink:
                 )
             )
         except zenoh.ZError as error:
-            return FaultReply(status=StatusCode.BadCommunicationError, message=str(error)[:1024])
+            return FaultReply(status=StatusCode.BadCommunicationError, message=zenoh_reason(error)[:1024])
         for reply in replies:
             if reply.ok is not None:
                 try:

@@ -27,7 +27,7 @@ from dashboard_tui.plot import PlotLine, render_plot
 from dashboard_tui.state import PanelState, TagRow
 from dashboard_tui.telegraph import FULL_AHEAD_PCT, FULL_ASTERN_PCT, LEVER_STEPS_PCT, nearest_step, step_label
 from dashboard_tui.trends import ChartSpec, TrendSet
-from protocol.catalogue import Catalogue, TagDescriptor
+from protocol.catalogue import Catalogue, TagDescriptor, format_number
 from protocol.datavalue import Scalar
 from protocol.status import Severity, severity
 
@@ -60,7 +60,7 @@ _ROLES: Final = ("controller", "plant", "operator", "logger")
 
 
 def format_value(value: Scalar | None, descriptor: TagDescriptor | None = None) -> str:
-    """A value as the table shows it: enumerations by name, numbers to about 6 significant digits."""
+    """A value as the table shows it: enumerations by name, numbers at their unit's precision (about 6 significant digits without a descriptor)."""
     if value is None:
         return "—"
     if isinstance(value, bool):
@@ -68,6 +68,8 @@ def format_value(value: Scalar | None, descriptor: TagDescriptor | None = None) 
     if descriptor is not None and descriptor.enum_strings is not None and isinstance(value, int):
         names = descriptor.enum_strings
         return f"{names[value]} ({value})" if 0 <= value < len(names) else str(value)
+    if isinstance(value, float) and descriptor is not None:
+        return format_number(value, descriptor.unit)  # at the precision of its unit
     if isinstance(value, float):
         if value != 0.0 and (abs(value) >= 1e6 or abs(value) < 1e-3):
             return f"{value:.4e}"
@@ -337,7 +339,7 @@ class TrendChart(LinesView):
             latest = trends.series(spec.path).latest()
             legend.append("┄ " if spec.setpoint else "━ ", style=spec.style)
             legend.append(f"{spec.label} ", style="dim")
-            legend.append(("—" if math.isnan(latest) else f"{latest:.4g}") + "  ", style=spec.style)
+            legend.append(("—" if math.isnan(latest) else format_number(latest, self.spec.unit)) + "  ", style=spec.style)
         plot_width = width - 8  # 7 characters of y labels and the axis
         plot_height = height - 1 - (1 if self.axis else 0)
         if plot_height < 1:

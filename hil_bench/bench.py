@@ -27,7 +27,7 @@ from runtime.role_log import file_handler
 from runtime.signals import interruptible, stop_on_signals
 from protocol.errors import ProtocolError
 from protocol.keys import DEFAULT_BENCH
-from protocol.session import Network, endpoints_of, open_session
+from protocol.session import Network, endpoints_of, open_session, zenoh_reason
 
 __all__ = ["controller_main", "make_certs_main", "plant_main", "router_main"]
 
@@ -107,7 +107,7 @@ def router_main(
     except ProtocolError as error:
         raise UserError(str(error)) from None
     except zenoh.ZError as error:
-        raise UserError(f"cannot start the router on {shown}: {error}") from None
+        raise UserError(f"cannot start the router on {shown}: {zenoh_reason(error)}") from None
     return 0
 
 

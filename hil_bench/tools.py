@@ -24,7 +24,7 @@ import zenoh
 from runtime.browse import browse_catalogue, wait_for
 from runtime.errors import UnreachableError, UserError
 from runtime.signals import stop_on_signals
-from protocol.catalogue import Catalogue, TagDescriptor
+from protocol.catalogue import Catalogue, TagDescriptor, format_number
 from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, ProtocolError, SessionError
 from protocol.faults import decode_fault_reply, parse_fault_command
@@ -260,6 +260,8 @@ def format_table(descriptors: Sequence[TagDescriptor]) -> str:
 def _format_sample(path: str, dv: DataValue, descriptor: TagDescriptor | None) -> str:
     """One line: path, value and unit (an enumeration's name), status, source time, seq."""
     value: object = "null" if dv.value is None else dv.value
+    if descriptor is not None and isinstance(dv.value, float):
+        value = format_number(dv.value, descriptor.unit)  # in the tag's unit, at its precision
     if descriptor is not None and descriptor.enum_strings and isinstance(dv.value, int):
         names = descriptor.enum_strings
         value = names[dv.value] if 0 <= dv.value < len(names) else dv.value

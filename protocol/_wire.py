@@ -7,7 +7,7 @@ from typing import Protocol, TypeAlias
 import pydantic_core
 from pydantic import ValidationError
 
-from protocol.errors import DecodeError
+from protocol.errors import DecodeError, plain_reason
 from protocol.status import StatusCode
 
 __all__ = ["Payload", "first_error", "parsed_json", "payload_bytes"]
@@ -37,8 +37,8 @@ def payload_bytes(data: Payload, limit: int) -> bytes:
 def first_error(error: ValidationError) -> str:
     """A one-line summary of a pydantic validation error, fit for a message on the wire."""
     first = error.errors(include_url=False, include_input=False)[0]
-    where = ".".join(str(part) for part in first["loc"]) or "payload"
-    return f"{where}: {first['msg']}"
+    where = ".".join(str(part) for part in first["loc"])
+    return f"{where}: {plain_reason(first)}" if where else plain_reason(first)
 
 
 def parsed_json(data: Payload, limit: int, what: str = "") -> object:

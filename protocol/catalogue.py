@@ -55,6 +55,7 @@ from protocol.status import StatusCode
 __all__ = [
     "ACCESS_WRITERS",
     "DATA_TYPES",
+    "DISPLAY_DECIMALS",
     "MAX_BROWSE_BYTES",
     "SIDES",
     "Access",
@@ -68,7 +69,44 @@ __all__ = [
     "coerce_value",
     "decode_browse",
     "encode_browse",
+    "format_number",
 ]
+
+# Ours: the resolution an operator reads each unit at, finer than its instruments' last digit
+# would be on a real bridge (a log shows the small changes a study looks for), coarse enough
+# that a value at rest reads 0.00 kn and not 3.502e-05.
+DISPLAY_DECIMALS: Final = {
+    "%": 1,
+    "rpm": 1,
+    "P/D": 3,
+    "kn": 2,
+    "deg": 1,
+    "deg/s": 2,
+    "kN m": 1,
+    "kN": 1,
+    "kW": 0,
+    "m": 1,
+    "s": 2,
+    "ms": 3,
+}
+"""Decimals a number of each unit is shown with (the panel, the tools); 4 significant digits for other units."""
+
+
+def format_number(value: float, unit: str) -> str:
+    """A number as the bench shows it: to ``DISPLAY_DECIMALS[unit]`` decimals, never ``-0.00``, without the unit.
+
+    A unit not in the table: 4 significant digits, in plain notation from 0.001 to a million.
+    """
+    if not math.isfinite(value):
+        return str(value)
+    decimals = DISPLAY_DECIMALS.get(unit)
+    if decimals is not None:
+        text = f"{value:.{decimals}f}"
+    elif value == 0.0 or 1e-3 <= abs(value) < 1e6:
+        text = f"{value:.4g}" if abs(value) < 1e4 else f"{value:.0f}"
+    else:
+        text = f"{value:.3e}"
+    return text[1:] if text.startswith("-") and float(text) == 0.0 else text
 
 DataType: TypeAlias = Literal["Double", "Int32", "UInt32", "Boolean", "String"]
 Access: TypeAlias = Literal["operator", "plant", "none"]

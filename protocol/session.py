@@ -75,6 +75,7 @@ __all__ = [
     "make_config",
     "open_session",
     "validate_endpoint",
+    "zenoh_reason",
 ]
 
 Mode = Literal["peer", "client", "router"]
@@ -338,8 +339,7 @@ def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
     try:
         session = zenoh.open(config)
     except zenoh.ZError as error:
-        # zenoh appends the Rust source location (" at /root/.cargo/...rs:447."): not for users
-        reason = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(error)).strip()
+        reason = zenoh_reason(error)
         in_use = re.search(r"bound to (\S+?): \[.*Address already in use", reason)
         if in_use is not None:
             raise SessionError(
@@ -351,6 +351,11 @@ def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
         yield session
     finally:
         session.close()  # type: ignore[no-untyped-call]  # zenoh's stub leaves close() unannotated
+
+
+def zenoh_reason(error: Exception) -> str:
+    """What a zenoh error says, without the Rust source locations it appends (`` at /root/.cargo/...rs:447.``): not for users."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(error)).strip()
 
 
 def _check_host(endpoint: str, ipv6: str | None, host: str | None) -> None:
@@ -394,7 +399,7 @@ def _base_config(config_file: str | Path | None) -> zenoh.Config:
     try:
         return zenoh.Config.from_file(path)
     except zenoh.ZError as error:
-        raise ZenohConfigError(f"cannot read zenoh config file {str(path)!r}: {error}") from None
+        raise ZenohConfigError(f"cannot read zenoh config file {str(path)!r}: {zenoh_reason(error)}") from None
 
 
 def _insert(config: zenoh.Config, key: str, value: object) -> None:
@@ -402,4 +407,4 @@ def _insert(config: zenoh.Config, key: str, value: object) -> None:
     try:
         config.insert_json5(key, json.dumps(value))
     except zenoh.ZError as error:
-        raise ZenohConfigError(f"zenoh refused {key} = {value!r}: {error}") from None
+        raise ZenohConfigError(f"zenoh refused {key} = {value!r}: {zenoh_reason(error)}") from None

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from pydantic import ValidationError
 
+from protocol.errors import plain_reason
+
 __all__ = ["UserError", "UnreachableError", "describe_validation_error"]
 
 
@@ -30,5 +32,5 @@ def describe_validation_error(err: ValidationError, prefix: str = "") -> str:
     for e in err.errors():
         loc = ".".join(str(x) for x in e["loc"] if x != "__root__")
         name = f"{prefix}.{loc}" if prefix and loc else (prefix or loc)
-        parts.append(f"{name}: {e['msg']}" if name else e["msg"])
+        parts.append(f"{name}: {plain_reason(e)}" if name else plain_reason(e))
     return "; ".join(parts)

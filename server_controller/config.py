@@ -26,6 +26,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
+from protocol.errors import plain_reason
 from runtime.section import Section
 from ships import read_ship_data
 
@@ -414,7 +415,7 @@ def load_automation_config(path: str | Path | None = None) -> AutomationConfig:
     """
     path, data = read_ship_data(path)
     if "automation" not in data:
-        raise ParameterNameError("automation", f"{path} has no [automation] section")
+        raise ParameterNameError("automation", "missing section [automation]")
     return AutomationConfig.model_validate(data["automation"])
 
 
@@ -497,8 +498,14 @@ def set_by_dotted_name(config: AutomationConfig, key: str, value: Any) -> Automa
     try:
         return AutomationConfig.model_validate(data)
     except ValidationError as exc:
-        reasons = "; ".join(f"{'.'.join(str(p) for p in err['loc']) or key}: {err['msg']}" for err in exc.errors())
+        reasons = "; ".join(_reason(err, key) for err in exc.errors())
         raise ParameterValueError(key, f"invalid value {value!r} for automation parameter '{key}': {reasons}") from exc
+
+
+def _reason(detail: Any, key: str) -> str:
+    """Why a --set value was refused, naming the field only where it is not the parameter set."""
+    where = ".".join(str(part) for part in detail["loc"])
+    return plain_reason(detail) if where in ("", key) else f"{where}: {plain_reason(detail)}"
 
 
 def _thaw(data: Any) -> Any:

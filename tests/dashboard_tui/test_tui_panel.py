@@ -14,7 +14,7 @@ from textual.widgets import Input, Static, TabbedContent
 from dashboard_tui.panel import OperatorPanel
 from dashboard_tui.screens import ConfirmCrashStop, KeysScreen, TuningScreen
 from dashboard_tui.source import Batch, TagSample, WriteOutcome
-from dashboard_tui.widgets import EventList, HeaderBar, TagTable, TelegraphView
+from dashboard_tui.widgets import EventList, HeaderBar, TagTable, TelegraphView, TrendChart
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode
@@ -171,7 +171,7 @@ def test_the_telegraph_marks_the_servers_lever_and_an_order_in_flight() -> None:
 def test_the_tag_table_shows_each_tag_with_its_value_unit_and_status() -> None:
     now = time.time()
     uncertain = DataValue(value=12.5, status=StatusCode.UncertainLastUsableValue, source_ts=now, server_ts=now, seq=1)
-    batch = values(op__lever=20.0, field__port__shaft_speed=150.25)
+    batch = values(op__lever=20.0, field__port__shaft_speed=150.3)
     batch.tags.append(TagSample("field/ship/speed", uncertain, now))
     source = ScriptedSource(batches=[batch])
 
@@ -180,11 +180,11 @@ def test_the_tag_table_shows_each_tag_with_its_value_unit_and_status() -> None:
         table = app.query_one(TagTable)
         assert table.row_count == len(default_catalogue())  # every tag of the catalogue, sampled or not
         lever = [str(cell) for cell in table.get_row("op/lever")]
-        assert lever[:4] == ["op/lever", "20", "%", "Good"]
+        assert lever[:4] == ["op/lever", "20.0", "%", "Good"]
         speed = table.get_row("field/ship/speed")
-        assert str(speed[1]) == "12.5" and str(speed[2]) == "kn" and str(speed[3]) == "UncertainLastUsableValue"
+        assert str(speed[1]) == "12.50" and str(speed[2]) == "kn" and str(speed[3]) == "UncertainLastUsableValue"
         assert "yellow" in str(speed[3].style)  # coloured by severity
-        assert str(table.get_row("field/port/shaft_speed")[1]) == "150.25"
+        assert str(table.get_row("field/port/shaft_speed")[1]) == "150.3"
 
     run(source, scenario)
 
@@ -343,5 +343,20 @@ def test_every_key_is_on_the_key_bar_or_the_keys_screen_and_the_helm_shows_with_
             assert key in listed and what in listed
         await pilot.press("question_mark")
         assert not isinstance(app.screen, KeysScreen)
+
+    run(source, scenario)
+
+
+def test_numbers_show_in_their_units_precision_in_the_trends_and_the_table() -> None:
+    source = ScriptedSource(batches=[values(field__ship__speed=3.502e-05, field__port__shaft_speed=96.00130921558804)])
+
+    async def scenario(app: OperatorPanel, pilot: Pilot[int]) -> None:
+        legends = [chart.lines[0].plain for chart in app.query(TrendChart)]
+        assert "speed 0.00" in legends[0] and "port 96.0 " in legends[1]
+        await pilot.press("2")
+        app.refresh_panel(full=True)
+        table = app.query_one(TagTable)
+        assert str(table.get_row("field/ship/speed")[1]) == "0.00"
+        assert str(table.get_row("field/port/shaft_speed")[1]) == "96.0"
 
     run(source, scenario)

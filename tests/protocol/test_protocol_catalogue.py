@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from protocol.catalogue import (
+    DISPLAY_DECIMALS,
     SIDES,
     Catalogue,
     TagDescriptor,
@@ -21,6 +22,7 @@ from protocol.catalogue import (
     coerce_value,
     decode_browse,
     encode_browse,
+    format_number,
 )
 from protocol.tag_table import default_catalogue
 from protocol.errors import CatalogueError, DecodeError, KeyLayoutError, UnknownTagError
@@ -379,3 +381,25 @@ def test_the_one_pass_check_gives_check_writes_status_and_coerce_values_value(pa
         assert canonical == coerced and type(canonical) is type(coerced)
     else:
         assert canonical is None
+
+
+@pytest.mark.parametrize(
+    ("value", "unit", "shown"),
+    [
+        (3.502e-05, "kn", "0.00"),  # a ship at rest, not 3.502e-05
+        (96.00130921558804, "rpm", "96.0"),
+        (-0.0001, "P/D", "0.000"),  # never -0.000
+        (1.23456, "P/D", "1.235"),
+        (0.2134, "ms", "0.213"),
+        (12345.6, "kW", "12346"),
+        (1.0, "1", "1"),
+        (float("nan"), "kn", "nan"),
+    ],
+)
+def test_a_number_is_shown_at_the_precision_of_its_unit(value: float, unit: str, shown: str) -> None:
+    assert format_number(value, unit) == shown
+
+
+def test_every_unit_of_a_number_in_the_catalogue_has_its_precision() -> None:
+    numbers = {d.unit for d in default_catalogue().values() if d.data_type == "Double" and d.unit != "1"}
+    assert numbers <= set(DISPLAY_DECIMALS)

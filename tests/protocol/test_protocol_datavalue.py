@@ -277,3 +277,35 @@ def test_write_reply_decoder_refuses_malformed_replies(payload: bytes) -> None:
 
 def test_write_reply_message_defaults_to_empty() -> None:
     assert decode_write_reply(b'{"status": "Good"}') == WriteReply(status=StatusCode.Good)
+
+
+def test_pydantics_refusals_are_said_in_plain_words() -> None:
+    from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+    from protocol.errors import plain_reason
+
+    class Model(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        scale: float = Field(gt=0.0, le=1000.0)
+        count: int = 1
+
+        @field_validator("count")
+        @classmethod
+        def _odd(cls, count: int) -> int:
+            if count % 2 == 0:
+                raise ValueError("count must be odd")
+            return count
+
+    def said(**data: object) -> list[str]:
+        try:
+            Model(**data)
+        except ValidationError as error:
+            return [plain_reason(detail) for detail in error.errors()]
+        raise AssertionError("accepted")
+
+    assert said(scale=0) == ["must be above 0"]
+    assert said(scale=1e4) == ["must be at most 1000"]
+    assert said(scale="x") == ["not a number"]
+    assert said(scale=1, count=2) == ["count must be odd"]  # a validator's own words, not "Value error, ..."
+    assert said(scale=1, extra=1) == ["not a known key"]
+    assert said() == ["missing"]

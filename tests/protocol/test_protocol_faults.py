@@ -68,3 +68,13 @@ def test_a_reply_round_trips_with_its_active_faults() -> None:
     reply = FaultReply(status=StatusCode.Good, message="ok", active=(Fault(kind="cut", target="port"),))
     assert decode_fault_reply(reply.model_dump_json().encode()) == reply
     assert reply.active[0].describe() == "cut port"
+
+
+@pytest.mark.parametrize(
+    ("words", "said"),
+    [(["cut", "middle"], "cut needs a side, port or stbd, got 'middle'"), (["bad", "op/lever"], "bad needs a field/* tag path")],
+)
+def test_a_refused_fault_command_is_said_in_our_words_not_pydantics(words: list[str], said: str) -> None:
+    with pytest.raises(FaultCommandError) as raised:
+        parse_fault_command(words)
+    assert str(raised.value).startswith(said)  # not "payload: Value error, ..."

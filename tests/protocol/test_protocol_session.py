@@ -35,6 +35,7 @@ from protocol.session import (
     make_config,
     open_session,
     validate_endpoint,
+    zenoh_reason,
 )
 from protocol.status import StatusCode
 
@@ -346,3 +347,8 @@ def test_acknowledged_write_round_trips_identity_value_and_status(
     assert write("field/port/thrust", encode_write_request(350.0), None) == (StatusCode.BadUserAccessDenied, "operator")
     assert write("op/lever", b'{"value": NaN}', None) == (StatusCode.BadDecodingError, "operator")
     assert write("op/lever", b'{"value": 1e400}', None) == (StatusCode.BadOutOfRange, "operator")
+
+
+def test_zenohs_rust_source_locations_are_not_said() -> None:
+    error = RuntimeError("Can not create a new TCP listener bound to tcp/127.0.0.1:1: [denied at /root/.cargo/git/x/io/tcp.rs:61.]")
+    assert zenoh_reason(error) == "Can not create a new TCP listener bound to tcp/127.0.0.1:1: [denied]"

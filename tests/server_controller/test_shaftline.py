@@ -199,3 +199,12 @@ def test_mode_change_moves_the_setpoints_to_the_other_table_at_the_transfer_rate
     later = [ctl(DT, 20.0, 1, field(table_n(20.0), table_phi(20.0))) for _ in range(round(6.0 / DT))][-1]
     manoeuvring = np.asarray(CONFIG.combinator.manoeuvring.pitch_ratio)
     assert later.pitch_reference == pytest.approx(float(lookup_table(20.0, manoeuvring)))
+
+
+def test_a_refused_set_names_the_parameter_once_and_says_why_in_plain_words() -> None:
+    with pytest.raises(ValueError) as raised:
+        set_by_dotted_name(CONFIG, "speed_regulation.kp", "abc")
+    assert str(raised.value) == "invalid value 'abc' for automation parameter 'speed_regulation.kp': not a number"
+    with pytest.raises(ValueError) as raised:
+        set_by_dotted_name(CONFIG, "speed_regulation.kp", -1.0)
+    assert str(raised.value).endswith("'speed_regulation.kp': must be at least 0")

@@ -142,13 +142,13 @@ def test_set_by_dotted_name_rejects_an_unknown_name_and_names_it():
 @pytest.mark.parametrize(
     "key, value, reason",
     [
-        ("slam_start.delta_rpm", -1.0, "greater than 0"),
+        ("slam_start.delta_rpm", -1.0, "must be above 0"),
         ("ramps.rpm_acceleration_pct_per_s", [1.0] * 9, "exactly 10"),
         ("ramps.pitch_pct_per_s.3", 0.0, "positive"),
         ("combinator.cruising.pitch_ratio.12", 2.0, "non-decreasing"),
         ("combinator.manoeuvring.shaft_speed_rpm.10", 60.0, "governor range"),
         ("limits.shaft_torque_limit_nm", "lots", "number"),
-        ("adaptive", "perhaps", "bool"),
+        ("adaptive", "perhaps", "not true or false"),
     ],
 )
 def test_set_by_dotted_name_rejects_a_bad_value_and_names_the_key(key, value, reason):
