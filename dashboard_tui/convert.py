@@ -3,8 +3,9 @@
 Definition of the wide table (ours; the contract asks for "one column per tag, pandas-friendly"):
 
 - columns: ``time_s`` (seconds since the first row), ``unix_time_s``, then one column per
-  tag path seen in the log (``field/ship/speed``, ...), in catalogue order when the side
-  file has the catalogue, else in order of first appearance;
+  tag path seen in the log, named by the path and its unit (``field/ship/speed [kn]``; the
+  path alone without a unit or without the catalogue), in catalogue order when the side file
+  has the catalogue, else in order of first appearance;
 - rows: one per distinct time, the time being each tag sample's ``source_ts`` (default),
   the logger's ``recv_time`` or the ``server_ts``, rounded to ``resolution_s`` (default
   1 ms: a controller cycle publishes all its tags within a fraction of a millisecond, and
@@ -39,7 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, Literal, Protocol
 
-from dashboard_tui.replay import iter_log_lines, read_meta
+from dashboard_tui.replay import check_tag_log, iter_log_lines, read_meta
 from dashboard_tui.log_format import parse_iso_utc, parse_unix_time
 from runtime.errors import UserError
 
@@ -49,6 +50,7 @@ __all__ = [
     "MAX_COLUMNS",
     "ConvertStats",
     "TimeBase",
+    "column_name",
     "convert_to_wide",
     "run_convert_command",
     "wide_cell",
@@ -80,6 +82,11 @@ class _Sample:
     tick: int
     path: str
     cell: str
+
+
+def column_name(path: str, unit: str | None) -> str:
+    """A wide column's name: the tag path, and its unit in brackets when it has one (``field/ship/speed [kn]``)."""
+    return f"{path} [{unit}]" if unit else path
 
 
 def wide_cell(value_text: str) -> str:
@@ -181,7 +188,10 @@ def convert_to_wide(
         raise ValueError(f"the resolution must be > 0, got {resolution_s}")
     meta = read_meta(files[0])
     catalogue = meta.get("catalogue") if meta is not None else None
-    order = [d["path"] for d in catalogue if isinstance(d, dict) and "path" in d] if isinstance(catalogue, list) else []
+    listed = catalogue if isinstance(catalogue, list) else []
+    described = [d for d in listed if isinstance(d, dict) and isinstance(d.get("path"), str)]
+    order = [d["path"] for d in described]
+    units = {d["path"]: d["unit"] for d in described if isinstance(d.get("unit"), str) and d["unit"] not in ("", "1")}
     columns = _columns(files, order)
     if len(columns) > MAX_COLUMNS:
         raise ValueError(
@@ -194,7 +204,7 @@ def convert_to_wide(
     decimals = max(0, -math.floor(math.log10(resolution_s)))
     with out.open("w", encoding="utf-8", newline="") as file:
         writer = csv.writer(file, lineterminator="\n")
-        writer.writerow(["time_s", "unix_time_s", *columns])
+        writer.writerow(["time_s", "unix_time_s", *(column_name(path, units.get(path)) for path in columns)])
         emitter = _Emitter(writer, len(columns), resolution_s, decimals)
         heap: list[tuple[int, int, _Sample]] = []
         newest = None
@@ -278,6 +288,21 @@ def run_convert_command(
     for path in files:
         if not path.is_file():
             raise UserError(f"{path}: no such file")
+    try:
+        for path in files:
+            check_tag_log(path)  # before anything is read or written
+    except ValueError as error:
+        raise UserError(str(error)) from None
+    except OSError as error:
+        raise UserError(f"{error.filename}: {error.strerror}") from None
+    if wide.is_dir():
+        raise UserError(f"--wide {wide}: is a directory")
+    if any(wide.resolve() == path.resolve() for path in files):
+        raise UserError(f"--wide {wide}: is the log being converted")
+    try:
+        wide.parent.mkdir(parents=True, exist_ok=True)  # a new folder for the table, as simulate --out makes its own
+    except OSError as error:
+        raise UserError(f"--wide {wide}: cannot create {wide.parent}: {error.strerror}") from None
     try:
         stats = convert_to_wide(files, wide, time_base=time_base, resolution_s=resolution_s)
     except (ValueError, UnicodeDecodeError) as error:

@@ -570,6 +570,8 @@ def run_replay(log: Path, speed: float = 1.0, *, refresh_hz: float = DEFAULT_REF
         replay = LogReplay(log, speed, every_sample=EVERY_SAMPLE_PATHS)
     except (ValueError, FileNotFoundError) as error:
         raise UserError(str(error)) from None
+    except OSError as error:
+        raise UserError(f"{log}: {error.strerror}") from None
 
     def hang_up() -> None:
         os._exit(128 + signal.SIGHUP)  # nothing to save; see _run_live

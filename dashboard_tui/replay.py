@@ -35,7 +35,7 @@ from protocol.errors import KeyLayoutError
 from protocol.keys import ParsedKey, parse_key
 from protocol.status import from_name
 
-__all__ = ["LogReplay", "ReplayItem", "iter_log_lines", "log_parts", "read_meta", "row_to_item"]
+__all__ = ["LogReplay", "ReplayItem", "check_tag_log", "iter_log_lines", "log_parts", "read_meta", "row_to_item"]
 
 ReplayItem = TagSample | EventSample | PresenceChange
 
@@ -58,9 +58,7 @@ def iter_log_lines(path: Path) -> Iterator[list[str]]:
         ValueError: the file does not start with the tag log's header.
     """
     with path.open("r", encoding="utf-8", newline="") as file:
-        header = file.readline()
-        if header.rstrip("\r\n").split(",") != list(LOG_COLUMNS):
-            raise ValueError(f"{path}: not a tag log (header {header.strip()!r})")
+        _check_header(path, file.readline())
         rows = csv.reader(_complete_lines(file))
         while True:
             try:
@@ -73,6 +71,35 @@ def iter_log_lines(path: Path) -> Iterator[list[str]]:
                 # with the next line).
                 row = []
             yield row
+
+
+def check_tag_log(path: Path) -> None:
+    """Refuse a file that is not a tag log, saying what it looks like instead.
+
+    Raises:
+        ValueError: its first line is not the tag log's header (an offline run's time series,
+            a wide table, any other file).
+        OSError: it cannot be read.
+    """
+    with path.open("r", encoding="utf-8", errors="replace", newline="") as file:
+        _check_header(path, file.readline(4096))
+
+
+def _check_header(path: Path, header: str) -> None:
+    """The tag log's header, or a ValueError naming what the file is instead."""
+    columns = header.rstrip("\r\n").split(",")
+    if columns == list(LOG_COLUMNS):
+        return
+    if columns[:1] == ["time_s"] and "unix_time_s" in columns[1:2]:
+        kind = "a wide table of hil-bench log-convert"
+    elif columns[:1] == ["time_s"]:
+        kind = "the time series of an offline run (hil-bench simulate)"
+    else:
+        kind = f"its first line is {header.strip()[:60]!r}"
+    raise ValueError(
+        f"{path}: not a tag log ({kind}); a tag log is what up, panel --log or hil-bench log write, "
+        f"with the header {','.join(LOG_COLUMNS)}"
+    )
 
 
 def _complete_lines(file: Iterable[str]) -> Iterator[str]:
@@ -190,13 +217,14 @@ class LogReplay:
                 only the newest of each drain (None: every sample), as BenchLink does.
 
         Raises:
-            ValueError: a speed that is not positive.
+            ValueError: a speed that is not positive, or a file that is not a tag log.
             FileNotFoundError: no such log.
         """
         if not speed > 0.0:
             raise ValueError(f"the replay speed must be > 0, got {speed}")
         if not log.is_file():
             raise FileNotFoundError(f"no tag log {log}")
+        check_tag_log(log)  # at once, not as an empty panel once the reader finds out
         self._log = log
         self.speed = float(speed)
         self._clock = clock

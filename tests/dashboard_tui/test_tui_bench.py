@@ -12,7 +12,7 @@ import zenoh
 from textual.pilot import Pilot
 from textual.widgets import Input, Static
 
-from dashboard_tui.convert import convert_to_wide
+from dashboard_tui.convert import column_name, convert_to_wide
 from dashboard_tui.link import BenchLink
 from dashboard_tui.panel import OperatorPanel
 from dashboard_tui.screens import TuningScreen
@@ -156,7 +156,9 @@ def test_the_logger_records_every_tag_of_the_bench_and_converts_to_one_column_ea
     convert_to_wide([out], wide)
     with wide.open(newline="") as f:
         table = list(csv.reader(f))
-    assert table[0] == ["time_s", "unix_time_s", *catalogue]  # catalogue order, from the side file
+    # catalogue order and units, from the side file
+    assert table[0] == ["time_s", "unix_time_s", *(column_name(p, d.unit if d.unit != "1" else None) for p, d in catalogue.items())]
+    assert "field/ship/speed [kn]" in table[0] and "op/mode" in table[0]
     assert len(table) > 2 and all(len(row) == len(table[0]) for row in table)
 
 

@@ -89,6 +89,27 @@ def test_replaying_a_missing_log_is_a_user_error(tmp_path: Path) -> None:
         args.handler(args)
 
 
+@pytest.mark.parametrize(
+    ("header", "said"),
+    [
+        ("time_s,lever_pct,logic,ship_speed_kn", "the time series of an offline run (hil-bench simulate)"),
+        ("time_s,unix_time_s,field/ship/speed [kn]", "a wide table of hil-bench log-convert"),
+        ("x,y", "its first line is 'x,y'"),
+    ],
+)
+def test_replaying_or_converting_a_file_that_is_not_a_tag_log_is_refused_at_once_saying_what_it_is(
+    tmp_path: Path, header: str, said: str
+) -> None:
+    other = tmp_path / "timeseries.csv"
+    other.write_text(f"{header}\n0.0,1,2,3\n")
+    for command in (("replay", str(other)), ("log-convert", str(other), "--wide", str(tmp_path / "w" / "wide.csv"))):
+        args = parse(*command)
+        with pytest.raises(UserError) as refused:
+            args.handler(args)  # the replay: before any panel opens
+        assert f"not a tag log ({said}); a tag log is what up, panel --log or hil-bench log write" in str(refused.value)
+    assert not (tmp_path / "w").exists()  # nothing made for a table that cannot be
+
+
 def test_a_panel_on_a_bad_endpoint_is_a_user_error() -> None:
     args = parse("panel", "--connect", "tcp/nowhere")
     with pytest.raises(UserError, match="endpoint"):

@@ -176,3 +176,13 @@ def test_a_log_of_more_tags_than_a_wide_table_takes_is_one_line_and_nothing_writ
     with pytest.raises(UserError, match=f"{MAX_COLUMNS + 1} distinct tags"):
         run_convert_command([log], tmp_path / "wide.csv")
     assert not (tmp_path / "wide.csv").exists()
+
+
+def test_the_wide_table_goes_into_a_new_folder_and_names_each_column_with_its_unit(tmp_path: Path) -> None:
+    log = write_log(tmp_path / "run.csv", RECORDS)
+    meta_path(log).write_text(json.dumps({"catalogue": [{"path": "a", "unit": "kn"}, {"path": "b", "unit": "1"}]}))
+    out = tmp_path / "new" / "deeper" / "wide.csv"
+    assert run_convert_command([log], out) == 0
+    assert read_wide(out)[0] == ["time_s", "unix_time_s", "a [kn]", "b"]  # "1": no unit
+    with pytest.raises(UserError, match="is the log being converted"):
+        run_convert_command([log], log)
