@@ -254,7 +254,13 @@ def _time_scale(text: str) -> float:
 
 def _add_run(p: argparse.ArgumentParser) -> None:
     """--ship and --time-scale, shared by the roles and up."""
-    p.add_argument("--ship", type=Path, default=None, help="ship file (TOML); default: the packaged reference frigate")
+    p.add_argument(
+        "--ship",
+        type=Path,
+        default=None,
+        metavar="SHIP",
+        help="a ship file (TOML), or an installed ship by name (hil-bench ships lists them); default: frigate",
+    )
     p.add_argument(
         "--time-scale",
         type=_time_scale,

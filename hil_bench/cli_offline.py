@@ -32,7 +32,25 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def add_ship_option(p: argparse.ArgumentParser) -> None:
     """The --ship option shared by every command that reads a ship file."""
-    p.add_argument("--ship", type=Path, default=None, help="ship file (TOML); default: the packaged reference frigate")
+    p.add_argument(
+        "--ship",
+        type=Path,
+        default=None,
+        metavar="SHIP",
+        help="a ship file (TOML), or an installed ship by name (hil-bench ships lists them); default: frigate",
+    )
+
+
+def _ships(_args: argparse.Namespace) -> int:
+    from ships import installed_ships
+
+    ships = installed_ships()
+    width = max(len(ship.name) for ship in ships)
+    for ship in ships:
+        base = f" (on {ship.base})" if ship.base else ""
+        print(f"{ship.name:<{width}}  {ship.title}{base}  {ship.path}")
+    print("use one with --ship NAME, or a ship file of your own with --ship PATH")
+    return 0
 
 
 def _add_simulate(sub: argparse._SubParsersAction) -> None:
@@ -182,6 +200,8 @@ def add_offline_commands(sub: argparse._SubParsersAction) -> None:
     add_ship_option(p)
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.set_defaults(handler=_model_report)
+    p = sub.add_parser("ships", help="the ships installed with the bench: what --ship NAME takes")
+    p.set_defaults(handler=_ships)
     _add_simulate(sub)
     _add_study(sub)
     _add_tune(sub)

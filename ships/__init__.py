@@ -12,11 +12,21 @@ import hashlib
 import json
 import stat
 import tomllib
+from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DEFAULT_SHIP", "ShipFileError", "default_ship_path", "read_ship_data", "ship_identity"]
+__all__ = [
+    "DEFAULT_SHIP",
+    "InstalledShip",
+    "ShipFileError",
+    "default_ship_path",
+    "find_ship",
+    "installed_ships",
+    "read_ship_data",
+    "ship_identity",
+]
 
 DEFAULT_SHIP = "frigate.toml"
 _IDENTITY_HEX = 16  # hex digits of the content hash kept: 64 bits, no two ship files will share them
@@ -32,6 +42,52 @@ class ShipFileError(ValueError):
 def default_ship_path() -> Path:
     """Path of the packaged reference ship file."""
     return Path(str(files(__package__) / DEFAULT_SHIP))
+
+
+@dataclass(frozen=True)
+class InstalledShip:
+    """A ship file installed with the bench."""
+
+    name: str  # what --ship takes: the file's name without .toml
+    path: Path
+    title: str  # its [ship] name
+    base: str | None  # the installed ship it builds on, if any
+
+
+def installed_ships() -> list[InstalledShip]:
+    """The ship files installed with the bench, by name (the reference frigate first)."""
+    folder = default_ship_path().parent
+    found = []
+    for path in sorted(folder.glob("*.toml"), key=lambda p: (p.name != DEFAULT_SHIP, p.name)):
+        try:
+            ship = tomllib.loads(path.read_text(encoding="utf-8")).get("ship")
+        except (OSError, ValueError):  # not ours to judge here: read_ship_data says what is wrong with it
+            continue
+        ship = ship if isinstance(ship, dict) else {}
+        base = ship.get("base")
+        title = ship.get("name")
+        found.append(
+            InstalledShip(
+                path.stem,
+                path,
+                title if isinstance(title, str) else path.stem,
+                Path(base).stem if isinstance(base, str) else None,
+            )
+        )
+    return found
+
+
+def find_ship(name: Path | str) -> Path:
+    """The file a ``--ship`` names: the path itself if it is there, else the installed ship of that name.
+
+    A name with a folder in it is a path only. A name that is neither is returned as it is,
+    for the reader to say it is not found (and which ships are installed).
+    """
+    path = Path(name)
+    if path.exists() or len(path.parts) != 1:
+        return path
+    installed = default_ship_path().parent / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
+    return installed if installed.is_file() else path
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -61,7 +117,10 @@ def _read(path: Path) -> dict[str, Any]:
     except UnicodeDecodeError:
         raise ShipFileError(f"ship file {path}: not UTF-8 text") from None
     except FileNotFoundError:
-        raise ShipFileError(f"ship file {path}: not found") from None
+        names = ", ".join(ship.name for ship in installed_ships())
+        raise ShipFileError(
+            f"ship file {path}: not found (a path, or an installed ship: {names}; hil-bench ships lists them)"
+        ) from None
     except IsADirectoryError:
         raise ShipFileError(f"ship file {path}: is a directory") from None
     except OSError as err:
@@ -71,8 +130,8 @@ def _read(path: Path) -> dict[str, Any]:
 
 
 def read_ship_data(path: Path | str | None = None) -> tuple[Path, dict[str, Any]]:
-    """The ship file's data with its `base` chain merged in (the packaged ship when path is None)."""
-    path = default_ship_path() if path is None else Path(path)
+    """The ship file's data with its `base` chain merged in (the packaged ship when path is None, an installed one by name)."""
+    path = default_ship_path() if path is None else find_ship(path)
     data = _read(path)
     chain = [path.resolve()]
     while isinstance(data.get("ship"), dict) and "base" in data["ship"]:

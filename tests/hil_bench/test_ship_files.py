@@ -6,7 +6,7 @@ import pytest
 
 from offline.shipfile import load_ship
 from runtime.errors import UserError
-from ships import GAS_TURBINE_SHIP, ShipFileError, default_ship_path, read_ship_data
+from ships import GAS_TURBINE_SHIP, ShipFileError, default_ship_path, installed_ships, read_ship_data
 
 
 def test_every_packaged_ship_file_validates():
@@ -86,3 +86,29 @@ def test_what_is_not_a_ship_file_is_refused_before_it_is_read_whole(tmp_path: Pa
                       ("huge.toml", "larger than 1024 KiB")):
         with pytest.raises(UserError, match=why):
             load_ship(tmp_path / name)
+
+
+@pytest.mark.parametrize("name", ["frigate_gt", "frigate_gt.toml"])
+def test_an_installed_ship_is_found_by_name_from_any_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str) -> None:
+    monkeypatch.chdir(tmp_path)
+    path, data = read_ship_data(name)
+    assert path == default_ship_path().parent / GAS_TURBINE_SHIP and data["plant"]["prime_mover"]["kind"] == "gas_turbine"
+
+
+def test_a_file_of_that_name_in_the_working_folder_wins_and_a_path_is_a_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "frigate.toml").write_text('[ship]\nname = "mine"\n')
+    assert read_ship_data("frigate.toml")[1]["ship"]["name"] == "mine"
+    with pytest.raises(ShipFileError) as missing:
+        read_ship_data("elsewhere/frigate_gt.toml")  # a folder in it: a path only
+    assert "not found (a path, or an installed ship: frigate, frigate_gt; hil-bench ships lists them)" in str(missing.value)
+
+
+def test_hil_bench_ships_lists_the_installed_ships(capsys: pytest.CaptureFixture[str]) -> None:
+    from hil_bench.cli import main
+
+    assert main(["ships"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines[:2]] == ["frigate", "frigate_gt"]
+    assert "gas-turbine drive (on frigate)" in lines[1] and "--ship NAME" in lines[-1]
+    assert [ship.name for ship in installed_ships()] == ["frigate", "frigate_gt"]
