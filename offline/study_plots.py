@@ -22,6 +22,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.ticker import FuncFormatter
 import numpy as np
 
 from client_plant import prime_mover as pm
@@ -380,7 +381,7 @@ _OBJECTIVE_LABELS = {"time_to_95pct_speed_s": "time to 95 % speed (s)", "stoppin
 _DECISION_MARKERS = {
     "within the limits": ("o", "within the limits"),
     "outside the limits": ("x", "outside the limits"),
-    "beaten": ("v", "beaten (stopped once it could not do better)"),
+    "beaten": ("v", "beaten: slower, stopped once it could not do better"),
 }
 
 
@@ -390,30 +391,51 @@ def tune_figure(
 ) -> Path:
     """Every evaluated candidate of the search: the objective against the parameter, by round and decision.
 
-    A candidate stopped before its objective was reached is drawn on the dotted line above the rest.
+    A candidate stopped before its objective was reached has no value to plot: it is marked in a
+    strip of its own above the axes, "not reached", not at an invented objective.
     """
-    fig, ax = plt.subplots(figsize=(9.0, 5.0))
     v, obj, dec, rd = (np.asarray(a) for a in (values, objectives, decisions, rounds))
     finite = np.isfinite(obj)
-    top = float(np.max(obj[finite])) * 1.06 if np.any(finite) else 1.0
-    shown = np.where(finite, obj, top)
+    if np.all(finite):
+        fig, ax = plt.subplots(figsize=(9.0, 5.0), layout="constrained")
+        strip = None
+    else:
+        fig, (strip, ax) = plt.subplots(
+            2, 1, figsize=(9.0, 5.6), sharex=True, gridspec_kw={"height_ratios": [1, 6]}, layout="constrained"
+        )
     colours = plt.get_cmap("tab10")
     for k in np.unique(rd):
         for decision, (marker, text) in _DECISION_MARKERS.items():
             sel = (rd == k) & (dec == decision)
-            if np.any(sel):
-                ax.scatter(v[sel], shown[sel], marker=marker, s=45, color=colours(int(k) - 1), label=f"round {k}, {text}", zorder=3)
-    ax.axvline(best, color="k", ls="--", lw=1, label=f"result: {spec.symbol} = {best:.4g} {spec.unit}")
-    if not np.all(finite):
-        ax.axhline(top, color="grey", ls=":", lw=1, label="objective not reached when the run stopped")
+            label = f"round {k}, {text}"
+            style = {"marker": marker, "s": 45, "color": colours(int(k) - 1), "zorder": 3}
+            if np.any(sel & finite):
+                ax.scatter(v[sel & finite], obj[sel & finite], label=label, **style)
+                label = None  # once in the legend
+            if strip is not None and np.any(sel & ~finite):
+                unreached = sel & ~finite
+                strip.scatter(v[unreached], np.zeros(int(unreached.sum())), **style)
+                if label is not None:
+                    ax.scatter([], [], label=label, **style)
+    for axes in (ax, strip):
+        if axes is not None:
+            axes.axvline(best, color="k", ls="--", lw=1)
+            axes.grid(alpha=0.3, which="both")
+    ax.plot([], [], color="k", ls="--", lw=1, label=f"result: {spec.symbol} = {best:.4g} {spec.unit}")
+    if strip is not None:
+        strip.set_yticks([0.0], ["not\nreached"], fontsize=8)
+        strip.set_ylim(-1.0, 1.0)
+        strip.tick_params(axis="x", which="both", bottom=False)
     ax.set_xscale("log" if spec.kind == SLAM_START else "linear")
+    if spec.kind == SLAM_START:  # plain numbers (0.5, 1, 2), not powers of ten, on a log axis
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _pos: f"{x:g}"))
+        ax.xaxis.set_minor_formatter(FuncFormatter(lambda x, _pos: f"{x:g}" if f"{x:.0e}"[0] in "1235" else ""))
     ax.set_xlabel(f"{spec.symbol} ({spec.unit})")
     ax.set_ylabel(_OBJECTIVE_LABELS.get(spec.objective, spec.objective))
     kind = "slam start" if spec.kind == SLAM_START else "crash stop"
-    ax.set_title(f"Tuning {spec.symbol} for the {kind}: every candidate evaluated", fontsize=11)
-    ax.grid(alpha=0.3, which="both")
+    title = f"Tuning {spec.symbol} for the {kind}: every candidate evaluated"
+    (strip if strip is not None else ax).set_title(title, fontsize=11)
     ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
     fig.savefig(path, dpi=_DPI)
     plt.close(fig)
     return path

@@ -430,7 +430,14 @@ def _monte_carlo(
 
 
 def _evaluation_record(e: Evaluation) -> dict[str, Any]:
-    return {"round": e.round, "param_value": e.value, "feasible": e.feasible, "violation": e.violation} | dict(e.kpis)
+    """One candidate in tune.json: ``feasible`` true within the limits, false outside them, null when beaten.
+
+    A beaten candidate was stopped once it could no longer better the best one, within the
+    limits while it ran: slower, not known to be outside them (``decision`` says which).
+    """
+    kpis = dict(e.kpis)
+    feasible = None if kpis.get("decision") == BEATEN else e.feasible
+    return {"round": e.round, "param_value": e.value, "violation": e.violation} | kpis | {"feasible": feasible}
 
 
 def tune_record(run: TuneRun) -> dict[str, Any]:
@@ -464,12 +471,19 @@ def tune_record(run: TuneRun) -> dict[str, Any]:
 
 
 def _round_line(spec: StudySpec, k: int, new: Sequence[Evaluation], best: Evaluation) -> str:
-    ok = sum(e.feasible for e in new)
+    """A round: its candidates, how many were within the limits, beaten (slower) and outside them; the best so far."""
+    decided = [str(e.kpis.get("decision", WITHIN if e.feasible else OUTSIDE)) for e in new]
+    counts = ", ".join(
+        f"{decided.count(decision)} {text}"
+        for decision, text in ((WITHIN, "within the limits"), (BEATEN, "beaten (slower, within the limits while run)"),
+                               (OUTSIDE, "outside the limits"))
+        if decided.count(decision)
+    )
     obj = _objective_text(best.objective)
     state = "within the limits" if best.feasible else "outside the limits (least violation)"
     values = ", ".join(f"{e.value:.4g}" for e in sorted(new, key=lambda e: e.value))
     return (
-        f"round {k}: {len(new)} candidates ({values}), {ok} within the limits; best so far {spec.symbol} = "
+        f"round {k}: {len(new)} candidates ({values}): {counts}; best so far {spec.symbol} = "
         f"{best.value:.4g} {spec.unit}, {spec.objective} = {obj}, {state}"
     )
 

@@ -263,3 +263,36 @@ def test_a_mistake_is_one_line_and_exit_2(args, named):
     assert stdout == ""
     assert len(stderr.strip().splitlines()) == 1
     assert named in stderr
+
+
+def test_a_beaten_candidate_is_told_from_one_outside_the_limits_in_the_round_line_and_tune_json():
+    from offline.tune import _evaluation_record, _round_line
+
+    within = Evaluation(1.0, 1, {"decision": WITHIN}, True, 93.5, 0.0)
+    beaten = Evaluation(0.5, 1, {"decision": BEATEN}, False, math.inf, 0.0)
+    outside = Evaluation(2.0, 1, {"decision": OUTSIDE}, False, math.inf, 0.002)
+    line = _round_line(SLAM_START_STUDY, 1, [within, beaten, outside], within)
+    assert "3 candidates (0.5, 1, 2): 1 within the limits, 1 beaten (slower, within the limits while run), 1 outside the limits" in line
+    assert [_evaluation_record(e)["feasible"] for e in (within, beaten, outside)] == [True, None, False]
+
+
+def test_the_tune_figure_marks_a_candidate_that_never_reached_the_target_apart(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from offline import study_plots
+
+    drawn = {}
+    real = plt.Figure.savefig
+
+    def keep(fig, *args, **kwargs):
+        drawn["axes"] = fig.axes
+        return real(fig, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(plt.Figure, "savefig", keep)
+        study_plots.tune_figure([0.5, 1.0, 2.0], [math.inf, 93.5, math.inf], [BEATEN, WITHIN, OUTSIDE], [1, 1, 1], 1.0,
+                                SLAM_START_STUDY, tmp_path / "tune.png")
+    strip, axes = drawn["axes"]
+    assert [t.get_text() for t in strip.get_yticklabels()] == ["not\nreached"]
+    plotted = [off for collection in axes.collections for off in collection.get_offsets().tolist()]
+    assert plotted == [[1.0, 93.5]]  # on the objective's axis only what reached it: no invented value
