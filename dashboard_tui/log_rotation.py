@@ -1,4 +1,4 @@
-"""The tag log's CSV file being written, with its header, switching to the next part past a size."""
+"""The tag log's CSV file being written, with its header, switching to the next part past a size, keeping the newest parts."""
 
 from __future__ import annotations
 
@@ -13,12 +13,21 @@ __all__ = ["RotatingCsv"]
 class RotatingCsv:
     """The CSV file being written, its header, its size, and the switch to the next part."""
 
-    def __init__(self, out: Path, max_bytes: int | None) -> None:
-        """Open the first part, truncating it, and write the header."""
+    def __init__(self, out: Path, max_bytes: int | None, keep: int | None = None) -> None:
+        """Open the first part, truncating it, and write the header.
+
+        Args:
+            out: the first part's path; the next are ``<stem>.1<suffix>``, ``<stem>.2<suffix>``, ...
+            max_bytes: the size past which the next part is opened (bytes); None: never.
+            keep: how many parts are kept, the current one included: opening one more removes
+                the oldest (None: every part is kept).
+        """
         self._out = out
         self._max_bytes = max_bytes
+        self._keep = keep
         self._index = 0
         self.parts: list[Path] = []
+        self.removed: list[Path] = []  # the oldest parts, removed to keep ``keep``
         self._open()
 
     def _open(self) -> None:
@@ -28,6 +37,10 @@ class RotatingCsv:
         self._file = path.open("wb")
         self._size = 0
         self.parts.append(path)
+        while self._keep is not None and len(self.parts) > self._keep:
+            oldest = self.parts.pop(0)
+            oldest.unlink(missing_ok=True)
+            self.removed.append(oldest)
         self._write_line(LOG_COLUMNS)
         self._file.flush()  # a log file is never seen without its header
 

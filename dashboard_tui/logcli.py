@@ -65,6 +65,7 @@ def run_logger_command(
     pattern: str = "**",
     duration_s: float | None = None,
     max_bytes: int | None = None,
+    keep: int | None = None,
     events: bool = True,
     network: Network | None = None,
 ) -> int:
@@ -77,7 +78,7 @@ def run_logger_command(
     endpoints = tuple(connect) if connect else ()  # none given: the default, or the zenoh file's
     try:
         config = LoggerConfig(
-            out=out, bench=bench, pattern=pattern, events=events, max_bytes=max_bytes, connect=endpoints
+            out=out, bench=bench, pattern=pattern, events=events, max_bytes=max_bytes, keep=keep, connect=endpoints
         )
     except ValidationError as error:
         raise UserError(describe_validation_error(error)) from None

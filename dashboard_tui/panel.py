@@ -466,6 +466,7 @@ def run_panel(
     log_file: Path | None = None,
     *,
     log_max_bytes: int | None = None,
+    log_keep: int | None = None,
     refresh_hz: float = DEFAULT_REFRESH_HZ,
     network: Network | None = None,
     role_logs: Mapping[str, Path] | None = None,
@@ -477,6 +478,7 @@ def run_panel(
         connect: zenoh endpoints to connect to; None for the controller's default endpoint.
         log_file: if given, every exchanged tag and event is logged to this CSV meanwhile.
         log_max_bytes: rotate the log past this size (bytes).
+        log_keep: keep the newest this many parts of the log (None: all).
         refresh_hz: screen refresh rate (Hz).
         network: zenoh mode, secure directory (the panel's certificate) and site file.
         role_logs: the log file of each role ``up`` started, followed into the events pane.
@@ -491,7 +493,9 @@ def run_panel(
         endpoints = list(endpoints_of(config, "connect"))
         log_config = None
         if log_file is not None:
-            log_config = LoggerConfig(out=log_file, bench=bench, max_bytes=log_max_bytes, connect=tuple(endpoints))
+            log_config = LoggerConfig(
+                out=log_file, bench=bench, max_bytes=log_max_bytes, keep=log_keep, connect=tuple(endpoints)
+            )
     except ProtocolError as error:
         raise UserError(str(error)) from None
     try:

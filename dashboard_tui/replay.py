@@ -120,10 +120,16 @@ def read_meta(log: Path) -> dict[str, object] | None:
 
 
 def log_parts(log: Path, meta: dict[str, object] | None) -> list[Path]:
-    """The files of a log in order: those the side file lists (next to ``log``), else ``log`` alone."""
+    """The files of a log in order: those the side file lists (next to ``log``), else ``log`` alone.
+
+    The list starts at ``log``, or, once a rotation that keeps the newest parts removed it
+    (the side file's ``removed``), at the oldest part kept.
+    """
     files = meta.get("files") if meta is not None else None
-    if isinstance(files, list) and files and all(isinstance(f, str) for f in files) and files[0] == log.name:
-        return [log.with_name(name) for name in files if log.with_name(name).exists()]
+    removed = meta.get("removed") if meta is not None else None
+    if isinstance(files, list) and files and all(isinstance(f, str) for f in files):
+        if files[0] == log.name or (isinstance(removed, list) and log.name in removed):
+            return [log.with_name(name) for name in files if log.with_name(name).exists()]
     return [log]
 
 
@@ -222,14 +228,14 @@ class LogReplay:
         """
         if not speed > 0.0:
             raise ValueError(f"the replay speed must be > 0, got {speed}")
-        if not log.is_file():
+        meta = read_meta(log)
+        self._parts = log_parts(log, meta)
+        if not self._parts or not self._parts[0].is_file():
             raise FileNotFoundError(f"no tag log {log}")
-        check_tag_log(log)  # at once, not as an empty panel once the reader finds out
+        check_tag_log(self._parts[0])  # at once, not as an empty panel once the reader finds out
         self._log = log
         self.speed = float(speed)
         self._clock = clock
-        meta = read_meta(log)
-        self._parts = log_parts(log, meta)
         self._catalogue = _catalogue_of(meta)
         self._catalogue_delivered = False
         self._queue: queue.Queue[list[object]] = queue.Queue(maxsize=_QUEUE_CHUNKS)

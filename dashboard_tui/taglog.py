@@ -40,7 +40,8 @@ second) and shown in the panel. The writer thread decodes, formats and writes ev
 queued every ``flush_interval_s`` (default 0.2 s, at most 0.5 s) and flushes the file, so a
 crash loses at most that much. Rotation: past ``max_bytes`` the file is closed and
 ``<stem>.<n><suffix>`` opened (``run.csv``, ``run.1.csv``, ``run.2.csv``, ...), each with
-its header. :meth:`TagLogger.stop` undeclares the subscribers first, then writes and
+its header; with ``keep``, opening one part more than that removes the oldest (the side file
+lists the parts kept in ``files`` and those removed in ``removed``). :meth:`TagLogger.stop` undeclares the subscribers first, then writes and
 flushes every queued row before it returns; ``hil-bench log`` calls it on SIGTERM/SIGINT.
 """
 
@@ -96,6 +97,11 @@ class LoggerConfig(BaseModel):
         default=None,
         ge=1024,
         description="Rotate to a new file once the current one exceeds this size (bytes); None: never.",
+    )
+    keep: int | None = Field(
+        default=None,
+        ge=1,
+        description="Files kept, the current one included: a new one removes the oldest (1); None: all.",
     )
     # 200 000 records: 70 s of the bench's ~2 800 samples/s at time scale 2, about 40 MB.
     queue_capacity: int = Field(
@@ -193,7 +199,7 @@ class TagLogger:
             return
         self._started = True
         self._started_at = self._clock()
-        self._csv = RotatingCsv(self.config.out, self.config.max_bytes)
+        self._csv = RotatingCsv(self.config.out, self.config.max_bytes, self.config.keep)
         self._counts.files = self._csv.parts
         self._write_meta()
         self._threads = [
@@ -329,6 +335,7 @@ class TagLogger:
         """Rewrite ``<FILE>.meta.json`` atomically (write a temporary file, then rename)."""
         c = self.config
         stats = self.stats()
+        rotating: RotatingCsv | None = getattr(self, "_csv", None)  # opened by start()
         meta = {
             "format": META_FORMAT,
             "bench": c.bench,
@@ -342,6 +349,8 @@ class TagLogger:
             "rows": stats.rows,
             "dropped": stats.dropped,
             "max_bytes": c.max_bytes,
+            "keep": c.keep,
+            "removed": [p.name for p in rotating.removed] if rotating is not None else [],
             "catalogue": self._catalogue.browse() if self._catalogue is not None else None,
         }
         target = meta_path(c.out)

@@ -14,8 +14,12 @@ from runtime.switch import import_models_as
 from protocol.keys import DEFAULT_BENCH, PATTERN_SYNTAX
 from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOINT, Network
 
-__all__ = ["add_bench_commands", "add_network", "network_of"]
+__all__ = ["add_bench_commands", "add_network", "keep_count", "network_of", "size_bytes"]
 
+# Ours: the bench logs about 590 MB an hour (70 tags at 20 Hz, the plant's 40 at 100 Hz); parts
+# of 100 MiB (about 10 minutes) and the newest 20 of them bound a forgotten `up` to 2 GiB.
+_UP_LOG_MAX_BYTES = 100 * 1024**2
+_UP_LOG_KEEP = 20
 _DEFAULT_TIMEOUT_S = 3.0  # the tools' wait for the server (s); hil_bench.tools.DEFAULT_TIMEOUT_S
 _DEFAULT_OPCUA_ENDPOINT = "opc.tcp://127.0.0.1:4840"  # opcua_gateway.DEFAULT_ENDPOINT, without importing asyncua here
 
@@ -74,6 +78,8 @@ def _up(args: argparse.Namespace) -> int:
         time_scale=args.time_scale,
         log=log,
         network=network_of(args),
+        log_max_bytes=args.log_max_bytes,
+        log_keep=args.log_keep,
     )
 
 
@@ -150,6 +156,30 @@ def _make_certs(args: argparse.Namespace) -> int:
     from hil_bench.bench import make_certs_main
 
     return make_certs_main(args.directory, hosts=args.host or None, days=args.days, force=args.force, kind=args.kind)
+
+
+def size_bytes(text: str) -> int:
+    """A size in bytes, with an optional k, M or G suffix (powers of 1024), at least 1 KiB (argparse type)."""
+    units = {"k": 1024, "m": 1024**2, "g": 1024**3}
+    number, factor = (text[:-1], units[text[-1].lower()]) if text and text[-1].lower() in units else (text, 1)
+    try:
+        value = int(float(number) * factor)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a size such as 50M") from None
+    if value < 1024:
+        raise argparse.ArgumentTypeError(f"{text!r}: the size limit must be at least 1k")
+    return value
+
+
+def keep_count(text: str) -> int | None:
+    """How many parts of a rotated log to keep: a whole number from 1, or 0 for all (None) (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of files") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text}: keep 1 file or more, or 0 for all")
+    return value or None
 
 
 def network_of(args: argparse.Namespace) -> Network:
@@ -422,6 +452,20 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         help="tag log CSV of every exchanged tag (default: logs/<bench>-<UTC time>.csv)",
     )
     p.add_argument("--no-log", action="store_true", help="do not log the exchanged tags")
+    p.add_argument(
+        "--log-max-bytes",
+        type=size_bytes,
+        default=_UP_LOG_MAX_BYTES,
+        metavar="SIZE",
+        help="rotate the tag log past SIZE (e.g. 50M; default 100M, about 10 minutes of the bench)",
+    )
+    p.add_argument(
+        "--log-keep",
+        type=keep_count,
+        default=_UP_LOG_KEEP,
+        metavar="N",
+        help=f"keep the newest N parts, removing the oldest (0: all; default {_UP_LOG_KEEP}: 2G, about 3.5 hours)",
+    )
     p.add_argument(
         "--listen",
         default=None,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hil_bench.cli_bench import add_network, network_of
+from hil_bench.cli_bench import add_network, keep_count, network_of, size_bytes
 
 __all__ = ["add_panel_commands"]
 
@@ -18,19 +18,6 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
     if not value > 0.0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
-    return value
-
-
-def _size(text: str) -> int:
-    """A size in bytes, with an optional k, M or G suffix (powers of 1024), at least 1 KiB (argparse type)."""
-    units = {"k": 1024, "m": 1024**2, "g": 1024**3}
-    number, factor = (text[:-1], units[text[-1].lower()]) if text and text[-1].lower() in units else (text, 1)
-    try:
-        value = int(float(number) * factor)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a size such as 50M") from None
-    if value < 1024:
-        raise argparse.ArgumentTypeError(f"{text!r}: the size limit must be at least 1k")
     return value
 
 
@@ -55,6 +42,7 @@ def _panel(args: argparse.Namespace) -> int:
         args.connect,
         args.log,
         log_max_bytes=args.log_max_bytes,
+        log_keep=args.log_keep,
         refresh_hz=args.refresh,
         network=network_of(args),
         role_logs=dict(args.role_log or ()),
@@ -81,6 +69,7 @@ def _log(args: argparse.Namespace) -> int:
         pattern=args.pattern,
         duration_s=args.duration,
         max_bytes=args.max_bytes,
+        keep=args.keep,
         events=not args.no_events,
         network=network_of(args),
     )
@@ -109,7 +98,11 @@ def add_panel_commands(sub: argparse._SubParsersAction) -> None:
     _add_connection(p)
     p.add_argument("--log", type=Path, default=None, metavar="FILE", help="also log every exchanged tag to this CSV")
     p.add_argument(
-        "--log-max-bytes", type=_size, default=None, metavar="SIZE", help="rotate the log past SIZE (e.g. 50M)"
+        "--log-max-bytes", type=size_bytes, default=None, metavar="SIZE", help="rotate the log past SIZE (e.g. 50M)"
+    )
+    p.add_argument(
+        "--log-keep", type=keep_count, default=None, metavar="N",
+        help="keep the newest N parts of a rotated log, removing the oldest (default: all)",
     )
     p.add_argument("--refresh", type=_positive_float, default=5.0, metavar="HZ", help="screen refresh rate (default 5)")
     p.add_argument(
@@ -134,7 +127,11 @@ def add_panel_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV file to write")
     p.add_argument("--duration", type=_positive_float, default=None, metavar="S", help="stop after S seconds")
     p.add_argument("--pattern", default="**", metavar="P", help="tag path pattern, zenoh wildcards (default **)")
-    p.add_argument("--max-bytes", type=_size, default=None, metavar="SIZE", help="rotate past SIZE (e.g. 50M)")
+    p.add_argument("--max-bytes", type=size_bytes, default=None, metavar="SIZE", help="rotate past SIZE (e.g. 50M)")
+    p.add_argument(
+        "--keep", type=keep_count, default=None, metavar="N",
+        help="keep the newest N parts of a rotated log, removing the oldest (default: all)",
+    )
     p.add_argument("--no-events", action="store_true", help="log tag samples only")
     p.set_defaults(handler=_log)
 

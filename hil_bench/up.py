@@ -65,13 +65,16 @@ def up_main(
     log: Path | None = None,
     network: Network | None = None,
     role_logs: Path | None = None,
+    log_max_bytes: int | None = None,
+    log_keep: int | None = None,
 ) -> int:
     """Controller and plant as child processes, the panel in the foreground; stop all on exit.
 
     The panel (or, headless, the tag logger) is a child too, on the same terminal: quitting
     the panel stops the bench. With ``log`` every exchanged tag goes to that CSV. With the
     panel, the roles write their output to ``role_log_path(role_logs or log, role)`` (never
-    over the panel), and the panel shows their lines in its events pane.
+    over the panel), and the panel shows their lines in its events pane. ``log_max_bytes`` and
+    ``log_keep``: the tag log's rotation (size of a part, parts kept; None: no limit).
 
     Returns:
         0 after a stop by signal or by quitting the panel, 1 if a role ended by itself or the
@@ -107,15 +110,22 @@ def up_main(
             raise UserError(f"cannot create the log directory {directory}: {err.strerror}") from None
     _say(f"hil-bench up: bench {bench!r} on {listen}; Ctrl-C stops it")
     if log is not None:
-        _say(f"hil-bench up: logging every exchanged tag to {log}")
+        rotation = _rotation_text(log_max_bytes, log_keep)
+        _say(f"hil-bench up: logging every exchanged tag to {log}{rotation}")
         log_args = ["--log", str(log)]
     children: dict[str, subprocess.Popen[bytes]] = {}
     foreground = None
+    sizes = [] if log_max_bytes is None else [str(log_max_bytes)]
+    keeps = [] if log_keep is None else [str(log_keep)]
     if panel:
         followed = [f"--role-log={role}={path}" for role, path in files.items()]
-        foreground = ("panel", [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *followed, *net_args])
+        rotate = [*(["--log-max-bytes", *sizes] if sizes else []), *(["--log-keep", *keeps] if keeps else [])]
+        command = [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *rotate, *followed, *net_args]
+        foreground = ("panel", command)
     elif log is not None:
-        foreground = ("logger", [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *net_args])
+        rotate = [*(["--max-bytes", *sizes] if sizes else []), *(["--keep", *keeps] if keeps else [])]
+        command = [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *rotate, *net_args]
+        foreground = ("logger", command)
     env = {**os.environ, PARENT_ENV: str(os.getpid())}  # each child stops when this process dies
     with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
         try:
@@ -169,6 +179,15 @@ def _say_last_lines(role: str, log_file: Path) -> None:
         _say(f"hil-bench up: the last lines of {log_file}:")
         for line in lines[-_LAST_LINES:]:
             _say(f"  {line}")
+
+
+def _rotation_text(max_bytes: int | None, keep: int | None) -> str:
+    """How the tag log is bounded, for up's banner."""
+    if max_bytes is None:
+        return " (one file, no size limit: about 590 MB an hour)"
+    part = f"{max_bytes / 1024**2:g} MiB" if max_bytes >= 1024**2 else f"{max_bytes} bytes"
+    kept = "every part kept" if keep is None else f"the newest {keep} kept"
+    return f" (a new part past {part}, {kept})"
 
 
 def _say(line: str) -> None:

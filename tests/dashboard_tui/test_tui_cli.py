@@ -134,3 +134,13 @@ def test_all_lists_every_public_name_defined_in_the_module_and_each_has_a_docstr
         member = getattr(module, name)
         if inspect.isclass(member) or inspect.isfunction(member):
             assert inspect.getdoc(member), f"{module_name}.{name} has no docstring"
+
+
+def test_the_rotation_options_of_up_panel_and_log() -> None:
+    from hil_bench.cli import build_parser
+
+    up = build_parser().parse_args(["up"])
+    assert (up.log_max_bytes, up.log_keep) == (100 * 1024**2, 20)  # bounded by default: 2 GiB at most
+    assert build_parser().parse_args(["up", "--log-keep", "0"]).log_keep is None  # 0: every part
+    assert parse("panel", "--log", "x.csv", "--log-keep", "5").log_keep == 5
+    assert parse("log", "--out", "x.csv", "--max-bytes", "50M", "--keep", "3").keep == 3

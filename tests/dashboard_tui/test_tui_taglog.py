@@ -28,6 +28,7 @@ from dashboard_tui.log_format import (
     part_path,
 )
 from dashboard_tui.log_queue import DropOldestQueue
+from dashboard_tui.replay import LogReplay
 from dashboard_tui.taglog import LoggerConfig, TagLogger
 from protocol.catalogue import encode_browse
 from protocol.tag_table import default_catalogue
@@ -282,6 +283,29 @@ def test_a_log_past_its_size_limit_rotates_to_new_files_each_with_its_header(
     assert all(f.stat().st_size <= limit + longest_row for f in files)
     assert [int(r[6]) for r in read_rows(*files)] == list(range(n))
     assert json.loads(meta_path(out).read_text())["files"] == [f.name for f in files]
+
+
+def test_a_log_that_keeps_its_newest_parts_removes_the_oldest_and_says_so_in_its_side_file(
+    tui, open_peer: OpenPeer, endpoint: str, tmp_path: Path
+) -> None:
+    out = tmp_path / "kept.csv"
+    server, logger = _server_and_logger(tui, open_peer, endpoint, out, max_bytes=4096, keep=2, events=False)
+    n = 300
+    try:
+        publisher = _matched(tui, server, tag_key("field/port/thrust", bench="lg"))
+        for seq in range(n):
+            publisher.put(encode(data_value(seq)))
+        assert tui.wait_until(lambda: logger.stats().received >= n)
+    finally:
+        stats = logger.stop()
+    kept = sorted(tmp_path.glob("kept*.csv"))
+    assert len(stats.files) == 2 and sorted(stats.files) == kept  # the newest two, each a whole log
+    meta = json.loads(meta_path(out).read_text())
+    assert meta["files"] == [f.name for f in stats.files] and meta["keep"] == 2
+    assert meta["removed"][0] == "kept.csv" and len(meta["removed"]) >= 1
+    seqs = [int(r[6]) for r in read_rows(*stats.files)]
+    assert seqs == list(range(seqs[0], n))  # the newest rows, in order, none missing
+    LogReplay(out).close()  # replayed by its first name, from the oldest part kept (no "no tag log")
 
 
 def test_a_logger_that_falls_behind_drops_the_oldest_and_counts_them(
