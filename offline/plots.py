@@ -162,7 +162,7 @@ def _load_diagram(r: ManoeuvreResult, path: Path, prime_mover: pm.PrimeMoverPara
     ax.set_ylabel("engine brake power (% of MCR)")
     ax.set_ylim(0, 120)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower right")  # high speed at low power: no load line goes there
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

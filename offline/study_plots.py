@@ -92,10 +92,15 @@ def _axes(run: StudyRun, title: str, ylabel: str) -> tuple[plt.Figure, plt.Axes]
     return fig, ax
 
 
-def _save(fig: plt.Figure, ax: plt.Axes, path: Path, legend_loc: str = "best") -> Path:
-    ax.legend(fontsize=8, loc=legend_loc)
+def _save(fig: plt.Figure, ax: plt.Axes, path: Path, legend_loc: str = "outside") -> Path:
+    """The legend, then the file. "outside": beside the axes, right, where it can hide no curve
+    (a sweep's curves fill any corner, whatever the variants); else a location inside them."""
+    if legend_loc == "outside":
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    else:
+        ax.legend(fontsize=8, loc=legend_loc)
     fig.tight_layout()
-    fig.savefig(path, dpi=_DPI)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -159,7 +164,7 @@ def _head_reach(run: StudyRun, path: Path) -> Path:
         standard=True,
     )
     ax.axhline(100, color="r", ls="--", lw=1.2, label="requirement: IMO MSC.137(76), 15 Lpp")
-    return _save(fig, ax, path, "lower right")
+    return _save(fig, ax, path)
 
 
 def _shaft_speed(run: StudyRun, path: Path) -> Path:
@@ -285,7 +290,7 @@ def _load_diagram(run: StudyRun, path: Path) -> Path:
     ax.set_ylabel("engine brake power (% of MCR)")
     ax.set_ylim(0, 115)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower right")  # high speed at low power: no load line goes there
     fig.tight_layout()
     fig.savefig(path, dpi=_DPI)
     plt.close(fig)
@@ -381,7 +386,7 @@ _OBJECTIVE_LABELS = {"time_to_95pct_speed_s": "time to 95 % speed (s)", "stoppin
 _DECISION_MARKERS = {
     "within the limits": ("o", "within the limits"),
     "outside the limits": ("x", "outside the limits"),
-    "beaten": ("v", "beaten: slower, stopped once it could not do better"),
+    "beaten": ("v", "beaten: stopped once it could not better the best"),
 }
 
 

@@ -471,14 +471,14 @@ def tune_record(run: TuneRun) -> dict[str, Any]:
 
 
 def _round_line(spec: StudySpec, k: int, new: Sequence[Evaluation], best: Evaluation) -> str:
-    """A round: its candidates, how many were within the limits, beaten (slower) and outside them; the best so far."""
+    """A round: its candidates, how many were within the limits, beaten and outside them; the best so far."""
     decided = [str(e.kpis.get("decision", WITHIN if e.feasible else OUTSIDE)) for e in new]
-    counts = ", ".join(
-        f"{decided.count(decision)} {text}"
-        for decision, text in ((WITHIN, "within the limits"), (BEATEN, "beaten (slower, within the limits while run)"),
-                               (OUTSIDE, "outside the limits"))
-        if decided.count(decision)
+    texts = (
+        (WITHIN, "within the limits"),
+        (BEATEN, "beaten (no better than the best, within the limits while run)"),
+        (OUTSIDE, "outside the limits"),
     )
+    counts = ", ".join(f"{decided.count(d)} {text}" for d, text in texts if decided.count(d))
     obj = _objective_text(best.objective)
     state = "within the limits" if best.feasible else "outside the limits (least violation)"
     values = ", ".join(f"{e.value:.4g}" for e in sorted(new, key=lambda e: e.value))

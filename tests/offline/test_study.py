@@ -302,3 +302,25 @@ def test_report_says_when_the_standard_crash_stop_beats_the_compromise_without_a
     assert _standard_against_compromise(tripped, std) == ""
     assert _standard_against_compromise(clean, {"stopping_distance_m": 700.0}) == ""
     assert _standard_against_compromise(SimpleNamespace(compromise=None), std) == ""
+
+
+def test_a_sweep_figures_legend_sits_beside_its_axes_where_it_hides_no_curve(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from offline import study_plots
+
+    fig, ax = plt.subplots(figsize=(9.0, 5.0))
+    for k in range(6):  # curves into every corner
+        ax.plot([0, 100], [100 - 20 * k, 20 * k], label=f"variant {k}")
+    legend_box, axes_box = {}, {}
+    real = plt.Figure.savefig
+
+    def keep(figure, *args, **kwargs):
+        legend_box["x0"] = ax.get_legend().get_window_extent().x0
+        axes_box["x1"] = ax.get_window_extent().x1
+        return real(figure, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(plt.Figure, "savefig", keep)
+        study_plots._save(fig, ax, tmp_path / "fig.png")
+    assert legend_box["x0"] > axes_box["x1"]

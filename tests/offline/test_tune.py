@@ -272,7 +272,8 @@ def test_a_beaten_candidate_is_told_from_one_outside_the_limits_in_the_round_lin
     beaten = Evaluation(0.5, 1, {"decision": BEATEN}, False, math.inf, 0.0)
     outside = Evaluation(2.0, 1, {"decision": OUTSIDE}, False, math.inf, 0.002)
     line = _round_line(SLAM_START_STUDY, 1, [within, beaten, outside], within)
-    assert "3 candidates (0.5, 1, 2): 1 within the limits, 1 beaten (slower, within the limits while run), 1 outside the limits" in line
+    counts = "1 within the limits, 1 beaten (no better than the best, within the limits while run), 1 outside the limits"
+    assert f"3 candidates (0.5, 1, 2): {counts}" in line
     assert [_evaluation_record(e)["feasible"] for e in (within, beaten, outside)] == [True, None, False]
 
 
