@@ -1,4 +1,4 @@
-"""The tag log's CSV file being written, with its header, switching to the next part past a size, keeping the newest parts."""
+"""The tag log's CSV file being written, with its header, the next part past a size, the newest parts kept."""
 
 from __future__ import annotations
 

@@ -274,7 +274,7 @@ class OperatorPanel(App[int]):
             loop.add_signal_handler(signal.SIGHUP, self._on_hangup)
 
     def action_help_quit(self) -> None:
-        """Ctrl-C wherever Textual would only hint at ctrl+q (its system binding, e.g. should a widget take the key first): quit."""
+        """Ctrl-C where Textual would only hint at ctrl+q (its system binding, should a widget take the key first): quit."""
         self.exit()
 
     def _terminate(self) -> None:

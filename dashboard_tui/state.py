@@ -45,7 +45,7 @@ DEFAULT_LOGIC_NAMES: Final = ("standard", "slam_start", "crash_stop")  # ctrl/lo
 _RATE_WINDOW_S: Final = 2.0  # samples/s averaged over this long: steady to read, quick to follow
 _GOOD: Final = frozenset(code for code in StatusCode if is_good(code))  # is_good builds an enum per call: slow
 
-_ROLE_LINE_CHARS: Final = 110  # of a role's line in the events pane (three of its lines at most); the whole line is in the file
+_ROLE_LINE_CHARS: Final = 110  # of a role's line in the events pane (three of its lines); the whole line is in the file
 _LOG_LEVELS: Final = {
     logging.DEBUG: Level.INFO,
     logging.INFO: Level.INFO,
@@ -92,7 +92,8 @@ class RoleStart:
             return f"{role} starting: kernels compiled in {self.compiled_in_s:.0f} s, connecting"
         if self.compiling_since is not None:
             done = f", {self.functions} functions" if self.functions else ""
-            return f"{role} starting: compiling its kernels (first run only), {max(now - self.compiling_since, 0.0):.0f} s{done}"
+            elapsed = max(now - self.compiling_since, 0.0)
+            return f"{role} starting: compiling its kernels (first run only), {elapsed:.0f} s{done}"
         return f"{role} starting"
 
 
@@ -222,7 +223,7 @@ class PanelState:
             start.compiled_in_s = notice.elapsed_s
 
     def _follow_start(self, now: float) -> None:
-        """End the start once every role is up and the plant's data have flowed a while: the alarms are watched from there on, afresh."""
+        """End the start once every role is up and the plant's data have flowed a while; watch the alarms afresh from there."""
         if not all(self.presence.get(role) for role in self.start):
             self._all_up_at = self._fed_at = None
             return
@@ -241,7 +242,8 @@ class PanelState:
         """How the start goes, a phrase per role (empty once the start is over)."""
         if not self.starting:
             return ""
-        return "  ·  ".join(start.describe(role, now, bool(self.presence.get(role))) for role, start in self.start.items())
+        phrases = (start.describe(role, now, bool(self.presence.get(role))) for role, start in self.start.items())
+        return "  ·  ".join(phrases)
 
     def _apply_outcome(self, outcome: WriteOutcome) -> None:
         """A write came back: no longer in flight, and a line in the event list."""

@@ -60,7 +60,7 @@ _ROLES: Final = ("controller", "plant", "operator", "logger")
 
 
 def format_value(value: Scalar | None, descriptor: TagDescriptor | None = None) -> str:
-    """A value as the table shows it: enumerations by name, numbers at their unit's precision (about 6 significant digits without a descriptor)."""
+    """A value as the table shows it: enumerations by name, numbers at their unit's precision (without a descriptor, about 6 digits)."""
     if value is None:
         return "—"
     if isinstance(value, bool):
@@ -265,7 +265,8 @@ def _helm_lines(state: PanelState) -> list[Text]:
     rudders = Text("rudder ", style="dim")
     for side, style in (("port", "red"), ("stbd", "green")):
         angle = state.number(f"field/{side}/rudder_angle")
-        rudders.append(f"{side[0].upper()} {angle:+5.1f}°  " if angle is not None else f"{side[0].upper()}   —    ", style=style)
+        shown = f"{angle:+5.1f}°  " if angle is not None else "  —    "
+        rudders.append(f"{side[0].upper()} {shown}", style=style)
     heading, rate = state.number("field/ship/heading"), state.number("field/ship/yaw_rate")
     course = Text.assemble(("HEADING ", "bold"), (f"{heading:05.1f}°" if heading is not None else "—", "bold white"))
     if rate is not None:
@@ -339,7 +340,8 @@ class TrendChart(LinesView):
             latest = trends.series(spec.path).latest()
             legend.append("┄ " if spec.setpoint else "━ ", style=spec.style)
             legend.append(f"{spec.label} ", style="dim")
-            legend.append(("—" if math.isnan(latest) else format_number(latest, self.spec.unit)) + "  ", style=spec.style)
+            shown = "—" if math.isnan(latest) else format_number(latest, self.spec.unit)
+            legend.append(shown + "  ", style=spec.style)
         plot_width = width - 8  # 7 characters of y labels and the axis
         plot_height = height - 1 - (1 if self.axis else 0)
         if plot_height < 1:

@@ -192,7 +192,7 @@ def _run_role(
     run: Callable[[threading.Event, _Prepared], str],
     log_file: Path | None = None,
 ) -> int:
-    """Prepare a role, then run it until SIGINT/SIGTERM with its log lines prefixed (or in ``log_file``); log the summary ``run`` returns; 0.
+    """Prepare a role, run it until SIGINT/SIGTERM (its log lines prefixed, or in ``log_file``), log ``run``'s summary; 0.
 
     ``prepare`` (the ship loaded, kernels compiled: up to some 15 s on a cold cache) runs before
     the signals are taken over, so that Ctrl-C stops it at once (KeyboardInterrupt, exit 130)
@@ -208,7 +208,7 @@ def _run_role(
 
 
 def _role_logging(role: str, log_file: Path | None = None) -> logging.Logger:
-    """Log lines of the role's modules to stderr, prefixed with the role; or to ``log_file``, each with its time and level."""
+    """The role's log lines to stderr, prefixed with the role; or to ``log_file``, each with its time and level."""
     handler: logging.Handler
     if log_file is None:
         handler = logging.StreamHandler(sys.stderr)

@@ -16,7 +16,7 @@ from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOIN
 
 __all__ = ["add_bench_commands", "add_network", "keep_count", "network_of", "size_bytes"]
 
-# Ours: the bench logs about 590 MB an hour (70 tags at 20 Hz, the plant's 40 at 100 Hz); parts
+# Ours: the bench logs about 600 MB an hour (1,400 rows a second of some 120 bytes, measured); parts
 # of 100 MiB (about 10 minutes) and the newest 20 of them bound a forgotten `up` to 2 GiB.
 _UP_LOG_MAX_BYTES = 100 * 1024**2
 _UP_LOG_KEEP = 20
@@ -464,7 +464,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         type=keep_count,
         default=_UP_LOG_KEEP,
         metavar="N",
-        help=f"keep the newest N parts, removing the oldest (0: all; default {_UP_LOG_KEEP}: 2G, about 3.5 hours)",
+        help=f"keep the newest N parts, removing the oldest (0: all; default {_UP_LOG_KEEP}: 2G, over 3 hours)",
     )
     p.add_argument(
         "--listen",
