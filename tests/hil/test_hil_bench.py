@@ -262,13 +262,14 @@ def test_up_runs_both_roles_and_its_logger_and_leaves_no_child_behind(hil, tmp_p
     assert any(f"hil/{bench}/tag/field/ship/speed" in row for row in rows)
 
 
-def test_up_stops_the_bench_and_fails_when_a_role_cannot_start(hil, spawn, tmp_path) -> None:
-    endpoint = hil.free_endpoint()
-    spawn("controller", "--listen", endpoint, "--bench", "taken")  # holds the port
-    with hil.operator_session(endpoint) as session:
-        assert hil.wait_for_server(session, "taken")
+def test_up_stops_the_bench_and_fails_when_a_role_cannot_start(hil, tmp_path) -> None:
+    # What up checks first (arguments, ship file, a busy port) never gets this far
+    # (tests/hil/test_hil_cli.py); a site's zenoh file whose router is not there does: the
+    # controller dials it (the plant is told where to connect) and, told to, gives up at its start.
+    site = tmp_path / "site.json5"
+    site.write_text('{ connect: { endpoints: ["tcp/127.0.0.1:1"], exit_on_failure: true, timeout_ms: 100 } }\n')
     result = subprocess.run(
-        [*hil.CLI, "up", "--no-panel", "--no-log", "--listen", endpoint, "--bench", "other"],
+        [*hil.CLI, "up", "--no-panel", "--no-log", "--listen", hil.free_endpoint(), "--bench", "other", "--config", str(site)],
         capture_output=True,
         text=True,
         timeout=60,
