@@ -60,6 +60,7 @@ __all__ = [
     "PlantState",
     "initial_state",
     "commands_of",
+    "measure_loaded",
     "measure_row",
     "output_field",
     "output_offset",
@@ -306,6 +307,13 @@ def measure_row(state: PlantState, p: PlantParams, meas: np.ndarray) -> Loads:
     ``plant_step_loaded`` of the same state.
     """
     loads = propeller_loads(state, p)
+    measure_loaded(state, p, loads, meas)
+    return loads
+
+
+@inline_kernel
+def measure_loaded(state: PlantState, p: PlantParams, loads: Loads, meas: np.ndarray) -> None:
+    """``measure_row`` with the propeller loads of ``state`` given (``propeller_loads`` of the same state)."""
     for i in range(2):
         n = state.n[i]
         n_engine = p.shaftline.gear_ratio * n
@@ -315,7 +323,6 @@ def measure_row(state: PlantState, p: PlantParams, meas: np.ndarray) -> Loads:
         meas[4 + i] = qe
         meas[6 + i] = shaft_torques(qe, loads.torque[i], n, p.inertia, p.shaftline).shaft
         meas[8 + i] = n_engine
-    return loads
 
 
 # ------------------------------------------------------------------------------- rows

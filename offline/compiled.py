@@ -3,8 +3,8 @@
 ``run_compiled`` takes the same ``CoupledSystem`` and gives the same ``TimeSeries`` as
 ``offline.coupling.run``, cycle for cycle: the controller samples the plant at its cycle
 start (``measure_row``), steps once (``ship_step_row``), then the plant steps m = T / dt
-times with the commands held (``plant_step``), every ship of the batch in one call
-(``prange`` over the ships once the batch is large enough to pay for the threads).
+times with the commands held (``plant_step_loaded``), each ship on its own through a chunk of
+cycles (``prange`` over the ships once the batch is large enough to pay for the threads).
 The plant's and the controller's own step functions do the work (``client_plant.plant``,
 ``server_controller.ship_controller``), the same the real-time plant and the tag server call;
 this driver adds the loop over cycles and ships, the recording and the end criterion. Compiled
@@ -26,7 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from client_plant import plant as P
-from offline.coupling import BridgeProgram, CoupledSystem, Recorder, RunTiming, StopCriterion, TimeSeries
+from offline.coupling import BridgeProgram, CoupledSystem, RunTiming, StopCriterion, TimeSeries
 from runtime.jit import inline_kernel, kernel, parallel_kernel, prange
 from runtime.kernel_cache import refresh_kernel_caches
 from server_controller import ship_controller as ctrl
@@ -54,42 +54,6 @@ _ENGINE_SIGNAL, _PITCH_COMMAND, _LEVER_SPEED_RAMPED, _LEVER_PITCH_RAMPED, _LOGIC
 _LOGIC_STANDARD = float(LOGIC_STANDARD)  # as the output row holds it
 _U = P.output_offset("nu")  # surge speed u (m/s) in a plant output row
 _END_REACHED, _END_TIMED_OUT = 1, 2  # the end reasons: ended, timed out (0: running)
-
-
-@kernel
-def _ship_cycle(
-    b: int, dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: Any, xc: Any, pp: Any, pc: Any,
-    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray,
-) -> None:
-    """One controller cycle of ship ``b``: sample, command, m plant steps (m = plant_out.shape[0]); its states in place."""
-    xp[b], xc[b] = _ship_cycle_rows(dt_c, dt, lever[b], mode[b], rudder[b], xp[b], xc[b], pp[b], pc[b], meas[b],
-                                    ctrl_out[b], plant_out[:, b])  # fmt: skip
-
-
-@kernel
-def _cycle_serial(
-    dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: Any, xc: Any, pp: Any, pc: Any,
-    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
-) -> None:
-    """One controller cycle of every ship still running, on this thread."""
-    for b in range(len(xp)):
-        if running[b]:
-            _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
-
-
-@parallel_kernel
-def _cycle_parallel(
-    dt_c: float, dt: float, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: Any, xc: Any, pp: Any, pc: Any,
-    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, running: np.ndarray,
-) -> None:
-    """One controller cycle of every ship still running, the ships shared among numba's threads."""
-    for j in prange(len(xp)):
-        b = np.int64(j)  # prange counts in uint64; the ship lists take an int64 index
-        if running[b]:
-            _ship_cycle(b, dt_c, dt, lever, mode, rudder, xp, xc, pp, pc, meas, ctrl_out, plant_out)
 
 
 @inline_kernel
@@ -141,13 +105,14 @@ def _ship_run(
     xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
-    reason: np.ndarray, last_cycle: np.ndarray,
+    reason: np.ndarray, last_cycle: np.ndarray, sample: np.ndarray,
 ) -> None:
     """Cycles k0 ... k1 - 1 of ship ``b``, as ``offline.coupling.run`` takes them, up to the ship's end.
 
     Plant step s (counted from the system's start) is sample (s - base) / every where every divides
     it; ``plant_out`` is this ship's own (m, OUT_SIZE) scratch; ``last_cycle[b]`` is set to the
-    cycle in which the ship's run ended (its criterion held, or the last cycle), -1 while it runs.
+    cycle in which the ship's run ended (its criterion held, or the last cycle), -1 while it runs;
+    ``sample[b]`` is left holding the plant's output row at the start of the chunk's last cycle.
     """
     if last_cycle[b] >= 0:
         return
@@ -180,6 +145,7 @@ def _ship_run(
             if (first + j) % every == 0:
                 _record_sample((first + j - base) // every, plant_out, j, ctrl_b, rec_plant_b, rec_ctrl_b)
     xp[b], xc[b] = plant, ctrl
+    sample[b] = plant_out[0]  # the last cycle's first plant row: what a criterion in Python reads
 
 
 @kernel
@@ -188,15 +154,18 @@ def _ship_cycle_rows(
     plant_params: P.PlantParams, ctrl_params: Any, meas: np.ndarray, ctrl_row: np.ndarray, plant_out: np.ndarray,
 ) -> tuple[P.PlantState, Any]:  # fmt: skip
     """One controller cycle of one ship with its orders given: sample, command, m plant steps, their m output rows in ``plant_out``."""
-    loads = P.measure_row(plant, plant_params, meas)
-    ctrl = ship_step_row(dt_c, ctrl, lever, mode, meas, ctrl_params, ctrl_row)
-    c = ctrl_row
-    inputs = P.PlantInputs((c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1]), (c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]), rudder)
-    # The first step starts from the sampled state: its propeller loads are the sample's.
-    plant, out = P.plant_step_loaded(dt, plant, inputs, plant_params, loads)
-    P.write_outputs(out, plant_out[0])
-    for j in range(1, plant_out.shape[0]):
-        plant, out = P.plant_step(dt, plant, inputs, plant_params)
+    # One loop over the m steps, the sample and the commands taken in its first: each model's
+    # code is written into this function once (numba's compile time grows with every copy).
+    inputs = P.PlantInputs((0.0, 0.0), (0.0, 0.0), rudder)
+    for j in range(plant_out.shape[0]):
+        loads = P.propeller_loads(plant, plant_params)
+        if j == 0:
+            P.measure_loaded(plant, plant_params, loads, meas)
+            ctrl = ship_step_row(dt_c, ctrl, lever, mode, meas, ctrl_params, ctrl_row)
+            c = ctrl_row
+            inputs = P.PlantInputs((c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1]), (c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]),
+                                   rudder)  # fmt: skip
+        plant, out = P.plant_step_loaded(dt, plant, inputs, plant_params, loads)
         P.write_outputs(out, plant_out[j])
     return plant, ctrl
 
@@ -208,31 +177,14 @@ def _run_ships(
     xp: Any, xc: Any, pp: Any, pc: Any,
     meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
-    reason: np.ndarray, last_cycle: np.ndarray, order: np.ndarray,
+    reason: np.ndarray, last_cycle: np.ndarray, sample: np.ndarray, order: np.ndarray,
 ) -> None:
     """Cycles k0 ... k1 - 1 of the ships ``order`` lists, each on its own through them (``_ship_run``), shared among threads."""
     for j in prange(order.shape[0]):
         b = order[j]
         _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc, meas,
                   ctrl_out, scratch[b], rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
-                  reason, last_cycle)
-
-
-@kernel
-def _run_ships_serial(
-    k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
-    cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
-    xp: Any, xc: Any, pp: Any, pc: Any,
-    meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
-    use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
-    reason: np.ndarray, last_cycle: np.ndarray, order: np.ndarray,
-) -> None:
-    """``_run_ships`` on this thread, for a batch too small to pay for threads."""
-    for j in range(order.shape[0]):
-        b = order[j]
-        _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc, meas,
-                  ctrl_out, scratch[b], rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
-                  reason, last_cycle)
+                  reason, last_cycle, sample)
 
 
 class KernelEnd(Protocol):
@@ -317,11 +269,6 @@ class _Sampled:
             raise AttributeError(name) from None
 
 
-def _sample(time_s: float, lever: np.ndarray, mode: np.ndarray, plant: np.ndarray, ctrl: np.ndarray) -> dict[str, np.ndarray]:
-    """One recorded sample: time, bridge orders, and the raw plant and controller output rows (B, OUT_SIZE)."""
-    return {"time": np.float64(time_s), "lever": lever, "mode": mode, "plant": plant, "controller": ctrl}
-
-
 def _write_back(system: CoupledSystem, buf: _Buffers, plant_steps: int) -> None:
     """Leave the system where the compiled run stopped (the plant and the controller stepped their own states in place)."""
     system._steps += plant_steps
@@ -341,11 +288,10 @@ def run_compiled(
 
     Args:
         system, program, duration_s, sample_interval_s, progress, progress_every_s: as ``run``.
-        stop: a stop criterion in Python, evaluated every cycle on the sampled outputs, the
-            whole batch stepped a cycle at a time.
-        end: or the manoeuvres' own criterion, evaluated in the kernel: each ship then runs on
-            its own through ``CHUNK_CYCLES`` cycles at a time, the ships shared among threads;
-            its ``reason`` is set at the end.
+        stop: a stop criterion in Python, evaluated every cycle on the sampled outputs: the
+            ships then run one cycle at a time.
+        end: or the manoeuvres' own criterion, evaluated in the kernel: the ships then run
+            ``CHUNK_CYCLES`` cycles at a time; its ``reason`` is set at the end.
 
     A variant whose criterion has held is not stepped any further (``run`` steps it on; its
     rows after the end are cut either way), so the state left in ``system`` for it is the one
@@ -359,58 +305,7 @@ def run_compiled(
     timing = RunTiming.of(system, duration_s, sample_interval_s, progress_every_s)
     if stop is not None and end is not None:
         raise ValueError("give either stop (evaluated in Python) or end (evaluated in the kernel), not both")
-    if stop is not None:
-        return _run_by_cycles(system, program, timing, stop, progress)
-    return _run_by_ships(system, program, timing, end, progress)
-
-
-def _run_by_cycles(
-    system: CoupledSystem, program: BridgeProgram, tm: RunTiming, stop: StopCriterion,
-    progress: Callable[[float], None] | None,
-) -> TimeSeries:
-    """The whole batch a cycle at a time, ``stop`` updated in between."""
-    batch = program.lever_pct.shape[0]
-    buf = _Buffers.of(system)
-    step_all = _cycle_parallel if batch >= PARALLEL_FROM_BATCH else _cycle_serial
-    done = np.zeros(batch, dtype=bool)
-    plant_sample = _Sampled(buf.plant_out[0], P.output_field)
-    ctrl_sample = _Sampled(buf.ctrl_out, output_field)
-    end_index = np.zeros(batch, dtype=np.int64)
-    rec = Recorder()
-    steps = 0
-    for k in range(tm.cycles + 1):
-        first = tm.start + steps
-        t = first * tm.dt
-        col = program.column(t)
-        lever, mode = program.lever_pct[:, col], program.mode
-        step_all(tm.dt_c, tm.dt, lever, mode, program.rudder_rad[:, col], buf.xp, buf.xc, buf.pp, buf.pc,
-                 buf.meas, buf.ctrl_out, buf.plant_out, ~done)
-        steps += tm.m
-        if first % tm.every == 0:
-            rec.append(_sample(t, lever, mode, buf.plant_out[0], buf.ctrl_out))
-        # A variant's record ends at or before this cycle's start and its later rows are cut, so
-        # an ended variant needs no more steps (the reference steps it on regardless).
-        newly = stop.update(t, lever, plant_sample, ctrl_sample) & ~done
-        end_index = np.where(newly, rec.samples - 1, end_index)
-        done = done | newly
-        if k == tm.cycles or np.all(done):
-            break
-        for j in range(1, tm.m):
-            if (first + j) % tm.every == 0:
-                rec.append(_sample((first + j) * tm.dt, lever, mode, buf.plant_out[j], buf.ctrl_out))
-        if progress is not None and k % tm.report_every == 0:
-            progress(t)
-    _write_back(system, buf, steps)
-    data = rec.joined()
-    return TimeSeries(
-        time_s=data["time"],
-        lever_pct=data["lever"],
-        mode=data["mode"],
-        plant=P.outputs_of(data["plant"], copy=False),  # views of the record, made for them
-        controller=outputs_of(data["controller"], copy=False),
-        end_index=np.where(done, end_index, rec.samples - 1),
-        stopped=done,
-    )
+    return _run_by_ships(system, program, timing, end, stop, progress)
 
 
 @dataclass
@@ -445,13 +340,12 @@ class _EndState:
 
 
 def _run_by_ships(
-    system: CoupledSystem, program: BridgeProgram, tm: RunTiming, end: KernelEnd | None,
+    system: CoupledSystem, program: BridgeProgram, tm: RunTiming, end: KernelEnd | None, stop: StopCriterion | None,
     progress: Callable[[float], None] | None,
-) -> TimeSeries:
-    """Each ship on its own through the cycles, the end criterion in the kernel."""
+) -> TimeSeries:  # fmt: skip
+    """Each ship on its own through the cycles, the end criterion in the kernel, or ``stop`` in Python after every cycle."""
     batch = program.lever_pct.shape[0]
     buf = _Buffers.of(system)
-    run_all = _run_ships if batch >= PARALLEL_FROM_BATCH else _run_ships_serial
     cycle_steps = tm.start + np.arange(tm.cycles + 1) * tm.m
     cols = np.maximum(np.searchsorted(program.times_s, cycle_steps * tm.dt + 1e-12, side="right") - 1, 0)
     base = -(-tm.start // tm.every) * tm.every  # the first sampled plant step
@@ -460,17 +354,28 @@ def _run_by_ships(
     rec_plant = np.empty((batch, samples, P.OUT_SIZE))
     rec_ctrl = np.empty((batch, samples, OUT_SIZE))
     scratch = np.zeros((batch, tm.m, P.OUT_SIZE))
+    sample = np.zeros((batch, P.OUT_SIZE))
     es = _EndState.of(end, batch)
     last_cycle = np.full(batch, -1, dtype=np.int64)
-    chunk = min(CHUNK_CYCLES, tm.report_every) if progress is not None else CHUNK_CYCLES
+    decided = np.zeros(batch, dtype=bool)
+    plant_sample, ctrl_sample = _Sampled(sample, P.output_field), _Sampled(buf.ctrl_out, output_field)
+    chunk = 1 if stop is not None else min(CHUNK_CYCLES, tm.report_every) if progress is not None else CHUNK_CYCLES
     for k0 in range(0, tm.cycles + 1, chunk):
         k1 = min(k0 + chunk, tm.cycles + 1)
         # Only the ships still running, so that the threads share what is left evenly.
         order = np.flatnonzero(last_cycle < 0)
-        run_all(k0, k1, tm.start, base, tm.m, tm.every, tm.cycles, tm.dt_c, tm.dt, cols, program.lever_pct,
-                program.mode, program.rudder_rad, buf.xp, buf.xc, buf.pp, buf.pc, buf.meas, buf.ctrl_out, scratch,
-                rec_plant, rec_ctrl, es.use, es.params, es.settled, es.history, es.window, es.tolerance, es.reason,
-                last_cycle, order)
+        args = (k0, k1, tm.start, base, tm.m, tm.every, tm.cycles, tm.dt_c, tm.dt, cols, program.lever_pct,
+                program.mode, program.rudder_rad, buf.xp, buf.xc, buf.pp, buf.pc, buf.meas, buf.ctrl_out)
+        ends = (es.use, es.params, es.settled, es.history, es.window, es.tolerance, es.reason, last_cycle, sample)
+        if batch >= PARALLEL_FROM_BATCH:
+            _run_ships(*args, scratch, rec_plant, rec_ctrl, *ends, order)
+        else:  # too few ships to pay for the threads
+            for b in order:
+                _ship_run(b, *args, scratch[b], rec_plant, rec_ctrl, *ends)
+        if stop is not None:  # cycle k0 stepped: its criterion on the cycle's sample, as ``run`` takes it
+            lever = program.lever_pct[:, cols[k0]]
+            newly = stop.update(float(cycle_steps[k0] * tm.dt), lever, plant_sample, ctrl_sample) & ~decided
+            last_cycle[newly], decided = k0, decided | newly
         if np.all(last_cycle >= 0):
             break
         if progress is not None:
@@ -480,7 +385,8 @@ def _run_by_ships(
     if end is not None:
         end.reason = es.reason.copy()
     _write_back(system, buf, (int(last_cycle.max()) + 1) * tm.m)
-    return _ship_series(program, tm, base, cycle_steps, cols, rec_plant, rec_ctrl, last_cycle, es.reason != 0)
+    stopped = decided if stop is not None else es.reason != 0
+    return _ship_series(program, tm, base, cycle_steps, cols, rec_plant, rec_ctrl, last_cycle, stopped)
 
 
 def _ship_series(

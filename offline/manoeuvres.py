@@ -286,7 +286,8 @@ def prepare(
     """
     if not len(plants) == len(automations) == len(manoeuvres) > 0:
         raise ValueError("one plant, one automation and one manoeuvre per variant are needed")
-    params = [P.plant_params(c) for c in plants]
+    built = {id(c): P.plant_params(c) for c in {id(c): c for c in plants}.values()}  # a config the variants share, once
+    params = [built[id(c)] for c in plants]
     controller = ShipController.from_configs(automations)
     start = np.array([m.from_lever_pct for m in manoeuvres])
     mode = np.array([m.mode for m in manoeuvres])

@@ -28,6 +28,7 @@ from typing import Any
 
 from runtime.errors import UserError
 from offline.findings import findings
+from offline.first_compile import compile_first_run
 from offline.manoeuvres import IMO_STOPPING_LENGTHS, SLAM_START
 from offline.robustness import PERCENTILES, MonteCarloRanges, kpi_percentiles
 from offline.study import TORQUE_SLACK_PCT, DesignLimits, MonteCarloRun, StudyRun, is_feasible, kpi_names
@@ -41,7 +42,6 @@ __all__ = [
     "markdown_table",
     "mc_record",
     "monte_carlo_section",
-    "note_first_compile",
     "output_directory",
     "parameter_count_section",
     "study_markdown",
@@ -59,17 +59,6 @@ _KPI_DIGITS = {
 
 
 # --------------------------------------------------------------------- progress
-
-
-def note_first_compile() -> None:
-    """One line on stderr when the coming run compiles the simulation kernels first, so that the wait is explained."""
-    from offline.compiled import KERNEL_MODULES
-    from runtime.kernel_cache import kernels_cached
-
-    if not kernels_cached(KERNEL_MODULES, "offline.compiled"):
-        from rich.console import Console
-
-        Console(stderr=True).print("compiling the models: first run only, about a minute; cached after")
 
 
 class Progress:
@@ -96,7 +85,7 @@ class Progress:
 
     def __enter__(self) -> Progress:
         """Start the display."""
-        note_first_compile()
+        compile_first_run()
         if self._bar is not None:
             self._bar.start()
         return self

@@ -41,6 +41,7 @@ import numpy as np
 from client_plant.plant import plant_params
 from runtime.errors import UserError
 from offline.coupling import CouplingError, steps_per_interval
+from offline.first_compile import compile_first_run
 from offline.kpi import crash_stop_load_window
 from offline.manoeuvres import CRASH_STOP, Manoeuvre, ManoeuvreResult, manoeuvre, run_manoeuvres
 from offline.shipfile import ShipFile, load_ship
@@ -352,9 +353,7 @@ def main(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise UserError(f"cannot create output directory {out}: {err.strerror}") from None
-    from offline.report import note_first_compile
-
-    note_first_compile()
+    compile_first_run(shipfile)
     bar = _ProgressBar(m.max_duration_s)
     start = time.perf_counter()
     try:

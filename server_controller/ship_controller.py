@@ -239,10 +239,10 @@ class ShipController:
         states = [
             ShipState(*(
                 shaftline_reset(float(lever[b]), float(mode_[b]), float(signal[b, i]), float(crash[b, i]),
-                                float(slam[b, i]), list_get(self._params, b))
+                                float(slam[b, i]), p)
                 for i in range(s_)
             ))
-            for b in range(b_)
+            for b, p in enumerate(self.params)
         ]  # fmt: skip
         self._states = ship_list(states)
 

@@ -1,0 +1,81 @@
+"""The offline run's first compilation on two cores: the controller's kernels in a child process, the plant's here.
+
+numba compiles one function at a time under one lock, so a cold cache costs the sum of every
+kernel's compilation. The offline driver calls the plant's step and the controller's cycle as
+kernels of their own (``client_plant.plant.plant_step_loaded``, ``server_controller.shaftline.shaftline_step``),
+each cached on disk by its own module: compiled at once in two processes, they are then loaded
+from that cache when the driver is compiled on them, in this process, after both.
+
+The work is shared only where numba keeps a cache both processes read; without one the child's
+compilation is lost and this process compiles what it needs, as it would have alone. A child
+that fails changes nothing either.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import subprocess
+import sys
+import time
+
+from rich.console import Console
+
+from client_plant import plant as P
+from offline.compiled import KERNEL_MODULES
+from offline.manoeuvres import steady_point
+from offline.shipfile import ShipFile, load_ship
+from runtime.kernel_cache import kernels_cached
+from server_controller.ship_controller import make_controller
+
+__all__ = ["compile_controller", "compile_first_run", "compile_plant", "compile_sides"]
+
+_log = logging.getLogger(__name__)
+
+
+def compile_plant(ship: ShipFile) -> None:
+    """The plant's kernels that the offline driver calls, compiled (or loaded) in this process."""
+    p = P.plant_params(ship.plant)
+    state = P.initial_state(p, 1.0, 1.0, math.nan)  # the steady state's solver with it
+    P.Plant([p], [state])  # the ship lists' own code for the plant's types
+    zero = (0.0, 0.0)
+    P.plant_step_loaded(p.step, state, P.PlantInputs(zero, zero, 0.0), p, P.Loads(zero, zero, zero, zero))
+
+
+def compile_controller(ship: ShipFile) -> None:
+    """The controller's kernels that the offline driver calls, compiled (or loaded) in this process."""
+    controller = make_controller("compiled", ship.automation)  # one scratch cycle: the cycle's kernels
+    steady_point(controller.params, 0.0, 0)
+
+
+def compile_sides(ship: ShipFile | None = None) -> float:
+    """Both sides' kernels compiled at once, the controller's in a child process; the wall time taken (s)."""
+    started = time.monotonic()
+    child = subprocess.Popen(
+        [sys.executable, "-m", __name__], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        compile_plant(ship if ship is not None else load_ship())
+        child.wait()
+    finally:
+        if child.poll() is None:  # interrupted here: the child goes with this process
+            child.kill()
+            child.wait()
+    if child.returncode != 0:
+        _log.debug("the controller's compilation in a child process ended with %s", child.returncode)
+    return time.monotonic() - started
+
+
+def compile_first_run(ship: ShipFile | None = None) -> None:
+    """Where the offline kernels are not in numba's cache: say so on stderr, and compile both sides at once (for ``ship``'s plant)."""
+    if kernels_cached(KERNEL_MODULES, "offline.compiled"):
+        return
+    console = Console(stderr=True)
+    console.print("compiling the models: first run only, about 20 s on two cores; cached after")
+    wall = compile_sides(ship)
+    console.print(f"compiled the plant and the controller in {wall:.0f} s; the run's own driver next")
+
+
+if __name__ == "__main__":
+    compile_controller(load_ship())

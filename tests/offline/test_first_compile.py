@@ -1,0 +1,69 @@
+"""The offline run's first compilation: both sides at once, the controller's in a child process."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from offline.first_compile import compile_first_run, compile_sides
+from offline.manoeuvres import crash_stop, run_manoeuvres
+from offline.shipfile import load_ship
+from runtime.jit import COMPILED
+
+CLI = [sys.executable, "-m", "hil_bench.cli"]
+
+
+def _children(pid: int) -> list[int]:
+    """The processes ``pid`` has started and not yet reaped (Linux /proc)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        found += [int(c) for c in (task / "children").read_text().split()]
+    return found
+
+
+def test_the_controllers_compilation_runs_as_a_process_of_its_own() -> None:
+    result = subprocess.run([sys.executable, "-m", "offline.first_compile"], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+
+
+def test_both_sides_compiled_at_once_leave_a_run_that_needs_no_more_of_them() -> None:
+    ship = load_ship()
+    assert compile_sides(ship) >= 0.0
+    (result,) = run_manoeuvres([ship.plant], [ship.automation], [crash_stop(max_duration_s=2.0)])
+    assert result.series.time_s[-1] == pytest.approx(2.0)
+
+
+def test_a_run_on_cached_kernels_says_nothing_of_compiling(capsys: pytest.CaptureFixture[str]) -> None:
+    ship = load_ship()
+    run_manoeuvres([ship.plant], [ship.automation], [crash_stop(max_duration_s=1.0)])  # cached from here on
+    compile_first_run(ship)
+    assert "compiling" not in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not COMPILED, reason="nothing compiles with HIL_BENCH_PURE=1")
+def test_the_first_run_says_it_compiles_and_ctrl_c_stops_it_with_its_child(tmp_path: Path) -> None:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}  # a cold cache of its own
+    run = subprocess.Popen(
+        [*CLI, "simulate", "crash-stop", "--out", str(tmp_path / "out")], stderr=subprocess.PIPE, text=True, env=env,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        assert "compiling the models: first run only" in run.stderr.readline()  # type: ignore[union-attr]
+        deadline = time.monotonic() + 60.0
+        while not (children := _children(run.pid)) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert children, "the controller's compilation did not start in a process of its own"
+        run.send_signal(signal.SIGINT)
+        assert run.wait(timeout=120.0) == 130  # the deadline is for a run that compiles on, not a speed
+        assert "Traceback" not in run.stderr.read()  # type: ignore[union-attr]
+        assert not any(Path(f"/proc/{c}").exists() for c in children)  # the child went with it
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
