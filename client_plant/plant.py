@@ -68,7 +68,7 @@ __all__ = [
     "plant_params",
     "plant_step",
     "plant_step_loaded",
-    "plant_step_row",
+    "plant_steps",
     "plants_step",
     "propeller_loads",
     "straight_running_balance",
@@ -231,7 +231,7 @@ class _Side(NamedTuple):
     tripped: float
 
 
-@kernel
+@inline_kernel
 def _side_step(
     dt: float, engine: pm.PrimeMoverState, n: float, signal: float, pitch_command: float, theta: float,
     thrust: float, q_prop: float, prime_mover: pm.PrimeMoverParams, shaftline: ShaftlineParams, inertia: float,
@@ -255,7 +255,7 @@ def _steer(dt: float, delta: float, order: float, rudder_max: float, rudder_rate
     return delta + clip(target - delta, -rudder_rate * dt, rudder_rate * dt)
 
 
-@kernel
+@inline_kernel
 def plant_step_loaded(
     dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams, loads: Loads
 ) -> tuple[PlantState, PlantOutputs]:
@@ -355,11 +355,18 @@ def _inputs(commands: np.ndarray) -> PlantInputs:
     return PlantInputs((commands[0], commands[1]), (commands[2], commands[3]), commands[4])
 
 
-@inline_kernel
-def plant_step_row(dt: float, state: PlantState, commands: np.ndarray, p: PlantParams, row: np.ndarray) -> PlantState:
-    """``plant_step`` from a command row, its outputs written into ``row``: the drivers' and the stepper's form."""
-    state, out = plant_step(dt, state, _inputs(commands), p)
-    write_outputs(out, row)
+@kernel
+def plant_steps(dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams, loads: Loads, rows: np.ndarray) -> PlantState:
+    """``rows.shape[0]`` steps of one ship with ``inputs`` held, the first from the ``loads`` of ``state``; step j's outputs in ``rows[j]``.
+
+    The one compiled body of the plant's step (a call, not inlined into each caller): the
+    controller cycle's steps of the offline driver and the real-time plant's single step.
+    """
+    for j in range(rows.shape[0]):
+        if j > 0:
+            loads = propeller_loads(state, p)
+        state, out = plant_step_loaded(dt, state, inputs, p, loads)
+        write_outputs(out, rows[j])
     return state
 
 
@@ -367,7 +374,8 @@ def plant_step_row(dt: float, state: PlantState, commands: np.ndarray, p: PlantP
 def plants_step(dt: float, states: Any, commands: np.ndarray, params: Any, rows: np.ndarray) -> None:
     """One step of every ship of a batch: ``states[b]`` advanced in place, its outputs in ``rows[b]``."""
     for b in range(len(states)):
-        states[b] = plant_step_row(dt, states[b], commands[b], params[b], rows[b])
+        state, p = states[b], params[b]
+        states[b] = plant_steps(dt, state, _inputs(commands[b]), p, propeller_loads(state, p), rows[b : b + 1])
 
 
 def output_offset(name: str) -> int:

@@ -3,7 +3,7 @@
 ``run_compiled`` takes the same ``CoupledSystem`` and gives the same ``TimeSeries`` as
 ``offline.coupling.run``, cycle for cycle: the controller samples the plant at its cycle
 start (``measure_row``), steps once (``ship_step_row``), then the plant steps m = T / dt
-times with the commands held (``plant_step_loaded``), each ship on its own through a chunk of
+times with the commands held (``plant_steps``), each ship on its own through a chunk of
 cycles (``prange`` over the ships once the batch is large enough to pay for the threads).
 The plant's and the controller's own step functions do the work (``client_plant.plant``,
 ``server_controller.ship_controller``), the same the real-time plant and the tag server call;
@@ -27,7 +27,7 @@ import numpy as np
 
 from client_plant import plant as P
 from offline.coupling import BridgeProgram, CoupledSystem, RunTiming, StopCriterion, TimeSeries
-from runtime.jit import inline_kernel, kernel, parallel_kernel, prange
+from runtime.jit import dynamic_schedule, inline_kernel, kernel, parallel_kernel, prange
 from runtime.kernel_cache import refresh_kernel_caches
 from server_controller import ship_controller as ctrl
 from server_controller.adaptive import LOGIC_STANDARD
@@ -145,7 +145,8 @@ def _ship_run(
             if (first + j) % every == 0:
                 _record_sample((first + j - base) // every, plant_out, j, ctrl_b, rec_plant_b, rec_ctrl_b)
     xp[b], xc[b] = plant, ctrl
-    sample[b] = plant_out[0]  # the last cycle's first plant row: what a criterion in Python reads
+    for q in range(plant_out.shape[1]):  # the last cycle's first plant row: what a criterion in Python reads
+        sample[b, q] = plant_out[0, q]
 
 
 @kernel
@@ -154,19 +155,13 @@ def _ship_cycle_rows(
     plant_params: P.PlantParams, ctrl_params: Any, meas: np.ndarray, ctrl_row: np.ndarray, plant_out: np.ndarray,
 ) -> tuple[P.PlantState, Any]:  # fmt: skip
     """One controller cycle of one ship with its orders given: sample, command, m plant steps, their m output rows in ``plant_out``."""
-    # One loop over the m steps, the sample and the commands taken in its first: each model's
-    # code is written into this function once (numba's compile time grows with every copy).
-    inputs = P.PlantInputs((0.0, 0.0), (0.0, 0.0), rudder)
-    for j in range(plant_out.shape[0]):
-        loads = P.propeller_loads(plant, plant_params)
-        if j == 0:
-            P.measure_loaded(plant, plant_params, loads, meas)
-            ctrl = ship_step_row(dt_c, ctrl, lever, mode, meas, ctrl_params, ctrl_row)
-            c = ctrl_row
-            inputs = P.PlantInputs((c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1]), (c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]),
-                                   rudder)  # fmt: skip
-        plant, out = P.plant_step_loaded(dt, plant, inputs, plant_params, loads)
-        P.write_outputs(out, plant_out[j])
+    loads = P.propeller_loads(plant, plant_params)
+    P.measure_loaded(plant, plant_params, loads, meas)
+    ctrl = ship_step_row(dt_c, ctrl, lever, mode, meas, ctrl_params, ctrl_row)
+    c = ctrl_row
+    inputs = P.PlantInputs((c[_ENGINE_SIGNAL], c[_ENGINE_SIGNAL + 1]), (c[_PITCH_COMMAND], c[_PITCH_COMMAND + 1]), rudder)
+    # The first step starts from the sampled state: its propeller loads are the sample's.
+    plant = P.plant_steps(dt, plant, inputs, plant_params, loads, plant_out)
     return plant, ctrl
 
 
@@ -368,7 +363,8 @@ def _run_by_ships(
                 program.mode, program.rudder_rad, buf.xp, buf.xc, buf.pp, buf.pc, buf.meas, buf.ctrl_out)
         ends = (es.use, es.params, es.settled, es.history, es.window, es.tolerance, es.reason, last_cycle, sample)
         if batch >= PARALLEL_FROM_BATCH:
-            _run_ships(*args, scratch, rec_plant, rec_ctrl, *ends, order)
+            with dynamic_schedule():  # ships end at different times: a thread takes the next as it is free
+                _run_ships(*args, scratch, rec_plant, rec_ctrl, *ends, order)
         else:  # too few ships to pay for the threads
             for b in order:
                 _ship_run(b, *args, scratch[b], rec_plant, rec_ctrl, *ends)

@@ -1,10 +1,11 @@
-"""The offline run's first compilation on two cores: the controller's kernels in a child process, the plant's here.
+"""The offline run's first compilation on two cores: the plant's step here, the rest in a child process.
 
 numba compiles one function at a time under one lock, so a cold cache costs the sum of every
 kernel's compilation. The offline driver calls the plant's step and the controller's cycle as
-kernels of their own (``client_plant.plant.plant_step_loaded``, ``server_controller.shaftline.shaftline_step``),
-each cached on disk by its own module: compiled at once in two processes, they are then loaded
-from that cache when the driver is compiled on them, in this process, after both.
+kernels of their own (``client_plant.plant.plant_steps``, ``server_controller.shaftline.shaftline_step``),
+each cached on disk by its own module: compiled at once in two processes (the plant's step,
+the larger, here; the controller's cycle, its set-up and the plant's steady state in a child),
+they are then loaded from that cache when the driver is compiled on them, here, after both.
 
 The work is shared only where numba keeps a cache both processes read; without one the child's
 compilation is lost and this process compiles what it needs, as it would have alone. A child
@@ -19,37 +20,40 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 from rich.console import Console
 
 from client_plant import plant as P
+from client_plant import prime_mover as pm
 from offline.compiled import KERNEL_MODULES
 from offline.manoeuvres import steady_point
 from offline.shipfile import ShipFile, load_ship
 from runtime.kernel_cache import kernels_cached
 from server_controller.ship_controller import make_controller
 
-__all__ = ["compile_controller", "compile_first_run", "compile_plant", "compile_sides"]
+__all__ = ["compile_first_run", "compile_plant", "compile_rest", "compile_sides"]
 
 _log = logging.getLogger(__name__)
 
 
 def compile_plant(ship: ShipFile) -> None:
-    """The plant's kernels that the offline driver calls, compiled (or loaded) in this process."""
+    """The plant's step that the offline driver calls, compiled (or loaded) in this process: the larger half."""
     p = P.plant_params(ship.plant)
-    state = P.initial_state(p, 1.0, 1.0, math.nan)  # the steady state's solver with it
-    P.Plant([p], [state])  # the ship lists' own code for the plant's types
-    zero = (0.0, 0.0)
-    P.plant_step_loaded(p.step, state, P.PlantInputs(zero, zero, 0.0), p, P.Loads(zero, zero, zero, zero))
+    zero, engine = (0.0, 0.0), pm.PrimeMoverState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    state = P.PlantState((1.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 1.0), (1.0, 1.0), zero, (engine, engine), 0.0)
+    P.plant_steps(p.step, state, P.PlantInputs(zero, zero, 0.0), p, P.Loads(zero, zero, zero, zero), np.zeros((1, P.OUT_SIZE)))
 
 
-def compile_controller(ship: ShipFile) -> None:
-    """The controller's kernels that the offline driver calls, compiled (or loaded) in this process."""
+def compile_rest(ship: ShipFile) -> None:
+    """The rest, compiled (or loaded) in this process: the controller's cycle and set-up, the plant's steady state."""
     controller = make_controller("compiled", ship.automation)  # one scratch cycle: the cycle's kernels
     steady_point(controller.params, 0.0, 0)
+    p = P.plant_params(ship.plant)
+    P.Plant([p], [P.initial_state(p, 1.0, 1.0, math.nan)])  # the steady state's solver, the ship lists' code
 
 
 def compile_sides(ship: ShipFile | None = None) -> float:
-    """Both sides' kernels compiled at once, the controller's in a child process; the wall time taken (s)."""
+    """The kernels compiled in two processes at once, the plant's step here and the rest in a child; the wall time taken (s)."""
     started = time.monotonic()
     child = subprocess.Popen(
         [sys.executable, "-m", __name__], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -63,7 +67,7 @@ def compile_sides(ship: ShipFile | None = None) -> float:
             child.kill()
             child.wait()
     if child.returncode != 0:
-        _log.debug("the controller's compilation in a child process ended with %s", child.returncode)
+        _log.debug("the compilation in a child process ended with %s", child.returncode)
     return time.monotonic() - started
 
 
@@ -78,4 +82,4 @@ def compile_first_run(ship: ShipFile | None = None) -> None:
 
 
 if __name__ == "__main__":
-    compile_controller(load_ship())
+    compile_rest(load_ship())

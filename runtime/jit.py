@@ -15,13 +15,14 @@ list compiled, a plain list uncompiled).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable, Iterable
-from typing import Any, TypeVar
+from typing import Any, ContextManager, TypeVar
 
 from runtime.switch import PURE_ENV
 
-__all__ = ["COMPILED", "PURE_ENV", "inline_kernel", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
+__all__ = ["COMPILED", "PURE_ENV", "dynamic_schedule", "inline_kernel", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
 
 COMPILED: bool = os.environ.get(PURE_ENV, "") not in ("1", "true", "yes")
 """Whether ``kernel`` compiles (read once, at import)."""
@@ -49,6 +50,15 @@ def kernel(fn: _F) -> _F:
 def inline_kernel(fn: _F) -> _F:
     """As ``kernel``, written by numba into each compiled caller instead of called (a block inside a cycle)."""
     return _njit_inline(fn) if COMPILED else fn  # type: ignore[no-any-return]
+
+
+def dynamic_schedule() -> ContextManager[Any]:
+    """Within it, a ``prange`` hands its iterations to numba's threads one at a time as each is free.
+
+    numba's default splits them evenly among the threads up front: on a machine whose other
+    load stalls one thread, the others then wait for it at the loop's end.
+    """
+    return numba.parallel_chunksize(1) if COMPILED else contextlib.nullcontext()
 
 
 def parallel_kernel(fn: _F) -> _F:

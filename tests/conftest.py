@@ -1,5 +1,7 @@
 """Test-session set-up shared by every package's tests."""
 
+from hypothesis import settings
+
 import offline.compiled  # noqa: F401  # refreshes the cache stamps of every model module at import
 from client_plant.stepper import KERNEL_MODULES as PLANT_KERNELS
 from runtime.kernel_cache import refresh_kernel_caches
@@ -10,6 +12,11 @@ from server_controller.ship_controller import KERNEL_MODULES as CONTROLLER_KERNE
 # then run stale. Every group the code names is refreshed here, before anything is compiled.
 refresh_kernel_caches(PLANT_KERNELS)
 refresh_kernel_caches(CONTROLLER_KERNELS)
+
+# No wall-clock limit on an example: hypothesis's default 200 ms fails a test whose first call
+# compiles, or one that a loaded machine slows, though what it asserts holds.
+settings.register_profile("bench", deadline=None)
+settings.load_profile("bench")
 
 
 def pytest_sessionstart(session: object) -> None:
