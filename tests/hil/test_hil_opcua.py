@@ -23,6 +23,8 @@ from opcua_gateway._values import ua_time
 from protocol.status import StatusCode
 from protocol.tag_table import default_catalogue
 
+_START_S = 60.0  # the gateway's start (asyncua's import, the browse, the address space): seconds on a loaded machine
+
 CATALOGUE = default_catalogue()
 _T = TypeVar("_T")
 
@@ -73,7 +75,7 @@ def gateway(hil, tmp_path_factory) -> Iterator[tuple[str, object]]:
         url = f"opc.tcp://127.0.0.1:{free_port()}"
         args = ["opcua-server", "--endpoint", url, "--connect", bench.endpoint, "--bench", bench.bench]
         with bench_process(args, logs / "opcua-server.log") as child:
-            assert hil.wait_until(lambda: child.poll() is not None or _serving(url)), (logs / "opcua-server.log").read_text()
+            assert hil.wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (logs / "opcua-server.log").read_text()
             assert child.poll() is None, (logs / "opcua-server.log").read_text()
             yield url, bench
 
@@ -242,7 +244,7 @@ def test_values_keep_their_source_time_and_turn_uncertain_when_the_tag_server_go
         url = f"opc.tcp://127.0.0.1:{free_port()}"
         args = ["opcua-server", "--endpoint", url, "--connect", bench.endpoint, "--bench", bench.bench]
         with bench_process(args, tmp_path / "opcua-server.log") as child:
-            assert hil.wait_until(lambda: child.poll() is not None or _serving(url)), (tmp_path / "opcua-server.log").read_text()
+            assert hil.wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (tmp_path / "opcua-server.log").read_text()
 
             async def rudder(client: Client) -> ua.DataValue:
                 return await _node(client, "op/rudder").read_data_value(raise_on_bad_status=False)

@@ -25,6 +25,8 @@ from support import CLI, DEADLINE_S, bench_process, free_port, wait_for_server, 
 from protocol.certs import make_certs, opcua_user_certificate
 from protocol.session import make_config, open_session
 
+_START_S = 60.0  # the gateway's start (asyncua's import, the browse, the address space): seconds on a loaded machine
+
 POLICIES = [name for name in ("Basic256Sha256", "Aes128Sha256RsaOaep", "Aes256Sha256RsaPss")
             if hasattr(security_policies, f"SecurityPolicy{name}")]
 PASSWORDS = {"alice": ("operator", "alice-pw"), "bob": ("observer", "bob-pw")}
@@ -139,7 +141,7 @@ def gateway(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Gateway]:
         with open_session(config) as session:
             assert wait_for_server(session, bench), (root / "controller.log").read_text()
         with bench_process(gateway_args, root / "opcua-server.log") as child:
-            assert wait_until(lambda: child.poll() is not None or _serving(url)), (root / "opcua-server.log").read_text()
+            assert wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (root / "opcua-server.log").read_text()
             assert child.poll() is None and controller.poll() is None, (root / "opcua-server.log").read_text()
             yield Gateway(url, certs, other, endpoint, bench)
 
