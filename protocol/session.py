@@ -36,7 +36,13 @@ With ``config_file`` (a zenoh JSON5 file, ``--config``), the file is merged over
 defaults: what it sets wins over them (endpoints, lease, interfaces, its own TLS or user and
 password), and the arguments given to make_config win over the file. It may not change the
 mode, turn multicast scouting on, or, with ``secure`` (``--secure``, protocol.security),
-touch the TLS and access-control keys: each is refused with the reason.
+touch the TLS, authentication and access-control keys: each is refused with the reason.
+Under ``secure`` the whole TLS and authentication configuration is the bench's alone: any key
+of ``transport/link/tls`` (the ``*_base64`` variants included, which zenoh's own view of the
+configuration does not show) or of ``transport/auth`` set by the file is refused, and every
+endpoint the file lists is checked as a command-line one is, so that no ``#`` or ``?`` part
+(zenoh's per-endpoint configuration, e.g. ``#root_ca_certificate_base64=...``) can add a
+trusted CA or a certificate of its own.
 """
 
 from __future__ import annotations
@@ -231,6 +237,8 @@ def make_config(
     if secure is not None:
         fixed |= secure_settings(secure_files(secure, role))
     config = _base_config(config_file)
+    if is_secure and config_file is not None:
+        _check_secure_file(config)
     _merge(config, defaults, given, fixed, from_file=config_file is not None)
     _check_merged(config, mode, is_secure)
     return config
@@ -258,11 +266,53 @@ def _merge(
             _insert(config, key, value)
 
 
+# Every TLS key zenoh 1.10 reads (zenoh's DEFAULT_CONFIG.json5, transport/link/tls), the
+# base64 variants of the certificates and keys included: get_json of the whole object leaves
+# them out, so each is asked for by name.
+_TLS_KEYS: Final = (
+    "root_ca_certificate",
+    "root_ca_certificate_base64",
+    "listen_private_key",
+    "listen_private_key_base64",
+    "listen_certificate",
+    "listen_certificate_base64",
+    "enable_mtls",
+    "connect_private_key",
+    "connect_private_key_base64",
+    "connect_certificate",
+    "connect_certificate_base64",
+    "verify_name_on_connect",
+    "close_link_on_expiration",
+    "so_sndbuf",
+    "so_rcvbuf",
+)
+_SECURE_FILE_KEYS: Final = (*(f"transport/link/tls/{key}" for key in _TLS_KEYS), "transport/auth")
+
+
+def _check_secure_file(config: zenoh.Config) -> None:
+    """Refuse a file that, under --secure, sets any TLS or authentication key or gives an endpoint with options."""
+    pristine = zenoh.Config()
+    for key in _SECURE_FILE_KEYS:
+        if _json(config, key) != _json(pristine, key):
+            raise ZenohConfigError(f"the zenoh config file may not set {key}: {_SECURE_WHY}")
+    for which in ("listen", "connect"):
+        value = json.loads(_json(config, f"{which}/endpoints"))
+        listed = [e for mode_list in value.values() for e in (mode_list or [])] if isinstance(value, dict) else value
+        for endpoint in listed or []:
+            try:
+                validate_endpoint(endpoint)
+            except ZenohConfigError as error:
+                raise ZenohConfigError(
+                    f"the zenoh config file's {which} endpoints under --secure: {error} (no #/? options: "
+                    "--secure sets the TLS configuration)"
+                ) from None
+
+
 _FIXED_WHY: Final = {
     "mode": "the command decides whether it runs as a peer, client or router",
     "scouting/multicast/enabled": "the bench keeps multicast scouting off; give endpoints instead",
 }
-_SECURE_WHY: Final = "--secure sets it (TLS and access control); drop it from the file or drop --secure"
+_SECURE_WHY: Final = "--secure sets it (TLS, authentication and access control); drop it from the file or drop --secure"
 
 
 def _check_merged(config: zenoh.Config, mode: Mode, secure: bool) -> None:

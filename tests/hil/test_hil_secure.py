@@ -65,3 +65,19 @@ def test_config_file_merges_over_the_defaults_for_a_command(hil, tmp_path: Path)
     site.write_text("{ scouting: { multicast: { enabled: true } } }")
     refused = _tool(hil, "read", "op/lever", "--config", str(site))
     assert refused.returncode == 2 and "multicast" in refused.stderr and refused.stderr.count("\n") == 1
+
+
+def test_a_controller_under_secure_refuses_a_config_file_that_would_add_a_ca(hil, tmp_path: Path) -> None:
+    certs = tmp_path / "certs"
+    assert _tool(hil, "make-certs", str(certs)).returncode == 0
+    endpoint = hil.free_endpoint().replace("tcp/", "tls/")
+    site = tmp_path / "site.json5"
+    for text in (
+        f'{{ listen: {{ endpoints: ["{endpoint}#root_ca_certificate_base64=QUJD"] }} }}',
+        '{ transport: { link: { tls: { root_ca_certificate_base64: "QUJD" } } } }',  # zenoh's own error killed it
+    ):
+        site.write_text(text)
+        result = _tool(hil, "controller", "--secure", str(certs), "--config", str(site), "--listen", endpoint)
+        last = result.stderr.strip().splitlines()[-1]  # after the kernels' notice on a cold cache
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+        assert "may not set" in last or "no #/? options" in last, result.stderr

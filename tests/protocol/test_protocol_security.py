@@ -121,6 +121,27 @@ def test_a_config_file_may_not_touch_the_tls_settings_of_secure_mode(certs: Path
         make_config("plant", secure=certs, config_file=path)
 
 
+@pytest.mark.parametrize(
+    ("text", "named"),
+    [
+        # a trusted CA added through an endpoint's options: a foreign CA's "controller" then joined
+        ('{ listen: { endpoints: ["tls/127.0.0.1:7447#root_ca_certificate_base64=QUJD"] } }', "listen endpoints"),
+        ('{ connect: { endpoints: { peer: ["tls/127.0.0.1:7447?x=1"] } } }', "connect endpoints"),
+        ('{ transport: { link: { tls: { root_ca_certificate_base64: "QUJD" } } } }', "root_ca_certificate_base64"),
+        ('{ transport: { link: { tls: { connect_certificate_base64: "QUJD" } } } }', "connect_certificate_base64"),
+        ('{ transport: { link: { tls: { close_link_on_expiration: true } } } }', "close_link_on_expiration"),
+        ('{ transport: { auth: { usrpwd: { user: "a", password: "b" } } } }', "transport/auth"),
+    ],
+)
+def test_a_config_file_under_secure_adds_no_trust_no_credential_and_no_endpoint_option(
+    certs: Path, tmp_path: Path, text: str, named: str
+) -> None:
+    path = tmp_path / "site.json5"
+    path.write_text(text)
+    with pytest.raises(ZenohConfigError, match=named):
+        make_config("controller", secure=certs, config_file=path)
+
+
 def test_access_control_gives_each_role_exactly_the_write_keys_the_catalogue_allows() -> None:
     acl = access_control(default_catalogue())
     rules = {rule["id"]: rule for rule in acl["rules"]}  # type: ignore[index]
