@@ -480,7 +480,7 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: Prepar
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
-        zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect)
+        zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect, bench=config.bench)
         with open_session(zenoh_config) as session, PlantRunner(session, config, params) as runner:
             _log.info(
                 "bench %r via %s: %s model, step %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",

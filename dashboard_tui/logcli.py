@@ -45,7 +45,7 @@ def run_logger(
         UserError: a session zenoh refuses to open, or a bad secure directory or zenoh file.
     """
     try:
-        zenoh_config = (network or Network()).config("logger", connect=config.connect or None)
+        zenoh_config = (network or Network()).config("logger", connect=config.connect or None, bench=config.bench)
         endpoints = endpoints_of(zenoh_config, "connect")
         config = config.model_copy(update={"connect": endpoints})  # the side file records what was dialled
         with open_session(zenoh_config) as session:

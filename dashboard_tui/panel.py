@@ -451,7 +451,7 @@ def run_panel(
     """
     try:
         validate_bench_id(bench)
-        config = (network or Network()).config("operator", connect=connect or None)
+        config = (network or Network()).config("operator", connect=connect or None, bench=bench)
         endpoints = list(endpoints_of(config, "connect"))
         log_config = None
         if log_file is not None:

@@ -83,18 +83,21 @@ def controller_main(
 
 
 def router_main(
-    *, listen: Sequence[str] = (), connect: Sequence[str] = (), network: Network | None = None
+    *, listen: Sequence[str] = (), connect: Sequence[str] = (), network: Network | None = None, bench: str = DEFAULT_BENCH
 ) -> int:
     """Run a zenoh router (a Python session in router mode) until SIGINT/SIGTERM; 0 on a clean stop.
 
     Benches, panels and loggers on several hosts meet through it: each connects to the router,
     and the router forwards between them. ``connect`` links it to other routers. ``listen``
-    empty: tcp/127.0.0.1:7448 (tls/ in secure mode) or the zenoh file's.
+    empty: tcp/127.0.0.1:7448 (tls/ in secure mode) or the zenoh file's. In secure mode its
+    rights are on ``bench``'s keys.
     """
     net = network or Network()
     shown = ", ".join(listen) or "the default endpoint"
     try:
-        config = net.config("router", mode="router", listen=tuple(listen) or None, connect=tuple(connect) or None)
+        config = net.config(
+            "router", mode="router", listen=tuple(listen) or None, connect=tuple(connect) or None, bench=bench
+        )
         shown = ", ".join(endpoints_of(config, "listen")) or "no endpoint"
         with stop_on_signals() as stop, open_session(config):
             secure = " (secure: TLS, mutual authentication)" if net.secure else ""
@@ -149,9 +152,15 @@ def plant_main(
 
 
 def make_certs_main(
-    directory: Path, *, hosts: Sequence[str] | None = None, days: int = 825, force: bool = False, kind: str = "all"
+    directory: Path,
+    *,
+    hosts: Sequence[str] | None = None,
+    days: int = 825,
+    force: bool = False,
+    kind: str = "all",
+    bench: str = DEFAULT_BENCH,
 ) -> int:
-    """Create the bench's CA and a certificate per role in ``directory`` (``kind`` "opcua": only the OPC UA ones, from its CA)."""
+    """Create the CA and a certificate per role of ``bench`` in ``directory`` (``kind`` "opcua": only the OPC UA ones, from its CA)."""
     from protocol.certs import DEFAULT_HOSTS, make_certs, make_opcua_certs
 
     named = list(dict.fromkeys([*DEFAULT_HOSTS, *(hosts or ())]))
@@ -159,7 +168,7 @@ def make_certs_main(
         if kind == "opcua":
             issued = make_opcua_certs(directory, named, valid_days=days)
         else:
-            issued = make_certs(directory, named, valid_days=days, force=force)
+            issued = make_certs(directory, named, valid_days=days, force=force, bench=bench)
     except ProtocolError as error:
         raise UserError(str(error)) from None
     except OSError as error:

@@ -78,7 +78,9 @@ def _up(args: argparse.Namespace) -> int:
 def _router(args: argparse.Namespace) -> int:
     from hil_bench.bench import router_main
 
-    return router_main(listen=args.listen or (), connect=args.connect or (), network=network_of(args))
+    return router_main(
+        listen=args.listen or (), connect=args.connect or (), network=network_of(args), bench=args.bench
+    )
 
 
 def _tags(args: argparse.Namespace) -> int:
@@ -147,7 +149,9 @@ def _opcua_user(args: argparse.Namespace) -> int:
 def _make_certs(args: argparse.Namespace) -> int:
     from hil_bench.bench import make_certs_main
 
-    return make_certs_main(args.directory, hosts=args.host or None, days=args.days, force=args.force, kind=args.kind)
+    return make_certs_main(
+        args.directory, hosts=args.host or None, days=args.days, force=args.force, kind=args.kind, bench=args.bench
+    )
 
 
 def network_of(args: argparse.Namespace) -> Network:
@@ -338,6 +342,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")
+    _add_bench(p)  # secure mode grants its rights on this bench's keys
     p.add_argument(
         "--listen",
         action="append",
@@ -361,6 +366,13 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         action="append",
         metavar="HOST",
         help="an IP address or DNS name a bench process is reached at, repeatable (loopback is always named)",
+    )
+    p.add_argument(
+        "--bench",
+        default=DEFAULT_BENCH,
+        metavar="ID",
+        help=f"the bench the certificates are for (default {DEFAULT_BENCH}): their rights are on its keys only, so "
+        "one CA may serve several benches without either controlling the other",
     )
     p.add_argument("--days", type=int, default=825, metavar="N", help="validity in days (default 825)")
     p.add_argument("--force", action="store_true", help="replace the certificates already in DIR")

@@ -57,7 +57,7 @@ def tags_main(
     out: TextIO | None = None,
 ) -> int:
     """Browse: print a table of the tags matching ``pattern`` (path, type, access, unit, range)."""
-    with _tool_session(connect, network) as (session, where):
+    with _tool_session(connect, network, bench) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
     descriptors = _match(catalogue, pattern)
     if not descriptors:
@@ -81,7 +81,7 @@ def read_main(
         0, or 1 if the server refused the read (no such tag).
     """
     key = _checked(tag_pattern, pattern, bench)
-    with _tool_session(connect, network) as (session, where):
+    with _tool_session(connect, network, bench) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
         replies = list(session.get(key, timeout=timeout))
     code = 0
@@ -115,7 +115,7 @@ def write_main(
 ) -> int:
     """Acknowledged write of ``value`` to ``tag``: print the StatusCode (and why); 1 if it is Bad."""
     key = _checked(write_key, tag, bench)
-    with _tool_session(connect, network) as (session, where):
+    with _tool_session(connect, network, bench) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
         payload = encode_write_request(parse_value(value, catalogue.get(tag)))
         replies = list(session.get(key, payload=payload, timeout=timeout))
@@ -148,7 +148,7 @@ def watch_main(
 ) -> int:
     """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples."""
     key = _checked(tag_pattern, pattern, bench)
-    with stop_on_signals() as stop, _tool_session(connect, network) as (session, where):
+    with stop_on_signals() as stop, _tool_session(connect, network, bench) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(4096))
         try:
@@ -194,7 +194,7 @@ def fault_main(
         key = fault_key(bench=bench)
     except ProtocolError as error:
         raise UserError(str(error)) from None
-    with _tool_session(connect, network) as (session, where):
+    with _tool_session(connect, network, bench) as (session, where):
         querier = session.declare_querier(key, timeout=timeout)
         try:
             if not wait_for(lambda: bool(querier.matching_status.matching), timeout):
@@ -292,11 +292,11 @@ def _checked(build: object, path: str, bench: str) -> str:
 
 
 @contextmanager
-def _tool_session(connect: str | None, network: Network | None) -> Iterator[tuple[zenoh.Session, str]]:
+def _tool_session(connect: str | None, network: Network | None, bench: str) -> Iterator[tuple[zenoh.Session, str]]:
     """An operator's session that dials ``connect`` (None: the default) and listens on nothing; and where."""
     net = network or Network()
     try:
-        config = net.config("operator", listen=(), connect=(connect,) if connect else None)
+        config = net.config("operator", listen=(), connect=(connect,) if connect else None, bench=bench)
         where = ", ".join(endpoints_of(config, "connect")) or "no endpoint"
         with open_session(config) as session:
             yield session, where

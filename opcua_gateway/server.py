@@ -109,7 +109,7 @@ def gateway_main(
     _setup_logging()
     options = GatewayOptions(where, bench, timeout, setup)
     try:
-        config = net.config("operator", listen=(), connect=(connect,) if connect else None)
+        config = net.config("operator", listen=(), connect=(connect,) if connect else None, bench=bench)
         dialled = ", ".join(endpoints_of(config, "connect")) or "no endpoint"
         with open_session(config) as session:
             catalogue = browse_catalogue(session, bench, dialled, timeout)

@@ -79,7 +79,8 @@ SIDES: Final = ("port", "stbd")  # shaftline 0 and 1 (docs/models.md)
 
 ACCESS_WRITERS: Final[Mapping[Access, frozenset[Role]]] = MappingProxyType(
     {
-        "operator": frozenset({"operator", "plant"}),
+        # the plant needs none of the operator's orders: least privilege (issue 20)
+        "operator": frozenset({"operator"}),
         "plant": frozenset({"plant"}),
         "none": frozenset(),
     }

@@ -2,7 +2,9 @@
 
 ``make_certs(directory, hosts)`` writes the files protocol.security reads: ``ca.pem`` and
 ``ca.key`` (the CA), and ``<name>.pem`` / ``<name>.key`` for each name of
-``protocol.security.CERT_NAMES`` with CN = the name. Keys are ECDSA P-256 (what rustls,
+``protocol.security.CERT_NAMES`` with CN = the name, or ``<name>@<bench>`` for a bench other
+than the default (``protocol.security.common_name``: one CA may serve several benches, each
+certificate's rights are its own bench's). Keys are ECDSA P-256 (what rustls,
 under zenoh's TLS, accepts and what is quick to make); each certificate is valid for both
 TLS server and client authentication, because every bench process both listens and dials,
 and names the hosts it may be reached at (``hosts``: IP addresses or DNS names) in its
@@ -36,7 +38,8 @@ from cryptography.hazmat.primitives.asymmetric import ec, rsa
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from protocol.errors import ZenohConfigError
-from protocol.security import CA_CERTIFICATE, CA_KEY, CERT_NAMES
+from protocol.keys import DEFAULT_BENCH, validate_bench_id
+from protocol.security import CA_CERTIFICATE, CA_KEY, CERT_NAMES, common_name
 
 __all__ = [
     "CA_NAME",
@@ -86,14 +89,16 @@ def make_certs(
     valid_days: int = DEFAULT_VALID_DAYS,
     force: bool = False,
     now: datetime.datetime | None = None,
+    bench: str = DEFAULT_BENCH,
 ) -> IssuedFiles:
-    """Create a CA and a certificate per process kind in ``directory``.
+    """Create a CA and a certificate per process kind of ``bench`` in ``directory``.
 
     Raises:
         ZenohConfigError: no hosts or a malformed one, a validity out of range, or a
             directory that already holds a CA (unless ``force``); nothing is written then.
     """
     names = _subject_names(hosts)
+    validate_bench_id(bench)
     if not 1 <= valid_days <= 3650:
         raise ZenohConfigError(f"validity must be 1 to 3650 days, got {valid_days}")
     folder = Path(directory)
@@ -110,7 +115,7 @@ def make_certs(
     written = [_write_cert(folder / CA_CERTIFICATE, ca_cert), _write_key(folder / CA_KEY, ca_key)]
     for name in CERT_NAMES.values():
         key = ec.generate_private_key(ec.SECP256R1())
-        cert = _leaf_certificate(name, key, ca_key, names, start, end)
+        cert = _leaf_certificate(common_name(name, bench), key, ca_key, names, start, end)
         written += [_write_cert(folder / f"{name}.pem", cert), _write_key(folder / f"{name}.key", key)]
     written += _opcua_files(folder, ca_key, names, start, end)
     return IssuedFiles(folder, tuple(written), tuple(hosts), end)

@@ -58,7 +58,8 @@ from typing import Any, Final, Literal, get_args
 
 import zenoh
 
-from protocol.errors import SessionError, ZenohConfigError
+from protocol.errors import KeyLayoutError, SessionError, ZenohConfigError
+from protocol.keys import DEFAULT_BENCH, validate_bench_id
 from protocol.roles import ROLES
 from protocol.security import secure_files, secure_settings
 
@@ -173,6 +174,7 @@ def make_config(
     keep_alive: int | None = None,
     config_file: str | Path | None = None,
     secure: str | Path | None = None,
+    bench: str = DEFAULT_BENCH,
 ) -> zenoh.Config:
     """The zenoh configuration of a bench process.
 
@@ -193,6 +195,7 @@ def make_config(
         config_file: a zenoh JSON5 file merged over the defaults (a site's own network).
         secure: a directory made by ``hil-bench make-certs``: TLS with mutual
             authentication and access control by certificate (protocol.security).
+        bench: the bench id whose keys secure mode's rights are granted on (``hil/<bench>/...``).
 
     Returns:
         A zenoh.Config ready for open_session.
@@ -235,7 +238,8 @@ def make_config(
         given["transport/link/tx/keep_alive"] = keep_alive
     fixed: dict[str, object] = {"mode": mode, "scouting/multicast/enabled": False}
     if secure is not None:
-        fixed |= secure_settings(secure_files(secure, role))
+        bench = _bench_id(bench)
+        fixed |= secure_settings(secure_files(secure, role, bench), bench=bench)
     config = _base_config(config_file)
     if is_secure and config_file is not None:
         _check_secure_file(config)
@@ -417,6 +421,14 @@ def _endpoints(endpoints: Sequence[str]) -> tuple[str, ...]:
     if isinstance(endpoints, str):
         raise ZenohConfigError(f"endpoints must be a sequence of strings, got the string {endpoints!r}")
     return tuple(validate_endpoint(endpoint) for endpoint in endpoints)
+
+
+def _bench_id(bench: str) -> str:
+    """A valid bench id, else a ZenohConfigError naming it."""
+    try:
+        return validate_bench_id(bench)
+    except KeyLayoutError as error:
+        raise ZenohConfigError(str(error)) from None
 
 
 def _check_lease(lease_ms: int, keep_alive: int) -> None:

@@ -30,7 +30,7 @@ def _lever(session, bench: str, deadline: float) -> object:
 
 
 def test_a_secure_panel_moves_the_lever_of_a_secure_controller(tui, tmp_path: Path) -> None:
-    make_certs(tmp_path / "certs")
+    make_certs(tmp_path / "certs", bench="secure")
     network = Network(secure=tmp_path / "certs")
     endpoint, bench = f"tls/127.0.0.1:{_port()}", "secure"
     log = tmp_path / "controller.log"
@@ -38,8 +38,8 @@ def test_a_secure_panel_moves_the_lever_of_a_secure_controller(tui, tmp_path: Pa
     with log.open("wb") as err:
         controller = subprocess.Popen([*command, "--secure", str(network.secure)], stderr=err, start_new_session=True)
     try:
-        with open_session(network.config("operator", connect=(endpoint,))) as session, open_session(
-            network.config("operator", listen=(), connect=(endpoint,))
+        with open_session(network.config("operator", connect=(endpoint,), bench=bench)) as session, open_session(
+            network.config("operator", listen=(), connect=(endpoint,), bench=bench)
         ) as probe:
             assert tui.wait_for_server(probe, bench), log.read_text()
             link = BenchLink(session, bench, connect=[endpoint], every_sample=EVERY_SAMPLE_PATHS)

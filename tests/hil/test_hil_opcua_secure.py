@@ -100,7 +100,7 @@ def _bench_lever(gateway: Gateway) -> float:
     from protocol.datavalue import decode
     from protocol.keys import tag_key
 
-    config = make_config("operator", listen=(), connect=(gateway.endpoint,), secure=gateway.certs)
+    config = make_config("operator", listen=(), connect=(gateway.endpoint,), secure=gateway.certs, bench=gateway.bench)
     with open_session(config) as session:
         assert wait_for_server(session, gateway.bench)
         replies = [r.ok for r in session.get(tag_key("op/lever", bench=gateway.bench), timeout=DEADLINE_S) if r.ok]
@@ -122,20 +122,20 @@ def gateway(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Gateway]:
     """A secure controller and a secure opcua-server on free ports, with the users of the module docstring."""
     root = tmp_path_factory.mktemp("opcua-secure")
     certs, other = root / "certs", root / "other"
-    make_certs(certs)
-    make_certs(other)
+    endpoint, bench = f"tls/127.0.0.1:{free_port()}", f"s{free_port()}"
+    make_certs(certs, bench=bench)
+    make_certs(other, bench=bench)
     for name, (role, password) in PASSWORDS.items():
         added = _add_password_user(certs, name, role, password)
         assert added.returncode == 0 and f"added {name}" in added.stdout, added.stderr
     opcua_user_certificate(certs, "carol", "operator")
     opcua_user_certificate(certs, "dave", "observer")
     opcua_user_certificate(other, "mallory", "operator")
-    endpoint, bench = f"tls/127.0.0.1:{free_port()}", f"s{free_port()}"
     url = f"opc.tcp://127.0.0.1:{free_port()}"
     controller_args = ["controller", "--listen", endpoint, "--bench", bench, "--secure", str(certs)]
     gateway_args = ["opcua-server", "--endpoint", url, "--connect", endpoint, "--bench", bench, "--secure", str(certs)]
     with bench_process(controller_args, root / "controller.log") as controller:
-        config = make_config("operator", listen=(), connect=(endpoint,), secure=certs)
+        config = make_config("operator", listen=(), connect=(endpoint,), secure=certs, bench=bench)
         with open_session(config) as session:
             assert wait_for_server(session, bench), (root / "controller.log").read_text()
         with bench_process(gateway_args, root / "opcua-server.log") as child:

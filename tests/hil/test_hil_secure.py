@@ -13,10 +13,10 @@ def _tool(hil, *args: str) -> subprocess.CompletedProcess[str]:
 
 def test_up_secure_serves_certified_tools_and_refuses_the_rest(hil, tmp_path: Path) -> None:
     certs = tmp_path / "certs"
-    made = _tool(hil, "make-certs", str(certs))
-    assert made.returncode == 0 and "copy" in made.stdout, made.stderr
     port = hil.free_endpoint().rsplit(":", 1)[1]
     endpoint, bench = f"tls/127.0.0.1:{port}", f"s{os.getpid()}"
+    made = _tool(hil, "make-certs", str(certs), "--bench", bench)
+    assert made.returncode == 0 and "copy" in made.stdout, made.stderr
     tag_log = tmp_path / "secure.csv"
     secure = ("--bench", bench, "--connect", endpoint, "--secure", str(certs))
     log = tmp_path / "up.log"
@@ -36,7 +36,7 @@ def test_up_secure_serves_certified_tools_and_refuses_the_rest(hil, tmp_path: Pa
             plain = _tool(hil, "read", "op/lever", "--bench", bench, "--connect", f"tcp/127.0.0.1:{port}")
             assert plain.returncode == 3 and "not reachable" in plain.stderr, plain.stderr
             stranger_certs = tmp_path / "other"
-            assert _tool(hil, "make-certs", str(stranger_certs)).returncode == 0
+            assert _tool(hil, "make-certs", str(stranger_certs), "--bench", bench).returncode == 0
             stranger = _tool(hil, "read", "op/lever", "--bench", bench, "--connect", endpoint, "--secure", str(stranger_certs))
             assert stranger.returncode == 3, stranger.stdout + stranger.stderr
             assert _tool(hil, "read", "op/lever", *secure).stdout.split()[1] == "30.0"

@@ -56,7 +56,7 @@ def judge(path_or_key: str, value: object = 1.0, attachment: bytes | None = None
     ("path", "value", "attachment", "status"),
     [
         ("op/lever", 50.0, None, StatusCode.Good),
-        ("op/lever", 50.0, PLANT, StatusCode.Good),  # op/* is writable by the plant too
+        ("op/lever", 50.0, PLANT, StatusCode.BadUserAccessDenied),  # the plant needs none of op/*
         ("field/ship/speed", 3.0, PLANT, StatusCode.Good),
         ("op/nope", 1.0, None, StatusCode.BadNodeIdUnknown),
         ("ctrl/port/engine_signal", 10.0, None, StatusCode.BadNotWritable),

@@ -277,7 +277,7 @@ def test_decode_browse_refuses_malformed_replies(payload: bytes) -> None:
     ("path", "value", "role", "expected"),
     [
         ("op/lever", 50.0, "operator", StatusCode.Good),
-        ("op/lever", -100, "plant", StatusCode.Good),
+        ("op/lever", -100, "plant", StatusCode.BadUserAccessDenied),
         ("op/lever", 100.0, "operator", StatusCode.Good),
         ("field/port/shaft_speed", 120.0, "plant", StatusCode.Good),
         ("diag/plant/step_count", 12, "plant", StatusCode.Good),

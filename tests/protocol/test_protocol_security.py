@@ -143,18 +143,20 @@ def test_a_config_file_under_secure_adds_no_trust_no_credential_and_no_endpoint_
 
 
 def test_access_control_gives_each_role_exactly_the_write_keys_the_catalogue_allows() -> None:
-    acl = access_control(default_catalogue())
+    acl = access_control(default_catalogue(), "b1")
     rules = {rule["id"]: rule for rule in acl["rules"]}  # type: ignore[index]
     catalogue = default_catalogue()
     denied = {StatusCode.BadUserAccessDenied, StatusCode.BadNotWritable}
     for role, name in (("plant", "plant"), ("operator", "panel")):
-        allowed = {f"hil/*/write/{path}" for path, d in catalogue.items() if check_write(d, None, role) not in denied}
+        allowed = {f"hil/b1/write/{path}" for path, d in catalogue.items() if check_write(d, None, role) not in denied}
         assert set(rules[f"{name}-write"]["key_exprs"]) == allowed  # type: ignore[index]
-    panel = set(rules["panel-write"]["key_exprs"])  # type: ignore[index]
-    assert "hil/*/write/op/lever" in panel and not any("/write/field/" in key for key in panel)
-    assert "hil/*/write/field/port/shaft_speed" in rules["plant-write"]["key_exprs"]  # type: ignore[index]
+    panel, plant = (set(rules[f"{name}-write"]["key_exprs"]) for name in ("panel", "plant"))  # type: ignore[index]
+    assert "hil/b1/write/op/lever" in panel and not any("/write/field/" in key for key in panel)
+    assert "hil/b1/write/field/port/shaft_speed" in plant and not any("/write/op/" in key for key in plant)
     assert "logger-write" not in rules
     assert acl["default_permission"] == "deny"
+    ingress = [key for rule in acl["rules"] if rule["flows"] == ["ingress"] for key in rule["key_exprs"]]  # type: ignore[index]
+    assert ingress and all(key.startswith("hil/b1/") for key in ingress)  # one bench's keys, never hil/*
 
 
 def test_peers_with_certificates_of_the_bench_ca_link_and_are_known_by_their_common_name(mesh: Mesh) -> None:
@@ -177,6 +179,63 @@ def test_each_role_writes_only_what_its_certificate_allows(mesh: Mesh) -> None:
     assert wait_until(lambda: mesh.writes.qsize() >= 2)
     got = sorted(_drain(mesh.writes))
     assert got == sorted([(lever, b"panel writes op"), (speed, b"plant writes field")])
+
+
+def test_the_plant_s_certificate_may_not_write_the_operator_s_orders(mesh: Mesh) -> None:
+    plant, panel = mesh.open("plant"), mesh.open("operator")
+    assert wait_until(lambda: mesh.linked("plant") and mesh.linked("panel"))
+    plant.put(write_key("op/lever"), b"plant sets the lever")  # it set the lever to 40 % before
+    plant.put(write_key("op/adaptive"), b"plant switches the logic off")
+    panel.put(write_key("op/lever"), b"panel sets the lever")
+    assert [r.ok is not None for r in plant.get(tag_key("ctrl/logic"), timeout=DEADLINE_S)] == [True]
+    assert wait_until(lambda: mesh.writes.qsize() >= 1)
+    assert [r.ok is not None for r in panel.get(tag_key("ctrl/logic"), timeout=DEADLINE_S)] == [True]
+    assert _drain(mesh.writes) == [(write_key("op/lever"), b"panel sets the lever")]
+
+
+def test_a_certificate_of_another_bench_is_refused_before_the_process_joins(certs: Path) -> None:
+    with pytest.raises(ZenohConfigError, match="CN is 'panel', expected 'panel@b1'.*--bench b1"):
+        make_config("operator", secure=certs, bench="b1")
+
+
+def test_a_panel_of_another_bench_of_the_same_ca_has_no_right_on_this_one(certs: Path, tmp_path: Path) -> None:
+    other = _same_ca_other_bench(certs, tmp_path / "b2", "b2")  # one CA, two benches
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    writes: queue.Queue[str] = queue.Queue()
+    with ExitStack() as stack:
+        controller = stack.enter_context(open_session(make_config("controller", secure=certs, listen=[endpoint], connect=[])))
+        for bench in ("bench", "b2"):
+            stack.callback(controller.declare_subscriber(write_pattern("**", bench=bench), lambda s: writes.put(str(s.key_expr))).undeclare)
+        stack.callback(controller.declare_queryable(tag_pattern("**"), _answer, complete=True).undeclare)
+        stranger = stack.enter_context(open_session(make_config("operator", secure=other, listen=[], connect=[endpoint], bench="b2")))
+        own = stack.enter_context(open_session(make_config("operator", secure=certs, listen=[], connect=[endpoint])))
+        assert wait_until(lambda: {link.auth_identifier for link in controller.info.links()} == {"panel", "panel@b2"})
+        stranger.put(write_key("op/lever"), b"b2's panel drives this bench")
+        stranger.put(write_key("op/lever", bench="b2"), b"b2's keys")
+        assert [r.ok for r in stranger.get(tag_key("ctrl/logic"), timeout=1.0)] == []  # nor may it read
+        own.put(write_key("op/lever"), b"this bench's panel")
+        assert writes.get(timeout=DEADLINE_S) == write_key("op/lever")
+        assert [r.ok is not None for r in own.get(tag_key("ctrl/logic"), timeout=DEADLINE_S)] == [True]
+        assert writes.empty()
+
+
+def _same_ca_other_bench(certs: Path, directory: Path, bench: str) -> Path:
+    """A copy of ``certs`` whose panel certificate is ``bench``'s, issued by the same CA."""
+    import datetime
+    import shutil
+
+    from cryptography.hazmat.primitives.asymmetric import ec
+
+    from protocol import certs as issuing
+
+    shutil.copytree(certs, directory)
+    key = ec.generate_private_key(ec.SECP256R1())
+    start = datetime.datetime.now(datetime.timezone.utc) - datetime.timedelta(minutes=5)
+    hosts = issuing._subject_names(issuing.DEFAULT_HOSTS)
+    cert = issuing._leaf_certificate(f"panel@{bench}", key, issuing._ca_key(certs), hosts, start, start + datetime.timedelta(days=1))
+    issuing._write_cert(directory / "panel.pem", cert)
+    issuing._write_key(directory / "panel.key", key)
+    return directory
 
 
 def test_only_the_plant_may_put_a_write_batch(mesh: Mesh) -> None:
