@@ -6,10 +6,11 @@ Every step (default 10 ms, the ship file's ``plant.step``), paced to absolute de
 h, so the plant runs K times faster than the wall clock):
 
 1. drains the commands that arrived since the last step (the controller's cycle frame
-   ``hil/<bench>/frame/ctrl``, protocol.frame: a cycle's commands in one message, and the
-   helm order ``hil/<bench>/tag/op/rudder``; RingChannel subscribers read with
-   ``try_recv``) and applies the newest good ones; a Bad DataValue (a controller still
-   waiting for data) changes nothing;
+   ``hil/<bench>/frame/ctrl``, protocol.frame: a cycle's commands and the helm order
+   op/rudder in one message; a RingChannel subscriber read with ``try_recv``) and applies
+   the newest good ones; a Bad DataValue (a controller still waiting for data) changes
+   nothing. The helm is taken from the frame only, never from a put on
+   ``hil/<bench>/tag/op/rudder``, which anyone may make in plain mode;
 2. steps the plant once (``client_plant.stepper``: the plant's one source, compiled, some
    10 us, or with ``model`` "numpy" the same functions uncompiled); the code is loaded or
    compiled before the session opens;
@@ -66,10 +67,10 @@ from client_plant.propeller import zero_thrust_pitch_ratio
 from runtime.errors import UserError, describe_validation_error
 from runtime.jit import COMPILED
 from protocol.tag_table import default_catalogue
-from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, decode
+from protocol.datavalue import JSON_ENCODING, DataValue, Scalar
 from protocol.errors import DecodeError, ProtocolError
 from protocol.frame import decode_frame, encode_write_values
-from protocol.keys import alive_key, event_key, fault_key, frame_key, tag_key, writes_key
+from protocol.keys import alive_key, event_key, fault_key, frame_key, writes_key
 from protocol.roles import encode_identity
 from protocol.session import endpoints_of, open_session
 from runtime.kernel_cache import compiled_with_notice
@@ -106,6 +107,7 @@ _STAT_PATHS: Final = (
     "diag/plant/step_time_ms",
     "diag/plant/time_scale",
 )  # in the order of _statistics
+HELM_PATH: Final = "op/rudder"  # the helm order, in the controller's cycle frame
 _COMMAND_RING: Final = 16  # one frame a controller cycle: room for many cycles between two steps
 
 
@@ -214,14 +216,12 @@ class PlantRunner:
 
         self._batch_pub = s.declare_publisher(writes_key(bench=bench), **cyclic)
         self._commands = s.declare_subscriber(frame_key("ctrl", bench=bench), zenoh.handlers.RingChannel(_COMMAND_RING))
-        self._helm = s.declare_subscriber(tag_key("op/rudder", bench=bench), zenoh.handlers.RingChannel(8))
         self._controller_events = s.liveliness().declare_subscriber(
             alive_key("controller", bench=bench), zenoh.handlers.RingChannel(16), history=True
         )
         self._declared += [
             self._batch_pub,
             self._commands,
-            self._helm,
             self._controller_events,
         ]
         self._alarm_pub = s.declare_publisher(event_key(PLANT_ALARM_EVENT, bench=bench), encoding=JSON_ENCODING)
@@ -299,8 +299,6 @@ class PlantRunner:
         while (sample := self._commands.try_recv()) is not None:
             self._last_command = now
             received += _frame_commands(sample.payload)
-        while (sample := self._helm.try_recv()) is not None:
-            received += _decoded("op/rudder", sample.payload)
         for path, dv in received:
             for due_path, due in self._faults.commands(now, path, dv):
                 inputs = self._applied(inputs, due_path, due)
@@ -421,16 +419,7 @@ def _frame_commands(payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
     except DecodeError as error:
         _log.warning("ignored a command frame: %s", error)
         return []
-    return [(path, frame[path]) for path in COMMAND_PATHS if path in frame]
-
-
-def _decoded(path: str, payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
-    """The DataValue of one received tag; an undecodable one is logged and ignored."""
-    try:
-        return [(path, decode(payload))]
-    except DecodeError as error:
-        _log.warning("ignored a command on %s: %s", path, error)
-        return []
+    return [(path, frame[path]) for path in (*COMMAND_PATHS, HELM_PATH) if path in frame]
 
 
 def _described(faults: tuple[Fault, ...]) -> str:

@@ -155,12 +155,14 @@ def _make_certs(args: argparse.Namespace) -> int:
 
 
 def network_of(args: argparse.Namespace) -> Network:
-    """The --mode, --secure and --config of a command."""
-    return Network(secure=args.secure, config_file=args.config, mode=getattr(args, "mode", "peer"))
+    """The --mode, --secure, --config and --insecure of a command."""
+    return Network(
+        secure=args.secure, config_file=args.config, mode=getattr(args, "mode", "peer"), insecure=args.insecure
+    )
 
 
 def add_network(p: argparse.ArgumentParser, *, client: bool = True) -> None:
-    """--secure and --config (and --mode unless ``client`` is False), for commands that join a bench's network."""
+    """--secure, --config and --insecure (and --mode unless ``client`` is False), for commands that join a bench's network."""
     if client:
         p.add_argument(
             "--mode",
@@ -182,6 +184,12 @@ def add_network(p: argparse.ArgumentParser, *, client: bool = True) -> None:
         default=None,
         metavar="FILE",
         help="a zenoh JSON5 configuration merged over the bench's defaults (a site's own network)",
+    )
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="without --secure, listen beyond loopback anyway: plain mode has no authentication, whoever reaches "
+        "the port may read and drive the bench",
     )
 
 

@@ -66,7 +66,7 @@ def up_main(
     net = network or Network()
     listen = listen or net.default_listen("controller")[0]
     connect = _loopback_of(listen)
-    _check_network(net, bench)
+    _check_network(net, bench, listen)
     if net.secure is not None and (net.secure / CA_KEY).exists():
         _say(
             f"hil-bench up: warning: {net.secure / CA_KEY} is in the secure directory: whoever can read it can "
@@ -158,14 +158,17 @@ def _network_args(net: Network) -> list[str]:
         args += ["--secure", str(net.secure)]
     if net.config_file is not None:
         args += ["--config", str(net.config_file)]
+    if net.insecure:
+        args.append("--insecure")
     return args
 
 
-def _check_network(net: Network, bench: str) -> None:
-    """Refuse a bad secure directory (or another bench's) or zenoh file before any child starts (one line, not four)."""
+def _check_network(net: Network, bench: str, listen: str) -> None:
+    """Refuse a bad secure directory (or another bench's), zenoh file or plain listen beyond loopback
+    before any child starts (one line, not four)."""
     try:
         for role in ("controller", "plant", "operator"):
-            net.config(role, listen=(), connect=(), bench=bench)
+            net.config(role, listen=(listen,) if role == "controller" else (), connect=(), bench=bench)
     except ProtocolError as error:
         raise UserError(str(error)) from None
 

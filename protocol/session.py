@@ -3,7 +3,9 @@
 Every process of the bench gets its configuration from :func:`make_config`:
 
 - peer mode by default (``client`` and ``router`` on request);
-- multicast scouting off, explicit endpoints only, loopback by default;
+- multicast scouting off, explicit endpoints only, loopback by default; in plain mode
+  (no ``secure``) listening beyond loopback only with ``insecure`` (``--insecure``): plain
+  mode has no authentication;
 - gossip scouting on, so that peers that connect to the controller learn each other's
   listen endpoints from it and connect directly: the peer mesh forms;
 - the controller listens on ``tcp/127.0.0.1:7447``; every other peer listens on
@@ -175,6 +177,7 @@ def make_config(
     config_file: str | Path | None = None,
     secure: str | Path | None = None,
     bench: str = DEFAULT_BENCH,
+    insecure: bool = False,
 ) -> zenoh.Config:
     """The zenoh configuration of a bench process.
 
@@ -196,6 +199,8 @@ def make_config(
         secure: a directory made by ``hil-bench make-certs``: TLS with mutual
             authentication and access control by certificate (protocol.security).
         bench: the bench id whose keys secure mode's rights are granted on (``hil/<bench>/...``).
+        insecure: without ``secure``, allow listening beyond loopback (plain mode has no
+            authentication: whoever reaches the port may drive the ship); refused otherwise.
 
     Returns:
         A zenoh.Config ready for open_session.
@@ -245,7 +250,31 @@ def make_config(
         _check_secure_file(config)
     _merge(config, defaults, given, fixed, from_file=config_file is not None)
     _check_merged(config, mode, is_secure)
+    if not is_secure and not insecure:
+        _check_loopback(endpoints_of(config, "listen"))
     return config
+
+
+def _check_loopback(listen: Sequence[str]) -> None:
+    """Refuse a plain-mode endpoint that listens beyond loopback (no --insecure given)."""
+    for endpoint in listen:
+        match = _ENDPOINT_RE.match(endpoint)
+        host = (match["ipv6"] or match["host"]) if match is not None else None
+        if host is None or not _is_loopback(host):
+            raise ZenohConfigError(
+                f"plain mode has no authentication: listening on {endpoint} lets whoever reaches it drive the "
+                "ship; use --secure DIR, or --insecure to listen beyond loopback anyway"
+            )
+
+
+def _is_loopback(host: str) -> bool:
+    """True for localhost, 127.0.0.0/8 and ::1."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a host name other than localhost
 
 
 def _merge(
@@ -367,11 +396,12 @@ class Network:
     # "client" for a process that reaches the others through a router: zenoh 1.10 routers
     # forward for their clients, not between peers (seen across network namespaces)
     mode: Mode = "peer"
+    insecure: bool = False  # plain mode listening beyond loopback allowed (--insecure)
 
     def config(self, role: str, **kwargs: Any) -> zenoh.Config:
-        """make_config for ``role`` with this network's mode, secure directory and file."""
+        """make_config for ``role`` with this network's mode, secure directory, file and --insecure."""
         kwargs.setdefault("mode", self.mode)
-        return make_config(role, secure=self.secure, config_file=self.config_file, **kwargs)
+        return make_config(role, secure=self.secure, config_file=self.config_file, insecure=self.insecure, **kwargs)
 
     def default_connect(self, role: str) -> tuple[str, ...]:
         """The endpoints ``role`` dials when none are given (TLS ones in secure mode)."""

@@ -76,8 +76,12 @@ class _Entry:
 class AddressSpace:
     """Every tag of a catalogue with its current value; encodes the cycle's DataValues."""
 
-    def __init__(self, catalogue: Catalogue, initial: Mapping[str, Scalar], start_time: float) -> None:
+    def __init__(
+        self, catalogue: Catalogue, initial: Mapping[str, Scalar], start_time: float, framed: Collection[str] = ()
+    ) -> None:
         """Tags of ``catalogue``, ``initial`` values (unix time ``start_time``), the rest empty.
+
+        ``framed``: tags of other groups that go out with ctrl/* in the cycle frame (the helm order).
 
         Raises:
             KeyError: an initial value for a path not in the catalogue.
@@ -85,9 +89,10 @@ class AddressSpace:
         unknown = sorted(set(initial) - set(catalogue))
         if unknown:
             raise KeyError(f"initial value for unknown tag {unknown[0]!r}")
-        # ctrl/* first: the plant's commands leave the server before the other 51 tags, so the
-        # command exchange does not wait for the whole cycle's publication (benchmarks/exchange.py).
-        order = sorted(catalogue, key=lambda path: group_of(path) != "ctrl")
+        # ctrl/* (and the framed tags) first: the plant's commands leave the server before the other
+        # tags, so the command exchange does not wait for the whole cycle's publication (benchmarks/exchange.py).
+        self._framed = {path for path in catalogue if group_of(path) == "ctrl" or path in framed}
+        order = sorted(catalogue, key=lambda path: path not in self._framed)
         self._entries = {path: _Entry(initial.get(path), start_time, start_time) for path in order}
         self._groups = {path: group_of(path) for path in order}
 
@@ -136,6 +141,7 @@ class AddressSpace:
         quality: Mapping[Group, StatusCode],
         stale_before: float | None = None,
         groups: Collection[Group] = GROUPS,
+        framed: bool | None = None,
     ) -> list[tuple[str, bytes]]:
         """The DataValues of the tags of ``groups``, encoded, in publication order (``paths``); each one's ``seq`` advances by one.
 
@@ -148,11 +154,13 @@ class AddressSpace:
             stale_before: monotonic time (s); a field/* tag of a Good group not written since
                 then reads UncertainLastUsableValue (one shaftline's link cut, say).
             groups: the groups to encode (default all).
+            framed: True for the cycle frame's tags alone (ctrl/* and the ``framed`` ones, first in
+                ``paths``), False for all the others; None: ``groups`` decides.
         """
         encoded: list[tuple[str, bytes]] = []
         for path, entry in self._entries.items():
             group = self._groups[path]
-            if group not in groups:
+            if group not in groups if framed is None else (path in self._framed) is not framed:
                 continue
             entry.seq += 1
             status = quality[group]

@@ -12,9 +12,9 @@ It owns the catalogue's tags and, every cycle (default 50 ms, the ship file's
 2. drains the plant's liveliness events and decides whether the field data are fresh;
 3. steps the ShipController (dt = the cycle time, whatever the time scale) with op/lever,
    op/mode and the field measurements, if they are fresh; else holds its outputs;
-4. publishes the ctrl/* DataValues as one frame on ``hil/<bench>/frame/ctrl``
-   (protocol.frame: the plant's commands in one message), then every tag's DataValue on
-   ``hil/<bench>/tag/<path>``, ctrl/* first (one publisher per tag, declared once); swaps
+4. publishes the ctrl/* DataValues and op/rudder (the helm order) as one frame on
+   ``hil/<bench>/frame/ctrl`` (protocol.frame: the plant's commands in one message), then
+   every tag's DataValue on ``hil/<bench>/tag/<path>``, the frame's first (one publisher per tag, declared once); swaps
    in the snapshot that Read answers from, acknowledges the accepted acknowledged writes,
    and publishes the rejection events.
 
@@ -125,7 +125,7 @@ from server_controller._server_retain import RetainWriter, load_retained
 from server_controller.ship_controller import Resume, compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
-from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
+from server_controller._server_space import AddressSpace, Group, source_quality
 from server_controller._server_writes import WriteVerdict, judge_batch, judge_write
 from server_controller.config import (
     AutomationConfig,
@@ -166,7 +166,9 @@ _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
 # Write batches held between two cycles: the plant's five steps a cycle, with room for a stall;
 # each holds its receive buffer (up to 64 KiB), so the ring bounds that memory too (4 MiB).
 _BATCH_RING: Final = 64
-_NOT_CTRL: Final[tuple[Group, ...]] = tuple(g for g in GROUPS if g != "ctrl")
+# The operator's orders the plant takes from the cycle frame, with ctrl/*: the helm goes to the
+# steering gear directly, and a put on tag/op/rudder by anyone is not the server's value.
+FRAMED_OP: Final = ("op/rudder",)
 
 
 class TagServerConfig(ProcessConfig):
@@ -286,7 +288,7 @@ class TagServer:
             **kept_op,
             "diag/ctrl/ship": ship,  # a log names its ship (hil-bench compare checks it)
         }
-        self._space = AddressSpace(self._catalogue, initial, now)
+        self._space = AddressSpace(self._catalogue, initial, now, framed=FRAMED_OP)
         for path, value in kept_op.items():
             self._control.apply_tuning(path, value)
         signals = [retained.get(path) for path in RETAINED_SIGNALS]
@@ -590,7 +592,7 @@ class TagServer:
         Before the diagnostics and the other 51 tags are even encoded: the plant's commands
         leave the server within about 0.1 ms of the control step (benchmarks/exchange.py).
         """
-        ctrl = self._space.publish(quality, groups=("ctrl",))
+        ctrl = self._space.publish(quality, framed=True)
         self._frame_pub.put(encode_frame(ctrl))
         return ctrl
 
@@ -604,8 +606,8 @@ class TagServer:
     ) -> dict[str, bytes]:
         """Encode every tag (ctrl/* unless given, already encoded), publish it if asked; the new snapshot (key -> DataValue JSON)."""
         if ctrl is None:
-            ctrl = self._space.publish(quality, stale_before, groups=("ctrl",))
-        encoded = ctrl + self._space.publish(quality, stale_before, groups=_NOT_CTRL)
+            ctrl = self._space.publish(quality, stale_before, framed=True)
+        encoded = ctrl + self._space.publish(quality, stale_before, framed=False)
         snapshot: dict[str, bytes] = {}
         for (_, payload), (_, key), publisher in zip(encoded, self._tag_keys, self._publishers, strict=True):
             if publish:

@@ -36,7 +36,7 @@ def _p(values: list[float], q: float) -> float:
 def main(endpoint: str, bench: str, mode: str, secure: str | None) -> None:
     """Measure and print; exit 1 if nothing arrives within 20 s."""
     secure_dir = Path(secure) if secure else None
-    config = make_config("operator", listen=(), connect=(endpoint,), mode=mode, secure=secure_dir)  # type: ignore[arg-type]
+    config = make_config("operator", listen=(), connect=(endpoint,), mode=mode, secure=secure_dir, bench=bench)  # type: ignore[arg-type]
     with open_session(config) as session:
         sub = session.declare_subscriber(tag_pattern("ctrl/**", bench=bench), zenoh.handlers.FifoChannel(4096))
         publish: list[float] = []

@@ -150,16 +150,17 @@ def test_controller_on_one_host_commands_a_plant_and_a_logger_on_another(
     options: tuple[str, ...] = ()
     if secure:
         made = subprocess.run(
-            [*CLI, "make-certs", str(certs), "--host", "10.199.1.1", "--host", "10.199.1.2"],
+            [*CLI, "make-certs", str(certs), "--bench", BENCH, "--host", "10.199.1.1", "--host", "10.199.1.2"],
             capture_output=True,
             text=True,
         )
         assert made.returncode == 0, made.stderr
         options = ("--secure", str(certs))
+    plain = () if secure else ("--insecure",)  # plain mode beyond loopback: said explicitly
     endpoint = f"{'tls' if secure else 'tcp'}/10.199.1.1:7447"
     net = ("--bench", BENCH, "--connect", endpoint, *options)
     retain = ("--retain", str(tmp_path / "controller.retain.json"))
-    controller_args = ("controller", "--listen", endpoint, "--bench", BENCH, "--time-scale", "2", *retain, *options)
+    controller_args = ("controller", "--listen", endpoint, *plain, "--bench", BENCH, "--time-scale", "2", *retain, *options)
     controller = hosts.start(control, *controller_args)
     plant = hosts.start(field, "plant", *net, "--time-scale", "2")
     log = tmp_path / "field.csv"
@@ -206,7 +207,7 @@ def test_controller_plant_and_operator_on_three_hosts_meet_through_a_router(host
     control, field, operator = hosts.host("ctl"), hosts.host("fld"), hosts.host("opr")
     for n, ns in ((11, control), (12, field), (13, operator)):
         hosts.link(hub, f"10.199.{n}.1", ns, f"10.199.{n}.2")
-    hosts.start(hub, "router", *(f for n in (11, 12, 13) for f in ("--listen", f"tcp/10.199.{n}.1:7448")))
+    hosts.start(hub, "router", "--insecure", *(f for n in (11, 12, 13) for f in ("--listen", f"tcp/10.199.{n}.1:7448")))
     # clients of the router: zenoh 1.10 routers forward for their clients, not between peers
     client = ("--mode", "client", "--bench", BENCH)
     hosts.start(control, "controller", "--connect", "tcp/10.199.11.1:7448", *client, "--time-scale", "2")

@@ -253,28 +253,30 @@ def _value(hil, session: zenoh.Session, bench: str, path: str) -> object:
     return hil.read(session, bench, path).value
 
 
-def test_each_cycle_frame_carries_exactly_the_ctrl_datavalues_of_its_cycle(hil, server, session) -> None:
+def test_each_cycle_frame_carries_exactly_the_ctrl_datavalues_and_the_helm_order_of_its_cycle(hil, server, session) -> None:
     frames = session.declare_subscriber(frame_key("ctrl", bench=server.bench), zenoh.handlers.FifoChannel(64))
     tags = session.declare_subscriber(tag_pattern("ctrl/**", bench=server.bench), zenoh.handlers.FifoChannel(4096))
+    helm = session.declare_subscriber(tag_key("op/rudder", bench=server.bench), zenoh.handlers.FifoChannel(64))
+    framed = [p for p in default_catalogue() if p.startswith("ctrl/") or p == "op/rudder"]  # the plant's commands
     by_seq: dict[int, dict] = {}
     matched: list[int] = []
 
     def five_frames() -> bool:
         while (sample := frames.try_recv()) is not None:
             frame = decode_frame(sample.payload)
-            assert list(frame) == [p for p in default_catalogue() if p.startswith("ctrl/")]
+            assert list(frame) == framed
             assert len({dv.seq for dv in frame.values()}) == 1  # one cycle's values
             by_seq[next(iter(frame.values())).seq] = frame
         return len(by_seq) >= 5
 
     def tags_of_four_frames() -> bool:
         five_frames()  # frames go on arriving: the first may have come before the tag subscription was routed
-        while (sample := tags.try_recv()) is not None:
+        while (sample := tags.try_recv() or helm.try_recv()) is not None:
             dv = decode(sample.payload)
             if dv.seq in by_seq:
                 assert by_seq[dv.seq][tag_path_from_key(sample.key_expr, bench=server.bench)] == dv
                 matched.append(dv.seq)
-        return len(matched) >= 4 * 17
+        return len(matched) >= 4 * len(framed)
 
     try:
         assert hil.wait_until(five_frames), f"{len(by_seq)} frames"
@@ -282,3 +284,4 @@ def test_each_cycle_frame_carries_exactly_the_ctrl_datavalues_of_its_cycle(hil, 
     finally:
         frames.undeclare()
         tags.undeclare()
+        helm.undeclare()
