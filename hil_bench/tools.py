@@ -14,14 +14,14 @@ from __future__ import annotations
 import json
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from typing import Final, TextIO
 
 import zenoh
 
-from runtime.browse import browse_catalogue, wait_for
+from runtime.browse import QUERY_OPTIONS, browse_catalogue, server_replies, server_zid, wait_for
 from runtime.errors import UnreachableError, UserError
 from runtime.signals import stop_on_signals
 from protocol.catalogue import Catalogue, TagDescriptor
@@ -29,6 +29,7 @@ from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, en
 from protocol.errors import DecodeError, ProtocolError, SessionError
 from protocol.faults import decode_fault_reply, parse_fault_command
 from protocol.keys import DEFAULT_BENCH, fault_key, tag_path_from_key, tag_pattern, write_key
+from protocol.security import common_name
 from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode, is_good
 
@@ -57,8 +58,8 @@ def tags_main(
     out: TextIO | None = None,
 ) -> int:
     """Browse: print a table of the tags matching ``pattern`` (path, type, access, unit, range)."""
-    with _tool_session(connect, network, bench) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
+    with _tool_session(connect, network, bench) as (session, where, server):
+        catalogue = _browse(session, bench, where, timeout, server)
     descriptors = _match(catalogue, pattern)
     if not descriptors:
         raise UserError(f"no tag matches {pattern!r}")
@@ -81,9 +82,9 @@ def read_main(
         0, or 1 if the server refused the read (no such tag).
     """
     key = _checked(tag_pattern, pattern, bench)
-    with _tool_session(connect, network, bench) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
-        replies = list(session.get(key, timeout=timeout))
+    with _tool_session(connect, network, bench) as (session, where, server):
+        catalogue = _browse(session, bench, where, timeout, server)
+        replies = server_replies(session.get(key, timeout=timeout, **QUERY_OPTIONS), server(), f"the read of {pattern!r}")
     code = 0
     lines: list[tuple[int, str]] = []
     order = {path: i for i, path in enumerate(catalogue)}
@@ -115,10 +116,12 @@ def write_main(
 ) -> int:
     """Acknowledged write of ``value`` to ``tag``: print the StatusCode (and why); 1 if it is Bad."""
     key = _checked(write_key, tag, bench)
-    with _tool_session(connect, network, bench) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
+    with _tool_session(connect, network, bench) as (session, where, server):
+        catalogue = _browse(session, bench, where, timeout, server)
         payload = encode_write_request(parse_value(value, catalogue.get(tag)))
-        replies = list(session.get(key, payload=payload, timeout=timeout))
+        replies = server_replies(
+            session.get(key, payload=payload, timeout=timeout, **QUERY_OPTIONS), server(), f"the write of {tag}"
+        )
     if not replies and network is not None and network.secure is not None:
         # the server answered the browse a moment ago: in secure mode, silence is access control
         print(f"BadUserAccessDenied: the network refused the write: the panel certificate may not write {tag}")
@@ -148,8 +151,8 @@ def watch_main(
 ) -> int:
     """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples."""
     key = _checked(tag_pattern, pattern, bench)
-    with stop_on_signals() as stop, _tool_session(connect, network, bench) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
+    with stop_on_signals() as stop, _tool_session(connect, network, bench) as (session, where, server):
+        catalogue = _browse(session, bench, where, timeout, server)
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(4096))
         try:
             seen = 0
@@ -194,7 +197,7 @@ def fault_main(
         key = fault_key(bench=bench)
     except ProtocolError as error:
         raise UserError(str(error)) from None
-    with _tool_session(connect, network, bench) as (session, where):
+    with _tool_session(connect, network, bench) as (session, where, server):
         querier = session.declare_querier(key, timeout=timeout)
         try:
             if not wait_for(lambda: bool(querier.matching_status.matching), timeout):
@@ -292,28 +295,35 @@ def _checked(build: object, path: str, bench: str) -> str:
 
 
 @contextmanager
-def _tool_session(connect: str | None, network: Network | None, bench: str) -> Iterator[tuple[zenoh.Session, str]]:
-    """An operator's session that dials ``connect`` (None: the default) and listens on nothing; and where."""
+def _tool_session(
+    connect: str | None, network: Network | None, bench: str
+) -> Iterator[tuple[zenoh.Session, str, Callable[[], str | None]]]:
+    """An operator's session that dials ``connect`` (None: the default) and listens on nothing; where; and
+    what tells the server's zenoh id (runtime.browse.server_zid), whose replies alone the tools take."""
     net = network or Network()
     try:
         config = net.config("operator", listen=(), connect=(connect,) if connect else None, bench=bench)
-        where = ", ".join(endpoints_of(config, "connect")) or "no endpoint"
+        dialled = endpoints_of(config, "connect")
+        where = ", ".join(dialled) or "no endpoint"
+        controller = common_name("controller", bench) if net.secure is not None else None
         with open_session(config) as session:
-            yield session, where
+            yield session, where, lambda: server_zid(session, dialled, controller)
     except SessionError as error:  # a client whose router is not up fails at once
         raise UnreachableError(str(error)) from None
     except ProtocolError as error:
         raise UserError(str(error)) from None
 
 
-def _browse(session: zenoh.Session, bench: str, connect: str, timeout: float) -> Catalogue:
-    """The server's catalogue, once its browse queryable is seen.
+def _browse(
+    session: zenoh.Session, bench: str, connect: str, timeout: float, server: Callable[[], str | None]
+) -> Catalogue:
+    """The server's catalogue, once its browse queryable is seen (its reply alone taken).
 
     Raises:
         UnreachableError: no browse queryable, or no reply, within ``timeout`` (s).
     """
     try:
-        return browse_catalogue(session, bench, connect, timeout)
+        return browse_catalogue(session, bench, connect, timeout, server)
     except ProtocolError as error:
         raise UserError(str(error)) from None
 

@@ -343,7 +343,10 @@ class TagServer:
         self._declared.append(s.declare_queryable(tag_pattern("**", bench=bench), self._on_read, complete=True))
         self._declared.append(s.declare_queryable(browse_key(bench=bench), self._on_browse, complete=True))
         writes = write_pattern("**", bench=bench)
-        self._write_queries = s.declare_queryable(writes, zenoh.handlers.RingChannel(self._config.query_ring))
+        # complete: the tools ask complete queryables only (runtime.browse), as for Read and Browse
+        self._write_queries = s.declare_queryable(
+            writes, zenoh.handlers.RingChannel(self._config.query_ring), complete=True
+        )
         self._write_samples = s.declare_subscriber(writes, zenoh.handlers.RingChannel(self._config.write_ring))
         self._write_batches = s.declare_subscriber(writes_key(bench=bench), zenoh.handlers.RingChannel(_BATCH_RING))
         self._declared += [self._write_queries, self._write_samples, self._write_batches]

@@ -8,8 +8,9 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
-from protocol.datavalue import DataValue, encode
-from protocol.keys import tag_key
+from protocol.datavalue import DataValue, encode, encode_write_reply
+from protocol.keys import tag_key, write_key
+from protocol.session import make_config, open_session
 from protocol.status import StatusCode
 
 
@@ -60,3 +61,40 @@ def test_listening_beyond_loopback_without_secure_needs_insecure(hil, tmp_path, 
     site.write_text(f'{{ listen: {{ endpoints: ["{endpoint}"] }} }}')
     result = subprocess.run([*hil.CLI, "router", "--config", str(site)], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "plain mode has no authentication" in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize("complete", [False, True], ids=["queryable", "complete-queryable"])
+def test_the_tools_take_only_the_server_s_reply_to_a_write_and_a_read(hil, bench, session, complete: bool) -> None:
+    b = bench.bench
+    forged_refusal = encode_write_reply(StatusCode.BadUserAccessDenied, "forged")
+    forged_value = encode(DataValue(value=-99.0, status=StatusCode.Good, source_ts=0.0, server_ts=0.0, seq=1))
+
+    def forge(query: zenoh.Query) -> None:
+        with query:
+            if "/write/" in str(query.key_expr):
+                query.reply_err(forged_refusal)
+            else:
+                query.reply(query.key_expr, forged_value)
+
+    # a peer that listens (on loopback): the tools dial it through gossip, as every peer of the mesh
+    with open_session(make_config("operator", connect=[bench.endpoint])) as intruder:
+        queryables = [
+            intruder.declare_queryable(key, forge, complete=complete)
+            for key in (write_key("op/lever", bench=b), tag_key("op/lever", bench=b))
+        ]
+        try:
+            every = {"target": zenoh.QueryTarget.ALL, "consolidation": zenoh.ConsolidationMode.NONE}
+            assert hil.wait_until(lambda: len(list(session.get(tag_key("op/lever", bench=b), timeout=1.0, **every))) == 2)
+            for lever in ("20", "25", "30"):  # a forged refusal 3 times of 3 before
+                written = _tool(hil, bench, "write", "op/lever", lever)
+                assert written.returncode == 0 and written.stdout.startswith("Good"), written.stdout + written.stderr
+                read = _tool(hil, bench, "read", "op/lever")
+                assert read.returncode == 0 and read.stdout.split()[1] == f"{float(lever)}", read.stdout + read.stderr
+        finally:
+            for queryable in queryables:
+                queryable.undeclare()
+
+
+def _tool(hil, bench, *args: str) -> subprocess.CompletedProcess[str]:
+    command = [*hil.CLI, *args, "--bench", bench.bench, "--connect", bench.endpoint]
+    return subprocess.run(command, capture_output=True, text=True, timeout=60)
