@@ -92,16 +92,24 @@ def encode_write_values(items: Sequence[tuple[str, Scalar | None, StatusCode | N
         raise EncodeError(f"cannot encode: {error}") from None
 
 
-def decode_write_batch(data: Payload) -> dict[str, WriteRequest]:
+def decode_write_batch(data: Payload, max_entries: int | None = None) -> dict[str, WriteRequest]:
     """The write requests of a batch by key, in the batch's order; the keys are checked by the judge, not here.
 
     A number too large for a double decodes to infinity, for the judge to refuse as
-    BadOutOfRange, as in ``decode_write_request``.
+    BadOutOfRange, as in ``decode_write_request``. ``max_entries``: a batch of more entries
+    (a batch names each tag once, so more than the catalogue has) is refused before any is
+    validated, so that 4,000 bogus entries cost one parse, not 4,000 judgements.
 
     Raises:
-        DecodeError: anything but an object of write requests, at most ``MAX_PAYLOAD_BYTES``.
+        DecodeError: anything but an object of write requests, at most ``MAX_PAYLOAD_BYTES``;
+            BadTooManyOperations beyond ``max_entries``.
     """
     parsed = parsed_json(data, MAX_PAYLOAD_BYTES, "invalid write batch")
+    if max_entries is not None and isinstance(parsed, dict) and len(parsed) > max_entries:
+        raise DecodeError(
+            f"invalid write batch: {len(parsed)} entries, at most {max_entries} (one per tag)",
+            StatusCode.BadTooManyOperations,
+        )
     try:
         return _BATCH.validate_python(parsed, strict=True)
     except ValidationError as error:

@@ -309,6 +309,14 @@ _CONTROLLER_DIAG_ROWS: Final = (
     ),
     _Row("diag/ctrl/write_rejects", "UInt32", "1", None, "Writes rejected since the start (any client)."),
     _Row(
+        "diag/ctrl/writes_dropped",
+        "UInt32",
+        "1",
+        None,
+        "Cyclic writes dropped unjudged since the start: older puts on a tag superseded by a newer one, or puts "
+        "on no tag, left over when a cycle's write budget ran out (a flood).",
+    ),
+    _Row(
         "diag/ctrl/ship",
         "String",
         "1",

@@ -119,7 +119,7 @@ def judge_batch(
 
     The batch as a whole is refused with one verdict (path None) when its attachment is not
     a valid identity (BadIdentityTokenInvalid) or its payload not a batch (BadDecodingError,
-    BadEncodingLimitsExceeded); else each entry is judged as a write of its own, from step 2
+    BadEncodingLimitsExceeded, BadTooManyOperations beyond one entry per catalogue tag); else each entry is judged as a write of its own, from step 2
     of the module docstring on (an entry whose key is no tag path is BadNodeIdUnknown).
     Never raises for anything a client can send.
     """
@@ -130,7 +130,7 @@ def judge_batch(
     if payload is None:
         return [WriteVerdict(key, None, StatusCode.BadDecodingError, "a write batch needs a payload", None, writer)]
     try:
-        batch = decode_write_batch(payload)
+        batch = decode_write_batch(payload, max_entries=len(catalogue))
     except DecodeError as error:
         return [WriteVerdict(key, None, error.status, str(error), None, writer)]
     verdicts = []

@@ -40,17 +40,25 @@ ship file's values; an accepted write changes the controller from the next cycle
 new parameter between two task cycles.
 
 Rejection event, published on ``hil/<bench>/event/write_rejected`` (UTF-8 JSON, encoding
-application/json), one per rejected write, cyclic or acknowledged::
+application/json): one per writer and cycle, not one per rejected write, summing that
+writer's rejections of the cycle, cyclic or acknowledged (server_controller._server_rejects;
+at most 8 writers, the others' in one more event with ``"others": true``)::
 
-    {"kind": "write_rejected", "path": "<tag path, or the key if it names no tag>",
-     "status": "<StatusCode name>", "message": "<why>", "writer": "<role or null>",
-     "client": "<client id or null>", "time": <unix s, the cycle that judged it>}
+    {"kind": "write_rejected", "path": "<the first rejected tag path, or the key if it names no tag>",
+     "status": "<its StatusCode name>", "message": "<why>", "writer": "<role or null>",
+     "client": "<client id or null>", "time": <unix s, the cycle that judged it>,
+     "count": <the writer's rejected writes in that cycle>}
 
 The channels hold ``write_ring`` puts and ``query_ring`` acknowledged writes between two
-cycles; beyond that the oldest are dropped by zenoh, unjudged and uncounted (ours: 16 384
-puts is eight times the 2,000-put storm the bench is tested with). A cycle spends at most
-``write_budget`` (30 %) of its wall period judging writes; the rest wait in the rings for
-the next cycles, so a burst of 10,000 hostile writes stalls no cycle (tests/hil).
+cycles; beyond that the oldest are dropped by zenoh, unjudged and uncounted. A cycle spends
+at most ``write_budget`` (30 %) of its wall period judging writes, half for the operators'
+(acknowledged writes first, then puts) and half for the plant's write batches, so that a
+flood of either cannot starve the other: an operator's acknowledged write is applied within
+a cycle while 50,000 bad puts a second arrive. The clock is read every few entries and a
+batch holds one entry per tag at most, so the budget holds per entry. Puts left when the
+budget runs out are coalesced, the newest per tag judged first in the next cycle and the
+others dropped and counted (``diag/ctrl/writes_dropped``); the acknowledged writes and
+batches left wait in their rings (benchmarks/flood.py, tests/hil).
 
 Read and Browse answer from callbacks, which only read the snapshot: an immutable mapping
 the cycle replaces whole, never a dict it changes.
@@ -85,7 +93,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, Literal
 
-import pydantic_core
 import zenoh
 from pydantic import Field, ValidationError
 
@@ -121,6 +128,7 @@ from server_controller._server_control import (
     retained_values,
     tuning_values,
 )
+from server_controller._server_rejects import REJECTION_EVENT, RejectionSummary
 from server_controller._server_retain import RetainWriter, load_retained
 from server_controller.ship_controller import Resume, compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
@@ -152,7 +160,6 @@ __all__ = [
 _log = logging.getLogger(__name__)
 _COMPILE_S: Final = 20  # the controller's code on a cold cache, measured on the project's 2-core machine (13-19 s, benchmarks/model_step.py)
 
-REJECTION_EVENT: Final = "write_rejected"
 ALARM_EVENT: Final = "alarm"  # runtime.watchdog's alarm events
 # Every op/* tag of the catalogue is applied live (op/adaptive and op/tuning/* through
 # ShipController.set_tuning), so none is refused as not writable.
@@ -211,11 +218,13 @@ class TagServerConfig(ProcessConfig):
     retain_max_age_s: float = Field(
         default=60.0, gt=0.0, description="A retain file older than this (s, wall clock) is ignored."
     )
-    write_ring: int = Field(default=16_384, ge=1, description="Puts held between two cycles at most (1).")
+    # 2048: the 2,000-put storm the bench is tested with; a cycle drains what its budget left
+    # (_carry_puts), so the ring bounds that drain's cost too (some 1-2 ms)
+    write_ring: int = Field(default=2048, ge=1, description="Puts held between two cycles at most (1).")
     query_ring: int = Field(default=1024, ge=1, description="Acknowledged writes held between two cycles (1).")
-    # 0.3: judging a write costs about 14 us, so a 50 ms cycle judges about 1,000 writes and
-    # still has most of its period for the control step and the publication; a burst beyond
-    # that waits in the rings for the next cycles instead of stalling this one.
+    # 0.3: judging a write costs about 14 us, so a 50 ms cycle judges about 1,000 writes (half
+    # the operators', half the plant's) and still has most of its period for the control step
+    # and the publication; a burst beyond that waits in the rings or is coalesced.
     write_budget: float = Field(
         default=0.3, gt=0.0, le=0.8, description="Share of the wall period a cycle may spend judging writes (1)."
     )
@@ -304,7 +313,13 @@ class TagServer:
         self._pacer = Pacer(
             self._control.cycle_time_s / config.time_scale, window=config.jitter_window, spin_s=config.spin_s
         )
-        self._write_budget_s = config.write_budget * self._control.cycle_time_s / config.time_scale
+        # half the write budget for the operators' writes, half for the plant's (_apply_writes)
+        self._operator_budget_s = self._plant_budget_s = (
+            config.write_budget / 2 * self._control.cycle_time_s / config.time_scale
+        )
+        self._carried: dict[str, zenoh.Sample] = {}  # write key -> the newest put the last cycle left
+        self._dropped = 0  # puts dropped unjudged (_carry_puts)
+        self._rejections = RejectionSummary()
         self._tag_keys = tuple((path, tag_key(path, bench=self._bench)) for path in self._space.paths)
         self._tag_exprs = tuple((key, zenoh.KeyExpr(key)) for _, key in self._tag_keys)
         self._write_keys = {write_key(path, bench=self._bench): path for path in self._catalogue}
@@ -454,7 +469,7 @@ class TagServer:
     def _cycle(self, index: int) -> None:
         """One control cycle (steps 1-4 of the module docstring)."""
         now, mono = time.time(), time.monotonic()
-        acks, events = self._apply_writes(now)
+        acks = self._apply_writes(now)
         fresh = self._field_fresh(mono)
         invalid = self._invalid_measurements(mono) if fresh else self._invalid
         meas = measurements_from_tags(self._space.value) if fresh and not invalid else None
@@ -473,7 +488,7 @@ class TagServer:
         self._snapshot = self._publish_snapshot(quality, publish=True, stale_before=stale_before, ctrl=ctrl)
         for query in acks:
             _reply_status(query, StatusCode.Good, "", ok=True)
-        for event in events:
+        for event in self._rejections.events(now):  # one per writer, not one per rejected write
             self._event_pub.put(event)
         if self._plant_change is not None:
             self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
@@ -485,44 +500,74 @@ class TagServer:
             self._alarm_pub.put(_measurement_alarm(invalid, now))
             self._invalid = invalid
 
-    def _apply_writes(self, now: float) -> tuple[list[zenoh.Query], list[bytes]]:
-        """Judge and apply the writes of the three channels; the queries to acknowledge and the events.
+    def _apply_writes(self, now: float) -> list[zenoh.Query]:
+        """Judge and apply the writes of the three channels; the queries to acknowledge.
 
-        Acknowledged writes first, then the write batches (the plant's steps), then the
-        single puts, each channel in arrival order.
+        Two budgets of half the write budget each, so that neither kind of writer can starve
+        the other: the operators' (acknowledged writes first, then the puts carried over from
+        the last cycle, then the new puts, each in arrival order) and the plant's (the write
+        batches of its steps). The clock is read every few entries, not between whole
+        batches, and a batch names each tag at most once (judge_batch refuses more), so no
+        cycle judges much beyond its budget however large the writes. Puts left when the
+        operators' budget runs out are coalesced (_carry_puts).
         """
         acks: list[zenoh.Query] = []
-        events: list[bytes] = []
-        deadline = time.monotonic() + self._write_budget_s
-        while (query := self._write_queries.try_recv()) is not None:
+        start = time.monotonic()
+        deadline = start + self._operator_budget_s
+        while time.monotonic() <= deadline and (query := self._write_queries.try_recv()) is not None:
             verdict = self._judge(str(query.key_expr), query.payload, query.attachment)
-            if self._take(verdict, now, now, events):
+            if self._take(verdict, now, now):
                 acks.append(query)
             else:
                 _reply_status(query, verdict.status, verdict.message, ok=False)
-            if time.monotonic() > deadline:
-                return acks, events  # the rest waits in the rings for the next cycle
-        while (batch := self._write_batches.try_recv()) is not None:
-            source_ts = _source_time(batch, now)
-            for verdict in self._judge_batch(batch):
-                self._take(verdict, source_ts, now, events)
-            if time.monotonic() > deadline:
-                return acks, events
+        carried, self._carried = self._carried, {}
+        for sample in carried.values():
+            self._take_put(sample, now)
         count = 0
-        while not (count % 32 == 0 and time.monotonic() > deadline):  # the clock read every 32 puts
+        while not (count % 16 == 0 and time.monotonic() > deadline):  # the clock read every 16 puts
             sample = self._write_samples.try_recv()
             if sample is None:
                 break
             count += 1
-            verdict = self._judge(str(sample.key_expr), sample.payload, sample.attachment)
-            self._take(verdict, _source_time(sample, now), now, events)
-        return acks, events
+            self._take_put(sample, now)
+        else:  # the budget ran out with puts left
+            self._carry_puts()
+        deadline = time.monotonic() + self._plant_budget_s
+        while time.monotonic() <= deadline and (batch := self._write_batches.try_recv()) is not None:
+            source_ts = _source_time(batch, now)
+            for verdict in self._judge_batch(batch):  # one entry per tag at most: bounded
+                self._take(verdict, source_ts, now)
+        return acks
 
-    def _take(self, verdict: WriteVerdict, source_ts: float, now: float, events: list[bytes]) -> bool:
-        """Apply an accepted write (True), or count a rejected one and add its event (False)."""
+    def _take_put(self, sample: zenoh.Sample, now: float) -> None:
+        """Judge one cyclic put and apply it or count it."""
+        verdict = self._judge(str(sample.key_expr), sample.payload, sample.attachment)
+        self._take(verdict, _source_time(sample, now), now)
+
+    def _carry_puts(self) -> None:
+        """Drain the puts the budget left, keeping the newest per tag for the next cycle; the rest are dropped (counted).
+
+        A cyclic put is the latest value of its tag, so an older one superseded by a newer is
+        lost to nobody; a put on no tag of the catalogue would be refused anyway. At most the
+        ring's size is drained, so a flood faster than the drain cannot hold the cycle.
+        """
+        for _ in range(self._config.write_ring):
+            sample = self._write_samples.try_recv()
+            if sample is None:
+                return
+            key = str(sample.key_expr)
+            if key in self._write_keys:
+                self._dropped += key in self._carried
+                self._carried.pop(key, None)  # re-inserted last: the carried keep their arrival order
+                self._carried[key] = sample
+            else:
+                self._dropped += 1
+
+    def _take(self, verdict: WriteVerdict, source_ts: float, now: float) -> bool:
+        """Apply an accepted write (True), or count a rejected one in the cycle's summary (False)."""
         if not verdict.accepted:
             self._write_rejects += 1
-            events.append(_rejection_event(verdict, now))
+            self._rejections.add(verdict)
             return False
         assert verdict.path is not None  # a Good verdict names its tag
         if verdict.reported is not None:  # the plant reports a failed sensor: the tag goes Bad, its value stays
@@ -572,6 +617,7 @@ class TagServer:
             ("diag/ctrl/jitter_p99_ms", self._jitter_p99 * 1e3),
             ("diag/ctrl/plant_alive", fresh),
             ("diag/ctrl/write_rejects", min(self._write_rejects, _UINT32_MAX)),
+            ("diag/ctrl/writes_dropped", min(self._dropped, _UINT32_MAX)),
         ]
         if self._last_field_source is not None:
             age_ms = (time.time() - self._last_field_source) * 1e3  # unix clocks of writer and server
@@ -660,22 +706,6 @@ def _reply_status(query: zenoh.Query, status: StatusCode, message: str, *, ok: b
             query.reply(query.key_expr, payload, encoding=JSON_ENCODING)
         else:
             query.reply_err(payload, encoding=JSON_ENCODING)
-
-
-def _rejection_event(verdict: WriteVerdict, judged: float) -> bytes:
-    """The JSON of a write_rejected event (schema in the module docstring)."""
-    writer = verdict.writer
-    return pydantic_core.to_json(
-        {
-            "kind": REJECTION_EVENT,
-            "path": verdict.path if verdict.path is not None else verdict.key,
-            "status": verdict.status.name,
-            "message": verdict.message,
-            "writer": writer.role if writer is not None else None,
-            "client": writer.client if writer is not None else None,
-            "time": judged,
-        }
-    )
 
 
 @dataclass(frozen=True)

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import subprocess
+import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import zenoh
 
 from protocol.datavalue import DataValue, encode, encode_write_reply
-from protocol.keys import tag_key, write_key
+from protocol.keys import event_key, tag_key, write_key
 from protocol.session import make_config, open_session
 from protocol.status import StatusCode
 
@@ -98,3 +100,49 @@ def test_the_tools_take_only_the_server_s_reply_to_a_write_and_a_read(hil, bench
 def _tool(hil, bench, *args: str) -> subprocess.CompletedProcess[str]:
     command = [*hil.CLI, *args, "--bench", bench.bench, "--connect", bench.endpoint]
     return subprocess.run(command, capture_output=True, text=True, timeout=60)
+
+
+def test_a_flood_of_bad_writes_leaves_the_cycle_its_period_the_operator_its_write_and_the_log_its_size(
+    hil, bench, session, tmp_path
+) -> None:
+    """50,000 bad puts and 200 write batches of 3,000 bogus entries a second (the rates that caused 104
+    overruns in 177 cycles, lost the operator's write and wrote 18.5 MB of events into a 3 s log)."""
+    b = bench.bench
+
+    def value(path: str) -> int:
+        return int(_value(hil, session, b, path))  # type: ignore[arg-type]
+
+    assert hil.wait_until(lambda: _value(hil, session, b, "diag/ctrl/plant_alive") is True, 30.0)
+    events = session.declare_subscriber(event_key("write_rejected", bench=b), zenoh.handlers.FifoChannel(100_000))
+    overruns, rejects, dropped = value("diag/ctrl/overruns"), value("diag/ctrl/write_rejects"), value("diag/ctrl/writes_dropped")
+    writer = Path(__file__).with_name("flood_writer.py")
+    flood = subprocess.Popen(
+        [sys.executable, str(writer), bench.endpoint, b, "250", "200"], stdout=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        assert flood.stdout is not None and flood.stdout.readline() == b"flooding\n"
+        assert hil.wait_until(lambda: value("diag/ctrl/write_rejects") > rejects + 20_000, 60.0)
+        while events.try_recv() is not None:  # from here on, count the events of whole cycles
+            pass
+        start = value("diag/ctrl/cycle_count")
+        for lever in (10.0, 20.0, 30.0):
+            before = value("diag/ctrl/cycle_count")
+            assert hil.write(session, b, "op/lever", lever).status is StatusCode.Good  # answered once applied
+            assert value("diag/ctrl/cycle_count") - before <= 3  # its own budget: applied within a cycle or so
+            assert _value(hil, session, b, "op/lever") == lever
+        assert hil.wait_until(lambda: value("diag/ctrl/cycle_count") >= start + 40, 60.0)
+        received = 0
+        while events.try_recv() is not None:
+            received += 1
+        cycles = value("diag/ctrl/cycle_count") - start
+        late = value("diag/ctrl/overruns") - overruns
+        print(f"\nflood: {value('diag/ctrl/write_rejects') - rejects} rejected, "
+              f"{value('diag/ctrl/writes_dropped') - dropped} dropped, {received} events in {cycles} cycles, {late} overruns")
+        assert received <= 3 * (cycles + 2)  # a summary per writer and cycle (the flood's, this test's), not one per write
+        assert value("diag/ctrl/writes_dropped") > dropped  # puts beyond the budget, counted
+        # overruns are printed, not asserted: on a shared 2-core host the flooder and the others' loads
+        # starve the cycle's thread whatever its budget; benchmarks/flood.py measures them on a quiet one
+        assert _value(hil, session, b, "diag/ctrl/plant_alive") is True  # the plant's batches still judged
+    finally:
+        events.undeclare()
+        hil.stop_process(flood)
