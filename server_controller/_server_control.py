@@ -43,6 +43,7 @@ __all__ = [
     "RETAINED_SIGNALS",
     "ControlTask",
     "crash_stop_pitch",
+    "held_mismatch",
     "ctrl_values",
     "measurements_from_tags",
     "resume_of",
@@ -122,6 +123,41 @@ RETAINED_LOGIC: Final = tuple(
     f"ctrl/{side}/{name}" for side in SIDES for name in ("logic", "pitch_setpoint", "shaft_speed_setpoint")
 )
 """Each side's logic in force and setpoints: an adaptive logic under way is taken up again from them."""
+
+
+# Ours: 20 % of the signal's range. The governor holds the engine at its setpoint in a few
+# seconds; a restart takes longer, so the engine speed says the signal the plant holds to a few
+# %, and 20 % tells a plant that idles (0 %) from a retained full signal with a wide margin.
+HELD_SIGNAL_TOLERANCE_PCT: Final = 20.0
+
+
+def held_mismatch(
+    retained_pct: tuple[float, float], value: Callable[[str], Scalar | None], config: AutomationConfig
+) -> str:
+    """Why the retained governor signals (%) are not what the plant holds, '' if they are.
+
+    The plant's diag/plant/command_seq says whether it holds a controller's command at all
+    (0: it started afresh and idles, S = 0); its engine speeds say the signals it holds
+    (n = n_idle + S (n_rated - n_idle) once the governor has settled), except where the
+    governor limits (field/<side>/governor_limit), whose engine may run below its setpoint.
+
+    Args:
+        retained_pct: the retained ctrl/<side>/engine_signal (%), port then starboard.
+        value: the current value of a tag path (None if it never had one).
+        config: the automation, for the governor's idle and rated engine speeds (rpm).
+    """
+    if not value("diag/plant/command_seq"):
+        return "the plant holds no controller's command (it started afresh, at idle)"
+    regulation = config.speed_regulation
+    idle, rated = regulation.engine_idle_rpm, regulation.engine_rated_rpm
+    for side, retained in zip(SIDES, retained_pct, strict=True):
+        rpm, limited = value(f"field/{side}/engine_speed"), value(f"field/{side}/governor_limit")
+        if not isinstance(rpm, float):
+            return f"no {side} engine speed to compare with"
+        held = min(max((rpm - idle) / (rated - idle), 0.0), 1.0) * _PCT
+        if retained - held > HELD_SIGNAL_TOLERANCE_PCT if limited else abs(retained - held) > HELD_SIGNAL_TOLERANCE_PCT:
+            return f"{side} engine signal {retained:.1f} % retained, the plant's engine speed {rpm:.0f} rpm says {held:.1f} %"
+    return ""
 
 
 def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:

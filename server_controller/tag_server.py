@@ -123,6 +123,7 @@ from server_controller._server_control import (
     RETAINED_OP,
     RETAINED_SIGNALS,
     ControlTask,
+    held_mismatch,
     measurements_from_tags,
     resume_of,
     retained_values,
@@ -282,6 +283,7 @@ class TagServer:
         self._bench = config.bench
         self._catalogue: Catalogue = default_catalogue()
         self._control = control if control is not None else ControlTask(automation, config.model)
+        self._automation = automation
         now = time.time()
         ship = ship_identity(config.ship)
         owner = f"{config.bench} {ship}"  # a retain file is this bench's and this ship's
@@ -475,8 +477,12 @@ class TagServer:
         meas = measurements_from_tags(self._space.value) if fresh and not invalid else None
         if meas is not None:
             lever, mode = self._space.value("op/lever"), self._space.value("op/mode")
-            if self._warm is not None:  # a restart: take over the held commands without a jump
-                self._control.restart(float(lever), int(mode), *self._warm)  # type: ignore[arg-type]
+            if self._warm is not None:  # a restart: take over the held commands without a jump ...
+                why = held_mismatch(self._warm[0], self._space.value, self._automation)
+                if why:  # ... if the plant holds them: else a cold start, from the measurements
+                    _log.warning("retained commands not taken over: %s; cold start", why)
+                else:
+                    self._control.restart(float(lever), int(mode), *self._warm)  # type: ignore[arg-type]
                 self._warm = None
             outputs = self._control.step(float(lever), int(mode), meas)  # type: ignore[arg-type]
             self._space.set_many(outputs, time.time())  # stamped when produced: the exchange starts here

@@ -15,6 +15,8 @@ import zenoh
 
 from protocol.keys import event_key
 from protocol.status import StatusCode
+from server_controller._server_retain import save_retained
+from ships import ship_identity
 
 SCALE = "2"
 
@@ -240,3 +242,32 @@ def test_a_controller_killed_in_a_slam_start_takes_it_up_again_on_its_speed_ramp
     assert logic == 1  # still the slam start ...
     assert after == sorted(after) and after[-1] > after[0]  # ... its n_bar ramp going on ...
     assert 0.0 <= after[0] - held < 5.0  # ... from where it was (the standard scheme: the full speed setpoint at once)
+
+
+def test_retained_signals_the_plant_does_not_hold_are_not_taken_over(hil, spawn, tmp_path) -> None:
+    """A fresh retain file of a full engine signal, a plant that idles at lever 0: a cold start, not 70 % at once."""
+    endpoint, bench = hil.free_endpoint(), f"r{os.getpid()}"
+    retain = tmp_path / "controller.retain.json"
+    held = {"op/lever": 0.0, "op/mode": 0, "ctrl/port/engine_signal": 100.0, "ctrl/stbd/engine_signal": 100.0}
+    save_retained(retain, held, time.time(), owner=f"{bench} {ship_identity(None)}")
+    spawn("controller", "--listen", endpoint, "--bench", bench, "--retain", str(retain))
+    with hil.operator_session(endpoint) as session:
+        assert hil.wait_for_server(session, bench)
+        signals: queue.Queue[dict] = queue.Queue()
+        sub = session.declare_subscriber(
+            f"hil/{bench}/tag/ctrl/port/engine_signal", lambda s: signals.put(json.loads(s.payload.to_bytes()))
+        )
+        try:
+            assert signals.get(timeout=15.0)["value"] is None  # routed while the controller waits for the plant
+            spawn("plant", "--connect", endpoint, "--bench", bench)
+            first = signals.get(timeout=60.0)
+            while first["value"] is None:
+                first = signals.get(timeout=60.0)
+        finally:
+            sub.undeclare()
+    print(f"\nfirst engine signal after a start on a retained 100 %: {first['value']:.1f} %")
+    # a cold start: the first cycle of a bench started without a retain file (38.5 % measured: the PID
+    # on the idle shaft's speed error at lever 0), where the retained 100 % gave 70.5 %
+    assert first["value"] < 50.0
+    log = next(tmp_path.glob("controller-*.log")).read_text()
+    assert "retained commands not taken over: the plant holds no controller's command" in log, log
