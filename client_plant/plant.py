@@ -62,6 +62,7 @@ __all__ = [
     "commands_of",
     "measure_row",
     "output_field",
+    "output_name",
     "output_offset",
     "outputs_of",
     "plant_params",
@@ -366,6 +367,17 @@ def plants_step(dt: float, states: Any, commands: np.ndarray, params: Any, rows:
 def output_offset(name: str) -> int:
     """The first slot of output field ``name`` in an output row."""
     return int(_FIRST[name])
+
+
+def output_name(slot: int) -> str:
+    """The output signal in slot ``slot`` of an output row, named: ``shaft_speed (port)``, ``nu[2]``, ``time``."""
+    for name, first in _FIRST.items():
+        size = OUTPUT_SIZES[name]
+        if first <= slot < first + size:
+            if size == 1:
+                return name
+            return f"{name} ({('port', 'stbd')[slot - first]})" if size == 2 else f"{name}[{slot - first}]"
+    raise IndexError(f"an output row has {OUT_SIZE} slots, not {slot + 1}")
 
 
 def output_field(rows: np.ndarray, name: str, copy: bool = True) -> np.ndarray:

@@ -30,6 +30,11 @@ state holding that speed against the propeller's torque; so the plant sits still
 controller commands it. Bringing the shafts to the lever-0 combinator point is the
 controller's business.
 
+State not finite (a NaN or infinity in any output of a step, e.g. a ship file whose inertias
+the step cannot integrate): the plant raises the ``plant_state_invalid`` alarm on
+``hil/<bench>/event/plant/alarm`` naming the first such signal and stops (exit 1); its NaN
+torques never reach the controller as data.
+
 Controller lost (its liveliness token ``hil/<bench>/alive/controller`` deleted, or no ctrl/*
 command for ``command_timeout_s``): the plant holds its last commands (fail-as-set, the
 marine convention for a failed CPP control), keeps stepping and writing in real time (the
@@ -59,7 +64,7 @@ from client_plant.faults import FaultInjector
 from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
-from runtime.watchdog import Watchdog, alarm_event
+from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from client_plant.config import PlantConfig
 from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state, plant_params
 from client_plant.stepper import MODELS, PlantStepper, compiles_first, make_stepper
@@ -79,6 +84,8 @@ from ships import ShipFileError, read_ship_data
 
 __all__ = [
     "DIAG_EVERY",
+    "STATE_ALARM",
+    "PlantStateError",
     "PlantRunner",
     "PlantRunnerConfig",
     "PreparedPlant",
@@ -98,6 +105,14 @@ _COMPILE_S: Final = 20  # the plant's code on a cold cache, measured on the proj
 DIAG_EVERY: Final = 10
 _UINT32_MAX: Final = 2**32 - 1
 PLANT_ALARM_EVENT: Final = "plant/alarm"  # hil/<bench>/event/plant/alarm, the plant's alarms
+STATE_ALARM: Final = "plant_state_invalid"  # a NaN or infinity in the plant's state: the plant stops
+
+
+class PlantStateError(UserError):
+    """The plant's state went NaN or infinite: it stopped (exit 1), the alarm naming the signal."""
+
+    exit_code = 1
+
 _TIME_PATHS: Final = ("diag/plant/sim_time_s", "diag/plant/step_count", "diag/plant/command_seq")
 _STAT_PATHS: Final = (
     "diag/plant/overruns",
@@ -278,6 +293,9 @@ class PlantRunner:
         self._serve_faults()
         t1 = clock()
         sim_time, self._values = model.step_fields(inputs, self._fields)
+        invalid = model.non_finite()
+        if invalid is not None:
+            self._stop_invalid(invalid, sim_time)
         t2 = clock()
         self._write(self._values, sim_time, steps)
         t3 = clock()
@@ -305,6 +323,21 @@ class PlantRunner:
         for due_path, due in self._faults.due_commands(now):  # delayed ones now due
             inputs = self._applied(inputs, due_path, due)  # type: ignore[arg-type]
         return inputs
+
+    def _stop_invalid(self, signal: str, sim_time: float) -> None:
+        """Raise the plant_state_invalid alarm naming ``signal`` and stop: a state that is not finite never comes back.
+
+        Raises:
+            PlantStateError: always.
+        """
+        message = (
+            f"plant stopped: its state is not finite ({signal} is NaN or infinite at {sim_time:.2f} s simulated): "
+            "the ship file's physics cannot be integrated at this step"
+        )
+        _log.error("%s", message)
+        change = WatchdogChange(True, StatusCode.BadInternalError)
+        self._alarm_pub.put(alarm_event(STATE_ALARM, change, message, time.time()))
+        raise PlantStateError(message)
 
     def _applied(self, inputs: PlantInputs, path: str, dv: DataValue) -> PlantInputs:
         """``inputs`` with one command applied; a good ctrl/* one's cycle noted as the one held."""

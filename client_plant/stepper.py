@@ -71,6 +71,17 @@ class PlantStepper:
         P.plants_step(self._dt, self._states, P.commands_of(inputs, 1, self._commands), self._params, self._rows)
         return P.outputs_of(self._rows)
 
+    def non_finite(self) -> str | None:
+        """The first output of the last step that is NaN or infinite, named (plant.output_name); None if all are finite.
+
+        The outputs are the state at the step's start and what follows from it: a state gone
+        non-finite shows here one step later at most.
+        """
+        row = self._rows[0]
+        if np.isfinite(row).all():
+            return None
+        return P.output_name(int(np.flatnonzero(~np.isfinite(row))[0]))
+
     def step_fields(self, inputs: P.PlantInputs, fields: FieldMap) -> tuple[float, list[Scalar]]:
         """Advance one step with ``inputs``; the time (s) of the outputs at its start and the field tag values of them."""
         if fields is not self._fields:
