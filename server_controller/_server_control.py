@@ -226,7 +226,14 @@ class ControlTask:
         signal = np.asarray([engine_signal_pct], dtype=np.float64) / _PCT
         self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0), resume)
 
-    def step(self, lever_pct: float, mode: int, meas: ShaftMeasurements) -> list[tuple[str, Scalar]]:
-        """One cycle of dt = the configured cycle time (s); returns the ctrl/* tag values."""
-        out = self._controller.step(self.cycle_time_s, np.asarray([lever_pct]), np.asarray([mode]), meas)
-        return ctrl_values(out)
+    def step(
+        self, lever_pct: float, mode: int, meas: ShaftMeasurements, held: tuple[bool, bool] = (False, False)
+    ) -> list[tuple[str, Scalar]]:
+        """One cycle of dt = the configured cycle time (s); returns the ctrl/* tag values.
+
+        ``held``: per side, a degraded shaftline (ShipController.step): its state is kept and
+        its ctrl/<side>/* values are left out, so that the tags hold their last values.
+        """
+        out = self._controller.step(self.cycle_time_s, np.asarray([lever_pct]), np.asarray([mode]), meas, held)
+        kept = tuple(f"ctrl/{side}/" for side, h in zip(SIDES, held, strict=True) if h)
+        return [(path, value) for path, value in ctrl_values(out) if not path.startswith(kept or ("\0",))]

@@ -134,7 +134,7 @@ class AddressSpace:
         entries = self._entries
         for path, value in values:
             entry = entries[path]
-            entry.value, entry.source_ts, entry.server_ts = value, timestamp, timestamp
+            entry.value, entry.source_ts, entry.server_ts, entry.reported = value, timestamp, timestamp, None
 
     def publish(
         self,

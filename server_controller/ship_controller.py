@@ -275,7 +275,12 @@ class ShipController:
             list_set(self._params, b, p._replace(slam_start=slam, crash_stop=crash, pitch_reduction=red, adaptive=on))
 
     def step(
-        self, dt: float, lever_pct: npt.ArrayLike, mode: npt.ArrayLike, meas: ShaftMeasurements
+        self,
+        dt: float,
+        lever_pct: npt.ArrayLike,
+        mode: npt.ArrayLike,
+        meas: ShaftMeasurements,
+        held: tuple[bool, bool] = (False, False),
     ) -> ShaftlineOutputs:
         """Advance one cycle.
 
@@ -284,6 +289,8 @@ class ShipController:
             lever_pct: bridge lever (%), shape (B,) or scalar.
             mode: 0 cruising, 1 manoeuvring, shape (B,) or scalar.
             meas: measurements, each of shape (B, 2) (or broadcast to it).
+            held: per side (port, starboard), a degraded shaftline whose every block keeps its
+                state this cycle (its measurements cannot be used); its outputs are not to be sent.
 
         Returns:
             Commands and internal signals, each of shape (B, 2).
@@ -291,8 +298,12 @@ class ShipController:
         lever = np.broadcast_to(np.asarray(lever_pct, dtype=np.float64).reshape(-1), (self.batch,))
         mode_ = np.broadcast_to(np.asarray(mode, dtype=np.float64).reshape(-1), (self.batch,))
         rows = _meas_row(meas, self._meas)
+        before = [list_get(self._states, b) for b in range(self.batch)] if any(held) else []
         ships_step(float(dt), self._states, np.ascontiguousarray(lever), np.ascontiguousarray(mode_), rows,
                    self._params, self._out)  # fmt: skip
+        for b, old in enumerate(before):  # the held sides' states put back: frozen integrators and ramps
+            new = list_get(self._states, b)
+            list_set(self._states, b, ShipState(*(o if h else n for o, n, h in zip(old, new, held, strict=True))))
         return outputs_of(self._out)
 
 

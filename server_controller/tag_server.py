@@ -97,7 +97,7 @@ import zenoh
 from pydantic import Field, ValidationError
 
 from runtime.errors import UserError, describe_validation_error
-from protocol.catalogue import Catalogue, encode_browse
+from protocol.catalogue import SIDES, Catalogue, encode_browse
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, encode, encode_write_reply
 from protocol.errors import ProtocolError
@@ -284,6 +284,7 @@ class TagServer:
         self._catalogue: Catalogue = default_catalogue()
         self._control = control if control is not None else ControlTask(automation, config.model)
         self._automation = automation
+        self._side_ctrl = {side: [p for p in self._catalogue if p.startswith(f"ctrl/{side}/")] for side in SIDES}
         now = time.time()
         ship = ship_identity(config.ship)
         owner = f"{config.bench} {ship}"  # a retain file is this bench's and this ship's
@@ -474,7 +475,8 @@ class TagServer:
         acks = self._apply_writes(now)
         fresh = self._field_fresh(mono)
         invalid = self._invalid_measurements(mono) if fresh else self._invalid
-        meas = measurements_from_tags(self._space.value) if fresh and not invalid else None
+        held = _degraded(invalid)  # a shaftline whose measurements cannot be used is held alone
+        meas = measurements_from_tags(self._space.value) if fresh and not all(held) else None
         if meas is not None:
             lever, mode = self._space.value("op/lever"), self._space.value("op/mode")
             if self._warm is not None:  # a restart: take over the held commands without a jump ...
@@ -484,8 +486,11 @@ class TagServer:
                 else:
                     self._control.restart(float(lever), int(mode), *self._warm)  # type: ignore[arg-type]
                 self._warm = None
-            outputs = self._control.step(float(lever), int(mode), meas)  # type: ignore[arg-type]
-            self._space.set_many(outputs, time.time())  # stamped when produced: the exchange starts here
+            outputs = self._control.step(float(lever), int(mode), meas, held)  # type: ignore[arg-type]
+            produced = time.time()
+            self._space.set_many(outputs, produced)  # stamped when produced: the exchange starts here
+            for path in (p for side, h in zip(SIDES, held, strict=True) if h for p in self._side_ctrl[side]):
+                self._space.report(path, StatusCode.UncertainLastUsableValue, produced, produced)  # held, as set
             self._stepped = True
         quality = self._quality(meas is not None)
         ctrl = self._publish_frame(quality)  # the plant's commands go before anything else is done
@@ -682,11 +687,22 @@ def _bytes_of(payload: zenoh.ZBytes | None) -> bytes | None:
     return payload.to_bytes() if payload is not None else None
 
 
+def _degraded(invalid: tuple[str, ...]) -> tuple[bool, bool]:
+    """Per side (port, starboard), whether a measurement of that shaftline is among the ``invalid`` ones."""
+    return tuple(any(i.startswith(f"field/{side}/") for i in invalid) for side in SIDES)  # type: ignore[return-value]
+
+
 def _measurement_alarm(invalid: tuple[str, ...], now: float) -> bytes:
-    """The measurement_invalid alarm: raised with the measurements at fault, cleared when all are valid again."""
+    """The measurement_invalid alarm: raised naming the degraded shaftlines and the measurements at fault, cleared when all are valid again."""
     if invalid:
         change = WatchdogChange(True, StatusCode.BadSensorFailure if any(" Bad" in i for i in invalid) else StatusCode.UncertainLastUsableValue)
-        message = f"measurements invalid: {', '.join(invalid)}; integrators frozen, ctrl/* held at their last values"
+        held = [side for side, h in zip(SIDES, _degraded(invalid), strict=True) if h]
+        kept = [side for side in SIDES if side not in held]
+        rest = f"; {kept[0]} keeps its control" if kept else ""
+        message = (
+            f"{' and '.join(held)} shaftline degraded: measurements invalid: {', '.join(invalid)}; its integrators "
+            f"frozen, ctrl/{{{','.join(held)}}}/* held at their last values{rest}"
+        )
     else:
         change, message = WatchdogChange(False, StatusCode.Good), "measurements valid again: control resumed"
     return alarm_event("measurement_invalid", change, message, now)

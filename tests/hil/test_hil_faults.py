@@ -39,7 +39,7 @@ def _status(hil, session, bench, path: str) -> StatusCode:
     return hil.read(session, bench.bench, path).status
 
 
-def test_a_bad_sensor_shows_bad_sensor_failure_and_the_controller_holds_its_outputs_until_it_is_back(
+def test_a_bad_sensor_shows_bad_sensor_failure_and_the_controller_holds_that_shaftline_alone_until_it_is_back(
     hil, bench, session
 ) -> None:
     inbox: queue.Queue[dict] = queue.Queue()
@@ -52,6 +52,13 @@ def test_a_bad_sensor_shows_bad_sensor_failure_and_the_controller_holds_its_outp
         raised = inbox.get(timeout=10)
         assert raised["alarm"] == "measurement_invalid" and raised["active"] is True
         assert "field/port/shaft_speed BadSensorFailure" in raised["message"]
+        assert "port shaftline degraded" in raised["message"] and "stbd keeps its control" in raised["message"]
+        # only the faulty shaftline is held: starboard keeps its control
+        before = hil.read(session, bench.bench, "ctrl/stbd/engine_signal")
+        assert before.status is StatusCode.Good
+        assert hil.wait_until(lambda: hil.read(session, bench.bench, "ctrl/stbd/engine_signal").seq > before.seq + 5)
+        assert hil.read(session, bench.bench, "ctrl/stbd/engine_signal").status is StatusCode.Good
+        assert _status(hil, session, bench, "ctrl/port/engine_signal") is StatusCode.UncertainLastUsableValue
         assert _fault(hil, bench, "clear", "bad").returncode == 0
         assert hil.wait_until(lambda: _status(hil, session, bench, "ctrl/port/engine_signal") is StatusCode.Good)
         assert inbox.get(timeout=10)["active"] is False

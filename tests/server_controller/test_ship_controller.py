@@ -65,6 +65,19 @@ def test_two_sides_loaded_differently_get_different_pitch_reductions():
     assert_array_equal(out.selected, [[2, 0]])
 
 
+def test_a_held_shaftline_keeps_its_state_while_the_other_goes_on_as_if_alone():
+    held, free = ShipController.from_configs([CONFIG]), ShipController.from_configs([CONFIG])
+    meas = measurements([[1.5, 1.5]], [[0.5, 0.5]], [[2e4, 2e4]], [[2e5, 2e5]])
+    for _ in range(20):
+        out = held.step(DT, [60.0], [0], meas, held=(True, False))
+        ref = free.step(DT, [60.0], [0], meas)
+    first = held.step(DT, [60.0], [0], meas, held=(True, False))
+    # the held port side is still at its first cycle's step; starboard went on as the free one's did
+    assert_allclose(first.lever_speed_ramped[0, 0], out.lever_speed_ramped[0, 0])
+    assert out.lever_speed_ramped[0, 1] == ref.lever_speed_ramped[0, 1] > out.lever_speed_ramped[0, 0]
+    assert out.engine_signal[0, 1] == ref.engine_signal[0, 1]
+
+
 def test_ship_controller_repeats_the_lever_on_both_sides_and_returns_batch_by_side_arrays():
     ship = ShipController.from_configs([CONFIG, CONFIG, CONFIG])
     meas = measurements(np.full((3, 2), 2.0), np.zeros((3, 2)), np.full((3, 2), 1e4), np.full((3, 2), 1e5))
