@@ -87,6 +87,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -129,6 +130,8 @@ from server_controller._server_control import (
     retained_values,
     tuning_values,
 )
+from server_controller._server_plausibility import WINDOW_S as FREEZE_WINDOW_S
+from server_controller._server_plausibility import FreezeCheck
 from server_controller._server_rejects import REJECTION_EVENT, RejectionSummary
 from server_controller._server_retain import RetainWriter, load_retained
 from server_controller.ship_controller import Resume, compiles_first
@@ -285,6 +288,9 @@ class TagServer:
         self._control = control if control is not None else ControlTask(automation, config.model)
         self._automation = automation
         self._side_ctrl = {side: [p for p in self._catalogue if p.startswith(f"ctrl/{side}/")] for side in SIDES}
+        ranges = {p: self._catalogue[p].eu_range or (-math.inf, math.inf) for p in MEASUREMENT_PATHS}
+        window = max(1, math.ceil(FREEZE_WINDOW_S / self._control.cycle_time_s))
+        self._freeze_check = FreezeCheck(MEASUREMENT_PATHS, ranges, window)
         now = time.time()
         ship = ship_identity(config.ship)
         owner = f"{config.bench} {ship}"  # a retain file is this bench's and this ship's
@@ -594,8 +600,9 @@ class TagServer:
         return True
 
     def _invalid_measurements(self, mono: float) -> tuple[str, ...]:
-        """The measurements the controller cannot use this cycle: reported Bad, or not written lately."""
+        """The measurements the controller cannot use this cycle: reported Bad, not written lately, or frozen."""
         space, timeout = self._space, self._config.field_timeout_s
+        frozen = self._freeze_check.step(space.value)
         invalid = []
         for path in MEASUREMENT_PATHS:
             reported = space.reported(path)
@@ -603,6 +610,8 @@ class TagServer:
                 invalid.append(f"{path} {reported.name}")
             elif space.age(path, mono) > timeout:
                 invalid.append(f"{path} stale")
+            elif path in frozen:
+                invalid.append(f"{path} frozen")
         return tuple(invalid)
 
     def _field_fresh(self, mono: float) -> bool:

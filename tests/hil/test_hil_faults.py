@@ -130,3 +130,36 @@ def test_a_delay_longer_than_the_staleness_limit_makes_the_field_data_stale(hil,
     assert hil.wait_until(twenty_cycles) and statuses == {StatusCode.Good}
     assert _fault(hil, bench, "delay", "2000").returncode == 0
     assert hil.wait_until(lambda: _status(hil, session, bench, "field/ship/speed") is not StatusCode.Good)
+
+
+def test_a_frozen_measurement_is_found_implausible_once_its_commands_and_the_other_shaftline_move(
+    hil, bench, session
+) -> None:
+    b = bench.bench
+    inbox: queue.Queue[dict] = queue.Queue()
+    sub = session.declare_subscriber(event_key("alarm", bench=b), lambda s: inbox.put(json.loads(s.payload.to_bytes())))
+    try:
+        assert hil.write(session, b, "op/lever", 20.0).status is StatusCode.Good
+        assert hil.wait_until(lambda: hil.read(session, b, "ctrl/port/lever_ramped").value >= 19.9, 60.0)
+        assert _fault(hil, bench, "freeze", "field/port/shaft_speed").returncode == 0
+        assert hil.wait_until(lambda: _status(hil, session, bench, "field/port/shaft_speed") is StatusCode.Good)
+        ordered = hil.read(session, b, "diag/ctrl/cycle_count").value
+        assert hil.write(session, b, "op/lever", 60.0).status is StatusCode.Good  # commands and the other side move
+        raised = inbox.get(timeout=60)
+        while raised["alarm"] != "measurement_invalid":
+            raised = inbox.get(timeout=60)
+        found = hil.read(session, b, "diag/ctrl/cycle_count").value
+        assert raised["active"] is True and "field/port/shaft_speed frozen" in raised["message"], raised
+        assert "port shaftline degraded" in raised["message"]
+        assert hil.read(session, b, "ctrl/stbd/engine_signal").status is StatusCode.Good
+        cycle_s = hil.read(session, b, "diag/ctrl/cycle_time_ms").value / 1e3
+        print(f"\nfrozen port shaft speed found {found - ordered} cycles ({(found - ordered) * cycle_s:.2f} s) after the lever order")
+        assert found - ordered <= 4 * 20  # the 1 s window (20 cycles) once the movements are seen, with margin
+        assert _fault(hil, bench, "clear").returncode == 0
+        cleared = inbox.get(timeout=60)
+        while cleared["alarm"] != "measurement_invalid":
+            cleared = inbox.get(timeout=60)
+        assert cleared["active"] is False
+    finally:
+        sub.undeclare()
+        hil.write(session, b, "op/lever", 0.0)
