@@ -54,8 +54,9 @@ cycles; beyond that the oldest are dropped by zenoh, unjudged and uncounted. A c
 at most ``write_budget`` (30 %) of its wall period judging writes, half for the operators'
 (acknowledged writes first, then puts) and half for the plant's write batches, so that a
 flood of either cannot starve the other: an operator's acknowledged write is applied within
-a cycle while 50,000 bad puts a second arrive. The clock is read every few entries and a
-batch holds one entry per tag at most, so the budget holds per entry. Puts left when the
+a cycle while 50,000 bad puts a second arrive. The clock is read every few writes and a
+batch holds one entry per tag at most (a larger one is refused whole, unvalidated), so the
+budget holds per entry, not per batch of any size. Puts left when the
 budget runs out are coalesced, the newest per tag judged first in the next cycle and the
 others dropped and counted (``diag/ctrl/writes_dropped``); the acknowledged writes and
 batches left wait in their rings (benchmarks/flood.py, tests/hil).
@@ -523,10 +524,11 @@ class TagServer:
         Two budgets of half the write budget each, so that neither kind of writer can starve
         the other: the operators' (acknowledged writes first, then the puts carried over from
         the last cycle, then the new puts, each in arrival order) and the plant's (the write
-        batches of its steps). The clock is read every few entries, not between whole
-        batches, and a batch names each tag at most once (judge_batch refuses more), so no
-        cycle judges much beyond its budget however large the writes. Puts left when the
-        operators' budget runs out are coalesced (_carry_puts).
+        batches of its steps). The clock is read every 16 puts, every acknowledged write and
+        every batch, and a batch names each tag at most once (judge_batch refuses a larger one
+        whole, before validating any entry), so no cycle judges more than some 90 entries
+        beyond its budget however large the writes. Puts left when the operators' budget runs
+        out are coalesced (_carry_puts).
         """
         acks: list[zenoh.Query] = []
         start = time.monotonic()
