@@ -12,7 +12,7 @@ are complete: a foreign one that is not is not even asked) and no consolidation 
 would keep one reply per key, possibly the foreign one), and keeps only the replies whose
 replier is the server (:func:`server_zid`: in secure mode the node whose link authenticated
 with the controller's certificate; in plain mode the node at the endpoint the client
-dialled). When the server cannot be told (a router between) and several nodes answered, none
+dialled, unless that is a router). When the server cannot be told (a router between) and several nodes answered, none
 is taken (:class:`ForeignReplyError`). A foreign replier that declares itself complete is so
 still ignored when the client dials the controller itself; plain mode has no authentication
 beyond that.
@@ -62,9 +62,11 @@ def server_zid(session: zenoh.Session, dialled: Sequence[str], common_name: str 
         dialled: the endpoints the session connects to (the controller's, as the tools dial it).
         common_name: in secure mode, the CN of the controller's certificate: its link says who it is.
     """
+    routers = {str(t.zid) for t in session.info.transports() if t.whatami == zenoh.WhatAmI.ROUTER}
     for link in session.info.links():
         if link.auth_identifier == common_name if common_name is not None else link.dst in dialled:
-            return str(link.zid)
+            zid = str(link.zid)
+            return None if zid in routers else zid  # a router dialled forwards the server's replies
     return None
 
 
