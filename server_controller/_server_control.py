@@ -137,9 +137,12 @@ def held_mismatch(
     """Why the retained governor signals (%) are not what the plant holds, '' if they are.
 
     The plant's diag/plant/command_seq says whether it holds a controller's command at all
-    (0: it started afresh and idles, S = 0); its engine speeds say the signals it holds
-    (n = n_idle + S (n_rated - n_idle) once the governor has settled), except where the
-    governor limits (field/<side>/governor_limit), whose engine may run below its setpoint.
+    (0: it started afresh and idles, S = 0); its engine speeds bound the signals it holds from
+    above (n = n_idle + S (n_rated - n_idle) once the governor has settled): an engine may run
+    faster than its setpoint (slowing down, or driven by its propeller in a crash stop) but
+    not slower, except where the governor limits (field/<side>/governor_limit). So a retained
+    signal well above what the engine speed says is not what the plant holds: taken over, it
+    would load the engine at once.
 
     Args:
         retained_pct: the retained ctrl/<side>/engine_signal (%), port then starboard.
@@ -155,7 +158,7 @@ def held_mismatch(
         if not isinstance(rpm, float):
             return f"no {side} engine speed to compare with"
         held = min(max((rpm - idle) / (rated - idle), 0.0), 1.0) * _PCT
-        if retained - held > HELD_SIGNAL_TOLERANCE_PCT if limited else abs(retained - held) > HELD_SIGNAL_TOLERANCE_PCT:
+        if not limited and retained - held > HELD_SIGNAL_TOLERANCE_PCT:
             return f"{side} engine signal {retained:.1f} % retained, the plant's engine speed {rpm:.0f} rpm says {held:.1f} %"
     return ""
 
