@@ -78,7 +78,9 @@ def _up(args: argparse.Namespace) -> int:
 def _router(args: argparse.Namespace) -> int:
     from hil_bench.bench import router_main
 
-    return router_main(listen=args.listen or (), connect=args.connect or (), network=network_of(args))
+    return router_main(
+        listen=args.listen or (), connect=args.connect or (), network=network_of(args), bench=args.bench
+    )
 
 
 def _tags(args: argparse.Namespace) -> int:
@@ -147,16 +149,20 @@ def _opcua_user(args: argparse.Namespace) -> int:
 def _make_certs(args: argparse.Namespace) -> int:
     from hil_bench.bench import make_certs_main
 
-    return make_certs_main(args.directory, hosts=args.host or None, days=args.days, force=args.force, kind=args.kind)
+    return make_certs_main(
+        args.directory, hosts=args.host or None, days=args.days, force=args.force, kind=args.kind, bench=args.bench
+    )
 
 
 def network_of(args: argparse.Namespace) -> Network:
-    """The --mode, --secure and --config of a command."""
-    return Network(secure=args.secure, config_file=args.config, mode=getattr(args, "mode", "peer"))
+    """The --mode, --secure, --config and --insecure of a command."""
+    return Network(
+        secure=args.secure, config_file=args.config, mode=getattr(args, "mode", "peer"), insecure=args.insecure
+    )
 
 
 def add_network(p: argparse.ArgumentParser, *, client: bool = True) -> None:
-    """--secure and --config (and --mode unless ``client`` is False), for commands that join a bench's network."""
+    """--secure, --config and --insecure (and --mode unless ``client`` is False), for commands that join a bench's network."""
     if client:
         p.add_argument(
             "--mode",
@@ -178,6 +184,12 @@ def add_network(p: argparse.ArgumentParser, *, client: bool = True) -> None:
         default=None,
         metavar="FILE",
         help="a zenoh JSON5 configuration merged over the bench's defaults (a site's own network)",
+    )
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="without --secure, listen beyond loopback anyway: plain mode has no authentication, whoever reaches "
+        "the port may read and drive the bench",
     )
 
 
@@ -338,6 +350,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")
+    _add_bench(p)  # secure mode grants its rights on this bench's keys
     p.add_argument(
         "--listen",
         action="append",
@@ -361,6 +374,13 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         action="append",
         metavar="HOST",
         help="an IP address or DNS name a bench process is reached at, repeatable (loopback is always named)",
+    )
+    p.add_argument(
+        "--bench",
+        default=DEFAULT_BENCH,
+        metavar="ID",
+        help=f"the bench the certificates are for (default {DEFAULT_BENCH}): their rights are on its keys only, so "
+        "one CA may serve several benches without either controlling the other",
     )
     p.add_argument("--days", type=int, default=825, metavar="N", help="validity in days (default 825)")
     p.add_argument("--force", action="store_true", help="replace the certificates already in DIR")

@@ -3,7 +3,9 @@
 Every process of the bench gets its configuration from :func:`make_config`:
 
 - peer mode by default (``client`` and ``router`` on request);
-- multicast scouting off, explicit endpoints only, loopback by default;
+- multicast scouting off, explicit endpoints only, loopback by default; in plain mode
+  (no ``secure``) listening beyond loopback only with ``insecure`` (``--insecure``): plain
+  mode has no authentication;
 - gossip scouting on, so that peers that connect to the controller learn each other's
   listen endpoints from it and connect directly: the peer mesh forms;
 - the controller listens on ``tcp/127.0.0.1:7447``; every other peer listens on
@@ -36,7 +38,13 @@ With ``config_file`` (a zenoh JSON5 file, ``--config``), the file is merged over
 defaults: what it sets wins over them (endpoints, lease, interfaces, its own TLS or user and
 password), and the arguments given to make_config win over the file. It may not change the
 mode, turn multicast scouting on, or, with ``secure`` (``--secure``, protocol.security),
-touch the TLS and access-control keys: each is refused with the reason.
+touch the TLS, authentication and access-control keys: each is refused with the reason.
+Under ``secure`` the whole TLS and authentication configuration is the bench's alone: any key
+of ``transport/link/tls`` (the ``*_base64`` variants included, which zenoh's own view of the
+configuration does not show) or of ``transport/auth`` set by the file is refused, and every
+endpoint the file lists is checked as a command-line one is, so that no ``#`` or ``?`` part
+(zenoh's per-endpoint configuration, e.g. ``#root_ca_certificate_base64=...``) can add a
+trusted CA or a certificate of its own.
 """
 
 from __future__ import annotations
@@ -52,7 +60,8 @@ from typing import Any, Final, Literal, get_args
 
 import zenoh
 
-from protocol.errors import SessionError, ZenohConfigError
+from protocol.errors import KeyLayoutError, SessionError, ZenohConfigError
+from protocol.keys import DEFAULT_BENCH, validate_bench_id
 from protocol.roles import ROLES
 from protocol.security import secure_files, secure_settings
 
@@ -167,6 +176,8 @@ def make_config(
     keep_alive: int | None = None,
     config_file: str | Path | None = None,
     secure: str | Path | None = None,
+    bench: str = DEFAULT_BENCH,
+    insecure: bool = False,
 ) -> zenoh.Config:
     """The zenoh configuration of a bench process.
 
@@ -187,6 +198,9 @@ def make_config(
         config_file: a zenoh JSON5 file merged over the defaults (a site's own network).
         secure: a directory made by ``hil-bench make-certs``: TLS with mutual
             authentication and access control by certificate (protocol.security).
+        bench: the bench id whose keys secure mode's rights are granted on (``hil/<bench>/...``).
+        insecure: without ``secure``, allow listening beyond loopback (plain mode has no
+            authentication: whoever reaches the port may drive the ship); refused otherwise.
 
     Returns:
         A zenoh.Config ready for open_session.
@@ -229,11 +243,38 @@ def make_config(
         given["transport/link/tx/keep_alive"] = keep_alive
     fixed: dict[str, object] = {"mode": mode, "scouting/multicast/enabled": False}
     if secure is not None:
-        fixed |= secure_settings(secure_files(secure, role))
+        bench = _bench_id(bench)
+        fixed |= secure_settings(secure_files(secure, role, bench), bench=bench)
     config = _base_config(config_file)
+    if is_secure and config_file is not None:
+        _check_secure_file(config)
     _merge(config, defaults, given, fixed, from_file=config_file is not None)
     _check_merged(config, mode, is_secure)
+    if not is_secure and not insecure:
+        _check_loopback(endpoints_of(config, "listen"))
     return config
+
+
+def _check_loopback(listen: Sequence[str]) -> None:
+    """Refuse a plain-mode endpoint that listens beyond loopback (no --insecure given)."""
+    for endpoint in listen:
+        match = _ENDPOINT_RE.match(endpoint)
+        host = (match["ipv6"] or match["host"]) if match is not None else None
+        if host is None or not _is_loopback(host):
+            raise ZenohConfigError(
+                f"plain mode has no authentication: listening on {endpoint} lets whoever reaches it drive the "
+                "ship; use --secure DIR, or --insecure to listen beyond loopback anyway"
+            )
+
+
+def _is_loopback(host: str) -> bool:
+    """True for localhost, 127.0.0.0/8 and ::1."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a host name other than localhost
 
 
 def _merge(
@@ -258,11 +299,53 @@ def _merge(
             _insert(config, key, value)
 
 
+# Every TLS key zenoh 1.10 reads (zenoh's DEFAULT_CONFIG.json5, transport/link/tls), the
+# base64 variants of the certificates and keys included: get_json of the whole object leaves
+# them out, so each is asked for by name.
+_TLS_KEYS: Final = (
+    "root_ca_certificate",
+    "root_ca_certificate_base64",
+    "listen_private_key",
+    "listen_private_key_base64",
+    "listen_certificate",
+    "listen_certificate_base64",
+    "enable_mtls",
+    "connect_private_key",
+    "connect_private_key_base64",
+    "connect_certificate",
+    "connect_certificate_base64",
+    "verify_name_on_connect",
+    "close_link_on_expiration",
+    "so_sndbuf",
+    "so_rcvbuf",
+)
+_SECURE_FILE_KEYS: Final = (*(f"transport/link/tls/{key}" for key in _TLS_KEYS), "transport/auth")
+
+
+def _check_secure_file(config: zenoh.Config) -> None:
+    """Refuse a file that, under --secure, sets any TLS or authentication key or gives an endpoint with options."""
+    pristine = zenoh.Config()
+    for key in _SECURE_FILE_KEYS:
+        if _json(config, key) != _json(pristine, key):
+            raise ZenohConfigError(f"the zenoh config file may not set {key}: {_SECURE_WHY}")
+    for which in ("listen", "connect"):
+        value = json.loads(_json(config, f"{which}/endpoints"))
+        listed = [e for mode_list in value.values() for e in (mode_list or [])] if isinstance(value, dict) else value
+        for endpoint in listed or []:
+            try:
+                validate_endpoint(endpoint)
+            except ZenohConfigError as error:
+                raise ZenohConfigError(
+                    f"the zenoh config file's {which} endpoints under --secure: {error} (no #/? options: "
+                    "--secure sets the TLS configuration)"
+                ) from None
+
+
 _FIXED_WHY: Final = {
     "mode": "the command decides whether it runs as a peer, client or router",
     "scouting/multicast/enabled": "the bench keeps multicast scouting off; give endpoints instead",
 }
-_SECURE_WHY: Final = "--secure sets it (TLS and access control); drop it from the file or drop --secure"
+_SECURE_WHY: Final = "--secure sets it (TLS, authentication and access control); drop it from the file or drop --secure"
 
 
 def _check_merged(config: zenoh.Config, mode: Mode, secure: bool) -> None:
@@ -313,11 +396,12 @@ class Network:
     # "client" for a process that reaches the others through a router: zenoh 1.10 routers
     # forward for their clients, not between peers (seen across network namespaces)
     mode: Mode = "peer"
+    insecure: bool = False  # plain mode listening beyond loopback allowed (--insecure)
 
     def config(self, role: str, **kwargs: Any) -> zenoh.Config:
-        """make_config for ``role`` with this network's mode, secure directory and file."""
+        """make_config for ``role`` with this network's mode, secure directory, file and --insecure."""
         kwargs.setdefault("mode", self.mode)
-        return make_config(role, secure=self.secure, config_file=self.config_file, **kwargs)
+        return make_config(role, secure=self.secure, config_file=self.config_file, insecure=self.insecure, **kwargs)
 
     def default_connect(self, role: str) -> tuple[str, ...]:
         """The endpoints ``role`` dials when none are given (TLS ones in secure mode)."""
@@ -367,6 +451,14 @@ def _endpoints(endpoints: Sequence[str]) -> tuple[str, ...]:
     if isinstance(endpoints, str):
         raise ZenohConfigError(f"endpoints must be a sequence of strings, got the string {endpoints!r}")
     return tuple(validate_endpoint(endpoint) for endpoint in endpoints)
+
+
+def _bench_id(bench: str) -> str:
+    """A valid bench id, else a ZenohConfigError naming it."""
+    try:
+        return validate_bench_id(bench)
+    except KeyLayoutError as error:
+        raise ZenohConfigError(str(error)) from None
 
 
 def _check_lease(lease_ms: int, keep_alive: int) -> None:

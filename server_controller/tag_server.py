@@ -12,9 +12,9 @@ It owns the catalogue's tags and, every cycle (default 50 ms, the ship file's
 2. drains the plant's liveliness events and decides whether the field data are fresh;
 3. steps the ShipController (dt = the cycle time, whatever the time scale) with op/lever,
    op/mode and the field measurements, if they are fresh; else holds its outputs;
-4. publishes the ctrl/* DataValues as one frame on ``hil/<bench>/frame/ctrl``
-   (protocol.frame: the plant's commands in one message), then every tag's DataValue on
-   ``hil/<bench>/tag/<path>``, ctrl/* first (one publisher per tag, declared once); swaps
+4. publishes the ctrl/* DataValues and op/rudder (the helm order) as one frame on
+   ``hil/<bench>/frame/ctrl`` (protocol.frame: the plant's commands in one message), then
+   every tag's DataValue on ``hil/<bench>/tag/<path>``, the frame's first (one publisher per tag, declared once); swaps
    in the snapshot that Read answers from, acknowledges the accepted acknowledged writes,
    and publishes the rejection events.
 
@@ -40,17 +40,26 @@ ship file's values; an accepted write changes the controller from the next cycle
 new parameter between two task cycles.
 
 Rejection event, published on ``hil/<bench>/event/write_rejected`` (UTF-8 JSON, encoding
-application/json), one per rejected write, cyclic or acknowledged::
+application/json): one per writer and cycle, not one per rejected write, summing that
+writer's rejections of the cycle, cyclic or acknowledged (server_controller._server_rejects;
+at most 8 writers, the others' in one more event with ``"others": true``)::
 
-    {"kind": "write_rejected", "path": "<tag path, or the key if it names no tag>",
-     "status": "<StatusCode name>", "message": "<why>", "writer": "<role or null>",
-     "client": "<client id or null>", "time": <unix s, the cycle that judged it>}
+    {"kind": "write_rejected", "path": "<the first rejected tag path, or the key if it names no tag>",
+     "status": "<its StatusCode name>", "message": "<why>", "writer": "<role or null>",
+     "client": "<client id or null>", "time": <unix s, the cycle that judged it>,
+     "count": <the writer's rejected writes in that cycle>}
 
 The channels hold ``write_ring`` puts and ``query_ring`` acknowledged writes between two
-cycles; beyond that the oldest are dropped by zenoh, unjudged and uncounted (ours: 16 384
-puts is eight times the 2,000-put storm the bench is tested with). A cycle spends at most
-``write_budget`` (30 %) of its wall period judging writes; the rest wait in the rings for
-the next cycles, so a burst of 10,000 hostile writes stalls no cycle (tests/hil).
+cycles; beyond that the oldest are dropped by zenoh, unjudged and uncounted. A cycle spends
+at most ``write_budget`` (30 %) of its wall period judging writes, half for the operators'
+(acknowledged writes first, then puts) and half for the plant's write batches, so that a
+flood of either cannot starve the other: an operator's acknowledged write is applied within
+a cycle while 50,000 bad puts a second arrive. The clock is read every few writes and a
+batch holds one entry per tag at most (a larger one is refused whole, unvalidated), so the
+budget holds per entry, not per batch of any size. Puts left when the
+budget runs out are coalesced, the newest per tag judged first in the next cycle and the
+others dropped and counted (``diag/ctrl/writes_dropped``); the acknowledged writes and
+batches left wait in their rings (benchmarks/flood.py, tests/hil).
 
 Read and Browse answer from callbacks, which only read the snapshot: an immutable mapping
 the cycle replaces whole, never a dict it changes.
@@ -79,18 +88,18 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, Literal
 
-import pydantic_core
 import zenoh
 from pydantic import Field, ValidationError
 
 from runtime.errors import UserError, describe_validation_error
-from protocol.catalogue import Catalogue, encode_browse
+from protocol.catalogue import SIDES, Catalogue, encode_browse
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, encode, encode_write_reply
 from protocol.errors import ProtocolError
@@ -116,16 +125,20 @@ from server_controller._server_control import (
     RETAINED_OP,
     RETAINED_SIGNALS,
     ControlTask,
+    held_mismatch,
     measurements_from_tags,
     resume_of,
     retained_values,
     tuning_values,
 )
+from server_controller._server_plausibility import WINDOW_S as FREEZE_WINDOW_S
+from server_controller._server_plausibility import FreezeCheck
+from server_controller._server_rejects import REJECTION_EVENT, RejectionSummary
 from server_controller._server_retain import RetainWriter, load_retained
 from server_controller.ship_controller import Resume, compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
-from server_controller._server_space import GROUPS, AddressSpace, Group, source_quality
+from server_controller._server_space import AddressSpace, Group, source_quality
 from server_controller._server_writes import WriteVerdict, judge_batch, judge_write
 from server_controller.config import (
     AutomationConfig,
@@ -152,7 +165,6 @@ __all__ = [
 _log = logging.getLogger(__name__)
 _COMPILE_S: Final = 20  # the controller's code on a cold cache, measured on the project's 2-core machine (13-19 s, benchmarks/model_step.py)
 
-REJECTION_EVENT: Final = "write_rejected"
 ALARM_EVENT: Final = "alarm"  # runtime.watchdog's alarm events
 # Every op/* tag of the catalogue is applied live (op/adaptive and op/tuning/* through
 # ShipController.set_tuning), so none is refused as not writable.
@@ -166,7 +178,9 @@ _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
 # Write batches held between two cycles: the plant's five steps a cycle, with room for a stall;
 # each holds its receive buffer (up to 64 KiB), so the ring bounds that memory too (4 MiB).
 _BATCH_RING: Final = 64
-_NOT_CTRL: Final[tuple[Group, ...]] = tuple(g for g in GROUPS if g != "ctrl")
+# The operator's orders the plant takes from the cycle frame, with ctrl/*: the helm goes to the
+# steering gear directly, and a put on tag/op/rudder by anyone is not the server's value.
+FRAMED_OP: Final = ("op/rudder",)
 
 
 class TagServerConfig(ProcessConfig):
@@ -209,11 +223,13 @@ class TagServerConfig(ProcessConfig):
     retain_max_age_s: float = Field(
         default=60.0, gt=0.0, description="A retain file older than this (s, wall clock) is ignored."
     )
-    write_ring: int = Field(default=16_384, ge=1, description="Puts held between two cycles at most (1).")
+    # 2048: the 2,000-put storm the bench is tested with; a cycle drains what its budget left
+    # (_carry_puts), so the ring bounds that drain's cost too (some 1-2 ms)
+    write_ring: int = Field(default=2048, ge=1, description="Puts held between two cycles at most (1).")
     query_ring: int = Field(default=1024, ge=1, description="Acknowledged writes held between two cycles (1).")
-    # 0.3: judging a write costs about 14 us, so a 50 ms cycle judges about 1,000 writes and
-    # still has most of its period for the control step and the publication; a burst beyond
-    # that waits in the rings for the next cycles instead of stalling this one.
+    # 0.3: judging a write costs about 14 us, so a 50 ms cycle judges about 1,000 writes (half
+    # the operators', half the plant's) and still has most of its period for the control step
+    # and the publication; a burst beyond that waits in the rings or is coalesced.
     write_budget: float = Field(
         default=0.3, gt=0.0, le=0.8, description="Share of the wall period a cycle may spend judging writes (1)."
     )
@@ -271,6 +287,11 @@ class TagServer:
         self._bench = config.bench
         self._catalogue: Catalogue = default_catalogue()
         self._control = control if control is not None else ControlTask(automation, config.model)
+        self._automation = automation
+        self._side_ctrl = {side: [p for p in self._catalogue if p.startswith(f"ctrl/{side}/")] for side in SIDES}
+        ranges = {p: self._catalogue[p].eu_range or (-math.inf, math.inf) for p in MEASUREMENT_PATHS}
+        window = max(1, math.ceil(FREEZE_WINDOW_S / self._control.cycle_time_s))
+        self._freeze_check = FreezeCheck(MEASUREMENT_PATHS, ranges, window)
         now = time.time()
         ship = ship_identity(config.ship)
         owner = f"{config.bench} {ship}"  # a retain file is this bench's and this ship's
@@ -286,7 +307,7 @@ class TagServer:
             **kept_op,
             "diag/ctrl/ship": ship,  # a log names its ship (hil-bench compare checks it)
         }
-        self._space = AddressSpace(self._catalogue, initial, now)
+        self._space = AddressSpace(self._catalogue, initial, now, framed=FRAMED_OP)
         for path, value in kept_op.items():
             self._control.apply_tuning(path, value)
         signals = [retained.get(path) for path in RETAINED_SIGNALS]
@@ -302,7 +323,13 @@ class TagServer:
         self._pacer = Pacer(
             self._control.cycle_time_s / config.time_scale, window=config.jitter_window, spin_s=config.spin_s
         )
-        self._write_budget_s = config.write_budget * self._control.cycle_time_s / config.time_scale
+        # half the write budget for the operators' writes, half for the plant's (_apply_writes)
+        self._operator_budget_s = self._plant_budget_s = (
+            config.write_budget / 2 * self._control.cycle_time_s / config.time_scale
+        )
+        self._carried: dict[str, zenoh.Sample] = {}  # write key -> the newest put the last cycle left
+        self._dropped = 0  # puts dropped unjudged (_carry_puts)
+        self._rejections = RejectionSummary()
         self._tag_keys = tuple((path, tag_key(path, bench=self._bench)) for path in self._space.paths)
         self._tag_exprs = tuple((key, zenoh.KeyExpr(key)) for _, key in self._tag_keys)
         self._write_keys = {write_key(path, bench=self._bench): path for path in self._catalogue}
@@ -341,7 +368,10 @@ class TagServer:
         self._declared.append(s.declare_queryable(tag_pattern("**", bench=bench), self._on_read, complete=True))
         self._declared.append(s.declare_queryable(browse_key(bench=bench), self._on_browse, complete=True))
         writes = write_pattern("**", bench=bench)
-        self._write_queries = s.declare_queryable(writes, zenoh.handlers.RingChannel(self._config.query_ring))
+        # complete: the tools ask complete queryables only (runtime.browse), as for Read and Browse
+        self._write_queries = s.declare_queryable(
+            writes, zenoh.handlers.RingChannel(self._config.query_ring), complete=True
+        )
         self._write_samples = s.declare_subscriber(writes, zenoh.handlers.RingChannel(self._config.write_ring))
         self._write_batches = s.declare_subscriber(writes_key(bench=bench), zenoh.handlers.RingChannel(_BATCH_RING))
         self._declared += [self._write_queries, self._write_samples, self._write_batches]
@@ -449,17 +479,25 @@ class TagServer:
     def _cycle(self, index: int) -> None:
         """One control cycle (steps 1-4 of the module docstring)."""
         now, mono = time.time(), time.monotonic()
-        acks, events = self._apply_writes(now)
+        acks = self._apply_writes(now)
         fresh = self._field_fresh(mono)
         invalid = self._invalid_measurements(mono) if fresh else self._invalid
-        meas = measurements_from_tags(self._space.value) if fresh and not invalid else None
+        held = _degraded(invalid)  # a shaftline whose measurements cannot be used is held alone
+        meas = measurements_from_tags(self._space.value) if fresh and not all(held) else None
         if meas is not None:
             lever, mode = self._space.value("op/lever"), self._space.value("op/mode")
-            if self._warm is not None:  # a restart: take over the held commands without a jump
-                self._control.restart(float(lever), int(mode), *self._warm)  # type: ignore[arg-type]
+            if self._warm is not None:  # a restart: take over the held commands without a jump ...
+                why = held_mismatch(self._warm[0], self._space.value, self._automation)
+                if why:  # ... if the plant holds them: else a cold start, from the measurements
+                    _log.warning("retained commands not taken over: %s; cold start", why)
+                else:
+                    self._control.restart(float(lever), int(mode), *self._warm)  # type: ignore[arg-type]
                 self._warm = None
-            outputs = self._control.step(float(lever), int(mode), meas)  # type: ignore[arg-type]
-            self._space.set_many(outputs, time.time())  # stamped when produced: the exchange starts here
+            outputs = self._control.step(float(lever), int(mode), meas, held)  # type: ignore[arg-type]
+            produced = time.time()
+            self._space.set_many(outputs, produced)  # stamped when produced: the exchange starts here
+            for path in (p for side, h in zip(SIDES, held, strict=True) if h for p in self._side_ctrl[side]):
+                self._space.report(path, StatusCode.UncertainLastUsableValue, produced, produced)  # held, as set
             self._stepped = True
         quality = self._quality(meas is not None)
         ctrl = self._publish_frame(quality)  # the plant's commands go before anything else is done
@@ -468,7 +506,7 @@ class TagServer:
         self._snapshot = self._publish_snapshot(quality, publish=True, stale_before=stale_before, ctrl=ctrl)
         for query in acks:
             _reply_status(query, StatusCode.Good, "", ok=True)
-        for event in events:
+        for event in self._rejections.events(now):  # one per writer, not one per rejected write
             self._event_pub.put(event)
         if self._plant_change is not None:
             self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
@@ -480,44 +518,75 @@ class TagServer:
             self._alarm_pub.put(_measurement_alarm(invalid, now))
             self._invalid = invalid
 
-    def _apply_writes(self, now: float) -> tuple[list[zenoh.Query], list[bytes]]:
-        """Judge and apply the writes of the three channels; the queries to acknowledge and the events.
+    def _apply_writes(self, now: float) -> list[zenoh.Query]:
+        """Judge and apply the writes of the three channels; the queries to acknowledge.
 
-        Acknowledged writes first, then the write batches (the plant's steps), then the
-        single puts, each channel in arrival order.
+        Two budgets of half the write budget each, so that neither kind of writer can starve
+        the other: the operators' (acknowledged writes first, then the puts carried over from
+        the last cycle, then the new puts, each in arrival order) and the plant's (the write
+        batches of its steps). The clock is read every 16 puts, every acknowledged write and
+        every batch, and a batch names each tag at most once (judge_batch refuses a larger one
+        whole, before validating any entry), so no cycle judges more than some 90 entries
+        beyond its budget however large the writes. Puts left when the operators' budget runs
+        out are coalesced (_carry_puts).
         """
         acks: list[zenoh.Query] = []
-        events: list[bytes] = []
-        deadline = time.monotonic() + self._write_budget_s
-        while (query := self._write_queries.try_recv()) is not None:
+        start = time.monotonic()
+        deadline = start + self._operator_budget_s
+        while time.monotonic() <= deadline and (query := self._write_queries.try_recv()) is not None:
             verdict = self._judge(str(query.key_expr), query.payload, query.attachment)
-            if self._take(verdict, now, now, events):
+            if self._take(verdict, now, now):
                 acks.append(query)
             else:
                 _reply_status(query, verdict.status, verdict.message, ok=False)
-            if time.monotonic() > deadline:
-                return acks, events  # the rest waits in the rings for the next cycle
-        while (batch := self._write_batches.try_recv()) is not None:
-            source_ts = _source_time(batch, now)
-            for verdict in self._judge_batch(batch):
-                self._take(verdict, source_ts, now, events)
-            if time.monotonic() > deadline:
-                return acks, events
+        carried, self._carried = self._carried, {}
+        for sample in carried.values():
+            self._take_put(sample, now)
         count = 0
-        while not (count % 32 == 0 and time.monotonic() > deadline):  # the clock read every 32 puts
+        while not (count % 16 == 0 and time.monotonic() > deadline):  # the clock read every 16 puts
             sample = self._write_samples.try_recv()
             if sample is None:
                 break
             count += 1
-            verdict = self._judge(str(sample.key_expr), sample.payload, sample.attachment)
-            self._take(verdict, _source_time(sample, now), now, events)
-        return acks, events
+            self._take_put(sample, now)
+        else:  # the budget ran out with puts left
+            self._carry_puts()
+        deadline = time.monotonic() + self._plant_budget_s
+        while time.monotonic() <= deadline and (batch := self._write_batches.try_recv()) is not None:
+            source_ts = _source_time(batch, now)
+            for verdict in self._judge_batch(batch):  # one entry per tag at most: bounded
+                self._take(verdict, source_ts, now)
+        return acks
 
-    def _take(self, verdict: WriteVerdict, source_ts: float, now: float, events: list[bytes]) -> bool:
-        """Apply an accepted write (True), or count a rejected one and add its event (False)."""
+    def _take_put(self, sample: zenoh.Sample, now: float) -> None:
+        """Judge one cyclic put and apply it or count it."""
+        verdict = self._judge(str(sample.key_expr), sample.payload, sample.attachment)
+        self._take(verdict, _source_time(sample, now), now)
+
+    def _carry_puts(self) -> None:
+        """Drain the puts the budget left, keeping the newest per tag for the next cycle; the rest are dropped (counted).
+
+        A cyclic put is the latest value of its tag, so an older one superseded by a newer is
+        lost to nobody; a put on no tag of the catalogue would be refused anyway. At most the
+        ring's size is drained, so a flood faster than the drain cannot hold the cycle.
+        """
+        for _ in range(self._config.write_ring):
+            sample = self._write_samples.try_recv()
+            if sample is None:
+                return
+            key = str(sample.key_expr)
+            if key in self._write_keys:
+                self._dropped += key in self._carried
+                self._carried.pop(key, None)  # re-inserted last: the carried keep their arrival order
+                self._carried[key] = sample
+            else:
+                self._dropped += 1
+
+    def _take(self, verdict: WriteVerdict, source_ts: float, now: float) -> bool:
+        """Apply an accepted write (True), or count a rejected one in the cycle's summary (False)."""
         if not verdict.accepted:
             self._write_rejects += 1
-            events.append(_rejection_event(verdict, now))
+            self._rejections.add(verdict)
             return False
         assert verdict.path is not None  # a Good verdict names its tag
         if verdict.reported is not None:  # the plant reports a failed sensor: the tag goes Bad, its value stays
@@ -533,8 +602,9 @@ class TagServer:
         return True
 
     def _invalid_measurements(self, mono: float) -> tuple[str, ...]:
-        """The measurements the controller cannot use this cycle: reported Bad, or not written lately."""
+        """The measurements the controller cannot use this cycle: reported Bad, not written lately, or frozen."""
         space, timeout = self._space, self._config.field_timeout_s
+        frozen = self._freeze_check.step(space.value)
         invalid = []
         for path in MEASUREMENT_PATHS:
             reported = space.reported(path)
@@ -542,6 +612,8 @@ class TagServer:
                 invalid.append(f"{path} {reported.name}")
             elif space.age(path, mono) > timeout:
                 invalid.append(f"{path} stale")
+            elif path in frozen:
+                invalid.append(f"{path} frozen")
         return tuple(invalid)
 
     def _field_fresh(self, mono: float) -> bool:
@@ -567,6 +639,7 @@ class TagServer:
             ("diag/ctrl/jitter_p99_ms", self._jitter_p99 * 1e3),
             ("diag/ctrl/plant_alive", fresh),
             ("diag/ctrl/write_rejects", min(self._write_rejects, _UINT32_MAX)),
+            ("diag/ctrl/writes_dropped", min(self._dropped, _UINT32_MAX)),
         ]
         if self._last_field_source is not None:
             age_ms = (time.time() - self._last_field_source) * 1e3  # unix clocks of writer and server
@@ -590,7 +663,7 @@ class TagServer:
         Before the diagnostics and the other 51 tags are even encoded: the plant's commands
         leave the server within about 0.1 ms of the control step (benchmarks/exchange.py).
         """
-        ctrl = self._space.publish(quality, groups=("ctrl",))
+        ctrl = self._space.publish(quality, framed=True)
         self._frame_pub.put(encode_frame(ctrl))
         return ctrl
 
@@ -604,8 +677,8 @@ class TagServer:
     ) -> dict[str, bytes]:
         """Encode every tag (ctrl/* unless given, already encoded), publish it if asked; the new snapshot (key -> DataValue JSON)."""
         if ctrl is None:
-            ctrl = self._space.publish(quality, stale_before, groups=("ctrl",))
-        encoded = ctrl + self._space.publish(quality, stale_before, groups=_NOT_CTRL)
+            ctrl = self._space.publish(quality, stale_before, framed=True)
+        encoded = ctrl + self._space.publish(quality, stale_before, framed=False)
         snapshot: dict[str, bytes] = {}
         for (_, payload), (_, key), publisher in zip(encoded, self._tag_keys, self._publishers, strict=True):
             if publish:
@@ -625,11 +698,22 @@ def _bytes_of(payload: zenoh.ZBytes | None) -> bytes | None:
     return payload.to_bytes() if payload is not None else None
 
 
+def _degraded(invalid: tuple[str, ...]) -> tuple[bool, bool]:
+    """Per side (port, starboard), whether a measurement of that shaftline is among the ``invalid`` ones."""
+    return tuple(any(i.startswith(f"field/{side}/") for i in invalid) for side in SIDES)  # type: ignore[return-value]
+
+
 def _measurement_alarm(invalid: tuple[str, ...], now: float) -> bytes:
-    """The measurement_invalid alarm: raised with the measurements at fault, cleared when all are valid again."""
+    """The measurement_invalid alarm: raised naming the degraded shaftlines and the measurements at fault, cleared when all are valid again."""
     if invalid:
         change = WatchdogChange(True, StatusCode.BadSensorFailure if any(" Bad" in i for i in invalid) else StatusCode.UncertainLastUsableValue)
-        message = f"measurements invalid: {', '.join(invalid)}; integrators frozen, ctrl/* held at their last values"
+        held = [side for side, h in zip(SIDES, _degraded(invalid), strict=True) if h]
+        kept = [side for side in SIDES if side not in held]
+        rest = f"; {kept[0]} keeps its control" if kept else ""
+        message = (
+            f"{' and '.join(held)} shaftline degraded: measurements invalid: {', '.join(invalid)}; its integrators "
+            f"frozen, ctrl/{{{','.join(held)}}}/* held at their last values{rest}"
+        )
     else:
         change, message = WatchdogChange(False, StatusCode.Good), "measurements valid again: control resumed"
     return alarm_event("measurement_invalid", change, message, now)
@@ -655,22 +739,6 @@ def _reply_status(query: zenoh.Query, status: StatusCode, message: str, *, ok: b
             query.reply(query.key_expr, payload, encoding=JSON_ENCODING)
         else:
             query.reply_err(payload, encoding=JSON_ENCODING)
-
-
-def _rejection_event(verdict: WriteVerdict, judged: float) -> bytes:
-    """The JSON of a write_rejected event (schema in the module docstring)."""
-    writer = verdict.writer
-    return pydantic_core.to_json(
-        {
-            "kind": REJECTION_EVENT,
-            "path": verdict.path if verdict.path is not None else verdict.key,
-            "status": verdict.status.name,
-            "message": verdict.message,
-            "writer": writer.role if writer is not None else None,
-            "client": writer.client if writer is not None else None,
-            "time": judged,
-        }
-    )
 
 
 @dataclass(frozen=True)
@@ -710,7 +778,7 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: Pre
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
-        zenoh_config = config.network.config("controller", listen=config.listen, connect=config.connect)
+        zenoh_config = config.network.config("controller", listen=config.listen, connect=config.connect, bench=config.bench)
         with open_session(zenoh_config) as session, TagServer(session, config, automation, control) as server:
             period_ms = automation.cycle_time_s * 1e3
             _log.info(
