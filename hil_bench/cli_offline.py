@@ -76,6 +76,8 @@ def _study(args: argparse.Namespace) -> int:
         seed=args.seed,
         duration_s=args.duration,
         ship=args.ship,
+        cluster=args.cluster,
+        chunk_variants=args.chunk,
     )
 
 
@@ -91,12 +93,15 @@ def _tune(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         ship=args.ship,
         values=args.values,
+        cluster=args.cluster,
+        chunk_variants=args.chunk,
     )
 
 
 # Defaults of offline.study and offline.robustness, named here to keep --help light (a test pins them).
 _STUDY_VALUES = {"slam-start": "0.5,0.75,1,1.5 (delta_rpm, rpm)", "crash-stop": "105,110,115,120,125 (n_th, rpm)"}
 _DEFAULT_SEED = 2017
+_DEFAULT_CHUNK_VARIANTS = 64  # offline.cluster.DEFAULT_CHUNK_VARIANTS
 
 
 def _add_sweep_options(p: argparse.ArgumentParser) -> None:
@@ -110,6 +115,15 @@ def _add_sweep_options(p: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=None, metavar="S", help="longest simulated time of each run (s); default 300 for a slam start, 600 for a crash stop",
     )
     add_ship_option(p)
+    p.add_argument(
+        "--cluster", default=None, metavar="ADDRESS",
+        help="run the batches on a Dask cluster: a scheduler tcp://HOST:8786, or local:N for N worker processes here "
+        "(default: in this process)",
+    )
+    p.add_argument(
+        "--chunk", type=int, default=None, metavar="N",
+        help=f"with --cluster, at most N variants per chunk (default {_DEFAULT_CHUNK_VARIANTS})",
+    )
 
 
 def _add_study(sub: argparse._SubParsersAction) -> None:

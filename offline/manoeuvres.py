@@ -310,7 +310,9 @@ class ManoeuvreResult:
 
     ``logic`` is "adaptive" or "standard" (the automation's switch); ``ended_by`` "steady"
     (slam start), "at rest" (crash stop), "duration" or "decided" (a caller's stop criterion);
-    ``references`` the maxima (B = 1); ``trips`` the engines that tripped, in order.
+    ``references`` the maxima (B = 1); ``trips`` the engines that tripped, in order;
+    ``decision`` how the caller's stop criterion decided the variant, where the criterion
+    names it (its ``decision(b)``, e.g. ``offline.tune.DecidedStop``), "" otherwise.
     """
 
     manoeuvre: Manoeuvre
@@ -320,6 +322,7 @@ class ManoeuvreResult:
     ended_by: str
     references: References
     trips: tuple[EngineTrip, ...] = ()
+    decision: str = ""
 
 
 def _kpis(m: Manoeuvre, s: TimeSeries, refs: References) -> dict[str, float]:
@@ -409,6 +412,8 @@ def run_manoeuvres(
             ended_by = "decided"
         logic = "adaptive" if automations[b].adaptive else "standard"
         trips = engine_trips(one.time_s, one.plant.tripped[:, 0], one.plant.engine_speed[:, 0], float(r.engine_rated_speed[0]))
-        results.append(ManoeuvreResult(m, logic, one, _kpis(m, one, r), ended_by, r, trips))
+        named = getattr(either.extra, "decision", None) if either is not None and ended_by == "decided" else None
+        decision = str(named(b)) if callable(named) else ""
+        results.append(ManoeuvreResult(m, logic, one, _kpis(m, one, r), ended_by, r, trips, decision))
     return results
 

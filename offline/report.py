@@ -65,13 +65,15 @@ class Progress:
     """Progress bars on stderr (rich), shown only on a terminal; a context manager.
 
     ``simulation(label, total_s)`` returns the callback ``run_manoeuvres`` calls with the
-    simulated time; ``steps(label, total)`` one that advances by one step per call.
+    simulated time; ``steps(label, total)`` one that advances by one step per call;
+    ``chunks(label, total)`` one over a cluster's chunks (``offline.cluster.ChunkProgress``).
     """
 
-    def __init__(self) -> None:
-        """Bars on stderr if it is a terminal, nothing otherwise."""
+    def __init__(self, compile_here: bool = True) -> None:
+        """Bars on stderr if it is a terminal, nothing otherwise; ``compile_here``: the kernels in this process first."""
         from rich.console import Console
 
+        self._compile = compile_here
         self._console = Console(stderr=True)
         self._bar: Any = None
         self._finish: dict[int, tuple[Any, float]] = {}
@@ -85,7 +87,8 @@ class Progress:
 
     def __enter__(self) -> Progress:
         """Start the display."""
-        compile_first_run()
+        if self._compile:  # not where the batch runs on a cluster: its workers compile their own
+            compile_first_run()
         if self._bar is not None:
             self._bar.start()
         return self
@@ -122,6 +125,17 @@ class Progress:
                 self._bar.update(task, completed=count[0], done=f"{count[0]} / {total}")
 
         return tick
+
+    def chunks(self, label: str, total: int) -> Callable[[int, int, int], None]:
+        """A bar over a batch's ``total`` chunks on a cluster; call the result with (done, total, workers in use)."""
+        task = self._task(label, total, f"0 / {total} chunks")
+
+        def update(done: int, total_: int, workers: int) -> None:
+            if task is not None:
+                text = f"{done} / {total_} chunks, {workers} worker{'s' if workers != 1 else ''}"
+                self._bar.update(task, completed=done, done=text)
+
+        return update
 
     def done(self, callback: Callable[[float], None]) -> None:
         """Fill a simulation bar once its batch is over (it may end before its longest duration)."""

@@ -48,6 +48,7 @@ from offline.shipfile import ShipFile
 from server_controller.config import AutomationConfig, ParameterNameError, ParameterValueError, set_by_dotted_name
 
 __all__ = [
+    "BatchRunner",
     "CRASH_STOP_STUDY",
     "TORQUE_SLACK_PCT",
     "SLAM_START_STUDY",
@@ -73,6 +74,10 @@ __all__ = [
     "study_run",
     "violation",
 ]
+
+BatchRunner = Callable[..., list[ManoeuvreResult]]
+"""What runs a batch: ``run_manoeuvres`` itself (in this process), or ``offline.cluster.ClusterRunner`` (on a cluster)."""
+
 
 @dataclass(frozen=True)
 class StudySpec:
@@ -380,13 +385,15 @@ def run_variants(
     max_duration_s: float | None = None,
     progress: Callable[[float], None] | None = None,
     stop: Callable[[References], StopCriterion] | None = None,
+    runner: BatchRunner = run_manoeuvres,
 ) -> list[ManoeuvreResult]:
     """One batch: variant b is ``automations[b]`` on ``plants[b]``, all in the study's manoeuvre.
 
-    ``stop`` adds a per-variant stop criterion (``run_manoeuvres``); ``progress`` gets the simulated time.
+    ``stop`` adds a per-variant stop criterion (``run_manoeuvres``); ``progress`` gets the simulated
+    time; ``runner`` runs the batch (default in this process).
     """
     m = manoeuvre(spec.kind, max_duration_s=max_duration_s or spec.max_duration_s)
-    return run_manoeuvres(plants, automations, [m] * len(plants), EndCriteria(), progress=progress, stop=stop)
+    return runner(plants, automations, [m] * len(plants), EndCriteria(), progress=progress, stop=stop)
 
 
 def study_run(
@@ -399,6 +406,7 @@ def study_run(
     limits: DesignLimits = DesignLimits(),
     max_duration_s: float | None = None,
     progress: Callable[[float], None] | None = None,
+    runner: BatchRunner = run_manoeuvres,
 ) -> StudyRun:
     """Run the study as one batch: every variant on the ship as designed, then on ``monte_carlo`` sampled ships.
 
@@ -412,6 +420,7 @@ def study_run(
         limits: design limits for feasibility and the compromise.
         max_duration_s: longest run (s); default ``spec.max_duration_s``.
         progress: called with the simulated time (s) as the batch advances.
+        runner: runs the batch: in this process (default) or on a cluster (``offline.cluster``).
     """
     variants = study_variants(ship.automation, spec, spec.defaults if values is None else values)
     ships = sample_perturbations(monte_carlo, ranges, seed) if monte_carlo else []
@@ -421,7 +430,7 @@ def study_run(
         plants += [perturbed_plant(ship.plant, p)] * len(variants)
         autos += [v.automation for v in variants]
     start = time.perf_counter()
-    results = run_variants(plants, autos, spec, max_duration_s, progress)
+    results = run_variants(plants, autos, spec, max_duration_s, progress, runner=runner)
     wall = time.perf_counter() - start
     nominal = results[: len(variants)]
     rows = tuple(kpi_row(spec, v, r, limits, limit_time(nominal[0])) for v, r in zip(variants, nominal, strict=True))
@@ -453,8 +462,18 @@ def spec_for(kind: str) -> StudySpec:
     return STUDIES[kind]
 
 
-def check_run_options(monte_carlo: int, duration_s: float | None) -> None:
+def check_run_options(
+    monte_carlo: int, duration_s: float | None, cluster: str | None = None, chunk_variants: int | None = None
+) -> None:
     """The options shared by study and tune."""
+    if cluster is not None:
+        from offline.cluster import parse_address
+
+        parse_address(cluster)
+    if chunk_variants is not None and chunk_variants < 1:
+        raise UserError(f"--chunk {chunk_variants}: at least one variant per chunk")
+    if chunk_variants is not None and cluster is None:
+        raise UserError("--chunk: only with --cluster (the batch in this process is not cut)")
     if monte_carlo < 0:
         raise UserError(f"--monte-carlo {monte_carlo}: the number of sampled ships must be 0 or more")
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0.0):

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 import time
+from functools import partial
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,12 +58,13 @@ import numpy.typing as npt
 
 from client_plant import plant as P
 from runtime.errors import UserError
-from offline.manoeuvres import SLAM_START, References
+from offline.manoeuvres import SLAM_START, References, run_manoeuvres
 from offline.robustness import DEFAULT_SEED, MonteCarloRanges, perturbed_plant, sample_perturbations
 from offline.shipfile import ShipFile, load_ship
 from offline.study import (
     STANDARD_LIMIT_KEY,
     TORQUE_SLACK_PCT,
+    BatchRunner,
     DesignLimits,
     MonteCarloRun,
     StudySpec,
@@ -348,6 +350,7 @@ def tune(
     max_duration_s: float | None = None,
     progress: Callable[[int, int], Callable[[float], None] | None] | None = None,
     on_round: Callable[[int, Sequence[Evaluation], Evaluation], None] | None = None,
+    runner: BatchRunner = run_manoeuvres,
 ) -> TuneRun:
     """Search the study's parameter, then run the result on ``monte_carlo`` sampled ships.
 
@@ -365,53 +368,55 @@ def tune(
         progress: ``progress(round, candidates)`` gives the callback of that round's batch (round 0:
             the Monte Carlo).
         on_round: called after each round (see ``bracketing_search``).
+        runner: runs each batch: in this process (default) or on a cluster (``offline.cluster``).
     """
     start = time.perf_counter()
     grid = tuple(spec.tune_first_round if first_round is None else first_round)
     round_no = [0]
-    reference = _standard_limit_time(ship, spec, max_duration_s)
+    reference = _standard_limit_time(ship, spec, max_duration_s, runner)
 
     def evaluate(values: Sequence[float], best: Evaluation | None) -> list[dict[str, Any]]:
         round_no[0] += 1
         variants = study_variants(ship.automation, spec, values, standard=False)
         callback = progress(round_no[0], len(values)) if progress is not None else None
         incumbent = best.objective if best is not None and best.feasible else math.inf
-        cycle = ship.automation.cycle_time_s
-
-        stops: list[DecidedStop] = []
-
-        def stop(refs: References) -> DecidedStop:
-            stops.append(DecidedStop(refs, spec.kind, limits, incumbent, cycle, reference))
-            return stops[-1]
-
+        # A factory that pickles (it travels to a cluster's worker); each result names its decision.
+        stop = partial(
+            DecidedStop, kind=spec.kind, limits=limits, incumbent=incumbent, cycle_time_s=ship.automation.cycle_time_s,
+            standard_limit_s=reference,
+        )  # fmt: skip
         results = run_variants(
-            [ship.plant] * len(variants), [v.automation for v in variants], spec, max_duration_s, callback, stop
+            [ship.plant] * len(variants), [v.automation for v in variants], spec, max_duration_s, callback, stop, runner
         )
         by_value = {}
-        for b, (v, r) in enumerate(zip(variants, results, strict=True)):
+        for v, r in zip(variants, results, strict=True):
             row = kpi_row(spec, v, r, limits, reference)
             decided = r.ended_by == "decided"
-            row["decision"] = stops[0].decision(b) if decided else (WITHIN if row["feasible"] else OUTSIDE)
+            row["decision"] = r.decision if decided else (WITHIN if row["feasible"] else OUTSIDE)
             row["feasible"] = row["decision"] == WITHIN
             by_value[v.param_value] = row
         return [by_value[float(x)] for x in values]
 
     search = bracketing_search(evaluate, _scorer(spec, limits), grid, spec.tune_bounds, rounds, per_round, on_round)
     defaults = [v for v in spec.defaults if v in grid] or list(grid)
-    mc = _monte_carlo(ship, spec, search.best.value, monte_carlo, seed, ranges, max_duration_s, progress) if monte_carlo else None
+    mc = (
+        _monte_carlo(ship, spec, search.best.value, monte_carlo, seed, ranges, max_duration_s, progress, runner)
+        if monte_carlo else None
+    )  # fmt: skip
     return TuneRun(spec, ship, limits, search, grid_best(search.evaluations, defaults), mc, time.perf_counter() - start)
 
 
-def _standard_limit_time(ship: ShipFile, spec: StudySpec, max_duration_s: float | None) -> float:
+def _standard_limit_time(ship: ShipFile, spec: StudySpec, max_duration_s: float | None, runner: BatchRunner) -> float:
     """The standard scheme's time on the governor limit in the study's manoeuvre (s): one run."""
     (standard,) = study_variants(ship.automation, spec, [], standard=True)
-    (result,) = run_variants([ship.plant], [standard.automation], spec, max_duration_s)
+    (result,) = run_variants([ship.plant], [standard.automation], spec, max_duration_s, runner=runner)
     return limit_time(result)
 
 
 def _monte_carlo(
     ship: ShipFile, spec: StudySpec, value: float, n: int, seed: int, ranges: MonteCarloRanges,
     max_duration_s: float | None, progress: Callable[[int, int], Callable[[float], None] | None] | None,
+    runner: BatchRunner,
 ) -> MonteCarloRun:
     """The tuned value on ``n`` sampled ships, with the standard scheme on each beside it, one batch."""
     ships = sample_perturbations(n, ranges, seed)
@@ -419,7 +424,7 @@ def _monte_carlo(
     callback = progress(0, 2 * n) if progress is not None else None
     plants = [perturbed_plant(ship.plant, p) for p in ships]
     autos = [variant.automation] * n + [standard.automation] * n
-    results = run_variants(plants + plants, autos, spec, max_duration_s, callback)
+    results = run_variants(plants + plants, autos, spec, max_duration_s, callback, runner=runner)
     kpis = tuple(
         dict(r.kpis) | extra_kpis(r) | {STANDARD_LIMIT_KEY: limit_time(s)} for r, s in zip(results[:n], results[n:], strict=True)
     )
@@ -483,6 +488,8 @@ def main(
     duration_s: float | None = None,
     ship: Path | None = None,
     values: str | None = None,
+    cluster: str | None = None,
+    chunk_variants: int | None = None,
 ) -> int:
     """``hil-bench tune``: search, print each round, write tune.json and tune.png into ``out`` (if given).
 
@@ -495,6 +502,8 @@ def main(
         duration_s: longest simulated time (s); None: the study's default.
         ship: ship file; None: the packaged reference frigate.
         values: ``--values a,b,c``, the first grid; None: the study's tuning grid.
+        cluster: ``--cluster`` (``offline.cluster``): a scheduler address or ``local:N``; None: in this process.
+        chunk_variants: ``--chunk``, most variants per chunk on a cluster; None: the default.
 
     Returns:
         The exit code, 0.
@@ -504,10 +513,11 @@ def main(
     """
     from offline import report
     from offline.study import check_run_options, parse_values, spec_for
+    from offline.study_command import batch_runner
 
     spec = spec_for(manoeuvre_kind)
     grid = parse_values(values, spec) if values is not None else spec.tune_first_round
-    check_run_options(monte_carlo, duration_s)
+    check_run_options(monte_carlo, duration_s, cluster, chunk_variants)
     if rounds < 1:
         raise UserError(f"--rounds {rounds}: at least one round")
     shipfile = load_ship(ship)
@@ -515,10 +525,14 @@ def main(
     if out is not None:
         out = report.output_directory(out)
     total = duration_s or spec.max_duration_s
-    with report.Progress() as bar:
+    with report.Progress(compile_here=cluster is None) as bar, batch_runner(
+        cluster, chunk_variants, bar, f"tune {spec.kind}"
+    ) as runner:
         callbacks: list[Callable[[float], None]] = []
 
-        def progress(k: int, n: int) -> Callable[[float], None]:
+        def progress(k: int, n: int) -> Callable[[float], None] | None:
+            if cluster is not None:  # the runner's bar over chunks instead
+                return None
             label = f"tune {spec.kind}, round {k}/{rounds}: {n} candidates" if k else f"robustness: {n} sampled ships"
             for c in callbacks:
                 bar.done(c)
@@ -530,7 +544,7 @@ def main(
 
         run = tune(
             shipfile, spec, rounds, first_round=grid, monte_carlo=monte_carlo, seed=seed, max_duration_s=duration_s,
-            progress=progress, on_round=on_round,
+            progress=progress, on_round=on_round, runner=runner,
         )
         for c in callbacks:
             bar.done(c)
