@@ -136,9 +136,11 @@ def warm_up() -> str:
 
 
 def chunk_bounds(batch: int, workers: int, most: int) -> list[tuple[int, int]]:
-    """(start, stop) of each chunk: at most ``most`` variants, and at least one chunk per worker where the batch allows."""
-    size = max(1, min(most, math.ceil(batch / max(workers, 1))))
-    return [(a, min(a + size, batch)) for a in range(0, batch, size)]
+    """(start, stop) of each chunk: at most ``most`` variants, at least one chunk per worker where the batch allows, sizes within one."""
+    count = max(math.ceil(batch / max(most, 1)), min(max(workers, 1), batch))
+    size, extra = divmod(batch, count)
+    stops = [size * (k + 1) + min(k + 1, extra) for k in range(count)]
+    return list(zip([0, *stops[:-1]], stops))
 
 
 def parse_address(address: str) -> int | str:

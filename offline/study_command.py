@@ -74,10 +74,10 @@ def main(
     check_run_options(monte_carlo, duration_s, cluster, chunk_variants)
     shipfile = load_ship(ship)
     study_variants(shipfile.automation, spec, parsed or spec.defaults)  # rejects a bad value before any run
-    out = report.output_directory(out)
     variants = len(parsed or spec.defaults) + 1
     label = f"study {spec.kind}: {variants} variants" + (f" x {monte_carlo + 1} ships" if monte_carlo else "")
     with report.Progress(compile_here=cluster is None) as bar, batch_runner(cluster, chunk_variants, bar, label) as runner:
+        out = report.output_directory(out)  # once the cluster is there: an unreachable one leaves nothing behind
         task = bar.simulation(label, duration_s or spec.max_duration_s) if cluster is None else None
         run = study_run(shipfile, spec, parsed, monte_carlo, seed, max_duration_s=duration_s, progress=task, runner=runner)
         if task is not None:

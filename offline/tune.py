@@ -522,12 +522,12 @@ def main(
         raise UserError(f"--rounds {rounds}: at least one round")
     shipfile = load_ship(ship)
     study_variants(shipfile.automation, spec, grid, standard=False)  # rejects a bad value before any run
-    if out is not None:
-        out = report.output_directory(out)
     total = duration_s or spec.max_duration_s
     with report.Progress(compile_here=cluster is None) as bar, batch_runner(
         cluster, chunk_variants, bar, f"tune {spec.kind}"
     ) as runner:
+        if out is not None:  # once the cluster is there: an unreachable one leaves nothing behind
+            out = report.output_directory(out)
         callbacks: list[Callable[[float], None]] = []
 
         def progress(k: int, n: int) -> Callable[[float], None] | None:
