@@ -220,6 +220,11 @@ def _raise_remote(future: Any) -> None:
     err = future.exception()
     if isinstance(err, VersionMismatchError):
         raise VersionMismatchError(f"--cluster: refused, {err}") from None
+    if isinstance(err, RuntimeError) and "deserializ" in str(err):  # the scheduler unpickles the chunks too
+        raise VersionMismatchError(
+            f"--cluster: refused, the scheduler could not read a chunk: its environment lacks this project or "
+            f"differs ({_first_line(err)})"
+        ) from None
     raise err
 
 
