@@ -202,14 +202,19 @@ class ClusterRunner:
             for a, b in bounds
         ]  # fmt: skip
         futures = self.client.map(run_chunk, chunks, pure=False)
+        position = {f.key: i for i, f in enumerate(futures)}
+        parts: list[list[ManoeuvreResult]] = [[] for _ in chunks]
         report = self.on_chunks(len(chunks)) if self.on_chunks is not None else None
         try:
-            for done, future in enumerate(as_completed(futures), start=1):
+            # Each chunk's results taken as it comes back and released on its worker, so that a
+            # worker holds only what it is computing (a crash stop's record is about 0.8 MB).
+            for done, (future, part) in enumerate(as_completed(futures, with_results=True, raise_errors=False), 1):
                 if future.status == "error":
                     _raise_remote(future)
+                parts[position[future.key]] = part
+                future.release()
                 if report is not None:
                     report(done, len(chunks), self.workers())
-            parts = self.client.gather(futures)
         finally:
             self.client.cancel(futures)
         return [r for part in parts for r in part]
