@@ -59,6 +59,7 @@ MODULES = [
     "opcua_gateway._secure",
     "opcua_gateway._users",
     "client_plant.stepper",
+    "offline.cluster",
 ]
 
 
