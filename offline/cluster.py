@@ -270,6 +270,9 @@ def connect(address: str, chunk_variants: int = DEFAULT_CHUNK_VARIANTS) -> Itera
             cluster = LocalCluster(
                 n_workers=target, processes=True, threads_per_worker=1, dashboard_address=None, host="127.0.0.1",
                 scheduler_port=0, silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": str(threads)},
+                # No dashboard; the scheduler's health endpoint on a free loopback port, not on 8787, which
+                # another cluster here may hold.
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
             )  # fmt: skip
             client = Client(cluster)
         else:

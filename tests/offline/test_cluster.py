@@ -121,3 +121,11 @@ def test_a_scheduler_that_cannot_be_reached_is_one_line_and_exit_3(tmp_path, mon
     assert (rc, stdout) == (3, "")
     assert len(stderr.strip().splitlines()) == 1 and "no scheduler answers" in stderr
     assert not out.exists()
+
+
+def test_a_local_cluster_listens_on_loopback_only(local2):
+    info = local2.client.scheduler_info(n_workers=-1)
+    addresses = [info["address"], *info["workers"], *(w["nanny"] for w in info["workers"].values())]
+    assert len(addresses) == 5
+    assert all(a.startswith("tcp://127.0.0.1:") for a in addresses), addresses
+    assert all(w["nthreads"] == 1 for w in info["workers"].values())
