@@ -124,11 +124,15 @@ def run_chunk(chunk: Chunk) -> list[ManoeuvreResult]:
 
 def warm_up() -> str:
     """The offline kernels compiled (or loaded from numba's cache) in this worker; its code identity."""
-    from offline.compiled import PARALLEL_FROM_BATCH
+    from offline.compiled import KERNEL_MODULES, PARALLEL_FROM_BATCH
+    from offline.first_compile import compile_sides
     from offline.manoeuvres import crash_stop, run_manoeuvres
     from offline.shipfile import load_ship
+    from runtime.kernel_cache import kernels_cached
 
     ship = load_ship()
+    if not kernels_cached(KERNEL_MODULES, "offline.compiled"):  # a cold cache: both sides at once, as a first run here
+        compile_sides(ship)
     n = PARALLEL_FROM_BATCH  # the threaded driver as well as the one-ship one
     run_manoeuvres([ship.plant] * n, [ship.automation] * n, [crash_stop(max_duration_s=0.5)] * n)
     run_manoeuvres([ship.plant], [ship.automation], [crash_stop(max_duration_s=0.5)])
@@ -152,7 +156,7 @@ def parse_address(address: str) -> int | str:
         return int(count)
     scheme, sep, rest = address.partition("://")
     host, colon, port = rest.rpartition(":")
-    if not sep or scheme not in ("tcp", "tls") or not colon or not host or not port.isdigit():
+    if not sep or scheme != "tcp" or not colon or not host or not port.isdigit():
         raise UserError(f"--cluster {address!r}: expected a scheduler address tcp://HOST:PORT or local:N")
     return address
 

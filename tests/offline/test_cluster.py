@@ -82,7 +82,9 @@ def test_chunks_cover_the_batch_in_order_within_the_size_one_per_worker_at_least
     assert len(bounds) >= min(workers, batch)
 
 
-@pytest.mark.parametrize("address", ["local:0", "local:x", "tcp://", "udp://127.0.0.1:8786", "127.0.0.1:8786", "tcp://host"])
+@pytest.mark.parametrize(
+    "address", ["local:0", "local:x", "tcp://", "udp://127.0.0.1:8786", "tls://127.0.0.1:8786", "127.0.0.1:8786", "tcp://host"]
+)
 def test_a_bad_address_is_a_user_error(address):
     with pytest.raises(UserError, match="--cluster"):
         parse_address(address)
