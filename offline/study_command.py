@@ -7,7 +7,7 @@ with the paper's findings of ``offline.findings``) and ``offline.study_plots`` (
 from __future__ import annotations
 
 from collections.abc import Iterator
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +29,7 @@ def batch_runner(cluster: str | None, chunk_variants: int | None, bar: report.Pr
     from offline.manoeuvres import run_manoeuvres
 
     if cluster is None:
-        with nullcontext(run_manoeuvres) as runner:
-            yield runner
+        yield run_manoeuvres
         return
     from offline.cluster import DEFAULT_CHUNK_VARIANTS, connect
 

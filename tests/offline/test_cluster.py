@@ -90,6 +90,12 @@ def test_a_bad_address_is_a_user_error(address):
         parse_address(address)
 
 
+def test_the_help_text_names_the_default_chunk():
+    from hil_bench import cli_offline
+
+    assert cli_offline._DEFAULT_CHUNK_VARIANTS == cluster.DEFAULT_CHUNK_VARIANTS
+
+
 def _cli(args: list[str]) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
