@@ -58,10 +58,10 @@ from client_plant.faults import FaultInjector
 from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
-from runtime.watchdog import Watchdog, alarm_event
+from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from client_plant.config import PlantConfig
 from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state, plant_params
-from client_plant.stepper import MODELS, PlantStepper, compiles_first, make_stepper
+from client_plant.stepper import MODELS, PlantStepError, PlantStepper, compiles_first, make_stepper
 from client_plant.propeller import zero_thrust_pitch_ratio
 from runtime.errors import UserError, describe_validation_error
 from runtime.jit import COMPILED
@@ -139,6 +139,8 @@ class PlantRunnerConfig(ProcessConfig):
     model: Literal["compiled", "numpy"] = Field(
         default="compiled", description=f"The plant model stepped: one of {', '.join(MODELS)} (no unit)."
     )
+    fmu: Path | None = Field(default=None, description="A co-simulation FMU stepped in place of the built-in model (no unit).")
+    fmu_map: Path | None = Field(default=None, description="The FMU's map of inputs and outputs to tags (client_plant.fmu_map).")
 
 
 @dataclass(frozen=True)
@@ -261,8 +263,12 @@ class PlantRunner:
         pacer.start()
         explain = OverrunLog()
         with CollectorClock() as collector:
-            while pacer.wait(sleep):
-                steps, sim_time, inputs = self._step(steps, model, inputs, pacer, explain, collector)
+            try:
+                while pacer.wait(sleep):
+                    steps, sim_time, inputs = self._step(steps, model, inputs, pacer, explain, collector)
+            except PlantStepError as error:
+                self._stopped(error)
+                raise
         p50, p99, peak = pacer.jitter.stats()
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
 
@@ -286,6 +292,13 @@ class PlantRunner:
         if pacer.overruns > overruns:  # say where the time went, so an overrun can be traced
             _explain_overrun(explain, pacer, steps + 1, (t1 - t0, t2 - t1, t3 - t2), collector.spent_s - gc_before)
         return steps + 1, sim_time, inputs
+
+    def _stopped(self, error: PlantStepError) -> None:
+        """Raise the ``plant_stopped`` alarm naming the step that failed; the values written so far stay."""
+        message = f"plant stopped: {error}"
+        _log.error("%s", message)
+        change = WatchdogChange(True, StatusCode.BadInternalError)
+        self._alarm_pub.put(alarm_event("plant_stopped", change, message, time.time()))
 
     def _drain_commands(self, inputs: PlantInputs) -> PlantInputs:
         """Apply every command received since the last step, oldest first; note the controller's presence."""
@@ -462,10 +475,30 @@ def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
         check_spin(config.spin_s, params.step / config.time_scale)
     except ProtocolError as error:
         raise UserError(str(error)) from None
+    if config.fmu is None and config.fmu_map is not None:
+        raise UserError("--map is the map of an FMU plant: give --fmu MODEL.fmu with it")
+    if config.fmu is not None:  # an FMU in place of the built-in model: the ship file still names the bench's ship
+        return _prepared_fmu(config, params)
     if not compiles_first(config.model):
         return PreparedPlant(params, make_stepper(config.model, params, rest_state(params)))
     make = functools.partial(make_stepper, config.model, params, rest_state(params))
     return PreparedPlant(params, compiled_with_notice(_log, "plant", _COMPILE_S, make))
+
+
+def _prepared_fmu(config: PlantRunnerConfig, params: PlantParams) -> PreparedPlant:
+    """The FMU plant of ``config``, its communication step the plant's step (client_plant.fmu_plant)."""
+    if config.fmu_map is None:
+        raise UserError("--fmu needs --map FILE: which FMU input takes which command, which output feeds which tag")
+    try:
+        from client_plant.fmu_plant import open_fmu
+    except ImportError as error:  # fmpy is the [fmi] extra
+        raise UserError(f"--fmu needs fmpy ({error}); pip install 'ship-propulsion-hil-bench[fmi]'") from None
+    model = open_fmu(config.fmu, config.fmu_map, config.step_s, params.step)
+    try:
+        check_spin(config.spin_s, model.step_size / config.time_scale)
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+    return PreparedPlant(params._replace(step=model.step_size), model)  # type: ignore[arg-type]
 
 
 def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: PreparedPlant | None = None) -> RunnerStats:
@@ -482,11 +515,12 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: Prepar
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
         zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect)
         with open_session(zenoh_config) as session, PlantRunner(session, config, params) as runner:
+            kind = f"FMU {config.fmu.name}" if config.fmu is not None else f"{config.model} model"
             _log.info(
-                "bench %r via %s: %s model, step %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",
+                "bench %r via %s: %s, step %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",
                 config.bench,
                 ", ".join(endpoints_of(zenoh_config, "connect")) or "gossip",
-                config.model,
+                kind,
                 params.step * 1e3,
                 config.time_scale,
                 params.step * 1e3 / config.time_scale,
@@ -495,6 +529,8 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: Prepar
             return runner.run(stop, model)
     except ProtocolError as error:
         raise UserError(str(error)) from None
+    except PlantStepError as error:
+        raise UserError(f"stopped: {error}") from None
 
 
 def describe_stats(stats: RunnerStats) -> str:

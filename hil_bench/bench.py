@@ -120,6 +120,8 @@ def plant_main(
     spin: float = 0.0,
     network: Network | None = None,
     model: str = "compiled",
+    fmu: Path | None = None,
+    fmu_map: Path | None = None,
 ) -> int:
     """Run the real-time plant until SIGINT/SIGTERM; 0 on a clean stop.
 
@@ -140,6 +142,8 @@ def plant_main(
         spin_s=spin,
         network=network,
         model=model,
+        fmu=fmu,
+        fmu_map=fmu_map,
     )
     return _run_role(
         "plant",

@@ -57,6 +57,8 @@ def _plant(args: argparse.Namespace) -> int:
         spin=args.spin_ms / 1e3,
         network=network_of(args),
         model=args.model,
+        fmu=args.fmu,
+        fmu_map=args.map,
     )
 
 
@@ -72,6 +74,8 @@ def _up(args: argparse.Namespace) -> int:
         time_scale=args.time_scale,
         log=log,
         network=network_of(args),
+        fmu=args.fmu,
+        fmu_map=args.map,
     )
 
 
@@ -245,6 +249,18 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_fmu(p: argparse.ArgumentParser) -> None:
+    """--fmu and --map: a co-simulation FMU as the plant's model (client_plant.fmu_plant)."""
+    p.add_argument(
+        "--fmu", type=Path, default=None, metavar="MODEL.fmu",
+        help="step this FMI 2.0/3.0 co-simulation FMU (fmpy) in place of the built-in ship model",
+    )
+    p.add_argument(
+        "--map", type=Path, default=None, metavar="MAP.toml",
+        help="with --fmu: which FMU input takes which ctrl/* command, which output feeds which field/* tag",
+    )
+
+
 def _add_model(p: argparse.ArgumentParser, default: str, what: str) -> None:
     """--model, for the two cyclic roles: the compiled kernel or the numpy reference."""
     p.add_argument("--model", choices=("compiled", "numpy"), default=default, help=what)
@@ -335,6 +351,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "the plant's code: compiled (default, some 10 us a step) or the same source run uncompiled by Python "
         "(the readable reference, too slow for the real time)",
     )
+    _add_fmu(p)
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")
@@ -392,6 +409,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     )
     add_network(p, client=False)
     _add_run(p)
+    _add_fmu(p)
     p.set_defaults(handler=_up)
 
     tools = (

@@ -53,6 +53,8 @@ def up_main(
     time_scale: float = 1.0,
     log: Path | None = None,
     network: Network | None = None,
+    fmu: Path | None = None,
+    fmu_map: Path | None = None,
 ) -> int:
     """Controller and plant as child processes, the panel in the foreground; stop all on exit.
 
@@ -73,6 +75,7 @@ def up_main(
             "issue a certificate of any role; keep the CA's key off the bench's hosts (make-certs: copy the "
             "directory without it)"
         )
+    plant_args = _fmu_args(fmu, fmu_map)  # checked before anything starts
     common = ["--bench", bench, "--time-scale", repr(float(time_scale))]
     net_args = _network_args(net)
     if ship is not None:
@@ -80,7 +83,7 @@ def up_main(
     cli = [sys.executable, "-m", "hil_bench.cli"]
     commands = {
         "controller": [*cli, "controller", "--listen", listen, *common, *net_args],
-        "plant": [*cli, "plant", "--connect", connect, *common, *net_args],
+        "plant": [*cli, "plant", "--connect", connect, *common, *plant_args, *net_args],
     }
     log_args: list[str] = []
     if log is not None:
@@ -115,6 +118,22 @@ def up_main(
         return 0
     _say(f"hil-bench up: the {ended[0]} ended with code {ended[1]}; stopped the bench")
     return 1
+
+
+def _fmu_args(fmu: Path | None, fmu_map: Path | None) -> list[str]:
+    """The plant's --fmu and --map, the FMU and its map checked here first (client_plant.fmu_plant.check_fmu)."""
+    if fmu is None:
+        if fmu_map is not None:
+            raise UserError("--map is the map of an FMU plant: give --fmu MODEL.fmu with it")
+        return []
+    if fmu_map is None:
+        raise UserError("--fmu needs --map FILE: which FMU input takes which command, which output feeds which tag")
+    try:
+        from client_plant.fmu_plant import check_fmu
+    except ImportError as error:  # fmpy is the [fmi] extra
+        raise UserError(f"--fmu needs fmpy ({error}); pip install 'ship-propulsion-hil-bench[fmi]'") from None
+    check_fmu(fmu, fmu_map)
+    return ["--fmu", str(fmu), "--map", str(fmu_map)]
 
 
 def _say(line: str) -> None:
