@@ -60,9 +60,8 @@ from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from client_plant.config import PlantConfig
-from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state, plant_params
-from client_plant.stepper import MODELS, PlantStepError, PlantStepper, compiles_first, make_stepper
-from client_plant.propeller import zero_thrust_pitch_ratio
+from client_plant.plant import PlantInputs, PlantParams, plant_params
+from client_plant.stepper import MODELS, PlantStepError, PlantStepper, compiles_first, make_stepper, rest_state
 from runtime.errors import UserError, describe_validation_error
 from runtime.jit import COMPILED
 from protocol.tag_table import default_catalogue
@@ -175,13 +174,6 @@ def load_plant_config(ship: Path | None, step_s: float | None = None) -> PlantCo
         return PlantConfig.model_validate(section)
     except ValidationError as error:
         raise UserError(f"ship file {path}: {describe_validation_error(error, 'plant')}") from None
-
-
-def rest_state(params: PlantParams) -> PlantState:
-    """The start state: at rest, engines at idle, propellers at the zero-thrust pitch (module docstring)."""
-    n_idle = params.prime_mover.governor.idle_speed / params.shaftline.gear_ratio  # rev/s at the propeller
-    phi_0 = float(zero_thrust_pitch_ratio(0.0, params.propeller))  # at bollard, beta = 0
-    return initial_state(params, n_idle, phi_0, 0.0)
 
 
 class PlantRunner:

@@ -18,12 +18,13 @@ from typing import Literal
 import numpy as np
 
 from client_plant import plant as P
+from client_plant.propeller import zero_thrust_pitch_ratio
 from client_plant._runner_io import FIELD_NUMERIC, FIELD_SIZE, FieldMap, field_values
 from protocol.datavalue import Scalar
 from runtime.jit import COMPILED, PURE_ENV, kernel, list_get, ship_list
 from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
 
-__all__ = ["KERNEL_MODULES", "MODELS", "PlantStepError", "PlantStepper", "compiles_first", "make_stepper"]
+__all__ = ["KERNEL_MODULES", "MODELS", "PlantStepError", "PlantStepper", "compiles_first", "make_stepper", "rest_state", "step_fields_kernel"]
 
 MODELS = ("compiled", "numpy")
 """The plant's code by name: compiled (the default), or the same source run uncompiled (``HIL_BENCH_PURE=1``)."""
@@ -91,6 +92,13 @@ class PlantStepper:
         return time, [*listed[:FIELD_NUMERIC], *(v > 0.5 for v in listed[FIELD_NUMERIC:])]
 
 
+def rest_state(params: P.PlantParams) -> P.PlantState:
+    """The plant's start state: at rest, engines at idle, propellers at the zero-thrust pitch (client_plant.runner)."""
+    n_idle = params.prime_mover.governor.idle_speed / params.shaftline.gear_ratio  # rev/s at the propeller
+    phi_0 = float(zero_thrust_pitch_ratio(0.0, params.propeller))  # at bollard, beta = 0
+    return P.initial_state(params, n_idle, phi_0, 0.0)
+
+
 def compiles_first(model: str = "compiled") -> bool:
     """Whether making the stepper compiles its code first (seconds, once: not in numba's cache)."""
     return model == "compiled" and COMPILED and not kernels_cached(KERNEL_MODULES)
@@ -110,3 +118,7 @@ def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, sta
             f"{'compiled' if COMPILED else 'uncompiled'} ({PURE_ENV}={'' if COMPILED else '1'})"
         )
     return PlantStepper(params, state)
+
+
+step_fields_kernel = _step_fields
+"""One step of one ship in a ship list and its field values (the stepper's kernel, for the exported FMU)."""

@@ -1,4 +1,4 @@
-"""Sub-commands of the offline design tools: model-report, simulate, study, tune, compare."""
+"""Sub-commands of the offline design tools: model-report, simulate, study, tune, compare, export-fmu."""
 
 from __future__ import annotations
 
@@ -28,6 +28,14 @@ def _simulate(args: argparse.Namespace) -> int:
         from_lever_pct=args.from_lever,
         ship=args.ship,
     )
+
+
+def _export_fmu(args: argparse.Namespace) -> int:
+    from client_plant.fmu_export import export_fmu
+
+    written = export_fmu(args.ship, args.out)
+    print(f"hil-bench export-fmu: wrote {written} (FMI 2.0 co-simulation; inputs the commands, outputs the field tags)")
+    return 0
 
 
 def add_ship_option(p: argparse.ArgumentParser) -> None:
@@ -186,3 +194,12 @@ def add_offline_commands(sub: argparse._SubParsersAction) -> None:
     _add_study(sub)
     _add_tune(sub)
     _add_compare(sub)
+    p = sub.add_parser(
+        "export-fmu",
+        help="the built-in plant of a ship file as an FMI 2.0 co-simulation FMU (pythonfmu), for other tools",
+        description="Package the ship's plant as an FMU: inputs the commands (engine signal and pitch command "
+        "in %%, helm order in deg), outputs the field tags in their units, the main ship parameters as FMU parameters.",
+    )
+    add_ship_option(p)
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.fmu", help="the FMU to write")
+    p.set_defaults(handler=_export_fmu)
