@@ -17,14 +17,14 @@ from pathlib import Path
 from runtime.errors import UserError
 from ships import ShipFileError, read_ship_data
 
-__all__ = ["PACKAGES", "export_fmu"]
+__all__ = ["PACKAGES", "bench_map", "export_fmu"]
 
 PACKAGES = ("client_plant", "runtime", "protocol", "ships")
 """The bench's packages the exported plant imports, bundled in the FMU's resources."""
 
 
 def export_fmu(ship: Path | None, out: Path) -> Path:
-    """Write the FMU of ``ship``'s plant (None: the packaged frigate) to ``out``; the path written.
+    """Write the FMU of ``ship``'s plant (None: the packaged frigate) to ``out``, its bench map beside it; the FMU's path.
 
     Raises:
         UserError: a bad ship file, pythonfmu missing, or ``out`` not writable (one line).
@@ -53,7 +53,22 @@ def export_fmu(ship: Path | None, out: Path) -> Path:
         except OSError as error:
             raise UserError(f"--out {out}: cannot write: {error.strerror}") from None
     _declare_initial_unknowns(built)
+    built.with_suffix(".map.toml").write_text(bench_map(), encoding="utf-8")
     return built
+
+
+def bench_map() -> str:
+    """The map that runs the exported FMU as the bench's plant: every command in, every field tag out, unscaled."""
+    from client_plant._runner_io import FieldMap
+    from client_plant.ship_fmu import COMMANDS, output_name
+    from protocol.tag_table import default_catalogue
+
+    lines = ["# hil-bench plant --fmu ship.fmu --map this file: the exported ship as the bench's plant", ""]
+    for variable, tag in COMMANDS:
+        lines += ["[[input]]", f'tag = "{tag}"', f'variable = "{variable}"', ""]
+    for path in FieldMap.from_catalogue(default_catalogue()).paths:
+        lines += ["[[output]]", f'variable = "{output_name(path)}"', f'tag = "{path}"', ""]
+    return "\n".join(lines)
 
 
 def _declare_initial_unknowns(fmu: Path) -> None:

@@ -5,6 +5,7 @@ model description (``check_map``)::
 
     step_s = 0.01                       # optional: the communication step (s); default the FMU's
                                         # DefaultExperiment stepSize, else the ship file's plant.step
+    stop_s = 3600.0                     # optional: the stop time (s) the FMU is told; default none
 
     [[input]]                           # FMU input = tag value * scale + offset
     tag = "ctrl/port/engine_signal"     # a command: ctrl/<side>/engine_signal|pitch_command, op/rudder
@@ -74,6 +75,7 @@ class FmuMap(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
     step_s: float | None = Field(default=None, gt=0.0, le=0.05, description="Communication step (s); None: the FMU's or the ship's.")
+    stop_s: float | None = Field(default=None, gt=0.0, description="The FMU's stop time (s), told at its set-up; None: open-ended.")
     inputs: tuple[MapInput, ...] = Field(default=(), alias="input", description="FMU inputs from commands.")
     outputs: tuple[MapOutput, ...] = Field(default=(), alias="output", min_length=1, description="Field tags from FMU outputs.")
     parameters: dict[str, float | bool | int] = Field(default_factory=dict, description="FMU start values (the variable's unit).")

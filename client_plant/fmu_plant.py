@@ -89,8 +89,10 @@ class FmuStepper:
         self._time = 0.0
         self._call("instantiate", self._fmu.instantiate)
         if not self._v3:
-            self._call("setupExperiment", lambda: self._fmu.setupExperiment(startTime=0.0))
-        self._call("enterInitializationMode", self._fmu.enterInitializationMode)
+            self._call("setupExperiment", lambda: self._fmu.setupExperiment(startTime=0.0, stopTime=fmu_map.stop_s))
+            self._call("enterInitializationMode", self._fmu.enterInitializationMode)
+        else:
+            self._call("enterInitializationMode", lambda: self._fmu.enterInitializationMode(startTime=0.0, stopTime=fmu_map.stop_s))
         for variable, value in fmu_map.parameters.items():
             self._set_start(variables[variable], value)
         self._call("exitInitializationMode", self._fmu.exitInitializationMode)

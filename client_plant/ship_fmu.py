@@ -100,6 +100,7 @@ class HilBenchShip(Fmi2Slave):
                 nested=False,
             )  # fmt: skip
         self._plant: Any = None
+        self._held: Any = None  # the plant's inputs of the commands set, made once per change
 
     def exit_initialization_mode(self) -> None:
         """Build the plant from the ship with the parameters set, at rest (the bench's start state)."""
@@ -121,6 +122,7 @@ class HilBenchShip(Fmi2Slave):
     def _set_command(self, name: str, value: float) -> None:
         """An input; the outputs read next are computed with it."""
         self._commands[name] = float(value)
+        self._held = None
         if self._plant is not None:
             self._plant.invalidate()
 
@@ -131,7 +133,13 @@ class HilBenchShip(Fmi2Slave):
         return self._plant.values(self._inputs())[k]
 
     def _inputs(self) -> Any:
-        """The plant's inputs from the FMU's (tag units to the model's)."""
+        """The plant's inputs from the FMU's (tag units to the model's), made once per change of a command."""
+        if self._held is None:
+            self._held = self._plant_inputs()
+        return self._held
+
+    def _plant_inputs(self) -> Any:
+        """The plant's inputs of the commands set."""
         import numpy as np
 
         from client_plant.plant import PlantInputs

@@ -35,6 +35,7 @@ def _export_fmu(args: argparse.Namespace) -> int:
 
     written = export_fmu(args.ship, args.out)
     print(f"hil-bench export-fmu: wrote {written} (FMI 2.0 co-simulation; inputs the commands, outputs the field tags)")
+    print(f"  and {written.with_suffix('.map.toml')}: hil-bench up --fmu {written} --map {written.with_suffix('.map.toml')}")
     return 0
 
 
