@@ -13,6 +13,7 @@ not an FMU, no co-simulation interface, no binary for this platform, a map that 
 
 from __future__ import annotations
 
+import ctypes
 import math
 import shutil
 import tempfile
@@ -77,6 +78,14 @@ class FmuStepper:
         variables = {v.name: v for v in description.modelVariables}
         self._inputs = [(e.tag, variables[e.variable].valueReference, e.scale, e.offset) for e in fmu_map.inputs]
         self._outputs = [(e.tag, variables[e.variable].valueReference, e.scale, e.offset, variables[e.variable].type) for e in fmu_map.outputs]
+        self._real_refs = [ref for _, ref, _, _, kind in self._outputs if kind != "Boolean"]
+        self._flag_refs = [ref for _, ref, _, _, kind in self._outputs if kind == "Boolean"]
+        # the FMI 2 calls of every step through arrays made once
+        self._out_refs = (ctypes.c_uint * len(self._real_refs))(*self._real_refs)
+        self._out_values = (ctypes.c_double * len(self._real_refs))()
+        self._in_refs = (ctypes.c_uint * len(self._inputs))(*(ref for _, ref, _, _ in self._inputs))
+        self._in_values = (ctypes.c_double * len(self._inputs))()
+        self._ranges: dict[int, tuple[float, float]] = {}
         unzipped = fmpy.extract(str(path), tempfile.mkdtemp(prefix="hil-bench-fmu-"))
         self._finalizer = weakref.finalize(self, shutil.rmtree, unzipped, True)
         kind = fmpy.fmi3.FMU3Slave if self._v3 else fmpy.fmi2.FMU2Slave
@@ -118,20 +127,22 @@ class FmuStepper:
         if fields is not self._fields:
             self._slots = self._slots_of(fields)
             self._fields = fields
-        commands = input_tag_values(inputs)
         if self._inputs:
-            refs = [ref for _, ref, _, _ in self._inputs]
-            values = [commands[tag] * scale + offset for tag, _, scale, offset in self._inputs]
-            self._call("set inputs", lambda: self._set_real(refs, values))
-        out = [math.nan] * len(fields.paths)
+            commands = input_tag_values(inputs)
+            for k, (tag, _, scale, offset) in enumerate(self._inputs):
+                self._in_values[k] = commands[tag] * scale + offset
+            self._call("set inputs", lambda: self._fmu.fmi2SetReal(self._fmu.component, self._in_refs, len(self._inputs), self._in_values) if not self._v3 else self._set_real(list(self._in_refs), list(self._in_values)))
+        out: list[Scalar] = [math.nan] * len(fields.paths)
         reals, flags = self._read()
-        for k, (slot, ref, scale, offset, flag) in enumerate(self._slots):
+        for slot, ref, scale, offset, flag in self._slots:
             if flag:
                 out[slot] = bool(flags[ref])
             else:
-                out[slot] = min(max(reals[ref] * scale + offset, float(fields.low[slot])), float(fields.high[slot]))
+                value = reals[ref] * scale + offset
+                low, high = self._ranges[slot]
+                out[slot] = low if value < low else high if value > high else value
         time = self._time
-        self._call("doStep", lambda: self._do_step(time))
+        self._call("doStep", lambda: self._fmu.doStep(currentCommunicationPoint=time, communicationStepSize=self._step))
         self._time = time + self._step
         return time, out
 
@@ -145,21 +156,24 @@ class FmuStepper:
         self._finalizer()
 
     def _slots_of(self, fields: FieldMap) -> list[tuple[int, int, float, float, bool]]:
-        """Each output's slot in ``fields``, value reference, scaling and whether it is a flag."""
+        """Each output's slot in ``fields``, value reference, scaling and whether it is a flag; the slots' EU ranges kept."""
+        self._ranges = {k: (float(fields.low[k]), float(fields.high[k])) for k in range(FIELD_NUMERIC)}
         return [(fields.paths.index(tag), ref, scale, offset, fields.paths.index(tag) >= FIELD_NUMERIC) for tag, ref, scale, offset, _ in self._outputs]
 
     def _read(self) -> tuple[dict[int, float], dict[int, bool]]:
         """The mapped outputs now, reals and booleans by value reference."""
-        real_refs = [ref for _, ref, _, _, kind in self._outputs if kind != "Boolean"]
-        flag_refs = [ref for _, ref, _, _, kind in self._outputs if kind == "Boolean"]
         reals: dict[int, float] = {}
         flags: dict[int, bool] = {}
-        if real_refs:
-            got = self._call("get outputs", lambda: self._fmu.getFloat64(real_refs) if self._v3 else self._fmu.getReal(real_refs))
-            reals = dict(zip(real_refs, got))
-        if flag_refs:
-            got = self._call("get outputs", lambda: self._fmu.getBoolean(flag_refs))
-            flags = dict(zip(flag_refs, got))
+        if self._real_refs:
+            if self._v3:
+                got = self._call("get outputs", lambda: self._fmu.getFloat64(self._real_refs))
+            else:
+                self._call("get outputs", lambda: self._fmu.fmi2GetReal(self._fmu.component, self._out_refs, len(self._real_refs), self._out_values))
+                got = self._out_values
+            reals = dict(zip(self._real_refs, got))
+        if self._flag_refs:
+            got = self._call("get outputs", lambda: self._fmu.getBoolean(self._flag_refs))
+            flags = dict(zip(self._flag_refs, got))
         return reals, flags
 
     def _set_real(self, refs: list[int], values: list[float]) -> None:

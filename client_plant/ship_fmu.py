@@ -99,6 +99,7 @@ class HilBenchShip(Fmi2Slave):
                      getter=lambda p=path: self._parameters[p], setter=lambda v, p=path: self._parameters.__setitem__(p, v)),
                 nested=False,
             )  # fmt: skip
+        self._output_slot = {var.value_reference: k for k, var in enumerate(v for v in self.vars.values() if v.causality == Fmi2Causality.output)}
         self._plant: Any = None
         self._held: Any = None  # the plant's inputs of the commands set, made once per change
 
@@ -115,12 +116,22 @@ class HilBenchShip(Fmi2Slave):
         self._plant = _Stepped(params, rest_state(params), self._fields)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """Advance ``step_size`` (s) with the inputs held; False (fmi2Error) if the plant's state went non-finite."""
+        """Advance ``step_size`` (s) with the inputs held; False (fmi2Error) if the plant's outputs went non-finite."""
         self._plant.advance(self._inputs(), step_size)
         return self._plant.finite()
 
+    def get_real(self, vrs: list[int]) -> list[float]:
+        """Real values by reference; the outputs, which importers read together every step, in one look-up."""
+        slots = self._output_slot
+        if self._plant is None or not all(vr in slots for vr in vrs):
+            return super().get_real(vrs)
+        values = self._plant.values(self._inputs())
+        return [values[slots[vr]] for vr in vrs]
+
     def _set_command(self, name: str, value: float) -> None:
         """An input; the outputs read next are computed with it."""
+        if self._commands[name] == value:
+            return  # set again unchanged, as importers do every step: the step made ahead stands
         self._commands[name] = float(value)
         self._held = None
         if self._plant is not None:
@@ -211,8 +222,10 @@ class _Stepped:
             self._step(dt, inputs)
 
     def finite(self) -> bool:
-        """Whether every number of the plant's state is finite."""
-        return _all_finite(self.state)
+        """Whether every number of the last step's outputs (the state's measurements) is finite."""
+        import numpy as np
+
+        return bool(np.isfinite(self._rows).all())
 
     def _step(self, dt: float, inputs: Any) -> None:
         """One plant step of ``dt`` (s), its field values in ``self._values``."""
@@ -221,13 +234,6 @@ class _Stepped:
 
         commands = P.commands_of(inputs, 1, self._commands)
         step_fields_kernel(dt, self._states, commands, self._params, self._rows, *self._field_args, self._values)
-
-
-def _all_finite(value: Any) -> bool:
-    """Every float in a nest of tuples finite."""
-    if isinstance(value, tuple):
-        return all(_all_finite(v) for v in value)
-    return not isinstance(value, float) or math.isfinite(value)
 
 
 def _plant_section(resources: str | None) -> dict[str, Any]:
