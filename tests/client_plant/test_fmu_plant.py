@@ -181,3 +181,51 @@ def test_export_refuses_a_bad_destination(tmp_path: Path) -> None:
         export_fmu(None, tmp_path / "ship.zip")
     with pytest.raises(UserError, match="no directory"):
         export_fmu(None, tmp_path / "none" / "ship.fmu")
+
+
+def test_a_crash_stop_through_fmpy_with_the_controllers_recorded_commands_agrees_with_the_offline_run(ship_fmu: Path) -> None:
+    """Offline: controller and plant coupled from the bench's rest state, full ahead, then the crash stop; the
+    controller's commands of each cycle recorded, then played into the exported FMU by fmpy, step by step."""
+    from client_plant import plant as P
+    from client_plant._runner_io import KNOT
+    from offline.coupling import CoupledSystem
+    from offline.shipfile import load_ship
+    from server_controller.ship_controller import make_controller
+
+    ship = load_ship()
+    params = plant_params(ship.plant)
+    system = CoupledSystem(make_controller("compiled" if COMPILED else "numpy", ship.automation), P.Plant([params], [rest_state(params)]))
+    recorded, expected = [], []
+    for k in range(600):  # 30 s: 20 s full ahead, then 10 s of crash stop
+        ctrl, outs = system.cycle(np.array([100.0 if k < 400 else -100.0]), np.array([0]), np.zeros(1))
+        recorded.append((100.0 * np.asarray(ctrl.engine_signal)[0], 100.0 * np.asarray(ctrl.pitch_command)[0]))
+        expected += [(o.shaft_speed[0] * 60.0, o.pitch_ratio[0], o.thrust[0] / 1e3, o.nu[0, 0] / KNOT) for o in outs]
+    assert recorded[-1][1][0] < 0.0  # the crash stop's astern pitch was commanded
+
+    description = fmpy.read_model_description(str(ship_fmu))
+    ref = {v.name: v.valueReference for v in description.modelVariables}
+    unzipped = fmpy.extract(str(ship_fmu))
+    fmu = fmpy.fmi2.FMU2Slave(
+        guid=description.guid, unzipDirectory=unzipped, modelIdentifier=description.coSimulation.modelIdentifier
+    )
+    inputs = [ref[n] for n in ("port_engine_signal", "stbd_engine_signal", "port_pitch_command", "stbd_pitch_command")]
+    outputs = [ref[n] for n in ("port_shaft_speed", "stbd_shaft_speed", "port_pitch", "stbd_pitch", "port_thrust", "stbd_thrust", "ship_speed")]
+    got = []
+    try:
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        t = 0.0
+        for signal, pitch in recorded:
+            fmu.setReal(inputs, [*signal, *pitch])
+            for _ in range(system.substeps):
+                got.append(fmu.getReal(outputs))
+                fmu.doStep(currentCommunicationPoint=t, communicationStepSize=params.step)
+                t += params.step
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+        shutil.rmtree(unzipped, ignore_errors=True)
+    want = np.array([[s[0], s[1], p[0], p[1], th[0], th[1], u] for s, p, th, u in expected])
+    assert_allclose(np.array(got), want, rtol=1e-9, atol=1e-9)
