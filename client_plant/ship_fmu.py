@@ -27,7 +27,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 if "client_plant" not in sys.modules:  # loaded by an FMU importer: our packages are in the FMU's resources
     os.environ.setdefault("HIL_BENCH_PURE", "1")  # numba's cache would not survive the FMU's extraction
 
-__all__ = ["COMMANDS", "PARAMETERS", "HilBenchShip"]
+__all__ = ["COMMANDS", "PARAMETERS", "HilBenchShip", "output_name"]
 
 COMMANDS = (
     ("port_engine_signal", "ctrl/port/engine_signal"),

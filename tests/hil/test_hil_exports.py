@@ -59,6 +59,10 @@ MODULES = [
     "opcua_gateway._secure",
     "opcua_gateway._users",
     "client_plant.stepper",
+    "client_plant.fmu_map",
+    "client_plant.fmu_plant",
+    "client_plant.fmu_export",
+    "client_plant.ship_fmu",
 ]
 
 
