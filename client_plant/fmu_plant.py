@@ -132,6 +132,21 @@ class FmuStepper:
             for k, (tag, _, scale, offset) in enumerate(self._inputs):
                 self._in_values[k] = commands[tag] * scale + offset
             self._call("set inputs", lambda: self._fmu.fmi2SetReal(self._fmu.component, self._in_refs, len(self._inputs), self._in_values) if not self._v3 else self._set_real(list(self._in_refs), list(self._in_values)))
+        out = self.outputs(fields)
+        time = self._time
+        self._call("doStep", lambda: self._fmu.doStep(currentCommunicationPoint=time, communicationStepSize=self._step))
+        self._time = time + self._step
+        return time, out
+
+    def outputs(self, fields: FieldMap) -> list[Scalar]:
+        """The field values of the mapped outputs now (NaN where unmapped), with the inputs last set.
+
+        Raises:
+            PlantStepError: an FMU call returned Error or Fatal.
+        """
+        if fields is not self._fields:
+            self._slots = self._slots_of(fields)
+            self._fields = fields
         out: list[Scalar] = [math.nan] * len(fields.paths)
         reals, flags = self._read()
         for slot, ref, scale, offset, flag in self._slots:
@@ -141,10 +156,7 @@ class FmuStepper:
                 value = reals[ref] * scale + offset
                 low, high = self._ranges[slot]
                 out[slot] = low if value < low else high if value > high else value
-        time = self._time
-        self._call("doStep", lambda: self._fmu.doStep(currentCommunicationPoint=time, communicationStepSize=self._step))
-        self._time = time + self._step
-        return time, out
+        return out
 
     def close(self) -> None:
         """Terminate and free the FMU, remove its extracted files."""

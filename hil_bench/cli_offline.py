@@ -27,6 +27,8 @@ def _simulate(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         from_lever_pct=args.from_lever,
         ship=args.ship,
+        fmu=args.fmu,
+        fmu_map=args.map,
     )
 
 
@@ -71,6 +73,12 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     )
     add_ship_option(p)
     p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument(
+        "--fmu", type=Path, default=None, metavar="MODEL.fmu",
+        help="a co-simulation FMU as the plant (with --map), from its own start state: the lever at --from for 10 s, "
+        "then the order; timeseries.csv only (default duration 70 s)",
+    )
+    p.add_argument("--map", type=Path, default=None, metavar="MAP.toml", help="with --fmu: the FMU's map to the bench's tags")
     p.set_defaults(handler=_simulate)
 
 

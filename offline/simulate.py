@@ -322,6 +322,25 @@ def _prepare(
     return ship, automation, m
 
 
+def _simulate_fmu(
+    fmu: Path, fmu_map: Path, shipfile: ShipFile, automation: AutomationConfig, m: Manoeuvre, duration_s: float | None, out: Path
+) -> int:
+    """The manoeuvre against an FMU plant (offline.fmu_run): timeseries.csv only; 0."""
+    from offline.fmu_run import HOLD_S, run_fmu
+    from runtime.jit import COMPILED
+    from server_controller.ship_controller import make_controller
+
+    controller = make_controller("compiled" if COMPILED else "numpy", automation)
+    duration = duration_s if duration_s is not None else HOLD_S + 60.0
+    start = time.perf_counter()
+    written = run_fmu(fmu, fmu_map, controller, m, duration, out, shipfile.plant.step)
+    print(
+        f"hil-bench simulate: {m.kind} against FMU {fmu.name}, lever {m.from_lever_pct:+g} % for {HOLD_S:g} s then "
+        f"{m.to_lever_pct:+g} %, {duration:g} s simulated in {time.perf_counter() - start:.1f} s; wrote {written}"
+    )
+    return 0
+
+
 def main(
     manoeuvre_kind: str,
     out: Path,
@@ -330,8 +349,10 @@ def main(
     duration_s: float | None = None,
     from_lever_pct: float | None = None,
     ship: Path | None = None,
+    fmu: Path | None = None,
+    fmu_map: Path | None = None,
 ) -> int:
-    """Run one manoeuvre and write timeseries.csv, kpi.json and the figures into ``out``.
+    """Run one manoeuvre and write timeseries.csv, kpi.json and the figures into ``out`` (with ``fmu``: timeseries.csv).
 
     Args:
         manoeuvre_kind: "slam-start" or "crash-stop".
@@ -341,6 +362,8 @@ def main(
         duration_s: longest simulated time (s); None: the manoeuvre's default.
         from_lever_pct: starting lever (%); None: the manoeuvre's default.
         ship: ship file; None: the packaged reference frigate.
+        fmu: a co-simulation FMU as the plant, through ``fmu_map`` (``offline.fmu_run``); None: the built-in plant.
+        fmu_map: the FMU's map (``client_plant.fmu_map``).
 
     Returns:
         The exit code, 0.
@@ -349,10 +372,19 @@ def main(
         UserError: a mistake in the options or the ship file, before anything is written.
     """
     shipfile, automation, m = _prepare(manoeuvre_kind, ship, logic, settings, duration_s, from_lever_pct)
+    if (fmu is None) != (fmu_map is None):
+        raise UserError("--fmu and --map go together: the FMU and which of its variables is which tag")
+    if fmu is not None:
+        from client_plant.fmu_plant import check_fmu
+        from offline.fmu_run import check_measured
+
+        check_measured(check_fmu(fmu, fmu_map)[1], fmu_map)  # type: ignore[arg-type]  (checked before a file is touched)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise UserError(f"cannot create output directory {out}: {err.strerror}") from None
+    if fmu is not None:
+        return _simulate_fmu(fmu, fmu_map, shipfile, automation, m, duration_s, out)  # type: ignore[arg-type]
     compile_first_run(shipfile)
     bar = _ProgressBar(m.max_duration_s)
     start = time.perf_counter()

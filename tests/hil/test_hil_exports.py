@@ -63,6 +63,7 @@ MODULES = [
     "client_plant.fmu_plant",
     "client_plant.fmu_export",
     "client_plant.ship_fmu",
+    "offline.fmu_run",
 ]
 
 
