@@ -23,7 +23,7 @@ model description (``check_map``)::
     [parameters]                        # FMU parameters set before initialisation (start values)
     Float64_fixed_parameter = 1.0
 
-A numeric field tag takes a Real (FMI 3: Float64/Float32) output, a flag tag
+A numeric field tag takes a Real (FMI 3: Float64) output, a flag tag
 (``governor_limit``, ``overspeed_trip``) a Boolean one; inputs are Real. Field tags the map
 leaves out are not written (they stay BadWaitingForInitialData on the server).
 
@@ -48,7 +48,7 @@ __all__ = ["COMMAND_TAGS", "FmuMap", "MapInput", "MapOutput", "check_map", "load
 COMMAND_TAGS = (*COMMAND_PATHS, "op/rudder")
 """The tags an FMU input may take: the controller's commands and the helm order."""
 
-_REAL_TYPES = frozenset({"Real", "Float64", "Float32"})
+_REAL_TYPES = frozenset({"Real", "Float64"})  # FMI 2 Real, FMI 3 Float64 (no Float32: read as Float64 it would not be)
 
 
 class _Entry(BaseModel):

@@ -60,7 +60,7 @@ def read_fmu(path: Path) -> ModelDescription:
         raise UserError(f"{name}: FMI {description.fmiVersion}; the bench runs FMI 2.0 and 3.0 co-simulation FMUs")
     if description.coSimulation is None:
         raise UserError(f"{name}: no co-simulation interface (model exchange only); the bench steps co-simulation FMUs")
-    here = fmpy.platform if description.fmiVersion == "2.0" else fmpy.platform_tuple
+    here = fmpy.platform  # fmpy names FMI 3's platform tuples (x86_64-linux) as FMI 2's (linux64)
     if here not in platforms:
         shipped = ", ".join(p for p in platforms if p not in ("c-code",)) or "none"
         raise UserError(f"{name}: no binary for this platform ({here}); it has: {shipped}")

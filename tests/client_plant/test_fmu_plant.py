@@ -27,6 +27,7 @@ from runtime.jit import COMPILED
 
 DATA = Path(__file__).parents[1] / "data" / "fmu"
 FEEDTHROUGH = DATA / "Feedthrough.fmu"
+FEEDTHROUGH_3 = DATA / "Feedthrough3.fmu"
 FEEDTHROUGH_MAP = DATA / "feedthrough_map.toml"
 FIELDS = FieldMap.from_catalogue(default_catalogue())
 
@@ -45,8 +46,9 @@ def _inputs(engine_pct: tuple[float, float], pitch_pct: tuple[float, float], rud
     )
 
 
-def test_feedthrough_reference_fmu_carries_commands_to_field_tags() -> None:
-    stepper = open_fmu(FEEDTHROUGH, FEEDTHROUGH_MAP, None, 0.01)
+@pytest.mark.parametrize("fmu", [FEEDTHROUGH, FEEDTHROUGH_3], ids=["FMI 2.0", "FMI 3.0"])
+def test_feedthrough_reference_fmu_carries_commands_to_field_tags(fmu: Path) -> None:
+    stepper = open_fmu(fmu, FEEDTHROUGH_MAP, None, 0.01)
     try:
         values = {}
         for _ in range(3):
@@ -61,11 +63,12 @@ def test_feedthrough_reference_fmu_carries_commands_to_field_tags() -> None:
         stepper.close()
 
 
-def test_an_fmu_error_stops_the_step_naming_the_call(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fmu", [FEEDTHROUGH, FEEDTHROUGH_3], ids=["FMI 2.0", "FMI 3.0"])
+def test_an_fmu_error_stops_the_step_naming_the_call(tmp_path: Path, fmu: Path) -> None:
     short = tmp_path / "short.toml"
     short.write_text(FEEDTHROUGH_MAP.read_text().replace("step_s = 0.01", "step_s = 0.01\nstop_s = 0.05"))
-    stepper = open_fmu(FEEDTHROUGH, short, None, 0.01)
-    with pytest.raises(PlantStepError, match=r"FMU Feedthrough.fmu: doStep at t = 0.0[56]0 s: .*error"):
+    stepper = open_fmu(fmu, short, None, 0.01)
+    with pytest.raises(PlantStepError, match=rf"FMU {fmu.name}: doStep at t = 0.0[56]0 s: .*error"):
         for _ in range(10):
             stepper.step_fields(idle_inputs(), FIELDS)
 
