@@ -18,7 +18,6 @@ import math
 import shutil
 import tempfile
 import weakref
-import zipfile
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -54,7 +53,7 @@ def read_fmu(path: Path) -> ModelDescription:
     try:
         description = fmpy.read_model_description(str(path))
         platforms = fmpy.supported_platforms(str(path))
-    except (zipfile.BadZipFile, OSError, KeyError, ValueError, Exception) as error:  # fmpy raises plain Exception on a bad XML
+    except Exception as error:  # noqa: BLE001  fmpy raises bare Exception (a bad XML) beside BadZipFile, OSError, KeyError
         raise UserError(f"{name}: not an FMU ({str(error).splitlines()[0] if str(error) else type(error).__name__})") from None
     if description.fmiVersion not in ("2.0", "3.0"):
         raise UserError(f"{name}: FMI {description.fmiVersion}; the bench runs FMI 2.0 and 3.0 co-simulation FMUs")
@@ -124,14 +123,11 @@ class FmuStepper:
         Raises:
             PlantStepError: an FMU call returned Error or Fatal.
         """
-        if fields is not self._fields:
-            self._slots = self._slots_of(fields)
-            self._fields = fields
         if self._inputs:
             commands = input_tag_values(inputs)
             for k, (tag, _, scale, offset) in enumerate(self._inputs):
                 self._in_values[k] = commands[tag] * scale + offset
-            self._call("set inputs", lambda: self._fmu.fmi2SetReal(self._fmu.component, self._in_refs, len(self._inputs), self._in_values) if not self._v3 else self._set_real(list(self._in_refs), list(self._in_values)))
+            self._call("set inputs", self._set_inputs)
         out = self.outputs(fields)
         time = self._time
         self._call("doStep", lambda: self._fmu.doStep(currentCommunicationPoint=time, communicationStepSize=self._step))
@@ -188,6 +184,13 @@ class FmuStepper:
             flags = dict(zip(self._flag_refs, got))
         return reals, flags
 
+    def _set_inputs(self) -> None:
+        """The mapped inputs from ``self._in_values``; FMI 2 through the arrays made once."""
+        if self._v3:
+            self._set_real(list(self._in_refs), list(self._in_values))
+        else:
+            self._fmu.fmi2SetReal(self._fmu.component, self._in_refs, len(self._inputs), self._in_values)
+
     def _set_real(self, refs: list[int], values: list[float]) -> None:
         """Real inputs by value reference."""
         if self._v3:
@@ -205,10 +208,6 @@ class FmuStepper:
             self._call(f"set {variable.name}", lambda: setter(ref, [int(value)]))
         else:
             self._call(f"set {variable.name}", lambda: self._set_real(ref, [float(value)]))
-
-    def _do_step(self, time: float) -> None:
-        """One communication step from ``time`` (s)."""
-        self._fmu.doStep(currentCommunicationPoint=time, communicationStepSize=self._step)
 
     def _call(self, what: str, call: Any) -> Any:
         """``call()``; an FMU status Error or Fatal as a PlantStepError naming the FMU, the call and the time."""
@@ -252,3 +251,5 @@ def open_fmu(fmu: Path, map_path: Path, step: float | None, ship_step: float) ->
         return FmuStepper(fmu, description, fmu_map, chosen)
     except PlantStepError as error:
         raise UserError(f"cannot start: {error}") from None
+    except Exception as error:  # noqa: BLE001  fmpy's own (a library that does not load, an instance refused)
+        raise UserError(f"cannot start: FMU {fmu.name}: {str(error).splitlines()[0] if str(error) else type(error).__name__}") from None

@@ -232,3 +232,16 @@ def test_a_crash_stop_through_fmpy_with_the_controllers_recorded_commands_agrees
         shutil.rmtree(unzipped, ignore_errors=True)
     want = np.array([[s[0], s[1], p[0], p[1], th[0], th[1], u] for s, p, th, u in expected])
     assert_allclose(np.array(got), want, rtol=1e-9, atol=1e-9)
+
+
+def test_a_ship_parameter_set_in_fmpy_changes_the_exported_plant(ship_fmu: Path) -> None:
+    signal = np.array([(0.0, 90.0, 90.0, 0.0, 0.0, 0.0)], dtype=[(n, float) for n in ("time", *_COMMAND_NAMES)])
+
+    def run_up(**start: float) -> float:
+        result = fmpy.simulate_fmu(str(ship_fmu), stop_time=2.0, step_size=0.01, input=signal, output=["port_shaft_speed"], start_values=start)
+        return float(result["port_shaft_speed"][-1])
+
+    assert run_up(**{"shaftline.propeller_inertia": 70000.0}) < run_up() - 5.0  # ten times the propeller's inertia: a slower run-up
+
+
+_COMMAND_NAMES = ("port_engine_signal", "stbd_engine_signal", "port_pitch_command", "stbd_pitch_command", "rudder_order")
