@@ -27,6 +27,16 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 if "client_plant" not in sys.modules:  # loaded by an FMU importer: our packages are in the FMU's resources
     os.environ.setdefault("HIL_BENCH_PURE", "1")  # numba's cache would not survive the FMU's extraction
 
+# after the choice above: runtime.jit reads it at its import
+import numpy as np  # noqa: E402
+
+from client_plant import plant as P  # noqa: E402
+from client_plant._runner_io import FIELD_NUMERIC, FieldMap  # noqa: E402
+from client_plant.config import PlantConfig  # noqa: E402
+from client_plant.stepper import rest_state, step_fields_kernel  # noqa: E402
+from protocol.tag_table import default_catalogue  # noqa: E402
+from runtime.jit import list_get, ship_list  # noqa: E402
+
 __all__ = ["COMMANDS", "PARAMETERS", "HilBenchShip", "output_name"]
 
 COMMANDS = (
@@ -67,9 +77,6 @@ class HilBenchShip(Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         """Register the variables; the ship's start values from ``resources/ship.toml``."""
         super().__init__(**kwargs)
-        from client_plant._runner_io import FIELD_NUMERIC, FieldMap
-        from protocol.tag_table import default_catalogue
-
         catalogue = default_catalogue()
         self._fields = FieldMap.from_catalogue(catalogue)
         self._section = _plant_section(self.resources)
@@ -105,14 +112,10 @@ class HilBenchShip(Fmi2Slave):
 
     def exit_initialization_mode(self) -> None:
         """Build the plant from the ship with the parameters set, at rest (the bench's start state)."""
-        from client_plant.config import PlantConfig
-        from client_plant.plant import plant_params
-        from client_plant.stepper import rest_state
-
         section = dict(self._section)
         for path, value in self._parameters.items():
             section = _set(section, path, value)
-        params = plant_params(PlantConfig.model_validate(section))
+        params = P.plant_params(PlantConfig.model_validate(section))
         self._plant = _Stepped(params, rest_state(params), self._fields)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -151,12 +154,8 @@ class HilBenchShip(Fmi2Slave):
 
     def _plant_inputs(self) -> Any:
         """The plant's inputs of the commands set."""
-        import numpy as np
-
-        from client_plant.plant import PlantInputs
-
         c = self._commands
-        return PlantInputs(
+        return P.PlantInputs(
             engine_signal=np.array([[c["port_engine_signal"], c["stbd_engine_signal"]]]) / 100.0,
             pitch_command=np.array([[c["port_pitch_command"], c["stbd_pitch_command"]]]) / 100.0,
             rudder_order=np.array([math.radians(c["rudder_order"])]),
@@ -168,11 +167,6 @@ class _Stepped:
 
     def __init__(self, params: Any, state: Any, fields: Any) -> None:
         """Start from ``state``."""
-        import numpy as np
-
-        from client_plant import plant as P
-        from runtime.jit import ship_list
-
         self._params = ship_list([params])
         self._states = ship_list([state])
         self._h = params.step
@@ -182,18 +176,18 @@ class _Stepped:
         self._field_args = (np.ascontiguousarray(fields.low), np.ascontiguousarray(fields.high), 1.0, 0.0)
         self._ahead: tuple[Any, list[float | bool]] | None = None  # (state before, values) of a step already made
 
+        # the code loaded (or compiled) now, by a step of a scratch copy, so that no doStep waits for it
+        scratch, inputs = ship_list([state]), np.zeros((1, 5))
+        step_fields_kernel(self._h, scratch, inputs, self._params, np.zeros((1, P.OUT_SIZE)), *self._field_args, np.zeros(len(fields.paths)))
+
     @property
     def state(self) -> Any:
         """The plant's state now."""
-        from runtime.jit import list_get
-
         return list_get(self._states, 0)
 
     def invalidate(self) -> None:
         """Undo the step made ahead: its inputs changed."""
         if self._ahead is not None:
-            from runtime.jit import ship_list
-
             self._states = ship_list([self._ahead[0]])
             self._ahead = None
 
@@ -203,8 +197,6 @@ class _Stepped:
             before = self.state
             self._step(self._h, inputs)
             listed = self._values.tolist()
-            from client_plant._runner_io import FIELD_NUMERIC
-
             self._ahead = (before, [*listed[:FIELD_NUMERIC], *(v > 0.5 for v in listed[FIELD_NUMERIC:])])
         return self._ahead[1]
 
@@ -223,15 +215,10 @@ class _Stepped:
 
     def finite(self) -> bool:
         """Whether every number of the last step's outputs (the state's measurements) is finite."""
-        import numpy as np
-
         return bool(np.isfinite(self._rows).all())
 
     def _step(self, dt: float, inputs: Any) -> None:
         """One plant step of ``dt`` (s), its field values in ``self._values``."""
-        from client_plant import plant as P
-        from client_plant.stepper import step_fields_kernel
-
         commands = P.commands_of(inputs, 1, self._commands)
         step_fields_kernel(dt, self._states, commands, self._params, self._rows, *self._field_args, self._values)
 

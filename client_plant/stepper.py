@@ -24,14 +24,16 @@ from protocol.datavalue import Scalar
 from runtime.jit import COMPILED, PURE_ENV, kernel, list_get, ship_list
 from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
 
-__all__ = ["KERNEL_MODULES", "MODELS", "PlantStepError", "PlantStepper", "compiles_first", "make_stepper", "rest_state", "step_fields_kernel"]
+__all__ = [
+    "KERNEL_MODULES", "MODELS", "PlantStepError", "PlantStepper", "compiles_first", "make_stepper", "rest_state",
+    "step_fields_kernel",
+]
 
 MODELS = ("compiled", "numpy")
 """The plant's code by name: compiled (the default), or the same source run uncompiled (``HIL_BENCH_PURE=1``)."""
 
 KERNEL_MODULES = (*P.KERNEL_MODULES, "client_plant._runner_io", "client_plant.stepper")
 """The real-time plant's numba-cached code."""
-
 
 
 class PlantStepError(RuntimeError):
