@@ -1,4 +1,4 @@
-"""Sub-commands of the offline design tools: model-report, simulate, study, tune, compare."""
+"""Sub-commands of the offline design tools: model-report, simulate, study, tune, compare, export-fmu."""
 
 from __future__ import annotations
 
@@ -27,7 +27,18 @@ def _simulate(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         from_lever_pct=args.from_lever,
         ship=args.ship,
+        fmu=args.fmu,
+        fmu_map=args.map,
     )
+
+
+def _export_fmu(args: argparse.Namespace) -> int:
+    from client_plant.fmu_export import export_fmu
+
+    written = export_fmu(args.ship, args.out)
+    print(f"hil-bench export-fmu: wrote {written} (FMI 2.0 co-simulation; inputs the commands, outputs the field tags)")
+    print(f"  and {written.with_suffix('.map.toml')}: hil-bench up --fmu {written} --map {written.with_suffix('.map.toml')}")
+    return 0
 
 
 def add_ship_option(p: argparse.ArgumentParser) -> None:
@@ -62,6 +73,12 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     )
     add_ship_option(p)
     p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument(
+        "--fmu", type=Path, default=None, metavar="MODEL.fmu",
+        help="a co-simulation FMU as the plant (with --map), from its own start state: the lever at --from for 10 s, "
+        "then the order; timeseries.csv only (default duration 70 s)",
+    )
+    p.add_argument("--map", type=Path, default=None, metavar="MAP.toml", help="with --fmu: the FMU's map to the bench's tags")
     p.set_defaults(handler=_simulate)
 
 
@@ -200,3 +217,12 @@ def add_offline_commands(sub: argparse._SubParsersAction) -> None:
     _add_study(sub)
     _add_tune(sub)
     _add_compare(sub)
+    p = sub.add_parser(
+        "export-fmu",
+        help="the built-in plant of a ship file as an FMI 2.0 co-simulation FMU (pythonfmu), for other tools",
+        description="Package the ship's plant as an FMU: inputs the commands (engine signal and pitch command "
+        "in %%, helm order in deg), outputs the field tags in their units, the main ship parameters as FMU parameters.",
+    )
+    add_ship_option(p)
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.fmu", help="the FMU to write")
+    p.set_defaults(handler=_export_fmu)

@@ -60,6 +60,11 @@ MODULES = [
     "opcua_gateway._users",
     "client_plant.stepper",
     "offline.cluster",
+    "client_plant.fmu_map",
+    "client_plant.fmu_plant",
+    "client_plant.fmu_export",
+    "client_plant.ship_fmu",
+    "offline.fmu_run",
 ]
 
 
