@@ -77,6 +77,8 @@ class FmuStepper:
         variables = {v.name: v for v in description.modelVariables}
         self._inputs = [(e.tag, variables[e.variable].valueReference, e.scale, e.offset) for e in fmu_map.inputs]
         self._outputs = [(e.tag, variables[e.variable].valueReference, e.scale, e.offset, variables[e.variable].type) for e in fmu_map.outputs]
+        self._names = {variables[e.variable].valueReference: f"{e.variable} ({e.tag})" for e in fmu_map.outputs}
+        self._last: dict[int, float] = {}  # the mapped real outputs last read, by value reference
         self._real_refs = [ref for _, ref, _, _, kind in self._outputs if kind != "Boolean"]
         self._flag_refs = [ref for _, ref, _, _, kind in self._outputs if kind == "Boolean"]
         # the FMI 2 calls of every step through arrays made once
@@ -145,6 +147,7 @@ class FmuStepper:
             self._fields = fields
         out: list[Scalar] = [math.nan] * len(fields.paths)
         reals, flags = self._read()
+        self._last = reals
         for slot, ref, scale, offset, flag in self._slots:
             if flag:
                 out[slot] = bool(flags[ref])
@@ -153,6 +156,14 @@ class FmuStepper:
                 low, high = self._ranges[slot]
                 out[slot] = low if value < low else high if value > high else value
         return out
+
+    def non_finite(self) -> str | None:
+        """The first mapped output last read that is NaN or infinite, named by its FMU variable and tag; None if all are finite.
+
+        Only the mapped outputs count: the field tags the map leaves out are NaN by design.
+        """
+        bad = next((ref for ref, value in self._last.items() if not math.isfinite(value)), None)
+        return None if bad is None else self._names[bad]
 
     def close(self) -> None:
         """Terminate and free the FMU, remove its extracted files."""

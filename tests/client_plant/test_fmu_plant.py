@@ -63,6 +63,19 @@ def test_feedthrough_reference_fmu_carries_commands_to_field_tags(fmu: Path) -> 
         stepper.close()
 
 
+def test_a_mapped_output_gone_non_finite_is_named_and_the_unmapped_ones_do_not_count() -> None:
+    stepper = open_fmu(FEEDTHROUGH, FEEDTHROUGH_MAP, None, 0.01)
+    try:
+        for _ in range(2):
+            stepper.step_fields(_inputs((42.0, 0.0), (50.0, 0.0)), FIELDS)
+        assert stepper.non_finite() is None  # the unmapped field tags are NaN, and are not the FMU's state
+        for _ in range(2):  # the port engine signal through the FMU, back as the port shaft speed
+            stepper.step_fields(_inputs((math.nan, 0.0), (50.0, 0.0)), FIELDS)
+        assert "field/port/shaft_speed" in (stepper.non_finite() or "")
+    finally:
+        stepper.close()
+
+
 @pytest.mark.parametrize("fmu", [FEEDTHROUGH, FEEDTHROUGH_3], ids=["FMI 2.0", "FMI 3.0"])
 def test_an_fmu_error_stops_the_step_naming_the_call(tmp_path: Path, fmu: Path) -> None:
     short = tmp_path / "short.toml"
