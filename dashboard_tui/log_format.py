@@ -12,7 +12,7 @@ import functools
 import json
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,6 +20,7 @@ from typing import Final, Literal, NamedTuple
 
 from protocol.datavalue import Scalar, decode
 from protocol.errors import DecodeError
+from protocol.frame import split_frame
 from protocol.status import StatusCode, is_bad
 
 __all__ = [
@@ -31,6 +32,7 @@ __all__ = [
     "csv_line",
     "format_line",
     "format_record",
+    "frame_records",
     "iso_utc",
     "meta_path",
     "parse_iso_utc",
@@ -43,7 +45,7 @@ __all__ = [
 LOG_COLUMNS: Final = ("recv_time", "key", "value", "status", "source_ts", "server_ts", "seq")
 META_FORMAT: Final = "hil-bench tag log 1"
 
-RecordKind = Literal["tag", "event", "alive"]
+RecordKind = Literal["tag", "event", "alive", "frame"]
 
 
 class LogRecord(NamedTuple):
@@ -52,7 +54,7 @@ class LogRecord(NamedTuple):
     recv_time: float  # unix s
     key: str
     payload: bytes  # the sample's payload; b"true"/b"false" for a liveliness change
-    kind: RecordKind
+    kind: RecordKind  # "frame": a plant frame, logged as its values' rows (frame_records)
 
 
 @dataclass(frozen=True)
@@ -159,6 +161,20 @@ def format_record(record: LogRecord) -> tuple[str, str, str, str, str, str, str]
         repr(dv.server_ts),
         str(dv.seq),
     )
+
+
+def frame_records(record: LogRecord, wanted: Callable[[str], bool] = lambda _path: True) -> list[LogRecord]:
+    """The tag records of a plant frame's values whose path is ``wanted``: key ``<frame key>/<path>``, in the frame's order.
+
+    A payload that is no frame is one tag record on the frame's key, which ``format_line``
+    writes as a BadDecodingError row.
+    """
+    try:
+        entries = split_frame(record.payload)
+    except DecodeError:
+        return [record._replace(kind="tag")]
+    prefix = record.key + "/"
+    return [LogRecord(record.recv_time, prefix + path, payload, "tag") for path, payload in entries if wanted(path)]
 
 
 # A DataValue as our encoder writes it, with a value that is null, a boolean or a number in

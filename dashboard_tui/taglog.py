@@ -19,6 +19,17 @@ column            tag sample (``hil/<bench>/tag/<path>``)
 ``seq``           the DataValue's per-tag sequence number
 ================  ===========================================================================
 
+A plant frame (``hil/<bench>/frame/plant``, protocol.frame: every field/* and diag/plant/*
+value the plant exchanged, republished by the server as it takes each of the plant's write
+batches) is logged one row per value, as a tag sample whose ``key`` is the frame's key and
+the tag's path, ``hil/<bench>/frame/plant/<path>``, e.g.
+``hil/bench/frame/plant/field/ship/speed``: so the log holds every field value at the plant's
+rate (100 rows a second per tag at the default 10 ms step), with its source timestamp (the
+plant's step) and its ``seq`` (the server's count of that tag's values, one more a step), beside
+the cycle's samples of the same tags on their own keys (``.../tag/field/ship/speed``, 20 a
+second, ``seq`` counting the cycles), which the comparison with offline runs reads. Only the
+values whose path matches ``pattern`` are logged; ``plant_frames`` False logs the cycle's alone.
+
 Other rows (ours, the contract leaves them to us):
 
 - an event (``hil/<bench>/event/<kind>``): ``value`` is the event's JSON text as received,
@@ -59,17 +70,19 @@ from typing import Any, Final
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from dashboard_tui.log_format import LOG_COLUMNS, META_FORMAT, LogRecord, format_line, iso_utc, meta_path
+from dashboard_tui.log_format import LOG_COLUMNS, META_FORMAT, LogRecord, format_line, frame_records, iso_utc, meta_path
 from dashboard_tui.log_queue import DropOldestQueue
 from dashboard_tui.log_rotation import RotatingCsv
 from protocol.catalogue import Catalogue, decode_browse
 from protocol.errors import DecodeError
+from protocol.frame import PLANT_FRAME, PLANT_GROUPS
 from protocol.keys import (
     DEFAULT_BENCH,
     alive_key,
     alive_pattern,
     browse_key,
     event_pattern,
+    frame_key,
     tag_pattern,
     validate_bench_id,
     validate_pattern,
@@ -92,6 +105,10 @@ class LoggerConfig(BaseModel):
     bench: str = Field(default=DEFAULT_BENCH, description="Bench id, the second chunk of every key (no unit).")
     pattern: str = Field(default="**", description="Tag path pattern to log, zenoh wildcards allowed (no unit).")
     events: bool = Field(default=True, description="Also log hil/<bench>/event/** and liveliness changes (no unit).")
+    plant_frames: bool = Field(
+        default=True,
+        description="Also log the plant frames: every field/* and diag/plant/* value at the plant's rate (no unit).",
+    )
     max_bytes: int | None = Field(
         default=None,
         ge=1024,
@@ -132,12 +149,13 @@ class LoggerStats:
     dropped: int
     files: tuple[Path, ...]
     catalogue_known: bool
+    frame_rows: int = 0  # the plant frames' values, one row each
 
     def describe(self) -> str:
         """One line: rows, kinds, drops and files."""
         files = ", ".join(str(p) for p in self.files) or "no file"
         return (
-            f"{self.rows} rows ({self.tag_rows} tag samples, {self.event_rows} events, "
+            f"{self.rows} rows ({self.tag_rows} tag samples, {self.frame_rows} plant-frame values, {self.event_rows} events, "
             f"{self.alive_rows} liveliness changes), {self.dropped} dropped, in {files}"
         )
 
@@ -149,12 +167,13 @@ class _Counts:
     tag: int = 0
     event: int = 0
     alive: int = 0
+    frame: int = 0  # rows of plant-frame values
     files: list[Path] = field(default_factory=list)
 
     @property
     def rows(self) -> int:
         """Rows of every kind."""
-        return self.tag + self.event + self.alive
+        return self.tag + self.event + self.alive + self.frame
 
 
 class TagLogger:
@@ -184,6 +203,8 @@ class TagLogger:
         self._threads: list[threading.Thread] = []
         self._started = False
         self._closed = False
+        self._pattern = zenoh.KeyExpr(config.pattern)
+        self._matches: dict[str, bool] = {}  # plant-frame paths against the pattern, as met
 
     # ------------------------------------------------------------------ life cycle
 
@@ -208,6 +229,8 @@ class TagLogger:
         """The subscribers (callbacks: they only stamp and queue) and the logger's liveliness token."""
         s, bench = self._session, self.config.bench
         self._declared.append(s.declare_subscriber(tag_pattern(self.config.pattern, bench=bench), self._on_tag))
+        if self.config.plant_frames and _may_match_plant(self.config.pattern):
+            self._declared.append(s.declare_subscriber(frame_key(PLANT_FRAME, bench=bench), self._on_frame))
         if self.config.events:
             self._declared.append(s.declare_subscriber(event_pattern("**", bench=bench), self._on_event))
             self._declared.append(
@@ -252,6 +275,7 @@ class TagLogger:
             received=self._queue.received,
             rows=c.rows,
             tag_rows=c.tag,
+            frame_rows=c.frame,
             event_rows=c.event,
             alive_rows=c.alive,
             dropped=self._queue.dropped,
@@ -264,6 +288,10 @@ class TagLogger:
     def _on_tag(self, sample: zenoh.Sample) -> None:
         """A tag sample: stamp and queue (nothing else on zenoh's thread)."""
         self._queue.put(LogRecord(self._clock(), str(sample.key_expr), sample.payload.to_bytes(), "tag"))
+
+    def _on_frame(self, sample: zenoh.Sample) -> None:
+        """A plant frame: stamp and queue whole (the writer cuts it into rows)."""
+        self._queue.put(LogRecord(self._clock(), str(sample.key_expr), sample.payload.to_bytes(), "frame"))
 
     def _on_event(self, sample: zenoh.Sample) -> None:
         """An event: stamp and queue."""
@@ -297,20 +325,35 @@ class TagLogger:
 
     def _write_batch(self) -> None:
         """Format and write every queued record, flush, and refresh the side file if needed."""
-        records = self._queue.drain()
+        records: list[LogRecord] = []
         counts = self._counts
-        for record in records:
+        for record in self._queue.drain():
+            if record.kind == "frame":
+                values = frame_records(record, self._wanted)
+                counts.frame += len(values)
+                records += values
+                continue
             if record.kind == "tag":
                 counts.tag += 1
             elif record.kind == "event":
                 counts.event += 1
             else:
                 counts.alive += 1
+            records.append(record)
         rotated = self._csv.write_lines(format_line(r) for r in records)
         self._csv.flush()
         if rotated or self._meta_dirty.is_set():
             self._meta_dirty.clear()
             self._write_meta()
+
+    def _wanted(self, path: str) -> bool:
+        """True if a plant frame's value of ``path`` matches the logger's pattern (the writer thread's alone)."""
+        wanted = self._matches.get(path)
+        if wanted is None:
+            if len(self._matches) >= 4096:  # a forged frame's made-up paths: never an unbounded cache
+                self._matches.clear()
+            wanted = self._matches[path] = self._pattern.intersects(zenoh.KeyExpr(path))
+        return wanted
 
     def _run_browse(self) -> None:
         """Ask the server for the catalogue until it answers (it may start after the logger)."""
@@ -334,6 +377,7 @@ class TagLogger:
             "bench": c.bench,
             "pattern": c.pattern,
             "events": c.events,
+            "plant_frames": c.plant_frames,
             "connect": list(c.connect),
             "columns": list(LOG_COLUMNS),
             "started": iso_utc(self._started_at) if self._started_at is not None else None,
@@ -364,6 +408,12 @@ def browse_once(
     except zenoh.ZError as error:
         _log.debug("browse failed: %s", error)
     return None
+
+
+def _may_match_plant(pattern: str) -> bool:
+    """True if the tag pattern can match a tag the plant frame carries (field/*, diag/plant/*)."""
+    expr = zenoh.KeyExpr(pattern)
+    return any(expr.intersects(zenoh.KeyExpr(group + "**")) for group in PLANT_GROUPS)
 
 
 def _undeclare(item: Any) -> None:

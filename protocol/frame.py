@@ -13,6 +13,17 @@ byte::
 The per-tag keys stay the source of truth for everything else (the panel, the logger, Read);
 a frame and the tag publications of the same cycle carry the same DataValues (same ``seq``).
 
+The plant frame, ``hil/<bench>/frame/plant`` (``PLANT_FRAME``), is the server's
+republication of the plant's write batches, one frame per batch, put as the server takes
+the batch (``server_controller._server_intake``), not at its cycle: every field/* and
+diag/plant/* value the plant exchanged, at the plant's rate (100 Hz at the default step,
+where the cycle publishes the tags at 20 Hz), each with the plant's source timestamp, the
+server's timestamp (the instant it held the value) and a ``seq`` counting the values the
+server took of that tag. Same wire format as the cycle frame. The per-tag keys
+``hil/<bench>/tag/field/...`` keep the cycle's values (their ``seq`` counting the cycles), so
+a client that wants only those still has them; one that follows both streams tells the
+cycle's repeats of a framed value from news with :class:`CycleRepeats`.
+
 The write batch is the Write service for many tags in one ``put`` on ``hil/<bench>/writes``,
 as an OPC UA Write request carries many WriteValues: an object whose keys are tag paths and
 whose values are write requests, ``{"field/port/shaft_speed": {"value": 120.5}, ...}``. The
@@ -24,19 +35,38 @@ tags so: one message instead of 40, and the server judges the 40 in about 0.3 ms
 
 from __future__ import annotations
 
+import functools
 import math
+import re
 from collections.abc import Sequence
+from typing import Final
 
 import pydantic_core
 from pydantic import TypeAdapter, ValidationError
 
 from protocol._wire import Payload, first_error, parsed_json, payload_bytes
-from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, Scalar, WriteRequest, write_request_object
+from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, Scalar, WriteRequest, encode, write_request_object
 from protocol.errors import DecodeError, EncodeError
 from protocol.keys import validate_tag_path
 from protocol.status import StatusCode
 
-__all__ = ["decode_frame", "decode_write_batch", "encode_frame", "encode_write_batch", "encode_write_values"]
+__all__ = [
+    "PLANT_FRAME",
+    "PLANT_GROUPS",
+    "CycleRepeats",
+    "decode_frame",
+    "decode_write_batch",
+    "encode_frame",
+    "encode_write_batch",
+    "encode_write_values",
+    "is_plant_path",
+    "split_frame",
+]
+
+PLANT_FRAME: Final = "plant"
+"""The group of the plant frame, ``hil/<bench>/frame/plant``: the plant's write batches as the server took them."""
+PLANT_GROUPS: Final = ("field/", "diag/plant/")
+"""The tag paths a plant frame carries: the plant's field I/O and its own diagnostics."""
 
 _FRAME = TypeAdapter(dict[str, DataValue])
 _BATCH = TypeAdapter(dict[str, WriteRequest])
@@ -106,3 +136,77 @@ def decode_write_batch(data: Payload) -> dict[str, WriteRequest]:
         return _BATCH.validate_python(parsed, strict=True)
     except ValidationError as error:
         raise DecodeError(f"invalid write batch: {first_error(error)}") from None
+
+
+def is_plant_path(path: str) -> bool:
+    """True for a tag the plant frame carries (field/*, diag/plant/*)."""
+    return path.startswith(PLANT_GROUPS)
+
+
+# One entry of a frame as encode_frame splices it: a path, then a DataValue as our encoder
+# writes it (protocol.datavalue.encode_fields: no nested object, a string value escaped).
+_ENTRY: Final = re.compile(
+    rb'"([A-Za-z0-9_.\-/]{1,200})":(\{"value":(?:null|true|false|[-+.eE0-9]{1,40}|"(?:[^"\\]|\\.)*"),'
+    rb'"status":"[A-Za-z]{1,64}","source_ts":[-+.eE0-9]{1,40},"server_ts":[-+.eE0-9]{1,40},"seq":[0-9]{1,19}\})(,|\})'
+)
+
+
+def split_frame(data: bytes) -> list[tuple[str, bytes]]:
+    """The ``(path, DataValue bytes)`` entries of a frame in their order, the DataValues not decoded (the logger's fast path).
+
+    A frame as the server encodes it is cut at its entries' boundaries; any other valid frame
+    is decoded and its DataValues re-encoded.
+
+    Raises:
+        DecodeError: not a valid frame (``decode_frame``).
+    """
+    if data.startswith(b"{") and len(data) > 2:
+        entries: list[tuple[str, bytes]] = []
+        at = 1
+        while (match := _ENTRY.match(data, at)) is not None and _valid_path(path := match.group(1).decode("ascii")):
+            entries.append((path, match.group(2)))
+            at = match.end()
+            if match.group(3) == b"}":
+                if at == len(data):
+                    return entries
+                break
+    return [(path, encode(dv)) for path, dv in decode_frame(data).items()]
+
+
+@functools.lru_cache(maxsize=1024)
+def _valid_path(path: str) -> bool:
+    """True if ``path`` names one tag (cached: a frame carries the same forty paths every step)."""
+    try:
+        validate_tag_path(path)
+    except ValueError:
+        return False
+    return True
+
+
+class CycleRepeats:
+    """Tells the cycle's republication of a plant value from news, for a client that follows both streams.
+
+    A client subscribed to the plant frame and to the per-tag keys gets each plant value
+    twice: in its frame, at once, and again when the next cycle publishes the tag. The cycle's
+    sample repeats a framed one when it carries a source time older than the newest framed
+    value of the tag, or the same time with the same status; it is news (kept) otherwise: a
+    status the cycle decides (the plant lost: UncertainLastUsableValue), a tag no frame has
+    carried yet. Not thread-safe: one per consumer.
+    """
+
+    def __init__(self) -> None:
+        """No framed value yet."""
+        self._newest: dict[str, tuple[float, StatusCode]] = {}
+
+    def framed(self, path: str, dv: DataValue) -> None:
+        """Note a value of ``path`` that came in a plant frame."""
+        newest = self._newest.get(path)
+        if newest is None or dv.source_ts >= newest[0]:
+            self._newest[path] = (dv.source_ts, dv.status)
+
+    def is_repeat(self, path: str, dv: DataValue) -> bool:
+        """True if the cycle's sample ``dv`` of ``path`` only repeats a value already framed."""
+        newest = self._newest.get(path)
+        if newest is None:
+            return False
+        return dv.source_ts < newest[0] or (dv.source_ts == newest[0] and dv.status is newest[1])

@@ -8,7 +8,9 @@ It owns the catalogue's tags and, every cycle (default 50 ms, the ship file's
    puts, a RingChannel queryable for the acknowledged writes: no Python callback runs on
    zenoh's threads for them, so a write storm costs the cycle its judging time and nothing
    else), judges each, applies the accepted ones in arrival order (the newest per tag wins)
-   and counts the rejected ones;
+   and counts the rejected ones; the plant's write batches were judged as they arrived, by
+   the field intake (``server_controller._server_intake``), which republished their
+   values at once on ``hil/<bench>/frame/plant``: the cycle applies its verdicts;
 2. drains the plant's liveliness events and decides whether the field data are fresh;
 3. steps the ShipController (dt = the cycle time, whatever the time scale) with op/lever,
    op/mode and the field measurements, if they are fresh; else holds its outputs;
@@ -71,7 +73,7 @@ the cycle time, so the bench runs K times faster than the wall clock. The diag/c
 
 Cost of a cycle, measured on the 2-core bench machine (Python 3.11): the ShipController step
 1.4-2 ms, judging a single write about 14 us, the plant's write batch of a step (36 entries)
-about 0.3 ms (1.4 ms a cycle at the default 10 ms step), publishing the 68 tags 1.2-1.8 ms. At time scale 1 that is 5-10 % of
+about 0.3 ms (1.4 ms a cycle at the default 10 ms step, on the intake's thread), publishing the 68 tags 1.2-1.8 ms. At time scale 1 that is 5-10 % of
 the 50 ms cycle; at time scale 10 the 5 ms wall period is not enough (see tests/hil).
 """
 
@@ -104,13 +106,13 @@ from protocol.keys import (
     tag_pattern,
     write_key,
     write_pattern,
-    writes_key,
 )
 from protocol.roles import decode_identity
 from protocol.session import endpoints_of, open_session
 from runtime.kernel_cache import compiled_with_notice
 from runtime.process import ProcessConfig
 from protocol.status import StatusCode
+from server_controller._server_intake import FieldIntake
 from server_controller._server_control import (
     MEASUREMENT_PATHS,
     RETAINED_OP,
@@ -343,8 +345,9 @@ class TagServer:
         writes = write_pattern("**", bench=bench)
         self._write_queries = s.declare_queryable(writes, zenoh.handlers.RingChannel(self._config.query_ring))
         self._write_samples = s.declare_subscriber(writes, zenoh.handlers.RingChannel(self._config.write_ring))
-        self._write_batches = s.declare_subscriber(writes_key(bench=bench), zenoh.handlers.RingChannel(_BATCH_RING))
-        self._declared += [self._write_queries, self._write_samples, self._write_batches]
+        # the plant's batches: judged as they arrive and republished on frame/plant (_server_intake)
+        self._intake = FieldIntake(s, bench, self._judge_batch, ring=_BATCH_RING, budget=self._config.write_budget)
+        self._declared += [self._write_queries, self._write_samples]
         self._plant_events = s.liveliness().declare_subscriber(
             alive_key("plant", bench=bench), zenoh.handlers.RingChannel(64), history=True
         )
@@ -355,6 +358,7 @@ class TagServer:
         """Refuse the writes still waiting, then undeclare everything (a callback left declared hangs the exit)."""
         while (query := self._write_queries.try_recv()) is not None:
             _reply_status(query, StatusCode.BadShutdown, "the tag server is stopping", ok=False)
+        self._intake.close()
         for item in reversed(self._declared):
             try:
                 item.undeclare()  # type: ignore[attr-defined]
@@ -434,6 +438,7 @@ class TagServer:
         """Run the control cycle until ``stop`` is set; returns the run's statistics."""
         pacer = self._pacer
         settle_garbage_collector()
+        self._intake.start()
         pacer.start()
         cycles = 0
         sleep = functools.partial(_sleep_unless, stop)
@@ -497,10 +502,9 @@ class TagServer:
                 _reply_status(query, verdict.status, verdict.message, ok=False)
             if time.monotonic() > deadline:
                 return acks, events  # the rest waits in the rings for the next cycle
-        while (batch := self._write_batches.try_recv()) is not None:
-            source_ts = _source_time(batch, now)
-            for verdict in self._judge_batch(batch):
-                self._take(verdict, source_ts, now, events)
+        while (batch := self._intake.take()) is not None:  # judged on arrival (_server_intake)
+            for verdict in batch.verdicts:
+                self._take(verdict, batch.source_ts, batch.server_ts, events)
             if time.monotonic() > deadline:
                 return acks, events
         count = 0
