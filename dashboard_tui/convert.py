@@ -23,6 +23,11 @@ dropped (the server republishes an unchanged operator input with its old source 
 cycle: those are dropped, being no news); one that disagrees with the held value is counted
 as late.
 
+The plant frame's rows (``hil/<bench>/frame/plant/<path>``: every field/* and diag/plant/*
+value at the plant's rate) are samples of their tags like the cycle's rows of the same tags,
+so the wide table has a row per plant step; a cycle's row that repeats a framed value sets
+the same value at the same time.
+
 Event and liveliness rows are not tags and are left out; a truncated last line (a logger
 killed mid-row) is skipped, as is any row that does not parse (both counted).
 """
@@ -60,6 +65,16 @@ MAX_COLUMNS: Final = 2000
 """Most distinct tags a wide table takes: the catalogue has about a hundred, a log of many benches a few hundred."""
 DEFAULT_REORDER_WINDOW_S: Final = 10.0  # far beyond the ~1 s by which source times can trail receive order
 _TAG_MARK: Final = "/tag/"
+_FRAME_MARK: Final = "/frame/plant/"  # a plant frame's value (dashboard_tui.taglog)
+
+
+def _tag_path(key: str) -> str | None:
+    """The tag path of a tag row's or a plant-frame row's key, None for any other key."""
+    for mark in (_TAG_MARK, _FRAME_MARK):
+        cut = key.find(mark)
+        if cut >= 0:
+            return key[cut + len(mark) :]
+    return None
 
 
 @dataclass(frozen=True)
@@ -107,7 +122,7 @@ def _tag_samples(
         for fields in iter_log_lines(path):
             sample = _sample(fields, time_base, resolution_s)
             if sample is None:
-                if len(fields) != 7 or _TAG_MARK in fields[1]:
+                if len(fields) != 7 or _tag_path(fields[1]) is not None:
                     counts["skipped"] += 1
                 continue
             counts["rows_in"] += 1
@@ -120,8 +135,8 @@ def _sample(fields: list[str], time_base: TimeBase, resolution_s: float) -> _Sam
     if len(fields) != 7:
         return None
     recv, key, value, _status, source_ts, server_ts, _seq = fields
-    cut = key.find(_TAG_MARK)
-    if cut < 0 or not key.startswith("hil/"):
+    path = _tag_path(key)
+    if path is None or not key.startswith("hil/"):
         return None
     try:
         moment = {
@@ -133,7 +148,7 @@ def _sample(fields: list[str], time_base: TimeBase, resolution_s: float) -> _Sam
         return None
     if not math.isfinite(moment):
         return None
-    return _Sample(round(moment / resolution_s), key[cut + len(_TAG_MARK) :], wide_cell(value))
+    return _Sample(round(moment / resolution_s), path, wide_cell(value))
 
 
 def _truncated_tail(path: Path) -> int:
@@ -151,8 +166,8 @@ def _columns(files: Sequence[Path], catalogue_order: Sequence[str]) -> list[str]
     seen: dict[str, None] = {}
     for path in files:
         for fields in iter_log_lines(path):
-            if len(fields) == 7 and (cut := fields[1].find(_TAG_MARK)) >= 0:
-                seen.setdefault(fields[1][cut + len(_TAG_MARK) :], None)
+            if len(fields) == 7 and (tag := _tag_path(fields[1])) is not None:
+                seen.setdefault(tag, None)
     ordered = [p for p in catalogue_order if p in seen]
     return ordered + [p for p in seen if p not in set(ordered)]
 

@@ -5,6 +5,11 @@ On an open zenoh session, :class:`BenchLink` declares
 - a subscriber on ``hil/<bench>/tag/**`` into a ``RingChannel`` (zenoh drops the oldest if the
   panel ever falls behind: the panel shows the latest values, not a record; the tag logger
   is the record), read with ``try_recv`` by :meth:`BenchLink.drain`;
+- a subscriber on the plant frame ``hil/<bench>/frame/plant`` (protocol.frame), also into a
+  RingChannel: the plant's field/* and diag/plant/* values at the plant's rate, as the logger
+  and the gateway see them; the cycle's samples of those tags that only repeat a framed
+  value are left out (``protocol.frame.CycleRepeats``, counted as superseded), the others
+  (a status the cycle decides: the plant lost) kept, each tag's samples in time order;
 - a subscriber on ``hil/<bench>/event/**`` and a liveliness subscriber on
   ``hil/<bench>/alive/*`` (with history, so the roles already up are seen at once), both
   into RingChannels;
@@ -43,9 +48,10 @@ from dashboard_tui.source import Batch, EventSample, PresenceChange, TagSample, 
 from dashboard_tui.taglog import browse_once
 from protocol.catalogue import Catalogue
 from protocol.tag_table import default_catalogue
-from protocol.datavalue import JSON_ENCODING, Scalar, decode, decode_write_reply, encode_write_request
+from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, EncodeError, KeyLayoutError
 from protocol.faults import FaultReply, FaultRequest, decode_fault_reply
+from protocol.frame import PLANT_FRAME, CycleRepeats, decode_frame, is_plant_path
 from protocol.keys import (
     DEFAULT_BENCH,
     alive_key,
@@ -53,6 +59,7 @@ from protocol.keys import (
     browse_key,
     event_pattern,
     fault_key,
+    frame_key,
     parse_key,
     tag_pattern,
     write_key,
@@ -65,6 +72,7 @@ __all__ = ["DEFAULT_RING", "BenchLink"]
 # 16384 samples: the bench publishes ~70 tags at 20 Hz (1 400/s, 14 000/s at time scale 10);
 # the panel drains 5-10 times a second, so the ring holds a second or more of backlog.
 DEFAULT_RING: Final = 16_384
+_FRAME_RING: Final = 1_024  # plant frames: 10 s of the default 10 ms step, 1 s at 1 ms
 _EVENT_RING: Final = 1_024
 _ALIVE_RING: Final = 64
 _BROWSE_RETRY_S: Final = 1.0
@@ -120,6 +128,10 @@ class BenchLink:
         self._tag_prefix = f"hil/{bench}/tag/"
         self._every_sample = None if every_sample is None else frozenset(every_sample)
         self._tags = session.declare_subscriber(tag_pattern("**", bench=bench), zenoh.handlers.RingChannel(ring))
+        self._frames = session.declare_subscriber(
+            frame_key(PLANT_FRAME, bench=bench), zenoh.handlers.RingChannel(_FRAME_RING)
+        )
+        self._repeats = CycleRepeats()
         self._events = session.declare_subscriber(
             event_pattern("**", bench=bench), zenoh.handlers.RingChannel(_EVENT_RING)
         )
@@ -165,28 +177,57 @@ class BenchLink:
         )
 
     def _drain_tags(self) -> tuple[list[TagSample], int]:
-        """Decode the tag samples waiting in the ring (of the tags not in every_sample, the newest only)."""
+        """Decode the tag samples and plant frames waiting in the rings (of the tags not in every_sample, the newest only)."""
         now = self._clock()
+        framed = self._drain_frames()
         prefix, cut = self._tag_prefix, len(self._tag_prefix)
-        raw: list[tuple[str, Any]] = []
+        raw: list[tuple[str, Any]] = []  # a payload to decode, or a plant tag's sample already decoded
+        plant: list[tuple[float, int, str, TagSample]] = []
+        repeats = 0
         for _ in range(_MAX_DRAIN):
             sample = self._tags.try_recv()
             if sample is None:
                 break
             key = str(sample.key_expr)
-            if key.startswith(prefix):
-                raw.append((key[cut:], sample.payload))
+            if not key.startswith(prefix):
+                continue
+            path = key[cut:]
+            if not is_plant_path(path):
+                raw.append((path, sample.payload))
+                continue
+            tag = _decoded(path, sample.payload, now)
+            if tag.value is not None and self._repeats.is_repeat(path, tag.value):
+                repeats += 1  # the cycle's republication of a value a frame brought
+            else:
+                plant.append((tag.value.source_ts if tag.value is not None else 0.0, 1, path, tag))
+        plant += [(dv.source_ts, 0, path, TagSample(path, dv, now)) for path, dv in framed]
+        plant.sort(key=lambda item: item[:2])  # each plant tag's samples in time order, a frame's before the cycle's
+        raw += [(path, tag) for _, _, path, tag in plant]
         keep = self._every_sample
         newest = {path: i for i, (path, _) in enumerate(raw)} if keep is not None else {}
         out: list[TagSample] = []
         for i, (path, payload) in enumerate(raw):
             if keep is not None and path not in keep and newest[path] != i:
                 continue  # a newer sample of this tag follows in the same drain
+            out.append(payload if isinstance(payload, TagSample) else _decoded(path, payload, now))
+        return out, len(raw) - len(out) + repeats
+
+    def _drain_frames(self) -> list[tuple[str, DataValue]]:
+        """The plant tags' values of the plant frames waiting, in arrival order; each noted for the cycle's repeats."""
+        values: list[tuple[str, DataValue]] = []
+        for _ in range(_MAX_DRAIN):
+            sample = self._frames.try_recv()
+            if sample is None:
+                break
             try:
-                out.append(TagSample(path, decode(payload), now))
-            except DecodeError as error:
-                out.append(TagSample(path, None, now, str(error)))
-        return out, len(raw) - len(out)
+                frame = decode_frame(sample.payload)
+            except DecodeError:
+                continue  # not the server's frame: the per-tag keys still carry the cycle's values
+            for path, dv in frame.items():
+                if is_plant_path(path):
+                    self._repeats.framed(path, dv)
+                    values.append((path, dv))
+        return values
 
     def _drain_events(self) -> list[EventSample]:
         """The events waiting in their ring, with their JSON objects parsed."""
@@ -313,7 +354,7 @@ class BenchLink:
         self._cancel.cancel()  # type: ignore[no-untyped-call]  # zenoh's stub leaves cancel() unannotated
         self._writer.shutdown(wait=True, cancel_futures=True)
         self._browser.join()
-        for item in (*self._queriers.values(), self._tags, self._events, self._alive, self._token):
+        for item in (*self._queriers.values(), self._tags, self._frames, self._events, self._alive, self._token):
             try:
                 item.undeclare()
             except zenoh.ZError:
@@ -327,6 +368,14 @@ class BenchLink:
     def __exit__(self, *_exc: object) -> None:
         """Close on every way out."""
         self.close()
+
+
+def _decoded(path: str, payload: Any, now: float) -> TagSample:
+    """A tag sample decoded, or with the reason it does not decode."""
+    try:
+        return TagSample(path, decode(payload), now)
+    except DecodeError as error:
+        return TagSample(path, None, now, str(error))
 
 
 def _event_kind(key: str) -> str:

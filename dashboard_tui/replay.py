@@ -7,7 +7,8 @@ hands over the rows whose ``recv_time`` the replay clock has reached. The replay
 starts at the first row's ``recv_time`` and runs at ``speed`` times the wall clock; it can
 be paused. Writes are refused (the panel says so); the catalogue comes from the side file.
 
-Rows become what a live bench would have delivered: tag rows DataValues (a row whose fields
+Rows become what a live bench would have delivered: tag rows (and the plant frame's rows,
+``hil/<bench>/frame/plant/<path>``, as samples of their tags) DataValues (a row whose fields
 do not make a valid DataValue is counted in ``skipped``, as is a truncated last line),
 event rows events, liveliness rows presence changes.
 """
@@ -32,6 +33,7 @@ from dashboard_tui.log_format import LOG_COLUMNS, LogRow, meta_path, parse_row
 from protocol.catalogue import Catalogue, TagDescriptor
 from protocol.datavalue import DataValue, Scalar
 from protocol.errors import KeyLayoutError
+from protocol.frame import PLANT_FRAME
 from protocol.keys import ParsedKey, parse_key
 from protocol.status import from_name
 
@@ -44,6 +46,7 @@ _QUEUE_CHUNKS: Final = 64  # chunks parsed ahead: 32 768 rows, ~25 s of the benc
 # fight over the queue (measured: a replay at x10 fell to x5).
 _CHUNK_ROWS: Final = 512
 _END: Final = object()  # the reader's last item
+_PLANT_FRAME_PREFIX: Final = PLANT_FRAME + "/"  # a log row hil/<bench>/frame/plant/<path> (dashboard_tui.taglog)
 
 
 def iter_log_lines(path: Path) -> Iterator[list[str]]:
@@ -142,6 +145,8 @@ def row_to_item(row: LogRow) -> ReplayItem | None:
     parsed = _parsed_key(row.key)
     if parsed is None:
         return None
+    if parsed.kind == "frame" and parsed.rest.startswith(_PLANT_FRAME_PREFIX):  # a plant frame's value of a tag
+        parsed = parsed._replace(kind="tag", rest=parsed.rest[len(_PLANT_FRAME_PREFIX) :])
     if parsed.kind == "tag":
         if row.source_ts is None or row.server_ts is None or row.seq is None:
             return TagSample(parsed.rest, None, row.recv_time, f"{row.status}: {row.value[:60]}")

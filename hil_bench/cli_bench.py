@@ -115,6 +115,7 @@ def _watch(args: argparse.Namespace) -> int:
         timeout=args.timeout,
         count=args.count,
         network=network_of(args),
+        cycle=args.cycle,
     )
 
 
@@ -407,6 +408,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
             p.add_argument("pattern", nargs="?", default="**", metavar="PATTERN", help="tag pattern (default **)")
         if name == "watch":
             p.add_argument("--count", type=int, default=None, metavar="N", help="stop after N samples")
+            p.add_argument(
+                "--cycle",
+                action="store_true",
+                help="the cycle's values only (the tags' own keys); default: field/* and diag/plant/* at the plant's rate",
+            )
         _add_client(p)
         p.set_defaults(handler=handler)
 

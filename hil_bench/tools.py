@@ -4,7 +4,10 @@ Each first browses the server (``hil/<bench>/browse``, waiting for a matching qu
 its get): no reply within the timeout means the bench is not reachable, an UnreachableError
 (one line, exit 3). ``write`` is the acknowledged write: it prints the StatusCode and exits 1 on
 a Bad one; ``read`` exits 1 when the server refuses the request (no such tag); ``watch`` prints
-one line per sample until Ctrl-C or ``count`` samples. Every command that joins the network
+one line per sample until Ctrl-C or ``count`` samples: the plant's field/* and diag/plant/*
+values at the plant's rate, as the server takes them (the plant frame, protocol.frame), the
+other tags at the cycle's; with ``cycle`` only the cycle's values, as published on the tags'
+own keys. Every command that joins the network
 takes a ``protocol.session.Network`` (zenoh mode, secure directory, site zenoh file). Every
 zenoh session is closed on every way out (``with`` blocks).
 """
@@ -28,7 +31,8 @@ from protocol.catalogue import Catalogue, TagDescriptor
 from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, ProtocolError, SessionError
 from protocol.faults import decode_fault_reply, parse_fault_command
-from protocol.keys import DEFAULT_BENCH, fault_key, tag_path_from_key, tag_pattern, write_key
+from protocol.frame import PLANT_FRAME, PLANT_GROUPS, CycleRepeats, decode_frame, is_plant_path
+from protocol.keys import DEFAULT_BENCH, fault_key, frame_key, tag_path_from_key, tag_pattern, validate_pattern, write_key
 from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode, is_good
 
@@ -145,30 +149,64 @@ def watch_main(
     network: Network | None = None,
     count: int | None = None,
     out: TextIO | None = None,
+    cycle: bool = False,
 ) -> int:
-    """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples."""
+    """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples.
+
+    The plant's tags at the plant's rate (the plant frame), unless ``cycle``: then every tag
+    at the cycle's, from its own key only.
+    """
     key = _checked(tag_pattern, pattern, bench)
+    wanted = zenoh.KeyExpr(validate_pattern(pattern))
     with stop_on_signals() as stop, _tool_session(connect, network) as (session, where):
         catalogue = _browse(session, bench, where, timeout)
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(4096))
+        plant_rate = not cycle and any(wanted.intersects(zenoh.KeyExpr(g + "**")) for g in PLANT_GROUPS)
+        frames = session.declare_subscriber(frame_key(PLANT_FRAME, bench=bench), zenoh.handlers.FifoChannel(1024)) if plant_rate else None
+        repeats = CycleRepeats()
         try:
             seen = 0
             while not stop.is_set() and (count is None or seen < count):
+                samples = _frame_samples(frames, wanted, repeats) if frames is not None else []
                 sample = subscriber.try_recv()
-                if sample is None:
+                if sample is not None:
+                    path = tag_path_from_key(sample.key_expr, bench=bench)
+                    dv = decode(sample.payload)
+                    if not (frames is not None and is_plant_path(path) and repeats.is_repeat(path, dv)):
+                        samples.append((path, dv))
+                if sample is None and not samples:
                     stop.wait(_WATCH_POLL_S)
                     continue
-                path = tag_path_from_key(sample.key_expr, bench=bench)
-                line = _format_sample(path, decode(sample.payload), catalogue.get(path))
-                try:
-                    print(line, file=out or sys.stdout, flush=True)
-                except BrokenPipeError:  # the reader went away (`watch ... | head`): a normal end
-                    _silence_stdout()
-                    break
-                seen += 1
+                for path, dv in samples[: None if count is None else count - seen]:
+                    try:
+                        print(_format_sample(path, dv, catalogue.get(path)), file=out or sys.stdout, flush=True)
+                    except BrokenPipeError:  # the reader went away (`watch ... | head`): a normal end
+                        _silence_stdout()
+                        return 0
+                    seen += 1
         finally:
             subscriber.undeclare()
+            if frames is not None:
+                frames.undeclare()
     return 0
+
+
+def _frame_samples(frames: zenoh.Subscriber, wanted: zenoh.KeyExpr, repeats: CycleRepeats) -> list[tuple[str, DataValue]]:
+    """The values of the next plant frame waiting whose tags match ``wanted``; each noted for the cycle's repeats."""
+    sample = frames.try_recv()
+    if sample is None:
+        return []
+    try:
+        frame = decode_frame(sample.payload)
+    except DecodeError:
+        return []  # not the server's frame: the tags' own keys still carry the cycle's values
+    out: list[tuple[str, DataValue]] = []
+    for path, dv in frame.items():
+        if is_plant_path(path):
+            repeats.framed(path, dv)
+            if wanted.intersects(zenoh.KeyExpr(path)):
+                out.append((path, dv))
+    return out
 
 
 def fault_main(

@@ -4,8 +4,11 @@ The gateway joins a bench as a zenoh operator client, browses its catalogue and 
 an OPC UA address space (``opcua_gateway._address_space``): a folder per group, a Variable per
 tag at ``ns=<ns>;s=<path>``. Every DataValue the bench publishes on ``hil/<bench>/tag/**``
 becomes the Variable's value with its StatusCode and both timestamps, unchanged
-(``opcua_gateway._values``); asyncua then serves reads and subscriptions from the address
-space at the intervals each client asks. A client's write of a tag goes to the bench as an
+(``opcua_gateway._values``); the plant's field/* and diag/plant/* values come at the plant's
+rate, from the plant frame ``hil/<bench>/frame/plant`` (protocol.frame), the cycle's
+republications of them that only repeat a framed value left out (``CycleRepeats``), so a
+monitored item sampling at the plant's step sees every step; asyncua then serves reads and
+subscriptions from the address space at the intervals each client asks. A client's write of a tag goes to the bench as an
 acknowledged write (``protocol.datavalue``), and the bench's StatusCode is the OPC UA
 result: the gateway judges nothing that the bench judges. The new value shows once the bench
 publishes it.
@@ -57,9 +60,10 @@ from opcua_gateway._secure import (
 )
 from opcua_gateway._values import WAITING, communication_lost, ua_datavalue, ua_status, ua_time, write_request_value
 from protocol.catalogue import Catalogue
-from protocol.datavalue import decode
+from protocol.datavalue import DataValue, decode
+from protocol.frame import PLANT_FRAME, CycleRepeats, decode_frame, is_plant_path
 from protocol.errors import DecodeError, ProtocolError, SessionError
-from protocol.keys import DEFAULT_BENCH, alive_key, tag_path_from_key, tag_pattern
+from protocol.keys import DEFAULT_BENCH, alive_key, frame_key, tag_path_from_key, tag_pattern
 from protocol.roles import encode_identity
 from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode
@@ -146,6 +150,7 @@ async def _serve(session: zenoh.Session, catalogue: Catalogue, options: GatewayO
     )
     inbox: asyncio.Queue[Sample] = asyncio.Queue()
     subscriber = session.declare_subscriber(tag_pattern("**", bench=options.bench), sample_forwarder(loop, inbox))
+    frames = session.declare_subscriber(frame_key(PLANT_FRAME, bench=options.bench), sample_forwarder(loop, inbox))
     token = session.liveliness().declare_token(alive_key("operator", bench=options.bench))
     presence: asyncio.Queue[bool] = asyncio.Queue()
     controller = session.liveliness().declare_subscriber(
@@ -168,7 +173,7 @@ async def _serve(session: zenoh.Session, catalogue: Catalogue, options: GatewayO
         finally:
             await server.stop()
     finally:
-        for declared in (subscriber, controller, token):
+        for declared in (subscriber, frames, controller, token):
             declared.undeclare()
         applier.cancel()
         watcher.cancel()
@@ -247,6 +252,8 @@ class _Mirror:
         self._last: dict[str, ua.DataValue] = {}  # each tag's value as last written, for a lost server
         self.applied = 0
         self._namespace = namespace
+        self._frame_key = frame_key(PLANT_FRAME, bench=bench)
+        self._repeats = CycleRepeats()
 
     async def add_nodes(self) -> None:
         """Add the folders, Variables and properties, each Variable waiting for its first value."""
@@ -293,13 +300,34 @@ class _Mirror:
         await self._server.write_attribute_value(self._nodes[path], value)
 
     async def _apply(self, key: str, payload: bytes, *, initial: bool) -> None:
-        """Write one tag's DataValue into its Variable (a malformed one is logged and skipped)."""
+        """Write one tag's DataValue (or a plant frame's values) into its Variable (a malformed one is logged and skipped)."""
+        if key == self._frame_key:
+            await self._apply_frame(payload)
+            return
         try:
             path = tag_path_from_key(key, bench=self._bench)
             dv = decode(payload)
         except (ProtocolError, DecodeError) as error:
             _log.warning("skipped a sample on %s: %s", key, error)
             return
+        if not initial and is_plant_path(path) and self._repeats.is_repeat(path, dv):
+            return  # the cycle's republication of a value a plant frame brought
+        await self._put(path, dv, initial=initial)
+
+    async def _apply_frame(self, payload: bytes) -> None:
+        """Write the plant tags' values of a plant frame into their Variables."""
+        try:
+            frame = decode_frame(payload)
+        except DecodeError as error:
+            _log.warning("skipped a plant frame: %s", error)
+            return
+        for path, dv in frame.items():
+            if is_plant_path(path):
+                self._repeats.framed(path, dv)
+                await self._put(path, dv, initial=False)
+
+    async def _put(self, path: str, dv: DataValue, *, initial: bool) -> None:
+        """Write ``dv`` into the Variable of ``path``, unless the initial read is older than a published value."""
         descriptor = self._catalogue.get(path)
         if descriptor is None or (initial and path in self._seen):
             return

@@ -161,26 +161,26 @@ class FieldIntake:
                 return  # the channel has closed
             if self._stopping.is_set():
                 return
-            began = time.monotonic()
-            credit = min(credit + (began - refilled) * self._budget, cap)
-            refilled = began
+            credit, refilled = _refilled(credit, refilled, self._budget, cap)
             if credit < 0.0:  # over budget: let the cycle have the GIL; the ring keeps the newest meanwhile
                 self._stopping.wait(-credit / self._budget)
+                credit, refilled = _refilled(credit, refilled, self._budget, cap)
+            began = time.monotonic()
             self._intake(sample)
-            credit -= time.monotonic() - began
+            credit -= time.monotonic() - began  # the work alone: the wait was refilled above
 
     def _intake(self, sample: zenoh.Sample) -> None:
-        """Judge one batch, publish its plant values as a frame, hand the verdicts over."""
+        """Judge one batch, publish its plant values as a frame, then hand the verdicts over."""
         source_ts = _source_time(sample, self._clock())
         verdicts = self._judge(sample)
         held = self._clock()
+        entries = self._entries(verdicts, source_ts, held)
+        if entries and self._frame_pub.matching_status.matching:  # nobody listening: nothing encoded twice
+            self._frame_pub.put(encode_frame(entries))  # the values leave first; the cycle takes them when it runs
         if len(self._handoff) == self._handoff.maxlen:
             self.dropped += 1
         self._handoff.append(TakenBatch(verdicts, source_ts, held))
         self.taken += 1
-        entries = self._entries(verdicts, source_ts, held)
-        if entries and self._frame_pub.matching_status.matching:  # nobody listening: nothing encoded twice
-            self._frame_pub.put(encode_frame(entries))
 
     def _entries(self, verdicts: list[WriteVerdict], source_ts: float, held: float) -> list[tuple[str, bytes]]:
         """The accepted plant values of a batch as encoded DataValues, each tag's seq advanced."""
@@ -201,6 +201,12 @@ class FieldIntake:
             except EncodeError as error:  # a judged value always encodes; never let the thread die of one
                 _log.warning("plant frame: %s left out: %s", path, error)
         return entries
+
+
+def _refilled(credit: float, since: float, budget: float, cap: float) -> tuple[float, float]:
+    """The intake's credit of work (s) grown by ``budget`` s a second since ``since``, at most ``cap``; and now."""
+    now = time.monotonic()
+    return min(credit + (now - since) * budget, cap), now
 
 
 def _source_time(sample: zenoh.Sample, now: float) -> float:

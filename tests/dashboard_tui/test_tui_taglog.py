@@ -21,6 +21,7 @@ from dashboard_tui.log_format import (
     LogRecord,
     format_line,
     format_record,
+    frame_records,
     iso_utc,
     meta_path,
     parse_iso_utc,
@@ -32,7 +33,8 @@ from dashboard_tui.taglog import LoggerConfig, TagLogger
 from protocol.catalogue import encode_browse
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, encode
-from protocol.keys import browse_key, event_key, tag_key
+from protocol.frame import PLANT_FRAME, encode_frame
+from protocol.keys import browse_key, event_key, frame_key, tag_key
 from protocol.status import StatusCode
 
 OpenPeer = Callable[..., zenoh.Session]
@@ -402,3 +404,57 @@ def test_a_killed_logger_keeps_every_row_its_periodic_flush_wrote_and_its_log_st
     assert seqs == list(range(sent))  # what was flushed survives the kill, complete and in order
     wide = convert_to_wide([out], tmp_path / "wide.csv")
     assert wide.rows_in == len(seqs) and wide.rows_out > 0
+
+
+# ------------------------------------------------------------------ plant frames
+
+
+def _plant_frame(step: int) -> bytes:
+    """The server's plant frame of one step: two field values and the step count, one source time."""
+    stamp = 1_700_000_000.0 + step * 0.01
+    entries = [
+        ("field/ship/speed", encode(DataValue(value=0.1 * step, source_ts=stamp, server_ts=stamp + 3e-4, seq=step))),
+        ("field/port/governor_limit", encode(DataValue(value=step % 2 == 0, source_ts=stamp, server_ts=stamp + 3e-4, seq=step))),
+        ("diag/plant/step_count", encode(DataValue(value=step, source_ts=stamp, server_ts=stamp + 3e-4, seq=step))),
+    ]
+    return encode_frame(entries)
+
+
+def test_a_plant_frame_is_one_row_per_value_on_the_frame_key_and_the_tag_path() -> None:
+    record = LogRecord(1_700_000_000.5, "hil/lg/frame/plant", _plant_frame(7), "frame")
+    rows = [parse_row(next(csv.reader([format_line(r)]))) for r in frame_records(record)]
+    assert [r.key for r in rows] == [
+        "hil/lg/frame/plant/field/ship/speed",
+        "hil/lg/frame/plant/field/port/governor_limit",
+        "hil/lg/frame/plant/diag/plant/step_count",
+    ]
+    assert [r.value for r in rows] == [repr(0.1 * 7), "false", "7"]
+    assert {r.source_ts for r in rows} == {1_700_000_000.07} and {r.seq for r in rows} == {7}
+    only_field = frame_records(record, lambda path: path.startswith("field/"))
+    assert [r.key.rsplit("/", 1)[-1] for r in only_field] == ["speed", "governor_limit"]
+    broken = frame_records(record._replace(payload=b"not a frame"))
+    assert [format_record(r)[1:4] for r in broken] == [("hil/lg/frame/plant", "not a frame", "BadDecodingError")]
+
+
+@pytest.mark.parametrize(("pattern", "logged"), [("**", 3 * 50), ("field/**", 2 * 50), ("ctrl/**", 0)])
+def test_the_logger_writes_every_value_of_every_plant_frame_its_pattern_matches(
+    tui, open_peer: OpenPeer, endpoint: str, tmp_path: Path, pattern: str, logged: int
+) -> None:
+    out = tmp_path / "run.csv"
+    server, logger = _server_and_logger(tui, open_peer, endpoint, out, pattern=pattern)
+    try:
+        tags = _matched(tui, server, tag_key("ctrl/logic", bench="lg")) if pattern == "ctrl/**" else None
+        frames = server.declare_publisher(frame_key(PLANT_FRAME, bench="lg"), congestion_control=zenoh.CongestionControl.BLOCK)
+        if logged:
+            assert tui.wait_until(lambda: bool(frames.matching_status.matching))
+        for step in range(1, 51):
+            frames.put(_plant_frame(step))
+        if tags is not None:  # nothing of the frames to wait for: the cycle's tag after them, on the same link
+            tags.put(encode(data_value(1)))
+        assert tui.wait_until(lambda: sum("/frame/plant/" in r[1] or "/tag/" in r[1] for r in read_rows(out)) == max(logged, 1 if tags else 0))
+    finally:
+        stats = logger.stop()
+    rows = [r for r in read_rows(out) if "/frame/plant/" in r[1]]
+    assert len(rows) == logged and stats.frame_rows == logged
+    steps = [int(r[2]) for r in rows if r[1].endswith("diag/plant/step_count")]
+    assert steps == (list(range(1, 51)) if pattern == "**" else [])

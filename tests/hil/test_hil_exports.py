@@ -13,6 +13,7 @@ MODULES = [
     "runtime.pacing",
     "server_controller._server_space",
     "server_controller._server_writes",
+    "server_controller._server_intake",
     "client_plant.runner",
     "client_plant._runner_io",
     "hil_bench.bench",

@@ -1,4 +1,4 @@
-"""The cycle frame: a group's DataValues in one message, spliced byte for byte and decoded strictly."""
+"""The cycle frame and the plant frame: a group's DataValues in one message, spliced byte for byte and decoded strictly."""
 
 from __future__ import annotations
 
@@ -8,10 +8,20 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, encode
+from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, decode, encode
 from protocol.errors import DecodeError, EncodeError
 from protocol.datavalue import encode_write_request
-from protocol.frame import decode_frame, decode_write_batch, encode_frame, encode_write_batch, encode_write_values
+from protocol.frame import (
+    PLANT_FRAME,
+    CycleRepeats,
+    decode_frame,
+    decode_write_batch,
+    encode_frame,
+    encode_write_batch,
+    encode_write_values,
+    is_plant_path,
+    split_frame,
+)
 from protocol.status import StatusCode
 
 chunks = st.from_regex(r"[A-Za-z0-9_.-]{1,12}", fullmatch=True)
@@ -118,3 +128,58 @@ def test_a_batch_encoded_in_one_pass_is_the_batch_of_its_writes_encoded_one_by_o
 def test_a_one_pass_batch_refuses_what_a_write_refuses_and_a_tag_named_twice(items, message: str) -> None:
     with pytest.raises(EncodeError, match=message):
         encode_write_values(items)
+
+
+# ------------------------------------------------------------------ the plant frame
+
+
+@given(st.dictionaries(paths, values, min_size=1, max_size=20))
+def test_a_frame_splits_into_its_entries_byte_for_byte(items: dict[str, object]) -> None:
+    entries = [(path, encode(_dv(value, seq=i))) for i, (path, value) in enumerate(items.items())]
+    assert split_frame(encode_frame(entries)) == entries
+
+
+@pytest.mark.parametrize(
+    "frame",
+    [
+        b'{ "field/ship/speed" : {"seq": 3, "value": 1.5, "status": "Good", "source_ts": 1.0, "server_ts": 2.0} }',
+        b'{"field/ship/speed":{"value":1.5e0,"status":"Good","source_ts":1,"server_ts":2,"seq":3}}',
+    ],
+    ids=["spaces and another key order", "other number forms"],
+)
+def test_a_valid_frame_in_another_form_splits_into_its_datavalues(frame: bytes) -> None:
+    dv = DataValue(value=1.5, source_ts=1.0, server_ts=2.0, seq=3)
+    assert [(path, decode(payload)) for path, payload in split_frame(frame)] == [("field/ship/speed", dv)]
+
+
+@pytest.mark.parametrize(
+    "frame",
+    [b"", b"{", b'{"a//b":{"value":1,"status":"Good","source_ts":1.0,"server_ts":2.0,"seq":1}}', b"[1]", b'{"a": 1}'],
+    ids=["empty", "cut", "an empty chunk", "not an object", "not a DataValue"],
+)
+def test_what_is_no_frame_does_not_split(frame: bytes) -> None:
+    with pytest.raises(DecodeError):
+        split_frame(frame)
+
+
+def test_the_plant_frame_carries_the_plant_s_field_and_diagnostic_tags_alone() -> None:
+    assert PLANT_FRAME == "plant"
+    assert [is_plant_path(p) for p in ("field/ship/speed", "diag/plant/step_count", "diag/ctrl/overruns", "ctrl/logic", "op/lever")] == [
+        True, True, False, False, False,
+    ]  # fmt: skip
+
+
+def _at(t: float, status: StatusCode = StatusCode.Good) -> DataValue:
+    return DataValue(value=None if status is not StatusCode.Good else 1.0, status=status, source_ts=t, server_ts=t, seq=1)
+
+
+def test_a_cycle_sample_repeats_a_framed_value_when_it_is_older_or_the_same() -> None:
+    repeats = CycleRepeats()
+    assert not repeats.is_repeat("field/ship/speed", _at(10.0))  # no frame yet: the cycle's value is news
+    repeats.framed("field/ship/speed", _at(10.02))
+    repeats.framed("field/ship/speed", _at(10.01))  # an older frame after a newer one changes nothing
+    assert repeats.is_repeat("field/ship/speed", _at(10.01))  # the cycle took an older step
+    assert repeats.is_repeat("field/ship/speed", _at(10.02))  # the cycle republishes the newest step
+    assert not repeats.is_repeat("field/ship/speed", _at(10.02, StatusCode.UncertainLastUsableValue))  # the plant lost
+    assert not repeats.is_repeat("field/ship/speed", _at(10.03))  # a value no frame brought
+    assert not repeats.is_repeat("field/ship/heading", _at(10.0))  # another tag
