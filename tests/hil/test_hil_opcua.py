@@ -147,6 +147,22 @@ async def _true(value: bool) -> bool:
     return value
 
 
+def test_a_monitored_item_at_the_plant_s_step_sees_every_step_of_the_plant(gateway) -> None:
+    url, _ = gateway
+
+    async def subscribe(client: Client) -> list[object]:
+        changes = _Changes()
+        subscription = await client.create_subscription(10.0, changes)
+        node = _node(client, "diag/plant/step_count")
+        await subscription.subscribe_data_change(node, sampling_interval=10.0, queuesize=1000)
+        assert await _eventually(lambda: _true(len(changes.values) >= 150))
+        await subscription.delete()
+        return changes.values
+
+    steps = _run(subscribe, url)[5:150]  # past the first notification (the value the item found)
+    assert steps == list(range(steps[0], steps[0] + len(steps)))  # every step once: the plant frame's rate, no cycle repeat
+
+
 def test_a_good_write_reaches_the_bench_and_comes_back_to_subscribers(hil, gateway) -> None:
     url, bench = gateway
 
