@@ -179,11 +179,9 @@ class BenchLink:
     def _drain_tags(self) -> tuple[list[TagSample], int]:
         """Decode the tag samples and plant frames waiting in the rings (of the tags not in every_sample, the newest only)."""
         now = self._clock()
-        framed = self._drain_frames()
         prefix, cut = self._tag_prefix, len(self._tag_prefix)
         raw: list[tuple[str, Any]] = []  # a payload to decode, or a plant tag's sample already decoded
-        plant: list[tuple[float, int, str, TagSample]] = []
-        repeats = 0
+        cycle: list[TagSample] = []  # the cycle's samples of plant tags
         for _ in range(_MAX_DRAIN):
             sample = self._tags.try_recv()
             if sample is None:
@@ -192,15 +190,20 @@ class BenchLink:
             if not key.startswith(prefix):
                 continue
             path = key[cut:]
-            if not is_plant_path(path):
+            if is_plant_path(path):
+                cycle.append(_decoded(path, sample.payload, now))
+            else:
                 raw.append((path, sample.payload))
-                continue
-            tag = _decoded(path, sample.payload, now)
-            if tag.value is not None and self._repeats.is_repeat(path, tag.value):
+        # The frames after the tags: a frame goes out before the cycle that republishes its values,
+        # so the frame of every cycle sample drained above is in its ring by now.
+        framed = self._drain_frames()
+        plant = [(dv.source_ts, 0, path, TagSample(path, dv, now)) for path, dv in framed]
+        repeats = 0
+        for tag in cycle:
+            if tag.value is not None and self._repeats.is_repeat(tag.path, tag.value):
                 repeats += 1  # the cycle's republication of a value a frame brought
             else:
-                plant.append((tag.value.source_ts if tag.value is not None else 0.0, 1, path, tag))
-        plant += [(dv.source_ts, 0, path, TagSample(path, dv, now)) for path, dv in framed]
+                plant.append((tag.value.source_ts if tag.value is not None else 0.0, 1, tag.path, tag))
         plant.sort(key=lambda item: item[:2])  # each plant tag's samples in time order, a frame's before the cycle's
         raw += [(path, tag) for _, _, path, tag in plant]
         keep = self._every_sample

@@ -167,8 +167,8 @@ def watch_main(
         try:
             seen = 0
             while not stop.is_set() and (count is None or seen < count):
-                samples = _frame_samples(frames, wanted, repeats) if frames is not None else []
                 sample = subscriber.try_recv()
+                samples = _frame_samples(frames, wanted, repeats) if frames is not None else []
                 if sample is not None:
                     path = tag_path_from_key(sample.key_expr, bench=bench)
                     dv = decode(sample.payload)
@@ -192,20 +192,22 @@ def watch_main(
 
 
 def _frame_samples(frames: zenoh.Subscriber, wanted: zenoh.KeyExpr, repeats: CycleRepeats) -> list[tuple[str, DataValue]]:
-    """The values of the next plant frame waiting whose tags match ``wanted``; each noted for the cycle's repeats."""
-    sample = frames.try_recv()
-    if sample is None:
-        return []
-    try:
-        frame = decode_frame(sample.payload)
-    except DecodeError:
-        return []  # not the server's frame: the tags' own keys still carry the cycle's values
+    """The values of the plant frames waiting whose tags match ``wanted``; each noted for the cycle's repeats.
+
+    All of them, before the next tag sample is looked at: a frame goes out before the cycle
+    that republishes its values, so the frame of that sample is waiting by then.
+    """
     out: list[tuple[str, DataValue]] = []
-    for path, dv in frame.items():
-        if is_plant_path(path):
-            repeats.framed(path, dv)
-            if wanted.intersects(zenoh.KeyExpr(path)):
-                out.append((path, dv))
+    while (sample := frames.try_recv()) is not None:
+        try:
+            frame = decode_frame(sample.payload)
+        except DecodeError:
+            continue  # not the server's frame: the tags' own keys still carry the cycle's values
+        for path, dv in frame.items():
+            if is_plant_path(path):
+                repeats.framed(path, dv)
+                if wanted.intersects(zenoh.KeyExpr(path)):
+                    out.append((path, dv))
     return out
 
 

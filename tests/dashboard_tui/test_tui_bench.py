@@ -183,3 +183,22 @@ def test_the_fault_screen_sets_a_fault_at_the_plant_and_shows_its_answer(tui, be
         await pilot.press("escape")
 
     run_panel_on(tui, bench, scenario)
+
+
+def test_the_link_hands_the_panel_every_plant_step_once(tui, bench) -> None:
+    steps: list[int] = []
+    with tui.peer("operator", connect=(bench.endpoint,)) as session:
+        link = BenchLink(session, bench.bench, connect=[bench.endpoint])
+
+        def drained() -> bool:
+            for sample in link.drain().tags:
+                if sample.path == "diag/plant/step_count" and sample.value is not None and sample.value.value is not None:
+                    steps.append(int(sample.value.value))  # type: ignore[arg-type]
+            return len(steps) >= 150
+
+        try:
+            assert tui.wait_until(drained)
+        finally:
+            link.close()
+    tail = steps[3:]  # past a cycle's sample from before the first plant frame
+    assert tail == list(range(tail[0], tail[0] + len(tail)))  # the plant's rate, each step once

@@ -5,7 +5,8 @@ The server republishes each write batch of the plant as it takes it, on the plan
 controller, logger and plant; the plant is stopped first, and its exit line gives the steps
 it made: the log must then hold, for every field tag, one value per step (steps x field
 tags, none missing), each step's values with one source timestamp, and the steps' count
-diag/plant/step_count from 1 to the last without a gap.
+diag/plant/step_count from 1 to the last without a gap. ``hil-bench watch`` prints the
+plant's every step too, and with ``--cycle`` the cycle's values alone.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import csv
 import re
 import signal
+import subprocess
 from collections import defaultdict
 from pathlib import Path
 
@@ -45,8 +47,11 @@ def test_the_log_holds_every_field_write_of_the_plant(hil, spawn, tmp_path) -> N
         assert hil.stop_process(plant, signal.SIGINT) == 0
         made = re.search(r"stopped: (\d+) steps", spawn.log_of(2, "plant"))
         assert made is not None, spawn.log_of(2, "plant")
+        n = int(made.group(1))
+        last = f"hil/{bench.bench}/frame/plant/diag/plant/step_count"
+        # the last steps' frames may still be on their way through the server when the plant has gone
+        assert hil.wait_until(lambda: any(row[1] == last and row[2] == str(n) for row in _rows(out)))
         assert hil.stop_process(logger, signal.SIGINT) == 0
-    n = int(made.group(1))
     assert n >= RUN_STEPS
     prefix = f"hil/{bench.bench}/frame/plant/"
     stamps: dict[str, list[float]] = defaultdict(list)
@@ -68,3 +73,32 @@ def test_the_log_holds_every_field_write_of_the_plant(hil, spawn, tmp_path) -> N
     assert len(times) == n
     assert all(set(stamps[path]) == times for path in FIELD_TAGS)
     assert sum(len(stamps[path]) for path in FIELD_TAGS) == n * len(FIELD_TAGS)
+
+
+def _watched(hil, bench, *args: str) -> list[tuple[int, int]]:
+    """(value, seq) of each line ``hil-bench watch ARGS`` prints for diag/plant/step_count."""
+    done = subprocess.run(
+        [*hil.CLI, "watch", *args, "--connect", bench.endpoint, "--bench", bench.bench],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    lines = [line.split() for line in done.stdout.splitlines()]
+    assert all(line[0] == "diag/plant/step_count" and line[2] == "Good" for line in lines), done.stdout
+    return [(int(line[1]), int(line[-1])) for line in lines]
+
+
+def test_watch_prints_every_plant_step_and_with_cycle_only_the_cycle_s_values(hil, tmp_path) -> None:
+    with hil.running_bench(tmp_path, with_plant=True) as bench:
+        with hil.operator_session(bench.endpoint) as session:
+            assert hil.wait_until(lambda: (dv := hil.read_if_answered(session, bench.bench, "diag/plant/step_count")) is not None and dv.value, timeout=120.0)
+        every = _watched(hil, bench, "diag/plant/step_count", "--count", "100")[2:]  # past a cycle's sample before the first frame
+        steps = [value for value, _ in every]
+        assert steps == list(range(steps[0], steps[0] + len(steps)))  # every step once, no cycle repeat
+        assert [seq for _, seq in every] == steps  # the plant frame's seq: the values the server took of the tag
+        cycles = _watched(hil, bench, "--cycle", "diag/plant/step_count", "--count", "8")
+        seqs = [seq for _, seq in cycles]
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # one a cycle, seq counting the cycles
+        gaps = [b - a for (a, _), (b, _) in zip(cycles, cycles[1:])]
+        assert sum(gaps) >= 3 * len(gaps)  # five plant steps a 50 ms cycle: the cycle's values skip most steps
