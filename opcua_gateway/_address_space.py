@@ -14,7 +14,8 @@ items of the whole address space, in an order the server can add them (parents f
 AccessLevel says what the node allows anyone (CurrentWrite on ``op/*`` and on the plant's
 ``field/*`` and ``diag/plant/*``, which the plant writes), UserAccessLevel what an OPC UA client
 of the gateway may do: write ``op/*`` only, as an operator (the gateway never writes as the
-plant). A client's write of a plant tag is therefore BadUserAccessDenied, of a controller tag
+plant); in secure mode an observer's session reads it without the write bit
+(``opcua_gateway._secure.user_access_level``). A client's write of a plant tag is therefore BadUserAccessDenied, of a controller tag
 BadNotWritable, the bench's own answers (``protocol.catalogue.check_write``).
 """
 

@@ -18,7 +18,7 @@ from protocol.errors import DecodeError, ProtocolError
 from protocol.keys import tag_pattern, write_key
 from protocol.status import StatusCode
 
-__all__ = ["Sample", "acknowledged_write", "presence_forwarder", "read_every_tag", "sample_forwarder"]
+__all__ = ["Sample", "acknowledged_write", "presence_forwarder", "read_every_tag", "role_forwarder", "sample_forwarder"]
 
 Sample = tuple[str, bytes]  # a tag sample's key and payload, as the loop takes it
 
@@ -71,6 +71,18 @@ def presence_forwarder(loop: asyncio.AbstractEventLoop, inbox: asyncio.Queue[boo
     def forward(sample: zenoh.Sample) -> None:
         try:
             loop.call_soon_threadsafe(inbox.put_nowait, sample.kind == zenoh.SampleKind.PUT)
+        except RuntimeError:  # the loop has closed: the gateway is stopping
+            pass
+
+    return forward
+
+
+def role_forwarder(loop: asyncio.AbstractEventLoop, inbox: asyncio.Queue[tuple[str, bool]]) -> Callable[[zenoh.Sample], None]:
+    """A liveliness callback that hands ``inbox`` on ``loop`` the role of each token (``alive/<role>``) and whether it appeared."""
+
+    def forward(sample: zenoh.Sample) -> None:
+        try:
+            loop.call_soon_threadsafe(inbox.put_nowait, (str(sample.key_expr).rsplit("/", 1)[-1], sample.kind == zenoh.SampleKind.PUT))
         except RuntimeError:  # the loop has closed: the gateway is stopping
             pass
 

@@ -17,16 +17,22 @@ certificate, never anonymous. asyncua still opens a channel with policy None for
 (GetEndpoints), and would let a session be created and activated over it: a session is
 activated here only over a channel whose client certificate the bench trusts
 (:class:`_SecureSession`), which a None channel has not.
+
+UserAccessLevel is each session's own (:func:`user_access_level`, asyncua's PostRead hook):
+an operator reads the Variables' (op/* writable), an observer the same without any write
+bit, so a generic client shows op/* read-only to an observer before it tries a write.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
 from asyncua import ua
+from asyncua.common.callback import ServerItemCallback
 from asyncua.common.utils import ServiceError
 from asyncua.crypto.permission_rules import User, UserRole
 from asyncua.server.internal_server import InternalServer
@@ -47,6 +53,7 @@ __all__ = [
     "load_secure",
     "may_write",
     "secure_internal_server",
+    "user_access_level",
     "validate_client_certificate",
 ]
 
@@ -61,6 +68,10 @@ SECURE_POLICIES: Final = tuple(
         "Basic256Sha256_SignAndEncrypt",
     )
     if hasattr(ua.SecurityPolicyType, name)
+)
+# every bit of AccessLevel that lets a client change something (Part 3, 8.57)
+_WRITE_BITS: Final = (
+    ua.AccessLevel.CurrentWrite.mask | ua.AccessLevel.HistoryWrite.mask | ua.AccessLevel.StatusWrite.mask | ua.AccessLevel.TimestampWrite.mask
 )
 # checked against when a name is unknown, so that an unknown name costs what a wrong password does
 _NOBODY: Final = hash_password("", salt=bytes(16))
@@ -94,6 +105,22 @@ def may_write(user: User, *, secure: bool) -> bool:
     if not secure or user.role == UserRole.Admin:
         return True
     return isinstance(user, BenchUser) and user.bench_role == "operator"
+
+
+def user_access_level(event: ServerItemCallback, _dispatcher: object = None) -> None:
+    """asyncua's PostRead hook: an observer's reads of UserAccessLevel lose every write bit (op/* read-only to it).
+
+    The results are replaced in the list asyncua answers with; an operator's, and every
+    other attribute, are left as read.
+    """
+    if may_write(event.user, secure=True):
+        return
+    results = event.response_params
+    for i, item in enumerate(event.request_params.NodesToRead):
+        result = results[i]
+        if item.AttributeId != ua.AttributeIds.UserAccessLevel or result.Value is None or result.Value.Value is None:
+            continue
+        results[i] = dataclasses.replace(result, Value=ua.Variant(result.Value.Value & ~_WRITE_BITS, ua.VariantType.Byte))
 
 
 def load_secure(directory: Path) -> SecureSetup:

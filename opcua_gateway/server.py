@@ -8,7 +8,9 @@ becomes the Variable's value with its StatusCode and both timestamps, unchanged
 rate, from the plant frame ``hil/<bench>/frame/plant`` (protocol.frame), the cycle's
 republications of them that only repeat a framed value left out (``CycleRepeats``), so a
 monitored item sampling at the plant's step sees every step; asyncua then serves reads and
-subscriptions from the address space at the intervals each client asks. A client's write of a tag goes to the bench as an
+subscriptions from the address space at the intervals each client asks. The bench's alarms
+and events, the lines of the panel's alarm list, are OPC UA events of the Server object
+(``opcua_gateway._events``). A client's write of a tag goes to the bench as an
 acknowledged write (``protocol.datavalue``), and the bench's StatusCode is the OPC UA
 result: the gateway judges nothing that the bench judges. The new value shows once the bench
 publishes it.
@@ -37,6 +39,7 @@ from typing import Final
 
 import zenoh
 from asyncua import Server, ua
+from asyncua.common.callback import CallbackType
 from asyncua.crypto.permission_rules import User, UserRole
 from asyncua.server.address_space import AddressSpace, AttributeService
 
@@ -47,8 +50,10 @@ from opcua_gateway._bench_link import (
     acknowledged_write,
     presence_forwarder,
     read_every_tag,
+    role_forwarder,
     sample_forwarder,
 )
+from opcua_gateway._events import BenchEvents
 from opcua_gateway._endpoint import DEFAULT_ENDPOINT, Endpoint, is_loopback, parse_endpoint
 from opcua_gateway._secure import (
     SECURE_POLICIES,
@@ -56,6 +61,7 @@ from opcua_gateway._secure import (
     load_secure,
     may_write,
     secure_internal_server,
+    user_access_level,
     validate_client_certificate,
 )
 from opcua_gateway._values import WAITING, communication_lost, ua_datavalue, ua_status, ua_time, write_request_value
@@ -63,7 +69,7 @@ from protocol.catalogue import Catalogue
 from protocol.datavalue import DataValue, decode
 from protocol.frame import PLANT_FRAME, CycleRepeats, decode_frame, is_plant_path
 from protocol.errors import DecodeError, ProtocolError, SessionError
-from protocol.keys import DEFAULT_BENCH, alive_key, frame_key, tag_path_from_key, tag_pattern
+from protocol.keys import DEFAULT_BENCH, alive_key, alive_pattern, event_pattern, frame_key, tag_path_from_key, tag_pattern
 from protocol.roles import encode_identity
 from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode
@@ -72,6 +78,9 @@ from runtime.errors import UnreachableError, UserError
 __all__ = ["DEFAULT_ENDPOINT", "DEFAULT_TIMEOUT_S", "GatewayOptions", "gateway_main"]
 
 DEFAULT_TIMEOUT_S: Final = 3.0  # the wait for the bench's browse and for a write's acknowledgement (s)
+# Ours: 500 samples, a quarter of a second of the bench's ~2,000 a second (100 plant frames, the
+# cycle's 68 tags 20 times); beyond, the gateway is behind and skips plant frames to catch up.
+_MAX_BACKLOG: Final = 500
 _log = logging.getLogger("opcua_gateway")
 
 
@@ -144,19 +153,27 @@ async def _serve(session: zenoh.Session, catalogue: Catalogue, options: GatewayO
     server, namespace = await _build_server(options)
     mirror = _Mirror(server, catalogue, namespace, options.bench)
     await mirror.add_nodes()
+    await mirror.events.start()
     writer = _TagWriter(session, options)
     server.iserver.attribute_service = _BenchAttributeService(
         server.iserver.aspace, mirror.paths, writer.write, secure=options.secure
     )
+    if options.secure:  # each session's UserAccessLevel: an observer's without write
+        server.subscribe_server_callback(CallbackType.PostRead, user_access_level)
     inbox: asyncio.Queue[Sample] = asyncio.Queue()
     subscriber = session.declare_subscriber(tag_pattern("**", bench=options.bench), sample_forwarder(loop, inbox))
     frames = session.declare_subscriber(frame_key(PLANT_FRAME, bench=options.bench), sample_forwarder(loop, inbox))
+    bench_events: asyncio.Queue[Sample] = asyncio.Queue()
+    events = session.declare_subscriber(event_pattern("**", bench=options.bench), sample_forwarder(loop, bench_events))
+    roles: asyncio.Queue[tuple[str, bool]] = asyncio.Queue()
+    joined = session.liveliness().declare_subscriber(alive_pattern(bench=options.bench), role_forwarder(loop, roles))
     token = session.liveliness().declare_token(alive_key("operator", bench=options.bench))
     presence: asyncio.Queue[bool] = asyncio.Queue()
     controller = session.liveliness().declare_subscriber(
         alive_key("controller", bench=options.bench), presence_forwarder(loop, presence), history=True
     )
     applier = asyncio.create_task(mirror.follow(inbox))
+    announcer = asyncio.create_task(mirror.announce(bench_events, roles))
     read_all = functools.partial(asyncio.to_thread, read_every_tag, session, options.bench, options.timeout)
     watcher = asyncio.create_task(mirror.watch_server(presence, read_all))
     try:
@@ -173,11 +190,15 @@ async def _serve(session: zenoh.Session, catalogue: Catalogue, options: GatewayO
         finally:
             await server.stop()
     finally:
-        for declared in (subscriber, frames, controller, token):
+        for declared in (subscriber, frames, events, joined, controller, token):
             declared.undeclare()
         applier.cancel()
         watcher.cancel()
-    _log.info("stopped: %d tag samples mirrored, %d writes forwarded", mirror.applied, writer.forwarded)
+        announcer.cancel()
+    _log.info(
+        "stopped: %d tag samples mirrored (%d plant frames skipped behind), %d OPC UA events, %d writes forwarded",
+        mirror.applied, mirror.skipped, mirror.events.emitted, writer.forwarded,
+    )
     return 0
 
 
@@ -251,9 +272,11 @@ class _Mirror:
         self._seen: set[str] = set()  # tags a published value has reached; the initial read is older
         self._last: dict[str, ua.DataValue] = {}  # each tag's value as last written, for a lost server
         self.applied = 0
+        self.skipped = 0  # plant frames left out while the gateway was behind
         self._namespace = namespace
         self._frame_key = frame_key(PLANT_FRAME, bench=bench)
         self._repeats = CycleRepeats()
+        self.events = BenchEvents(server, self._nodes, bench)  # the bench's alarms as OPC UA events
 
     async def add_nodes(self) -> None:
         """Add the folders, Variables and properties, each Variable waiting for its first value."""
@@ -269,9 +292,19 @@ class _Mirror:
             await self._apply(key, payload, initial=True)
 
     async def follow(self, inbox: asyncio.Queue[Sample]) -> None:
-        """Apply every published DataValue, in the order received, until cancelled."""
+        """Apply every published DataValue, in the order received, until cancelled.
+
+        A gateway that falls behind (a busy host) skips plant frames while more than
+        ``_MAX_BACKLOG`` samples wait, rather than lag ever further: the values it shows stay
+        the newest, and a later frame brings every plant tag again.
+        """
         while True:
             key, payload = await inbox.get()
+            if key == self._frame_key and inbox.qsize() > _MAX_BACKLOG:
+                if not self.skipped:
+                    _log.warning("falling behind the bench: plant frames skipped while %d samples wait", inbox.qsize())
+                self.skipped += 1
+                continue
             await self._apply(key, payload, initial=False)
 
     async def watch_server(self, presence: asyncio.Queue[bool], read_all: Callable[[], Awaitable[list[Sample]]]) -> None:
@@ -335,6 +368,20 @@ class _Mirror:
             self._seen.add(path)
         await self._write(path, ua_datavalue(dv, descriptor.data_type))
         self.applied += 1
+        await self.events.tag(path, dv)
+
+    async def announce(self, events: asyncio.Queue[Sample], roles: asyncio.Queue[tuple[str, bool]]) -> None:
+        """Turn the bench's events and the roles joining or leaving into OPC UA events, until cancelled."""
+
+        async def follow_events() -> None:
+            while True:
+                await self.events.bench_event(*await events.get())
+
+        async def follow_roles() -> None:
+            while True:
+                await self.events.presence(*await roles.get())
+
+        await asyncio.gather(follow_events(), follow_roles())
 
 
 class _TagWriter:

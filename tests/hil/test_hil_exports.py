@@ -55,6 +55,7 @@ MODULES = [
     "opcua_gateway._address_space",
     "opcua_gateway._values",
     "opcua_gateway._bench_link",
+    "opcua_gateway._events",
     "opcua_gateway._endpoint",
     "opcua_gateway._identity",
     "opcua_gateway._secure",

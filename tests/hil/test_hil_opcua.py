@@ -163,6 +163,39 @@ def test_a_monitored_item_at_the_plant_s_step_sees_every_step_of_the_plant(gatew
     assert steps == list(range(steps[0], steps[0] + len(steps)))  # every step once: the plant frame's rate, no cycle repeat
 
 
+class _Events:
+    """A subscription handler that keeps every event."""
+
+    def __init__(self) -> None:
+        self.events: list[object] = []
+
+    def event_notification(self, event: object) -> None:
+        self.events.append(event)
+
+
+def test_a_bench_event_is_an_opc_ua_event_of_the_server_with_the_panel_s_line(gateway) -> None:
+    url, _ = gateway
+
+    async def refused_write(client: Client) -> list[object]:
+        handler = _Events()
+        subscription = await client.create_subscription(50.0, handler)
+        await subscription.subscribe_events(client.nodes.server, ua.ObjectIds.BaseEventType)
+        with pytest.raises(ua.UaStatusCodeError):
+            await _node(client, "op/lever").write_value(ua.DataValue(ua.Variant(500.0, ua.VariantType.Double)))
+
+        def rejected() -> list[object]:
+            return [e for e in handler.events if getattr(e, "SourceName", None) == "write_rejected"]
+
+        assert await _eventually(lambda: _true(bool(rejected())))
+        await subscription.delete()
+        return rejected()
+
+    event = _run(refused_write, url)[0]
+    assert event.Message.Text.startswith("write rejected: op/lever BadOutOfRange by operator")
+    assert event.Severity == 500  # a warning, as the panel lists it
+    assert event.SourceNode == ua.NodeId(ua.ObjectIds.Server)
+
+
 def test_a_good_write_reaches_the_bench_and_comes_back_to_subscribers(hil, gateway) -> None:
     url, bench = gateway
 

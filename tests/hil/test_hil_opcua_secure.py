@@ -167,6 +167,38 @@ def test_an_observer_reads_but_its_write_is_denied(gateway: Gateway) -> None:
     assert _bench_lever(gateway) == before
 
 
+async def _user_access_levels(client: Client, paths: tuple[str, ...]) -> list[int]:
+    """The UserAccessLevel of each of ``paths`` as this session reads it."""
+    try:
+        return [
+            (await client.get_node(ua.NodeId(path, 2)).read_attribute(ua.AttributeIds.UserAccessLevel)).Value.Value
+            for path in paths
+        ]
+    finally:
+        await client.disconnect()
+
+
+@pytest.mark.parametrize(
+    ("identity", "levels"),
+    [
+        ({"user": "alice", "password": "alice-pw"}, [3, 1, 1]),  # an operator: op/* read and write
+        ({"user": "bob", "password": "bob-pw"}, [1, 1, 1]),  # an observer: op/* read-only too
+        ({"cert": "carol"}, [3, 1, 1]),
+        ({"cert": "dave"}, [1, 1, 1]),
+    ],
+    ids=["operator", "observer", "operator by certificate", "observer by certificate"],
+)
+def test_each_session_reads_the_user_access_level_of_its_role(gateway: Gateway, identity: dict, levels: list[int]) -> None:
+    if "cert" in identity:
+        identity = {"cert": gateway.certs / f"opcua-users/{identity['cert']}.pem"}
+    paths = ("op/lever", "field/ship/speed", "ctrl/logic")
+    assert asyncio.run(_levels(gateway, identity, paths)) == levels
+
+
+async def _levels(gateway: Gateway, identity: dict, paths: tuple[str, ...]) -> list[int]:
+    return await _user_access_levels(await _open(_client(gateway), **identity), paths)
+
+
 def test_x509_users_have_the_role_their_certificate_names(gateway: Gateway) -> None:
     _, written = asyncio.run(_read_write_as(gateway, "Basic256Sha256", 21.0, cert=gateway.certs / "opcua-users/carol.pem"))
     assert written == "Good" and wait_until(lambda: _bench_lever(gateway) == 21.0)

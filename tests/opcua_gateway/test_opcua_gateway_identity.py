@@ -1,4 +1,4 @@
-"""Secure mode's pure parts: password hashes, the password file, user and application certificates, who may write."""
+"""Secure mode's pure parts: password hashes, the password file, user and application certificates, who may write, each user's access level."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import datetime
 from pathlib import Path
 
 import pytest
+from asyncua import ua
+from asyncua.common.callback import ServerItemCallback
 from asyncua.crypto.permission_rules import User, UserRole
 from cryptography import x509
 
@@ -18,7 +20,7 @@ from opcua_gateway._identity import (
     parse_passwords,
     with_password_user,
 )
-from opcua_gateway._secure import BenchUser, may_write
+from opcua_gateway._secure import BenchUser, may_write, user_access_level
 from protocol.certs import make_certs, opcua_user_certificate
 
 
@@ -106,3 +108,26 @@ def test_in_secure_mode_only_operators_write() -> None:
     assert not may_write(User(role=UserRole.User), secure=True)
     assert may_write(User(role=UserRole.Admin), secure=True)  # the server's own session, never a client
     assert may_write(User(role=UserRole.User), secure=False) and may_write(observer, secure=False)
+
+
+def _read_back(user: User, attribute: int, level: int = 3) -> int:
+    """What a session of ``user`` reads of ``attribute`` of a Variable whose stored value is ``level``, after the hook."""
+    params = ua.ReadParameters(NodesToRead=[ua.ReadValueId(NodeId=ua.NodeId("op/lever", 2), AttributeId=attribute)])
+    results = [ua.DataValue(ua.Variant(level, ua.VariantType.Byte))]
+    user_access_level(ServerItemCallback(params, results, user), None)
+    return results[0].Value.Value
+
+
+@pytest.mark.parametrize(
+    ("user", "seen"),
+    [
+        (BenchUser(role=UserRole.User, name="alice", bench_role="operator"), 3),
+        (BenchUser(role=UserRole.User, name="bob", bench_role="observer"), 1),
+        (User(role=UserRole.Admin), 3),  # the server's own session
+    ],
+    ids=["operator", "observer", "the server itself"],
+)
+def test_an_observer_reads_user_access_level_without_the_write_bits(user: User, seen: int) -> None:
+    assert _read_back(user, ua.AttributeIds.UserAccessLevel) == seen
+    assert _read_back(user, ua.AttributeIds.UserAccessLevel, level=0x7F) == (0x7F if seen == 3 else 0x7F & ~(2 | 8 | 32 | 64))
+    assert _read_back(user, ua.AttributeIds.AccessLevel) == 3  # what the node allows anyone is not the user's
