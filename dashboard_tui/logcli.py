@@ -67,6 +67,7 @@ def run_logger_command(
     max_bytes: int | None = None,
     events: bool = True,
     network: Network | None = None,
+    plant_frames: bool = True,
 ) -> int:
     """The ``hil-bench log`` command: validate, log until the duration or a signal, report; the exit code.
 
@@ -77,7 +78,8 @@ def run_logger_command(
     endpoints = tuple(connect) if connect else ()  # none given: the default, or the zenoh file's
     try:
         config = LoggerConfig(
-            out=out, bench=bench, pattern=pattern, events=events, max_bytes=max_bytes, connect=endpoints
+            out=out, bench=bench, pattern=pattern, events=events, max_bytes=max_bytes, connect=endpoints,
+            plant_frames=plant_frames,
         )
     except ValidationError as error:
         raise UserError(describe_validation_error(error)) from None

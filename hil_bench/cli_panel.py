@@ -71,6 +71,7 @@ def _log(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         max_bytes=args.max_bytes,
         events=not args.no_events,
+        plant_frames=not args.no_plant_frames,
         network=network_of(args),
     )
 
@@ -106,9 +107,10 @@ def add_panel_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "log",
         help="log every exchanged tag and event of a bench to a long CSV (headless)",
-        description="Record every DataValue published on hil/<bench>/tag/** (and the events and liveliness "
-        "changes) to a CSV with the columns recv_time,key,value,status,source_ts,server_ts,seq, plus a side "
-        "file FILE.meta.json. Stops after --duration or on SIGINT/SIGTERM, with every row flushed.",
+        description="Record every DataValue published on hil/<bench>/tag/**, every field/* and diag/plant/* value "
+        "of the plant frames at the plant's rate (rows keyed hil/<bench>/frame/plant/<path>), and the events and "
+        "liveliness changes, to a CSV with the columns recv_time,key,value,status,source_ts,server_ts,seq, plus a "
+        "side file FILE.meta.json. Stops after --duration or on SIGINT/SIGTERM, with every row flushed.",
     )
     _add_connection(p)
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="CSV file to write")
@@ -116,6 +118,9 @@ def add_panel_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pattern", default="**", metavar="P", help="tag path pattern, zenoh wildcards (default **)")
     p.add_argument("--max-bytes", type=_size, default=None, metavar="SIZE", help="rotate past SIZE (e.g. 50M)")
     p.add_argument("--no-events", action="store_true", help="log tag samples only")
+    p.add_argument(
+        "--no-plant-frames", action="store_true", help="log the cycle's tag values only, not the plant's every step"
+    )
     p.set_defaults(handler=_log)
 
     p = sub.add_parser(

@@ -12,7 +12,10 @@ key                                        what
 ``hil/<bench>/alive/<role>``               liveliness token of each process
 ``hil/<bench>/fault``                      queryable of the plant: fault injection (protocol.faults)
 ``hil/<bench>/frame/<group>``              one cycle's DataValues of a group in one message
-                                           (protocol.frame; the server publishes ``ctrl``)
+                                           (protocol.frame; the server publishes ``ctrl``), and
+                                           ``frame/plant``: each write batch of the plant as the
+                                           server takes it, its field/* and diag/plant/* values
+                                           at the plant's rate
 ``hil/<bench>/writes``                     Write service for many tags in one ``put`` (the
                                            plant's step; protocol.frame)
 =========================================  ======================================================
