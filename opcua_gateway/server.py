@@ -306,6 +306,8 @@ class _Mirror:
                 self.skipped += 1
                 continue
             await self._apply(key, payload, initial=False)
+            if key == self._frame_key:
+                await asyncio.sleep(0)  # a get from a queue that is never empty never yields: let the server's tasks run
 
     async def watch_server(self, presence: asyncio.Queue[bool], read_all: Callable[[], Awaitable[list[Sample]]]) -> None:
         """Mark every value lost when the bench's tag server goes, and read them all again when it is back."""

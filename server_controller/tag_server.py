@@ -165,8 +165,9 @@ _UINT32_MAX: Final = 2**32 - 1
 # statistic over 50 s of cycles.
 _STATS_EVERY: Final = 10
 _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
-# Write batches held between two cycles: the plant's five steps a cycle, with room for a stall;
-# each holds its receive buffer (up to 64 KiB), so the ring bounds that memory too (4 MiB).
+# Write batches held while the field intake is busy (it takes each as it arrives): room for a
+# stall of the intake's thread; each holds its receive buffer (up to 64 KiB), so the ring bounds
+# that memory too (4 MiB).
 _BATCH_RING: Final = 64
 _NOT_CTRL: Final[tuple[Group, ...]] = tuple(g for g in GROUPS if g != "ctrl")
 
