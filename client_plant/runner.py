@@ -212,9 +212,7 @@ class PlantRunner:
             "priority": zenoh.Priority.REAL_TIME,
         }
 
-        # express: the step's batch leaves at once, as the controller's cycle frame does, not
-        # held for batching with what the session sends next (benchmarks/field_exchange.py)
-        self._batch_pub = s.declare_publisher(writes_key(bench=bench), express=True, **cyclic)
+        self._batch_pub = s.declare_publisher(writes_key(bench=bench), **cyclic)
         self._commands = s.declare_subscriber(frame_key("ctrl", bench=bench), zenoh.handlers.RingChannel(_COMMAND_RING))
         self._helm = s.declare_subscriber(tag_key("op/rudder", bench=bench), zenoh.handlers.RingChannel(8))
         self._controller_events = s.liveliness().declare_subscriber(

@@ -28,8 +28,8 @@ instead of CPython's 5 ms changed nothing measurable. The tail beyond that is th
 scheduler's: on a busy 2-core host each of the wake-ups in the chain (the plant's zenoh
 thread, the server's, this thread) may wait for a core for milliseconds, which SCHED_FIFO
 (``--rt-priority``) removes. A share of the wall clock bounds the intake's work
-(``budget``): a flood of batches beyond it waits in the ring, whose oldest zenoh drops, so
-the cycle keeps its time whatever arrives.
+(``budget``, counted in the thread's CPU time): a flood of batches beyond it waits in the
+ring, whose oldest zenoh drops, so the cycle keeps its time whatever arrives.
 
 Stopping: a blocked ``recv`` holds the channel, which cannot be undeclared meanwhile, so
 :meth:`FieldIntake.close` wakes the thread with a put on the batch key delivered inside the
@@ -103,13 +103,14 @@ class FieldIntake:
         self._budget = budget
         self._key = writes_key(bench=bench)
         self._batches = session.declare_subscriber(self._key, zenoh.handlers.RingChannel(ring))
-        # express: a frame leaves at once, as the cycle's frame does; DROP: a slow subscriber never stalls the intake
+        # DROP: a slow subscriber never stalls the intake. Not express: while a link stalls, the frames
+        # queue up in zenoh's batch of 64 kB (some fifty of them) rather than each taking one of the
+        # priority's two batches, which a stall of 20 ms filled (frames were lost on a busy host)
         self._frame_pub = session.declare_publisher(
             frame_key(PLANT_FRAME, bench=bench),
             encoding=JSON_ENCODING,
             congestion_control=zenoh.CongestionControl.DROP,
             priority=zenoh.Priority.REAL_TIME,
-            express=True,
         )
         self._handoff: deque[TakenBatch] = deque(maxlen=_HANDOFF)
         self._seq: dict[str, int] = {}  # values taken per plant tag (the plant frame's seq)
@@ -165,9 +166,12 @@ class FieldIntake:
             if credit < 0.0:  # over budget: let the cycle have the GIL; the ring keeps the newest meanwhile
                 self._stopping.wait(-credit / self._budget)
                 credit, refilled = _refilled(credit, refilled, self._budget, cap)
-            began = time.monotonic()
+            began = time.thread_time()
             self._intake(sample)
-            credit -= time.monotonic() - began  # the work alone: the wait was refilled above
+            # the work alone, in this thread's CPU time: a busy host that preempts the thread, or
+            # the cycle holding the GIL, costs the budget nothing (counted in wall time, they made
+            # the intake wait while the ring dropped the plant's batches)
+            credit -= time.thread_time() - began
 
     def _intake(self, sample: zenoh.Sample) -> None:
         """Judge one batch, publish its plant values as a frame, then hand the verdicts over."""

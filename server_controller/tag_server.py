@@ -165,10 +165,10 @@ _UINT32_MAX: Final = 2**32 - 1
 # statistic over 50 s of cycles.
 _STATS_EVERY: Final = 10
 _FIELD_AGE_MAX_MS: Final = 1.0e7  # the EU high of diag/ctrl/field_age_ms
-# Write batches held while the field intake is busy (it takes each as it arrives): room for a
-# stall of the intake's thread; each holds its receive buffer (up to 64 KiB), so the ring bounds
-# that memory too (4 MiB).
-_BATCH_RING: Final = 64
+# Write batches held while the field intake is busy (it takes each as it arrives): 2.5 s of the
+# default step, room for a long stall of the intake's thread on a busy host (64 lost batches
+# there); each holds its receive buffer (up to 64 KiB), so the ring bounds that memory too (16 MiB).
+_BATCH_RING: Final = 256
 _NOT_CTRL: Final[tuple[Group, ...]] = tuple(g for g in GROUPS if g != "ctrl")
 
 
