@@ -94,7 +94,8 @@ class FieldIntake:
             bench: the bench id.
             judge: the verdicts on one batch sample, in its order.
             ring: batches held by zenoh while the intake is busy; beyond, the oldest go.
-            budget: the share of the wall clock the intake may spend judging (0 to 1).
+            budget: the share of a core the intake may spend judging (0 to 1): its thread's CPU
+                time per second of wall clock.
             clock: the server's unix clock (s), for ``server_ts``.
         """
         self._session = session
@@ -152,7 +153,7 @@ class FieldIntake:
     # ------------------------------------------------------------------ the thread
 
     def _run(self) -> None:
-        """Take batches until closed; never more than the budget's share of the wall clock."""
+        """Take batches until closed; never more CPU time than the budget's share of the wall clock."""
         credit, refilled = 0.0, time.monotonic()
         cap = 0.05 * self._budget  # at most 50 ms of work saved up: no long burst after an idle spell
         while not self._stopping.is_set():
