@@ -93,7 +93,10 @@ def test_a_rejected_entry_is_handed_to_the_cycle_but_never_republished(link) -> 
     frame = decode_frame(frames.get(timeout=DEADLINE_S))
     assert list(frame) == ["field/ship/heading"]  # out of range left out; op/* is no plant tag
     statuses = {v.path: v.status for v in _taken(intake).verdicts}
-    assert statuses == {"field/ship/speed": StatusCode.BadOutOfRange, "field/ship/heading": StatusCode.Good, "op/lever": StatusCode.Good}
+    assert statuses == {  # the plant may not write op/* (least privilege)
+        "field/ship/speed": StatusCode.BadOutOfRange, "field/ship/heading": StatusCode.Good,
+        "op/lever": StatusCode.BadUserAccessDenied,
+    }  # fmt: skip
 
 
 def test_a_reported_failure_is_republished_with_its_status_and_no_value(link) -> None:
