@@ -6,10 +6,11 @@ Every step (default 10 ms, the ship file's ``plant.step``), paced to absolute de
 h, so the plant runs K times faster than the wall clock):
 
 1. drains the commands that arrived since the last step (the controller's cycle frame
-   ``hil/<bench>/frame/ctrl``, protocol.frame: a cycle's commands in one message, and the
-   helm order ``hil/<bench>/tag/op/rudder``; RingChannel subscribers read with
-   ``try_recv``) and applies the newest good ones; a Bad DataValue (a controller still
-   waiting for data) changes nothing;
+   ``hil/<bench>/frame/ctrl``, protocol.frame: a cycle's commands and the helm order
+   op/rudder in one message; a RingChannel subscriber read with ``try_recv``) and applies
+   the newest good ones; a Bad DataValue (a controller still waiting for data) changes
+   nothing. The helm is taken from the frame only, never from a put on
+   ``hil/<bench>/tag/op/rudder``, which anyone may make in plain mode;
 2. steps the plant once (``client_plant.stepper``: the plant's one source, compiled, some
    10 us, or with ``model`` "numpy" the same functions uncompiled); the code is loaded or
    compiled before the session opens;
@@ -28,6 +29,11 @@ pitch at bollard (``propeller.zero_thrust_pitch_ratio`` at beta = 0), the engine
 state holding that speed against the propeller's torque; so the plant sits still until the
 controller commands it. Bringing the shafts to the lever-0 combinator point is the
 controller's business.
+
+State not finite (a NaN or infinity in any output of a step, e.g. a ship file whose inertias
+the step cannot integrate): the plant raises the ``plant_state_invalid`` alarm on
+``hil/<bench>/event/plant/alarm`` naming the first such signal and stops (exit 1); its NaN
+torques never reach the controller as data.
 
 Controller lost (its liveliness token ``hil/<bench>/alive/controller`` deleted, or no ctrl/*
 command for ``command_timeout_s``): the plant holds its last commands (fail-as-set, the
@@ -58,18 +64,17 @@ from client_plant.faults import FaultInjector
 from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
-from runtime.watchdog import Watchdog, alarm_event
+from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from client_plant.config import PlantConfig
-from client_plant.plant import PlantInputs, PlantParams, PlantState, initial_state, plant_params
-from client_plant.stepper import MODELS, PlantStepper, compiles_first, make_stepper
-from client_plant.propeller import zero_thrust_pitch_ratio
+from client_plant.plant import PlantInputs, PlantParams, plant_params
+from client_plant.stepper import MODELS, PlantStepError, PlantStepper, compiles_first, make_stepper, rest_state
 from runtime.errors import UserError, describe_validation_error
 from runtime.jit import COMPILED
 from protocol.tag_table import default_catalogue
-from protocol.datavalue import JSON_ENCODING, DataValue, Scalar, decode
+from protocol.datavalue import JSON_ENCODING, DataValue, Scalar
 from protocol.errors import DecodeError, ProtocolError
 from protocol.frame import decode_frame, encode_write_values
-from protocol.keys import alive_key, event_key, fault_key, frame_key, tag_key, writes_key
+from protocol.keys import alive_key, event_key, fault_key, frame_key, writes_key
 from protocol.roles import encode_identity
 from protocol.session import endpoints_of, open_session
 from runtime.kernel_cache import compiled_with_notice
@@ -78,6 +83,8 @@ from ships import ShipFileError, read_ship_data
 
 __all__ = [
     "DIAG_EVERY",
+    "STATE_ALARM",
+    "PlantStateError",
     "PlantRunner",
     "PlantRunnerConfig",
     "PreparedPlant",
@@ -97,6 +104,14 @@ _COMPILE_S: Final = 20  # the plant's code on a cold cache, measured on the proj
 DIAG_EVERY: Final = 10
 _UINT32_MAX: Final = 2**32 - 1
 PLANT_ALARM_EVENT: Final = "plant/alarm"  # hil/<bench>/event/plant/alarm, the plant's alarms
+STATE_ALARM: Final = "plant_state_invalid"  # a NaN or infinity in the plant's state: the plant stops
+
+
+class PlantStateError(UserError):
+    """The plant's state went NaN or infinite: it stopped (exit 1), the alarm naming the signal."""
+
+    exit_code = 1
+
 _TIME_PATHS: Final = ("diag/plant/sim_time_s", "diag/plant/step_count", "diag/plant/command_seq")
 _STAT_PATHS: Final = (
     "diag/plant/overruns",
@@ -106,6 +121,7 @@ _STAT_PATHS: Final = (
     "diag/plant/step_time_ms",
     "diag/plant/time_scale",
 )  # in the order of _statistics
+HELM_PATH: Final = "op/rudder"  # the helm order, in the controller's cycle frame
 _COMMAND_RING: Final = 16  # one frame a controller cycle: room for many cycles between two steps
 
 
@@ -139,6 +155,8 @@ class PlantRunnerConfig(ProcessConfig):
     model: Literal["compiled", "numpy"] = Field(
         default="compiled", description=f"The plant model stepped: one of {', '.join(MODELS)} (no unit)."
     )
+    fmu: Path | None = Field(default=None, description="A co-simulation FMU stepped in place of the built-in model (no unit).")
+    fmu_map: Path | None = Field(default=None, description="The FMU's map of inputs and outputs to tags (client_plant.fmu_map).")
 
 
 @dataclass(frozen=True)
@@ -175,13 +193,6 @@ def load_plant_config(ship: Path | None, step_s: float | None = None) -> PlantCo
         raise UserError(f"ship file {path}: {describe_validation_error(error, 'plant')}") from None
 
 
-def rest_state(params: PlantParams) -> PlantState:
-    """The start state: at rest, engines at idle, propellers at the zero-thrust pitch (module docstring)."""
-    n_idle = params.prime_mover.governor.idle_speed / params.shaftline.gear_ratio  # rev/s at the propeller
-    phi_0 = float(zero_thrust_pitch_ratio(0.0, params.propeller))  # at bollard, beta = 0
-    return initial_state(params, n_idle, phi_0, 0.0)
-
-
 class PlantRunner:
     """The plant model, its publishers and command subscribers on one open zenoh session."""
 
@@ -214,14 +225,12 @@ class PlantRunner:
 
         self._batch_pub = s.declare_publisher(writes_key(bench=bench), **cyclic)
         self._commands = s.declare_subscriber(frame_key("ctrl", bench=bench), zenoh.handlers.RingChannel(_COMMAND_RING))
-        self._helm = s.declare_subscriber(tag_key("op/rudder", bench=bench), zenoh.handlers.RingChannel(8))
         self._controller_events = s.liveliness().declare_subscriber(
             alive_key("controller", bench=bench), zenoh.handlers.RingChannel(16), history=True
         )
         self._declared += [
             self._batch_pub,
             self._commands,
-            self._helm,
             self._controller_events,
         ]
         self._alarm_pub = s.declare_publisher(event_key(PLANT_ALARM_EVENT, bench=bench), encoding=JSON_ENCODING)
@@ -261,8 +270,12 @@ class PlantRunner:
         pacer.start()
         explain = OverrunLog()
         with CollectorClock() as collector:
-            while pacer.wait(sleep):
-                steps, sim_time, inputs = self._step(steps, model, inputs, pacer, explain, collector)
+            try:
+                while pacer.wait(sleep):
+                    steps, sim_time, inputs = self._step(steps, model, inputs, pacer, explain, collector)
+            except PlantStepError as error:
+                self._stopped(error)
+                raise
         p50, p99, peak = pacer.jitter.stats()
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
 
@@ -278,6 +291,9 @@ class PlantRunner:
         self._serve_faults()
         t1 = clock()
         sim_time, self._values = model.step_fields(inputs, self._fields)
+        invalid = model.non_finite()
+        if invalid is not None:
+            self._stop_invalid(invalid, sim_time)
         t2 = clock()
         self._write(self._values, sim_time, steps)
         t3 = clock()
@@ -286,6 +302,13 @@ class PlantRunner:
         if pacer.overruns > overruns:  # say where the time went, so an overrun can be traced
             _explain_overrun(explain, pacer, steps + 1, (t1 - t0, t2 - t1, t3 - t2), collector.spent_s - gc_before)
         return steps + 1, sim_time, inputs
+
+    def _stopped(self, error: PlantStepError) -> None:
+        """Raise the ``plant_stopped`` alarm naming the step that failed; the values written so far stay."""
+        message = f"plant stopped: {error}"
+        _log.error("%s", message)
+        change = WatchdogChange(True, StatusCode.BadInternalError)
+        self._alarm_pub.put(alarm_event("plant_stopped", change, message, time.time()))
 
     def _drain_commands(self, inputs: PlantInputs) -> PlantInputs:
         """Apply every command received since the last step, oldest first; note the controller's presence."""
@@ -299,14 +322,27 @@ class PlantRunner:
         while (sample := self._commands.try_recv()) is not None:
             self._last_command = now
             received += _frame_commands(sample.payload)
-        while (sample := self._helm.try_recv()) is not None:
-            received += _decoded("op/rudder", sample.payload)
         for path, dv in received:
             for due_path, due in self._faults.commands(now, path, dv):
                 inputs = self._applied(inputs, due_path, due)
         for due_path, due in self._faults.due_commands(now):  # delayed ones now due
             inputs = self._applied(inputs, due_path, due)  # type: ignore[arg-type]
         return inputs
+
+    def _stop_invalid(self, signal: str, sim_time: float) -> None:
+        """Raise the plant_state_invalid alarm naming ``signal`` and stop: a state that is not finite never comes back.
+
+        Raises:
+            PlantStateError: always.
+        """
+        message = (
+            f"plant stopped: its state is not finite ({signal} is NaN or infinite at {sim_time:.2f} s simulated): "
+            "the ship file's physics cannot be integrated at this step"
+        )
+        _log.error("%s", message)
+        change = WatchdogChange(True, StatusCode.BadInternalError)
+        self._alarm_pub.put(alarm_event(STATE_ALARM, change, message, time.time()))
+        raise PlantStateError(message)
 
     def _applied(self, inputs: PlantInputs, path: str, dv: DataValue) -> PlantInputs:
         """``inputs`` with one command applied; a good ctrl/* one's cycle noted as the one held."""
@@ -421,16 +457,7 @@ def _frame_commands(payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
     except DecodeError as error:
         _log.warning("ignored a command frame: %s", error)
         return []
-    return [(path, frame[path]) for path in COMMAND_PATHS if path in frame]
-
-
-def _decoded(path: str, payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
-    """The DataValue of one received tag; an undecodable one is logged and ignored."""
-    try:
-        return [(path, decode(payload))]
-    except DecodeError as error:
-        _log.warning("ignored a command on %s: %s", path, error)
-        return []
+    return [(path, frame[path]) for path in (*COMMAND_PATHS, HELM_PATH) if path in frame]
 
 
 def _described(faults: tuple[Fault, ...]) -> str:
@@ -462,10 +489,30 @@ def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
         check_spin(config.spin_s, params.step / config.time_scale)
     except ProtocolError as error:
         raise UserError(str(error)) from None
+    if config.fmu is None and config.fmu_map is not None:
+        raise UserError("--map is the map of an FMU plant: give --fmu MODEL.fmu with it")
+    if config.fmu is not None:  # an FMU in place of the built-in model: the ship file still names the bench's ship
+        return _prepared_fmu(config, params)
     if not compiles_first(config.model):
         return PreparedPlant(params, make_stepper(config.model, params, rest_state(params)))
     make = functools.partial(make_stepper, config.model, params, rest_state(params))
     return PreparedPlant(params, compiled_with_notice(_log, "plant", _COMPILE_S, make))
+
+
+def _prepared_fmu(config: PlantRunnerConfig, params: PlantParams) -> PreparedPlant:
+    """The FMU plant of ``config``, its communication step the plant's step (client_plant.fmu_plant)."""
+    if config.fmu_map is None:
+        raise UserError("--fmu needs --map FILE: which FMU input takes which command, which output feeds which tag")
+    try:
+        from client_plant.fmu_plant import open_fmu
+    except ImportError as error:  # fmpy is the [fmi] extra
+        raise UserError(f"--fmu needs fmpy ({error}); pip install 'ship-propulsion-hil-bench[fmi]'") from None
+    model = open_fmu(config.fmu, config.fmu_map, config.step_s, params.step)
+    try:
+        check_spin(config.spin_s, model.step_size / config.time_scale)
+    except ProtocolError as error:
+        raise UserError(str(error)) from None
+    return PreparedPlant(params._replace(step=model.step_size), model)  # type: ignore[arg-type]
 
 
 def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: PreparedPlant | None = None) -> RunnerStats:
@@ -480,13 +527,14 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: Prepar
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
-        zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect)
+        zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect, bench=config.bench)
         with open_session(zenoh_config) as session, PlantRunner(session, config, params) as runner:
+            kind = f"FMU {config.fmu.name}" if config.fmu is not None else f"{config.model} model"
             _log.info(
-                "bench %r via %s: %s model, step %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",
+                "bench %r via %s: %s, step %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",
                 config.bench,
                 ", ".join(endpoints_of(zenoh_config, "connect")) or "gossip",
-                config.model,
+                kind,
                 params.step * 1e3,
                 config.time_scale,
                 params.step * 1e3 / config.time_scale,
@@ -495,6 +543,8 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: Prepar
             return runner.run(stop, model)
     except ProtocolError as error:
         raise UserError(str(error)) from None
+    except PlantStepError as error:
+        raise UserError(f"stopped: {error}") from None
 
 
 def describe_stats(stats: RunnerStats) -> str:

@@ -45,7 +45,7 @@ def run_logger(
         UserError: a session zenoh refuses to open, or a bad secure directory or zenoh file.
     """
     try:
-        zenoh_config = (network or Network()).config("logger", connect=config.connect or None)
+        zenoh_config = (network or Network()).config("logger", connect=config.connect or None, bench=config.bench)
         endpoints = endpoints_of(zenoh_config, "connect")
         config = config.model_copy(update={"connect": endpoints})  # the side file records what was dialled
         with open_session(zenoh_config) as session:
@@ -68,6 +68,7 @@ def run_logger_command(
     keep: int | None = None,
     events: bool = True,
     network: Network | None = None,
+    plant_frames: bool = True,
 ) -> int:
     """The ``hil-bench log`` command: validate, log until the duration or a signal, report; the exit code.
 
@@ -78,7 +79,8 @@ def run_logger_command(
     endpoints = tuple(connect) if connect else ()  # none given: the default, or the zenoh file's
     try:
         config = LoggerConfig(
-            out=out, bench=bench, pattern=pattern, events=events, max_bytes=max_bytes, keep=keep, connect=endpoints
+            out=out, bench=bench, pattern=pattern, events=events, max_bytes=max_bytes, keep=keep, connect=endpoints,
+            plant_frames=plant_frames,
         )
     except ValidationError as error:
         raise UserError(describe_validation_error(error)) from None

@@ -62,6 +62,8 @@ def _plant(args: argparse.Namespace) -> int:
         spin=args.spin_ms / 1e3,
         network=network_of(args),
         model=args.model,
+        fmu=args.fmu,
+        fmu_map=args.map,
         log_file=args.log_file,
     )
 
@@ -78,6 +80,8 @@ def _up(args: argparse.Namespace) -> int:
         time_scale=args.time_scale,
         log=log,
         network=network_of(args),
+        fmu=args.fmu,
+        fmu_map=args.map,
         log_max_bytes=args.log_max_bytes,
         log_keep=args.log_keep,
     )
@@ -86,7 +90,9 @@ def _up(args: argparse.Namespace) -> int:
 def _router(args: argparse.Namespace) -> int:
     from hil_bench.bench import router_main
 
-    return router_main(listen=args.listen or (), connect=args.connect or (), network=network_of(args))
+    return router_main(
+        listen=args.listen or (), connect=args.connect or (), network=network_of(args), bench=args.bench
+    )
 
 
 def _tags(args: argparse.Namespace) -> int:
@@ -123,6 +129,7 @@ def _watch(args: argparse.Namespace) -> int:
         timeout=args.timeout,
         count=args.count,
         network=network_of(args),
+        cycle=args.cycle,
     )
 
 
@@ -155,7 +162,9 @@ def _opcua_user(args: argparse.Namespace) -> int:
 def _make_certs(args: argparse.Namespace) -> int:
     from hil_bench.bench import make_certs_main
 
-    return make_certs_main(args.directory, hosts=args.host or None, days=args.days, force=args.force, kind=args.kind)
+    return make_certs_main(
+        args.directory, hosts=args.host or None, days=args.days, force=args.force, kind=args.kind, bench=args.bench
+    )
 
 
 def size_bytes(text: str) -> int:
@@ -183,12 +192,14 @@ def keep_count(text: str) -> int | None:
 
 
 def network_of(args: argparse.Namespace) -> Network:
-    """The --mode, --secure and --config of a command."""
-    return Network(secure=args.secure, config_file=args.config, mode=getattr(args, "mode", "peer"))
+    """The --mode, --secure, --config and --insecure of a command."""
+    return Network(
+        secure=args.secure, config_file=args.config, mode=getattr(args, "mode", "peer"), insecure=args.insecure
+    )
 
 
 def add_network(p: argparse.ArgumentParser, *, client: bool = True) -> None:
-    """--secure and --config (and --mode unless ``client`` is False), for commands that join a bench's network."""
+    """--secure, --config and --insecure (and --mode unless ``client`` is False), for commands that join a bench's network."""
     if client:
         p.add_argument(
             "--mode",
@@ -210,6 +221,12 @@ def add_network(p: argparse.ArgumentParser, *, client: bool = True) -> None:
         default=None,
         metavar="FILE",
         help="a zenoh JSON5 configuration merged over the bench's defaults (a site's own network)",
+    )
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="without --secure, listen beyond loopback anyway: plain mode has no authentication, whoever reaches "
+        "the port may read and drive the bench",
     )
 
 
@@ -297,6 +314,18 @@ def _add_run(p: argparse.ArgumentParser) -> None:
         default=1.0,
         metavar="K",
         help="run K times faster than the wall clock (simulated steps unchanged; default 1)",
+    )
+
+
+def _add_fmu(p: argparse.ArgumentParser) -> None:
+    """--fmu and --map: a co-simulation FMU as the plant's model (client_plant.fmu_plant)."""
+    p.add_argument(
+        "--fmu", type=Path, default=None, metavar="MODEL.fmu",
+        help="step this FMI 2.0/3.0 co-simulation FMU (fmpy) in place of the built-in ship model",
+    )
+    p.add_argument(
+        "--map", type=Path, default=None, metavar="MAP.toml",
+        help="with --fmu: which FMU input takes which ctrl/* command, which output feeds which field/* tag",
     )
 
 
@@ -402,10 +431,12 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "the plant's code: compiled (default, some 10 us a step) or the same source run uncompiled by Python "
         "(the readable reference, too slow for the real time)",
     )
+    _add_fmu(p)
     _add_log_file(p)
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")
+    _add_bench(p)  # secure mode grants its rights on this bench's keys
     p.add_argument(
         "--listen",
         action="append",
@@ -429,6 +460,13 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         action="append",
         metavar="HOST",
         help="an IP address or DNS name a bench process is reached at, repeatable (loopback is always named)",
+    )
+    p.add_argument(
+        "--bench",
+        default=DEFAULT_BENCH,
+        metavar="ID",
+        help=f"the bench the certificates are for (default {DEFAULT_BENCH}): their rights are on its keys only, so "
+        "one CA may serve several benches without either controlling the other",
     )
     p.add_argument("--days", type=int, default=825, metavar="N", help="validity in days (default 825)")
     p.add_argument("--force", action="store_true", help="replace the certificates already in DIR")
@@ -474,6 +512,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     )
     add_network(p, client=False)
     _add_run(p)
+    _add_fmu(p)
     p.set_defaults(handler=_up)
 
     tools = (
@@ -491,6 +530,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
             )
         if name == "watch":
             p.add_argument("--count", type=int, default=None, metavar="N", help="stop after N samples")
+            p.add_argument(
+                "--cycle",
+                action="store_true",
+                help="the cycle's values only (the tags' own keys); default: field/* and diag/plant/* at the plant's rate",
+            )
         _add_client(p)
         p.set_defaults(handler=handler)
 

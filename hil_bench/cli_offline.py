@@ -1,4 +1,4 @@
-"""Sub-commands of the offline design tools: model-report, simulate, study, tune, compare."""
+"""Sub-commands of the offline design tools: model-report, simulate, study, tune, compare, export-fmu."""
 
 from __future__ import annotations
 
@@ -27,7 +27,18 @@ def _simulate(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         from_lever_pct=args.from_lever,
         ship=args.ship,
+        fmu=args.fmu,
+        fmu_map=args.map,
     )
+
+
+def _export_fmu(args: argparse.Namespace) -> int:
+    from client_plant.fmu_export import export_fmu
+
+    written = export_fmu(args.ship, args.out)
+    print(f"hil-bench export-fmu: wrote {written} (FMI 2.0 co-simulation; inputs the commands, outputs the field tags)")
+    print(f"  and {written.with_suffix('.map.toml')}: hil-bench up --fmu {written} --map {written.with_suffix('.map.toml')}")
+    return 0
 
 
 def add_ship_option(p: argparse.ArgumentParser) -> None:
@@ -80,6 +91,12 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     )
     add_ship_option(p)
     p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument(
+        "--fmu", type=Path, default=None, metavar="MODEL.fmu",
+        help="a co-simulation FMU as the plant (with --map), from its own start state: the lever at --from for 10 s, "
+        "then the order; timeseries.csv only (default duration 70 s)",
+    )
+    p.add_argument("--map", type=Path, default=None, metavar="MAP.toml", help="with --fmu: the FMU's map to the bench's tags")
     p.set_defaults(handler=_simulate)
 
 
@@ -94,6 +111,8 @@ def _study(args: argparse.Namespace) -> int:
         seed=args.seed,
         duration_s=args.duration,
         ship=args.ship,
+        cluster=args.cluster,
+        chunk_variants=args.chunk,
     )
 
 
@@ -109,12 +128,15 @@ def _tune(args: argparse.Namespace) -> int:
         duration_s=args.duration,
         ship=args.ship,
         values=args.values,
+        cluster=args.cluster,
+        chunk_variants=args.chunk,
     )
 
 
 # Defaults of offline.study and offline.robustness, named here to keep --help light (a test pins them).
 _STUDY_VALUES = {"slam-start": "0.5,0.75,1,1.5 (delta_rpm, rpm)", "crash-stop": "105,110,115,120,125 (n_th, rpm)"}
 _DEFAULT_SEED = 2017
+_DEFAULT_CHUNK_VARIANTS = 64  # offline.cluster.DEFAULT_CHUNK_VARIANTS
 
 
 def _add_sweep_options(p: argparse.ArgumentParser) -> None:
@@ -128,6 +150,15 @@ def _add_sweep_options(p: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=None, metavar="S", help="longest simulated time of each run (s); default 300 for a slam start, 600 for a crash stop",
     )
     add_ship_option(p)
+    p.add_argument(
+        "--cluster", default=None, metavar="ADDRESS",
+        help="run the batches on a Dask cluster: a scheduler tcp://HOST:8786, or local:N for N worker processes here "
+        "(default: in this process)",
+    )
+    p.add_argument(
+        "--chunk", type=int, default=None, metavar="N",
+        help=f"with --cluster, at most N variants per chunk (default {_DEFAULT_CHUNK_VARIANTS})",
+    )
 
 
 def _add_study(sub: argparse._SubParsersAction) -> None:
@@ -206,3 +237,12 @@ def add_offline_commands(sub: argparse._SubParsersAction) -> None:
     _add_study(sub)
     _add_tune(sub)
     _add_compare(sub)
+    p = sub.add_parser(
+        "export-fmu",
+        help="the built-in plant of a ship file as an FMI 2.0 co-simulation FMU (pythonfmu), for other tools",
+        description="Package the ship's plant as an FMU: inputs the commands (engine signal and pitch command "
+        "in %%, helm order in deg), outputs the field tags in their units, the main ship parameters as FMU parameters.",
+    )
+    add_ship_option(p)
+    p.add_argument("--out", type=Path, required=True, metavar="FILE.fmu", help="the FMU to write")
+    p.set_defaults(handler=_export_fmu)

@@ -4,7 +4,10 @@ Each first browses the server (``hil/<bench>/browse``, waiting for a matching qu
 its get): no reply within the timeout means the bench is not reachable, an UnreachableError
 (one line, exit 3). ``write`` is the acknowledged write: it prints the StatusCode and exits 1 on
 a Bad one; ``read`` exits 1 when the server refuses the request (no such tag); ``watch`` prints
-one line per sample until Ctrl-C or ``count`` samples. Every command that joins the network
+one line per sample until Ctrl-C or ``count`` samples: the plant's field/* and diag/plant/*
+values at the plant's rate, as the server takes them (the plant frame, protocol.frame), the
+other tags at the cycle's; with ``cycle`` only the cycle's values, as published on the tags'
+own keys. Every command that joins the network
 takes a ``protocol.session.Network`` (zenoh mode, secure directory, site zenoh file). Every
 zenoh session is closed on every way out (``with`` blocks).
 """
@@ -14,21 +17,32 @@ from __future__ import annotations
 import json
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from typing import Final, TextIO
 
 import zenoh
 
-from runtime.browse import browse_catalogue, wait_for
+from runtime.browse import QUERY_OPTIONS, browse_catalogue, server_replies, server_zid, wait_for
 from runtime.errors import UnreachableError, UserError
 from runtime.signals import stop_on_signals
 from protocol.catalogue import Catalogue, TagDescriptor, format_number
 from protocol.datavalue import DataValue, Scalar, decode, decode_write_reply, encode_write_request
 from protocol.errors import DecodeError, ProtocolError, SessionError
 from protocol.faults import decode_fault_reply, parse_fault_command
-from protocol.keys import DEFAULT_BENCH, PATTERN_SYNTAX, fault_key, tag_path_from_key, tag_pattern, write_key
+from protocol.frame import PLANT_FRAME, PLANT_GROUPS, CycleRepeats, decode_frame, is_plant_path
+from protocol.keys import (
+    DEFAULT_BENCH,
+    PATTERN_SYNTAX,
+    fault_key,
+    frame_key,
+    tag_path_from_key,
+    tag_pattern,
+    validate_pattern,
+    write_key,
+)
+from protocol.security import common_name
 from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode, is_good
 
@@ -57,8 +71,8 @@ def tags_main(
     out: TextIO | None = None,
 ) -> int:
     """Browse: print a table of the tags matching ``pattern`` (path, type, access, unit, range)."""
-    with _tool_session(connect, network) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
+    with _tool_session(connect, network, bench) as (session, where, server):
+        catalogue = _browse(session, bench, where, timeout, server)
     descriptors = _matching(catalogue, pattern)
     print(format_table(descriptors), file=out or sys.stdout)
     _say_matched(catalogue, pattern, descriptors)
@@ -80,11 +94,11 @@ def read_main(
         0, or 1 if the server refused the read (no such tag).
     """
     key = _checked(tag_pattern, pattern, bench)
-    with _tool_session(connect, network) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
+    with _tool_session(connect, network, bench) as (session, where, server):
+        catalogue = _browse(session, bench, where, timeout, server)
         if _is_pattern(pattern):  # a wildcard matching nothing is a mistake; one path is the server's to answer
             _say_matched(catalogue, pattern, _matching(catalogue, pattern), narrow_only=True)
-        replies = list(session.get(key, timeout=timeout))
+        replies = server_replies(session.get(key, timeout=timeout, **QUERY_OPTIONS), server(), f"the read of {pattern!r}")
     code = 0
     lines: list[tuple[int, str]] = []
     order = {path: i for i, path in enumerate(catalogue)}
@@ -118,10 +132,12 @@ def write_main(
 ) -> int:
     """Acknowledged write of ``value`` to ``tag``: print the StatusCode (and why); 1 if it is Bad."""
     key = _checked(write_key, tag, bench)
-    with _tool_session(connect, network) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
+    with _tool_session(connect, network, bench) as (session, where, server):
+        catalogue = _browse(session, bench, where, timeout, server)
         payload = encode_write_request(parse_value(value, catalogue.get(tag)))
-        replies = list(session.get(key, payload=payload, timeout=timeout))
+        replies = server_replies(
+            session.get(key, payload=payload, timeout=timeout, **QUERY_OPTIONS), server(), f"the write of {tag}"
+        )
     if not replies and network is not None and network.secure is not None:
         # the server answered the browse a moment ago: in secure mode, silence is access control
         print(f"BadUserAccessDenied: the network refused the write: the panel certificate may not write {tag}")
@@ -148,31 +164,67 @@ def watch_main(
     network: Network | None = None,
     count: int | None = None,
     out: TextIO | None = None,
+    cycle: bool = False,
 ) -> int:
-    """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples."""
+    """Subscribe to the tags matching ``pattern``: one line per sample until Ctrl-C or ``count`` samples.
+
+    The plant's tags at the plant's rate (the plant frame), unless ``cycle``: then every tag
+    at the cycle's, from its own key only.
+    """
     key = _checked(tag_pattern, pattern, bench)
-    with stop_on_signals() as stop, _tool_session(connect, network) as (session, where):
-        catalogue = _browse(session, bench, where, timeout)
+    wanted = zenoh.KeyExpr(validate_pattern(pattern))
+    with stop_on_signals() as stop, _tool_session(connect, network, bench) as (session, where, server):
+        catalogue = _browse(session, bench, where, timeout, server)
         _say_matched(catalogue, pattern, _matching(catalogue, pattern), watching=True)
         subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(4096))
+        plant_rate = not cycle and any(wanted.intersects(zenoh.KeyExpr(g + "**")) for g in PLANT_GROUPS)
+        frames = session.declare_subscriber(frame_key(PLANT_FRAME, bench=bench), zenoh.handlers.FifoChannel(1024)) if plant_rate else None
+        repeats = CycleRepeats()
         try:
             seen = 0
             while not stop.is_set() and (count is None or seen < count):
                 sample = subscriber.try_recv()
-                if sample is None:
+                samples = _frame_samples(frames, wanted, repeats) if frames is not None else []
+                if sample is not None:
+                    path = tag_path_from_key(sample.key_expr, bench=bench)
+                    dv = decode(sample.payload)
+                    if not (frames is not None and is_plant_path(path) and repeats.is_repeat(path, dv)):
+                        samples.append((path, dv))
+                if sample is None and not samples:
                     stop.wait(_WATCH_POLL_S)
                     continue
-                path = tag_path_from_key(sample.key_expr, bench=bench)
-                line = _format_sample(path, decode(sample.payload), catalogue.get(path))
-                try:
-                    print(line, file=out or sys.stdout, flush=True)
-                except BrokenPipeError:  # the reader went away (`watch ... | head`): a normal end
-                    _silence_stdout()
-                    break
-                seen += 1
+                for path, dv in samples[: None if count is None else count - seen]:
+                    try:
+                        print(_format_sample(path, dv, catalogue.get(path)), file=out or sys.stdout, flush=True)
+                    except BrokenPipeError:  # the reader went away (`watch ... | head`): a normal end
+                        _silence_stdout()
+                        return 0
+                    seen += 1
         finally:
             subscriber.undeclare()
+            if frames is not None:
+                frames.undeclare()
     return 0
+
+
+def _frame_samples(frames: zenoh.Subscriber, wanted: zenoh.KeyExpr, repeats: CycleRepeats) -> list[tuple[str, DataValue]]:
+    """The values of the plant frames waiting whose tags match ``wanted``; each noted for the cycle's repeats.
+
+    All of them, before the next tag sample is looked at: a frame goes out before the cycle
+    that republishes its values, so the frame of that sample is waiting by then.
+    """
+    out: list[tuple[str, DataValue]] = []
+    while (sample := frames.try_recv()) is not None:
+        try:
+            frame = decode_frame(sample.payload)
+        except DecodeError:
+            continue  # not the server's frame: the tags' own keys still carry the cycle's values
+        for path, dv in frame.items():
+            if is_plant_path(path):
+                repeats.framed(path, dv)
+                if wanted.intersects(zenoh.KeyExpr(path)):
+                    out.append((path, dv))
+    return out
 
 
 def fault_main(
@@ -198,7 +250,7 @@ def fault_main(
         key = fault_key(bench=bench)
     except ProtocolError as error:
         raise UserError(str(error)) from None
-    with _tool_session(connect, network) as (session, where):
+    with _tool_session(connect, network, bench) as (session, where, server):
         querier = session.declare_querier(key, timeout=timeout)
         try:
             if not wait_for(lambda: bool(querier.matching_status.matching), timeout):
@@ -349,28 +401,35 @@ def _checked(build: object, path: str, bench: str) -> str:
 
 
 @contextmanager
-def _tool_session(connect: str | None, network: Network | None) -> Iterator[tuple[zenoh.Session, str]]:
-    """An operator's session that dials ``connect`` (None: the default) and listens on nothing; and where."""
+def _tool_session(
+    connect: str | None, network: Network | None, bench: str
+) -> Iterator[tuple[zenoh.Session, str, Callable[[], str | None]]]:
+    """An operator's session that dials ``connect`` (None: the default) and listens on nothing; where; and
+    what tells the server's zenoh id (runtime.browse.server_zid), whose replies alone the tools take."""
     net = network or Network()
     try:
-        config = net.config("operator", listen=(), connect=(connect,) if connect else None)
-        where = ", ".join(endpoints_of(config, "connect")) or "no endpoint"
+        config = net.config("operator", listen=(), connect=(connect,) if connect else None, bench=bench)
+        dialled = endpoints_of(config, "connect")
+        where = ", ".join(dialled) or "no endpoint"
+        controller = common_name("controller", bench) if net.secure is not None else None
         with open_session(config) as session:
-            yield session, where
+            yield session, where, lambda: server_zid(session, dialled, controller)
     except SessionError as error:  # a client whose router is not up fails at once
         raise UnreachableError(str(error)) from None
     except ProtocolError as error:
         raise UserError(str(error)) from None
 
 
-def _browse(session: zenoh.Session, bench: str, connect: str, timeout: float) -> Catalogue:
-    """The server's catalogue, once its browse queryable is seen.
+def _browse(
+    session: zenoh.Session, bench: str, connect: str, timeout: float, server: Callable[[], str | None]
+) -> Catalogue:
+    """The server's catalogue, once its browse queryable is seen (its reply alone taken).
 
     Raises:
         UnreachableError: no browse queryable, or no reply, within ``timeout`` (s).
     """
     try:
-        return browse_catalogue(session, bench, connect, timeout)
+        return browse_catalogue(session, bench, connect, timeout, server)
     except ProtocolError as error:
         raise UserError(str(error)) from None
 

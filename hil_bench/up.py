@@ -64,6 +64,8 @@ def up_main(
     time_scale: float = 1.0,
     log: Path | None = None,
     network: Network | None = None,
+    fmu: Path | None = None,
+    fmu_map: Path | None = None,
     role_logs: Path | None = None,
     log_max_bytes: int | None = None,
     log_keep: int | None = None,
@@ -83,7 +85,7 @@ def up_main(
     net = network or Network()
     listen = listen or net.default_listen("controller")[0]
     connect = _loopback_of(listen)
-    _check_network(net)
+    _check_network(net, bench, listen)
     _check_roles(bench, listen, connect, ship, time_scale, net)
     _check_port_free(listen)
     if net.secure is not None and (net.secure / CA_KEY).exists():
@@ -92,6 +94,7 @@ def up_main(
             "issue a certificate of any role; keep the CA's key off the bench's hosts (make-certs: copy the "
             "directory without it)"
         )
+    plant_args = _fmu_args(fmu, fmu_map)  # checked before anything starts
     common = ["--bench", bench, "--time-scale", repr(float(time_scale))]
     net_args = _network_args(net)
     if ship is not None:
@@ -99,7 +102,7 @@ def up_main(
     cli = [sys.executable, "-m", "hil_bench.cli"]
     commands = {
         "controller": [*cli, "controller", "--listen", listen, *common, *net_args],
-        "plant": [*cli, "plant", "--connect", connect, *common, *net_args],
+        "plant": [*cli, "plant", "--connect", connect, *common, *plant_args, *net_args],
     }
     log_args: list[str] = []
     files = {role: role_log_path(role_logs or log or default_log_path(bench), role) for role in _ROLES} if panel else {}
@@ -190,6 +193,22 @@ def _rotation_text(max_bytes: int | None, keep: int | None) -> str:
     return f" (a new part past {part}, {kept})"
 
 
+def _fmu_args(fmu: Path | None, fmu_map: Path | None) -> list[str]:
+    """The plant's --fmu and --map, the FMU and its map checked here first (client_plant.fmu_plant.check_fmu)."""
+    if fmu is None:
+        if fmu_map is not None:
+            raise UserError("--map is the map of an FMU plant: give --fmu MODEL.fmu with it")
+        return []
+    if fmu_map is None:
+        raise UserError("--fmu needs --map FILE: which FMU input takes which command, which output feeds which tag")
+    try:
+        from client_plant.fmu_plant import check_fmu
+    except ImportError as error:  # fmpy is the [fmi] extra
+        raise UserError(f"--fmu needs fmpy ({error}); pip install 'ship-propulsion-hil-bench[fmi]'") from None
+    check_fmu(fmu, fmu_map)
+    return ["--fmu", str(fmu), "--map", str(fmu_map)]
+
+
 def _say(line: str) -> None:
     """A line on stderr, unless the terminal is gone (SIGHUP): then there is nobody to tell."""
     try:
@@ -231,14 +250,17 @@ def _network_args(net: Network) -> list[str]:
         args += ["--secure", str(net.secure)]
     if net.config_file is not None:
         args += ["--config", str(net.config_file)]
+    if net.insecure:
+        args.append("--insecure")
     return args
 
 
-def _check_network(net: Network) -> None:
-    """Refuse a bad secure directory or zenoh file before any child starts (one line, not four)."""
+def _check_network(net: Network, bench: str, listen: str) -> None:
+    """Refuse a bad secure directory (or another bench's), zenoh file or plain listen beyond loopback
+    before any child starts (one line, not four)."""
     try:
         for role in ("controller", "plant", "operator"):
-            net.config(role, listen=(), connect=())
+            net.config(role, listen=(listen,) if role == "controller" else (), connect=(), bench=bench)
     except ProtocolError as error:
         raise UserError(str(error)) from None
 

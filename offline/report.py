@@ -28,6 +28,7 @@ from typing import Any
 
 from runtime.errors import UserError
 from offline.findings import findings
+from offline.first_compile import compile_first_run
 from offline.manoeuvres import IMO_STOPPING_LENGTHS, SLAM_START
 from offline.robustness import PERCENTILES, MonteCarloRanges, kpi_percentiles
 from offline.study import TORQUE_SLACK_PCT, DesignLimits, MonteCarloRun, StudyRun, is_feasible, kpi_names
@@ -41,7 +42,6 @@ __all__ = [
     "markdown_table",
     "mc_record",
     "monte_carlo_section",
-    "note_first_compile",
     "output_directory",
     "parameter_count_section",
     "study_markdown",
@@ -61,28 +61,19 @@ _KPI_DIGITS = {
 # --------------------------------------------------------------------- progress
 
 
-def note_first_compile() -> None:
-    """One line on stderr when the coming run compiles the simulation kernels first, so that the wait is explained."""
-    from offline.compiled import KERNEL_MODULES
-    from runtime.kernel_cache import kernels_cached
-
-    if not kernels_cached(KERNEL_MODULES, "offline.compiled"):
-        from rich.console import Console
-
-        Console(stderr=True).print("compiling the models: first run only, about a minute; cached after")
-
-
 class Progress:
     """Progress bars on stderr (rich), shown only on a terminal; a context manager.
 
     ``simulation(label, total_s)`` returns the callback ``run_manoeuvres`` calls with the
-    simulated time; ``steps(label, total)`` one that advances by one step per call.
+    simulated time; ``steps(label, total)`` one that advances by one step per call;
+    ``chunks(label, total)`` one over a cluster's chunks (``offline.cluster.ChunkProgress``).
     """
 
-    def __init__(self) -> None:
-        """Bars on stderr if it is a terminal, nothing otherwise."""
+    def __init__(self, compile_here: bool = True) -> None:
+        """Bars on stderr if it is a terminal, nothing otherwise; ``compile_here``: the kernels in this process first."""
         from rich.console import Console
 
+        self._compile = compile_here
         self._console = Console(stderr=True)
         self._bar: Any = None
         self._finish: dict[int, tuple[Any, float]] = {}
@@ -96,7 +87,8 @@ class Progress:
 
     def __enter__(self) -> Progress:
         """Start the display."""
-        note_first_compile()
+        if self._compile:  # not where the batch runs on a cluster: its workers compile their own
+            compile_first_run()
         if self._bar is not None:
             self._bar.start()
         return self
@@ -133,6 +125,17 @@ class Progress:
                 self._bar.update(task, completed=count[0], done=f"{count[0]} / {total}")
 
         return tick
+
+    def chunks(self, label: str, total: int) -> Callable[[int, int, int], None]:
+        """A bar over a batch's ``total`` chunks on a cluster; call the result with (done, total, workers in use)."""
+        task = self._task(label, total, f"0 / {total} chunks")
+
+        def update(done: int, total_: int, workers: int) -> None:
+            if task is not None:
+                text = f"{done} / {total_} chunks, {workers} worker{'s' if workers != 1 else ''}"
+                self._bar.update(task, completed=done, done=text)
+
+        return update
 
     def done(self, callback: Callable[[float], None]) -> None:
         """Fill a simulation bar once its batch is over (it may end before its longest duration)."""

@@ -43,6 +43,7 @@ __all__ = [
     "RETAINED_SIGNALS",
     "ControlTask",
     "crash_stop_pitch",
+    "held_mismatch",
     "ctrl_values",
     "measurements_from_tags",
     "resume_of",
@@ -124,6 +125,44 @@ RETAINED_LOGIC: Final = tuple(
 """Each side's logic in force and setpoints: an adaptive logic under way is taken up again from them."""
 
 
+# Ours: 20 % of the signal's range. The governor holds the engine at its setpoint in a few
+# seconds; a restart takes longer, so the engine speed says the signal the plant holds to a few
+# %, and 20 % tells a plant that idles (0 %) from a retained full signal with a wide margin.
+HELD_SIGNAL_TOLERANCE_PCT: Final = 20.0
+
+
+def held_mismatch(
+    retained_pct: tuple[float, float], value: Callable[[str], Scalar | None], config: AutomationConfig
+) -> str:
+    """Why the retained governor signals (%) are not what the plant holds, '' if they are.
+
+    The plant's diag/plant/command_seq says whether it holds a controller's command at all
+    (0: it started afresh and idles, S = 0); its engine speeds bound the signals it holds from
+    above (n = n_idle + S (n_rated - n_idle) once the governor has settled): an engine may run
+    faster than its setpoint (slowing down, or driven by its propeller in a crash stop) but
+    not slower, except where the governor limits (field/<side>/governor_limit). So a retained
+    signal well above what the engine speed says is not what the plant holds: taken over, it
+    would load the engine at once.
+
+    Args:
+        retained_pct: the retained ctrl/<side>/engine_signal (%), port then starboard.
+        value: the current value of a tag path (None if it never had one).
+        config: the automation, for the governor's idle and rated engine speeds (rpm).
+    """
+    if not value("diag/plant/command_seq"):
+        return "the plant holds no controller's command (it started afresh, at idle)"
+    regulation = config.speed_regulation
+    idle, rated = regulation.engine_idle_rpm, regulation.engine_rated_rpm
+    for side, retained in zip(SIDES, retained_pct, strict=True):
+        rpm, limited = value(f"field/{side}/engine_speed"), value(f"field/{side}/governor_limit")
+        if not isinstance(rpm, float):
+            return f"no {side} engine speed to compare with"
+        held = min(max((rpm - idle) / (rated - idle), 0.0), 1.0) * _PCT
+        if not limited and retained - held > HELD_SIGNAL_TOLERANCE_PCT:
+            return f"{side} engine signal {retained:.1f} % retained, the plant's engine speed {rpm:.0f} rpm says {held:.1f} %"
+    return ""
+
+
 def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
     """What a controller keeps across a restart (a PLC's retentive memory): the operator's
     settings, the governor signals it last sent and each side's logic, by tag path in engineering units."""
@@ -190,7 +229,14 @@ class ControlTask:
         signal = np.asarray([engine_signal_pct], dtype=np.float64) / _PCT
         self._controller.reset(np.asarray([lever_pct]), np.asarray([mode]), np.clip(signal, 0.0, 1.0), resume)
 
-    def step(self, lever_pct: float, mode: int, meas: ShaftMeasurements) -> list[tuple[str, Scalar]]:
-        """One cycle of dt = the configured cycle time (s); returns the ctrl/* tag values."""
-        out = self._controller.step(self.cycle_time_s, np.asarray([lever_pct]), np.asarray([mode]), meas)
-        return ctrl_values(out)
+    def step(
+        self, lever_pct: float, mode: int, meas: ShaftMeasurements, held: tuple[bool, bool] = (False, False)
+    ) -> list[tuple[str, Scalar]]:
+        """One cycle of dt = the configured cycle time (s); returns the ctrl/* tag values.
+
+        ``held``: per side, a degraded shaftline (ShipController.step): its state is kept and
+        its ctrl/<side>/* values are left out, so that the tags hold their last values.
+        """
+        out = self._controller.step(self.cycle_time_s, np.asarray([lever_pct]), np.asarray([mode]), meas, held)
+        kept = tuple(f"ctrl/{side}/" for side, h in zip(SIDES, held, strict=True) if h)
+        return [(path, value) for path, value in ctrl_values(out) if not path.startswith(kept or ("\0",))]

@@ -13,6 +13,7 @@ MODULES = [
     "runtime.pacing",
     "server_controller._server_space",
     "server_controller._server_writes",
+    "server_controller._server_intake",
     "client_plant.runner",
     "client_plant._runner_io",
     "hil_bench.bench",
@@ -55,11 +56,18 @@ MODULES = [
     "opcua_gateway._address_space",
     "opcua_gateway._values",
     "opcua_gateway._bench_link",
+    "opcua_gateway._events",
     "opcua_gateway._endpoint",
     "opcua_gateway._identity",
     "opcua_gateway._secure",
     "opcua_gateway._users",
     "client_plant.stepper",
+    "offline.cluster",
+    "client_plant.fmu_map",
+    "client_plant.fmu_plant",
+    "client_plant.fmu_export",
+    "client_plant.ship_fmu",
+    "offline.fmu_run",
 ]
 
 

@@ -23,6 +23,8 @@ from opcua_gateway._values import ua_time
 from protocol.status import StatusCode
 from protocol.tag_table import default_catalogue
 
+_START_S = 60.0  # the gateway's start (asyncua's import, the browse, the address space): seconds on a loaded machine
+
 CATALOGUE = default_catalogue()
 _T = TypeVar("_T")
 
@@ -73,7 +75,7 @@ def gateway(hil, tmp_path_factory) -> Iterator[tuple[str, object]]:
         url = f"opc.tcp://127.0.0.1:{free_port()}"
         args = ["opcua-server", "--endpoint", url, "--connect", bench.endpoint, "--bench", bench.bench]
         with bench_process(args, logs / "opcua-server.log") as child:
-            assert hil.wait_until(lambda: child.poll() is not None or _serving(url)), (logs / "opcua-server.log").read_text()
+            assert hil.wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (logs / "opcua-server.log").read_text()
             assert child.poll() is None, (logs / "opcua-server.log").read_text()
             yield url, bench
 
@@ -145,6 +147,55 @@ def test_a_subscription_receives_the_bench_changes(gateway, publishing_ms: float
 
 async def _true(value: bool) -> bool:
     return value
+
+
+def test_a_monitored_item_at_the_plant_s_step_sees_every_step_of_the_plant(gateway) -> None:
+    url, _ = gateway
+
+    async def subscribe(client: Client) -> list[object]:
+        changes = _Changes()
+        subscription = await client.create_subscription(10.0, changes)
+        node = _node(client, "diag/plant/step_count")
+        await subscription.subscribe_data_change(node, sampling_interval=10.0, queuesize=1000)
+        assert await _eventually(lambda: _true(len(changes.values) >= 150))
+        await subscription.delete()
+        return changes.values
+
+    steps = _run(subscribe, url)[5:150]  # past the first notification (the value the item found)
+    assert steps == list(range(steps[0], steps[0] + len(steps)))  # every step once: the plant frame's rate, no cycle repeat
+
+
+class _Events:
+    """A subscription handler that keeps every event."""
+
+    def __init__(self) -> None:
+        self.events: list[object] = []
+
+    def event_notification(self, event: object) -> None:
+        self.events.append(event)
+
+
+def test_a_bench_event_is_an_opc_ua_event_of_the_server_with_the_panel_s_line(gateway) -> None:
+    url, _ = gateway
+
+    async def refused_write(client: Client) -> list[object]:
+        handler = _Events()
+        subscription = await client.create_subscription(50.0, handler)
+        await subscription.subscribe_events(client.nodes.server, ua.ObjectIds.BaseEventType)
+        with pytest.raises(ua.UaStatusCodeError):
+            await _node(client, "op/lever").write_value(ua.DataValue(ua.Variant(500.0, ua.VariantType.Double)))
+
+        def rejected() -> list[object]:
+            return [e for e in handler.events if getattr(e, "SourceName", None) == "write_rejected"]
+
+        assert await _eventually(lambda: _true(bool(rejected())))
+        await subscription.delete()
+        return rejected()
+
+    event = _run(refused_write, url)[0]
+    assert event.Message.Text.startswith("write rejected: op/lever BadOutOfRange by operator")
+    assert event.Severity == 500  # a warning, as the panel lists it
+    assert event.SourceNode == ua.NodeId(ua.ObjectIds.Server)
 
 
 def test_a_good_write_reaches_the_bench_and_comes_back_to_subscribers(hil, gateway) -> None:
@@ -242,7 +293,7 @@ def test_values_keep_their_source_time_and_turn_uncertain_when_the_tag_server_go
         url = f"opc.tcp://127.0.0.1:{free_port()}"
         args = ["opcua-server", "--endpoint", url, "--connect", bench.endpoint, "--bench", bench.bench]
         with bench_process(args, tmp_path / "opcua-server.log") as child:
-            assert hil.wait_until(lambda: child.poll() is not None or _serving(url)), (tmp_path / "opcua-server.log").read_text()
+            assert hil.wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (tmp_path / "opcua-server.log").read_text()
 
             async def rudder(client: Client) -> ua.DataValue:
                 return await _node(client, "op/rudder").read_data_value(raise_on_bad_status=False)

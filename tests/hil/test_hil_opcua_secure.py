@@ -25,6 +25,8 @@ from support import CLI, DEADLINE_S, bench_process, free_port, wait_for_server, 
 from protocol.certs import make_certs, opcua_user_certificate
 from protocol.session import make_config, open_session
 
+_START_S = 60.0  # the gateway's start (asyncua's import, the browse, the address space): seconds on a loaded machine
+
 POLICIES = [name for name in ("Basic256Sha256", "Aes128Sha256RsaOaep", "Aes256Sha256RsaPss")
             if hasattr(security_policies, f"SecurityPolicy{name}")]
 PASSWORDS = {"alice": ("operator", "alice-pw"), "bob": ("observer", "bob-pw")}
@@ -100,7 +102,7 @@ def _bench_lever(gateway: Gateway) -> float:
     from protocol.datavalue import decode
     from protocol.keys import tag_key
 
-    config = make_config("operator", listen=(), connect=(gateway.endpoint,), secure=gateway.certs)
+    config = make_config("operator", listen=(), connect=(gateway.endpoint,), secure=gateway.certs, bench=gateway.bench)
     with open_session(config) as session:
         assert wait_for_server(session, gateway.bench)
         replies = [r.ok for r in session.get(tag_key("op/lever", bench=gateway.bench), timeout=DEADLINE_S) if r.ok]
@@ -122,24 +124,24 @@ def gateway(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Gateway]:
     """A secure controller and a secure opcua-server on free ports, with the users of the module docstring."""
     root = tmp_path_factory.mktemp("opcua-secure")
     certs, other = root / "certs", root / "other"
-    make_certs(certs)
-    make_certs(other)
+    endpoint, bench = f"tls/127.0.0.1:{free_port()}", f"s{free_port()}"
+    make_certs(certs, bench=bench)
+    make_certs(other, bench=bench)
     for name, (role, password) in PASSWORDS.items():
         added = _add_password_user(certs, name, role, password)
         assert added.returncode == 0 and f"added {name}" in added.stdout, added.stderr
     opcua_user_certificate(certs, "carol", "operator")
     opcua_user_certificate(certs, "dave", "observer")
     opcua_user_certificate(other, "mallory", "operator")
-    endpoint, bench = f"tls/127.0.0.1:{free_port()}", f"s{free_port()}"
     url = f"opc.tcp://127.0.0.1:{free_port()}"
     controller_args = ["controller", "--listen", endpoint, "--bench", bench, "--secure", str(certs)]
     gateway_args = ["opcua-server", "--endpoint", url, "--connect", endpoint, "--bench", bench, "--secure", str(certs)]
     with bench_process(controller_args, root / "controller.log") as controller:
-        config = make_config("operator", listen=(), connect=(endpoint,), secure=certs)
+        config = make_config("operator", listen=(), connect=(endpoint,), secure=certs, bench=bench)
         with open_session(config) as session:
             assert wait_for_server(session, bench), (root / "controller.log").read_text()
         with bench_process(gateway_args, root / "opcua-server.log") as child:
-            assert wait_until(lambda: child.poll() is not None or _serving(url)), (root / "opcua-server.log").read_text()
+            assert wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (root / "opcua-server.log").read_text()
             assert child.poll() is None and controller.poll() is None, (root / "opcua-server.log").read_text()
             yield Gateway(url, certs, other, endpoint, bench)
 
@@ -165,6 +167,38 @@ def test_an_observer_reads_but_its_write_is_denied(gateway: Gateway) -> None:
     read, status = asyncio.run(_read_write_as(gateway, "Basic256Sha256", before + 7.0, user="bob", password="bob-pw"))
     assert read == before and status == "BadUserAccessDenied"
     assert _bench_lever(gateway) == before
+
+
+async def _user_access_levels(client: Client, paths: tuple[str, ...]) -> list[int]:
+    """The UserAccessLevel of each of ``paths`` as this session reads it."""
+    try:
+        return [
+            (await client.get_node(ua.NodeId(path, 2)).read_attribute(ua.AttributeIds.UserAccessLevel)).Value.Value
+            for path in paths
+        ]
+    finally:
+        await client.disconnect()
+
+
+@pytest.mark.parametrize(
+    ("identity", "levels"),
+    [
+        ({"user": "alice", "password": "alice-pw"}, [3, 1, 1]),  # an operator: op/* read and write
+        ({"user": "bob", "password": "bob-pw"}, [1, 1, 1]),  # an observer: op/* read-only too
+        ({"cert": "carol"}, [3, 1, 1]),
+        ({"cert": "dave"}, [1, 1, 1]),
+    ],
+    ids=["operator", "observer", "operator by certificate", "observer by certificate"],
+)
+def test_each_session_reads_the_user_access_level_of_its_role(gateway: Gateway, identity: dict, levels: list[int]) -> None:
+    if "cert" in identity:
+        identity = {"cert": gateway.certs / f"opcua-users/{identity['cert']}.pem"}
+    paths = ("op/lever", "field/ship/speed", "ctrl/logic")
+    assert asyncio.run(_levels(gateway, identity, paths)) == levels
+
+
+async def _levels(gateway: Gateway, identity: dict, paths: tuple[str, ...]) -> list[int]:
+    return await _user_access_levels(await _open(_client(gateway), **identity), paths)
 
 
 def test_x509_users_have_the_role_their_certificate_names(gateway: Gateway) -> None:
