@@ -36,7 +36,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -51,7 +51,8 @@ from textual.widgets import Footer, Input, TabbedContent, TabPane
 from dashboard_tui.alarms import Level, annunciators
 from dashboard_tui.link import BenchLink
 from dashboard_tui.replay import LogReplay
-from dashboard_tui.screens import ConfirmCrashStop, FaultScreen, TuningScreen
+from dashboard_tui.role_logs import RoleLogTail
+from dashboard_tui.screens import ConfirmCrashStop, FaultScreen, KeysScreen, TuningScreen
 from dashboard_tui.source import Source
 from dashboard_tui.state import EVERY_SAMPLE_PATHS, PanelState
 from dashboard_tui.taglog import LoggerConfig, TagLogger
@@ -77,6 +78,7 @@ from protocol.status import severity
 
 __all__ = [
     "DEFAULT_REFRESH_HZ",
+    "FilterInput",
     "HELM_LIMIT_DEG",
     "HELM_STEP_DEG",
     "SLOW_VIEWS_HZ",
@@ -114,6 +116,16 @@ class _Views:
     status: StatusLine
 
 
+class FilterInput(Input):
+    """The tag table's filter: what is typed is the filter's (digits and letters too) until Enter or Esc."""
+
+    BINDINGS = [Binding("escape", "leave", "Back to the keys")]
+
+    def action_leave(self) -> None:
+        """Esc: the keys are the panel's again (the table has the focus), the filter stays as typed."""
+        self.post_message(self.Submitted(self, self.value))
+
+
 class PanelScreen(Screen[None]):
     """The panel's main screen: its layout and its keys (the actions are the app's)."""
 
@@ -126,16 +138,17 @@ class PanelScreen(Screen[None]):
         Binding("s", "app.lever('stop')", "Stop"),
         Binding("a", "app.lever('full_astern')", "Full astern"),
         Binding("m", "app.toggle_mode", "Mode"),
-        Binding("left_square_bracket", "app.helm(-1)", "Helm port", show=False),
-        Binding("right_square_bracket", "app.helm(1)", "Helm stbd", show=False),
-        Binding("backslash", "app.helm(0)", "Midships", show=False),
+        Binding("left_square_bracket", "app.helm(-1)", "Port", key_display="["),
+        Binding("right_square_bracket", "app.helm(1)", "Stbd", key_display="]"),
+        Binding("backslash", "app.helm(0)", "Midships", key_display="\\"),
         Binding("t", "app.tuning", "Tuning"),
         Binding("x", "app.faults", "Faults"),
         Binding("slash", "app.filter", "Filter"),
         Binding("w", "app.trend_window", "Window"),
-        Binding("1", "app.tab('overview')", "Overview", show=False),
-        Binding("2", "app.tab('tags')", "Tags", show=False),
-        Binding("p", "app.pause", "Pause", show=False),
+        Binding("1", "app.tab('overview')", "Overview tab", show=False),
+        Binding("2", "app.tab('tags')", "Tags tab", show=False),
+        Binding("p", "app.pause", "Pause or resume a replay", show=False),
+        Binding("question_mark", "app.keys", "Keys", key_display="?"),
     ]
 
     def compose(self) -> ComposeResult:
@@ -152,13 +165,19 @@ class PanelScreen(Screen[None]):
                         yield AnnunciatorStrip(id="annunciators")
                         yield EventList(id="events")
             with TabPane("Tags [2]", id="tags"):
-                yield Input(
-                    placeholder="filter: a substring, or a glob such as field/*/pitch (Enter: back to the table)",
+                yield FilterInput(
+                    placeholder="filter: a substring, or a glob such as field/*/pitch (Enter or Esc: back to the keys)",
                     id="filter",
                 )
                 yield TagTable(id="table")
         yield StatusLine(id="status")
         yield Footer()
+
+    def active_bindings_help(self) -> list[tuple[str, str]]:
+        """Every key of the panel and what it does, in the order of its bindings (the help screen's list)."""
+        keys = [(b.key_display or b.key, b.description) for b in self.BINDINGS if isinstance(b, Binding)]
+        keys.append(("q / Ctrl-C", "Quit (up: stops the bench)"))
+        return keys
 
     def on_mount(self) -> None:
         """Titles, and the widgets the app updates (found once: the app's own queries search the active screen)."""
@@ -206,6 +225,7 @@ class OperatorPanel(App[int]):
         source: Source,
         *,
         logger: TagLogger | None = None,
+        role_logs: RoleLogTail | None = None,
         refresh_hz: float = DEFAULT_REFRESH_HZ,
         handle_sigterm: bool = False,
         on_hangup: Callable[[], None] | None = None,
@@ -216,6 +236,8 @@ class OperatorPanel(App[int]):
         Args:
             source: what to display (and write to, unless read-only).
             logger: the tag logger running beside the panel, if any.
+            role_logs: the roles' log files followed (``up``'s controller and plant): their lines
+                in the events pane.
             refresh_hz: how often the source is drained and the screen redrawn (Hz).
             handle_sigterm: quit cleanly on SIGTERM (when run as a program, not in tests).
             on_hangup: called on SIGHUP (the terminal went away), instead of a normal exit.
@@ -224,7 +246,8 @@ class OperatorPanel(App[int]):
         super().__init__()
         self.source = source
         self.logger = logger
-        self.state = PanelState()
+        self.role_logs = role_logs
+        self.state = PanelState(starting=role_logs.roles if role_logs is not None else ())
         self.refresh_hz = refresh_hz
         self.window_index = TREND_WINDOWS_S.index(300.0)
         self.filter_text = ""
@@ -250,6 +273,10 @@ class OperatorPanel(App[int]):
         if self._on_hangup is not None:
             loop.add_signal_handler(signal.SIGHUP, self._on_hangup)
 
+    def action_help_quit(self) -> None:
+        """Ctrl-C where Textual would only hint at ctrl+q (its system binding, should a widget take the key first): quit."""
+        self.exit()
+
     def _terminate(self) -> None:
         """SIGTERM: what must be saved first, then the normal exit."""
         if self._on_terminate is not None:
@@ -268,6 +295,8 @@ class OperatorPanel(App[int]):
         batch = self.source.drain()
         now = self.source.now()
         self.state.apply(batch, now)
+        if self.role_logs is not None:
+            self.state.apply_role_lines(self.role_logs.drain())
         slow = full or started - self._slow_drawn_at >= 1.0 / SLOW_VIEWS_HZ
         if self._main.views is not None:
             self._show(self._main.views, now, slow)
@@ -286,7 +315,8 @@ class OperatorPanel(App[int]):
             for chart in views.charts if slow else ():
                 chart.show(state.trends, now, span)
             dropped = self.logger.stats().dropped if self.logger is not None else 0
-            views.annunciators.show(annunciators(state.values, state.presence, dropped))
+            starting = state.start if state.starting else ()
+            views.annunciators.show(annunciators(state.values, state.presence, dropped, starting))
             views.events.show(state.events)
         elif active == "tags" and slow:
             views.table.show(state.tags, state.catalogue, now, self.filter_text)
@@ -370,6 +400,10 @@ class OperatorPanel(App[int]):
         if target != angle:
             self.request_write("op/rudder", target)
 
+    def action_keys(self) -> None:
+        """Show every key of the panel."""
+        self.push_screen(KeysScreen(self._main.active_bindings_help()))
+
     def action_tuning(self) -> None:
         """Open the tuning editor."""
         self.push_screen(TuningScreen(self.state, self.request_write, self.source.read_only))
@@ -432,8 +466,10 @@ def run_panel(
     log_file: Path | None = None,
     *,
     log_max_bytes: int | None = None,
+    log_keep: int | None = None,
     refresh_hz: float = DEFAULT_REFRESH_HZ,
     network: Network | None = None,
+    role_logs: Mapping[str, Path] | None = None,
 ) -> int:
     """Run the operator panel on a live bench until the operator quits; the exit code.
 
@@ -442,8 +478,10 @@ def run_panel(
         connect: zenoh endpoints to connect to; None for the controller's default endpoint.
         log_file: if given, every exchanged tag and event is logged to this CSV meanwhile.
         log_max_bytes: rotate the log past this size (bytes).
+        log_keep: keep the newest this many parts of the log (None: all).
         refresh_hz: screen refresh rate (Hz).
         network: zenoh mode, secure directory (the panel's certificate) and site file.
+        role_logs: the log file of each role ``up`` started, followed into the events pane.
 
     Raises:
         UserError: a bad bench id, endpoint, secure directory or zenoh file, or a session
@@ -455,22 +493,30 @@ def run_panel(
         endpoints = list(endpoints_of(config, "connect"))
         log_config = None
         if log_file is not None:
-            log_config = LoggerConfig(out=log_file, bench=bench, max_bytes=log_max_bytes, connect=tuple(endpoints))
+            log_config = LoggerConfig(
+                out=log_file, bench=bench, max_bytes=log_max_bytes, keep=log_keep, connect=tuple(endpoints)
+            )
     except ProtocolError as error:
         raise UserError(str(error)) from None
     try:
         with open_session(config) as session:
-            return _run_live(session, bench, endpoints, log_config, refresh_hz)
+            return _run_live(session, bench, endpoints, log_config, refresh_hz, role_logs or {})
     except ProtocolError as error:
         raise UserError(str(error)) from None
 
 
 def _run_live(
-    session: object, bench: str, endpoints: list[str], log_config: LoggerConfig | None, refresh_hz: float
+    session: object,
+    bench: str,
+    endpoints: list[str],
+    log_config: LoggerConfig | None,
+    refresh_hz: float,
+    role_logs: Mapping[str, Path],
 ) -> int:
     """The panel on an open session, with the logger beside it; everything undeclared on the way out."""
     link = BenchLink(session, bench, connect=endpoints, every_sample=EVERY_SAMPLE_PATHS)  # type: ignore[arg-type]
     logger = TagLogger(session, log_config) if log_config is not None else None  # type: ignore[arg-type]
+    tail = RoleLogTail(role_logs) if role_logs else None
 
     def hang_up() -> None:
         # Textual 8's shutdown waits forever on a terminal that is gone (its writer queue never
@@ -493,11 +539,21 @@ def _run_live(
     try:
         if logger is not None:
             logger.start()
+        if tail is not None:
+            tail.start()
         panel = OperatorPanel(
-            link, logger=logger, refresh_hz=refresh_hz, handle_sigterm=True, on_hangup=hang_up, on_terminate=terminate
+            link,
+            logger=logger,
+            role_logs=tail,
+            refresh_hz=refresh_hz,
+            handle_sigterm=True,
+            on_hangup=hang_up,
+            on_terminate=terminate,
         )
         result = panel.run()
     finally:
+        if tail is not None:
+            tail.close()
         if logger is not None:
             summary = logger.stop().describe()
             try:
@@ -518,6 +574,8 @@ def run_replay(log: Path, speed: float = 1.0, *, refresh_hz: float = DEFAULT_REF
         replay = LogReplay(log, speed, every_sample=EVERY_SAMPLE_PATHS)
     except (ValueError, FileNotFoundError) as error:
         raise UserError(str(error)) from None
+    except OSError as error:
+        raise UserError(f"{log}: {error.strerror}") from None
 
     def hang_up() -> None:
         os._exit(128 + signal.SIGHUP)  # nothing to save; see _run_live

@@ -37,7 +37,7 @@ from protocol.frame import PLANT_FRAME
 from protocol.keys import ParsedKey, parse_key
 from protocol.status import from_name
 
-__all__ = ["LogReplay", "ReplayItem", "iter_log_lines", "log_parts", "read_meta", "row_to_item"]
+__all__ = ["LogReplay", "ReplayItem", "check_tag_log", "iter_log_lines", "log_parts", "read_meta", "row_to_item"]
 
 ReplayItem = TagSample | EventSample | PresenceChange
 
@@ -61,9 +61,7 @@ def iter_log_lines(path: Path) -> Iterator[list[str]]:
         ValueError: the file does not start with the tag log's header.
     """
     with path.open("r", encoding="utf-8", newline="") as file:
-        header = file.readline()
-        if header.rstrip("\r\n").split(",") != list(LOG_COLUMNS):
-            raise ValueError(f"{path}: not a tag log (header {header.strip()!r})")
+        _check_header(path, file.readline())
         rows = csv.reader(_complete_lines(file))
         while True:
             try:
@@ -76,6 +74,35 @@ def iter_log_lines(path: Path) -> Iterator[list[str]]:
                 # with the next line).
                 row = []
             yield row
+
+
+def check_tag_log(path: Path) -> None:
+    """Refuse a file that is not a tag log, saying what it looks like instead.
+
+    Raises:
+        ValueError: its first line is not the tag log's header (an offline run's time series,
+            a wide table, any other file).
+        OSError: it cannot be read.
+    """
+    with path.open("r", encoding="utf-8", errors="replace", newline="") as file:
+        _check_header(path, file.readline(4096))
+
+
+def _check_header(path: Path, header: str) -> None:
+    """The tag log's header, or a ValueError naming what the file is instead."""
+    columns = header.rstrip("\r\n").split(",")
+    if columns == list(LOG_COLUMNS):
+        return
+    if columns[:1] == ["time_s"] and "unix_time_s" in columns[1:2]:
+        kind = "a wide table of hil-bench log-convert"
+    elif columns[:1] == ["time_s"]:
+        kind = "the time series of an offline run (hil-bench simulate)"
+    else:
+        kind = f"its first line is {header.strip()[:60]!r}"
+    raise ValueError(
+        f"{path}: not a tag log ({kind}); a tag log is what up, panel --log or hil-bench log write, "
+        f"with the header {','.join(LOG_COLUMNS)}"
+    )
 
 
 def _complete_lines(file: Iterable[str]) -> Iterator[str]:
@@ -96,10 +123,16 @@ def read_meta(log: Path) -> dict[str, object] | None:
 
 
 def log_parts(log: Path, meta: dict[str, object] | None) -> list[Path]:
-    """The files of a log in order: those the side file lists (next to ``log``), else ``log`` alone."""
+    """The files of a log in order: those the side file lists (next to ``log``), else ``log`` alone.
+
+    The list starts at ``log``, or, once a rotation that keeps the newest parts removed it
+    (the side file's ``removed``), at the oldest part kept.
+    """
     files = meta.get("files") if meta is not None else None
-    if isinstance(files, list) and files and all(isinstance(f, str) for f in files) and files[0] == log.name:
-        return [log.with_name(name) for name in files if log.with_name(name).exists()]
+    removed = meta.get("removed") if meta is not None else None
+    if isinstance(files, list) and files and all(isinstance(f, str) for f in files):
+        if files[0] == log.name or (isinstance(removed, list) and log.name in removed):
+            return [log.with_name(name) for name in files if log.with_name(name).exists()]
     return [log]
 
 
@@ -195,18 +228,19 @@ class LogReplay:
                 only the newest of each drain (None: every sample), as BenchLink does.
 
         Raises:
-            ValueError: a speed that is not positive.
+            ValueError: a speed that is not positive, or a file that is not a tag log.
             FileNotFoundError: no such log.
         """
         if not speed > 0.0:
             raise ValueError(f"the replay speed must be > 0, got {speed}")
-        if not log.is_file():
+        meta = read_meta(log)
+        self._parts = log_parts(log, meta)
+        if not self._parts or not self._parts[0].is_file():
             raise FileNotFoundError(f"no tag log {log}")
+        check_tag_log(self._parts[0])  # at once, not as an empty panel once the reader finds out
         self._log = log
         self.speed = float(speed)
         self._clock = clock
-        meta = read_meta(log)
-        self._parts = log_parts(log, meta)
         self._catalogue = _catalogue_of(meta)
         self._catalogue_delivered = False
         self._queue: queue.Queue[list[object]] = queue.Queue(maxsize=_QUEUE_CHUNKS)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import fnmatch
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from datetime import datetime
 from typing import Final, TypeAlias
 
@@ -27,7 +27,7 @@ from dashboard_tui.plot import PlotLine, render_plot
 from dashboard_tui.state import PanelState, TagRow
 from dashboard_tui.telegraph import FULL_AHEAD_PCT, FULL_ASTERN_PCT, LEVER_STEPS_PCT, nearest_step, step_label
 from dashboard_tui.trends import ChartSpec, TrendSet
-from protocol.catalogue import Catalogue, TagDescriptor
+from protocol.catalogue import Catalogue, TagDescriptor, format_number
 from protocol.datavalue import Scalar
 from protocol.status import Severity, severity
 
@@ -60,7 +60,7 @@ _ROLES: Final = ("controller", "plant", "operator", "logger")
 
 
 def format_value(value: Scalar | None, descriptor: TagDescriptor | None = None) -> str:
-    """A value as the table shows it: enumerations by name, numbers to about 6 significant digits."""
+    """A value as the table shows it: enumerations by name, numbers at their unit's precision (without a descriptor, about 6 digits)."""
     if value is None:
         return "—"
     if isinstance(value, bool):
@@ -68,6 +68,8 @@ def format_value(value: Scalar | None, descriptor: TagDescriptor | None = None) 
     if descriptor is not None and descriptor.enum_strings is not None and isinstance(value, int):
         names = descriptor.enum_strings
         return f"{names[value]} ({value})" if 0 <= value < len(names) else str(value)
+    if isinstance(value, float) and descriptor is not None:
+        return format_number(value, descriptor.unit)  # at the precision of its unit
     if isinstance(value, float):
         if value != 0.0 and (abs(value) >= 1e6 or abs(value) < 1e-3):
             return f"{value:.4e}"
@@ -177,6 +179,13 @@ class HeaderBar(LinesView):
         top = Text.assemble(("HIL BENCH ", "bold"), (description, "cyan"))
         if read_only:
             top.append("   REPLAY: READ-ONLY, WRITES DISABLED", style="bold black on magenta")
+        roles = self._roles(state.presence, state.start if state.starting else {})
+        if state.starting:  # what the roles are doing, not the data they have not sent yet
+            middle = Text.assemble(("LOGIC ", "bold"), ("  STARTING  ", "bold black on cyan"))
+            middle.append("  " + state.start_line(now), style="bold cyan")
+            clock = Text(datetime.fromtimestamp(now).strftime("%H:%M:%S"), style="bold")
+            self.set_lines([_spread(top, roles, width), _spread(middle, clock, width)])
+            return
         middle = Text.assemble(("LOGIC ", "bold"), banner, ("  " + sides, "dim"))
         status = Text.assemble(
             ("MODE ", "bold"),
@@ -187,14 +196,17 @@ class HeaderBar(LinesView):
             (_sim_time(state), "dim"),
             ("   " + datetime.fromtimestamp(now).strftime("%H:%M:%S"), "bold"),
         )
-        self.set_lines([_spread(top, self._roles(state.presence), width), _spread(middle, status, width)])
+        self.set_lines([_spread(top, roles, width), _spread(middle, status, width)])
 
     @staticmethod
-    def _roles(presence: Mapping[str, bool]) -> Text:
-        """A dot per role: green present, red gone, dim never seen."""
+    def _roles(presence: Mapping[str, bool], starting: Collection[str] = ()) -> Text:
+        """A dot per role: green present, yellow starting, red gone, dim never seen."""
         out = Text()
         for role in _ROLES:
             seen = presence.get(role)
+            if not seen and role in starting:
+                out.append(f"◐ {role}  ", style="bold yellow")
+                continue
             style = "bold green" if seen else ("bold red" if seen is False else "dim")
             out.append("● " if seen else "○ ", style=style)
             out.append(f"{role}  ", style=style if seen is not None else "dim")
@@ -230,12 +242,45 @@ class TelegraphView(LinesView):
         ramp_rows = {side: nearest_step(v) for side, v in ramped.items() if v is not None}
         for step in reversed(LEVER_STEPS_PCT):
             lines.append(_telegraph_row(step, at_server, at_order, ramp_rows))
-        lines.append(Text())
+        lines += [Text(), *_helm_lines(state), Text()]
         if read_only:
             lines.append(Text("read-only replay", style="bold magenta"))
         else:
-            lines += [Text("+ / -  one step (10 %)", style="dim"), Text("f ahead  s stop  a astern", style="dim")]
+            lines += [
+                Text("+ / -  one step (10 %)", style="dim"),
+                Text("f ahead  s stop  a astern", style="dim"),
+                Text("[ port  ] stbd  \\ midships", style="dim"),
+                Text("?  every key", style="dim"),
+            ]
         self.set_lines(lines)
+
+
+def _helm_lines(state: PanelState) -> list[Text]:
+    """The helm order (and one in flight), each rudder's angle, the heading and the rate of turn."""
+    order = state.number("op/rudder")
+    line = Text.assemble(("HELM   ", "bold"), (_angle(order), "bold white"))
+    if "op/rudder" in state.pending:
+        wanted = state.reference("op/rudder")
+        line.append(f"  -> {_angle(float(wanted))}" if isinstance(wanted, (int, float)) else "", style="bold yellow")
+    rudders = Text("rudder ", style="dim")
+    for side, style in (("port", "red"), ("stbd", "green")):
+        angle = state.number(f"field/{side}/rudder_angle")
+        shown = f"{angle:+5.1f}°  " if angle is not None else "  —    "
+        rudders.append(f"{side[0].upper()} {shown}", style=style)
+    heading, rate = state.number("field/ship/heading"), state.number("field/ship/yaw_rate")
+    course = Text.assemble(("HEADING ", "bold"), (f"{heading:05.1f}°" if heading is not None else "—", "bold white"))
+    if rate is not None:
+        course.append(f"  {rate:+.2f}°/s", style="dim")
+    return [line, rudders, course]
+
+
+def _angle(value: float | None) -> str:
+    """A helm angle as a helmsman says it: midships, or degrees to port or starboard."""
+    if value is None:
+        return "—"
+    if abs(value) < 0.05:
+        return "midships"
+    return f"{abs(value):.0f}° {'stbd' if value > 0 else 'port'}"
 
 
 def _percent(value: float | None) -> str:
@@ -295,7 +340,8 @@ class TrendChart(LinesView):
             latest = trends.series(spec.path).latest()
             legend.append("┄ " if spec.setpoint else "━ ", style=spec.style)
             legend.append(f"{spec.label} ", style="dim")
-            legend.append(("—" if math.isnan(latest) else f"{latest:.4g}") + "  ", style=spec.style)
+            shown = "—" if math.isnan(latest) else format_number(latest, self.spec.unit)
+            legend.append(shown + "  ", style=spec.style)
         plot_width = width - 8  # 7 characters of y labels and the axis
         plot_height = height - 1 - (1 if self.axis else 0)
         if plot_height < 1:

@@ -11,11 +11,15 @@ from pathlib import Path
 
 from hil_bench.up import default_log_path
 from runtime.switch import import_models_as
-from protocol.keys import DEFAULT_BENCH
+from protocol.keys import DEFAULT_BENCH, PATTERN_SYNTAX
 from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOINT, Network
 
-__all__ = ["add_bench_commands", "add_network", "network_of"]
+__all__ = ["add_bench_commands", "add_network", "keep_count", "network_of", "size_bytes"]
 
+# Ours: the bench logs about 600 MB an hour (1,400 rows a second of some 120 bytes, measured); parts
+# of 100 MiB (about 10 minutes) and the newest 20 of them bound a forgotten `up` to 2 GiB.
+_UP_LOG_MAX_BYTES = 100 * 1024**2
+_UP_LOG_KEEP = 20
 _DEFAULT_TIMEOUT_S = 3.0  # the tools' wait for the server (s); hil_bench.tools.DEFAULT_TIMEOUT_S
 _DEFAULT_OPCUA_ENDPOINT = "opc.tcp://127.0.0.1:4840"  # opcua_gateway.DEFAULT_ENDPOINT, without importing asyncua here
 
@@ -38,6 +42,7 @@ def _controller(args: argparse.Namespace) -> int:
         spin=args.spin_ms / 1e3,
         network=network_of(args),
         model=args.model,
+        log_file=args.log_file,
     )
 
 
@@ -59,6 +64,7 @@ def _plant(args: argparse.Namespace) -> int:
         model=args.model,
         fmu=args.fmu,
         fmu_map=args.map,
+        log_file=args.log_file,
     )
 
 
@@ -76,6 +82,8 @@ def _up(args: argparse.Namespace) -> int:
         network=network_of(args),
         fmu=args.fmu,
         fmu_map=args.map,
+        log_max_bytes=args.log_max_bytes,
+        log_keep=args.log_keep,
     )
 
 
@@ -157,6 +165,30 @@ def _make_certs(args: argparse.Namespace) -> int:
     return make_certs_main(
         args.directory, hosts=args.host or None, days=args.days, force=args.force, kind=args.kind, bench=args.bench
     )
+
+
+def size_bytes(text: str) -> int:
+    """A size in bytes, with an optional k, M or G suffix (powers of 1024), at least 1 KiB (argparse type)."""
+    units = {"k": 1024, "m": 1024**2, "g": 1024**3}
+    number, factor = (text[:-1], units[text[-1].lower()]) if text and text[-1].lower() in units else (text, 1)
+    try:
+        value = int(float(number) * factor)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a size such as 50M") from None
+    if value < 1024:
+        raise argparse.ArgumentTypeError(f"{text!r}: the size limit must be at least 1k")
+    return value
+
+
+def keep_count(text: str) -> int | None:
+    """How many parts of a rotated log to keep: a whole number from 1, or 0 for all (None) (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of files") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text}: keep 1 file or more, or 0 for all")
+    return value or None
 
 
 def network_of(args: argparse.Namespace) -> Network:
@@ -250,12 +282,35 @@ def _add_watchdog(p: argparse.ArgumentParser, name: str, what: str, stale: float
     )
 
 
+_MAX_TIME_SCALE = 1000.0  # the roles' bound (TagServerConfig, PlantRunnerConfig)
+
+
+def _time_scale(text: str) -> float:
+    """A --time-scale K: a number above 0, at most 1000 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 < value <= _MAX_TIME_SCALE:
+        raise argparse.ArgumentTypeError(
+            f"{text} is not a time scale: K simulated seconds per wall second, above 0 and at most "
+            f"{_MAX_TIME_SCALE:g} (1: the wall clock's pace)"
+        )
+    return value
+
+
 def _add_run(p: argparse.ArgumentParser) -> None:
     """--ship and --time-scale, shared by the roles and up."""
-    p.add_argument("--ship", type=Path, default=None, help="ship file (TOML); default: the packaged reference frigate")
+    p.add_argument(
+        "--ship",
+        type=Path,
+        default=None,
+        metavar="SHIP",
+        help="a ship file (TOML), or an installed ship by name (hil-bench ships lists them); default: frigate",
+    )
     p.add_argument(
         "--time-scale",
-        type=float,
+        type=_time_scale,
         default=1.0,
         metavar="K",
         help="run K times faster than the wall clock (simulated steps unchanged; default 1)",
@@ -277,6 +332,17 @@ def _add_fmu(p: argparse.ArgumentParser) -> None:
 def _add_model(p: argparse.ArgumentParser, default: str, what: str) -> None:
     """--model, for the two cyclic roles: the compiled kernel or the numpy reference."""
     p.add_argument("--model", choices=("compiled", "numpy"), default=default, help=what)
+
+
+def _add_log_file(p: argparse.ArgumentParser) -> None:
+    """--log-file, for the two cyclic roles (what `up` gives them while its panel has the terminal)."""
+    p.add_argument(
+        "--log-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="append the log lines to FILE, each with its UTC time and level, instead of writing them to stderr",
+    )
 
 
 def _add_rt_priority(p: argparse.ArgumentParser) -> None:
@@ -349,6 +415,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "the controller's code: compiled (default; some 35 us a cycle, loaded from numba's cache in about a second) "
         "or the same source run uncompiled by Python and numpy (the readable reference, about 1 ms a cycle)",
     )
+    _add_log_file(p)
     p.set_defaults(handler=_controller)
 
     p = sub.add_parser("plant", help="the real-time plant, a client of the tag server")
@@ -365,6 +432,7 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "(the readable reference, too slow for the real time)",
     )
     _add_fmu(p)
+    _add_log_file(p)
     p.set_defaults(handler=_plant)
 
     p = sub.add_parser("router", help="a zenoh router, for benches, panels and loggers on several hosts")
@@ -423,6 +491,20 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-log", action="store_true", help="do not log the exchanged tags")
     p.add_argument(
+        "--log-max-bytes",
+        type=size_bytes,
+        default=_UP_LOG_MAX_BYTES,
+        metavar="SIZE",
+        help="rotate the tag log past SIZE (e.g. 50M; default 100M, about 10 minutes of the bench)",
+    )
+    p.add_argument(
+        "--log-keep",
+        type=keep_count,
+        default=_UP_LOG_KEEP,
+        metavar="N",
+        help=f"keep the newest N parts, removing the oldest (0: all; default {_UP_LOG_KEEP}: 2G, over 3 hours)",
+    )
+    p.add_argument(
         "--listen",
         default=None,
         metavar="ENDPOINT",
@@ -441,9 +523,11 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     for name, help_text, handler in tools:
         p = sub.add_parser(name, help=help_text)
         if name == "read":
-            p.add_argument("pattern", metavar="TAG|PATTERN", help="a tag path or a pattern with * and **")
+            p.add_argument("pattern", metavar="TAG|PATTERN", help=f"a tag path, or a pattern: {PATTERN_SYNTAX}")
         else:
-            p.add_argument("pattern", nargs="?", default="**", metavar="PATTERN", help="tag pattern (default **)")
+            p.add_argument(
+                "pattern", nargs="?", default="**", metavar="PATTERN", help=f"default ** (every tag); {PATTERN_SYNTAX}"
+            )
         if name == "watch":
             p.add_argument("--count", type=int, default=None, metavar="N", help="stop after N samples")
             p.add_argument(

@@ -15,8 +15,10 @@ as on any SIGTERM, its session closed and its log flushed.
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -25,23 +27,32 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Final
 
-from runtime.errors import UserError
+from pydantic import ValidationError
+
+from runtime.errors import UserError, describe_validation_error
 from runtime.signals import PARENT_ENV, stop_on_signals
 from protocol.security import CA_KEY
 from protocol.errors import ProtocolError
 from protocol.keys import DEFAULT_BENCH
 from protocol.session import Network, validate_endpoint
 
-__all__ = ["default_log_path", "up_main"]
+__all__ = ["default_log_path", "role_log_path", "up_main"]
 
 _GRACE_S: Final = 5.0  # ours: a child closes its zenoh session in well under a second
 _POLL_S: Final = 0.2  # how often `up` looks at its children (s)
+_ROLES: Final = ("controller", "plant")
+_LAST_LINES: Final = 8  # of a role that failed, the lines of its log shown on the terminal
 
 
 def default_log_path(bench: str) -> Path:
     """Where `up` logs by default: logs/<bench>-<UTC time>.csv in the working directory."""
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     return Path("logs") / f"{bench}-{stamp}.csv"
+
+
+def role_log_path(log: Path, role: str) -> Path:
+    """Where a role writes its log lines while `up`'s panel has the terminal: beside the tag log, ``<stem>.<role>.log``."""
+    return log.with_name(f"{log.stem}.{role}.log")
 
 
 def up_main(
@@ -55,11 +66,17 @@ def up_main(
     network: Network | None = None,
     fmu: Path | None = None,
     fmu_map: Path | None = None,
+    role_logs: Path | None = None,
+    log_max_bytes: int | None = None,
+    log_keep: int | None = None,
 ) -> int:
     """Controller and plant as child processes, the panel in the foreground; stop all on exit.
 
     The panel (or, headless, the tag logger) is a child too, on the same terminal: quitting
-    the panel stops the bench. With ``log`` every exchanged tag goes to that CSV.
+    the panel stops the bench. With ``log`` every exchanged tag goes to that CSV. With the
+    panel, the roles write their output to ``role_log_path(role_logs or log, role)`` (never
+    over the panel), and the panel shows their lines in its events pane. ``log_max_bytes`` and
+    ``log_keep``: the tag log's rotation (size of a part, parts kept; None: no limit).
 
     Returns:
         0 after a stop by signal or by quitting the panel, 1 if a role ended by itself or the
@@ -69,6 +86,8 @@ def up_main(
     listen = listen or net.default_listen("controller")[0]
     connect = _loopback_of(listen)
     _check_network(net, bench, listen)
+    _check_roles(bench, listen, connect, ship, time_scale, net)
+    _check_port_free(listen)
     if net.secure is not None and (net.secure / CA_KEY).exists():
         _say(
             f"hil-bench up: warning: {net.secure / CA_KEY} is in the secure directory: whoever can read it can "
@@ -86,26 +105,35 @@ def up_main(
         "plant": [*cli, "plant", "--connect", connect, *common, *plant_args, *net_args],
     }
     log_args: list[str] = []
-    if log is not None:
+    files = {role: role_log_path(role_logs or log or default_log_path(bench), role) for role in _ROLES} if panel else {}
+    for directory in {path.parent for path in (log, *files.values()) if path is not None}:
         try:
-            log.parent.mkdir(parents=True, exist_ok=True)
+            directory.mkdir(parents=True, exist_ok=True)
         except OSError as err:
-            raise UserError(f"cannot create the log directory {log.parent}: {err.strerror}") from None
+            raise UserError(f"cannot create the log directory {directory}: {err.strerror}") from None
     _say(f"hil-bench up: bench {bench!r} on {listen}; Ctrl-C stops it")
     if log is not None:
-        _say(f"hil-bench up: logging every exchanged tag to {log}")
+        rotation = _rotation_text(log_max_bytes, log_keep)
+        _say(f"hil-bench up: logging every exchanged tag to {log}{rotation}")
         log_args = ["--log", str(log)]
     children: dict[str, subprocess.Popen[bytes]] = {}
     foreground = None
+    sizes = [] if log_max_bytes is None else [str(log_max_bytes)]
+    keeps = [] if log_keep is None else [str(log_keep)]
     if panel:
-        foreground = ("panel", [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *net_args])
+        followed = [f"--role-log={role}={path}" for role, path in files.items()]
+        rotate = [*(["--log-max-bytes", *sizes] if sizes else []), *(["--log-keep", *keeps] if keeps else [])]
+        command = [*cli, "panel", "--bench", bench, "--connect", connect, *log_args, *rotate, *followed, *net_args]
+        foreground = ("panel", command)
     elif log is not None:
-        foreground = ("logger", [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *net_args])
+        rotate = [*(["--max-bytes", *sizes] if sizes else []), *(["--keep", *keeps] if keeps else [])]
+        command = [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *rotate, *net_args]
+        foreground = ("logger", command)
     env = {**os.environ, PARENT_ENV: str(os.getpid())}  # each child stops when this process dies
     with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
         try:
             for role, command in commands.items():
-                children[role] = subprocess.Popen(command, start_new_session=True, env=env)
+                children[role] = _start_role(command, files.get(role), env)
             if foreground is not None:
                 # the panel keeps the terminal: same session, so it gets the keyboard
                 children[foreground[0]] = subprocess.Popen(foreground[1], env=env)
@@ -114,10 +142,55 @@ def up_main(
             _stop_children(children)
     if log is not None:
         _say(f"hil-bench up: tag log written to {log}")
+    if files:
+        _say(f"hil-bench up: the roles' output is in {', '.join(str(path) for path in files.values())}")
     if ended is None or (panel and ended == ("panel", 0)):
         return 0
     _say(f"hil-bench up: the {ended[0]} ended with code {ended[1]}; stopped the bench")
+    if ended[0] in files:
+        _say_last_lines(ended[0], files[ended[0]])
     return 1
+
+
+def _start_role(command: list[str], log_file: Path | None, env: dict[str, str]) -> subprocess.Popen[bytes]:
+    """A role in a session of its own; with ``log_file``, its log lines and all its output go there, not to the terminal."""
+    if log_file is None:
+        return subprocess.Popen(command, start_new_session=True, env=env, stdin=subprocess.DEVNULL)
+    try:
+        log_file.write_bytes(b"")  # a new run's log starts empty, as its tag log does
+        # Appending, as the role's own handler does: its stray output (a traceback) never writes over a line.
+        with log_file.open("ab") as output:
+            return subprocess.Popen(
+                [*command, "--log-file", str(log_file)],
+                start_new_session=True,
+                env=env,
+                stdin=subprocess.DEVNULL,
+                stdout=output,
+                stderr=output,
+            )
+    except OSError as err:
+        raise UserError(f"cannot write the role's log {log_file}: {err.strerror}") from None
+
+
+def _say_last_lines(role: str, log_file: Path) -> None:
+    """The last lines of a role's log on the terminal: why it ended, where the panel had hidden it."""
+    try:
+        lines = log_file.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return
+    if lines:
+        _say(f"hil-bench up: the last lines of {log_file}:")
+        for line in lines[-_LAST_LINES:]:
+            _say(f"  {line}")
+
+
+def _rotation_text(max_bytes: int | None, keep: int | None) -> str:
+    """How the tag log is bounded, for up's banner."""
+    if max_bytes is None:
+        return " (one file, no size limit: about 600 MB an hour)"
+    part = f"{max_bytes / 1024**2:g} MiB" if max_bytes >= 1024**2 else f"{max_bytes} bytes"
+    kept = "every part kept" if keep is None else f"the newest {keep} kept"
+    return f" (a new part past {part}, {kept})"
 
 
 def _fmu_args(fmu: Path | None, fmu_map: Path | None) -> list[str]:
@@ -190,6 +263,53 @@ def _check_network(net: Network, bench: str, listen: str) -> None:
             net.config(role, listen=(listen,) if role == "controller" else (), connect=(), bench=bench)
     except ProtocolError as error:
         raise UserError(str(error)) from None
+
+
+def _check_roles(bench: str, listen: str, connect: str, ship: Path | None, time_scale: float, net: Network) -> None:
+    """Refuse what the controller or the plant would refuse (the bench id, the time scale, the ship file) before anything starts.
+
+    Each role checks it too, but only once started, each in its own words and after `up` has
+    made its log files: here it is one line and nothing is left behind.
+    """
+    from client_plant.runner import PlantRunnerConfig, load_plant_config
+    from server_controller.tag_server import TagServerConfig, load_automation
+
+    try:
+        TagServerConfig(bench=bench, listen=(listen,), ship=ship, time_scale=time_scale, network=net)
+        PlantRunnerConfig(bench=bench, connect=(connect,), ship=ship, time_scale=time_scale, network=net)
+    except ValidationError as error:
+        raise UserError(describe_validation_error(error)) from None
+    load_automation(ship)
+    load_plant_config(ship)
+
+
+def _check_port_free(listen: str) -> None:
+    """Refuse a listen endpoint whose TCP port is taken, naming it and how to pick another.
+
+    The controller would fail on it too, with zenoh's words and after its kernels loaded.
+    """
+    proto, _, address = listen.partition("/")
+    if proto not in ("tcp", "tls"):
+        return  # zenoh's other links: the controller says it
+    host, _, port = address.rpartition(":")
+    host = host.strip("[]")
+    try:
+        infos = socket.getaddrinfo(host, int(port), type=socket.SOCK_STREAM)
+    except (OSError, ValueError):
+        return  # not resolvable here: the controller says it
+    family, kind, _, _, where = infos[0]
+    with socket.socket(family, kind) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as zenoh's listener: a TIME_WAIT port is free
+        try:
+            probe.bind(where)
+        except OSError as error:
+            if error.errno == errno.EADDRINUSE:
+                raise UserError(
+                    f"{listen} is in use: another bench (or program) listens on port {port}; run this one on "
+                    f"another port with --listen {proto}/{address.rpartition(':')[0]}:PORT and its own id with --bench ID"
+                ) from None
+            if error.errno == errno.EADDRNOTAVAIL:
+                raise UserError(f"--listen {listen}: {host} is not an address of this host") from None
 
 
 def _loopback_of(listen: str) -> str:

@@ -20,6 +20,7 @@ PUBLIC_MODULES = [
     "dashboard_tui.panel",
     "dashboard_tui.plot",
     "dashboard_tui.replay",
+    "dashboard_tui.role_logs",
     "dashboard_tui.screens",
     "dashboard_tui.source",
     "dashboard_tui.state",
@@ -88,6 +89,27 @@ def test_replaying_a_missing_log_is_a_user_error(tmp_path: Path) -> None:
         args.handler(args)
 
 
+@pytest.mark.parametrize(
+    ("header", "said"),
+    [
+        ("time_s,lever_pct,logic,ship_speed_kn", "the time series of an offline run (hil-bench simulate)"),
+        ("time_s,unix_time_s,field/ship/speed [kn]", "a wide table of hil-bench log-convert"),
+        ("x,y", "its first line is 'x,y'"),
+    ],
+)
+def test_replaying_or_converting_a_file_that_is_not_a_tag_log_is_refused_at_once_saying_what_it_is(
+    tmp_path: Path, header: str, said: str
+) -> None:
+    other = tmp_path / "timeseries.csv"
+    other.write_text(f"{header}\n0.0,1,2,3\n")
+    for command in (("replay", str(other)), ("log-convert", str(other), "--wide", str(tmp_path / "w" / "wide.csv"))):
+        args = parse(*command)
+        with pytest.raises(UserError) as refused:
+            args.handler(args)  # the replay: before any panel opens
+        assert f"not a tag log ({said}); a tag log is what up, panel --log or hil-bench log write" in str(refused.value)
+    assert not (tmp_path / "w").exists()  # nothing made for a table that cannot be
+
+
 def test_a_panel_on_a_bad_endpoint_is_a_user_error() -> None:
     args = parse("panel", "--connect", "tcp/nowhere")
     with pytest.raises(UserError, match="endpoint"):
@@ -112,3 +134,13 @@ def test_all_lists_every_public_name_defined_in_the_module_and_each_has_a_docstr
         member = getattr(module, name)
         if inspect.isclass(member) or inspect.isfunction(member):
             assert inspect.getdoc(member), f"{module_name}.{name} has no docstring"
+
+
+def test_the_rotation_options_of_up_panel_and_log() -> None:
+    from hil_bench.cli import build_parser
+
+    up = build_parser().parse_args(["up"])
+    assert (up.log_max_bytes, up.log_keep) == (100 * 1024**2, 20)  # bounded by default: 2 GiB at most
+    assert build_parser().parse_args(["up", "--log-keep", "0"]).log_keep is None  # 0: every part
+    assert parse("panel", "--log", "x.csv", "--log-keep", "5").log_keep == 5
+    assert parse("log", "--out", "x.csv", "--max-bytes", "50M", "--keep", "3").keep == 3

@@ -7,13 +7,14 @@ import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 
+import pytest
 from textual.pilot import Pilot
 from textual.widgets import Input, Static, TabbedContent
 
 from dashboard_tui.panel import OperatorPanel
-from dashboard_tui.screens import ConfirmCrashStop, TuningScreen
+from dashboard_tui.screens import ConfirmCrashStop, KeysScreen, TuningScreen
 from dashboard_tui.source import Batch, TagSample, WriteOutcome
-from dashboard_tui.widgets import EventList, HeaderBar, TagTable, TelegraphView
+from dashboard_tui.widgets import EventList, HeaderBar, TagTable, TelegraphView, TrendChart
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode
@@ -170,7 +171,7 @@ def test_the_telegraph_marks_the_servers_lever_and_an_order_in_flight() -> None:
 def test_the_tag_table_shows_each_tag_with_its_value_unit_and_status() -> None:
     now = time.time()
     uncertain = DataValue(value=12.5, status=StatusCode.UncertainLastUsableValue, source_ts=now, server_ts=now, seq=1)
-    batch = values(op__lever=20.0, field__port__shaft_speed=150.25)
+    batch = values(op__lever=20.0, field__port__shaft_speed=150.3)
     batch.tags.append(TagSample("field/ship/speed", uncertain, now))
     source = ScriptedSource(batches=[batch])
 
@@ -179,11 +180,11 @@ def test_the_tag_table_shows_each_tag_with_its_value_unit_and_status() -> None:
         table = app.query_one(TagTable)
         assert table.row_count == len(default_catalogue())  # every tag of the catalogue, sampled or not
         lever = [str(cell) for cell in table.get_row("op/lever")]
-        assert lever[:4] == ["op/lever", "20", "%", "Good"]
+        assert lever[:4] == ["op/lever", "20.0", "%", "Good"]
         speed = table.get_row("field/ship/speed")
-        assert str(speed[1]) == "12.5" and str(speed[2]) == "kn" and str(speed[3]) == "UncertainLastUsableValue"
+        assert str(speed[1]) == "12.50" and str(speed[2]) == "kn" and str(speed[3]) == "UncertainLastUsableValue"
         assert "yellow" in str(speed[3].style)  # coloured by severity
-        assert str(table.get_row("field/port/shaft_speed")[1]) == "150.25"
+        assert str(table.get_row("field/port/shaft_speed")[1]) == "150.3"
 
     run(source, scenario)
 
@@ -266,3 +267,96 @@ def test_a_refresh_after_the_screens_are_gone_on_exit_does_nothing_harmful() -> 
     app = asyncio.run(main())
     assert app.screen_stack == []
     app.refresh_panel(full=True)  # the tick that once raised ScreenStackError
+
+
+@pytest.mark.parametrize(
+    "keys",
+    [
+        (),
+        ("slash", "f"),  # typing in the tag filter
+        ("2", "tab"),  # the tag table focused
+        ("t",),  # the tuning editor, its first field focused
+        ("x",),  # fault injection
+        ("a",),  # the crash stop's confirmation
+        ("ctrl+p",),  # Textual's command palette
+    ],
+)
+def test_ctrl_c_quits_the_panel_from_every_screen_and_field(keys: tuple[str, ...]) -> None:
+    # `up` says "Ctrl-C stops it": the panel, in the foreground, must quit on it, wherever the focus is.
+    source = ScriptedSource(batches=[values(op__lever=50.0)])
+    shown: list[object] = []
+
+    async def main() -> OperatorPanel:
+        app = OperatorPanel(source, refresh_hz=5.0)
+        app.notify = lambda *args, **kwargs: shown.append(args)  # type: ignore[method-assign]
+        async with app.run_test(size=SIZE) as pilot:
+            await pilot.pause()
+            await pilot.press(*keys)
+            await pilot.press("ctrl+c")
+            await pilot.pause()
+            assert not app.is_running
+        return app
+
+    app = asyncio.run(main())
+    assert app.return_code == 0 and shown == []  # no "Press ctrl+q to quit" hint
+
+
+def test_the_filter_takes_digits_and_esc_gives_the_keys_back() -> None:
+    source = ScriptedSource(batches=[values(op__lever=20.0)])
+
+    async def scenario(app: OperatorPanel, pilot: Pilot[int]) -> None:
+        await pilot.press("slash", "1", "2")
+        assert app.query_one("#filter", Input).value == "12"  # typed into the filter, as the footer says
+        footer = {b.binding.description for b in app.active_bindings.values() if b.binding.show}
+        assert "Back to the keys" in footer
+        await pilot.press("escape")
+        assert not isinstance(app.focused, Input)
+        await pilot.press("1")  # a key of the panel again
+        assert app.query_one(TabbedContent).active == "overview"
+
+    run(source, scenario)
+
+
+def test_every_key_is_on_the_key_bar_or_the_keys_screen_and_the_helm_shows_with_the_heading() -> None:
+    source = ScriptedSource(
+        batches=[
+            values(
+                op__rudder=10.0,
+                field__port__rudder_angle=8.0,
+                field__stbd__rudder_angle=8.5,
+                field__ship__heading=45.3,
+                field__ship__yaw_rate=0.25,
+            )
+        ]
+    )
+
+    async def scenario(app: OperatorPanel, pilot: Pilot[int]) -> None:
+        shown = {b.binding.key_display for b in app.active_bindings.values() if b.binding.show}
+        assert {"[", "]", "\\", "?"} <= shown  # the helm keys and the list of all keys, on the key bar
+        telegraph = "\n".join(line.plain for line in app.query_one(TelegraphView).lines)
+        assert "HELM   10° stbd" in telegraph and "P  +8.0°" in telegraph and "S  +8.5°" in telegraph
+        assert "HEADING 045.3°  +0.25°/s" in telegraph
+        await pilot.press("question_mark")
+        assert isinstance(app.screen, KeysScreen)
+        listed = str(app.screen.query_one("#keys", Static).render())
+        for key, what in (("[", "Port"), ("\\", "Midships"), ("1", "Overview tab"), ("p", "Pause"), ("Esc", "")):
+            assert key in listed and what in listed
+        await pilot.press("question_mark")
+        assert not isinstance(app.screen, KeysScreen)
+
+    run(source, scenario)
+
+
+def test_numbers_show_in_their_units_precision_in_the_trends_and_the_table() -> None:
+    source = ScriptedSource(batches=[values(field__ship__speed=3.502e-05, field__port__shaft_speed=96.00130921558804)])
+
+    async def scenario(app: OperatorPanel, pilot: Pilot[int]) -> None:
+        legends = [chart.lines[0].plain for chart in app.query(TrendChart)]
+        assert "speed 0.00" in legends[0] and "port 96.0 " in legends[1]
+        await pilot.press("2")
+        app.refresh_panel(full=True)
+        table = app.query_one(TagTable)
+        assert str(table.get_row("field/ship/speed")[1]) == "0.00"
+        assert str(table.get_row("field/port/shaft_speed")[1]) == "96.0"
+
+    run(source, scenario)

@@ -35,6 +35,7 @@ from protocol.session import (
     make_config,
     open_session,
     validate_endpoint,
+    zenoh_reason,
 )
 from protocol.status import StatusCode
 
@@ -213,8 +214,11 @@ def test_open_session_on_a_busy_port_is_a_session_error() -> None:
         holder.bind(("127.0.0.1", 0))
         holder.listen()
         busy = f"tcp/127.0.0.1:{holder.getsockname()[1]}"
-        with pytest.raises(SessionError, match="cannot open"), open_session(make_config("controller", listen=[busy])):
+        with pytest.raises(SessionError) as raised, open_session(make_config("controller", listen=[busy])):
             pass
+    said = str(raised.value)
+    assert said.startswith(f"cannot listen on {busy}: the port is in use") and "--listen" in said
+    assert ".rs" not in said and "os error" not in said  # zenoh's Rust source location and errno: not for users
 
 
 def test_three_peers_form_a_mesh_and_see_each_others_publications(
@@ -343,3 +347,8 @@ def test_acknowledged_write_round_trips_identity_value_and_status(
     assert write("field/port/thrust", encode_write_request(350.0), None) == (StatusCode.BadUserAccessDenied, "operator")
     assert write("op/lever", b'{"value": NaN}', None) == (StatusCode.BadDecodingError, "operator")
     assert write("op/lever", b'{"value": 1e400}', None) == (StatusCode.BadOutOfRange, "operator")
+
+
+def test_zenohs_rust_source_locations_are_not_said() -> None:
+    error = RuntimeError("Can not create a new TCP listener bound to tcp/127.0.0.1:1: [denied at /root/.cargo/git/x/io/tcp.rs:61.]")
+    assert zenoh_reason(error) == "Can not create a new TCP listener bound to tcp/127.0.0.1:1: [denied]"
