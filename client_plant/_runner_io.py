@@ -52,7 +52,7 @@ from runtime.jit import kernel
 from protocol.catalogue import SIDES, Catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import is_bad
-from protocol.tag_table import default_catalogue
+from protocol.tag_table import PLANT_COMMANDS, default_catalogue
 
 __all__ = [
     "COMMAND_PATHS", "FIELD_FLAGS", "FIELD_NUMERIC", "FIELD_SIZE", "KNOT", "RPM", "FieldMap", "apply_command",
@@ -96,7 +96,7 @@ _SIDE_SCALES: Final = tuple(
 _NU, _ETA, _TIME = output_offset("nu"), output_offset("eta"), output_offset("time")
 _GOVERNOR_LIMIT, _TRIPPED = output_offset("governor_limit"), output_offset("tripped")
 
-COMMAND_PATHS: Final = tuple(f"ctrl/{side}/{name}" for side in SIDES for name in ("engine_signal", "pitch_command"))
+COMMAND_PATHS: Final = PLANT_COMMANDS
 _COMMAND_RANGES: Final = {
     d.path: d.eu_range or (-math.inf, math.inf)
     for d in default_catalogue().values() if d.path in (*COMMAND_PATHS, "op/rudder")

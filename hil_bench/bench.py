@@ -51,11 +51,18 @@ def controller_main(
     spin: float = 0.0,
     network: Network | None = None,
     model: str = "compiled",
+    external: str | None = None,
+    plc_map: Path | None = None,
 ) -> int:
     """Run the tag server until SIGINT/SIGTERM; 0 on a clean stop.
 
     ``listen`` None: the default endpoint (tcp/127.0.0.1:7447, tls/ in secure mode) or the
-    zenoh file's; ``connect`` empty: none, or the zenoh file's.
+    zenoh file's; ``connect`` empty: none, or the zenoh file's. ``external``: the URL of a
+    PLC whose program is the control step, through the map ``plc_map``
+    (``opcua_gateway.external``).
+
+    Raises:
+        UserError: ``external`` without ``plc_map`` or the other way round.
     """
     from server_controller.tag_server import TagServerConfig, describe_stats, prepare_controller, run_tag_server
 
@@ -75,9 +82,18 @@ def controller_main(
         network=network,
         model=model,
     )
+    if (external is None) != (plc_map is None):
+        raise UserError("--external URL and --map FILE go together: the PLC, and which of its variables is which tag")
+    make_external = None
+    if external is not None and plc_map is not None:
+        from opcua_gateway.external import prepare_external
+
+        scale = config.time_scale  # type: ignore[attr-defined]
+        make_external = lambda automation: prepare_external(external, plc_map, automation.cycle_time_s, scale)  # noqa: E731
+
     return _run_role(
         "controller",
-        lambda: prepare_controller(config),  # type: ignore[arg-type]
+        lambda: prepare_controller(config, make_external),  # type: ignore[arg-type]
         lambda stop, prepared: describe_stats(run_tag_server(config, stop, prepared)),  # type: ignore[arg-type]
     )
 

@@ -18,6 +18,7 @@ __all__ = ["add_bench_commands", "add_network", "network_of"]
 
 _DEFAULT_TIMEOUT_S = 3.0  # the tools' wait for the server (s); hil_bench.tools.DEFAULT_TIMEOUT_S
 _DEFAULT_OPCUA_ENDPOINT = "opc.tcp://127.0.0.1:4840"  # opcua_gateway.DEFAULT_ENDPOINT, without importing asyncua here
+_DEFAULT_PLC_ENDPOINT = "opc.tcp://127.0.0.1:4841"  # opcua_gateway.plc.DEFAULT_PLC_ENDPOINT
 
 
 def _controller(args: argparse.Namespace) -> int:
@@ -38,6 +39,8 @@ def _controller(args: argparse.Namespace) -> int:
         spin=args.spin_ms / 1e3,
         network=network_of(args),
         model=args.model,
+        external=args.external,
+        plc_map=args.map,
     )
 
 
@@ -138,6 +141,17 @@ def _opcua_server(args: argparse.Namespace) -> int:
         timeout=args.timeout,
         network=network_of(args),
     )
+
+
+def _opcua_plc(args: argparse.Namespace) -> int:
+    if args.print_map:
+        from opcua_gateway.plc import print_map
+
+        return print_map()
+    import_models_as(args.model)  # before the demo PLC imports the controller's models
+    from opcua_gateway.plc import plc_main
+
+    return plc_main(endpoint=args.endpoint, ship=args.ship, cycle=args.cycle, time_scale=args.time_scale, model=args.model)
 
 
 def _opcua_user(args: argparse.Namespace) -> int:
@@ -332,6 +346,21 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         "the controller's code: compiled (default; some 35 us a cycle, loaded from numba's cache in about a second) "
         "or the same source run uncompiled by Python and numpy (the readable reference, about 1 ms a cycle)",
     )
+    p.add_argument(
+        "--external",
+        default=None,
+        metavar="URL",
+        help="the control step is a PLC's program, an OPC UA server at opc.tcp://HOST:PORT: each cycle the bench "
+        "writes the map's inputs to it and takes its outputs as ctrl/* (needs --map; try hil-bench opcua-plc)",
+    )
+    p.add_argument(
+        "--map",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="with --external: the TOML map of which PLC variable is which tag, and its scaling "
+        "(hil-bench opcua-plc --print-map gives the demo PLC's)",
+    )
     p.set_defaults(handler=_controller)
 
     p = sub.add_parser("plant", help="the real-time plant, a client of the tag server")
@@ -461,6 +490,25 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     )
     _add_client(p)
     p.set_defaults(handler=_opcua_server)
+
+    p = sub.add_parser(
+        "opcua-plc",
+        help="a demo PLC serving OPC UA whose program is the ship's propulsion control, for controller --external",
+        description="An OPC UA server (security None, anonymous) with a PLC's variable set (inputs, outputs, "
+        "heartbeat, a RUN/STOP switch) and a cyclic program on it: the paper's scheme through the bench's own "
+        "controller blocks, stepped by the cycle time. Its map: --print-map. Runs until Ctrl-C or SIGTERM.",
+    )
+    p.add_argument(
+        "--endpoint",
+        default=_DEFAULT_PLC_ENDPOINT,
+        metavar="URL",
+        help=f"OPC UA endpoint to serve, opc.tcp://HOST:PORT (default {_DEFAULT_PLC_ENDPOINT})",
+    )
+    _add_run(p)
+    p.add_argument("--cycle", type=float, default=None, metavar="S", help="the program's scan (s, simulated); default: ship file")
+    _add_model(p, "compiled", "the program's code: compiled (default) or the same source run uncompiled")
+    p.add_argument("--print-map", action="store_true", help="print the map of this PLC for controller --external, and exit")
+    p.set_defaults(handler=_opcua_plc)
 
     p = sub.add_parser(
         "opcua-user",

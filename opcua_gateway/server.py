@@ -65,7 +65,7 @@ from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode
 from runtime.errors import UnreachableError, UserError
 
-__all__ = ["DEFAULT_ENDPOINT", "DEFAULT_TIMEOUT_S", "GatewayOptions", "gateway_main"]
+__all__ = ["DEFAULT_ENDPOINT", "DEFAULT_TIMEOUT_S", "GatewayOptions", "gateway_main", "start_listening"]
 
 DEFAULT_TIMEOUT_S: Final = 3.0  # the wait for the bench's browse and for a write's acknowledgement (s)
 _log = logging.getLogger("opcua_gateway")
@@ -156,7 +156,7 @@ async def _serve(session: zenoh.Session, catalogue: Catalogue, options: GatewayO
     watcher = asyncio.create_task(mirror.watch_server(presence, read_all))
     try:
         await mirror.take_initial(await read_all())
-        await _start(server, options.endpoint)
+        await start_listening(server, options.endpoint)
         try:
             _log.info(
                 "serving bench %r (%d tags, namespace %d) at %s, %s",
@@ -209,7 +209,7 @@ async def _build_server(options: GatewayOptions) -> tuple[Server, int]:
     return server, namespace
 
 
-async def _start(server: Server, endpoint: Endpoint) -> None:
+async def start_listening(server: Server, endpoint: Endpoint) -> None:
     """Listen on the endpoint; a port in use or a foreign address is a UserError."""
     quiet = logging.getLogger("asyncua.server.server")
     level = quiet.level

@@ -12,7 +12,7 @@ from typing import Final, NamedTuple
 
 from protocol.catalogue import SIDES, Access, Catalogue, DataType, Owner, TagDescriptor
 
-__all__ = ["OPERATOR_TAGS", "default_catalogue"]
+__all__ = ["OPERATOR_TAGS", "PLANT_COMMANDS", "default_catalogue"]
 
 
 class _Row(NamedTuple):
@@ -337,6 +337,8 @@ def _per_side(rows: tuple[_Row, ...]) -> tuple[_Row, ...]:
 
 OPERATOR_TAGS: Final = tuple(row.path for row in _OPERATOR_ROWS)
 """The bridge's orders, every operator tag (op/*), in catalogue order."""
+PLANT_COMMANDS: Final = tuple(f"ctrl/{side}/{name}" for side in SIDES for name in ("engine_signal", "pitch_command"))
+"""The controller's outputs the plant is driven by (the helm order op/rudder aside): each side's engine signal and pitch command."""
 
 _TABLE: Final = (
     _Section("operator", "controller", _OPERATOR_ROWS),

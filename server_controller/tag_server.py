@@ -74,6 +74,13 @@ measurements would wind the PIDs up against a plant that is not there). The chan
 the ``plant_lost`` alarm on ``hil/<bench>/event/alarm`` at once, within a second of the
 plant's last data; fresh data clear it and the control resumes from the held state.
 
+External controller (``controller --external URL --map FILE``): step 3 is another's, a PLC's
+program over OPC UA (``server_controller._server_external``, ``opcua_gateway.external``). The
+cycle takes the ctrl/* values it last gave, under the same condition as its own step (fresh,
+valid field data), and at its end offers it the cycle's tag values; while the PLC is lost the cycle frame is
+not sent (the plant holds its last commands and raises ``controller_lost``) and ``plc_lost``
+is raised on ``hil/<bench>/event/alarm``. Everything else here stays as it is.
+
 Time scale K: the wall period is the cycle time divided by K; the controller still steps by
 the cycle time, so the bench runs K times faster than the wall clock. The diag/ctrl times
 (exec, jitter, field age) are wall-clock milliseconds.
@@ -91,6 +98,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, Literal
@@ -134,6 +142,7 @@ from server_controller._server_control import (
 from server_controller._server_plausibility import WINDOW_S as FREEZE_WINDOW_S
 from server_controller._server_plausibility import FreezeCheck
 from server_controller._server_rejects import REJECTION_EVENT, RejectionSummary
+from server_controller._server_external import EXTERNAL_ALARM, ExternalControl
 from server_controller._server_retain import RetainWriter, load_retained
 from server_controller.ship_controller import Resume, compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
@@ -275,12 +284,17 @@ class TagServer:
     """The address space, the services and the control cycle on one open zenoh session."""
 
     def __init__(
-        self, session: zenoh.Session, config: TagServerConfig, automation: AutomationConfig, control: ControlTask | None = None
+        self,
+        session: zenoh.Session,
+        config: TagServerConfig,
+        automation: AutomationConfig,
+        control: ControlTask | ExternalControl | None = None,
     ) -> None:
         """Declare every publisher, queryable, subscriber and the liveliness token on ``session``.
 
         ``control``: the control task, made before the session opened (a compiled one loads its
-        kernel when made); None makes one of ``config.model`` here.
+        kernel when made), or an external controller (its PLC reached); None makes a task of
+        ``config.model`` here.
         """
         self._session = session
         self._config = config
@@ -292,6 +306,8 @@ class TagServer:
         ranges = {p: self._catalogue[p].eu_range or (-math.inf, math.inf) for p in MEASUREMENT_PATHS}
         window = max(1, math.ceil(FREEZE_WINDOW_S / self._control.cycle_time_s))
         self._freeze_check = FreezeCheck(MEASUREMENT_PATHS, ranges, window)
+        self._external = self._control if isinstance(self._control, ExternalControl) else None
+        self._external_lost = False  # the external controller is lost: no cycle frame to the plant
         now = time.time()
         ship = ship_identity(config.ship)
         owner = f"{config.bench} {ship}"  # a retain file is this bench's and this ship's
@@ -484,7 +500,10 @@ class TagServer:
         invalid = self._invalid_measurements(mono) if fresh else self._invalid
         held = _degraded(invalid)  # a shaftline whose measurements cannot be used is held alone
         meas = measurements_from_tags(self._space.value) if fresh and not all(held) else None
-        if meas is not None:
+        stepped = meas is not None
+        if self._external is not None:  # the control step is the PLC's (controller --external)
+            stepped = self._external_step(self._external, stepped, now)
+        elif meas is not None:
             lever, mode = self._space.value("op/lever"), self._space.value("op/mode")
             if self._warm is not None:  # a restart: take over the held commands without a jump ...
                 why = held_mismatch(self._warm[0], self._space.value, self._automation)
@@ -499,7 +518,7 @@ class TagServer:
             for path in (p for side, h in zip(SIDES, held, strict=True) if h for p in self._side_ctrl[side]):
                 self._space.report(path, StatusCode.UncertainLastUsableValue, produced, produced)  # held, as set
             self._stepped = True
-        quality = self._quality(meas is not None)
+        quality = self._quality(stepped)
         ctrl = self._publish_frame(quality)  # the plant's commands go before anything else is done
         self._space.set_many(self._diagnostics(index, mono, fresh), now)
         stale_before = mono - self._config.field_timeout_s
@@ -517,6 +536,23 @@ class TagServer:
         if invalid != self._invalid:
             self._alarm_pub.put(_measurement_alarm(invalid, now))
             self._invalid = invalid
+        if self._external is not None:  # the PLC's inputs, written in the cycle's idle time
+            self._external.offer_inputs(self._space.value)
+
+    def _external_step(self, external: ExternalControl, take: bool, now: float) -> bool:
+        """The external controller's part of the cycle (module docstring); True if its commands were taken."""
+        cycle = external.take_commands(take)
+        stamp = time.time()  # stamped when taken: the exchange with the plant starts here
+        for path, value in cycle.values:
+            self._space.set(path, value, stamp, stamp)
+        for path, status in cycle.reported:
+            self._space.report(path, status, stamp, stamp)
+        self._stepped |= bool(cycle.values)
+        self._external_lost = cycle.lost
+        if cycle.change is not None:
+            _log.log(logging.WARNING if cycle.change.active else logging.INFO, "%s", cycle.message)
+            self._alarm_pub.put(alarm_event(EXTERNAL_ALARM, cycle.change, cycle.message, now))
+        return cycle.taken
 
     def _apply_writes(self, now: float) -> list[zenoh.Query]:
         """Judge and apply the writes of the three channels; the queries to acknowledge.
@@ -664,7 +700,8 @@ class TagServer:
         leave the server within about 0.1 ms of the control step (benchmarks/exchange.py).
         """
         ctrl = self._space.publish(quality, framed=True)
-        self._frame_pub.put(encode_frame(ctrl))
+        if not self._external_lost:  # a lost PLC sends the plant nothing: it holds its commands (fail-as-set)
+            self._frame_pub.put(encode_frame(ctrl))
         return ctrl
 
     def _publish_snapshot(
@@ -743,14 +780,20 @@ def _reply_status(query: zenoh.Query, status: StatusCode, message: str, *, ok: b
 
 @dataclass(frozen=True)
 class PreparedController:
-    """What a controller needs before it goes on the network: its automation and its control task, kernels loaded."""
+    """What a controller needs before it goes on the network: its automation and its control task, kernels loaded (or its PLC reached)."""
 
     automation: AutomationConfig
-    control: ControlTask
+    control: ControlTask | ExternalControl
 
 
-def prepare_controller(config: TagServerConfig) -> PreparedController:
+def prepare_controller(
+    config: TagServerConfig, external: Callable[[AutomationConfig], ExternalControl] | None = None
+) -> PreparedController:
     """Load the ship's automation and make the control task (a compiled one loads, or compiles first: said on the log).
+
+    ``external``: the control step is another's (``controller --external``): it is made of the
+    automation (its cycle) instead of the task, and raises what it raises (a bad map, a PLC not
+    reached).
 
     Raises:
         UserError: a bad ship file, or a spin the wall period cannot hold.
@@ -760,6 +803,8 @@ def prepare_controller(config: TagServerConfig) -> PreparedController:
         check_spin(config.spin_s, automation.cycle_time_s / config.time_scale)
     except ProtocolError as error:
         raise UserError(str(error)) from None
+    if external is not None:
+        return PreparedController(automation, external(automation))
     if not compiles_first(config.model):
         return PreparedController(automation, ControlTask(automation, config.model))
     make = functools.partial(ControlTask, automation, config.model)
@@ -775,6 +820,15 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: Pre
     prepared = prepared or prepare_controller(config)
     automation, control = prepared.automation, prepared.control
     try:
+        return _serve(config, automation, control, stop)
+    finally:
+        if isinstance(control, ExternalControl):
+            control.close()
+
+
+def _serve(config: TagServerConfig, automation: AutomationConfig, control: ControlTask | ExternalControl, stop: threading.Event) -> ServerStats:
+    """run_tag_server's session and server, until ``stop``."""
+    try:
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
             _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
@@ -782,10 +836,10 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: Pre
         with open_session(zenoh_config) as session, TagServer(session, config, automation, control) as server:
             period_ms = automation.cycle_time_s * 1e3
             _log.info(
-                "bench %r on %s: %s model, cycle %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",
+                "bench %r on %s: %s, cycle %.4g ms, time scale %g (wall period %.4g ms), spin %.3g ms",
                 config.bench,
                 ", ".join(endpoints_of(zenoh_config, "listen")) or "no endpoint",
-                config.model,
+                control.describe if isinstance(control, ExternalControl) else f"{config.model} model",
                 period_ms,
                 config.time_scale,
                 period_ms / config.time_scale,

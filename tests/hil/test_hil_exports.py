@@ -58,6 +58,10 @@ MODULES = [
     "opcua_gateway._identity",
     "opcua_gateway._secure",
     "opcua_gateway._users",
+    "opcua_gateway._plc_map",
+    "opcua_gateway.external",
+    "opcua_gateway.plc",
+    "server_controller._server_external",
     "client_plant.stepper",
     "offline.cluster",
 ]
