@@ -218,7 +218,7 @@ class ExternalPlc(ExternalControl):
         self._closed = True
         if self._thread.is_alive():
             try:
-                asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(_CLOSE_S * 2)
+                asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(_CLOSE_S * 4)
             except Exception:  # noqa: BLE001 - the process is ending; the PLC sees the connection close
                 _log.debug("the client did not stop cleanly", exc_info=True)
             self._loop.call_soon_threadsafe(self._loop.stop)
@@ -235,14 +235,16 @@ class ExternalPlc(ExternalControl):
         self._task = asyncio.create_task(self._keep(client, link))
 
     async def _shutdown(self) -> None:
-        """Cancel the exchange and disconnect."""
+        """Cancel the exchange, disconnect, and end what asyncua still runs, each within _CLOSE_S."""
         if self._task is not None:
             self._task.cancel()
-            try:
-                await self._task
-            except (asyncio.CancelledError, Exception):  # noqa: BLE001 - ending anyway
-                pass
+            await asyncio.wait([self._task], timeout=_CLOSE_S)
         await self._drop(self._client)
+        rest = [task for task in asyncio.all_tasks() if task is not asyncio.current_task()]
+        for task in rest:
+            task.cancel()
+        if rest:
+            await asyncio.wait(rest, timeout=_CLOSE_S)
 
     def _connected(self, client: Client, link: _Link) -> None:
         """A new connection in the state: answered now, the heartbeat's grace starts now."""
