@@ -422,7 +422,10 @@ class ExternalPlc(ExternalControl):
         try:
             await asyncio.wait_for(client.disconnect(), _CLOSE_S)
         except Exception:  # noqa: BLE001 - a dead connection cannot be closed politely
-            client.disconnect_socket()
+            try:
+                client.disconnect_socket()
+            except Exception:  # noqa: BLE001 - nor its socket, once its transport is gone
+                pass
         if self._client is client:
             self._client = None
 
