@@ -167,11 +167,13 @@ def _report(samples: list[dict[str, float]], alarms: dict[str, int], args: argpa
     if len(samples) < 2:
         print("too few samples: run longer than --every")
         return
-    first, last = samples[0], samples[-1]
+    last = samples[-1]
+    # the first sample whose counters were read (the bench may not have answered at the first)
+    first = next((x for x in samples if min(x[k] for k in ("ctrl_overruns", "plant_overruns", "plc_overruns")) >= 0), samples[0])
     command = f"python benchmarks/external.py --duration {args.duration:g}" + (
         " --exchange read" if args.exchange == "read" else ""
     )
-    steady = samples[1:]  # from the first sample on: the start-up's overruns aside
+    steady = samples[samples.index(first) + 1 :] or samples[-1:]  # after it: the start-up aside
     summary = {
         **stamp(command),
         "exchange": args.exchange,
@@ -182,7 +184,7 @@ def _report(samples: list[dict[str, float]], alarms: dict[str, int], args: argpa
         "plant_overruns": last["plant_overruns"],
         "plc_overruns": last["plc_overruns"],
         "plc_scans": last["plc_scans"],
-        "overruns_after_first_sample": {
+        "overruns_after_start_up": {  # from the first sample read to the last
             k: last[k] - first[k] for k in ("ctrl_overruns", "plant_overruns", "plc_overruns")
         },
         "ctrl_jitter_p99_ms_max": max(s["ctrl_jitter_p99_ms"] for s in samples),
