@@ -23,6 +23,7 @@ from protocol.status import StatusCode
 
 SCALE = "1"
 SETTLE_S, AFTER_S = 2.0, 24.0  # simulated s before the order, and after it
+CYCLE_S = 0.05  # the controller's cycle: where in it the order fell is the scheduler's
 COMPARED = ("field/port/shaft_speed", "field/stbd/shaft_speed", "field/port/pitch", "field/ship/speed")
 
 
@@ -83,7 +84,10 @@ def test_a_slam_start_on_the_exported_ship_fmu_agrees_with_the_built_in_plant_wi
     for path in COMPARED:
         a, b = built_in[path], exported[path]
         for after in (6.0, 12.0, 18.0):
-            want = np.interp(t_a + after, a[:, 0], a[:, 1])
+            # The two controllers' cycles fall on the plants' steps with phases of their own: a
+            # value is compared with the other run's over one cycle either side, not at one instant.
+            near = np.interp(t_a + after + np.linspace(-CYCLE_S, CYCLE_S, 11), a[:, 0], a[:, 1])
             got = np.interp(t_b + after, b[:, 0], b[:, 1])
-            assert got == pytest.approx(want, rel=rel), f"{path} {after} s after the thrust's onset (overruns {kept})"
+            slack = rel * abs(float(np.interp(t_a + after, a[:, 0], a[:, 1])))
+            assert near.min() - slack <= got <= near.max() + slack, f"{path} {after} s after the thrust's onset (overruns {kept})"
 
