@@ -152,11 +152,12 @@ def _scenario(hosts: Hosts, port: int, tmp_path: Path, in_process: StudyRun) -> 
     assert_same_results(in_process, pickle.loads(out.read_bytes()))
 
 
+_UNAVAILABLE = _netns_unavailable()
+
+
+@pytest.mark.skipif(_UNAVAILABLE is None, reason="the same scenario runs on two hosts in network namespaces (below)")
 def test_a_worker_killed_mid_study_on_loopback_and_the_study_equals_the_run_in_the_process(hosts, tmp_path, in_process):
     _scenario(hosts, free_port(), tmp_path, in_process)
-
-
-_UNAVAILABLE = _netns_unavailable()
 
 
 @pytest.mark.skipif(_UNAVAILABLE is not None, reason=f"no network namespaces: {_UNAVAILABLE}")
