@@ -164,7 +164,9 @@ def _opcua_plc(args: argparse.Namespace) -> int:
     import_models_as(args.model)  # before the demo PLC imports the controller's models
     from opcua_gateway.plc import plc_main
 
-    return plc_main(endpoint=args.endpoint, ship=args.ship, cycle=args.cycle, time_scale=args.time_scale, model=args.model)
+    return plc_main(
+        endpoint=args.endpoint, ship=args.ship, cycle=args.cycle, time_scale=args.time_scale, model=args.model, sync=args.sync
+    )
 
 
 def _opcua_user(args: argparse.Namespace) -> int:
@@ -615,6 +617,12 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     _add_run(p)
     p.add_argument("--cycle", type=float, default=None, metavar="S", help="the program's scan (s, simulated); default: ship file")
     _add_model(p, "compiled", "the program's code: compiled (default) or the same source run uncompiled")
+    p.add_argument(
+        "--sync",
+        action="store_true",
+        help="scan once per bench cycle, when the bench writes its cycle count (Inputs.BenchCycle), instead of on "
+        "the PLC's own clock: isochronous with the bench, its answer always in for the next cycle",
+    )
     p.add_argument("--print-map", action="store_true", help="print the map of this PLC for controller --external, and exit")
     p.set_defaults(handler=_opcua_plc)
 

@@ -11,13 +11,17 @@ meet in two slots that never block either:
   timestamps, which most PLCs refuse), scaled and typed as the map says
   (``opcua_gateway._plc_map``), in the cycle's idle time;
 - the client holds the PLC's output variables as the PLC last gave them, by a subscription
-  (their changes notified at the publishing interval) or by a Read request after each write
-  (``exchange = "read"``), and the heartbeat's value with them; the next cycle takes them as
-  the ctrl/* tags' values, where the bench's own step would be.
+  (their changes notified at the publishing interval, by default a quarter of the bench's wall
+  period) or by a Read request 0.7 of a period after each write (``exchange = "read"``: the PLC
+  has had most of a cycle to answer), and the heartbeat's value with them; the next cycle takes
+  them as the ctrl/* tags' values, where the bench's own step would be.
 
-So the commands a cycle sends the plant are those the PLC gave in answer to the inputs of an
-earlier cycle, as on a real bench whose PLC scans on its own clock: one bench cycle and one PLC
-scan later at most, plus the network's time.
+So the commands a cycle sends the plant are those the PLC gave in answer to the inputs of the
+cycle before, one cycle late, as on a real bench, or of the one before that when the PLC's own
+scan fell late in the cycle (``hil-bench opcua-plc --sync`` scans each bench cycle). The answer
+takes the PLC's scan and two messages through asyncua, 10-20 ms on the project's machine under
+load: a wall period (the cycle over the time scale) not well above that makes it later still,
+and the loop slower than the bench's own (README, "A PLC as the controller").
 
 The PLC lost: its connection dropped (or refused), no answer within the map's ``timeout_s``,
 or its heartbeat unchanged for the heartbeat's ``timeout_s``, all wall-clock. The cycle then
@@ -65,6 +69,15 @@ _log = logging.getLogger("opcua_gateway.external")
 _CLOSE_S: Final = 3.0  # the wait for the client to let the PLC go at the end (s)
 _ACCESS: Final = (ua.AttributeIds.NodeClass, ua.AttributeIds.DataType, ua.AttributeIds.ValueRank, ua.AttributeIds.UserAccessLevel)
 _SCALAR_RANKS: Final = frozenset({-1, -2, -3})  # Scalar, Any, ScalarOrOneDimension (Part 3, 5.6.2)
+# A quarter of the bench's wall period: a PLC's answer reaches the bench well before its next
+# cycle, where a full period would add up to a cycle to the loop's delay (and a loop two cycles
+# late oscillates: the speed governor of the reference ship at a 100 ms cycle, offline).
+_PUBLISHING_SHARE: Final = 0.25
+# In read mode, the outputs are read this share of the wall period after the inputs were written:
+# a PLC scanning on its own clock has had most of a cycle to answer them, and the read is in
+# before the bench's next cycle takes it (a read at once would return the answer to the inputs
+# of the cycle before: two cycles late).
+_READ_AFTER_SHARE: Final = 0.7
 _SERVER_STATE: Final = ua.NodeId(ua.ObjectIds.Server_ServerStatus_State)  # read when there is nothing to write
 
 
@@ -116,13 +129,15 @@ class ExternalPlc(ExternalControl):
             endpoint: the PLC's OPC UA endpoint.
             plc_map: the checked map.
             cycle_time_s: the bench's cycle (s, simulated).
-            wall_period_s: its wall period (s): the subscription's publishing interval by default.
+            wall_period_s: its wall period (s); a quarter of it is the subscription's publishing
+                interval unless the map gives one.
         """
         self.cycle_time_s = cycle_time_s
         self.describe = f"external controller {endpoint.url} (map {plc_map.source}, {plc_map.exchange})"
         self._endpoint = endpoint
         self._map = plc_map
-        self._publishing_ms = plc_map.publishing_interval_ms or wall_period_s * 1e3
+        self._period_s = wall_period_s
+        self._publishing_ms = plc_map.publishing_interval_ms or wall_period_s * 1e3 * _PUBLISHING_SHARE
         self._input_paths = tuple(entry.path for entry in plc_map.inputs)
         self._offer: tuple[Scalar | None, ...] = ()  # the newest cycle's input values, for the loop
         self._state = _State(False, "not started", None, None, (), ())
@@ -308,7 +323,8 @@ class ExternalPlc(ExternalControl):
     async def _round(
         self, client: Client, link: _Link, latest: list[ua.DataValue | None], beat: list[object], refused: set[int]
     ) -> None:
-        """One exchange: the newest inputs written, then (read mode) the outputs and the heartbeat read."""
+        """One exchange: the newest inputs written, then (read mode, most of a period later) the outputs and the heartbeat read."""
+        begun = time.monotonic()
         offer = self._offer
         writes = [
             ua.WriteValue(
@@ -321,6 +337,7 @@ class ExternalPlc(ExternalControl):
             results = await client.uaclient.write(ua.WriteParameters(NodesToWrite=writes))
             self._note_refusals(link, offer, results, refused)
         if self._map.exchange == "read":
+            await asyncio.sleep(max(begun + _READ_AFTER_SHARE * self._period_s - time.monotonic(), 0.0))
             ids = (*link.output_ids, *((link.heartbeat_id,) if link.heartbeat_id is not None else ()))
             read = await client.uaclient.read(_read_values(ids))
             latest[:] = read[: len(link.outputs)]

@@ -23,7 +23,9 @@ work to do:
   (no scans, outputs and heartbeat frozen), as a PLC's mode switch does.
 
 The program, each scan of ``--cycle`` simulated seconds (default the ship file's
-``automation.cycle_time_s``; wall period the cycle over ``--time-scale``): the paper's scheme
+``automation.cycle_time_s``; wall period the cycle over ``--time-scale``, on the PLC's own clock,
+or with ``--sync`` once each time the bench writes its cycle count, ``Inputs.BenchCycle``: a PLC
+isochronous with the bench, whose answer to a cycle's inputs is always in for the next): the paper's scheme
 through the project's own blocks (``server_controller.ship_controller.ShipController``, compiled
 as the bench's controller is), stepped by the cycle time with the inputs' lever, mode and
 measurements, its tuning set from the inputs when they change. Like the bench's own controller
@@ -55,7 +57,7 @@ from opcua_gateway.server import start_listening
 from protocol.catalogue import SIDES
 from runtime.errors import UserError
 from runtime.kernel_cache import compiled_with_notice
-from runtime.pacing import CollectorClock, OverrunLog, settle_garbage_collector
+from runtime.pacing import DEFAULT_MAX_LAG_S, CollectorClock, OverrunLog, settle_garbage_collector
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import ShaftlineOutputs, ShaftMeasurements
 from server_controller.ship_controller import ShipController, compiles_first, make_controller
@@ -210,7 +212,12 @@ class DemoPlc:
         await self._server.write_attribute_value(self._ids[name], dv)
 
     async def run(self, period_s: float, stop: asyncio.Event) -> None:
-        """Scan every ``period_s`` wall seconds, on absolute deadlines, until ``stop``."""
+        """Scan every ``period_s`` wall seconds, on absolute deadlines, until ``stop``.
+
+        A late scan is followed by the ones due at once, so that the program keeps its scans a
+        simulated second as the bench keeps its cycles (``runtime.pacing.Pacer``); only beyond
+        ``DEFAULT_MAX_LAG_S`` behind does it start again from now.
+        """
         loop = asyncio.get_running_loop()
         settle_garbage_collector()  # the address space's 10^5 objects never traversed again: no stall of a scan
         deadline = loop.time()
@@ -221,7 +228,7 @@ class DemoPlc:
                 await self.scan_once()
                 deadline += period_s
                 delay = deadline - loop.time()
-                if delay < 0.0:
+                if delay < 0.0:  # late: the next scans run at once until the schedule is kept again, as the bench's
                     self.scan.overruns += 1
                     said = (
                         f"overrun at scan {self.scan.count}: {1e3 * -delay:.1f} ms late, the scan ran "
@@ -230,13 +237,39 @@ class DemoPlc:
                     )
                     if (line := explain.note(loop.time(), said)) is not None:
                         _log.warning("%s", line)
-                    if delay < -period_s:  # far behind: start again from now rather than race
+                    if -delay > max(DEFAULT_MAX_LAG_S, period_s):  # far behind: start again from now rather than race
                         deadline = loop.time()
                     delay = 0.0
                 try:
                     await asyncio.wait_for(stop.wait(), delay)
                 except asyncio.TimeoutError:
                     pass
+
+    async def run_synchronous(self, stop: asyncio.Event) -> None:
+        """Scan once each time the bench's cycle count (``Inputs.BenchCycle``) changes, until ``stop``: isochronous with the bench."""
+        settle_garbage_collector()
+        tick = asyncio.Event()
+        last: list[object] = [None]
+
+        async def on_cycle(_handle: int, dv: ua.DataValue) -> None:  # in the bench's Write, before the scan
+            value = dv.Value.Value if dv.Value is not None else None
+            if value is not None and value != last[0]:
+                last[0] = value
+                tick.set()
+
+        status, handle = self._aspace.add_datachange_callback(self._ids["Inputs.BenchCycle"], ua.AttributeIds.Value, on_cycle)
+        status.check()
+        try:
+            while not stop.is_set():
+                waiting = [asyncio.ensure_future(tick.wait()), asyncio.ensure_future(stop.wait())]
+                await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
+                for task in waiting:
+                    task.cancel()
+                if tick.is_set() and not stop.is_set():
+                    tick.clear()
+                    await self.scan_once()
+        finally:
+            self._aspace.delete_datachange_callback(handle)
 
     async def scan_once(self) -> None:
         """One scan of the program (module docstring)."""
@@ -324,8 +357,11 @@ def plc_main(
     cycle: float | None = None,
     time_scale: float = 1.0,
     model: str = "compiled",
+    sync: bool = False,
 ) -> int:
     """Serve the demo PLC and run its program until SIGINT/SIGTERM; 0 on a clean stop.
+
+    ``sync``: a scan each bench cycle (``DemoPlc.run_synchronous``) instead of on its own clock.
 
     Raises:
         UserError: a bad endpoint, ship file, cycle or time scale, or a port in use.
@@ -342,7 +378,7 @@ def plc_main(
     _setup_logging()
     make = functools.partial(make_controller, model, automation)  # type: ignore[arg-type]
     controller = compiled_with_notice(_log, "demo PLC", _COMPILE_S, make) if compiles_first(model) else make()
-    return asyncio.run(_serve(where, automation, controller, time_scale))
+    return asyncio.run(_serve(where, automation, controller, time_scale, sync))
 
 
 def _setup_logging() -> None:
@@ -355,7 +391,7 @@ def _setup_logging() -> None:
     logging.getLogger("asyncua").setLevel(logging.CRITICAL)
 
 
-async def _serve(where: Endpoint, automation: AutomationConfig, controller: ShipController, time_scale: float) -> int:
+async def _serve(where: Endpoint, automation: AutomationConfig, controller: ShipController, time_scale: float, sync: bool) -> int:
     """Build the server, listen, scan until a stop signal."""
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -373,15 +409,16 @@ async def _serve(where: Endpoint, automation: AutomationConfig, controller: Ship
     await plc.add_variables()
     await start_listening(server, where)
     period = automation.cycle_time_s / time_scale
+    clock = "once per bench cycle (Inputs.BenchCycle)" if sync else f"on its own clock (wall {period * 1e3:.4g} ms)"
     try:
         _log.info(
-            "serving at %s (namespace %s, index %d): the ship's propulsion control, scan %.4g ms (wall %.4g ms); "
+            "serving at %s (namespace %s, index %d): the ship's propulsion control, scan %.4g ms %s; "
             "its map: hil-bench opcua-plc --print-map",
-            where.url, NAMESPACE_URI, namespace, automation.cycle_time_s * 1e3, period * 1e3,
+            where.url, NAMESPACE_URI, namespace, automation.cycle_time_s * 1e3, clock,
         )
         if not is_loopback(where.host):
             _log.warning("%s is not loopback: whoever reaches it may write the PLC's inputs", where.host)
-        await plc.run(period, stop)
+        await (plc.run_synchronous(stop) if sync else plc.run(period, stop))
     finally:
         await server.stop()
     scan = plc.scan

@@ -4,7 +4,7 @@
   and a PLC not there is exit 3;
 - a slam start through the PLC on the bench (the logger live) agrees with the offline run of
   its order within 3 % in time to 95 % speed and final speed (hil-bench compare's replay);
-- the loop survives the PLC's restart, with the panel and the logger live: while the PLC is in
+- the loop survives the PLC's restart (isochronous with the bench, ``--sync``), with the panel and the logger live: while the PLC is in
   STOP or gone the plant holds its commands (no cycle frame, its controller_lost alarm) and the
   tag server says plc_lost; the PLC back, its commands are taken again.
 """
@@ -38,7 +38,11 @@ from opcua_gateway.plc import DEMO_MAP, NAMESPACE_URI
 from protocol.keys import event_key
 from protocol.status import StatusCode
 
-SCALE, CYCLE, PLANT_STEP = 5.0, 0.1, 0.05  # wall periods of 20 ms (bench and PLC) and 10 ms (plant)
+# The ship's own 50 ms cycle and scan at time scale 2, wall periods of 25 ms: the PLC's answer
+# (10-20 ms through asyncua both ways on a loaded machine) is in for the next cycle or the one
+# after. At time scale 5 and a 100 ms cycle (20 ms wall) it came two to three cycles late, and the
+# ship's speed governor oscillated at lever 0, as it does offline with commands 0.2 s late.
+SCALE, CYCLE, PLANT_STEP = 2.0, 0.05, 0.05
 SETTLE_S, AFTER_S = 10.0, 100.0  # simulated s at lever 0, and after the slam start's order
 RUN_NODE = f"nsu={NAMESPACE_URI};s=DemoPLC.Run"
 
@@ -68,9 +72,9 @@ def _write_plc(url: str, node: str, value: object, variant: ua.VariantType) -> N
     asyncio.run(write())
 
 
-def _plc(hil, spawn, url: str, scale: float, cycle: float | None = None) -> subprocess.Popen[bytes]:
+def _plc(hil, spawn, url: str, scale: float, cycle: float | None = None, *more: str) -> subprocess.Popen[bytes]:
     """The demo PLC at ``url``, serving."""
-    args = ["opcua-plc", "--endpoint", url, "--time-scale", repr(scale)] + (["--cycle", repr(cycle)] if cycle else [])
+    args = ["opcua-plc", "--endpoint", url, "--time-scale", repr(scale), *more] + (["--cycle", repr(cycle)] if cycle else [])
     child = spawn(*args)
     assert hil.wait_until(lambda: child.poll() is not None or _serving(url), timeout=30.0)
     assert child.poll() is None, "the demo PLC ended"
@@ -218,7 +222,7 @@ def _time_to(t: np.ndarray, speed: np.ndarray, level: float) -> float:
 def test_a_slam_start_through_the_plc_agrees_with_the_offline_run(hil, spawn, tmp_path: Path) -> None:
     url, endpoint, bench = f"opc.tcp://127.0.0.1:{free_port()}", hil.free_endpoint(), f"x{free_port()}"
     log = tmp_path / "run.csv"
-    _plc(hil, spawn, url, SCALE, CYCLE)
+    _plc(hil, spawn, url, SCALE, CYCLE)  # scanning on its own clock
     where = ("--bench", bench, "--time-scale", repr(SCALE))
     spawn("controller", "--listen", endpoint, *where, "--cycle", repr(CYCLE), "--external", url, "--map", str(DEMO_MAP))
     with hil.operator_session(endpoint) as session:
@@ -235,7 +239,7 @@ def test_a_slam_start_through_the_plc_agrees_with_the_offline_run(hil, spawn, tm
         assert hil.read(session, bench, "ctrl/logic").status is StatusCode.Good  # the PLC's commands are taken
         assert hil.write(session, bench, "op/lever", 100.0).status is StatusCode.Good
         ordered_at = sim_time()
-        assert hil.wait_until(lambda: sim_time() >= ordered_at + AFTER_S, timeout=60.0)
+        assert hil.wait_until(lambda: sim_time() >= ordered_at + AFTER_S, timeout=2 * AFTER_S / SCALE + 30.0)
         hil.stop_process(plant)
         hil.stop_process(logger)  # it writes every queued row before it exits
     ship = load_ship()
@@ -244,9 +248,12 @@ def test_a_slam_start_through_the_plc_agrees_with_the_offline_run(hil, spawn, tm
     full_ahead = float(steady_states(ship).ship_speed_kn[-1])  # lever +100 %
     hil_kn, offline_kn = c.hil["field/ship/speed"], c.offline["field/ship/speed"]
     t_hil, t_off = (_time_to(c.time_s, v, 0.95 * full_ahead) for v in (hil_kn, offline_kn))
+    signal, speed = c.differences["ctrl/port/engine_signal"], c.differences["field/ship/speed"]
     print(
         f"\ntime to 95 % speed ({0.95 * full_ahead:.2f} kn): bench through the PLC {t_hil:.2f} s, offline {t_off:.2f} s; "
-        f"final speed {hil_kn[-1]:.3f} kn against {offline_kn[-1]:.3f} kn; timing {c.timing}"
+        f"final speed {hil_kn[-1]:.3f} kn against {offline_kn[-1]:.3f} kn; largest differences: ship speed "
+        f"{speed.max_pct:.2f} %, engine signal {signal.max_pct:.1f} % of their peaks (rms {signal.rms_pct:.2f} %, "
+        f"shift {signal.shift_s:+.2f} s); timing {c.timing}"
     )
     assert abs(t_hil - t_off) <= 0.03 * t_off
     assert abs(hil_kn[-1] - offline_kn[-1]) <= 0.03 * offline_kn[-1]
@@ -258,7 +265,7 @@ def test_a_slam_start_through_the_plc_agrees_with_the_offline_run(hil, spawn, tm
 
 def test_the_loop_holds_the_commands_while_the_plc_is_stopped_or_gone_and_takes_it_up_again(hil, spawn, tmp_path: Path) -> None:
     url, endpoint, bench = f"opc.tcp://127.0.0.1:{free_port()}", hil.free_endpoint(), f"r{free_port()}"
-    plc = _plc(hil, spawn, url, 2.0)
+    plc = _plc(hil, spawn, url, 2.0, None, "--sync")  # isochronous: a scan each bench cycle
     where = ("--bench", bench, "--time-scale", "2")
     spawn("controller", "--listen", endpoint, *where, "--external", url, "--map", str(_read_map(tmp_path)))
     with hil.operator_session(endpoint) as session:
@@ -302,7 +309,7 @@ def test_the_loop_holds_the_commands_while_the_plc_is_stopped_or_gone_and_takes_
                 assert f"{signal_pct.value:.1f} %" in held["message"]  # those the PLC last gave
 
                 # back on the same endpoint: a cold start, taken up again
-                _plc(hil, spawn, url, 2.0)
+                _plc(hil, spawn, url, 2.0, None, "--sync")
                 _next(inbox, "plc_lost", False, timeout=30.0)
                 _next(plant_inbox, "controller_lost", False)
                 assert hil.wait_until(lambda: value("diag/plant/command_seq") > seq)
