@@ -620,8 +620,8 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sync",
         action="store_true",
-        help="scan once per bench cycle, when the bench writes its cycle count (Inputs.BenchCycle), instead of on "
-        "the PLC's own clock: isochronous with the bench, its answer always in for the next cycle",
+        help="scan once per bench cycle, when the bench writes its cycle count (Inputs.BenchCycle, which the "
+        "map must write, as --print-map's does), instead of on the PLC's own clock: isochronous with the bench",
     )
     p.add_argument("--print-map", action="store_true", help="print the map of this PLC for controller --external, and exit")
     p.set_defaults(handler=_opcua_plc)
