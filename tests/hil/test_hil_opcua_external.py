@@ -35,7 +35,8 @@ from offline.compare_command import read_tag_table
 from offline.shipfile import load_ship
 from offline.steady_state import steady_states
 from opcua_gateway.plc import DEMO_MAP, NAMESPACE_URI
-from protocol.keys import event_key
+from protocol.datavalue import decode
+from protocol.keys import event_key, tag_key
 from protocol.status import StatusCode
 
 # The ship's own 50 ms cycle and scan at time scale 2, wall periods of 25 ms: the PLC's answer
@@ -309,13 +310,23 @@ def test_the_loop_holds_the_commands_while_the_plc_is_stopped_or_gone_and_takes_
                 assert f"{signal_pct.value:.1f} %" in held["message"]  # those the PLC last gave
 
                 # back on the same endpoint: a cold start, taken up again
-                _plc(hil, spawn, url, 2.0, None, "--sync")
-                _next(inbox, "plc_lost", False, timeout=30.0)
-                _next(plant_inbox, "controller_lost", False)
-                assert hil.wait_until(lambda: value("diag/plant/command_seq") > seq)
-                assert hil.wait_until(lambda: good("ctrl/port/engine_signal"))
-                ramped = value("ctrl/port/lever_ramped")  # the new PLC's cold start: its ramp from lever 0 up to 50 %
-                assert ramped < 50.0 and hil.wait_until(lambda: value("ctrl/port/lever_ramped") > ramped)
+                ramped: queue.Queue[float] = queue.Queue()  # the commands' ramped lever as published, Good ones
+                ramp = session.declare_subscriber(
+                    tag_key("ctrl/port/lever_ramped", bench=bench),
+                    lambda s: ramped.put(dv.value) if (dv := decode(s.payload)).status is StatusCode.Good else None,
+                )
+                try:
+                    _plc(hil, spawn, url, 2.0, None, "--sync")
+                    _next(inbox, "plc_lost", False, timeout=30.0)
+                    _next(plant_inbox, "controller_lost", False)
+                    assert hil.wait_until(lambda: value("diag/plant/command_seq") > seq)
+                    assert hil.wait_until(lambda: good("ctrl/port/engine_signal"))
+                    taken = [ramped.get(timeout=DEADLINE_S)]  # the new PLC's cold start: its ramp from lever 0 up to 50 %
+                    while len(taken) < 5:
+                        taken.append(ramped.get(timeout=DEADLINE_S))
+                    assert taken[0] < 50.0 and taken == sorted(taken) and taken[-1] > taken[0], taken
+                finally:
+                    ramp.undeclare()
                 assert panel.poll() is None  # the panel lived through it
         finally:
             ours.undeclare()

@@ -70,8 +70,8 @@ def test_the_demo_map_names_the_demo_plcs_variables_with_its_scaling() -> None:
         ('[[input]]\ntag = "diag/plant/step_count"\nnode = "ns=2;s=X"\nrange = [0, 100]', "range maps the tag's EU range, and diag/plant/step_count has none"),
         ('[[input]]\ntag = "op/lever"\nnode = "ns=2;s=X"\nrange = [5, 5]', "range [5, 5] spans nothing"),
         ('[[input]]\ntag = "op/lever"\nnode = "ns=2;s=X"\nrange = [0, 100]\nunit = "1"', "give one of unit, range and invert, not unit and range"),
-        ('[[input]]\ntag = "op/lever"\nnode = "ns=2;s=X"\nscale = 2', "input.0.scale: Extra inputs are not permitted"),
-        ('[plc]\nexchange = "poll"', "plc.exchange: Input should be 'subscription' or 'read'"),
+        ('[[input]]\ntag = "op/lever"\nnode = "ns=2;s=X"\nscale = 2', "input.0.scale: not a known key"),
+        ('[plc]\nexchange = "poll"', "plc.exchange: must be 'subscription' or 'read'"),
         ('[plc.heartbeat]\nnode = "Heartbeat"', "plc.heartbeat: 'Heartbeat' is not an OPC UA NodeId"),
     ],
 )
@@ -83,7 +83,7 @@ def test_a_map_without_the_plants_commands_is_refused(tmp_path: Path) -> None:
     text = '[[output]]\ntag = "ctrl/port/engine_signal"\nnode = "ns=2;s=A"\n'
     said = _refused(tmp_path, text, commands=False)
     assert "no output for ctrl/port/pitch_command, ctrl/stbd/engine_signal, ctrl/stbd/pitch_command" in said
-    assert "output: Field required" in _refused(tmp_path, "[plc]\n", commands=False)
+    assert "output: missing" in _refused(tmp_path, "[plc]\n", commands=False)
 
 
 def test_a_file_that_is_not_a_map_is_refused(tmp_path: Path) -> None:
