@@ -16,10 +16,11 @@ from protocol.session import DEFAULT_CONTROLLER_ENDPOINT, DEFAULT_ROUTER_ENDPOIN
 
 __all__ = ["add_bench_commands", "add_network", "keep_count", "network_of", "size_bytes"]
 
-# Ours: the bench logs about 600 MB an hour (1,400 rows a second of some 120 bytes, measured); parts
-# of 100 MiB (about 10 minutes) and the newest 20 of them bound a forgotten `up` to 2 GiB.
+# Ours: the bench logs about 2.2 GB an hour (4,600 rows a second of some 130 bytes, measured, the
+# plant's field values at its rate included); parts of 100 MiB (under 3 minutes) and the newest 30
+# of them bound a forgotten `up` to 3 GiB, about an hour and a half.
 _UP_LOG_MAX_BYTES = 100 * 1024**2
-_UP_LOG_KEEP = 20
+_UP_LOG_KEEP = 30
 _DEFAULT_TIMEOUT_S = 3.0  # the tools' wait for the server (s); hil_bench.tools.DEFAULT_TIMEOUT_S
 _DEFAULT_OPCUA_ENDPOINT = "opc.tcp://127.0.0.1:4840"  # opcua_gateway.DEFAULT_ENDPOINT, without importing asyncua here
 
@@ -495,14 +496,14 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
         type=size_bytes,
         default=_UP_LOG_MAX_BYTES,
         metavar="SIZE",
-        help="rotate the tag log past SIZE (e.g. 50M; default 100M, about 10 minutes of the bench)",
+        help="rotate the tag log past SIZE (e.g. 50M; default 100M, under 3 minutes of the bench)",
     )
     p.add_argument(
         "--log-keep",
         type=keep_count,
         default=_UP_LOG_KEEP,
         metavar="N",
-        help=f"keep the newest N parts, removing the oldest (0: all; default {_UP_LOG_KEEP}: 2G, over 3 hours)",
+        help=f"keep the newest N parts, removing the oldest (0: all; default {_UP_LOG_KEEP}: 3G, about 1.5 hours)",
     )
     p.add_argument(
         "--listen",

@@ -187,7 +187,7 @@ def _say_last_lines(role: str, log_file: Path) -> None:
 def _rotation_text(max_bytes: int | None, keep: int | None) -> str:
     """How the tag log is bounded, for up's banner."""
     if max_bytes is None:
-        return " (one file, no size limit: about 600 MB an hour)"
+        return " (one file, no size limit: about 2.2 GB an hour)"
     part = f"{max_bytes / 1024**2:g} MiB" if max_bytes >= 1024**2 else f"{max_bytes} bytes"
     kept = "every part kept" if keep is None else f"the newest {keep} kept"
     return f" (a new part past {part}, {kept})"

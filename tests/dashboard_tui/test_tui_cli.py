@@ -140,7 +140,7 @@ def test_the_rotation_options_of_up_panel_and_log() -> None:
     from hil_bench.cli import build_parser
 
     up = build_parser().parse_args(["up"])
-    assert (up.log_max_bytes, up.log_keep) == (100 * 1024**2, 20)  # bounded by default: 2 GiB at most
+    assert (up.log_max_bytes, up.log_keep) == (100 * 1024**2, 30)  # bounded by default: 3 GiB at most
     assert build_parser().parse_args(["up", "--log-keep", "0"]).log_keep is None  # 0: every part
     assert parse("panel", "--log", "x.csv", "--log-keep", "5").log_keep == 5
     assert parse("log", "--out", "x.csv", "--max-bytes", "50M", "--keep", "3").keep == 3
