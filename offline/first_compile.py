@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import subprocess
 import sys
 import time
@@ -29,6 +30,7 @@ from offline.compiled import KERNEL_MODULES
 from offline.manoeuvres import steady_point
 from offline.shipfile import ShipFile, load_ship
 from runtime.kernel_cache import kernels_cached
+from runtime.signals import PARENT_ENV, bind_to_parent
 from server_controller.ship_controller import make_controller
 
 __all__ = ["compile_first_run", "compile_plant", "compile_rest", "compile_sides"]
@@ -55,9 +57,10 @@ def compile_rest(ship: ShipFile) -> None:
 def compile_sides(ship: ShipFile | None = None) -> float:
     """The kernels compiled in two processes at once, the plant's step here and the rest in a child; the wall time taken (s)."""
     started = time.monotonic()
+    # Bound to this process (runtime.signals): a Ctrl-C that ends it at once, mid-compile, ends the child too.
     child = subprocess.Popen(
         [sys.executable, "-m", __name__], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL, env={**os.environ, PARENT_ENV: str(os.getpid())},
     )  # fmt: skip
     try:
         compile_plant(ship if ship is not None else load_ship())
@@ -82,4 +85,5 @@ def compile_first_run(ship: ShipFile | None = None) -> None:
 
 
 if __name__ == "__main__":
+    bind_to_parent()
     compile_rest(load_ship())
