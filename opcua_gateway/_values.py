@@ -31,10 +31,10 @@ from protocol.catalogue import DataType
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode, is_bad
 
-__all__ = ["WAITING", "bench_scalar", "communication_lost", "ua_datavalue", "ua_status", "ua_time", "write_request_value"]
+__all__ = ["FLOAT_VARIANTS", "INTEGER_VARIANTS", "WAITING", "bench_scalar", "communication_lost", "ua_datavalue", "ua_status", "ua_time", "write_request_value"]
 
 # Integer variants carry integers, float variants floats: what the bench's JSON takes of each.
-_INTEGER_VARIANTS: Final = frozenset(
+INTEGER_VARIANTS: Final = frozenset(
     {
         ua.VariantType.SByte,
         ua.VariantType.Byte,
@@ -46,9 +46,9 @@ _INTEGER_VARIANTS: Final = frozenset(
         ua.VariantType.UInt64,
     }
 )
-_FLOAT_VARIANTS: Final = frozenset({ua.VariantType.Float, ua.VariantType.Double})
+FLOAT_VARIANTS: Final = frozenset({ua.VariantType.Float, ua.VariantType.Double})
 _SCALAR_KINDS: Final = MappingProxyType(
-    {ua.VariantType.Boolean: bool, ua.VariantType.String: str, **{v: int for v in _INTEGER_VARIANTS}, **{v: float for v in _FLOAT_VARIANTS}}
+    {ua.VariantType.Boolean: bool, ua.VariantType.String: str, **{v: int for v in INTEGER_VARIANTS}, **{v: float for v in FLOAT_VARIANTS}}
 )
 
 

@@ -54,6 +54,7 @@ from asyncua.common.ua_utils import data_type_to_variant_type
 
 from opcua_gateway._endpoint import Endpoint, parse_endpoint
 from opcua_gateway._plc_map import PlcMap, ValueCodec, load_plc_map, value_codec
+from opcua_gateway._values import FLOAT_VARIANTS, INTEGER_VARIANTS
 from protocol.catalogue import Catalogue
 from protocol.datavalue import Scalar
 from protocol.errors import UnknownStatusError
@@ -512,21 +513,7 @@ class ExternalPlc(ExternalControl):
         return variant
 
 
-_HEARTBEAT_VARIANTS: Final = frozenset(
-    {
-        ua.VariantType.Boolean,
-        ua.VariantType.SByte,
-        ua.VariantType.Byte,
-        ua.VariantType.Int16,
-        ua.VariantType.UInt16,
-        ua.VariantType.Int32,
-        ua.VariantType.UInt32,
-        ua.VariantType.Int64,
-        ua.VariantType.UInt64,
-        ua.VariantType.Float,
-        ua.VariantType.Double,
-    }
-)
+_HEARTBEAT_VARIANTS: Final = frozenset({ua.VariantType.Boolean, *INTEGER_VARIANTS, *FLOAT_VARIANTS})
 
 
 _Raw = tuple[object, int] | None  # an output's value and status word as the PLC gave it; None: nothing yet
