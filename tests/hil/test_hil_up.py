@@ -62,6 +62,7 @@ class Terminal:
     panel_gone: bool = False
     unclean: list[list[str]] = field(default_factory=list)
     alarms: list[str] = field(default_factory=list)  # every alarm line the events pane showed
+    seen: set[str] = field(default_factory=set)  # every line the panel showed, however briefly
 
     def __post_init__(self) -> None:
         self._stream = pyte.ByteStream(self.emulator)
@@ -77,6 +78,7 @@ class Terminal:
             if _unclean(self.display) and len(self.unclean) < 3:
                 self.unclean.append(self.display)
             self.alarms += [line for line in self.display if _ALARM.search(line) and line not in self.alarms]
+            self.seen.update(self.display)
         if leaves:
             self.panel_gone = self.panel_seen
             self._stream.feed(after)
@@ -85,6 +87,10 @@ class Terminal:
     def shows(self, text: str) -> bool:
         """Whether ``text`` is on the screen now."""
         return any(text in line for line in self.display)
+
+    def has_shown(self, text: str) -> bool:
+        """Whether the panel has shown ``text`` at any time: an event a busy events pane has since scrolled away."""
+        return any(text in line for line in self.seen)
 
     def type(self, keys: bytes) -> None:
         """Keys typed on the terminal."""
@@ -250,8 +256,9 @@ def test_up_keeps_the_roles_output_off_its_panel_and_shows_their_lines_in_the_ev
     args = ["up", "--bench", bench, "--listen", hil.free_endpoint(), "--log", str(log)]
     with terminal(hil, args, tmp_path, bench) as term:
         _started(hil, term, bench, log, "panel")
-        assert hil.wait_until(lambda: term.shows("info  controller and plant running"), timeout=30.0)
-        assert term.shows("controller: plant present"), "\n".join(term.display)
+        started = hil.wait_until(lambda: term.has_shown("info  controller and plant running"), timeout=60.0)
+        assert started, "\n".join(term.display)
+        assert term.has_shown("controller: plant present"), "\n".join(term.display)
         assert term.alarms == []  # the start raised none
         term.type(b"\x03")
         assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0)

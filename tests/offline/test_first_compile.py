@@ -16,7 +16,13 @@ from offline.manoeuvres import crash_stop, run_manoeuvres
 from offline.shipfile import load_ship
 from runtime.jit import COMPILED
 
-CLI = [sys.executable, "-m", "hil_bench.cli"]
+# The command as a terminal's foreground job starts it: SIGINT as Python sets it up. A job that a
+# script put in the background (CI's, often) inherits SIGINT ignored, and passes that on.
+_AS_FROM_A_TERMINAL = [
+    sys.executable, "-c",
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "from hil_bench.cli import main; sys.exit(main(sys.argv[1:]))",
+]  # fmt: skip
 
 
 def _children(pid: int) -> list[int]:
@@ -47,11 +53,10 @@ def test_a_run_on_cached_kernels_says_nothing_of_compiling(capsys: pytest.Captur
 
 
 @pytest.mark.skipif(not COMPILED, reason="nothing compiles with HIL_BENCH_PURE=1")
-@pytest.mark.xfail(reason="open (issue 17): a SIGINT at the compile's start was once not honoured (exit 0 after the run)", strict=False)
 def test_the_first_run_says_it_compiles_and_ctrl_c_stops_it_with_its_child(tmp_path: Path) -> None:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}  # a cold cache of its own
     run = subprocess.Popen(
-        [*CLI, "simulate", "crash-stop", "--out", str(tmp_path / "out")], stderr=subprocess.PIPE, text=True, env=env,
+        [*_AS_FROM_A_TERMINAL, "simulate", "crash-stop", "--out", str(tmp_path / "out")], stderr=subprocess.PIPE, text=True, env=env,
         start_new_session=True,
     )  # fmt: skip
     try:
