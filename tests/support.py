@@ -9,6 +9,7 @@ and waited for; waits poll a condition until a deadline, nothing sleeps for a fi
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -36,6 +37,10 @@ __all__ = [
     "children_of",
     "free_endpoint",
     "free_port",
+    "ip",
+    "netns_add",
+    "netns_link",
+    "netns_unavailable",
     "operator_session",
     "processes_of_bench",
     "running_bench",
@@ -192,3 +197,42 @@ def running_bench(
         with operator_session(endpoint) as session:
             assert wait_for_server(session, bench, timeout), (logs / "controller.log").read_text()
         yield RunningBench(endpoint, bench, controller, plant, logs)
+
+
+def ip(*args: str) -> None:
+    """``ip ARGS`` (iproute2), raising on failure."""
+    subprocess.run(["ip", *args], check=True, capture_output=True)
+
+
+def netns_unavailable(prefix: str) -> str | None:
+    """Why network namespaces cannot be made here (no iproute2, not root, refused), or None if they can."""
+    if shutil.which("ip") is None:
+        return "iproute2's `ip` is not installed"
+    if os.geteuid() != 0:
+        return "creating network namespaces needs root (CI runs as root)"
+    name = f"{prefix}probe"
+    made = subprocess.run(["ip", "netns", "add", name], capture_output=True, text=True)
+    if made.returncode != 0:
+        return f"`ip netns add` failed: {made.stderr.strip()}"
+    subprocess.run(["ip", "netns", "del", name], check=True)
+    return None
+
+
+def netns_add(stack: ExitStack, name: str) -> str:
+    """A network namespace ``name`` with its loopback up, deleted when ``stack`` closes; its name."""
+    ip("netns", "add", name)
+    stack.callback(ip, "netns", "del", name)
+    ip("-n", name, "link", "set", "lo", "up")
+    return name
+
+
+def netns_link(ends: tuple[str, str], a: tuple[str, str], b: tuple[str, str]) -> None:
+    """A veth pair of interfaces ``ends`` between namespaces ``a`` and ``b``, each given as (namespace, /24 address).
+
+    The pair goes with its namespaces: nothing else to undo.
+    """
+    ip("link", "add", ends[0], "type", "veth", "peer", "name", ends[1])
+    for dev, (ns, address) in zip(ends, (a, b), strict=True):
+        ip("link", "set", dev, "netns", ns)
+        ip("-n", ns, "addr", "add", f"{address}/24", "dev", dev)
+        ip("-n", ns, "link", "set", dev, "up")

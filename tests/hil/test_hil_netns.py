@@ -11,7 +11,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -20,7 +19,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import pytest
-from support import stop_process, wait_until
+from support import netns_add, netns_link, netns_unavailable, stop_process, wait_until
 
 CLI = (sys.executable, "-m", "hil_bench.cli")
 PROBE = Path(__file__).with_name("netns_probe.py")
@@ -29,26 +28,8 @@ BENCH = "netns"
 _TAG = f"{os.getpid() % 10000}"  # names of this run's namespaces and interfaces (15 characters at most)
 
 
-def _netns_unavailable() -> str | None:
-    """Why namespaces cannot be made here, or None if they can."""
-    if shutil.which("ip") is None:
-        return "iproute2's `ip` is not installed"
-    if os.geteuid() != 0:
-        return "creating network namespaces needs root (CI runs as root)"
-    name = f"hb{_TAG}probe"
-    made = subprocess.run(["ip", "netns", "add", name], capture_output=True, text=True)
-    if made.returncode != 0:
-        return f"`ip netns add` failed: {made.stderr.strip()}"
-    subprocess.run(["ip", "netns", "del", name], check=True)
-    return None
-
-
-_UNAVAILABLE = _netns_unavailable()
+_UNAVAILABLE = netns_unavailable(f"hb{_TAG}")
 pytestmark = pytest.mark.skipif(_UNAVAILABLE is not None, reason=f"no network namespaces: {_UNAVAILABLE}")
-
-
-def _ip(*args: str) -> None:
-    subprocess.run(["ip", *args], check=True, capture_output=True)
 
 
 class Hosts:
@@ -62,21 +43,12 @@ class Hosts:
 
     def host(self, name: str) -> str:
         """A new namespace with its loopback up; its name."""
-        ns = f"hb{_TAG}{name}"
-        _ip("netns", "add", ns)
-        self._stack.callback(_ip, "netns", "del", ns)
-        _ip("-n", ns, "link", "set", "lo", "up")
-        return ns
+        return netns_add(self._stack, f"hb{_TAG}{name}")
 
     def link(self, a: str, a_address: str, b: str, b_address: str) -> None:
         """A veth pair between namespaces ``a`` and ``b`` with these /24 addresses."""
         self._links += 1
-        va, vb = f"hb{_TAG}v{self._links}a", f"hb{_TAG}v{self._links}b"
-        _ip("link", "add", va, "type", "veth", "peer", "name", vb)
-        for dev, ns, address in ((va, a, a_address), (vb, b, b_address)):
-            _ip("link", "set", dev, "netns", ns)
-            _ip("-n", ns, "addr", "add", f"{address}/24", "dev", dev)
-            _ip("-n", ns, "link", "set", dev, "up")
+        netns_link((f"hb{_TAG}v{self._links}a", f"hb{_TAG}v{self._links}b"), (a, a_address), (b, b_address))
 
     def start(self, ns: str, *args: str) -> subprocess.Popen[bytes]:
         """``hil-bench ARGS`` on host ``ns``, stopped by PID (SIGTERM, then SIGKILL) when the test ends."""

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import pickle
-import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -23,7 +22,7 @@ from pathlib import Path
 
 import pytest
 from cluster_support import DURATION_S, SHIPS, SPEC, VALUES, assert_same_results
-from support import free_port, stop_process, wait_until
+from support import free_port, netns_add, netns_link, netns_unavailable, stop_process, wait_until
 
 from hil_bench.cli import main as cli_main
 from offline.shipfile import load_ship
@@ -34,24 +33,6 @@ CLIENT = Path(__file__).with_name("cluster_client.py")
 DEADLINE_S = 120.0  # processes that import numba and the project on a shared 2-core machine
 _TAG = f"{os.getpid() % 10000}"  # names of this run's namespaces and interfaces (15 characters at most)
 _NET = f"10.200.{os.getpid() % 250}"
-
-
-def _netns_unavailable() -> str | None:
-    """Why namespaces cannot be made here, or None if they can."""
-    if shutil.which("ip") is None:
-        return "iproute2's `ip` is not installed"
-    if os.geteuid() != 0:
-        return "creating network namespaces needs root"
-    name = f"hd{_TAG}probe"
-    made = subprocess.run(["ip", "netns", "add", name], capture_output=True, text=True)
-    if made.returncode != 0:
-        return f"`ip netns add` failed: {made.stderr.strip()}"
-    subprocess.run(["ip", "netns", "del", name], check=True)
-    return None
-
-
-def _ip(*args: str) -> None:
-    subprocess.run(["ip", *args], check=True, capture_output=True)
 
 
 @dataclass
@@ -66,18 +47,10 @@ class Hosts:
     def make_namespaces(self) -> None:
         """Hosts A and B as namespaces, each with its loopback up and one end of a veth pair."""
         for host, last in (("a", 1), ("b", 2)):
-            ns = f"hd{_TAG}{host}"
-            _ip("netns", "add", ns)
-            self.stack.callback(_ip, "netns", "del", ns)
-            _ip("-n", ns, "link", "set", "lo", "up")
-            self.namespaces[host], self.addresses[host] = ns, f"{_NET}.{last}"
-        va, vb = f"hd{_TAG}va", f"hd{_TAG}vb"
-        _ip("link", "add", va, "type", "veth", "peer", "name", vb)  # goes with its namespaces
-        for dev, host in ((va, "a"), (vb, "b")):
-            ns = self.namespaces[host]
-            _ip("link", "set", dev, "netns", ns)
-            _ip("-n", ns, "addr", "add", f"{self.addresses[host]}/24", "dev", dev)
-            _ip("-n", ns, "link", "set", dev, "up")
+            self.namespaces[host] = netns_add(self.stack, f"hd{_TAG}{host}")
+            self.addresses[host] = f"{_NET}.{last}"
+        ends = f"hd{_TAG}va", f"hd{_TAG}vb"
+        netns_link(ends, (self.namespaces["a"], self.addresses["a"]), (self.namespaces["b"], self.addresses["b"]))
 
     def command(self, host: str, *args: str | Path) -> list[str]:
         """``args`` run on ``host`` (``ip netns exec`` execs it: the PID is the command's)."""
@@ -152,7 +125,7 @@ def _scenario(hosts: Hosts, port: int, tmp_path: Path, in_process: StudyRun) -> 
     assert_same_results(in_process, pickle.loads(out.read_bytes()))
 
 
-_UNAVAILABLE = _netns_unavailable()
+_UNAVAILABLE = netns_unavailable(f"hd{_TAG}")
 
 
 @pytest.mark.skipif(_UNAVAILABLE is None, reason="the same scenario runs on two hosts in network namespaces (below)")
