@@ -62,7 +62,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hil-bench {args.command}: error: {err}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
+        # Interrupted inside a numba compile, llvmlite's objects are left half-built, and their
+        # __del__ would print "Exception ignored" tracebacks as they go: nothing of the user's.
+        sys.unraisablehook = _quiet
         return 130
+
+
+def _quiet(_unraisable: object) -> None:
+    """An unraisable exception after a Ctrl-C: not shown (``main``)."""
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """Test-session set-up shared by every package's tests."""
 
+import pytest
 from hypothesis import settings
 
 import offline.compiled  # noqa: F401  # refreshes the cache stamps of every model module at import
@@ -19,21 +20,34 @@ settings.register_profile("bench", deadline=None)
 settings.load_profile("bench")
 
 
-def pytest_sessionstart(session: object) -> None:
-    """Load (or compile) the plant's step and the controller's cycle for the reference ship.
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Load (or compile) the plant's step, the controller's cycle and the offline driver for the reference ship.
 
-    The bench processes the tests start load this code from numba's cache: compiled here once,
-    no process spends its start-up compiling it.
+    The bench processes the tests start, and the tests themselves, load this code from numba's
+    cache: compiled here once, before pytest-xdist starts its workers (this runs in the process
+    that starts them; a worker skips it), so that no two compile it at once. On a cold cache the
+    plant's step and the controller's cycle compile in two processes at once, as a user's
+    first run does (``offline.first_compile``).
     """
+    if hasattr(session.config, "workerinput"):
+        return
     from client_plant.plant import plant_params
     from client_plant.runner import rest_state
     from client_plant.stepper import make_stepper
+    from offline.compiled import KERNEL_MODULES
+    from offline.first_compile import compile_sides
+    from offline.manoeuvres import crash_stop, run_manoeuvres
     from offline.shipfile import load_ship
     from runtime.jit import COMPILED
+    from runtime.kernel_cache import kernels_cached
     from server_controller.ship_controller import make_controller
 
     model = "compiled" if COMPILED else "numpy"
     ship = load_ship()
+    if COMPILED and not kernels_cached(KERNEL_MODULES, "offline.compiled"):
+        compile_sides(ship)
     make_controller(model, ship.automation)
     params = plant_params(ship.plant)
     make_stepper(model, params, rest_state(params))
+    if COMPILED:
+        run_manoeuvres([ship.plant], [ship.automation], [crash_stop(max_duration_s=0.5)])
