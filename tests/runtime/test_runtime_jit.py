@@ -121,7 +121,7 @@ def test_the_compiled_plant_gives_what_its_source_gives_uncompiled(tmp_path):
 def test_the_models_behaviour_tests_pass_uncompiled():
     env = {**os.environ, PURE_ENV: "1"}
     run = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *PURE_SUBSET],
+        [sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider", *PURE_SUBSET],  # in this worker alone
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
     )
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-2000:]
