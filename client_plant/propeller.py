@@ -39,6 +39,7 @@ over floats and the ship's ``PropellerParams``: ``open_water``, ``thrust_torque`
 from __future__ import annotations
 
 import math
+import os
 from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
@@ -50,6 +51,7 @@ from client_plant._propeller_build import BETA_NODES, coefficient_table, fourier
 from client_plant._propeller_data import KQ_POLYNOMIAL, KT_POLYNOMIAL
 from runtime.section import Section
 from runtime.jit import inline_kernel
+from runtime.kernel_cache import derived_cache_file
 from runtime.scalar import sign
 
 __all__ = [
@@ -151,7 +153,8 @@ class PropellerParams(NamedTuple):
 
 
 # Tables already built, by blade and hub (_blade_key): building one takes about a second, so
-# ships alike share one read-only array.
+# ships alike share one read-only array, and a process loads it from disk where one before it
+# built it (_stored_table).
 _TABLES: dict[tuple[float, float, float], FloatArray] = {}
 
 
@@ -180,13 +183,41 @@ def _blade_key(config: PropellerConfig) -> tuple[float, float, float]:
 
 
 def _shared_table(config: PropellerConfig) -> FloatArray:
-    """The table of the config's blade and hub, built on first use, read-only."""
+    """The table of the config's blade and hub, built (or loaded) on first use, read-only."""
     key = _blade_key(config)
     table = _TABLES.get(key)
     if table is None:
-        table = np.ascontiguousarray(coefficient_table(*key), dtype=np.float64)
+        table = np.ascontiguousarray(_stored_table(key), dtype=np.float64)
         table.flags.writeable = False
         _TABLES[key] = table
+    return table
+
+
+def _stored_table(key: tuple[float, float, float]) -> FloatArray:
+    """``coefficient_table(*key)``, from the file an earlier process left beside numba's cache, else built and left there.
+
+    The file is named by the digest of the table's code and data (``derived_cache_file``), so
+    a changed source is never read from an old file; a cache that cannot be read or written
+    is no error, the table is then built.
+    """
+    path, stale = derived_cache_file("client_plant._propeller_build", "table-" + "_".join(map(repr, key)) + ".npy")
+    try:
+        table = np.load(path, allow_pickle=False)
+        if table.shape == (len(theta_nodes(key[1], key[2])), BETA_NODES + 1, 2) and np.all(np.isfinite(table)):
+            return table  # type: ignore[no-any-return]
+    except (OSError, ValueError):
+        pass
+    table = coefficient_table(*key)
+    partial = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with partial.open("wb") as f:
+            np.save(f, table, allow_pickle=False)
+        os.replace(partial, path)  # whole or not at all, whichever process writes it
+        for old in stale:
+            old.unlink(missing_ok=True)
+    except OSError:
+        partial.unlink(missing_ok=True)
     return table
 
 

@@ -38,7 +38,7 @@ from pathlib import Path
 
 from runtime.role_log import COMPILED, COMPILING, COMPILING_PROGRESS
 
-__all__ = ["compiled_with_notice", "kernel_sources", "kernels_cached", "refresh_kernel_caches"]
+__all__ = ["compiled_with_notice", "derived_cache_file", "kernel_sources", "kernels_cached", "refresh_kernel_caches"]
 
 _Made = TypeVar("_Made")
 _STAMP_SUFFIX = ".kernel-sources.sha256"
@@ -175,6 +175,21 @@ def refresh_kernel_caches(modules: Sequence[str]) -> bool:
     imports: dict[str, set[str]] = {}
     dropped = [_refresh_module(m, packages, imports) for m in modules]
     return any(dropped)
+
+
+def derived_cache_file(module: str, name: str) -> tuple[Path, list[Path]]:
+    """Where to keep a value derived from ``module``'s sources alone, beside numba's cache of it; and the stale copies.
+
+    The file is ``<stem>.<digest>.<name>``, the digest that of ``module``'s source and of every
+    module it imports from its own package and the shared ones: a change in any of them names
+    another file, and the files of older digests with the same ``name`` are the stale ones.
+    """
+    packages = frozenset({module.split(".")[0]}) | _SHARED_PACKAGES
+    sources = kernel_sources(module, packages)
+    source = sources[module]
+    cache, digest = _cache_dir(source), _digest(sources)[:16]
+    here = cache / f"{source.stem}.{digest}.{name}"
+    return here, [f for f in cache.glob(f"{source.stem}.*.{name}") if f != here]
 
 
 def kernels_cached(modules: Sequence[str], entry: str | None = None) -> bool:

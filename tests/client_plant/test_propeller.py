@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
-from client_plant._propeller_build import theta_nodes
+from client_plant import propeller as propeller_module
+from client_plant._propeller_build import coefficient_table, theta_nodes
 from client_plant._propeller_data import B4_70_PD10, B4_70_PD14, FOUR_QUADRANT_SETS
 from client_plant.propeller import (
     PropellerConfig,
@@ -431,3 +432,40 @@ def test_config_rejects_inconsistent_propellers(overrides: dict[str, object]) ->
 def test_ship_fragment_is_a_valid_reference_propeller() -> None:
     section = tomllib.loads(SHIP_FILE.read_text())["plant"]["propeller"]
     assert PropellerConfig(**section) == config()
+
+
+# ------------------------------------------------------------------ the table kept on disk
+
+
+def _fresh_params(monkeypatch: pytest.MonkeyPatch, cache: Path) -> object:
+    """A propeller's parameters in a process that has built no table yet, with numba's cache at ``cache``."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    monkeypatch.setattr(propeller_module, "_TABLES", {})
+    return propeller_params(config())
+
+
+def test_a_table_left_on_disk_by_one_process_is_the_one_the_next_builds(monkeypatch, tmp_path) -> None:
+    built = _fresh_params(monkeypatch, tmp_path).coefficients
+    (stored,) = tmp_path.rglob("_propeller_build.*.table-*.npy")
+    monkeypatch.setattr(propeller_module, "coefficient_table", lambda *_: pytest.fail("built again, not loaded"))
+    loaded = _fresh_params(monkeypatch, tmp_path).coefficients
+    assert np.array_equal(loaded, built) and not loaded.flags.writeable
+    assert np.array_equal(np.load(stored), coefficient_table(1.4, -1.0, 1.4))
+
+
+def test_a_damaged_table_on_disk_is_built_again_and_replaced(monkeypatch, tmp_path) -> None:
+    built = _fresh_params(monkeypatch, tmp_path).coefficients
+    (stored,) = tmp_path.rglob("_propeller_build.*.table-*.npy")
+    stored.write_bytes(stored.read_bytes()[:1000])  # a copy cut short
+    assert np.array_equal(_fresh_params(monkeypatch, tmp_path).coefficients, built)
+    assert np.array_equal(np.load(stored), built)
+
+
+def test_a_table_of_other_sources_is_not_read_and_goes(monkeypatch, tmp_path) -> None:
+    built = _fresh_params(monkeypatch, tmp_path).coefficients
+    (stored,) = tmp_path.rglob("_propeller_build.*.table-*.npy")
+    older = stored.with_name(stored.name.replace(stored.name.split(".")[1], "0" * 16))
+    np.save(older, np.zeros_like(built))  # as an earlier version of the code left it
+    stored.unlink()
+    assert np.array_equal(_fresh_params(monkeypatch, tmp_path).coefficients, built)
+    assert sorted(p.name for p in tmp_path.rglob("*.npy")) == [stored.name]

@@ -1,4 +1,4 @@
-"""The exported ship FMU as the bench's plant: a slam start on the bench agrees with the built-in plant's within 1 %.
+"""The exported ship FMU as the bench's plant: a slam start on the bench agrees with the built-in plant's within 1 % of each signal's peak.
 
 Two benches one after the other, each with controller, plant and logger as processes: the
 built-in plant, then the FMU of ``export-fmu`` through its map. Each run's samples are put on
@@ -88,6 +88,8 @@ def test_a_slam_start_on_the_exported_ship_fmu_agrees_with_the_built_in_plant_wi
             # value is compared with the other run's over one cycle either side, not at one instant.
             near = np.interp(t_a + after + np.linspace(-CYCLE_S, CYCLE_S, 11), a[:, 0], a[:, 1])
             got = np.interp(t_b + after, b[:, 0], b[:, 1])
-            slack = rel * abs(float(np.interp(t_a + after, a[:, 0], a[:, 1])))
+            # In % of the signal's peak, as `compare` states its differences: a pitch on its
+            # ramp, frozen and released at cycle instants (eq. 8), parts by a cycle or two there.
+            slack = rel * float(np.max(np.abs(a[:, 1])))
             assert near.min() - slack <= got <= near.max() + slack, f"{path} {after} s after the thrust's onset (overruns {kept})"
 

@@ -136,26 +136,23 @@ def _next(inbox: queue.Queue[dict], name: str, active: bool, timeout: float = 20
     raise AssertionError(f"no {name} alarm with active={active} within {timeout:g} s")
 
 
-def _latest(inbox: queue.Queue[dict], name: str, timeout: float = 20.0) -> dict:
-    """The last ``name`` alarm event received so far, or the next one within ``timeout``; the inbox drained."""
-    latest = None
-    while True:
-        try:
-            event = inbox.get_nowait()
-        except queue.Empty:
-            break
-        latest = event if event.get("alarm") == name else latest
-    if latest is not None:
-        return latest
+def _active_now(inbox: queue.Queue[dict], name: str, timeout: float = 20.0) -> dict:
+    """The latest ``name`` alarm event, once it is a raise with none queued after it; the inbox drained.
+
+    A loaded host may have raised and cleared the alarm before (a late answer): the state that
+    holds is the one judged, not the first event queued.
+    """
+    latest: dict | None = None
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
             event = inbox.get(timeout=0.1)
         except queue.Empty:
+            if latest is not None and latest.get("active") is True:
+                return latest
             continue
-        if event.get("alarm") == name:
-            return event
-    raise AssertionError(f"no {name} alarm within {timeout:g} s")
+        latest = event if event.get("alarm") == name else latest
+    raise AssertionError(f"no {name} alarm raised and standing within {timeout:g} s (last: {latest})")
 
 
 @contextmanager
@@ -319,20 +316,16 @@ def test_the_loop_holds_the_commands_while_the_plc_is_stopped_or_gone_and_takes_
                 # gone: killed outright
                 plc.send_signal(signal.SIGKILL)
                 plc.wait()
-                _next(inbox, "plc_lost", True)
-
                 def holds_its_commands() -> bool:  # the plant runs on 50 steps, on the commands it held
                     seq, steps = value("diag/plant/command_seq"), value("diag/plant/step_count")
                     assert hil.wait_until(lambda: value("diag/plant/step_count") > steps + 50)
                     return value("diag/plant/command_seq") == seq
 
-                # Judged on the state, not on the first alarm queued: on a loaded host a late answer
-                # may have raised and cleared both alarms before the kill.
                 assert hil.wait_until(holds_its_commands, timeout=30.0)
                 seq = value("diag/plant/command_seq")
-                gone, held = _latest(inbox, "plc_lost"), _latest(plant_inbox, "controller_lost")
-                assert gone["active"] and ("connection" in gone["message"] or "no answer" in gone["message"]), gone
-                assert held["active"] and "held as set" in held["message"], held
+                gone, held = _active_now(inbox, "plc_lost"), _active_now(plant_inbox, "controller_lost")
+                assert "connection" in gone["message"] or "no answer" in gone["message"], gone
+                assert "held as set" in held["message"], held
                 signal_pct = hil.read(session, bench, "ctrl/port/engine_signal")
                 assert signal_pct.status is StatusCode.UncertainLastUsableValue
                 assert f"{signal_pct.value:.1f} %" in held["message"]  # those the PLC last gave
