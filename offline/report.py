@@ -27,6 +27,7 @@ from types import TracebackType
 from typing import Any
 
 from runtime.errors import UserError
+from runtime.signals import interruptible
 from offline.findings import findings
 from offline.first_compile import compile_first_run
 from offline.manoeuvres import IMO_STOPPING_LENGTHS, SLAM_START
@@ -74,6 +75,7 @@ class Progress:
         from rich.console import Console
 
         self._compile = compile_here
+        self._signals = interruptible()  # Ctrl-C ends a compile or a batch at once
         self._console = Console(stderr=True)
         self._bar: Any = None
         self._finish: dict[int, tuple[Any, float]] = {}
@@ -87,8 +89,13 @@ class Progress:
 
     def __enter__(self) -> Progress:
         """Start the display."""
+        self._signals.__enter__()
         if self._compile:  # not where the batch runs on a cluster: its workers compile their own
-            compile_first_run()
+            try:
+                compile_first_run()
+            except BaseException:
+                self._signals.__exit__(None, None, None)
+                raise
         if self._bar is not None:
             self._bar.start()
         return self
@@ -99,6 +106,7 @@ class Progress:
         """Stop the display."""
         if self._bar is not None:
             self._bar.stop()
+        self._signals.__exit__(kind, value, tb)
 
     def _task(self, label: str, total: float, done: str) -> Any:
         return None if self._bar is None else self._bar.add_task(label, total=total, done=done)

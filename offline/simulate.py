@@ -40,6 +40,7 @@ import numpy as np
 
 from client_plant.plant import plant_params
 from runtime.errors import UserError
+from runtime.signals import interruptible
 from offline.coupling import CouplingError, steps_per_interval
 from offline.first_compile import compile_first_run
 from offline.kpi import crash_stop_load_window
@@ -385,13 +386,14 @@ def main(
         raise UserError(f"cannot create output directory {out}: {err.strerror}") from None
     if fmu is not None:
         return _simulate_fmu(fmu, fmu_map, shipfile, automation, m, duration_s, out)  # type: ignore[arg-type]
-    compile_first_run(shipfile)
-    bar = _ProgressBar(m.max_duration_s)
-    start = time.perf_counter()
-    try:
-        (result,) = run_manoeuvres([shipfile.plant], [automation], [m], progress=bar)
-    finally:
-        bar.close()
+    with interruptible():  # Ctrl-C ends a compile or a run at once
+        compile_first_run(shipfile)
+        bar = _ProgressBar(m.max_duration_s)
+        start = time.perf_counter()
+        try:
+            (result,) = run_manoeuvres([shipfile.plant], [automation], [m], progress=bar)
+        finally:
+            bar.close()
     wall = time.perf_counter() - start
     _write_timeseries(result, out / "timeseries.csv")
     record = kpi_record(result, shipfile, automation, wall)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -22,6 +23,7 @@ from typing import Final
 
 __all__ = ["PARENT_ENV", "bind_to_parent", "interruptible", "stop_on_signals"]
 
+_SWALLOWED_GRACE_S: Final = 2.0  # after a signal, time for its exception to unwind and exit (s)
 PARENT_ENV: Final = "HIL_BENCH_PARENT_PID"  # set by `up` in its children's environment: the PID to outlive never
 _PR_SET_PDEATHSIG: Final = 1  # linux/prctl.h
 
@@ -57,7 +59,7 @@ def interruptible() -> Iterator[None]:
         yield
         return
     previous = {
-        signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+        signal.SIGINT: signal.signal(signal.SIGINT, _interrupt),
         signal.SIGTERM: signal.signal(signal.SIGTERM, _exit_on_sigterm),
     }
     try:
@@ -67,9 +69,35 @@ def interruptible() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
+def _interrupt(_signum: int, _frame: FrameType | None) -> None:
+    """SIGINT: KeyboardInterrupt (exit 130), through the ``finally`` blocks on the way; exit 130 regardless if it is swallowed."""
+    _exit_unless_gone(128 + signal.SIGINT)
+    raise KeyboardInterrupt
+
+
 def _exit_on_sigterm(_signum: int, _frame: FrameType | None) -> None:
-    """SIGTERM as the shell reports it: exit 143 (128 + 15), through the ``finally`` blocks on the way."""
+    """SIGTERM as the shell reports it: exit 143 (128 + 15), through the ``finally`` blocks on the way; regardless if swallowed."""
+    _exit_unless_gone(128 + signal.SIGTERM)
     raise SystemExit(128 + signal.SIGTERM)
+
+
+def _exit_unless_gone(code: int) -> None:
+    """Exit with ``code`` after a grace, should the process still be running then; the exit's noise unshown.
+
+    A signal's exception raised while numba compiles may land in one of llvmlite's ctypes
+    callbacks, which print it and carry on: the compile, and the run after it, would go on as if
+    no signal had come. The exception that does unwind ends the process within the grace, and
+    this thread (a daemon) with it. Either way llvmlite's objects left half-built print
+    "Exception ignored" tracebacks as they go: nothing of the user's, not shown.
+    """
+    sys.unraisablehook = _quiet
+    timer = threading.Timer(_SWALLOWED_GRACE_S, os._exit, args=(code,))
+    timer.daemon = True
+    timer.start()
+
+
+def _quiet(_unraisable: object) -> None:
+    """An unraisable exception once the process is ending on a signal: not shown."""
 
 
 @contextmanager

@@ -17,6 +17,7 @@ the benchmarks' to say.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 
@@ -275,4 +276,5 @@ def test_up_stops_the_bench_and_fails_when_a_role_cannot_start(hil, tmp_path) ->
         timeout=60,
     )
     assert result.returncode == 1
-    assert "the controller ended with code 2" in result.stderr
+    # Both roles dial it: the one whose session gives up first is the one up names.
+    assert re.search(r"the (controller|plant) ended with code 2; stopped the bench", result.stderr), result.stderr

@@ -68,7 +68,11 @@ def test_the_first_run_says_it_compiles_and_ctrl_c_stops_it_with_its_child(tmp_p
         run.send_signal(signal.SIGINT)
         assert run.wait(timeout=120.0) == 130  # the deadline is for a run that compiles on, not a speed
         assert "Traceback" not in run.stderr.read()  # type: ignore[union-attr]
-        assert not any(Path(f"/proc/{c}").exists() for c in children)  # the child went with it
+        # the child goes with it: killed by it, or by the kernel's parent-death signal (runtime.signals)
+        deadline = time.monotonic() + 30.0
+        while any(Path(f"/proc/{c}").exists() for c in children) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(Path(f"/proc/{c}").exists() for c in children)
     finally:
         if run.poll() is None:
             run.kill()
