@@ -86,7 +86,11 @@ def test_a_slam_start_on_the_exported_ship_fmu_agrees_with_the_built_in_plant_wi
         for after in (6.0, 12.0, 18.0):
             # The two controllers' cycles fall on the plants' steps with phases of their own: a
             # value is compared with the other run's over one cycle either side, not at one instant.
-            near = np.interp(t_a + after + np.linspace(-CYCLE_S, CYCLE_S, 11), a[:, 0], a[:, 1])
+            # The pitch goes by the slam start's freezing (eq. 8), decided at cycle instants on a
+            # shaft speed that a plant step's timing moves: the two runs' pitches part by whole
+            # cycles (seen: 3 cycles ahead 12 s on, with no overrun), the speeds by far less.
+            span = (4 if path.endswith("pitch") else 1) * CYCLE_S
+            near = np.interp(t_a + after + np.linspace(-span, span, 41), a[:, 0], a[:, 1])
             got = np.interp(t_b + after, b[:, 0], b[:, 1])
             # In % of the signal's peak, as `compare` states its differences: a pitch on its
             # ramp, frozen and released at cycle instants (eq. 8), parts by a cycle or two there.
