@@ -291,8 +291,8 @@ D = TypeVar("D", P.PlantOutputs, ShaftlineOutputs)
 
 
 def _rows(obj: D, upto: int, b: int) -> D:
-    """The first ``upto`` samples of variant ``b`` of every field of ``obj``, (upto, 1, ...)."""
-    return type(obj)(**{name: getattr(obj, name)[:upto, b : b + 1] for name in _names(obj)})
+    """The first ``upto`` samples of variant ``b`` of every field of ``obj``, (upto, 1, ...), copied."""
+    return type(obj)(**{name: getattr(obj, name)[:upto, b : b + 1].copy() for name in _names(obj)})
 
 
 @dataclass(frozen=True)
@@ -319,12 +319,12 @@ class TimeSeries:
         return int(self.lever_pct.shape[1])
 
     def variant(self, b: int) -> TimeSeries:
-        """Variant ``b`` alone (B = 1), cut at its end."""
+        """Variant ``b`` alone (B = 1), cut at its end: arrays of its own, so that the batch's record can go."""
         upto = int(self.end_index[b]) + 1
         return TimeSeries(
             time_s=self.time_s[:upto].copy(),
-            lever_pct=self.lever_pct[:upto, b : b + 1],
-            mode=self.mode[:upto, b : b + 1],
+            lever_pct=self.lever_pct[:upto, b : b + 1].copy(),
+            mode=self.mode[:upto, b : b + 1].copy(),
             plant=_rows(self.plant, upto, b),
             controller=_rows(self.controller, upto, b),
             end_index=np.array([upto - 1]),

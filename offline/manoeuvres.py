@@ -39,6 +39,7 @@ from client_plant import plant as P
 from client_plant.governor import signal_for_speed
 from client_plant.config import PlantConfig
 from offline.compiled import end_step, run_compiled
+from server_controller.ship_controller import OUT_SIZE as CTRL_OUT_SIZE
 from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSeries, run
 from offline.kpi import EngineTrip, Limits, crash_stop_kpis, engine_trips, slam_start_kpis
 from server_controller.blocks import combinator_lookup
@@ -50,6 +51,7 @@ __all__ = [
     "CRASH_STOP",
     "IMO_STOPPING_LENGTHS",
     "MANOEUVRES",
+    "RECORD_BUDGET_BYTES",
     "SLAM_START",
     "EndCriteria",
     "Manoeuvre",
@@ -70,6 +72,12 @@ MANOEUVRES = (SLAM_START, CRASH_STOP)
 
 IMO_STOPPING_LENGTHS = 15.0
 """IMO MSC.137(76) Standards for ship manoeuvrability: track reach of the full astern stopping test <= 15 L."""
+
+RECORD_BUDGET_BYTES = 1 << 30
+"""The most a batch's record may take (bytes): the driver sizes it for every ship at every sample of
+the longest run, so a larger batch runs in parts of ships, one after the other. Each ship's run is
+its run alone, so the parts change no result (a 2,000-ship Monte Carlo of 5 crash-stop variants
+would take 31 GiB at once)."""
 
 _END_RUNNING, _END_CRITERION = 0, 1  # end reasons of offline.compiled.end_step (2: timed out)
 
@@ -365,6 +373,37 @@ def _one(refs: References, b: int) -> References:
     return References(*(pick(getattr(refs, f)) for f in refs.__dataclass_fields__))
 
 
+def _ships_per_part(automations: Sequence[AutomationConfig], manoeuvres: Sequence[Manoeuvre], sample_interval_s: float | None) -> int:
+    """How many ships' records fit in ``RECORD_BUDGET_BYTES`` (at least one)."""
+    interval = sample_interval_s or min(a.cycle_time_s for a in automations)
+    samples = max(m.max_duration_s for m in manoeuvres) / interval + 2
+    per_ship = samples * (P.OUT_SIZE + CTRL_OUT_SIZE + 2) * 8  # float64 rows of plant, controller, lever and mode
+    return max(int(RECORD_BUDGET_BYTES // per_ship), 1)
+
+
+def _run_in_parts(
+    part: int,
+    plants: Sequence[PlantConfig],
+    automations: Sequence[AutomationConfig],
+    manoeuvres: Sequence[Manoeuvre],
+    criteria: EndCriteria,
+    sample_interval_s: float | None,
+    progress: Callable[[float], None] | None,
+    progress_every_s: float,
+) -> list[ManoeuvreResult]:
+    """``run_manoeuvres`` of ``part`` ships at a time, in order; progress over the whole as one run's."""
+    starts = range(0, len(plants), part)
+    duration = max(m.max_duration_s for m in manoeuvres)
+    results: list[ManoeuvreResult] = []
+    for k, i in enumerate(starts):
+        shown = None if progress is None else (lambda t, k=k: progress((k * duration + t) / len(starts)))
+        results += run_manoeuvres(
+            plants[i : i + part], automations[i : i + part], manoeuvres[i : i + part], criteria,
+            sample_interval_s, shown, progress_every_s,
+        )  # fmt: skip
+    return results
+
+
 def run_manoeuvres(
     plants: Sequence[PlantConfig],
     automations: Sequence[AutomationConfig],
@@ -392,6 +431,9 @@ def run_manoeuvres(
             of times faster) or through the numpy reference models (``offline.coupling.run``);
             both give the same series to within rounding.
     """
+    part = _ships_per_part(automations, manoeuvres, sample_interval_s)
+    if compiled and stop is None and part < len(plants):  # a caller's criterion may compare ships: one batch
+        return _run_in_parts(part, plants, automations, manoeuvres, criteria, sample_interval_s, progress, progress_every_s)
     system, program, end, refs = prepare(plants, automations, manoeuvres, criteria)
     duration = max(m.max_duration_s for m in manoeuvres)
     either = _EitherEnd(end, stop(refs)) if stop is not None else None

@@ -186,3 +186,32 @@ def test_a_stop_criterion_in_python_and_one_in_the_kernel_cannot_both_be_given()
     system, program, end, _ = prepare([ship.plant], [ship.automation], [crash_stop(max_duration_s=1.0)])
     with pytest.raises(ValueError, match="not both"):
         run_compiled(system, program, 1.0, stop=end, end=end)
+
+
+def test_a_batch_larger_than_the_record_budget_runs_in_parts_and_gives_what_it_gives_whole(monkeypatch) -> None:
+    from offline import manoeuvres as M
+
+    ship = load_ship()
+    automations = [
+        ship.automation.model_copy(
+            update={"adaptive": k % 2 == 0, "crash_stop": ship.automation.crash_stop.model_copy(update={"threshold_rpm": t})}
+        )
+        for k, t in enumerate((90.0, 110.0, 125.0, 140.0, 160.0))
+    ]
+    m = crash_stop(max_duration_s=20.0)
+    whole = run_manoeuvres([ship.plant] * 5, automations, [m] * 5)
+    per_ship = M._ships_per_part(automations, [m], None)
+    monkeypatch.setattr(M, "RECORD_BUDGET_BYTES", M.RECORD_BUDGET_BYTES * 2 // per_ship)  # two ships a part
+    assert M._ships_per_part(automations, [m], None) == 2
+    prepared: list[int] = []
+    real_prepare = M.prepare
+    monkeypatch.setattr(M, "prepare", lambda plants, *rest: prepared.append(len(plants)) or real_prepare(plants, *rest))
+    reached: list[float] = []
+    parts = run_manoeuvres([ship.plant] * 5, automations, [m] * 5, progress=reached.append)
+    assert prepared == [2, 2, 1]  # three batches, one after the other
+    for a, b in zip(whole, parts, strict=True):
+        _same_series(a, b, rtol=0.0)  # the KPIs too
+    assert reached == sorted(reached) and reached[-1] <= 20.0  # one run's progress over the three parts
+    # each result holds arrays of its own, not views of its batch's record, which can then go
+    speeds = [r.series.plant.shaft_speed for r in parts]
+    assert not any(np.shares_memory(a, b) for i, a in enumerate(speeds) for b in speeds[i + 1 :])
