@@ -50,6 +50,10 @@ def link() -> Iterator[tuple[FieldIntake, zenoh.Session, queue.Queue[bytes]]]:
         panel = stack.enter_context(open_session(make_config("operator", listen=[], connect=[endpoint])))
         sub = panel.declare_subscriber(frame_key(PLANT_FRAME, bench="tb"), lambda s: frames.put(s.payload.to_bytes()))
         stack.callback(sub.undeclare)
+        # the server must know of the third peer's subscriber before a batch comes, or its frame goes to nobody
+        probe = server.declare_publisher(frame_key(PLANT_FRAME, bench="tb"))
+        assert wait_until(lambda: bool(probe.matching_status.matching))
+        probe.undeclare()
         yield intake, plant, frames
 
 
