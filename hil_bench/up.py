@@ -41,6 +41,8 @@ __all__ = ["default_log_path", "role_log_path", "up_main"]
 _GRACE_S: Final = 5.0  # ours: a child closes its zenoh session in well under a second
 _POLL_S: Final = 0.2  # how often `up` looks at its children (s)
 _ROLES: Final = ("controller", "plant")
+_LISTEN_WAIT_S: Final = 120.0  # longest wait for the controller to listen before the others start anyway (s)
+_LISTEN_POLL_S: Final = 0.05  # how often `up` tries the controller's port meanwhile (s)
 _LAST_LINES: Final = 8  # of a role that failed, the lines of its log shown on the terminal
 
 
@@ -132,11 +134,15 @@ def up_main(
     env = {**os.environ, PARENT_ENV: str(os.getpid())}  # each child stops when this process dies
     with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
         try:
-            for role, command in commands.items():
-                children[role] = _start_role(command, files.get(role), env)
+            # The controller first, and the others once it listens: a peer that finds no
+            # listener retries on a backoff (up to 1 s), and a logger started with the
+            # controller missed the plant's first 0.6 s of frames.
+            children["controller"] = _start_role(commands["controller"], files.get("controller"), env)
+            _wait_listening(connect, children["controller"], stop)
             if foreground is not None:
                 # the panel keeps the terminal: same session, so it gets the keyboard
                 children[foreground[0]] = subprocess.Popen(foreground[1], env=env)
+            children["plant"] = _start_role(commands["plant"], files.get("plant"), env)
             ended = _watch_children(children, stop)
         finally:
             _stop_children(children)
@@ -227,6 +233,26 @@ def _watch_children(children: dict[str, subprocess.Popen[bytes]], stop: threadin
                 # together; the child may be seen gone before the signal is: the signal wins.
                 return None if stop.wait(_POLL_S) else (role, code)
     return None
+
+
+def _wait_listening(connect: str, controller: subprocess.Popen[bytes], stop: threading.Event) -> None:
+    """Return once the controller accepts TCP on ``connect`` (tcp and tls), has ended, or ``stop`` is set.
+
+    Past ``_LISTEN_WAIT_S`` (a cold first start compiles for some 45 s) the others start anyway:
+    they find the controller when it comes, as they would on their own.
+    """
+    proto, _, address = connect.partition("/")
+    if proto not in ("tcp", "tls"):
+        return  # no TCP listener to probe: the peers' retry finds it
+    host, _, port = address.rpartition(":")
+    deadline = time.monotonic() + _LISTEN_WAIT_S
+    while controller.poll() is None and time.monotonic() < deadline:
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=_POLL_S):
+                return
+        except OSError:
+            if stop.wait(_LISTEN_POLL_S):
+                return
 
 
 def _stop_children(children: dict[str, subprocess.Popen[bytes]]) -> None:

@@ -77,6 +77,8 @@ def test_up_runs_an_fmu_plant_and_logs_its_outputs(hil, spawn, tmp_path) -> None
     with hil.operator_session(endpoint) as session:
         assert hil.wait_for_server(session, bench, timeout=60.0)
         assert hil.wait_until(lambda: hil.read(session, bench, "diag/plant/step_count").value is not None, timeout=60.0)
+        # the logger is a peer of its own: the order goes once it is seen to take the plant's frames
+        assert hil.wait_until(lambda: log.exists() and "/frame/plant/" in log.read_text(), timeout=30.0)
         assert hil.write(session, bench, "op/rudder", 15.0).status is StatusCode.Good
         assert hil.wait_until(lambda: _near(hil.read(session, bench, "field/port/rudder_angle").value, 15.0), timeout=30.0)
     assert hil.stop_process(up) == 0
