@@ -39,7 +39,6 @@ over floats and the ship's ``PropellerParams``: ``open_water``, ``thrust_torque`
 from __future__ import annotations
 
 import math
-import os
 from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
@@ -51,7 +50,7 @@ from client_plant._propeller_build import BETA_NODES, coefficient_table, fourier
 from client_plant._propeller_data import KQ_POLYNOMIAL, KT_POLYNOMIAL
 from runtime.section import Section
 from runtime.jit import inline_kernel
-from runtime.kernel_cache import derived_cache_file
+from runtime.kernel_cache import stored_array
 from runtime.scalar import sign
 
 __all__ = [
@@ -194,31 +193,10 @@ def _shared_table(config: PropellerConfig) -> FloatArray:
 
 
 def _stored_table(key: tuple[float, float, float]) -> FloatArray:
-    """``coefficient_table(*key)``, from the file an earlier process left beside numba's cache, else built and left there.
-
-    The file is named by the digest of the table's code and data (``derived_cache_file``), so
-    a changed source is never read from an old file; a cache that cannot be read or written
-    is no error, the table is then built.
-    """
-    path, stale = derived_cache_file("client_plant._propeller_build", "table-" + "_".join(map(repr, key)) + ".npy")
-    try:
-        table = np.load(path, allow_pickle=False)
-        if table.shape == (len(theta_nodes(key[1], key[2])), BETA_NODES + 1, 2) and np.all(np.isfinite(table)):
-            return table  # type: ignore[no-any-return]
-    except (OSError, ValueError):
-        pass
-    table = coefficient_table(*key)
-    partial = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with partial.open("wb") as f:
-            np.save(f, table, allow_pickle=False)
-        os.replace(partial, path)  # whole or not at all, whichever process writes it
-        for old in stale:
-            old.unlink(missing_ok=True)
-    except OSError:
-        partial.unlink(missing_ok=True)
-    return table
+    """``coefficient_table(*key)``, kept on disk beside numba's cache by the digest of its code and data."""
+    name = "table-" + "_".join(map(repr, key)) + ".npy"
+    shape = (len(theta_nodes(key[1], key[2])), BETA_NODES + 1, 2)
+    return stored_array("client_plant._propeller_build", name, lambda: coefficient_table(*key), shape)
 
 
 # ----------------------------------------------------------------------------------------------

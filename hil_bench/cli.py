@@ -11,7 +11,7 @@ from hil_bench.cli_bench import add_bench_commands
 from hil_bench.cli_offline import add_offline_commands
 from hil_bench.cli_panel import add_panel_commands
 from runtime.errors import UserError
-from runtime.signals import bind_to_parent
+from runtime.signals import bind_to_parent, quiet_unraisable
 
 __all__ = ["UP_CHILDREN", "main", "build_parser"]
 
@@ -64,12 +64,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         # Interrupted inside a numba compile, llvmlite's objects are left half-built, and their
         # __del__ would print "Exception ignored" tracebacks as they go: nothing of the user's.
-        sys.unraisablehook = _quiet
+        quiet_unraisable()
         return 130
-
-
-def _quiet(_unraisable: object) -> None:
-    """An unraisable exception after a Ctrl-C: not shown (``main``)."""
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import csv
 import json
 import math
 from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -75,7 +76,7 @@ class Progress:
         from rich.console import Console
 
         self._compile = compile_here
-        self._signals = interruptible()  # Ctrl-C ends a compile or a batch at once
+        self._open = ExitStack()
         self._console = Console(stderr=True)
         self._bar: Any = None
         self._finish: dict[int, tuple[Any, float]] = {}
@@ -89,24 +90,21 @@ class Progress:
 
     def __enter__(self) -> Progress:
         """Start the display."""
-        self._signals.__enter__()
-        if self._compile:  # not where the batch runs on a cluster: its workers compile their own
-            try:
+        with ExitStack() as stack:
+            stack.enter_context(interruptible())  # Ctrl-C ends a compile or a batch at once
+            if self._compile:  # not where the batch runs on a cluster: its workers compile their own
                 compile_first_run()
-            except BaseException:
-                self._signals.__exit__(None, None, None)
-                raise
-        if self._bar is not None:
-            self._bar.start()
+            if self._bar is not None:
+                self._bar.start()
+                stack.callback(self._bar.stop)
+            self._open = stack.pop_all()  # kept open until __exit__; undone at once had the start failed
         return self
 
     def __exit__(
         self, kind: type[BaseException] | None, value: BaseException | None, tb: TracebackType | None
     ) -> None:
         """Stop the display."""
-        if self._bar is not None:
-            self._bar.stop()
-        self._signals.__exit__(kind, value, tb)
+        self._open.__exit__(kind, value, tb)
 
     def _task(self, label: str, total: float, done: str) -> Any:
         return None if self._bar is None else self._bar.add_task(label, total=total, done=done)

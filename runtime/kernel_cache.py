@@ -26,6 +26,7 @@ imports from their source text, without running them.
 from __future__ import annotations
 
 import ast
+import contextlib
 import hashlib
 import logging
 import os
@@ -36,9 +37,18 @@ from typing import TypeVar
 from importlib.util import find_spec
 from pathlib import Path
 
+import numpy as np
+
 from runtime.role_log import COMPILED, COMPILING, COMPILING_PROGRESS
 
-__all__ = ["compiled_with_notice", "derived_cache_file", "kernel_sources", "kernels_cached", "refresh_kernel_caches"]
+__all__ = [
+    "compiled_with_notice",
+    "derived_cache_file",
+    "kernel_sources",
+    "kernels_cached",
+    "refresh_kernel_caches",
+    "stored_array",
+]
 
 _Made = TypeVar("_Made")
 _STAMP_SUFFIX = ".kernel-sources.sha256"
@@ -190,6 +200,36 @@ def derived_cache_file(module: str, name: str) -> tuple[Path, list[Path]]:
     cache, digest = _cache_dir(source), _digest(sources)[:16]
     here = cache / f"{source.stem}.{digest}.{name}"
     return here, [f for f in cache.glob(f"{source.stem}.*.{name}") if f != here]
+
+
+def stored_array(module: str, name: str, build: Callable[[], np.ndarray], shape: tuple[int, ...]) -> np.ndarray:
+    """``build()``, from the file an earlier process left beside ``module``'s numba cache, else built and left there.
+
+    The file is ``derived_cache_file(module, name)``: a change in the sources it is derived
+    from names another, so an old file is never read (and goes once the new one is written).
+    A file of another ``shape``, cut short or holding a non-finite number is built again; a
+    cache that cannot be read or written is no error, the array is then built each time.
+    """
+    path, stale = derived_cache_file(module, name)
+    try:
+        stored = np.load(path, allow_pickle=False)
+        if stored.shape == shape and np.all(np.isfinite(stored)):
+            return stored  # type: ignore[no-any-return]
+    except (OSError, ValueError):
+        pass
+    built = build()
+    partial = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with partial.open("wb") as f:
+            np.save(f, built, allow_pickle=False)
+        os.replace(partial, path)  # whole or not at all, whichever process writes it
+        for old in stale:
+            old.unlink(missing_ok=True)
+    except OSError:
+        with contextlib.suppress(OSError):  # where the directory cannot be, neither can the partial file
+            partial.unlink(missing_ok=True)
+    return built
 
 
 def kernels_cached(modules: Sequence[str], entry: str | None = None) -> bool:

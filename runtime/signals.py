@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from types import FrameType
 from typing import Final
 
-__all__ = ["PARENT_ENV", "bind_to_parent", "interruptible", "stop_on_signals"]
+__all__ = ["PARENT_ENV", "bind_to_parent", "interruptible", "quiet_unraisable", "stop_on_signals"]
 
 _SWALLOWED_GRACE_S: Final = 2.0  # after a signal, time for its exception to unwind and exit (s)
 PARENT_ENV: Final = "HIL_BENCH_PARENT_PID"  # set by `up` in its children's environment: the PID to outlive never
@@ -90,10 +90,15 @@ def _exit_unless_gone(code: int) -> None:
     this thread (a daemon) with it. Either way llvmlite's objects left half-built print
     "Exception ignored" tracebacks as they go: nothing of the user's, not shown.
     """
-    sys.unraisablehook = _quiet
+    quiet_unraisable()
     timer = threading.Timer(_SWALLOWED_GRACE_S, os._exit, args=(code,))
     timer.daemon = True
     timer.start()
+
+
+def quiet_unraisable() -> None:
+    """From now on, an unraisable exception is not shown: the process is ending on a signal, and llvmlite's half-built objects print as they go."""
+    sys.unraisablehook = _quiet
 
 
 def _quiet(_unraisable: object) -> None:

@@ -434,7 +434,7 @@ def test_ship_fragment_is_a_valid_reference_propeller() -> None:
     assert PropellerConfig(**section) == config()
 
 
-# ------------------------------------------------------------------ the table kept on disk
+# ------------------------------------------- the table kept on disk (runtime.kernel_cache.stored_array)
 
 
 def _fresh_params(monkeypatch: pytest.MonkeyPatch, cache: Path) -> object:
@@ -451,21 +451,3 @@ def test_a_table_left_on_disk_by_one_process_is_the_one_the_next_builds(monkeypa
     loaded = _fresh_params(monkeypatch, tmp_path).coefficients
     assert np.array_equal(loaded, built) and not loaded.flags.writeable
     assert np.array_equal(np.load(stored), coefficient_table(1.4, -1.0, 1.4))
-
-
-def test_a_damaged_table_on_disk_is_built_again_and_replaced(monkeypatch, tmp_path) -> None:
-    built = _fresh_params(monkeypatch, tmp_path).coefficients
-    (stored,) = tmp_path.rglob("_propeller_build.*.table-*.npy")
-    stored.write_bytes(stored.read_bytes()[:1000])  # a copy cut short
-    assert np.array_equal(_fresh_params(monkeypatch, tmp_path).coefficients, built)
-    assert np.array_equal(np.load(stored), built)
-
-
-def test_a_table_of_other_sources_is_not_read_and_goes(monkeypatch, tmp_path) -> None:
-    built = _fresh_params(monkeypatch, tmp_path).coefficients
-    (stored,) = tmp_path.rglob("_propeller_build.*.table-*.npy")
-    older = stored.with_name(stored.name.replace(stored.name.split(".")[1], "0" * 16))
-    np.save(older, np.zeros_like(built))  # as an earlier version of the code left it
-    stored.unlink()
-    assert np.array_equal(_fresh_params(monkeypatch, tmp_path).coefficients, built)
-    assert sorted(p.name for p in tmp_path.rglob("*.npy")) == [stored.name]

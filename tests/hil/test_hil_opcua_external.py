@@ -124,14 +124,23 @@ def _alarms(session: zenoh.Session, key: str) -> tuple[zenoh.Subscriber, queue.Q
     return session.declare_subscriber(key, lambda s: inbox.put(json.loads(s.payload.to_bytes()))), inbox
 
 
-def _next(inbox: queue.Queue[dict], name: str, active: bool, timeout: float = 20.0) -> dict:
+def _polled(inbox: queue.Queue[dict], name: str, timeout: float) -> Iterator[dict | None]:
+    """The ``name`` alarm's events as they come, None after each 0.1 s with nothing queued, for ``timeout`` s."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
             event = inbox.get(timeout=0.1)
         except queue.Empty:
+            yield None
             continue
-        if event.get("alarm") == name and event.get("active") is active:
+        if event.get("alarm") == name:
+            yield event
+
+
+def _next(inbox: queue.Queue[dict], name: str, active: bool, timeout: float = 20.0) -> dict:
+    """The next ``name`` alarm event with ``active``."""
+    for event in _polled(inbox, name, timeout):
+        if event is not None and event.get("active") is active:
             return event
     raise AssertionError(f"no {name} alarm with active={active} within {timeout:g} s")
 
@@ -143,15 +152,11 @@ def _active_now(inbox: queue.Queue[dict], name: str, timeout: float = 20.0) -> d
     holds is the one judged, not the first event queued.
     """
     latest: dict | None = None
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            event = inbox.get(timeout=0.1)
-        except queue.Empty:
-            if latest is not None and latest.get("active") is True:
-                return latest
-            continue
-        latest = event if event.get("alarm") == name else latest
+    for event in _polled(inbox, name, timeout):
+        if event is not None:
+            latest = event
+        elif latest is not None and latest.get("active") is True:
+            return latest
     raise AssertionError(f"no {name} alarm raised and standing within {timeout:g} s (last: {latest})")
 
 

@@ -174,12 +174,16 @@ def test_values_go_both_ways_scaled_and_a_plcs_bad_status_is_reported(tmp_path: 
         plc.set("Logic", 7)  # no such logic: outside the tag's range
         tags = {"op/lever": 50.0, "diag/ctrl/plant_alive": True}
         bad = {"ctrl/stbd/engine_signal": StatusCode.BadSensorFailure, "ctrl/logic": StatusCode.BadOutOfRange}
-        cycle = _cycles(
-            external, tags, lambda c: dict(c.values).get("ctrl/port/engine_signal") == pytest.approx(42.0) and dict(c.reported) == bad, plc
-        )  # the three changes may come in two notifications
+
+        def both_ways(c: ExternalCycle) -> bool:
+            # the three changes may come in two notifications; the inputs' write is the client's, a
+            # cycle or more after the offer
+            commands = dict(c.values).get("ctrl/port/engine_signal") == pytest.approx(42.0) and dict(c.reported) == bad
+            return commands and plc.get("Lever") == 13824 and plc.get("Alive") is True  # 50 % of the analog word's span
+
+        cycle = _cycles(external, tags, both_ways, plc)
         assert cycle.taken and not cycle.lost
         assert dict(cycle.values) == {"ctrl/port/engine_signal": pytest.approx(42.0), "ctrl/port/pitch_command": 0.0, "ctrl/stbd/pitch_command": 0.0}
-        assert plc.get("Lever") == 13824 and plc.get("Alive") is True  # 50 % of the analog word's span
         held = external.take_commands(False)
         assert not held.taken and held.values == () and not held.lost
     finally:

@@ -1,4 +1,4 @@
-"""A kernel module's numba cache is dropped when its source or a source it imports changes, kept otherwise."""
+"""A kernel module's numba cache is dropped when its source or a source it imports changes, kept otherwise; arrays derived from sources are kept beside it."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import importlib
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from runtime import kernel_cache
@@ -167,3 +168,58 @@ def test_under_numba_cache_dir_the_cache_refreshed_is_the_one_numba_keeps_there(
     fresh = cache / "caller.plant_step-1.py311.nbi"
     fresh.write_text("index")
     assert kernel_cache.kernels_cached(GROUP, CALLER) is True
+
+
+# ------------------------------------------------------- arrays derived from sources, kept on disk
+
+
+def _stored(shape: tuple[int, ...] = (2, 3), fill: float = 1.5) -> tuple[np.ndarray, list[int]]:
+    """``stored_array`` of ``kpkg.constants`` with a builder that counts its calls."""
+    calls: list[int] = []
+
+    def build() -> np.ndarray:
+        calls.append(1)
+        return np.full(shape, fill)
+
+    return kernel_cache.stored_array("kpkg.constants", "table.npy", build, shape), calls
+
+
+def _stored_files(tree: Path) -> list[Path]:
+    return sorted((tree / "kpkg" / "__pycache__").glob("constants.*.table.npy"))
+
+
+def test_an_array_left_on_disk_by_one_process_is_loaded_by_the_next_not_built(tree: Path) -> None:
+    first, built = _stored()
+    again, rebuilt = _stored(fill=9.0)  # a builder that would give another array: not called
+    assert built == [1] and rebuilt == [] and np.array_equal(again, first)
+    assert len(_stored_files(tree)) == 1
+
+
+def test_a_damaged_or_misshapen_array_on_disk_is_built_again_and_replaced(tree: Path) -> None:
+    _stored()
+    (stored,) = _stored_files(tree)
+    stored.write_bytes(stored.read_bytes()[:40])  # a copy cut short
+    again, calls = _stored()
+    assert calls == [1] and np.array_equal(np.load(stored), again)
+    wider, calls = _stored(shape=(2, 4))
+    assert calls == [1] and np.load(stored).shape == (2, 4) == wider.shape
+
+
+def test_a_change_of_the_sources_names_another_file_and_the_old_one_goes(tree: Path) -> None:
+    _stored()
+    (old,) = _stored_files(tree)
+    _change(tree, "kpkg.constants")
+    _, calls = _stored()
+    (new,) = _stored_files(tree)
+    assert calls == [1] and new != old and not old.exists()
+
+
+def test_an_unwritable_cache_is_no_error_the_array_is_built(tree: Path) -> None:
+    cache = tree / "kpkg" / "__pycache__"
+    for f in cache.iterdir():
+        f.unlink()
+    cache.rmdir()
+    cache.write_text("a file where the cache directory would be")
+    first, calls = _stored()
+    second, calls_again = _stored()
+    assert calls == calls_again == [1] and np.array_equal(first, second)
