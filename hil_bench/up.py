@@ -101,7 +101,7 @@ def up_main(
     net_args = _network_args(net)
     if ship is not None:
         common += ["--ship", str(ship)]
-    cli = [sys.executable, "-m", "hil_bench.cli"]
+    cli = [sys.executable, "-P", "-m", "hil_bench.cli"]  # -P: up's own installation, not a tree in the working directory
     commands = {
         "controller": [*cli, "controller", "--listen", listen, *common, *net_args],
         "plant": [*cli, "plant", "--connect", connect, *common, *plant_args, *net_args],

@@ -40,7 +40,7 @@ from typing import Any
 
 from client_plant.config import PlantConfig
 from offline.coupling import StopCriterion
-from offline.manoeuvres import EndCriteria, Manoeuvre, ManoeuvreResult, References
+from offline.manoeuvres import EndCriteria, Keep, Manoeuvre, References, run_manoeuvres, shifted
 from runtime.errors import UnreachableError, UserError
 from server_controller.config import AutomationConfig
 
@@ -104,21 +104,21 @@ class Chunk:
     sample_interval_s: float | None
     stop: Callable[[References], StopCriterion] | None
     identity: str
+    keep: Keep | None = None  # what the worker sends back of each result (offline.manoeuvres.Keep); None: all of it
 
 
-def run_chunk(chunk: Chunk) -> list[ManoeuvreResult]:
+def run_chunk(chunk: Chunk) -> list[Any]:
     """A chunk's batch on this worker: ``run_manoeuvres`` of its variants, after checking the code is the client's.
 
     Raises:
         VersionMismatchError: this worker's code is not the one the chunk was made with.
     """
-    from offline.manoeuvres import run_manoeuvres
-
     here = code_identity()
     if chunk.identity != here:
         raise VersionMismatchError(f"worker runs {here}, the client {chunk.identity}")
+    keep = None if chunk.keep is None else shifted(chunk.keep, chunk.start)
     return run_manoeuvres(
-        chunk.plants, chunk.automations, chunk.manoeuvres, chunk.criteria, chunk.sample_interval_s, stop=chunk.stop
+        chunk.plants, chunk.automations, chunk.manoeuvres, chunk.criteria, chunk.sample_interval_s, stop=chunk.stop, keep=keep
     )
 
 
@@ -189,7 +189,8 @@ class ClusterRunner:
         progress_every_s: float = 1.0,
         stop: Callable[[References], StopCriterion] | None = None,
         compiled: bool = True,
-    ) -> list[ManoeuvreResult]:
+        keep: Keep | None = None,
+    ) -> list[Any]:
         """One result per variant, in order, as ``run_manoeuvres`` gives them (``compiled`` must be true)."""
         from distributed import as_completed
 
@@ -202,12 +203,12 @@ class ClusterRunner:
         identity = code_identity()
         chunks = [
             Chunk(a, tuple(plants[a:b]), tuple(automations[a:b]), tuple(manoeuvres[a:b]), criteria, sample_interval_s,
-                  stop, identity)
+                  stop, identity, keep)
             for a, b in bounds
         ]  # fmt: skip
         futures = self.client.map(run_chunk, chunks, pure=False)
         position = {f.key: i for i, f in enumerate(futures)}
-        parts: list[list[ManoeuvreResult]] = [[] for _ in chunks]
+        parts: list[list[Any]] = [[] for _ in chunks]
         report = self.on_chunks(len(chunks)) if self.on_chunks is not None else None
         try:
             # Each chunk's results taken as it comes back and released on its worker, so that a

@@ -58,8 +58,10 @@ def compile_sides(ship: ShipFile | None = None) -> float:
     """The kernels compiled in two processes at once, the plant's step here and the rest in a child; the wall time taken (s)."""
     started = time.monotonic()
     # Bound to this process (runtime.signals): a Ctrl-C that ends it at once, mid-compile, ends the child too.
+    # -P: the child imports this process's installation, not a tree in the working directory, so
+    # that it compiles the code this process will load.
     child = subprocess.Popen(
-        [sys.executable, "-m", __name__], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+        [sys.executable, "-P", "-m", __name__], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL, env={**os.environ, PARENT_ENV: str(os.getpid())},
     )  # fmt: skip
     try:

@@ -31,6 +31,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -54,6 +56,7 @@ __all__ = [
     "RECORD_BUDGET_BYTES",
     "SLAM_START",
     "EndCriteria",
+    "Keep",
     "Manoeuvre",
     "ManoeuvreEnd",
     "ManoeuvreResult",
@@ -62,6 +65,7 @@ __all__ = [
     "manoeuvre",
     "prepare",
     "run_manoeuvres",
+    "shifted",
     "slam_start",
     "steady_point",
 ]
@@ -373,6 +377,23 @@ def _one(refs: References, b: int) -> References:
     return References(*(pick(getattr(refs, f)) for f in refs.__dataclass_fields__))
 
 
+Keep = Callable[[int, ManoeuvreResult], Any]
+"""What a batch keeps of variant b's result, called as ``keep(b, result)`` with b its index in the whole batch.
+
+Called where the batch runs (in this process, or on a cluster's worker), as each part or chunk
+ends: a Monte Carlo keeps its sampled ships' KPIs there, not their records.
+"""
+
+
+def shifted(keep: Keep, first: int) -> Keep:
+    """``keep`` for a part of a batch whose first variant is variant ``first`` of the whole."""
+    return partial(_shifted, keep, first)
+
+
+def _shifted(keep: Keep, first: int, b: int, result: ManoeuvreResult) -> Any:
+    return keep(first + b, result)
+
+
 def _ships_per_part(automations: Sequence[AutomationConfig], manoeuvres: Sequence[Manoeuvre], sample_interval_s: float | None) -> int:
     """How many ships' records fit in ``RECORD_BUDGET_BYTES`` (at least one)."""
     interval = sample_interval_s or min(a.cycle_time_s for a in automations)
@@ -390,16 +411,17 @@ def _run_in_parts(
     sample_interval_s: float | None,
     progress: Callable[[float], None] | None,
     progress_every_s: float,
-) -> list[ManoeuvreResult]:
+    keep: Keep | None,
+) -> list[Any]:
     """``run_manoeuvres`` of ``part`` ships at a time, in order; progress over the whole as one run's."""
     starts = range(0, len(plants), part)
     duration = max(m.max_duration_s for m in manoeuvres)
-    results: list[ManoeuvreResult] = []
+    results: list[Any] = []
     for k, i in enumerate(starts):
         shown = None if progress is None else (lambda t, k=k: progress((k * duration + t) / len(starts)))
         results += run_manoeuvres(
             plants[i : i + part], automations[i : i + part], manoeuvres[i : i + part], criteria,
-            sample_interval_s, shown, progress_every_s,
+            sample_interval_s, shown, progress_every_s, keep=None if keep is None else shifted(keep, i),
         )  # fmt: skip
     return results
 
@@ -414,7 +436,8 @@ def run_manoeuvres(
     progress_every_s: float = 1.0,
     stop: Callable[[References], StopCriterion] | None = None,
     compiled: bool = True,
-) -> list[ManoeuvreResult]:
+    keep: Keep | None = None,
+) -> list[Any]:
     """Run B variants in one batch until each has ended; one result per variant, in order.
 
     Args:
@@ -430,10 +453,11 @@ def run_manoeuvres(
         compiled: step through the compiled kernels (``offline.compiled``, the default, tens
             of times faster) or through the numpy reference models (``offline.coupling.run``);
             both give the same series to within rounding.
+        keep: what to keep of each variant's result (``Keep``); None: the result whole.
     """
     part = _ships_per_part(automations, manoeuvres, sample_interval_s)
     if compiled and stop is None and part < len(plants):  # a caller's criterion may compare ships: one batch
-        return _run_in_parts(part, plants, automations, manoeuvres, criteria, sample_interval_s, progress, progress_every_s)
+        return _run_in_parts(part, plants, automations, manoeuvres, criteria, sample_interval_s, progress, progress_every_s, keep)
     system, program, end, refs = prepare(plants, automations, manoeuvres, criteria)
     duration = max(m.max_duration_s for m in manoeuvres)
     either = _EitherEnd(end, stop(refs)) if stop is not None else None
@@ -456,6 +480,7 @@ def run_manoeuvres(
         trips = engine_trips(one.time_s, one.plant.tripped[:, 0], one.plant.engine_speed[:, 0], float(r.engine_rated_speed[0]))
         named = getattr(either.extra, "decision", None) if either is not None and ended_by == "decided" else None
         decision = str(named(b)) if callable(named) else ""
-        results.append(ManoeuvreResult(m, logic, one, _kpis(m, one, r), ended_by, r, trips, decision))
+        result = ManoeuvreResult(m, logic, one, _kpis(m, one, r), ended_by, r, trips, decision)
+        results.append(result if keep is None else keep(b, result))
     return results
 

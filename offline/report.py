@@ -390,11 +390,6 @@ def parameter_count_section(automation: AutomationConfig) -> str:
     ])
 
 
-def _ends_on_limit(results: Sequence[Any]) -> int:
-    """How many runs end with the governor on its limit (their last sample)."""
-    return sum(bool(r.series.plant.governor_limit[-1].any()) for r in results)
-
-
 def monte_carlo_section(
     names: Sequence[str], samples: Sequence[Sequence[dict[str, Any]]], kind: str, limits: DesignLimits,
     ranges: MonteCarloRanges, seed: int, figure: Path | None, ends_on_limit: Sequence[int] | None = None,
@@ -493,7 +488,7 @@ def study_markdown(run: StudyRun, figures: Sequence[Path], mc_figure: Path | Non
         mc = run.monte_carlo
         parts.append(monte_carlo_section(
             [v.name for v in run.variants], mc.kpis, spec.kind, run.limits, mc.ranges, mc.seed, mc_figure,
-            [_ends_on_limit(col) for col in mc.results], run.compromise,
+            [sum(col) for col in mc.ends_on_limit], run.compromise,
         ))
     return "\n\n".join(parts) + "\n"
 
@@ -555,5 +550,5 @@ def mc_record(mc: MonteCarloRun, index: int, limits: DesignLimits) -> dict[str, 
         "ranges": mc.ranges.model_dump(),
         "percentiles": {k: {f"p{q:g}": v for q, v in p.items()} for k, p in kpi_percentiles(col).items()},
         "within_limits": sum(is_feasible(s, limits) for s in col),
-        "ends_on_engine_limit": _ends_on_limit(mc.results[index]),
+        "ends_on_engine_limit": sum(mc.ends_on_limit[index]),
     }

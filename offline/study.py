@@ -25,6 +25,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +39,7 @@ from offline.manoeuvres import (
     CRASH_STOP,
     SLAM_START,
     EndCriteria,
+    Keep,
     ManoeuvreResult,
     References,
     manoeuvre,
@@ -56,6 +58,7 @@ __all__ = [
     "DesignLimits",
     "STANDARD_LIMIT_KEY",
     "MonteCarloRun",
+    "ShipSummary",
     "StudyRun",
     "StudySpec",
     "Variant",
@@ -69,14 +72,16 @@ __all__ = [
     "objective_value",
     "parse_values",
     "run_variants",
+    "ship_summary",
     "spec_for",
     "study_variants",
     "study_run",
+    "whole_then_summaries",
     "violation",
 ]
 
-BatchRunner = Callable[..., list[ManoeuvreResult]]
-"""What runs a batch: ``run_manoeuvres`` itself (in this process), or ``offline.cluster.ClusterRunner`` (on a cluster)."""
+BatchRunner = Callable[..., list[Any]]
+"""What runs a batch, with ``run_manoeuvres``' arguments: ``run_manoeuvres`` itself (in this process), or ``offline.cluster.ClusterRunner`` (on a cluster)."""
 
 
 @dataclass(frozen=True)
@@ -204,13 +209,13 @@ class Variant:
 
 @dataclass(frozen=True)
 class MonteCarloRun:
-    """Every variant on ``perturbations`` ships: ``kpis[v][i]`` the KPIs of variant v on ship i."""
+    """Every variant on ``perturbations`` ships: ``kpis[v][i]`` the KPIs of variant v on ship i, ``ends_on_limit[v][i]`` whether that run ends on the governor limit."""
 
     perturbations: tuple[Perturbation, ...]
     seed: int
     ranges: MonteCarloRanges
     kpis: tuple[tuple[dict[str, float], ...], ...]
-    results: tuple[tuple[ManoeuvreResult, ...], ...]
+    ends_on_limit: tuple[tuple[bool, ...], ...]
 
 
 @dataclass(frozen=True)
@@ -301,6 +306,26 @@ STANDARD_LIMIT_KEY = "standard_time_on_engine_limit_s"
 """Row key of the standard scheme's time on the governor limit (s) in the same manoeuvre on the same ship."""
 
 
+@dataclass(frozen=True)
+class ShipSummary:
+    """What a Monte Carlo keeps of a sampled ship's run: its KPIs (``extra_kpis`` among them), its time on the governor limit (s) and whether it ends there."""
+
+    kpis: dict[str, Any]
+    limit_time_s: float
+    ends_on_limit: bool
+
+
+def ship_summary(result: ManoeuvreResult) -> ShipSummary:
+    """A run's ``ShipSummary``: some hundred bytes where its record takes about a megabyte."""
+    s = result.series
+    return ShipSummary(dict(result.kpis) | extra_kpis(result), limit_time(result), bool(s.plant.governor_limit[-1].any()))
+
+
+def whole_then_summaries(whole: int, b: int, result: ManoeuvreResult) -> ManoeuvreResult | ShipSummary:
+    """The batch's first ``whole`` results kept whole (the ship as designed), the others' summaries (``offline.manoeuvres.Keep``)."""
+    return result if b < whole else ship_summary(result)
+
+
 def _saturation_excess(kpis: dict[str, Any], limits: DesignLimits) -> float:
     """How far the governor saturation lies outside its limit, as a fraction (<= 0 within it).
 
@@ -386,14 +411,16 @@ def run_variants(
     progress: Callable[[float], None] | None = None,
     stop: Callable[[References], StopCriterion] | None = None,
     runner: BatchRunner = run_manoeuvres,
-) -> list[ManoeuvreResult]:
+    keep: Keep | None = None,
+) -> list[Any]:
     """One batch: variant b is ``automations[b]`` on ``plants[b]``, all in the study's manoeuvre.
 
     ``stop`` adds a per-variant stop criterion (``run_manoeuvres``); ``progress`` gets the simulated
-    time; ``runner`` runs the batch (default in this process).
+    time; ``runner`` runs the batch (default in this process); ``keep``, what of each result
+    comes back (default all of it).
     """
     m = manoeuvre(spec.kind, max_duration_s=max_duration_s or spec.max_duration_s)
-    return runner(plants, automations, [m] * len(plants), EndCriteria(), progress=progress, stop=stop)
+    return runner(plants, automations, [m] * len(plants), EndCriteria(), progress=progress, stop=stop, keep=keep)
 
 
 def study_run(
@@ -430,19 +457,20 @@ def study_run(
         plants += [perturbed_plant(ship.plant, p)] * len(variants)
         autos += [v.automation for v in variants]
     start = time.perf_counter()
-    results = run_variants(plants, autos, spec, max_duration_s, progress, runner=runner)
+    keep = partial(whole_then_summaries, len(variants)) if ships else None  # the sampled ships' records stay where they ran
+    results = run_variants(plants, autos, spec, max_duration_s, progress, runner=runner, keep=keep)
     wall = time.perf_counter() - start
     nominal = results[: len(variants)]
     rows = tuple(kpi_row(spec, v, r, limits, limit_time(nominal[0])) for v, r in zip(variants, nominal, strict=True))
     mc = None
     if ships:
         per_ship = [results[len(variants) * (i + 1) : len(variants) * (i + 2)] for i in range(len(ships))]
-        by_variant = tuple(tuple(per_ship[i][v] for i in range(len(ships))) for v in range(len(variants)))
+        by_variant = [[per_ship[i][v] for i in range(len(ships))] for v in range(len(variants))]
         kpis = tuple(
-            tuple(dict(r.kpis) | extra_kpis(r) | {STANDARD_LIMIT_KEY: limit_time(per_ship[i][0])} for i, r in enumerate(col))
-            for col in by_variant
+            tuple(s.kpis | {STANDARD_LIMIT_KEY: per_ship[i][0].limit_time_s} for i, s in enumerate(col)) for col in by_variant
         )
-        mc = MonteCarloRun(tuple(ships), seed, ranges, kpis, by_variant)
+        ends = tuple(tuple(s.ends_on_limit for s in col) for col in by_variant)
+        mc = MonteCarloRun(tuple(ships), seed, ranges, kpis, ends)
     compromise = choose_compromise(rows, spec)
     return StudyRun(spec, ship, limits, tuple(variants), tuple(nominal), rows, compromise, mc, wall)
 

@@ -68,7 +68,6 @@ from offline.study import (
     DesignLimits,
     MonteCarloRun,
     StudySpec,
-    extra_kpis,
     is_feasible,
     kpi_row,
     limit_time,
@@ -76,6 +75,7 @@ from offline.study import (
     run_variants,
     study_variants,
     violation,
+    whole_then_summaries,
 )
 from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.shaftline import ShaftlineOutputs
@@ -424,11 +424,11 @@ def _monte_carlo(
     callback = progress(0, 2 * n) if progress is not None else None
     plants = [perturbed_plant(ship.plant, p) for p in ships]
     autos = [variant.automation] * n + [standard.automation] * n
-    results = run_variants(plants + plants, autos, spec, max_duration_s, callback, runner=runner)
-    kpis = tuple(
-        dict(r.kpis) | extra_kpis(r) | {STANDARD_LIMIT_KEY: limit_time(s)} for r, s in zip(results[:n], results[n:], strict=True)
-    )
-    return MonteCarloRun(tuple(ships), seed, ranges, (kpis,), (tuple(results[:n]),))
+    keep = partial(whole_then_summaries, 0)  # every run a summary: the records stay where they ran
+    summaries = run_variants(plants + plants, autos, spec, max_duration_s, callback, runner=runner, keep=keep)
+    tuned, beside = summaries[:n], summaries[n:]
+    kpis = tuple(r.kpis | {STANDARD_LIMIT_KEY: s.limit_time_s} for r, s in zip(tuned, beside, strict=True))
+    return MonteCarloRun(tuple(ships), seed, ranges, (kpis,), (tuple(r.ends_on_limit for r in tuned),))
 
 
 # ---------------------------------------------------------------------------- CLI

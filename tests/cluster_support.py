@@ -32,7 +32,7 @@ def assert_same_results(a: StudyRun, b: StudyRun) -> None:
     assert a.monte_carlo is not None and b.monte_carlo is not None
     assert_equal(plain(a.results), plain(b.results))
     assert_equal(plain(a.rows), plain(b.rows))
-    assert_equal(plain(a.monte_carlo.results), plain(b.monte_carlo.results))
-    assert_equal(plain(a.monte_carlo.kpis), plain(b.monte_carlo.kpis))
-    for x, y in zip(a.monte_carlo.results[0], b.monte_carlo.results[0], strict=True):
+    assert_equal(plain(a.monte_carlo.kpis), plain(b.monte_carlo.kpis))  # of each sampled ship, from its record where it ran
+    assert a.monte_carlo.ends_on_limit == b.monte_carlo.ends_on_limit
+    for x, y in zip(a.results, b.results, strict=True):
         assert np.array_equal(x.series.plant.nu, y.series.plant.nu)  # exact, not within a tolerance

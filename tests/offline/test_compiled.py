@@ -215,3 +215,8 @@ def test_a_batch_larger_than_the_record_budget_runs_in_parts_and_gives_what_it_g
     # each result holds arrays of its own, not views of its batch's record, which can then go
     speeds = [r.series.plant.shaft_speed for r in parts]
     assert not any(np.shares_memory(a, b) for i, a in enumerate(speeds) for b in speeds[i + 1 :])
+    # what a caller keeps of each result is made in each part, with the ship's index in the whole batch
+    summary = lambda b, r: (b, r.logic, r.series.plant.shaft_speed[-1].tolist())  # noqa: E731
+    kept = run_manoeuvres([ship.plant] * 5, automations, [m] * 5, keep=summary)
+    assert prepared == [2, 2, 1] * 2
+    assert kept == [summary(b, r) for b, r in enumerate(whole)]

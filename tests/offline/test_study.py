@@ -21,6 +21,8 @@ from runtime.errors import UserError
 from offline.kpi import CRASH_STOP_KPIS, SLAM_START_KPIS, EngineTrip, Limits, crash_stop_kpis, engine_limit_time
 from offline.findings import findings
 from offline.report import _standard_against_compromise
+from offline.manoeuvres import ManoeuvreResult
+from offline.robustness import perturbed_plant
 from offline.shipfile import load_ship
 from offline.study import (
     CRASH_STOP_STUDY,
@@ -29,8 +31,11 @@ from offline.study import (
     STANDARD_LIMIT_KEY,
     DesignLimits,
     choose_compromise,
+    extra_kpis,
     is_feasible,
+    limit_time,
     parse_values,
+    run_variants,
     study_run,
     study_variants,
     violation,
@@ -324,3 +329,18 @@ def test_a_sweep_figures_legend_sits_beside_its_axes_where_it_hides_no_curve(tmp
         patch.setattr(plt.Figure, "savefig", keep)
         study_plots._save(fig, ax, tmp_path / "fig.png")
     assert legend_box["x0"] > axes_box["x1"]
+
+
+def test_a_monte_carlo_keeps_of_each_sampled_ship_what_its_whole_run_gives(ship):
+    run = study_run(ship, CRASH_STOP_STUDY, [120.0], monte_carlo=2, seed=7, max_duration_s=20.0)
+    mc = run.monte_carlo
+    plants = [perturbed_plant(ship.plant, p) for p in mc.perturbations for _ in run.variants]
+    autos = [v.automation for _ in mc.perturbations for v in run.variants]
+    whole = run_variants(plants, autos, CRASH_STOP_STUDY, 20.0)  # the same ships, every record kept
+    for i in range(len(mc.perturbations)):
+        standard = whole[2 * i]
+        for v in range(len(run.variants)):
+            r = whole[2 * i + v]
+            assert_equal(mc.kpis[v][i], dict(r.kpis) | extra_kpis(r) | {STANDARD_LIMIT_KEY: limit_time(standard)})
+            assert mc.ends_on_limit[v][i] is bool(r.series.plant.governor_limit[-1].any())
+    assert all(isinstance(r, ManoeuvreResult) for r in run.results)  # the ship as designed: its records, for the figures
