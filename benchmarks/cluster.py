@@ -14,7 +14,9 @@ Figures, all of the crash-stop study (``offline.study.study_run``) on the refere
   variant's result, pickled and unpickled, is timed apart (its size too): it grows with the
   simulated time, the probes' results do not;
 - the chunk size that keeps that overhead under 5 % of a chunk's work, from those figures
-  (none where moving a variant's result alone costs more than 5 % of its run).
+  (none where moving a variant's result alone costs more than 5 % of its run): for a Monte
+  Carlo, whose sampled ships send back their summaries (``offline.study.ship_summary``), and
+  for whole records, as a tune's rounds and the nominal variants send.
 
 Prints the figures and merges them into benchmarks/results.json ("cluster"). Not a test: the
 numbers depend on the machine and its load. Run: python benchmarks/cluster.py [--ships 2000]
@@ -33,7 +35,7 @@ from _common import record, stamp
 from offline.cluster import Chunk, code_identity, connect, run_chunk
 from offline.manoeuvres import EndCriteria, crash_stop, run_manoeuvres
 from offline.shipfile import load_ship
-from offline.study import CRASH_STOP_STUDY, StudyRun, study_run
+from offline.study import CRASH_STOP_STUDY, StudyRun, ship_summary, study_run
 
 _OVERHEAD_SHARE = 0.05  # the overhead a chunk may cost, as a share of its work
 
@@ -65,12 +67,13 @@ def _overhead(client: object, probes: int) -> tuple[float, float]:
     return statistics.median(there), statistics.median(here)
 
 
-def _pickling(run: StudyRun) -> tuple[float, float]:
-    """(MB, s) of one full variant's result pickled and unpickled, the median over the nominal variants."""
+def _pickling(run: StudyRun, summary: bool = False) -> tuple[float, float]:
+    """(MB, s) of one variant's result pickled and unpickled, the median over the nominal variants: whole, or the summary a sampled ship sends back."""
     sizes, times = [], []
     for r in run.results:
+        sent = ship_summary(r) if summary else r  # made on the worker, in the chunk's work, either way
         start = time.perf_counter()
-        data = pickle.dumps(r, protocol=pickle.HIGHEST_PROTOCOL)
+        data = pickle.dumps(sent, protocol=pickle.HIGHEST_PROTOCOL)
         pickle.loads(data)
         times.append(time.perf_counter() - start)
         sizes.append(len(data) / 1e6)
@@ -87,6 +90,12 @@ def _equal(a: tuple[str, list[np.ndarray]], b: tuple[str, list[np.ndarray]]) -> 
     return a[0] == b[0] and all(np.array_equal(x, y) for x, y in zip(a[1], b[1], strict=True))
 
 
+def _smallest_chunk(overhead: float, per_variant: float, back: float) -> int | None:
+    """The fewest variants a chunk needs for ``overhead`` (s) to cost at most the share of its work; None if moving a result back alone costs more."""
+    room = _OVERHEAD_SHARE * per_variant - back
+    return math.ceil(overhead / room) if room > 0.0 else None
+
+
 def main() -> None:
     """Measure, print, record."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -99,6 +108,7 @@ def main() -> None:
     _study(1, 2)  # the kernels compiled, or loaded from numba's cache, in this process
     wall_here, here = _study(args.ships, args.variants)
     result_mb, result_s = _pickling(here)
+    summary_mb, summary_s = _pickling(here, summary=True)
     reference = _fingerprint(here)
     del here  # about 0.8 MB a run: the two studies' records need not be held at once
     variants = args.variants * (args.ships + 1)
@@ -114,9 +124,9 @@ def main() -> None:
         chunk_size = runner.chunk_variants
     per_variant = wall_here / variants
     overhead = max(chunk_there - chunk_here, 0.0)
-    # A chunk of k variants costs overhead + k (per_variant + result_s) against k per_variant in the process.
-    room = _OVERHEAD_SHARE * per_variant - result_s
-    smallest = math.ceil(overhead / room) if room > 0.0 else None
+    # A chunk of k variants costs overhead + k (per_variant + what comes back) against k per_variant
+    # in the process: a Monte Carlo's sampled ships send their summaries, a tune's rounds whole records.
+    smallest = {k: _smallest_chunk(overhead, per_variant, back) for k, back in (("summaries", summary_s), ("records", result_s))}
     figures = {
         "ships": args.ships,
         "variants": args.variants,
@@ -136,7 +146,10 @@ def main() -> None:
         "result_pickle_ms": round(1e3 * result_s, 2),
         "overhead_per_chunk_ms": round(1e3 * overhead, 2),
         "result_transfer_share": round(result_s / per_variant, 3),
-        f"smallest_chunk_for_{_OVERHEAD_SHARE:.0%}_overhead": smallest,
+        "summary_bytes": round(summary_mb * 1e6),
+        "summary_pickle_ms": round(1e3 * summary_s, 3),
+        f"smallest_chunk_for_{_OVERHEAD_SHARE:.0%}_overhead": smallest["summaries"],
+        f"smallest_chunk_for_{_OVERHEAD_SHARE:.0%}_overhead_whole_records": smallest["records"],
         **stamp(f"python benchmarks/cluster.py --ships {args.ships} --variants {args.variants} --cluster {args.cluster}"),
     }
     width = max(len(k) for k in figures)
