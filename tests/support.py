@@ -8,6 +8,7 @@ and waited for; waits poll a condition until a deadline, nothing sleeps for a fi
 
 from __future__ import annotations
 
+import asyncio
 import os
 import shutil
 import signal
@@ -23,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import zenoh
+from asyncua import Client, ua
 
 from protocol.keys import browse_key
 from protocol.session import make_config, open_session
@@ -236,3 +238,16 @@ def netns_link(ends: tuple[str, str], a: tuple[str, str], b: tuple[str, str]) ->
         ip("link", "set", dev, "netns", ns)
         ip("-n", ns, "addr", "add", f"{address}/24", "dev", dev)
         ip("-n", ns, "link", "set", dev, "up")
+
+
+def opcua_serving(url: str) -> bool:
+    """True once the OPC UA server at ``url`` answers GetEndpoints (plain or secure: no session needed)."""
+    async def probe() -> bool:
+        try:
+            await Client(url, timeout=1.0).connect_and_get_server_endpoints()
+            return True
+        except (OSError, asyncio.TimeoutError, ua.UaError):
+            return False
+
+    return asyncio.run(probe())
+

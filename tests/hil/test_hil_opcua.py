@@ -17,7 +17,7 @@ from typing import TypeVar
 
 import pytest
 from asyncua import Client, ua
-from support import CLI, DEADLINE_S, bench_process, free_port
+from support import CLI, DEADLINE_S, bench_process, free_port, opcua_serving
 
 from opcua_gateway._values import ua_time
 from protocol.status import StatusCode
@@ -54,18 +54,6 @@ async def _eventually(check: Callable[[], Awaitable[bool]], timeout: float = DEA
     return True
 
 
-def _serving(url: str) -> bool:
-    """True once a client can open a session at ``url``."""
-
-    async def probe() -> bool:
-        try:
-            async with Client(url, timeout=1.0):
-                return True
-        except (OSError, asyncio.TimeoutError, ua.UaError):
-            return False
-
-    return asyncio.run(probe())
-
 
 @pytest.fixture(scope="module")
 def gateway(hil, tmp_path_factory) -> Iterator[tuple[str, object]]:
@@ -75,7 +63,7 @@ def gateway(hil, tmp_path_factory) -> Iterator[tuple[str, object]]:
         url = f"opc.tcp://127.0.0.1:{free_port()}"
         args = ["opcua-server", "--endpoint", url, "--connect", bench.endpoint, "--bench", bench.bench]
         with bench_process(args, logs / "opcua-server.log") as child:
-            assert hil.wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (logs / "opcua-server.log").read_text()
+            assert hil.wait_until(lambda: child.poll() is not None or opcua_serving(url), _START_S), (logs / "opcua-server.log").read_text()
             assert child.poll() is None, (logs / "opcua-server.log").read_text()
             yield url, bench
 
@@ -293,7 +281,7 @@ def test_values_keep_their_source_time_and_turn_uncertain_when_the_tag_server_go
         url = f"opc.tcp://127.0.0.1:{free_port()}"
         args = ["opcua-server", "--endpoint", url, "--connect", bench.endpoint, "--bench", bench.bench]
         with bench_process(args, tmp_path / "opcua-server.log") as child:
-            assert hil.wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (tmp_path / "opcua-server.log").read_text()
+            assert hil.wait_until(lambda: child.poll() is not None or opcua_serving(url), _START_S), (tmp_path / "opcua-server.log").read_text()
 
             async def rudder(client: Client) -> ua.DataValue:
                 return await _node(client, "op/rudder").read_data_value(raise_on_bad_status=False)

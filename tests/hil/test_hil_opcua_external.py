@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 from asyncua import Client, ua
-from support import CLI, DEADLINE_S, free_port, stop_process
+from support import CLI, DEADLINE_S, free_port, opcua_serving, stop_process
 
 from offline.bench_run import bench_cycles
 from offline.compare import compare
@@ -48,18 +48,6 @@ SETTLE_S, AFTER_S = 10.0, 100.0  # simulated s at lever 0, and after the slam st
 RUN_NODE = f"nsu={NAMESPACE_URI};s=DemoPLC.Run"
 
 
-def _serving(url: str) -> bool:
-    """True once an OPC UA client can open a session at ``url``."""
-
-    async def probe() -> bool:
-        try:
-            async with Client(url, timeout=1.0):
-                return True
-        except (OSError, asyncio.TimeoutError, ua.UaError):
-            return False
-
-    return asyncio.run(probe())
-
 
 def _write_plc(url: str, node: str, value: object, variant: ua.VariantType) -> None:
     """A client's write of one of the PLC's variables."""
@@ -77,7 +65,7 @@ def _plc(hil, spawn, url: str, scale: float, cycle: float | None = None, *more: 
     """The demo PLC at ``url``, serving."""
     args = ["opcua-plc", "--endpoint", url, "--time-scale", repr(scale), *more] + (["--cycle", repr(cycle)] if cycle else [])
     child = spawn(*args)
-    assert hil.wait_until(lambda: child.poll() is not None or _serving(url), timeout=30.0)
+    assert hil.wait_until(lambda: child.poll() is not None or opcua_serving(url), timeout=30.0)
     assert child.poll() is None, "the demo PLC ended"
     return child
 

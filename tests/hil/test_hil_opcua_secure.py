@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from asyncua import Client, ua
 from asyncua.crypto import security_policies
-from support import CLI, DEADLINE_S, bench_process, free_port, wait_for_server, wait_until
+from support import CLI, DEADLINE_S, bench_process, free_port, opcua_serving, wait_for_server, wait_until
 
 from protocol.certs import make_certs, opcua_user_certificate
 from protocol.session import make_config, open_session
@@ -109,15 +109,6 @@ def _bench_lever(gateway: Gateway) -> float:
     return decode(replies[0].payload).value  # type: ignore[return-value]
 
 
-def _serving(url: str) -> bool:
-    async def probe() -> bool:
-        try:
-            await Client(url, timeout=1.0).connect_and_get_server_endpoints()
-            return True
-        except (OSError, asyncio.TimeoutError, ua.UaError):
-            return False
-    return asyncio.run(probe())
-
 
 @pytest.fixture(scope="module")
 def gateway(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Gateway]:
@@ -141,7 +132,7 @@ def gateway(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Gateway]:
         with open_session(config) as session:
             assert wait_for_server(session, bench), (root / "controller.log").read_text()
         with bench_process(gateway_args, root / "opcua-server.log") as child:
-            assert wait_until(lambda: child.poll() is not None or _serving(url), _START_S), (root / "opcua-server.log").read_text()
+            assert wait_until(lambda: child.poll() is not None or opcua_serving(url), _START_S), (root / "opcua-server.log").read_text()
             assert child.poll() is None and controller.poll() is None, (root / "opcua-server.log").read_text()
             yield Gateway(url, certs, other, endpoint, bench)
 
