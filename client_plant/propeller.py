@@ -38,6 +38,7 @@ over floats and the ship's ``PropellerParams``: ``open_water``, ``thrust_torque`
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable, NamedTuple, Sequence
 
@@ -151,12 +152,6 @@ class PropellerParams(NamedTuple):
     beta_step: float  # between its columns (rad)
 
 
-# Tables already built, by blade and hub (_blade_key): building one takes about a second, so
-# ships alike share one read-only array, and a process loads it from disk where one before it
-# built it (_stored_table).
-_TABLES: dict[tuple[float, float, float], FloatArray] = {}
-
-
 def propeller_params(config: PropellerConfig) -> PropellerParams:
     """The parameters of one propeller; its table built once per distinct blade and hub."""
     diameter = float(config.diameter)
@@ -183,12 +178,14 @@ def _blade_key(config: PropellerConfig) -> tuple[float, float, float]:
 
 def _shared_table(config: PropellerConfig) -> FloatArray:
     """The table of the config's blade and hub, built (or loaded) on first use, read-only."""
-    key = _blade_key(config)
-    table = _TABLES.get(key)
-    if table is None:
-        table = np.ascontiguousarray(_stored_table(key), dtype=np.float64)
-        table.flags.writeable = False
-        _TABLES[key] = table
+    return _table(_blade_key(config))
+
+
+@functools.lru_cache(maxsize=None)
+def _table(key: tuple[float, float, float]) -> FloatArray:
+    """The table of one blade and hub, once per process: building it takes about a second, so ships alike share one read-only array."""
+    table = np.ascontiguousarray(_stored_table(key), dtype=np.float64)
+    table.flags.writeable = False
     return table
 
 

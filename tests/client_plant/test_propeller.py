@@ -440,8 +440,11 @@ def test_ship_fragment_is_a_valid_reference_propeller() -> None:
 def _fresh_params(monkeypatch: pytest.MonkeyPatch, cache: Path) -> object:
     """A propeller's parameters in a process that has built no table yet, with numba's cache at ``cache``."""
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
-    monkeypatch.setattr(propeller_module, "_TABLES", {})
-    return propeller_params(config())
+    propeller_module._table.cache_clear()  # a process that has built none yet
+    try:
+        return propeller_params(config())
+    finally:
+        propeller_module._table.cache_clear()  # the tests after it build their tables afresh, not these
 
 
 def test_a_table_left_on_disk_by_one_process_is_the_one_the_next_builds(monkeypatch, tmp_path) -> None:
