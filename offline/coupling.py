@@ -290,9 +290,13 @@ def _held(ctrl: Any, rudder_rad: FloatArray) -> P.PlantInputs:
 D = TypeVar("D", P.PlantOutputs, ShaftlineOutputs)
 
 
-def _rows(obj: D, upto: int, b: int) -> D:
-    """The first ``upto`` samples of variant ``b`` of every field of ``obj``, (upto, 1, ...), copied."""
-    return type(obj)(**{name: getattr(obj, name)[:upto, b : b + 1].copy() for name in _names(obj)})
+def _rows(obj: D, upto: int, b: int, copy: bool = True) -> D:
+    """The first ``upto`` samples of variant ``b`` of every field of ``obj``, (upto, 1, ...), copied (views with ``copy`` false)."""
+    return type(obj)(**{name: _cut(getattr(obj, name)[:upto, b : b + 1], copy) for name in _names(obj)})
+
+
+def _cut(rows: np.ndarray, copy: bool) -> np.ndarray:
+    return rows.copy() if copy else rows
 
 
 @dataclass(frozen=True)
@@ -318,15 +322,18 @@ class TimeSeries:
         """Number of variants B."""
         return int(self.lever_pct.shape[1])
 
-    def variant(self, b: int) -> TimeSeries:
-        """Variant ``b`` alone (B = 1), cut at its end: arrays of its own, so that the batch's record can go."""
+    def variant(self, b: int, copy: bool = True) -> TimeSeries:
+        """Variant ``b`` alone (B = 1), cut at its end: arrays of its own, so that the batch's record can go.
+
+        With ``copy`` false, views of the batch's record: for a look at the run that keeps none of it.
+        """
         upto = int(self.end_index[b]) + 1
         return TimeSeries(
-            time_s=self.time_s[:upto].copy(),
-            lever_pct=self.lever_pct[:upto, b : b + 1].copy(),
-            mode=self.mode[:upto, b : b + 1].copy(),
-            plant=_rows(self.plant, upto, b),
-            controller=_rows(self.controller, upto, b),
+            time_s=_cut(self.time_s[:upto], copy),
+            lever_pct=_cut(self.lever_pct[:upto, b : b + 1], copy),
+            mode=_cut(self.mode[:upto, b : b + 1], copy),
+            plant=_rows(self.plant, upto, b, copy),
+            controller=_rows(self.controller, upto, b, copy),
             end_index=np.array([upto - 1]),
             stopped=self.stopped[b : b + 1].copy(),
         )

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
 
@@ -381,7 +381,9 @@ Keep = Callable[[int, ManoeuvreResult], Any]
 """What a batch keeps of variant b's result, called as ``keep(b, result)`` with b its index in the whole batch.
 
 Called where the batch runs (in this process, or on a cluster's worker), as each part or chunk
-ends: a Monte Carlo keeps its sampled ships' KPIs there, not their records.
+ends: a Monte Carlo keeps its sampled ships' KPIs there, not their records. While it runs, the
+result's series are views of the batch's record, not copied: it returns the result itself to
+keep it whole (then copied out), or values that hold none of its arrays.
 """
 
 
@@ -471,7 +473,7 @@ def run_manoeuvres(
         )
     results = []
     for b, m in enumerate(manoeuvres):
-        one, r = series.variant(b), _one(refs, b)
+        one, r = series.variant(b, copy=keep is None), _one(refs, b)
         reason = int(end.reason[b])
         ended_by = "duration" if reason != _END_CRITERION else ("at rest" if m.kind == CRASH_STOP else "steady")
         if either is not None and either.decided[b]:
@@ -481,6 +483,7 @@ def run_manoeuvres(
         named = getattr(either.extra, "decision", None) if either is not None and ended_by == "decided" else None
         decision = str(named(b)) if callable(named) else ""
         result = ManoeuvreResult(m, logic, one, _kpis(m, one, r), ended_by, r, trips, decision)
-        results.append(result if keep is None else keep(b, result))
+        kept = result if keep is None else keep(b, result)
+        results.append(replace(result, series=series.variant(b)) if keep is not None and kept is result else kept)
     return results
 

@@ -220,3 +220,12 @@ def test_a_batch_larger_than_the_record_budget_runs_in_parts_and_gives_what_it_g
     kept = run_manoeuvres([ship.plant] * 5, automations, [m] * 5, keep=summary)
     assert prepared == [2, 2, 1] * 2
     assert kept == [summary(b, r) for b, r in enumerate(whole)]
+    # a result kept whole is copied out of its part's record; the others were looked at in place
+    mixed = run_manoeuvres([ship.plant] * 5, automations, [m] * 5, keep=lambda b, r: r if b % 2 == 0 else summary(b, r))
+    kept_whole = mixed[::2]
+    assert mixed[1::2] == [summary(b, r) for b, r in enumerate(whole) if b % 2 == 1]
+    for a, b in zip(whole[::2], kept_whole, strict=True):
+        _same_series(a, b, rtol=0.0)
+    speeds = [r.series.plant.shaft_speed for r in kept_whole]
+    assert all(s.base is None or s.base.size == s.size for s in speeds)  # arrays of their own, not views of a record
+    assert not any(np.shares_memory(a, b) for i, a in enumerate(speeds) for b in speeds[i + 1 :])
