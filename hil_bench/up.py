@@ -31,6 +31,7 @@ from pydantic import ValidationError
 
 from runtime.errors import UserError, describe_validation_error
 from runtime.signals import PARENT_ENV, stop_on_signals
+from runtime.spawn import child_command, child_env
 from protocol.security import CA_KEY
 from protocol.errors import ProtocolError
 from protocol.keys import DEFAULT_BENCH
@@ -101,7 +102,7 @@ def up_main(
     net_args = _network_args(net)
     if ship is not None:
         common += ["--ship", str(ship)]
-    cli = [sys.executable, "-P", "-m", "hil_bench.cli"]  # -P: up's own installation, not a tree in the working directory
+    cli = child_command("hil_bench.cli")  # up's own code, not a tree in the working directory
     commands = {
         "controller": [*cli, "controller", "--listen", listen, *common, *net_args],
         "plant": [*cli, "plant", "--connect", connect, *common, *plant_args, *net_args],
@@ -131,7 +132,7 @@ def up_main(
         rotate = [*(["--max-bytes", *sizes] if sizes else []), *(["--keep", *keeps] if keeps else [])]
         command = [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *rotate, *net_args]
         foreground = ("logger", command)
-    env = {**os.environ, PARENT_ENV: str(os.getpid())}  # each child stops when this process dies
+    env = child_env({PARENT_ENV: str(os.getpid())})  # each child stops when this process dies
     with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
         try:
             # The controller first, and the others once it listens: a peer that finds no

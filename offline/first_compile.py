@@ -18,7 +18,6 @@ import logging
 import math
 import os
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -31,6 +30,7 @@ from offline.manoeuvres import steady_point
 from offline.shipfile import ShipFile, load_ship
 from runtime.kernel_cache import kernels_cached
 from runtime.signals import PARENT_ENV, bind_to_parent
+from runtime.spawn import child_command, child_env
 from server_controller.ship_controller import make_controller
 
 __all__ = ["compile_first_run", "compile_plant", "compile_rest", "compile_sides"]
@@ -58,11 +58,10 @@ def compile_sides(ship: ShipFile | None = None) -> float:
     """The kernels compiled in two processes at once, the plant's step here and the rest in a child; the wall time taken (s)."""
     started = time.monotonic()
     # Bound to this process (runtime.signals): a Ctrl-C that ends it at once, mid-compile, ends the child too.
-    # -P: the child imports this process's installation, not a tree in the working directory, so
-    # that it compiles the code this process will load.
+    # On this process's code (runtime.spawn), so that it compiles the code this process will load.
     child = subprocess.Popen(
-        [sys.executable, "-P", "-m", __name__], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL, env={**os.environ, PARENT_ENV: str(os.getpid())},
+        child_command(__name__), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL, env=child_env({PARENT_ENV: str(os.getpid())}),
     )  # fmt: skip
     try:
         compile_plant(ship if ship is not None else load_ship())
