@@ -133,13 +133,17 @@ def up_main(
         command = [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *rotate, *net_args]
         foreground = ("logger", command)
     env = child_env({PARENT_ENV: str(os.getpid())})  # each child stops when this process dies
+    first_run = _roles_compile_first()
     with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
         try:
             # The controller first, and the others once it listens: a peer that finds no
             # listener retries on a backoff (up to 1 s), and a logger started with the
-            # controller missed the plant's first 0.6 s of frames.
+            # controller missed the plant's first 0.6 s of frames. Not on a first run, where
+            # both roles compile for tens of seconds: then all start at once, so that the two
+            # compile side by side and the panel shows it from the first second.
             children["controller"] = _start_role(commands["controller"], files.get("controller"), env)
-            _wait_listening(connect, children["controller"], stop)
+            if not first_run:
+                _wait_listening(connect, children["controller"], stop)
             if foreground is not None:
                 # the panel keeps the terminal: same session, so it gets the keyboard
                 children[foreground[0]] = subprocess.Popen(foreground[1], env=env)
@@ -308,6 +312,14 @@ def _check_roles(bench: str, listen: str, connect: str, ship: Path | None, time_
         raise UserError(describe_validation_error(error)) from None
     load_automation(ship)
     load_plant_config(ship)
+
+
+def _roles_compile_first() -> bool:
+    """Whether the controller or the plant compiles its kernels before it starts (not in numba's cache)."""
+    from client_plant.stepper import compiles_first as plant_compiles_first
+    from server_controller.ship_controller import compiles_first as controller_compiles_first
+
+    return controller_compiles_first() or plant_compiles_first()
 
 
 def _check_port_free(listen: str) -> None:
