@@ -96,7 +96,11 @@ def test_watch_prints_every_plant_step_and_with_cycle_only_the_cycle_s_values(hi
         every = _watched(hil, bench, "diag/plant/step_count", "--count", "100")[2:]  # past a cycle's sample before the first frame
         steps = [value for value, _ in every]
         assert steps == list(range(steps[0], steps[0] + len(steps)))  # every step once, no cycle repeat
-        assert [seq for _, seq in every] == steps  # the plant frame's seq: the values the server took of the tag
+        # the plant frame's seq: the values the server took of the tag, one more each step. It
+        # trails the step count by the plant's first steps, put before its link to the server
+        # routed them (none on a quiet host, 17 once on a loaded one)
+        seqs = [seq for _, seq in every]
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs))) and seqs[0] <= steps[0]
         cycles = _watched(hil, bench, "--cycle", "diag/plant/step_count", "--count", "8")
         seqs = [seq for _, seq in cycles]
         assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # one a cycle, seq counting the cycles
