@@ -28,6 +28,19 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, max(int(q * len(ordered) + 0.5) - 1, 0))]
 
 
+def ms_figures(values_ms: list[float]) -> dict[str, float]:
+    """Count, p50, p90, p99 and max of a list of milliseconds."""
+    if not values_ms:
+        return {"n": 0}
+    return {
+        "n": len(values_ms),
+        "p50_ms": round(percentile(values_ms, 0.5), 3),
+        "p90_ms": round(percentile(values_ms, 0.9), 3),
+        "p99_ms": round(percentile(values_ms, 0.99), 3),
+        "max_ms": round(max(values_ms), 3),
+    }
+
+
 def stamp(command: str) -> dict[str, str]:
     """Date, machine and the reproducing command of a figure."""
     return {

@@ -38,7 +38,7 @@ from typing import Any
 
 import zenoh
 
-from _common import CLI, free_port, percentile, record, stamp, steal_s
+from _common import CLI, free_port, ms_figures, record, stamp, steal_s
 from protocol.frame import PLANT_FRAME, decode_frame
 from protocol.keys import frame_key, writes_key
 from protocol.session import make_config, open_session
@@ -46,19 +46,6 @@ from runtime.pacing import enter_real_time
 
 WARM_UP_S = 3.0  # after the plant's first frame: its session and the server's routes settled
 _LATENESS = re.compile(r"start lateness p50 ([0-9.]+) ms, p99 ([0-9.]+) ms, max ([0-9.]+) ms")
-
-
-def _figures(values_ms: list[float]) -> dict[str, float]:
-    """Count, p50, p90, p99 and max of a list of milliseconds."""
-    if not values_ms:
-        return {"n": 0}
-    return {
-        "n": len(values_ms),
-        "p50_ms": round(percentile(values_ms, 0.5), 3),
-        "p90_ms": round(percentile(values_ms, 0.9), 3),
-        "p99_ms": round(percentile(values_ms, 0.99), 3),
-        "max_ms": round(max(values_ms), 3),
-    }
 
 
 def _wait_for_first(items: list[Any], timeout: float) -> bool:
@@ -134,10 +121,10 @@ def run(seconds: float, rt: tuple[str, ...], plant_step: float | None) -> dict[s
         "seconds": seconds,
         "plant_step_ms": period_ms,
         "frames": len(frames),
-        "plant_put_to_server_holding": _figures(held),
-        "plant_put_to_subscriber_via_server": _figures(seen),
-        "plant_batch_at_outside_subscriber": _figures([(a - t) * 1e3 for a, t in batches]),
-        "plant_batch_spacing_off_step": _figures(spacing),
+        "plant_put_to_server_holding": ms_figures(held),
+        "plant_put_to_subscriber_via_server": ms_figures(seen),
+        "plant_batch_at_outside_subscriber": ms_figures([(a - t) * 1e3 for a, t in batches]),
+        "plant_batch_spacing_off_step": ms_figures(spacing),
         "values_lost_in_frames": lost,
         "plant_step_start_lateness_ms": dict(zip(("p50", "p99", "max"), map(float, lateness[-1]))) if lateness else None,
         "load_average_1min_at_start": round(load_before, 2),

@@ -35,7 +35,7 @@ from typing import Any
 
 from asyncua import Client, ua
 
-from _common import CLI, cpu_seconds, free_port, percentile, record, rss_mb, stamp, steal_s
+from _common import CLI, cpu_seconds, free_port, ms_figures, record, rss_mb, stamp, steal_s
 from protocol.tag_table import default_catalogue
 
 WARM_UP_S = 3.0  # after the client's first notification: the items found their first values
@@ -55,19 +55,6 @@ class _Changes:
         self.first.set()
         if self.measuring:
             self.kept.append((arrived, str(node.nodeid.Identifier), data.monitored_item.Value))
-
-
-def _figures(values_ms: list[float]) -> dict[str, float]:
-    """Count, p50, p90, p99 and max of a list of milliseconds."""
-    if not values_ms:
-        return {"n": 0}
-    return {
-        "n": len(values_ms),
-        "p50_ms": round(percentile(values_ms, 0.5), 3),
-        "p90_ms": round(percentile(values_ms, 0.9), 3),
-        "p99_ms": round(percentile(values_ms, 0.99), 3),
-        "max_ms": round(max(values_ms), 3),
-    }
 
 
 async def _serving(url: str) -> bool:
@@ -112,8 +99,8 @@ async def _measure(url: str, gateway: subprocess.Popen[bytes], seconds: float, s
         "sampling_ms": sampling_ms,
         "publishing_ms": publishing_ms,
         "notifications_per_s": round(len(changes.kept) / wall, 1),
-        "tag_change_to_notification": _figures(held),
-        "plant_to_notification_field_tags": _figures(plant),
+        "tag_change_to_notification": ms_figures(held),
+        "plant_to_notification_field_tags": ms_figures(plant),
         "gateway_cpu_pct_of_a_core": round(100.0 * cpu / wall, 1),
         "gateway_rss_mb": round(rss, 1),
         "load_average_1min_at_start": round(load, 2),

@@ -43,7 +43,6 @@ from runtime.role_log import COMPILED, COMPILING, COMPILING_PROGRESS
 
 __all__ = [
     "compiled_with_notice",
-    "derived_cache_file",
     "kernel_sources",
     "kernels_cached",
     "refresh_kernel_caches",
@@ -187,7 +186,7 @@ def refresh_kernel_caches(modules: Sequence[str]) -> bool:
     return any(dropped)
 
 
-def derived_cache_file(module: str, name: str) -> tuple[Path, list[Path]]:
+def _derived_cache_file(module: str, name: str) -> tuple[Path, list[Path]]:
     """Where to keep a value derived from ``module``'s sources alone, beside numba's cache of it; and the stale copies.
 
     The file is ``<stem>.<digest>.<name>``, the digest that of ``module``'s source and of every
@@ -205,12 +204,12 @@ def derived_cache_file(module: str, name: str) -> tuple[Path, list[Path]]:
 def stored_array(module: str, name: str, build: Callable[[], np.ndarray], shape: tuple[int, ...]) -> np.ndarray:
     """``build()``, from the file an earlier process left beside ``module``'s numba cache, else built and left there.
 
-    The file is ``derived_cache_file(module, name)``: a change in the sources it is derived
+    The file is ``_derived_cache_file(module, name)``: a change in the sources it is derived
     from names another, so an old file is never read (and goes once the new one is written).
     A file of another ``shape``, cut short or holding a non-finite number is built again; a
     cache that cannot be read or written is no error, the array is then built each time.
     """
-    path, stale = derived_cache_file(module, name)
+    path, stale = _derived_cache_file(module, name)
     try:
         stored = np.load(path, allow_pickle=False)
         if stored.shape == shape and np.all(np.isfinite(stored)):
