@@ -123,6 +123,7 @@ _STAT_PATHS: Final = (
 )  # in the order of _statistics
 HELM_PATH: Final = "op/rudder"  # the helm order, in the controller's cycle frame
 _COMMAND_RING: Final = 16  # one frame a controller cycle: room for many cycles between two steps
+_ROUTE_POLL_S: Final = 0.005  # between looks at the writes' route: short against the 10 ms step
 
 
 class PlantRunnerConfig(ProcessConfig):
@@ -157,6 +158,13 @@ class PlantRunnerConfig(ProcessConfig):
     )
     fmu: Path | None = Field(default=None, description="A co-simulation FMU stepped in place of the built-in model (no unit).")
     fmu_map: Path | None = Field(default=None, description="The FMU's map of inputs and outputs to tags (client_plant.fmu_map).")
+    # 2 s: four zenoh link retries; a tag server that is up routes within milliseconds of the link.
+    route_wait_s: float = Field(
+        default=2.0,
+        ge=0.0,
+        le=60.0,
+        description="Wall seconds (s) the first step waits for a subscriber of the plant's writes (the tag server).",
+    )
 
 
 @dataclass(frozen=True)
@@ -266,6 +274,7 @@ class PlantRunner:
         inputs = idle_inputs()
         steps, sim_time = 0, float(model.state.time)
         sleep = functools.partial(_sleep_unless, stop)
+        self._await_route(stop)
         settle_garbage_collector()
         pacer.start()
         explain = OverrunLog()
@@ -278,6 +287,21 @@ class PlantRunner:
                 raise
         p50, p99, peak = pacer.jitter.stats()
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
+
+    def _await_route(self, stop: threading.Event) -> None:
+        """Hold the first step until the writes have a subscriber, for at most ``route_wait_s``.
+
+        A step put before the tag server's intake is routed goes nowhere: the log would open on a
+        later step than the plant's first. A plant alone steps after the wait, and says so.
+        """
+        wait_s = self._config.route_wait_s
+        deadline = time.monotonic() + wait_s
+        while not self._batch_pub.matching_status.matching:  # type: ignore[attr-defined]
+            if time.monotonic() >= deadline:
+                _log.warning("nothing takes the plant's writes after %.3g s: stepping without a tag server", wait_s)
+                return
+            if stop.wait(_ROUTE_POLL_S):
+                return
 
     def _step(
         self, steps: int, model: PlantStepper, inputs: PlantInputs, pacer: Pacer, explain: OverrunLog, collector: CollectorClock

@@ -144,6 +144,7 @@ def plant_main(
     model: str = "compiled",
     fmu: Path | None = None,
     fmu_map: Path | None = None,
+    route_wait: float | None = None,
     log_file: Path | None = None,
 ) -> int:
     """Run the real-time plant until SIGINT/SIGTERM; 0 on a clean stop.
@@ -168,6 +169,7 @@ def plant_main(
         model=model,
         fmu=fmu,
         fmu_map=fmu_map,
+        route_wait_s=route_wait,
     )
     return _run_role(
         "plant",

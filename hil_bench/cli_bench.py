@@ -68,6 +68,7 @@ def _plant(args: argparse.Namespace) -> int:
         model=args.model,
         fmu=args.fmu,
         fmu_map=args.map,
+        route_wait=args.route_wait,
         log_file=args.log_file,
     )
 
@@ -456,6 +457,13 @@ def add_bench_commands(sub: argparse._SubParsersAction) -> None:
     _add_run(p)
     p.add_argument("--step", type=float, default=None, metavar="S", help="fixed physics step (s); default: ship file")
     _add_watchdog(p, "command", "commands", 0.5, 3.0)
+    p.add_argument(
+        "--route-wait",
+        type=float,
+        default=None,
+        metavar="S",
+        help="the first step waits up to S for the tag server to take the writes, so none is lost (default 2)",
+    )
     _add_rt_priority(p)
     _add_spin(p, 0.0)
     _add_model(

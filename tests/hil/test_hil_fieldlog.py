@@ -12,12 +12,16 @@ plant's every step too, and with ``--cycle`` the cycle's values alone.
 from __future__ import annotations
 
 import csv
+import queue
 import re
 import signal
 import subprocess
 from collections import defaultdict
 from pathlib import Path
 
+from protocol.frame import decode_write_batch
+from protocol.keys import writes_key
+from protocol.session import make_config, open_session
 from protocol.tag_table import default_catalogue
 
 FIELD_TAGS = tuple(path for path in default_catalogue() if path.startswith("field/"))
@@ -96,13 +100,46 @@ def test_watch_prints_every_plant_step_and_with_cycle_only_the_cycle_s_values(hi
         every = _watched(hil, bench, "diag/plant/step_count", "--count", "100")[2:]  # past a cycle's sample before the first frame
         steps = [value for value, _ in every]
         assert steps == list(range(steps[0], steps[0] + len(steps)))  # every step once, no cycle repeat
-        # the plant frame's seq: the values the server took of the tag, one more each step. It
-        # trails the step count by the plant's first steps, put before its link to the server
-        # routed them (none on a quiet host, 17 once on a loaded one)
+        # the plant frame's seq: the values the server took of the tag, one more each step, from
+        # the plant's first (its first step waits for the server's intake)
         seqs = [seq for _, seq in every]
-        assert seqs == list(range(seqs[0], seqs[0] + len(seqs))) and seqs[0] <= steps[0]
+        assert seqs == steps
         cycles = _watched(hil, bench, "--cycle", "diag/plant/step_count", "--count", "8")
         seqs = [seq for _, seq in cycles]
         assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # one a cycle, seq counting the cycles
         gaps = [b - a for (a, _), (b, _) in zip(cycles, cycles[1:])]
         assert sum(gaps) >= 3 * len(gaps)  # five plant steps a 50 ms cycle: the cycle's values skip most steps
+
+
+def _first_steps(hil, spawn, bench: str, endpoint: str, route_wait: str, ready: str) -> tuple[int, str]:
+    """The step count of the first write batch a taker declared once the plant's log shows ``ready``, and that log."""
+    batches: queue.Queue[bytes] = queue.Queue()
+    with open_session(make_config("controller", listen=[endpoint], connect=[])) as server:
+        spawn("plant", "--connect", endpoint, "--bench", bench, "--route-wait", route_wait)
+        # a cold kernel cache compiles the plant first (about 20 s)
+        assert hil.wait_until(lambda: ready in spawn.log_of(1, "plant"), timeout=120.0), spawn.log_of(1, "plant")
+        taker = server.declare_subscriber(writes_key(bench=bench), lambda sample: batches.put(sample.payload.to_bytes()))
+        try:
+            first = decode_write_batch(batches.get(timeout=hil.DEADLINE_S))
+        finally:
+            taker.undeclare()
+    value = first["diag/plant/step_count"].value
+    assert isinstance(value, int)
+    return value, spawn.log_of(1, "plant")
+
+
+def test_the_plant_s_first_step_waits_until_its_writes_are_taken(hil, spawn) -> None:
+    endpoint = hil.free_endpoint()
+    bench = f"t{endpoint.rsplit(':', 1)[1]}"
+    # the plant is in its wait once it has said where it is: nothing took its writes so far
+    steps, log = _first_steps(hil, spawn, bench, endpoint, "60", f"bench {bench!r} via")
+    assert steps == 1, log
+    assert "nothing takes the plant's writes" not in log
+
+
+def test_a_plant_nobody_takes_from_steps_after_its_route_wait_and_says_so(hil, spawn) -> None:
+    endpoint = hil.free_endpoint()
+    bench = f"t{endpoint.rsplit(':', 1)[1]}"
+    # _first_steps raises if no batch comes: the plant must step on after its wait, not hang in it
+    steps, log = _first_steps(hil, spawn, bench, endpoint, "0.2", "nothing takes the plant's writes after 0.2 s")
+    assert steps >= 1, log
