@@ -228,6 +228,13 @@ class Catalogue(Mapping[str, TagDescriptor]):
         except (KeyError, TypeError):
             raise UnknownTagError(f"unknown tag path {path!r}") from None
 
+    def get(self, path: str, default: TagDescriptor | None = None) -> TagDescriptor | None:  # type: ignore[override]
+        """The descriptor of ``path``, ``default`` if there is none: one lookup, for the judge's 40 a plant step."""
+        try:
+            return self._by_path.get(path, default)
+        except TypeError:  # an unhashable key names no tag, as with Mapping.get
+            return default
+
     def __iter__(self) -> Iterator[str]:
         """The tag paths, in catalogue order."""
         return iter(self._by_path)
@@ -339,17 +346,20 @@ def coerce_value(descriptor: TagDescriptor, value: object) -> Scalar:
 def _checked(descriptor: TagDescriptor, value: object) -> tuple[StatusCode, Scalar | None]:
     """The StatusCode of a value against a descriptor, and the value in canonical type if Good."""
     data_type = descriptor.data_type
+    # Double first, and a float's type at once: the plant writes 30 of them a step
+    if data_type == "Double":
+        if type(value) is not float and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            return StatusCode.BadTypeMismatch, None
+        number = _as_float(value)  # type: ignore[arg-type]
+        if number is None:
+            return StatusCode.BadOutOfRange, None
+        return _in_range(descriptor, number)
     if data_type == "Boolean":
         return (StatusCode.Good, value) if type(value) is bool else (StatusCode.BadTypeMismatch, None)
     if data_type == "String":
         return (StatusCode.Good, str(value)) if isinstance(value, str) else (StatusCode.BadTypeMismatch, None)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return StatusCode.BadTypeMismatch, None
-    if data_type == "Double":
-        number = _as_float(value)
-        if number is None:
-            return StatusCode.BadOutOfRange, None
-        return _in_range(descriptor, number)
     return _checked_integer(descriptor, value)
 
 

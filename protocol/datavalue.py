@@ -65,6 +65,7 @@ __all__ = [
     "encode_write_reply",
     "encode_write_request",
     "write_request_object",
+    "write_value",
 ]
 
 Scalar: TypeAlias = bool | int | float | str
@@ -208,7 +209,7 @@ class WriteRequest(BaseModel):
     @classmethod
     def _value_is_scalar(cls, value: object) -> Scalar | None:
         """A JSON scalar; non-finite floats pass so that check_write answers BadOutOfRange."""
-        return _check_scalar(value, allow_non_finite=True)
+        return write_value(value)
 
     @field_validator("status", mode="plain")
     @classmethod
@@ -220,6 +221,11 @@ class WriteRequest(BaseModel):
         if info.data.get("value") is not None and is_bad(status):
             raise ValueError(f"a {status.name} write must have a null value (OPC UA Part 4, 7.7.1)")
         return status
+
+
+def write_value(value: object) -> Scalar | None:
+    """A write request's value as ``WriteRequest`` checks it: a JSON scalar, non-finite floats passing; else ValueError."""
+    return _check_scalar(value, allow_non_finite=True)
 
 
 class WriteReply(BaseModel):

@@ -45,7 +45,7 @@ import pydantic_core
 from pydantic import TypeAdapter, ValidationError
 
 from protocol._wire import Payload, first_error, parsed_json, payload_bytes
-from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, Scalar, WriteRequest, encode, write_request_object
+from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, Scalar, WriteRequest, encode, write_request_object, write_value
 from protocol.errors import DecodeError, EncodeError
 from protocol.keys import validate_tag_path
 from protocol.status import StatusCode
@@ -56,6 +56,7 @@ __all__ = [
     "CycleRepeats",
     "decode_frame",
     "decode_write_batch",
+    "decode_write_values",
     "encode_frame",
     "encode_write_batch",
     "encode_write_values",
@@ -134,16 +135,58 @@ def decode_write_batch(data: Payload, max_entries: int | None = None) -> dict[st
         DecodeError: anything but an object of write requests, at most ``MAX_PAYLOAD_BYTES``;
             BadTooManyOperations beyond ``max_entries``.
     """
+    return _validated_batch(_parsed_batch(data, max_entries))
+
+
+def decode_write_values(data: Payload, max_entries: int | None = None) -> list[tuple[str, Scalar | None, StatusCode | None]]:
+    """The ``(path, value, status)`` writes of a batch in its order, the inverse of ``encode_write_values``.
+
+    ``decode_write_batch``'s checks and errors. A batch of plain values alone (each entry
+    ``{"value": scalar}``, the plant's every step) is taken without building a WriteRequest an
+    entry: judged on arrival, that is a third of the server's time on a batch.
+
+    Raises:
+        DecodeError: as ``decode_write_batch``.
+    """
+    parsed = _parsed_batch(data, max_entries)
+    plain = _plain_writes(parsed)
+    if plain is not None:
+        return plain
+    return [(path, request.value, request.status) for path, request in _validated_batch(parsed).items()]
+
+
+def _parsed_batch(data: Payload, max_entries: int | None) -> object:
+    """A batch's JSON, refused whole beyond ``max_entries`` entries (BadTooManyOperations)."""
     parsed = parsed_json(data, MAX_PAYLOAD_BYTES, "invalid write batch")
     if max_entries is not None and isinstance(parsed, dict) and len(parsed) > max_entries:
         raise DecodeError(
             f"invalid write batch: {len(parsed)} entries, at most {max_entries} (one per tag)",
             StatusCode.BadTooManyOperations,
         )
+    return parsed
+
+
+def _validated_batch(parsed: object) -> dict[str, WriteRequest]:
+    """A parsed batch as WriteRequests (DecodeError naming the first fault)."""
     try:
         return _BATCH.validate_python(parsed, strict=True)
     except ValidationError as error:
         raise DecodeError(f"invalid write batch: {first_error(error)}") from None
+
+
+def _plain_writes(parsed: object) -> list[tuple[str, Scalar | None, StatusCode | None]] | None:
+    """The writes of a parsed batch whose every entry is ``{"value": scalar}``; None if any is more or wrong."""
+    if type(parsed) is not dict:
+        return None
+    writes: list[tuple[str, Scalar | None, StatusCode | None]] = []
+    for path, entry in parsed.items():
+        if type(entry) is not dict or len(entry) != 1 or "value" not in entry:
+            return None  # a status, an unknown field or no value: WriteRequest's validation says which
+        try:
+            writes.append((path, write_value(entry["value"]), None))
+        except ValueError:
+            return None  # and names the error
+    return writes
 
 
 def is_plant_path(path: str) -> bool:

@@ -20,8 +20,8 @@ from collections.abc import Callable, Mapping
 from typing import Final, NamedTuple
 
 from protocol.catalogue import Catalogue, TagDescriptor, checked_write
-from protocol.datavalue import Payload, Scalar, WriteRequest, decode_write_request
-from protocol.frame import decode_write_batch
+from protocol.datavalue import Payload, Scalar, decode_write_request
+from protocol.frame import decode_write_values
 from protocol.errors import DecodeError, KeyLayoutError
 from protocol.keys import write_path_from_key
 from protocol.roles import WriterIdentity
@@ -103,7 +103,7 @@ def judge_write(
         request = decode_write_request(payload)
     except DecodeError as error:
         return _rejected(key, path, error.status, str(error), writer)
-    return _judge_request(key, path, descriptor, request, writer, read_only)
+    return _judge_request(key, path, descriptor, request.value, request.status, writer, read_only)
 
 
 def judge_batch(
@@ -130,24 +130,29 @@ def judge_batch(
     if payload is None:
         return [WriteVerdict(key, None, StatusCode.BadDecodingError, "a write batch needs a payload", None, writer)]
     try:
-        batch = decode_write_batch(payload, max_entries=len(catalogue))
+        writes = decode_write_values(payload, max_entries=len(catalogue))
     except DecodeError as error:
         return [WriteVerdict(key, None, error.status, str(error), None, writer)]
     verdicts = []
-    for path, request in batch.items():
+    for path, value, reported in writes:
         descriptor = catalogue.get(path)
         if descriptor is None:
             verdicts.append(_rejected(key, path[:200], StatusCode.BadNodeIdUnknown, f"no tag {path[:200]!r} in the catalogue", writer))
         else:
-            verdicts.append(_judge_request(key, path, descriptor, request, writer, read_only))
+            verdicts.append(_judge_request(key, path, descriptor, value, reported, writer, read_only))
     return verdicts
 
 
 def _judge_request(
-    key: str, path: str, descriptor: TagDescriptor, request: WriteRequest, writer: WriterIdentity, read_only: frozenset[str]
+    key: str,
+    path: str,
+    descriptor: TagDescriptor,
+    value: Scalar | None,
+    reported: StatusCode | None,
+    writer: WriterIdentity,
+    read_only: frozenset[str],
 ) -> WriteVerdict:
-    """Steps 5 and 6 of the module docstring for a decoded request on a catalogue tag."""
-    value, reported = request.value, request.status
+    """Steps 5 and 6 of the module docstring for a decoded request (its value and reported status) on a catalogue tag."""
     if path in read_only:
         return _rejected(key, path, StatusCode.BadNotWritable, f"{path} cannot be changed while running", writer)
     if reported is not None and reported is not StatusCode.Good:

@@ -182,6 +182,9 @@ def test_catalogue_refuses_duplicate_paths() -> None:
 def test_catalogue_lookup_by_path() -> None:
     assert CATALOGUE["op/lever"].path == "op/lever"
     assert CATALOGUE.get("op/nothing") is None
+    assert CATALOGUE.get("op/lever") is CATALOGUE["op/lever"]
+    assert CATALOGUE.get(["op/lever"]) is None  # type: ignore[arg-type]  # unhashable: no tag, as Mapping.get says
+    assert CATALOGUE.get("op/nothing", CATALOGUE["op/lever"]) is CATALOGUE["op/lever"]
     assert "op/nothing" not in CATALOGUE
     with pytest.raises(UnknownTagError) as caught:
         CATALOGUE["op/nothing"]

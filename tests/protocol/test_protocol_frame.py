@@ -16,6 +16,7 @@ from protocol.frame import (
     CycleRepeats,
     decode_frame,
     decode_write_batch,
+    decode_write_values,
     encode_frame,
     encode_write_batch,
     encode_write_values,
@@ -84,6 +85,41 @@ def test_a_write_batch_decodes_to_its_requests_in_order(items: dict[str, object]
 def test_a_malformed_write_batch_is_refused(payload: bytes) -> None:
     with pytest.raises(DecodeError, match="invalid write batch"):
         decode_write_batch(payload)
+    with pytest.raises(DecodeError, match="invalid write batch"):
+        decode_write_values(payload)
+
+
+# JSON a writer may put, right or wrong: plain entries (the plant's), statuses, unknown fields,
+# values no write takes (arrays, objects, integers beyond 64 bits), entries that are no object
+_json_scalars = st.one_of(
+    st.none(), st.booleans(), st.integers(-(2**70), 2**70), st.floats(allow_nan=False), st.text(max_size=8)
+)
+_entries = st.one_of(
+    st.fixed_dictionaries({"value": _json_scalars}),
+    st.fixed_dictionaries({"value": _json_scalars, "status": st.one_of(st.sampled_from([c.name for c in StatusCode]), st.text(max_size=6))}),
+    st.fixed_dictionaries({"status": st.sampled_from(["Good", "BadSensorFailure"])}),
+    st.dictionaries(st.sampled_from(["value", "status", "extra"]), _json_scalars, max_size=3),
+    st.lists(_json_scalars, max_size=2),
+    _json_scalars,
+    st.fixed_dictionaries({"value": st.lists(_json_scalars, max_size=2)}),
+)
+
+
+def _decoded(decode, payload: bytes) -> object:
+    try:
+        return decode(payload, max_entries=6)
+    except DecodeError as error:
+        return ("refused", error.status, str(error))
+
+
+@given(st.dictionaries(paths, _entries, max_size=8))
+def test_a_batch_s_writes_are_its_requests_whatever_it_holds(batch: dict[str, object]) -> None:
+    payload = json.dumps(batch).replace("Infinity", "1e999").encode()  # a huge number is how JSON says it
+    requests, writes = _decoded(decode_write_batch, payload), _decoded(decode_write_values, payload)
+    if isinstance(requests, dict):
+        assert writes == [(path, request.value, request.status) for path, request in requests.items()]
+    else:
+        assert writes == requests  # refused alike, for the same reason
 
 
 _writes = st.lists(
