@@ -34,7 +34,7 @@ from pydantic import Field, model_validator
 
 from client_plant.governor import FuelPath, KindShare, check_protection_speeds, lag_step, power_line
 from runtime.section import Section
-from runtime.jit import inline_kernel
+from runtime.jit import inline_kernel, kernel
 from runtime.scalar import maximum, minimum
 
 __all__ = [
@@ -332,7 +332,7 @@ def gt_steady_ngg(load_torque: float, n_engine: float, g: GasTurbineParams) -> f
     return minimum(maximum(x, g.ngg_idle), limit_ngg(nu, g))
 
 
-@inline_kernel
+@kernel
 def gas_turbine_share(
     fuel: float, x: float, n_engine: float, g: GasTurbineParams, fuel_max: float
 ) -> KindShare:
@@ -361,7 +361,7 @@ def gas_turbine_share(
     )
 
 
-@inline_kernel
+@kernel
 def gas_generator_step(dt: float, x: float, fuel: float, tripped: bool, g: GasTurbineParams) -> float:
     """N_gg (-) after dt (s) of N_gg' = (N_ss(phi) - N_gg) / tau_gg at fuel flow fuel (-); tripped, coasting over tau_rundown."""
     if tripped:  # flame out: the GG coasts down
