@@ -97,7 +97,7 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-_COMPILE_S: Final = 20  # the plant's code on a cold cache, measured on the project's 2-core machine (15-19 s, benchmarks/model_step.py)
+_COMPILE_S: Final = 30  # the plant's code on a cold cache, measured on the project's 2-core machine (27-33 s, 2026-12-24, benchmarks/model_step.py)
 
 # Ours: the statistics every 10 steps (10 Hz at the default step) keep the write rate close
 # to the field tags' own; sim time and step count go every step, with the field values.
@@ -503,24 +503,29 @@ class PreparedPlant:
 
 
 def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
-    """Load the ship and make the stepper (the kernels load, or compile first: said on the log).
+    """Load the ship and make the stepper (the kernels load, or compile first: said on the log before).
 
     Raises:
         UserError: a bad ship file, or a spin the wall period cannot hold.
     """
-    params = plant_params(load_plant_config(config.ship, config.step_s))
+    plant_config = load_plant_config(config.ship, config.step_s)
     try:
-        check_spin(config.spin_s, params.step / config.time_scale)
+        check_spin(config.spin_s, plant_config.step / config.time_scale)
     except ProtocolError as error:
         raise UserError(str(error)) from None
     if config.fmu is None and config.fmu_map is not None:
         raise UserError("--map is the map of an FMU plant: give --fmu MODEL.fmu with it")
     if config.fmu is not None:  # an FMU in place of the built-in model: the ship file still names the bench's ship
-        return _prepared_fmu(config, params)
-    if not compiles_first(config.model):
-        return PreparedPlant(params, make_stepper(config.model, params, rest_state(params)))
-    make = functools.partial(make_stepper, config.model, params, rest_state(params))
-    return PreparedPlant(params, compiled_with_notice(_log, "plant", _COMPILE_S, make))
+        return _prepared_fmu(config, plant_params(plant_config))
+    make = functools.partial(_stepper_of, config.model, plant_config)
+    # the parameters compile too (the propeller's zero-thrust pitch, the steady state): inside the notice
+    return compiled_with_notice(_log, "plant", _COMPILE_S, make) if compiles_first(config.model) else make()
+
+
+def _stepper_of(model: Literal["compiled", "numpy"], plant_config: PlantConfig) -> PreparedPlant:
+    """The plant's parameters and its stepper from rest."""
+    params = plant_params(plant_config)
+    return PreparedPlant(params, make_stepper(model, params, rest_state(params)))
 
 
 def _prepared_fmu(config: PlantRunnerConfig, params: PlantParams) -> PreparedPlant:

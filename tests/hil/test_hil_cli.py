@@ -174,3 +174,44 @@ def test_a_role_compiling_its_kernels_says_so_and_a_signal_stops_it_at_once(
         if child.poll() is None:
             child.kill()
             child.wait()
+
+
+_FIRST_COMPILE = """
+import logging, os
+from numba.core import event
+
+said = []
+
+class Said(logging.Handler):
+    def emit(self, record):
+        said.append(record.getMessage())
+
+class FirstCompile(event.Listener):
+    def on_start(self, e):
+        told = any("compiling the {role}'s kernels: first run only" in m for m in said)
+        print("told first" if told else "compiled untold: " + e.data["dispatcher"].py_func.__qualname__, flush=True)
+        os._exit(0)  # the answer is in: nothing of the compile itself is needed
+
+    def on_end(self, e):
+        pass
+
+logging.getLogger().addHandler(Said())
+logging.getLogger().setLevel(logging.INFO)
+event.register("numba:compile", FirstCompile())
+{prepare}
+print("nothing compiled", flush=True)
+"""
+_PREPARE = {
+    "plant": "from client_plant.runner import PlantRunnerConfig, prepare_plant\nprepare_plant(PlantRunnerConfig())",
+    "controller": "from server_controller.tag_server import TagServerConfig, prepare_controller\n"
+    "prepare_controller(TagServerConfig(model='compiled'))",
+}
+
+
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_a_role_on_a_cold_cache_says_it_compiles_before_it_compiles_anything(tmp_path: Path, role: str) -> None:
+    # Before, the plant built its parameters (which call compiled code) first: some 8 s of compiling untold.
+    script = _FIRST_COMPILE.format(role=role, prepare=_PREPARE[role])
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}  # a cold cache of its own
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env)
+    assert result.stdout.strip() == "told first", result.stdout + result.stderr

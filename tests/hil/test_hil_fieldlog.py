@@ -46,7 +46,7 @@ def test_the_log_holds_every_field_write_of_the_plant(hil, spawn, tmp_path) -> N
                 dv = hil.read_if_answered(session, bench.bench, "diag/plant/step_count")
                 return int(dv.value) if dv is not None and dv.value is not None else 0
 
-            # a cold kernel cache compiles the plant first (about 20 s)
+            # a cold kernel cache compiles the plant first (about 30 s)
             assert hil.wait_until(lambda: steps() >= RUN_STEPS, timeout=120.0), spawn.log_of(2, "plant")
         assert hil.stop_process(plant, signal.SIGINT) == 0
         made = re.search(r"stopped: (\d+) steps", spawn.log_of(2, "plant"))
@@ -116,7 +116,7 @@ def _first_steps(hil, spawn, bench: str, endpoint: str, route_wait: str, ready: 
     batches: queue.Queue[bytes] = queue.Queue()
     with open_session(make_config("controller", listen=[endpoint], connect=[])) as server:
         spawn("plant", "--connect", endpoint, "--bench", bench, "--route-wait", route_wait)
-        # a cold kernel cache compiles the plant first (about 20 s)
+        # a cold kernel cache compiles the plant first (about 30 s)
         assert hil.wait_until(lambda: ready in spawn.log_of(1, "plant"), timeout=120.0), spawn.log_of(1, "plant")
         taker = server.declare_subscriber(writes_key(bench=bench), lambda sample: batches.put(sample.payload.to_bytes()))
         try:
