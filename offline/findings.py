@@ -228,16 +228,18 @@ def _peaks_at_rest(r: ManoeuvreResult) -> bool:
     return bool(last[int(np.argmax(thrust))] and last[int(np.argmax(torque))])
 
 
-def _signal_unrest(r: ManoeuvreResult) -> tuple[float, float]:
-    """Crash stop, phase 1: standard deviation of the engine signal S (-) and idle switches per minute."""
+def _signal_unrest(r: ManoeuvreResult) -> tuple[float, float, float]:
+    """Crash stop: standard deviation of the engine signal S (-) in phase 1, idle switches per minute there, and S's in phase 2."""
     c = r.series.controller
-    phase1 = c.logic_phase[:, 0, 0] == 1
+    phase = c.logic_phase[:, 0, 0]
+    phase1, phase2 = phase == 1, phase == 2
+    after = float(np.std(c.engine_signal[phase2, 0, 0])) if phase2.sum() >= 2 else float("nan")
     if phase1.sum() < 2:
-        return float("nan"), float("nan")
+        return float("nan"), float("nan"), after
     idle = c.idle_forced[:, 0, 0].astype(np.int64)
     switches = np.sum(np.abs(np.diff(idle))[phase1[1:]])
     minutes = phase1.sum() * float(np.diff(r.series.time_s[:2])[0]) / 60.0
-    return float(np.std(c.engine_signal[phase1, 0, 0])), float(switches / minutes)
+    return float(np.std(c.engine_signal[phase1, 0, 0])), float(switches / minutes), after
 
 
 def _crash_findings(run: StudyRun) -> list[Finding]:
@@ -321,6 +323,8 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
             + ", ".join(f"{run.variants[i].param_value:g} rpm: {u[0]:.3f}" for i, u in zip(idx, unrest, strict=True))
             + "; idle switches per minute: "
             + ", ".join(f"{run.variants[i].param_value:g} rpm: {u[1]:.0f}" for i, u in zip(idx, unrest, strict=True))
+            + "; standard deviation of S after phi_0, as the engine accelerates astern: "
+            + ", ".join(f"{run.variants[i].param_value:g} rpm: {u[2]:.3f}" for i, u in zip(idx, unrest, strict=True))
             + ".",
             "S swings between 0 and the regulated value each time the idle switch toggles (the idle switches per "
             "minute above): the logic idles the engine whenever n > n_th and hands it back to speed regulation, whose "
@@ -330,7 +334,12 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
                 "has fallen below n_th - band, which cuts the toggling the more, the closer n_th lies below that speed."
                 if band > 0.0 else
                 ", with no hysteresis; a higher threshold gives larger swings but fewer switches."
-            ),
+            )
+            + " After phi_0 no switch acts: as the engine accelerates astern (the paper's \"during the engine "
+            "acceleration\") S is steadier than before phi_0 for every threshold, with no trend in n_th. The bench's "
+            "governor follows its setpoint without the hunting that the paper's sea trial shows at the end of the "
+            "manoeuvre, which the paper puts down to the controller's interplay with the real governor and its own "
+            "simulation did not reproduce either.",
         ),
     ]
 

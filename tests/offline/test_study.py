@@ -19,7 +19,7 @@ from numpy.testing import assert_allclose, assert_equal
 from hil_bench.cli import main
 from runtime.errors import UserError
 from offline.kpi import CRASH_STOP_KPIS, SLAM_START_KPIS, EngineTrip, Limits, crash_stop_kpis, engine_limit_time
-from offline.findings import findings
+from offline.findings import _adaptive, _signal_unrest, findings
 from offline.report import _standard_against_compromise
 from offline.manoeuvres import ManoeuvreResult
 from offline.robustness import perturbed_plant
@@ -152,6 +152,16 @@ def test_on_the_reference_ship_the_slam_start_compromise_keeps_pace_with_half_th
     held = {f.claim: f.holds for f in findings(run)}
     assert all(held.values()), held
     assert any("freezes" in claim for claim in held)
+
+
+def test_on_the_reference_ship_the_engine_signal_is_steadier_after_phi_0_than_before_it_for_every_threshold(ship):
+    # what the crash-stop report's unrest finding rests on: the idle switch acts before phi_0 only
+    run = study_run(ship, CRASH_STOP_STUDY)
+    unrest = [_signal_unrest(run.results[i]) for i in _adaptive(run)]
+    assert len(unrest) >= 3
+    for before, switches, after in unrest:
+        assert math.isfinite(after) and after < before, unrest
+        assert switches > 0.0  # the switch did act before phi_0
 
 
 def _row(value, objective, feasible, logic="adaptive"):
