@@ -288,8 +288,17 @@ def extra_kpis(result: ManoeuvreResult) -> dict[str, Any]:
     ``longest_engine_limit_s`` (s) from ``offline.kpi.engine_limit_time``; ``ended_by`` and
     ``end_time_s`` (s).
     """
-    s = result.series
-    total, longest = engine_limit_time(s.time_s, s.plant.governor_limit[:, 0])
+    return _extra_kpis(result, _limit_times(result))
+
+
+def _limit_times(result: ManoeuvreResult) -> tuple[float, float]:
+    """The run's total and longest time on the governor limit (s), any side."""
+    return engine_limit_time(result.series.time_s, result.series.plant.governor_limit[:, 0])
+
+
+def _extra_kpis(result: ManoeuvreResult, limit: tuple[float, float]) -> dict[str, Any]:
+    """``extra_kpis`` with the run's ``_limit_times`` given."""
+    s, (total, longest) = result.series, limit
     extra: dict[str, Any] = {}
     if result.manoeuvre.kind == CRASH_STOP:
         extra["time_on_engine_limit_s"] = total
@@ -299,7 +308,7 @@ def extra_kpis(result: ManoeuvreResult) -> dict[str, Any]:
 
 def limit_time(result: ManoeuvreResult) -> float:
     """Total time on the governor limit of a run (s), any side: ``offline.kpi.engine_limit_time``."""
-    return engine_limit_time(result.series.time_s, result.series.plant.governor_limit[:, 0])[0]
+    return _limit_times(result)[0]
 
 
 STANDARD_LIMIT_KEY = "standard_time_on_engine_limit_s"
@@ -317,8 +326,9 @@ class ShipSummary:
 
 def ship_summary(result: ManoeuvreResult) -> ShipSummary:
     """A run's ``ShipSummary``: some hundred bytes where its record takes about a megabyte."""
-    s = result.series
-    return ShipSummary(dict(result.kpis) | extra_kpis(result), limit_time(result), bool(s.plant.governor_limit[-1].any()))
+    limit = _limit_times(result)  # once: the extra KPIs and the summary's limit time share it
+    ends_on_limit = bool(result.series.plant.governor_limit[-1].any())
+    return ShipSummary(dict(result.kpis) | _extra_kpis(result, limit), limit[0], ends_on_limit)
 
 
 def whole_then_summaries(whole: int, b: int, result: ManoeuvreResult) -> ManoeuvreResult | ShipSummary:
