@@ -193,6 +193,9 @@ class ShipController:
             raise ValueError(f"all ships of a batch must share one cycle time, got {sorted(times) or 'no ship'}")
         self.batch = len(params)
         self._params = ship_list(params)
+        # the same parameters as Python objects: read back from the ship list they would be unboxed
+        # one by one (some 45 us a ship); no kernel writes them, only set_tuning, which keeps both
+        self._in_force = tuple(params)
         self._states: Any = None
         self._meas = np.zeros((self.batch, MEAS_SIZE))
         self._out = np.zeros((self.batch, OUT_SIZE))
@@ -206,12 +209,12 @@ class ShipController:
     @property
     def params(self) -> tuple[ShaftlineParams, ...]:
         """The parameters in force of each ship (after any ``set_tuning``)."""
-        return tuple(list_get(self._params, b) for b in range(self.batch))
+        return self._in_force
 
     @property
     def cycle_time(self) -> float:
         """The configured controller cycle time dt (s), shared by the batch."""
-        return float(list_get(self._params, 0).cycle_time)
+        return float(self._in_force[0].cycle_time)
 
     @property
     def kernel_data(self) -> tuple[Any, Any]:
@@ -262,8 +265,8 @@ class ShipController:
             delta_phi: largest pitch reduction delta_phi (P/D).
             adaptive: adaptive logics enabled.
         """
-        for b in range(self.batch):
-            p = list_get(self._params, b)
+        tuned = []
+        for b, p in enumerate(self._in_force):
             slam, crash, red = p.slam_start, p.crash_stop, p.pitch_reduction
             if delta_rpm is not None:
                 slam = slam._replace(delta_speed=float(delta_rpm) / 60.0)
@@ -272,7 +275,9 @@ class ShipController:
             if delta_phi is not None:
                 red = red._replace(delta_phi=float(delta_phi))
             on = p.adaptive if adaptive is None else bool(adaptive)
-            list_set(self._params, b, p._replace(slam_start=slam, crash_stop=crash, pitch_reduction=red, adaptive=on))
+            tuned.append(p._replace(slam_start=slam, crash_stop=crash, pitch_reduction=red, adaptive=on))
+            list_set(self._params, b, tuned[-1])
+        self._in_force = tuple(tuned)
 
     def step(
         self,

@@ -26,6 +26,7 @@ from server_controller.config import (
     tuning_parameter_names,
 )
 from server_controller.shaftline import ShaftMeasurements
+from runtime.jit import list_get
 from server_controller.ship_controller import MODELS, Resume, ShipController, make_controller
 
 SHIP_AUTOMATION = Path(__file__).resolve().parents[2] / "ships" / "frigate.toml"
@@ -244,6 +245,10 @@ def test_live_tuning_changes_the_adaptive_parameters_and_keeps_the_state():
     ctrl.set_tuning(adaptive=True)
     assert ctrl.params[0].adaptive
     np.testing.assert_allclose(ctrl.params[0].slam_start.delta_speed, 3.0 / 60.0)
+    # the parameters the kernels step with are those in force
+    stepped = list_get(ctrl.kernel_data[1], 0)
+    assert stepped.adaptive and stepped.crash_stop.threshold_speed == ctrl.params[0].crash_stop.threshold_speed
+    assert stepped.slam_start.delta_speed == ctrl.params[0].slam_start.delta_speed
 
 
 def test_live_tuning_takes_effect_on_the_next_cycle_without_a_restart():
