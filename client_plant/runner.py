@@ -64,6 +64,7 @@ from client_plant.faults import FaultInjector
 from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
+from runtime.browse import wait_for
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from client_plant.config import PlantConfig
 from client_plant.plant import PlantInputs, PlantParams, plant_params
@@ -123,7 +124,6 @@ _STAT_PATHS: Final = (
 )  # in the order of _statistics
 HELM_PATH: Final = "op/rudder"  # the helm order, in the controller's cycle frame
 _COMMAND_RING: Final = 16  # one frame a controller cycle: room for many cycles between two steps
-_ROUTE_POLL_S: Final = 0.005  # between looks at the writes' route: short against the 10 ms step
 
 
 class PlantRunnerConfig(ProcessConfig):
@@ -295,13 +295,12 @@ class PlantRunner:
         later step than the plant's first. A plant alone steps after the wait, and says so.
         """
         wait_s = self._config.route_wait_s
-        deadline = time.monotonic() + wait_s
-        while not self._batch_pub.matching_status.matching:  # type: ignore[attr-defined]
-            if time.monotonic() >= deadline:
-                _log.warning("nothing takes the plant's writes after %.3g s: stepping without a tag server", wait_s)
-                return
-            if stop.wait(_ROUTE_POLL_S):
-                return
+        if not wait_for(lambda: stop.is_set() or self._routed(), wait_s) and not self._routed():
+            _log.warning("nothing takes the plant's writes after %.3g s: stepping without a tag server", wait_s)
+
+    def _routed(self) -> bool:
+        """Whether something takes the plant's writes (their publisher matches a subscriber)."""
+        return bool(self._batch_pub.matching_status.matching)  # type: ignore[attr-defined]
 
     def _step(
         self, steps: int, model: PlantStepper, inputs: PlantInputs, pacer: Pacer, explain: OverrunLog, collector: CollectorClock

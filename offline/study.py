@@ -281,24 +281,19 @@ def study_variants(
 # ------------------------------------------------------------------------ KPIs
 
 
-def extra_kpis(result: ManoeuvreResult) -> dict[str, Any]:
-    """The study's columns beyond DESIGN.md's KPIs: governor saturation, end of the run.
-
-    ``time_on_engine_limit_s`` (crash stop; the slam start has it among its KPIs) and
-    ``longest_engine_limit_s`` (s) from ``offline.kpi.engine_limit_time``; ``ended_by`` and
-    ``end_time_s`` (s).
-    """
-    return _extra_kpis(result, _limit_times(result))
-
-
 def _limit_times(result: ManoeuvreResult) -> tuple[float, float]:
     """The run's total and longest time on the governor limit (s), any side."""
     return engine_limit_time(result.series.time_s, result.series.plant.governor_limit[:, 0])
 
 
-def _extra_kpis(result: ManoeuvreResult, limit: tuple[float, float]) -> dict[str, Any]:
-    """``extra_kpis`` with the run's ``_limit_times`` given."""
-    s, (total, longest) = result.series, limit
+def extra_kpis(result: ManoeuvreResult, limit: tuple[float, float] | None = None) -> dict[str, Any]:
+    """The study's columns beyond DESIGN.md's KPIs: governor saturation, end of the run.
+
+    ``time_on_engine_limit_s`` (crash stop; the slam start has it among its KPIs) and
+    ``longest_engine_limit_s`` (s) from ``offline.kpi.engine_limit_time`` (``limit``: the run's
+    ``_limit_times`` if already taken); ``ended_by`` and ``end_time_s`` (s).
+    """
+    s, (total, longest) = result.series, _limit_times(result) if limit is None else limit
     extra: dict[str, Any] = {}
     if result.manoeuvre.kind == CRASH_STOP:
         extra["time_on_engine_limit_s"] = total
@@ -328,7 +323,7 @@ def ship_summary(result: ManoeuvreResult) -> ShipSummary:
     """A run's ``ShipSummary``: some hundred bytes where its record takes about a megabyte."""
     limit = _limit_times(result)  # once: the extra KPIs and the summary's limit time share it
     ends_on_limit = bool(result.series.plant.governor_limit[-1].any())
-    return ShipSummary(dict(result.kpis) | _extra_kpis(result, limit), limit[0], ends_on_limit)
+    return ShipSummary(dict(result.kpis) | extra_kpis(result, limit), limit[0], ends_on_limit)
 
 
 def whole_then_summaries(whole: int, b: int, result: ManoeuvreResult) -> ManoeuvreResult | ShipSummary:

@@ -346,21 +346,19 @@ def coerce_value(descriptor: TagDescriptor, value: object) -> Scalar:
 def _checked(descriptor: TagDescriptor, value: object) -> tuple[StatusCode, Scalar | None]:
     """The StatusCode of a value against a descriptor, and the value in canonical type if Good."""
     data_type = descriptor.data_type
-    # Double first, and a float's type at once: the plant writes 30 of them a step
-    if data_type == "Double":
-        if type(value) is not float and (isinstance(value, bool) or not isinstance(value, (int, float))):
-            return StatusCode.BadTypeMismatch, None
-        number = _as_float(value)  # type: ignore[arg-type]
-        if number is None:
-            return StatusCode.BadOutOfRange, None
-        return _in_range(descriptor, number)
     if data_type == "Boolean":
         return (StatusCode.Good, value) if type(value) is bool else (StatusCode.BadTypeMismatch, None)
     if data_type == "String":
         return (StatusCode.Good, str(value)) if isinstance(value, str) else (StatusCode.BadTypeMismatch, None)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    # a float is a number at once: the plant writes 30 of them a step
+    if type(value) is not float and (isinstance(value, bool) or not isinstance(value, (int, float))):
         return StatusCode.BadTypeMismatch, None
-    return _checked_integer(descriptor, value)
+    if data_type == "Double":
+        number = _as_float(value)  # type: ignore[arg-type]
+        if number is None:
+            return StatusCode.BadOutOfRange, None
+        return _in_range(descriptor, number)
+    return _checked_integer(descriptor, value)  # type: ignore[arg-type]
 
 
 def _checked_integer(descriptor: TagDescriptor, value: int | float) -> tuple[StatusCode, Scalar | None]:

@@ -111,8 +111,8 @@ def test_watch_prints_every_plant_step_and_with_cycle_only_the_cycle_s_values(hi
         assert sum(gaps) >= 3 * len(gaps)  # five plant steps a 50 ms cycle: the cycle's values skip most steps
 
 
-def _first_steps(hil, spawn, bench: str, endpoint: str, route_wait: str, ready: str) -> tuple[int, str]:
-    """The step count of the first write batch a taker declared once the plant's log shows ``ready``, and that log."""
+def _first_steps(hil, spawn, bench: str, endpoint: str, route_wait: str, ready: str) -> tuple[int, int, str]:
+    """The step counts of the first two write batches a taker declared once the plant's log shows ``ready``, and that log."""
     batches: queue.Queue[bytes] = queue.Queue()
     with open_session(make_config("controller", listen=[endpoint], connect=[])) as server:
         spawn("plant", "--connect", endpoint, "--bench", bench, "--route-wait", route_wait)
@@ -120,26 +120,25 @@ def _first_steps(hil, spawn, bench: str, endpoint: str, route_wait: str, ready: 
         assert hil.wait_until(lambda: ready in spawn.log_of(1, "plant"), timeout=120.0), spawn.log_of(1, "plant")
         taker = server.declare_subscriber(writes_key(bench=bench), lambda sample: batches.put(sample.payload.to_bytes()))
         try:
-            first = decode_write_batch(batches.get(timeout=hil.DEADLINE_S))
+            first, second = (decode_write_batch(batches.get(timeout=hil.DEADLINE_S)) for _ in range(2))
         finally:
             taker.undeclare()
-    value = first["diag/plant/step_count"].value
-    assert isinstance(value, int)
-    return value, spawn.log_of(1, "plant")
+    steps = first["diag/plant/step_count"].value, second["diag/plant/step_count"].value
+    assert all(isinstance(n, int) for n in steps), steps
+    return steps[0], steps[1], spawn.log_of(1, "plant")  # type: ignore[return-value]
 
 
 def test_the_plant_s_first_step_waits_until_its_writes_are_taken(hil, spawn) -> None:
     endpoint = hil.free_endpoint()
     bench = f"t{endpoint.rsplit(':', 1)[1]}"
     # the plant is in its wait once it has said where it is: nothing took its writes so far
-    steps, log = _first_steps(hil, spawn, bench, endpoint, "60", f"bench {bench!r} via")
-    assert steps == 1, log
+    first, second, log = _first_steps(hil, spawn, bench, endpoint, "60", f"bench {bench!r} via")
+    assert (first, second) == (1, 2), log
     assert "nothing takes the plant's writes" not in log
 
 
 def test_a_plant_nobody_takes_from_steps_after_its_route_wait_and_says_so(hil, spawn) -> None:
     endpoint = hil.free_endpoint()
     bench = f"t{endpoint.rsplit(':', 1)[1]}"
-    # _first_steps raises if no batch comes: the plant must step on after its wait, not hang in it
-    steps, log = _first_steps(hil, spawn, bench, endpoint, "0.2", "nothing takes the plant's writes after 0.2 s")
-    assert steps >= 1, log
+    first, second, log = _first_steps(hil, spawn, bench, endpoint, "0.2", "nothing takes the plant's writes after 0.2 s")
+    assert second == first + 1, log  # it steps on, one batch a step, after its wait
