@@ -4,8 +4,10 @@ The process opens a zenoh session (role ``logger``, connecting to the controller
 unless told otherwise), runs a :class:`dashboard_tui.taglog.TagLogger` and waits. It stops
 after ``--duration`` seconds, or on SIGTERM, SIGINT or SIGHUP: the signal only sets an event;
 the main thread then stops the logger, which undeclares the subscribers, writes and flushes
-every queued row and finishes the side file, and the process exits with status 0. The last
-line on stderr sums up the run (rows per kind, drops, files).
+every queued row and finishes the side file, and the process exits with status 0. A child of
+`up`, which stops the plant before it, first logs the frames of the plant's last steps still
+on their way (``TagLogger.settle``). The last line on stderr sums up the run (rows per kind,
+drops, files).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pydantic import ValidationError
 
 from dashboard_tui.taglog import LoggerConfig, LoggerStats, TagLogger
 from runtime.errors import UserError, describe_validation_error
-from runtime.signals import stop_on_signals
+from runtime.signals import parent_of, stop_on_signals
 from protocol.errors import ProtocolError
 from protocol.session import Network, endpoints_of, open_session
 
@@ -36,10 +38,13 @@ def run_logger(
     duration_s: float | None = None,
     *,
     network: Network | None = None,
+    settle: bool = False,
 ) -> LoggerStats:
     """Log until ``stop`` is set or ``duration_s`` (s) has passed; the final statistics.
 
     ``network``: zenoh mode, secure directory and site file (protocol.session.Network).
+    ``settle``: then log on until the plant frames go quiet (``TagLogger.settle``), as a child
+    of `up`, which stops the plant first.
 
     Raises:
         UserError: a session zenoh refuses to open, or a bad secure directory or zenoh file.
@@ -52,6 +57,8 @@ def run_logger(
             with TagLogger(session, config) as logger:
                 _log.info("logging bench %r (%s) to %s", config.bench, ", ".join(endpoints), config.out)
                 stop.wait(duration_s)
+                if settle:
+                    logger.settle()
                 return logger.stop()
     except ProtocolError as error:
         raise UserError(str(error)) from None
@@ -86,11 +93,10 @@ def run_logger_command(
         raise UserError(describe_validation_error(error)) from None
     if out.exists() and out.is_dir():
         raise UserError(f"--out {out}: is a directory")
-    # SIGHUP too: headless under `up` on a terminal that closes, the logger is in its
-    # foreground group and gets the hang-up; it finishes its log as on any stop.
+    # SIGHUP too: on a terminal that closes, it finishes its log as on any stop.
     with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
         try:
-            stats = run_logger(config, stop, duration_s, network=network)
+            stats = run_logger(config, stop, duration_s, network=network, settle=parent_of() is not None)
         except OSError as error:
             raise UserError(f"--out {out}: {error.strerror}") from None
     try:

@@ -69,6 +69,7 @@ from dashboard_tui.widgets import (
     TrendChart,
 )
 from runtime.errors import UserError
+from runtime.signals import parent_of
 from protocol.datavalue import Scalar
 from protocol.errors import ProtocolError
 from protocol.faults import FaultRequest
@@ -98,6 +99,8 @@ SLOW_VIEWS_HZ: Final = 2.0
 TREND_WINDOWS_S: Final = (60.0, 120.0, 300.0, 600.0)  # "the last minutes"; 600 s is what the buffers hold
 HELM_STEP_DEG: Final = 5.0  # one helm key press (deg)
 _EXIT_GRACE_S: Final = 3.0  # ours: a panel on a live terminal exits in well under a second
+# Ours: `up` stops the plant (5 s of grace at most) before it stops the panel; past this, the panel quits anyway.
+_QUIT_WAIT_S: Final = 10.0
 HELM_LIMIT_DEG: Final = 35.0  # hard over, op/rudder's EU range (SOLAS II-1 reg. 29)
 
 
@@ -230,6 +233,7 @@ class OperatorPanel(App[int]):
         handle_sigterm: bool = False,
         on_hangup: Callable[[], None] | None = None,
         on_terminate: Callable[[], None] | None = None,
+        on_quit: Callable[[], bool] | None = None,
     ) -> None:
         """A panel over ``source``; with ``logger``, its rows and drops show in the status line.
 
@@ -242,6 +246,8 @@ class OperatorPanel(App[int]):
             handle_sigterm: quit cleanly on SIGTERM (when run as a program, not in tests).
             on_hangup: called on SIGHUP (the terminal went away), instead of a normal exit.
             on_terminate: called on SIGTERM (with ``handle_sigterm``) before the normal exit.
+            on_quit: called when the operator quits; True when it has asked another (`up`) to stop
+                the bench, which ends the panel in its turn: the panel then waits for it.
         """
         super().__init__()
         self.source = source
@@ -256,6 +262,8 @@ class OperatorPanel(App[int]):
         self._handle_sigterm = handle_sigterm
         self._on_hangup = on_hangup
         self._on_terminate = on_terminate
+        self._on_quit = on_quit
+        self._quit_asked = False
         self._main = PanelScreen()
 
     # --------------------------------------------------------------------- layout
@@ -273,9 +281,18 @@ class OperatorPanel(App[int]):
         if self._on_hangup is not None:
             loop.add_signal_handler(signal.SIGHUP, self._on_hangup)
 
-    def action_help_quit(self) -> None:
+    async def action_quit(self) -> None:
+        """Quit; with ``on_quit`` asking `up`, wait for it to stop the bench (the plant first); a second quit at once."""
+        if self._on_quit is None or self._quit_asked or not self._on_quit():
+            self.exit()
+            return
+        self._quit_asked = True
+        self.notify("stopping the bench: the plant first, then the panel once its last steps are logged")
+        self.set_timer(_QUIT_WAIT_S, self.exit)  # `up` gone silent: the panel goes anyway
+
+    async def action_help_quit(self) -> None:
         """Ctrl-C where Textual would only hint at ctrl+q (its system binding, should a widget take the key first): quit."""
-        self.exit()
+        await self.action_quit()
 
     def _terminate(self) -> None:
         """SIGTERM: what must be saved first, then the normal exit."""
@@ -517,12 +534,28 @@ def _run_live(
     link = BenchLink(session, bench, connect=endpoints, every_sample=EVERY_SAMPLE_PATHS)  # type: ignore[arg-type]
     logger = TagLogger(session, log_config) if log_config is not None else None  # type: ignore[arg-type]
     tail = RoleLogTail(role_logs) if role_logs else None
+    up = parent_of()  # a child of `up`, which stops the plant before the panel
+
+    def finish_log() -> None:
+        if logger is not None:
+            if up is not None:  # the plant's last steps may still be on their way through the server
+                logger.settle()
+            logger.stop()
+
+    def ask_up() -> bool:
+        # `up` stops the plant, waits for it, then the panel: the log keeps the plant's last steps
+        if up is None:
+            return False
+        try:
+            os.kill(up, signal.SIGINT)
+        except ProcessLookupError:
+            return False
+        return True
 
     def hang_up() -> None:
         # Textual 8's shutdown waits forever on a terminal that is gone (its writer queue never
         # drains), so on SIGHUP the log is finished here and the process ends at once.
-        if logger is not None:
-            logger.stop()
+        finish_log()
         link.close()
         os._exit(128 + signal.SIGHUP)
 
@@ -530,8 +563,7 @@ def _run_live(
         # SIGTERM: `up` stopping the bench, or the kernel's word that `up` died. The terminal
         # may be gone with it (Textual's exit would then hang, above): the log is finished
         # first, and the exit gets a few seconds before the process ends without it.
-        if logger is not None:
-            logger.stop()
+        finish_log()
         fallback = threading.Timer(_EXIT_GRACE_S, os._exit, args=(128 + signal.SIGTERM,))
         fallback.daemon = True  # a normal exit does not wait for it
         fallback.start()
@@ -549,6 +581,7 @@ def _run_live(
             handle_sigterm=True,
             on_hangup=hang_up,
             on_terminate=terminate,
+            on_quit=ask_up,
         )
         result = panel.run()
     finally:

@@ -89,12 +89,17 @@ from protocol.keys import (
     validate_pattern,
 )
 
-__all__ = ["LoggerConfig", "LoggerStats", "TagLogger", "browse_once"]
+__all__ = ["SETTLE_MOST_S", "SETTLE_QUIET_S", "LoggerConfig", "LoggerStats", "TagLogger", "browse_once"]
 
 _log = logging.getLogger(__name__)
 
 _DROP_REPORT_INTERVAL_S: Final = 1.0  # at most one "fell behind" line a second in the process log
 _BROWSE_RETRY_S: Final = 1.0  # the server may come up after the logger: ask again this often
+# Ours: once the plant has gone, the frames of its last steps still in the server come within
+# milliseconds; a second without one means none is left (a stalled server aside), and a plant
+# still running (frames every step) is not waited for beyond SETTLE_MOST_S.
+SETTLE_QUIET_S: Final = 1.0
+SETTLE_MOST_S: Final = 3.0
 
 
 class LoggerConfig(BaseModel):
@@ -211,6 +216,7 @@ class TagLogger:
         self._closed = False
         self._pattern = zenoh.KeyExpr(config.pattern)
         self._matches: dict[str, bool] = {}  # plant-frame paths against the pattern, as met
+        self._frame_at = -math.inf  # monotonic time the last plant frame arrived
 
     # ------------------------------------------------------------------ life cycle
 
@@ -243,6 +249,21 @@ class TagLogger:
                 s.liveliness().declare_subscriber(alive_pattern(bench=bench), self._on_alive, history=True)
             )
         self._token = s.liveliness().declare_token(alive_key("logger", bench=bench))
+
+    def settle(self, quiet_s: float = SETTLE_QUIET_S, most_s: float = SETTLE_MOST_S) -> bool:
+        """Log on until no plant frame has come for ``quiet_s`` (at most ``most_s``); whether they went quiet.
+
+        Once the plant has stopped, its last steps' frames may still be on their way through the
+        server: `up` stops the plant first and its logger after, which settles before it stops.
+        """
+        deadline = time.monotonic() + most_s
+        while True:
+            quiet_at, now = self._frame_at + quiet_s, time.monotonic()
+            if now >= quiet_at:
+                return True
+            if now >= deadline:
+                return False
+            time.sleep(min(quiet_at, deadline) - now)
 
     def stop(self) -> LoggerStats:
         """Unsubscribe, write and flush every queued row, close the file, finish the side file.
@@ -297,6 +318,7 @@ class TagLogger:
 
     def _on_frame(self, sample: zenoh.Sample) -> None:
         """A plant frame: stamp and queue whole (the writer cuts it into rows)."""
+        self._frame_at = time.monotonic()
         self._queue.put(LogRecord(self._clock(), str(sample.key_expr), sample.payload.to_bytes(), "frame"))
 
     def _on_event(self, sample: zenoh.Sample) -> None:

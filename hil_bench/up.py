@@ -1,11 +1,13 @@
 """`hil-bench up`: the controller, the plant and the operator panel (or the tag logger) as one bench that never leaves a process behind.
 
 ``up_main`` starts both roles as child processes on loopback (each in a session of its own,
-so a terminal's Ctrl-C reaches only this parent) and the panel, or headless the tag logger,
-as a third child in the foreground, on the same terminal. It watches them, and on SIGINT,
-SIGTERM, SIGHUP (the terminal closed: a window shut, an SSH link dropped, a tmux session
-killed), the end of any child (the operator quit the panel, or it failed) or an exception of
-its own, it stops them by PID: SIGTERM, then SIGKILL after a grace period, and waits for each.
+so a terminal's Ctrl-C reaches only this parent) and the panel as a third child in the
+foreground, on the same terminal (headless, the tag logger, in a session of its own too, its
+lines on the terminal). It watches them, and on SIGINT (also the panel's, when the operator
+quits it), SIGTERM, SIGHUP (the terminal closed: a window shut, an SSH link dropped, a tmux
+session killed), the end of any child (it failed) or an exception of its own, it stops them
+by PID, one after the other: the plant, then the panel or logger once the plant's last steps
+are logged, then the controller; each SIGTERM, then SIGKILL after a grace period.
 
 If `up` itself is killed outright (SIGKILL), nothing of it runs to stop them: each child has
 its PID in ``PARENT_ENV`` and binds itself to it at start (``runtime.signals.bind_to_parent``,
@@ -32,6 +34,7 @@ from pydantic import ValidationError
 from runtime.errors import UserError, describe_validation_error
 from runtime.signals import PARENT_ENV, stop_on_signals
 from runtime.spawn import child_command, child_env
+from dashboard_tui.taglog import SETTLE_MOST_S
 from protocol.security import CA_KEY
 from protocol.errors import ProtocolError
 from protocol.keys import DEFAULT_BENCH
@@ -42,6 +45,8 @@ __all__ = ["default_log_path", "role_log_path", "up_main"]
 _GRACE_S: Final = 5.0  # ours: a child closes its zenoh session in well under a second
 _POLL_S: Final = 0.2  # how often `up` looks at its children (s)
 _ROLES: Final = ("controller", "plant")
+_LOGGING: Final = ("panel", "logger")  # the foreground child: it writes the tag log
+_STOP_ORDER: Final = ("plant", *_LOGGING, "controller")
 _LISTEN_WAIT_S: Final = 120.0  # longest wait for the controller to listen before the others start anyway (s)
 _LISTEN_POLL_S: Final = 0.05  # how often `up` tries the controller's port meanwhile (s)
 _LAST_LINES: Final = 8  # of a role that failed, the lines of its log shown on the terminal
@@ -132,6 +137,9 @@ def up_main(
         rotate = [*(["--max-bytes", *sizes] if sizes else []), *(["--keep", *keeps] if keeps else [])]
         command = [*cli, "log", "--out", str(log), "--bench", bench, "--connect", connect, *rotate, *net_args]
         foreground = ("logger", command)
+    # the logger in a session of its own, as the roles: a terminal's Ctrl-C reaches `up` alone,
+    # which stops the plant before it; the panel keeps the terminal and asks `up` on its quit
+    detached = foreground is not None and foreground[0] == "logger"
     env = child_env({PARENT_ENV: str(os.getpid())})  # each child stops when this process dies
     first_run = _roles_compile_first()
     with stop_on_signals(extra=(signal.SIGHUP,)) as stop:
@@ -146,7 +154,9 @@ def up_main(
                 _wait_listening(connect, children["controller"], stop)
             if foreground is not None:
                 # the panel keeps the terminal: same session, so it gets the keyboard
-                children[foreground[0]] = subprocess.Popen(foreground[1], env=env)
+                children[foreground[0]] = subprocess.Popen(
+                    foreground[1], env=env, start_new_session=detached, stdin=subprocess.DEVNULL if detached else None
+                )
             children["plant"] = _start_role(commands["plant"], files.get("plant"), env)
             ended = _watch_children(children, stop)
         finally:
@@ -261,14 +271,18 @@ def _wait_listening(connect: str, controller: subprocess.Popen[bytes], stop: thr
 
 
 def _stop_children(children: dict[str, subprocess.Popen[bytes]]) -> None:
-    """SIGTERM every child by PID, SIGKILL those still alive after the grace period, wait for all."""
-    for child in reversed(list(children.values())):  # the plant first, the server last
+    """Stop the children one by one by PID: the plant, the panel or logger, the controller.
+
+    Each gets SIGTERM and its grace, then SIGKILL. The plant goes first and is waited for, so
+    that the logger (or the panel's) still takes the frames of its last steps, which it logs
+    before it stops (``TagLogger.settle``); the server, through which they come, goes last.
+    """
+    for role in sorted(children, key=_STOP_ORDER.index):
+        child = children[role]
         if child.poll() is None:
             child.terminate()
-    deadline = time.monotonic() + _GRACE_S
-    for child in children.values():
         try:
-            child.wait(max(deadline - time.monotonic(), 0.0))
+            child.wait(_GRACE_S + (SETTLE_MOST_S if role in _LOGGING else 0.0))
         except subprocess.TimeoutExpired:
             child.kill()
             child.wait()

@@ -21,11 +21,17 @@ from contextlib import contextmanager
 from types import FrameType
 from typing import Final
 
-__all__ = ["PARENT_ENV", "bind_to_parent", "interruptible", "quiet_unraisable", "stop_on_signals"]
+__all__ = ["PARENT_ENV", "bind_to_parent", "interruptible", "parent_of", "quiet_unraisable", "stop_on_signals"]
 
 _SWALLOWED_GRACE_S: Final = 2.0  # after a signal, time for its exception to unwind and exit (s)
 PARENT_ENV: Final = "HIL_BENCH_PARENT_PID"  # set by `up` in its children's environment: the PID to outlive never
 _PR_SET_PDEATHSIG: Final = 1  # linux/prctl.h
+
+
+def parent_of(environ: dict[str, str] | os._Environ[str] = os.environ) -> int | None:
+    """The PID of the `up` that started this process (``PARENT_ENV``), None when run on its own."""
+    named = environ.get(PARENT_ENV, "")
+    return int(named) if named.isdigit() else None
 
 
 def bind_to_parent(environ: dict[str, str] | os._Environ[str] = os.environ) -> bool:
@@ -36,14 +42,14 @@ def bind_to_parent(environ: dict[str, str] | os._Environ[str] = os.environ) -> b
             at once, as the SIGTERM it would have sent.
         OSError: the kernel refused the binding (not Linux).
     """
-    named = environ.get(PARENT_ENV)
-    if not named:
+    named = parent_of(environ)
+    if named is None:
         return False
     libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
         errno = ctypes.get_errno()
         raise OSError(errno, f"prctl(PR_SET_PDEATHSIG): {os.strerror(errno)}")
-    if os.getppid() != int(named):  # reparented: the parent died between our fork and the prctl
+    if os.getppid() != named:  # reparented: the parent died between our fork and the prctl
         raise SystemExit(128 + signal.SIGTERM)
     return True
 

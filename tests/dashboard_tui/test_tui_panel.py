@@ -360,3 +360,38 @@ def test_numbers_show_in_their_units_precision_in_the_trends_and_the_table() -> 
         assert str(table.get_row("field/port/shaft_speed")[1]) == "96.0"
 
     run(source, scenario)
+
+
+@pytest.mark.parametrize("key", ["q", "ctrl+c"])
+def test_a_panel_under_up_asks_it_to_stop_the_bench_on_quit_and_quits_at_once_on_a_second(key: str) -> None:
+    # `up` stops the plant first and the panel after, so that the log keeps the plant's last steps
+    source = ScriptedSource(batches=[values(op__lever=50.0)])
+    asked: list[str] = []
+
+    async def main() -> tuple[bool, bool]:
+        app = OperatorPanel(source, refresh_hz=5.0, on_quit=lambda: asked.append(key) is None)
+        async with app.run_test(size=SIZE) as pilot:
+            await pilot.pause()
+            await pilot.press(key)
+            await pilot.pause()
+            after_first = app.is_running
+            await pilot.press(key)
+            await pilot.pause()
+            return after_first, app.is_running
+
+    after_first, after_second = asyncio.run(main())
+    assert asked == [key] and after_first and not after_second
+
+
+def test_a_panel_whose_quit_nobody_takes_up_quits_at_once() -> None:
+    source = ScriptedSource(batches=[values(op__lever=50.0)])
+
+    async def main() -> bool:
+        app = OperatorPanel(source, refresh_hz=5.0, on_quit=lambda: False)  # `up` already gone
+        async with app.run_test(size=SIZE) as pilot:
+            await pilot.pause()
+            await pilot.press("q")
+            await pilot.pause()
+            return app.is_running
+
+    assert asyncio.run(main()) is False

@@ -482,3 +482,25 @@ def test_the_logger_writes_every_value_of_every_plant_frame_its_pattern_matches(
     assert len(rows) == logged and stats.frame_rows == logged
     steps = [int(r[2]) for r in rows if r[1].endswith("diag/plant/step_count")]
     assert steps == (list(range(1, 51)) if pattern == "**" else [])
+
+
+def test_a_logger_settles_once_the_plant_frames_have_been_quiet_and_not_while_they_come(
+    tui, open_peer: OpenPeer, endpoint: str, tmp_path: Path
+) -> None:
+    out = tmp_path / "run.csv"
+    server, logger = _server_and_logger(tui, open_peer, endpoint, out)
+    try:
+        assert logger.settle(quiet_s=30.0, most_s=0.0)  # no frame ever: nothing to wait for
+        frames = server.declare_publisher(frame_key(PLANT_FRAME, bench="lg"), congestion_control=zenoh.CongestionControl.BLOCK)
+        assert tui.wait_until(lambda: bool(frames.matching_status.matching))
+        frames.put(_plant_frame(1))
+        assert tui.wait_until(lambda: _frame_in(out))  # written: its arrival was noted before it was queued
+        assert not logger.settle(quiet_s=30.0, most_s=0.1)  # a frame just came: not quiet for 30 s within 0.1 s
+        assert logger.settle(quiet_s=0.05, most_s=30.0)  # quiet for 50 ms after it, well within 30 s
+    finally:
+        logger.stop()
+    assert [r[2] for r in read_rows(out) if r[1].endswith("frame/plant/diag/plant/step_count")] == ["1"]
+
+
+def _frame_in(out: Path) -> bool:
+    return out.exists() and any("/frame/plant/" in r[1] for r in read_rows(out))

@@ -12,6 +12,7 @@ stamped as stopped.
 
 from __future__ import annotations
 
+import csv
 import fcntl
 import json
 import os
@@ -40,6 +41,7 @@ _TRAMPOLINE = "import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY,
 _ROWS, _COLS = 50, 170
 _LEAVE_ALTERNATE_SCREEN = b"\x1b[?1049l"  # a full-screen program quitting (xterm's private mode 1049)
 _ALARM = re.compile(r"\d\d:\d\d:\d\d ALARM")  # an alarm in the events pane
+_PLANT_STOPPED = re.compile(r"stopped: (\d+) steps")  # the plant's exit line (the controller counts cycles)
 
 
 @dataclass
@@ -174,10 +176,28 @@ def _assert_log_whole(log: Path, bench: str) -> None:
     assert json.loads(meta_path(log).read_text())["stopped"] is not None
 
 
+def _plant_s_last_step(term: Terminal, tmp_path: Path, panel: bool) -> int:
+    """The steps the plant made, from its exit line: in its role log beside the panel, on the terminal headless."""
+    said = (tmp_path / "tags.plant.log").read_text() if panel else term.screen.decode(errors="replace")
+    made = _PLANT_STOPPED.search(said)
+    assert made is not None, said[-2000:]
+    return int(made.group(1))
+
+
+def _assert_log_holds_the_plant_s_steps_to_its_last(log: Path, bench: str, last: int) -> None:
+    """The plant frame's step counts in the log: one after the other, up to the plant's last step."""
+    key = f"hil/{bench}/frame/plant/diag/plant/step_count"
+    with log.open(newline="") as file:
+        steps = [int(row[2]) for row in csv.reader(file) if row[1] == key]
+    assert steps, "no plant frame logged"
+    assert steps[-1] == last, f"logged to step {steps[-1]} of the plant's {last}"
+    assert steps == list(range(steps[0], last + 1))  # no step lost on the way
+
+
 def _started(hil, term: Terminal, bench: str, log: Path, foreground: str) -> dict[str, int]:
     """Wait for the bench to run and its log to fill; its processes by role."""
-    def running() -> bool:
-        return log.exists() and f"hil/{bench}/tag/field/ship/speed".encode() in log.read_bytes()[-200_000:]
+    def running() -> bool:  # the plant stepping: its frames in the log
+        return log.exists() and f"hil/{bench}/frame/plant/field/ship/speed".encode() in log.read_bytes()[-200_000:]
 
     assert hil.wait_until(running, timeout=60.0), term.screen[-2000:].decode(errors="replace")
     roles = {_role_of(pid): pid for pid in processes_of_bench(bench)}
@@ -217,6 +237,8 @@ def _end_up(hil, tmp_path: Path, panel: bool, ending: str) -> tuple[str, Path, T
         assert hil.wait_until(lambda: not processes_of_bench(bench), timeout=20.0), [
             _role_of(p) for p in processes_of_bench(bench)
         ]
+        if ending in ("quit", "ctrl-c", "sigterm"):  # its last line read: all before it too (a pty keeps order)
+            assert hil.wait_until(lambda: b"tag log written to" in term.screen), term.screen[-2000:]
         return bench, log, term, term.up.wait(timeout=10.0)
 
 
@@ -240,15 +262,19 @@ def test_up_with_its_panel_leaves_no_process_of_its_bench_however_it_ends(
         assert b"the panel ended with code -9; stopped the bench" in term.screen
     else:  # the panel, which writes the log, ended of its own accord: the log is whole
         _assert_log_whole(log, bench)
+    if ending in ("quit", "ctrl-c", "sigterm", "terminal-closed"):  # `up` stopped the plant before the panel
+        _assert_log_holds_the_plant_s_steps_to_its_last(log, bench, _plant_s_last_step(term, tmp_path, True))
 
 
 @pytest.mark.parametrize(("ending", "code"), [("ctrl-c", 0), ("terminal-closed", None), ("up-killed", -signal.SIGKILL)])
 def test_up_without_a_panel_leaves_no_process_of_its_bench_however_it_ends(
     hil, tmp_path: Path, ending: str, code: int | None
 ) -> None:
-    bench, log, _, returned = _end_up(hil, tmp_path, False, ending)
+    bench, log, term, returned = _end_up(hil, tmp_path, False, ending)
     assert code is None or returned == code
     _assert_log_whole(log, bench)
+    if ending == "ctrl-c":  # `up` alone took it, and stopped the plant before the logger
+        _assert_log_holds_the_plant_s_steps_to_its_last(log, bench, _plant_s_last_step(term, tmp_path, False))
 
 
 def test_up_keeps_the_roles_output_off_its_panel_and_shows_their_lines_in_the_events_pane(hil, tmp_path: Path) -> None:

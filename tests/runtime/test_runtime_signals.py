@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from runtime.signals import PARENT_ENV, parent_of
+
 ROOT = Path(__file__).resolve().parents[2]
 
 # A start-up whose Python code runs inside a C caller, as numba's compile runs inside llvmlite's
@@ -46,3 +48,9 @@ def test_a_signal_in_a_start_up_ends_it_with_its_code_even_where_a_c_callback_sw
         if child.poll() is None:
             child.kill()
             child.wait()
+
+
+def test_a_process_knows_the_up_that_started_it_by_the_pid_in_its_environment() -> None:
+    assert parent_of({PARENT_ENV: "4321"}) == 4321
+    assert parent_of({}) is None  # run on its own
+    assert parent_of({PARENT_ENV: ""}) is None and parent_of({PARENT_ENV: "up"}) is None  # nothing a PID
