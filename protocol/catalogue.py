@@ -37,9 +37,10 @@ reply is one JSON array of them, in catalogue order (:func:`encode_browse`,
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Iterable, Iterator, Mapping
 from types import MappingProxyType
-from typing import Annotated, Final, Literal, TypeAlias
+from typing import Annotated, Final, Literal, NamedTuple, TypeAlias
 
 import pydantic_core
 import zenoh
@@ -62,6 +63,7 @@ __all__ = [
     "Catalogue",
     "DataType",
     "Owner",
+    "PlainBounds",
     "TagDescriptor",
     "check_value",
     "check_write",
@@ -70,6 +72,8 @@ __all__ = [
     "decode_browse",
     "encode_browse",
     "format_number",
+    "plain_bounds",
+    "write_access",
 ]
 
 # Ours: the resolution an operator reads each unit at, finer than its instruments' last digit
@@ -313,12 +317,48 @@ def checked_write(descriptor: TagDescriptor, value: object, writer_role: str) ->
     One pass for the server's judge, which needs both: a write batch of the plant's 38 tags
     arrives 5 times a controller cycle.
     """
+    access = write_access(descriptor, writer_role)
+    if access is not StatusCode.Good:
+        return access, None
+    return _checked(descriptor, value)
+
+
+def write_access(descriptor: TagDescriptor, writer_role: str) -> StatusCode:
+    """Whether ``writer_role`` may write the tag at all: Good, BadNotWritable or BadUserAccessDenied."""
     writers = ACCESS_WRITERS[descriptor.access]
     if not writers:
-        return StatusCode.BadNotWritable, None
+        return StatusCode.BadNotWritable
     if writer_role not in writers:
-        return StatusCode.BadUserAccessDenied, None
-    return _checked(descriptor, value)
+        return StatusCode.BadUserAccessDenied
+    return StatusCode.Good
+
+
+class PlainBounds(NamedTuple):
+    """A tag's value check worked out ahead: a value of exactly ``kind`` in [low, high] is Good as it stands."""
+
+    kind: type
+    low: float
+    high: float
+
+
+def plain_bounds(descriptor: TagDescriptor) -> PlainBounds | None:
+    """The bounds within which a value of the tag's own Python type passes ``check_value`` unchanged; None for a String.
+
+    What ``_checked`` decides for such a value, ahead of it: a NaN or an infinity fails the
+    comparison (a Double without an EU range is bounded by the largest double), an integer
+    is held to its type's range and the EU range at once. Any other value is for
+    ``checked_write`` to judge (a property test holds the two equal).
+    """
+    data_type = descriptor.data_type
+    if data_type == "Boolean":
+        return PlainBounds(bool, 0.0, 1.0)
+    if data_type == "String":
+        return None
+    low, high = descriptor.eu_range if descriptor.eu_range is not None else (-sys.float_info.max, sys.float_info.max)
+    if data_type == "Double":
+        return PlainBounds(float, low, high)
+    type_low, type_high = _INT_LIMITS[data_type]
+    return PlainBounds(int, max(low, type_low), min(high, type_high))
 
 
 def check_value(descriptor: TagDescriptor, value: object) -> StatusCode:

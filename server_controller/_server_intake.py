@@ -21,8 +21,8 @@ immutable tuples through a bounded deque (``deque.append`` and ``popleft`` are a
 
 Where the milliseconds went (benchmarks/field_exchange.py): judged by the cycle, a batch
 waited up to a whole cycle (50 ms) before the server took it; judged here, on arrival, the
-server holds it some 0.3 ms after the transport delivers it (the judging of its ~31 entries,
-8-12 us each). The GIL is not in the way: the cycle's pure-Python stretches are short (the
+server holds it some 0.2 ms after the transport delivers it (the judging of its ~31 entries,
+``BatchJudge``: their checks worked out once for the plant's set of tags). The GIL is not in the way: the cycle's pure-Python stretches are short (the
 control step is compiled and every put releases the GIL), and a switch interval of 0.2 ms
 instead of CPython's 5 ms changed nothing measurable. The tail beyond that is the
 scheduler's: on a busy 2-core host each of the wake-ups in the chain (the plant's zenoh

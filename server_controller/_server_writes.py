@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Final, NamedTuple
 
-from protocol.catalogue import Catalogue, TagDescriptor, checked_write
+from protocol.catalogue import Catalogue, PlainBounds, TagDescriptor, checked_write, plain_bounds, write_access
 from protocol.datavalue import Payload, Scalar, decode_write_request
 from protocol.frame import decode_write_values
 from protocol.errors import DecodeError, KeyLayoutError
@@ -27,9 +27,10 @@ from protocol.keys import write_path_from_key
 from protocol.roles import WriterIdentity
 from protocol.status import StatusCode
 
-__all__ = ["WriteVerdict", "judge_batch", "judge_write"]
+__all__ = ["BatchJudge", "WriteVerdict", "judge_batch", "judge_write"]
 
 IdentityDecoder = Callable[[bytes | None], WriterIdentity]
+_PLANS: Final = 64  # ours: batch shapes kept per server; the plant has one, a tool writing a few tags some more
 
 
 class WriteVerdict(NamedTuple):
@@ -123,24 +124,99 @@ def judge_batch(
     of the module docstring on (an entry whose key is no tag path is BadNodeIdUnknown).
     Never raises for anything a client can send.
     """
+    taken = _batch_writes(catalogue, key, payload, attachment, identity)
+    if isinstance(taken, WriteVerdict):
+        return [taken]
+    writer, writes = taken
+    return [_judge_entry(catalogue, key, path, value, reported, writer, read_only) for path, value, reported in writes]
+
+
+class BatchJudge:
+    """``judge_batch`` on one server, each batch's checks worked out once per writer and set of tags.
+
+    The plant writes the same tags every step (100 to 1,000 batches a second): which of them
+    its role may write, and each one's type and range (``protocol.catalogue.plain_bounds``),
+    are taken from the catalogue once, and a value of the tag's type within them is Good at
+    once. Anything else is judged as ``judge_batch`` judges it, and the verdicts are the same
+    (a property test holds them equal).
+    """
+
+    def __init__(self, catalogue: Catalogue, *, identity: IdentityDecoder, read_only: frozenset[str] = frozenset()) -> None:
+        """A judge over ``catalogue`` for ``identity``'s writers, refusing ``read_only`` paths live."""
+        self._catalogue = catalogue
+        self._identity = identity
+        self._read_only = read_only
+        self._plans: dict[tuple[str, tuple[str, ...]], tuple[PlainBounds | None, ...]] = {}
+
+    def __call__(self, key: str, payload: Payload | None, attachment: bytes | None) -> list[WriteVerdict]:
+        """The verdicts on a write batch put on ``key``, one per entry, in its order (``judge_batch``'s)."""
+        taken = _batch_writes(self._catalogue, key, payload, attachment, self._identity)
+        if isinstance(taken, WriteVerdict):
+            return [taken]
+        writer, writes = taken
+        plan = self._plan(writer.role, tuple(path for path, _, _ in writes))
+        verdicts: list[WriteVerdict] = []
+        good, made = StatusCode.Good, tuple.__new__  # a Good verdict made as a tuple: 0.36 us, not the constructor's 0.75
+        for (path, value, reported), bounds in zip(writes, plan):
+            if bounds is not None and reported is None and type(value) is bounds[0] and bounds[1] <= value <= bounds[2]:  # type: ignore[operator]
+                verdicts.append(made(WriteVerdict, (key, path, good, "", value, writer, None)))
+            else:
+                verdicts.append(_judge_entry(self._catalogue, key, path, value, reported, writer, self._read_only))
+        return verdicts
+
+    @property
+    def shapes(self) -> int:
+        """How many batch shapes (a writer's role and its tags) have their checks worked out now: never more than 64."""
+        return len(self._plans)
+
+    def _plan(self, role: str, paths: tuple[str, ...]) -> tuple[PlainBounds | None, ...]:
+        """Each path's bounds for a plain value of ``role``'s, None where the entry needs the full judgement."""
+        plan = self._plans.get((role, paths))
+        if plan is None:
+            plan = tuple(self._bounds(role, path) for path in paths)
+            if len(self._plans) >= _PLANS:  # a writer that varies its batches: start afresh, never grow
+                self._plans.clear()
+            self._plans[role, paths] = plan
+        return plan
+
+    def _bounds(self, role: str, path: str) -> PlainBounds | None:
+        """The bounds of a tag ``role`` may write now, None if it may not (or is no tag)."""
+        descriptor = self._catalogue.get(path)
+        if descriptor is None or path in self._read_only or write_access(descriptor, role) is not StatusCode.Good:
+            return None
+        return plain_bounds(descriptor)
+
+
+def _batch_writes(
+    catalogue: Catalogue, key: str, payload: Payload | None, attachment: bytes | None, identity: IdentityDecoder
+) -> tuple[WriterIdentity, list[tuple[str, Scalar | None, StatusCode | None]]] | WriteVerdict:
+    """A batch's writer and its ``(path, value, status)`` writes, or the one verdict refusing the batch whole."""
     try:
         writer = identity(attachment)
     except DecodeError as error:
-        return [WriteVerdict(key, None, StatusCode.BadIdentityTokenInvalid, str(error), None, None)]
+        return WriteVerdict(key, None, StatusCode.BadIdentityTokenInvalid, str(error), None, None)
     if payload is None:
-        return [WriteVerdict(key, None, StatusCode.BadDecodingError, "a write batch needs a payload", None, writer)]
+        return WriteVerdict(key, None, StatusCode.BadDecodingError, "a write batch needs a payload", None, writer)
     try:
-        writes = decode_write_values(payload, max_entries=len(catalogue))
+        return writer, decode_write_values(payload, max_entries=len(catalogue))
     except DecodeError as error:
-        return [WriteVerdict(key, None, error.status, str(error), None, writer)]
-    verdicts = []
-    for path, value, reported in writes:
-        descriptor = catalogue.get(path)
-        if descriptor is None:
-            verdicts.append(_rejected(key, path[:200], StatusCode.BadNodeIdUnknown, f"no tag {path[:200]!r} in the catalogue", writer))
-        else:
-            verdicts.append(_judge_request(key, path, descriptor, value, reported, writer, read_only))
-    return verdicts
+        return WriteVerdict(key, None, error.status, str(error), None, writer)
+
+
+def _judge_entry(
+    catalogue: Catalogue,
+    key: str,
+    path: str,
+    value: Scalar | None,
+    reported: StatusCode | None,
+    writer: WriterIdentity,
+    read_only: frozenset[str],
+) -> WriteVerdict:
+    """The verdict on one entry of a batch (steps 2, 5 and 6 of the module docstring)."""
+    descriptor = catalogue.get(path)
+    if descriptor is None:
+        return _rejected(key, path[:200], StatusCode.BadNodeIdUnknown, f"no tag {path[:200]!r} in the catalogue", writer)
+    return _judge_request(key, path, descriptor, value, reported, writer, read_only)
 
 
 def _judge_request(

@@ -150,7 +150,7 @@ from server_controller.ship_controller import Resume, compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import AddressSpace, Group, source_quality
-from server_controller._server_writes import WriteVerdict, judge_batch, judge_write
+from server_controller._server_writes import BatchJudge, WriteVerdict, judge_write
 from server_controller.config import (
     AutomationConfig,
     ParameterNameError,
@@ -339,6 +339,7 @@ class TagServer:
             else None
         )
         self._identity = functools.lru_cache(maxsize=64)(decode_identity)
+        self._batch_judge = BatchJudge(self._catalogue, identity=self._identity, read_only=LIVE_READ_ONLY)
         self._pacer = Pacer(
             self._control.cycle_time_s / config.time_scale, window=config.jitter_window, spin_s=config.spin_s
         )
@@ -441,14 +442,7 @@ class TagServer:
 
     def _judge_batch(self, batch: zenoh.Sample) -> list[WriteVerdict]:
         """The verdicts on a write batch (protocol.frame), one per entry."""
-        return judge_batch(
-            self._catalogue,
-            str(batch.key_expr),
-            batch.payload,
-            _bytes_of(batch.attachment),
-            identity=self._identity,
-            read_only=LIVE_READ_ONLY,
-        )
+        return self._batch_judge(str(batch.key_expr), batch.payload, _bytes_of(batch.attachment))
 
     def _on_read(self, query: zenoh.Query) -> None:
         """Read: the snapshot's DataValues of the tags the selector matches."""

@@ -7,7 +7,7 @@ import math
 import re
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
@@ -23,6 +23,7 @@ from protocol.catalogue import (
     decode_browse,
     encode_browse,
     format_number,
+    plain_bounds,
 )
 from protocol.tag_table import default_catalogue
 from protocol.errors import CatalogueError, DecodeError, KeyLayoutError, UnknownTagError
@@ -406,3 +407,54 @@ def test_a_number_is_shown_at_the_precision_of_its_unit(value: float, unit: str,
 def test_every_unit_of_a_number_in_the_catalogue_has_its_precision() -> None:
     numbers = {d.unit for d in default_catalogue().values() if d.data_type == "Double" and d.unit != "1"}
     assert numbers <= set(DISPLAY_DECIMALS)
+
+
+_ANY_VALUE = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-1e4, max_value=1e4),
+    st.integers(min_value=-(2**40), max_value=2**40),
+    st.integers(min_value=-5, max_value=300),
+    st.booleans(),
+    st.text(max_size=4),
+    st.none(),
+)
+
+
+def _ranged(data_type: str, ends: tuple[float, float] | None) -> TagDescriptor:
+    """A tag of ``data_type`` over [low, low + span] (span at least 1), or over no EU range."""
+    ranged = None if ends is None or data_type == "Boolean" else (ends[0], ends[0] + abs(ends[1]) + 1.0)
+    return _descriptor(data_type=data_type, eu_range=ranged, unit="1" if data_type != "Double" else "%")
+
+
+_DESCRIPTOR = st.one_of(
+    st.sampled_from(list(default_catalogue().values())),
+    st.builds(
+        _ranged,
+        st.sampled_from(["Double", "Int32", "UInt32", "Boolean"]),
+        st.none() | st.tuples(st.floats(-1e10, 1e10), st.floats(-1e10, 1e10)),
+    ),
+)
+
+
+@given(_DESCRIPTOR, _ANY_VALUE)
+@example(_ranged("Double", None), math.inf)  # no EU range: still no infinity
+@example(_ranged("Double", None), -math.inf)
+@example(_ranged("Double", (0.0, 1.0)), math.nan)
+@example(_ranged("UInt32", None), -1)  # the type's own range
+@example(_ranged("Int32", None), 2**31)
+@example(_ranged("UInt32", (0.0, 9.0)), 10)
+def test_a_value_within_a_tag_s_plain_bounds_is_exactly_what_the_full_check_takes_as_it_stands(
+    descriptor: TagDescriptor, value: object
+) -> None:
+    bounds = plain_bounds(descriptor)
+    if bounds is None:  # a String: the full check alone
+        assert descriptor.data_type == "String"
+        return
+    kind, low, high = bounds
+    if type(value) is not kind:
+        return  # not a plain value of the tag: the full check judges it
+    status, canonical = checked_write(descriptor, value, "plant" if descriptor.access == "plant" else "operator")
+    if descriptor.access == "none":
+        return
+    taken = status is StatusCode.Good and canonical == value and type(canonical) is kind
+    assert (low <= value <= high) is taken, (descriptor.path, value, status)  # type: ignore[operator]
