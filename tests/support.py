@@ -25,6 +25,7 @@ from typing import Any
 
 import zenoh
 from asyncua import Client, ua
+from hypothesis import strategies as st
 
 from protocol.keys import browse_key
 from protocol.session import make_config, open_session
@@ -50,6 +51,17 @@ __all__ = [
     "wait_for_server",
     "wait_until",
 ]
+
+ANY_SCALAR = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-2e3, max_value=2e3),  # within most tags' ranges
+    st.integers(min_value=-(2**40), max_value=2**40),  # past both integer types
+    st.integers(min_value=-3, max_value=300),
+    st.booleans(),
+    st.text(max_size=3),
+    st.none(),
+)
+"""Any value a writer may put in a write's JSON: every kind of float, integers past 32 bits, booleans, strings, null."""
 
 DEADLINE_S = 10.0  # generous: a shared 2-core machine; the waits normally end in milliseconds
 CLI = (sys.executable, "-m", "hil_bench.cli")

@@ -491,8 +491,7 @@ def test_a_logger_settles_once_the_plant_frames_have_been_quiet_and_not_while_th
     server, logger = _server_and_logger(tui, open_peer, endpoint, out)
     try:
         assert logger.settle(quiet_s=30.0, most_s=0.0)  # no frame ever: nothing to wait for
-        frames = server.declare_publisher(frame_key(PLANT_FRAME, bench="lg"), congestion_control=zenoh.CongestionControl.BLOCK)
-        assert tui.wait_until(lambda: bool(frames.matching_status.matching))
+        frames = _matched(tui, server, frame_key(PLANT_FRAME, bench="lg"))
         frames.put(_plant_frame(1))
         assert tui.wait_until(lambda: _frame_in(out))  # written: its arrival was noted before it was queued
         assert not logger.settle(quiet_s=30.0, most_s=0.1)  # a frame just came: not quiet for 30 s within 0.1 s

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 from pydantic import ValidationError
+from support import ANY_SCALAR
 
 from protocol.catalogue import (
     DISPLAY_DECIMALS,
@@ -409,15 +410,6 @@ def test_every_unit_of_a_number_in_the_catalogue_has_its_precision() -> None:
     assert numbers <= set(DISPLAY_DECIMALS)
 
 
-_ANY_VALUE = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.floats(min_value=-1e4, max_value=1e4),
-    st.integers(min_value=-(2**40), max_value=2**40),
-    st.integers(min_value=-5, max_value=300),
-    st.booleans(),
-    st.text(max_size=4),
-    st.none(),
-)
 
 
 def _ranged(data_type: str, ends: tuple[float, float] | None) -> TagDescriptor:
@@ -436,7 +428,7 @@ _DESCRIPTOR = st.one_of(
 )
 
 
-@given(_DESCRIPTOR, _ANY_VALUE)
+@given(_DESCRIPTOR, ANY_SCALAR)
 @example(_ranged("Double", None), math.inf)  # no EU range: still no infinity
 @example(_ranged("Double", None), -math.inf)
 @example(_ranged("Double", (0.0, 1.0)), math.nan)

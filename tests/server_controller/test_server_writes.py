@@ -8,6 +8,7 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from support import ANY_SCALAR
 
 from protocol.roles import ROLES, WriterIdentity, decode_identity
 from protocol.status import StatusCode
@@ -20,17 +21,8 @@ PLANT_PATHS = [p for p in PATHS if p.startswith(("field/", "diag/plant/"))]
 IDENTITY = functools.lru_cache(maxsize=8)(decode_identity)
 READ_ONLY = frozenset({"op/mode", "field/ship/speed"})  # some tags refused live, of either writer
 
-_VALUE = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.floats(min_value=-2e3, max_value=2e3),
-    st.integers(min_value=-(2**34), max_value=2**34),
-    st.integers(min_value=-3, max_value=200),
-    st.booleans(),
-    st.text(max_size=3),
-    st.none(),
-)
 _ENTRY = st.one_of(
-    st.builds(lambda v: {"value": v}, _VALUE),
+    st.builds(lambda v: {"value": v}, ANY_SCALAR),
     st.builds(lambda v, s: {"value": v, "status": s}, st.none(), st.sampled_from(["UncertainLastUsableValue", "BadSensorFailure"])),
     st.just({"value": 1.0, "extra": 1}),
 )
