@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationError, model_validator
 
+from runtime.errors import UserError, describe_validation_error
 from runtime.section import Section
+from ships import ShipFileError, read_ship_data
 
 from client_plant.hull import HullConfig
 from client_plant.pitch_mechanism import PitchMechanismConfig
@@ -15,7 +18,7 @@ from client_plant.propeller import PropellerConfig
 from client_plant.rudder import RudderConfig
 from client_plant.shaftline import ShaftlineConfig
 
-__all__ = ["PlantConfig", "SteeringGearConfig"]
+__all__ = ["PlantConfig", "SteeringGearConfig", "load_plant_config"]
 
 
 class SteeringGearConfig(Section):
@@ -47,3 +50,24 @@ class PlantConfig(Section):
                 f"propeller.diameter ({self.propeller.diameter} m)"
             )
         return self
+
+
+def load_plant_config(ship: Path | None, step_s: float | None = None) -> PlantConfig:
+    """The ``[plant]`` section of a ship file, with the step overridden if given.
+
+    Raises:
+        UserError: the file is missing, not TOML, or its section is invalid (one line).
+    """
+    try:
+        path, data = read_ship_data(ship)
+    except ShipFileError as error:
+        raise UserError(str(error)) from None
+    section = data.get("plant")
+    if not isinstance(section, dict):
+        raise UserError(f"ship file {path}: missing section [plant]")
+    if step_s is not None:
+        section = {**section, "step": step_s}
+    try:
+        return PlantConfig.model_validate(section)
+    except ValidationError as error:
+        raise UserError(f"ship file {path}: {describe_validation_error(error, 'plant')}") from None

@@ -57,7 +57,7 @@ from pathlib import Path
 from typing import Final, Literal
 
 import zenoh
-from pydantic import Field, ValidationError
+from pydantic import Field
 
 from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
@@ -66,10 +66,11 @@ from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
 from runtime.browse import wait_for
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
-from client_plant.config import PlantConfig
+from client_plant.config import PlantConfig, load_plant_config
+from client_plant.first_compile import first_stepper
 from client_plant.plant import PlantInputs, PlantParams, plant_params
 from client_plant.stepper import MODELS, PlantStepError, PlantStepper, compiles_first, make_stepper, rest_state
-from runtime.errors import UserError, describe_validation_error
+from runtime.errors import UserError
 from runtime.jit import COMPILED
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, Scalar
@@ -80,7 +81,6 @@ from protocol.roles import encode_identity
 from protocol.session import endpoints_of, open_session
 from runtime.kernel_cache import compiled_with_notice
 from runtime.process import ProcessConfig
-from ships import ShipFileError, read_ship_data
 
 __all__ = [
     "DIAG_EVERY",
@@ -98,7 +98,9 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-_COMPILE_S: Final = 30  # the plant's code on a cold cache, measured on the project's 2-core machine (27-33 s, 2026-12-24, benchmarks/model_step.py)
+# The plant's code on a cold cache, its steps in a child meanwhile (client_plant.first_compile), measured on the
+# project's 2-core machine: 16 s alone, 21-24 s beside the controller's compile as `up` runs them (2026-12-24).
+_COMPILE_S: Final = 25
 
 # Ours: the statistics every 10 steps (10 Hz at the default step) keep the write rate close
 # to the field tags' own; sim time and step count go every step, with the field values.
@@ -178,27 +180,6 @@ class RunnerStats:
     jitter_p50_ms: float
     jitter_p99_ms: float
     jitter_max_ms: float
-
-
-def load_plant_config(ship: Path | None, step_s: float | None = None) -> PlantConfig:
-    """The ``[plant]`` section of a ship file, with the step overridden if given.
-
-    Raises:
-        UserError: the file is missing, not TOML, or its section is invalid (one line).
-    """
-    try:
-        path, data = read_ship_data(ship)
-    except ShipFileError as error:
-        raise UserError(str(error)) from None
-    section = data.get("plant")
-    if not isinstance(section, dict):
-        raise UserError(f"ship file {path}: missing section [plant]")
-    if step_s is not None:
-        section = {**section, "step": step_s}
-    try:
-        return PlantConfig.model_validate(section)
-    except ValidationError as error:
-        raise UserError(f"ship file {path}: {describe_validation_error(error, 'plant')}") from None
 
 
 class PlantRunner:
@@ -516,14 +497,16 @@ def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
         raise UserError("--map is the map of an FMU plant: give --fmu MODEL.fmu with it")
     if config.fmu is not None:  # an FMU in place of the built-in model: the ship file still names the bench's ship
         return _prepared_fmu(config, plant_params(plant_config))
-    make = functools.partial(_stepper_of, config.model, plant_config)
+    make = functools.partial(_stepper_of, config.model, plant_config, config.ship)
     # the parameters compile too (the propeller's zero-thrust pitch, the steady state): inside the notice
     return compiled_with_notice(_log, "plant", _COMPILE_S, make) if compiles_first(config.model) else make()
 
 
-def _stepper_of(model: Literal["compiled", "numpy"], plant_config: PlantConfig) -> PreparedPlant:
-    """The plant's parameters and its stepper from rest."""
+def _stepper_of(model: Literal["compiled", "numpy"], plant_config: PlantConfig, ship: Path | None = None) -> PreparedPlant:
+    """The plant's parameters and its stepper from rest; on a first run, its steps compiled in a child meanwhile (``ship``'s)."""
     params = plant_params(plant_config)
+    if compiles_first(model):
+        return PreparedPlant(params, first_stepper(params, ship))
     return PreparedPlant(params, make_stepper(model, params, rest_state(params)))
 
 

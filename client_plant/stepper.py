@@ -7,7 +7,10 @@ the plant's one source: compiled (``--model compiled``, the default) or, with th
 imported uncompiled (``--model numpy``, ``HIL_BENCH_PURE=1``), the same functions run by Python.
 
 The code is loaded (from numba's cache, or compiled once) when the stepper is made, by one
-step of a scratch copy: before the plant opens its session, so that no step waits for it.
+step of a scratch copy: before the plant opens its session, so that no step waits for it. On
+a first run the plant's steps (``compile_steps``, the bulk) compile in a process of their own
+while this one makes the start state and the ship lists (``compile_lists``), and the stepper
+then loads the steps from the cache (client_plant.first_compile).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from typing import Literal
 import numpy as np
 
 from client_plant import plant as P
+from client_plant import prime_mover as pm
 from client_plant.propeller import zero_thrust_pitch_ratio
 from client_plant._runner_io import FIELD_NUMERIC, FIELD_SIZE, FieldMap, field_values
 from protocol.datavalue import Scalar
@@ -25,8 +29,8 @@ from runtime.jit import COMPILED, PURE_ENV, kernel, list_get, ship_list
 from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
 
 __all__ = [
-    "KERNEL_MODULES", "MODELS", "PlantStepError", "PlantStepper", "compiles_first", "make_stepper", "rest_state",
-    "step_fields_kernel",
+    "KERNEL_MODULES", "MODELS", "PlantStepError", "PlantStepper", "compile_lists", "compile_steps", "compiles_first",
+    "make_stepper", "rest_state", "step_fields_kernel",
 ]
 
 MODELS = ("compiled", "numpy")
@@ -110,6 +114,21 @@ def rest_state(params: P.PlantParams) -> P.PlantState:
     n_idle = params.prime_mover.governor.idle_speed / params.shaftline.gear_ratio  # rev/s at the propeller
     phi_0 = float(zero_thrust_pitch_ratio(0.0, params.propeller))  # at bollard, beta = 0
     return P.initial_state(params, n_idle, phi_0, 0.0)
+
+
+def compile_steps(params: P.PlantParams) -> P.PlantState:
+    """The plant's steps (``plant_steps``) compiled, or loaded, for ``params``' types, by one step of a scratch state; that state."""
+    zero, engine = (0.0, 0.0), pm.PrimeMoverState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    state = P.PlantState((1.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 1.0), (1.0, 1.0), zero, (engine, engine), 0.0)
+    loads = P.Loads(zero, zero, zero, zero)
+    P.plant_steps(params.step, state, P.PlantInputs(zero, zero, 0.0), params, loads, np.zeros((1, P.OUT_SIZE)))
+    return state
+
+
+def compile_lists(params: P.PlantParams, state: P.PlantState) -> None:
+    """The stepper's ship lists compiled, or loaded, for ``params`` and ``state``: all it compiles besides the steps and its own call."""
+    ship_list([params])
+    ship_list([state])
 
 
 def compiles_first(model: str = "compiled") -> bool:

@@ -17,21 +17,18 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-import subprocess
 import time
 
-import numpy as np
 from rich.console import Console
 
 from client_plant import plant as P
-from client_plant import prime_mover as pm
+from client_plant.stepper import compile_steps
 from offline.compiled import KERNEL_MODULES
 from offline.manoeuvres import steady_point
 from offline.shipfile import ShipFile, load_ship
 from runtime.kernel_cache import kernels_cached
-from runtime.signals import PARENT_ENV, bind_to_parent
-from runtime.spawn import child_command, child_env
+from runtime.signals import bind_to_parent
+from runtime.spawn import beside
 from server_controller.ship_controller import make_controller
 
 __all__ = ["compile_first_run", "compile_plant", "compile_rest", "compile_sides"]
@@ -42,10 +39,7 @@ _log = logging.getLogger(__name__)
 def compile_plant(ship: ShipFile) -> None:
     """The plant's kernels that the offline driver calls, compiled (or loaded) in this process: its step and ship lists."""
     p = P.plant_params(ship.plant)
-    zero, engine = (0.0, 0.0), pm.PrimeMoverState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    state = P.PlantState((1.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 1.0), (1.0, 1.0), zero, (engine, engine), 0.0)
-    P.plant_steps(p.step, state, P.PlantInputs(zero, zero, 0.0), p, P.Loads(zero, zero, zero, zero), np.zeros((1, P.OUT_SIZE)))
-    P.Plant([p], [state])  # the ship lists' code
+    P.Plant([p], [compile_steps(p)])  # the ship lists' code
 
 
 def compile_rest(ship: ShipFile) -> None:
@@ -58,19 +52,9 @@ def compile_rest(ship: ShipFile) -> None:
 def compile_sides(ship: ShipFile | None = None) -> float:
     """The kernels compiled in two processes at once, the plant's step here and the rest in a child; the wall time taken (s)."""
     started = time.monotonic()
-    # Bound to this process (runtime.signals): a Ctrl-C that ends it at once, mid-compile, ends the child too.
     # On this process's code (runtime.spawn), so that it compiles the code this process will load.
-    child = subprocess.Popen(
-        child_command(__name__), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL, env=child_env({PARENT_ENV: str(os.getpid())}),
-    )  # fmt: skip
-    try:
+    with beside(__name__) as child:
         compile_plant(ship if ship is not None else load_ship())
-        child.wait()
-    finally:
-        if child.poll() is None:  # interrupted here: the child goes with this process
-            child.kill()
-            child.wait()
     if child.returncode != 0:
         _log.debug("the compilation in a child process ended with %s", child.returncode)
     return time.monotonic() - started

@@ -176,6 +176,41 @@ def test_a_role_compiling_its_kernels_says_so_and_a_signal_stops_it_at_once(
             child.wait()
 
 
+def _compile_helpers(hil, pid: int) -> list[int]:
+    """The children of ``pid`` that compile the plant's steps (client_plant.first_compile)."""
+    return [c for c in hil.children_of(pid) if b"client_plant.first_compile" in Path(f"/proc/{c}/cmdline").read_bytes()]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_a_plant_on_a_cold_cache_compiles_its_steps_beside_itself_and_leaves_nothing_when_stopped(
+    hil, tmp_path: Path, sig: signal.Signals
+) -> None:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}  # a cold cache of its own
+    plant = subprocess.Popen(
+        [*hil.CLI, "plant", "--connect", hil.free_endpoint()], stderr=subprocess.PIPE, text=True, env=env,
+        start_new_session=True,
+    )  # fmt: skip
+    helpers: list[int] = []
+
+    def spawned() -> bool:
+        helpers[:] = _compile_helpers(hil, plant.pid)
+        return bool(helpers)
+
+    try:
+        assert "compiling the plant's kernels: first run only" in plant.stderr.readline()  # type: ignore[union-attr]
+        assert hil.wait_until(spawned, timeout=60.0)  # once its parameters are made (they compile too)
+        plant.send_signal(sig)  # SIGKILL: nothing of the plant runs; the kernel's parent-death signal ends the child
+        plant.wait(timeout=120.0)
+        assert hil.wait_until(lambda: not any(hil.alive(c) for c in helpers), timeout=30.0), helpers
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+            plant.wait()
+        for c in helpers:
+            if hil.alive(c):
+                os.kill(c, signal.SIGKILL)
+
+
 _FIRST_COMPILE = """
 import logging, os
 from numba.core import event
