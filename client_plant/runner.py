@@ -497,23 +497,17 @@ def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
         raise UserError("--map is the map of an FMU plant: give --fmu MODEL.fmu with it")
     if config.fmu is not None:  # an FMU in place of the built-in model: the ship file still names the bench's ship
         return _prepared_fmu(config, plant_params(plant_config))
-    if not compiles_first(config.model):
-        return _stepper_of(config.model, plant_config)
-    make = functools.partial(_first_stepper_of, plant_config, config.ship)
+    first = compiles_first(config.model)
+    make = functools.partial(_stepper_of, config.model, plant_config, config.ship if first else None, first)
     # the parameters compile too (the propeller's zero-thrust pitch, the steady state): inside the notice
-    return compiled_with_notice(_log, "plant", _COMPILE_S, make)
+    return compiled_with_notice(_log, "plant", _COMPILE_S, make) if first else make()
 
 
-def _stepper_of(model: Literal["compiled", "numpy"], plant_config: PlantConfig) -> PreparedPlant:
-    """The plant's parameters and its stepper from rest."""
+def _stepper_of(model: Literal["compiled", "numpy"], plant_config: PlantConfig, ship: Path | None, first: bool) -> PreparedPlant:
+    """The plant's parameters and its stepper from rest; on a first run, its steps compiled in a child meanwhile (``ship``'s)."""
     params = plant_params(plant_config)
-    return PreparedPlant(params, make_stepper(model, params, rest_state(params)))
-
-
-def _first_stepper_of(plant_config: PlantConfig, ship: Path | None) -> PreparedPlant:
-    """``_stepper_of`` on a first run: its steps compiled in a child meanwhile, for ``ship``'s plant at its step."""
-    params = plant_params(plant_config)
-    return PreparedPlant(params, first_stepper(params, ship))
+    stepper = first_stepper(params, ship) if first else make_stepper(model, params, rest_state(params))
+    return PreparedPlant(params, stepper)
 
 
 def _prepared_fmu(config: PlantRunnerConfig, params: PlantParams) -> PreparedPlant:

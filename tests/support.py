@@ -55,7 +55,7 @@ __all__ = [
 ANY_SCALAR = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.floats(min_value=-2e3, max_value=2e3),  # within most tags' ranges
-    st.integers(min_value=-(2**40), max_value=2**40),  # past both integer types
+    st.integers(min_value=-(2**70), max_value=2**70),  # past both integer types, and past 64 bits (no write takes it)
     st.integers(min_value=-3, max_value=300),
     st.booleans(),
     st.text(max_size=3),

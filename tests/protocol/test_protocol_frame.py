@@ -7,6 +7,7 @@ import json
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from support import ANY_SCALAR
 
 from protocol.datavalue import MAX_PAYLOAD_BYTES, DataValue, decode, encode
 from protocol.errors import DecodeError, EncodeError
@@ -91,17 +92,14 @@ def test_a_malformed_write_batch_is_refused(payload: bytes) -> None:
 
 # JSON a writer may put, right or wrong: plain entries (the plant's), statuses, unknown fields,
 # values no write takes (arrays, objects, integers beyond 64 bits), entries that are no object
-_json_scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-(2**70), 2**70), st.floats(allow_nan=False), st.text(max_size=8)
-)
 _entries = st.one_of(
-    st.fixed_dictionaries({"value": _json_scalars}),
-    st.fixed_dictionaries({"value": _json_scalars, "status": st.one_of(st.sampled_from([c.name for c in StatusCode]), st.text(max_size=6))}),
+    st.fixed_dictionaries({"value": ANY_SCALAR}),
+    st.fixed_dictionaries({"value": ANY_SCALAR, "status": st.one_of(st.sampled_from([c.name for c in StatusCode]), st.text(max_size=6))}),
     st.fixed_dictionaries({"status": st.sampled_from(["Good", "BadSensorFailure"])}),
-    st.dictionaries(st.sampled_from(["value", "status", "extra"]), _json_scalars, max_size=3),
-    st.lists(_json_scalars, max_size=2),
-    _json_scalars,
-    st.fixed_dictionaries({"value": st.lists(_json_scalars, max_size=2)}),
+    st.dictionaries(st.sampled_from(["value", "status", "extra"]), ANY_SCALAR, max_size=3),
+    st.lists(ANY_SCALAR, max_size=2),
+    ANY_SCALAR,
+    st.fixed_dictionaries({"value": st.lists(ANY_SCALAR, max_size=2)}),
 )
 
 
