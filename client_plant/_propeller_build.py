@@ -1,22 +1,32 @@
 """Design time of the propeller model: the table of CT*, CQ* over beta and pitch, built once per blade.
 
 ``client_plant.propeller`` looks the coefficients up at run time; this module makes the table
-from the two measured four-quadrant sets of the B4-70 blade (``client_plant._propeller_data``)
+from the measured four-quadrant sets of the B4-70 blade (``client_plant._propeller_data``)
 and a blade-element model that carries them to the pitches they do not cover. Ordinary numpy,
-evaluated once per distinct blade (about 1.3 s); nothing here runs in a step.
+evaluated once per distinct blade (about 1 s); nothing here runs in a step.
 
 The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0.7 pi))``):
 
-- ``theta(1.0) <= theta <= theta(1.4)``: the two sets, linearly interpolated in theta at each
-  beta. Exact at both: the sets are FPP blades of constant pitch, and the CPP's blade turned to
-  the other set's pitch differs from it by less than 2 deg of pitch angle at any radius.
-- below P/D 1.0 (reduced and astern pitch) and above 1.4: the blade-element model at theta
+- ``theta(0.5) <= theta <= theta(1.4)``: the measured sets at P/D 0.5, 0.8, 1.0, 1.2 and 1.4
+  (``TABLE_SETS``), linearly interpolated in theta between neighbours at each beta, exact at
+  each. The P/D 0.6 set is left out: its bollard torque lies 17 % above the polynomial where
+  the other five lie within 3 %, and 11 % above the interpolation of its neighbours; it is a
+  check (``offline.propeller_checks``).
+  The sets are FPP blades built to their pitch, the CPP is the design blade turned about its
+  spindle, whose root then works at a higher pitch and its tip at a lower one. The
+  blade-element model below puts that difference at P/D 0.5-1.2 within 0.006 of CT* and 0.0008
+  of CQ* (the turned P/D 1.4 blade against one built to the pitch, beta 0-60 deg: at bollard
+  +1.8 % thrust and +8 % torque at P/D 0.5, under 1 % at 0.8 and above): smaller than the sets'
+  own scatter (the P/D 0.6 set departs from its neighbours by up to 0.004 of CQ*), so the sets
+  are taken as they are, and that difference is the model's stated error there.
+- below P/D 0.5 (reduced and astern pitch) and above 1.4: the blade-element model at theta
   plus the nearest set's departure from it at the set's own pitch, at the same beta::
 
       C(beta, theta) = C_be(beta, theta) + (C_set(beta) - C_be(beta, theta_set)) w(theta)
 
-  so the measured set is kept exactly at its own pitch; below P/D 1.0 the departure fades out
-  by zero pitch (``SetExtension``).
+  so the measured set is kept exactly at its own pitch; below P/D 0.5 the departure fades out
+  by zero pitch (``SetExtension``), and the strips' section is the P/D 1.0 set's (the P/D 0.5
+  set's own holds attack angles up to its bollard state's only, a few degrees).
 
 The blade-element model (ours, a textbook blade-element momentum model):
 
@@ -39,23 +49,24 @@ The blade-element model (ours, a textbook blade-element momentum model):
   turning ahead; scaled by two factors that make the strips reproduce the set's own bollard
   CT* and CQ*.
 
-Its checks, measured (tests/client_plant/test_propeller_build.py pins them):
-- each set predicted from the other (leave one out) at bollard: P/D 1.0 from the 1.4 set
-  (downward, the direction the table uses): CT* -2.0 %, CQ* +0.9 %. P/D 1.4 from the 1.0 set:
-  CT* -9 %, CQ* -18 %: the 1.0 set holds no attack angle above its bollard state's, and past it
-  this section is the straight line to the stalled section (a lower bound); the table never
-  extrapolates upward for a hub that stops at 1.4;
-- first quadrant against the B-series polynomials (blade built at P/D 1.4 turned down, J from 0
-  to 0.85 P/D, error over the polynomial's bollard value): KT within 3.1 % at P/D 1.0, 5.6 %
-  at 0.8, 7.5 % at 0.6, 7.7 % at 0.5; KQ within 1.3, 3.3, 8.7 and 14.4 %, above the polynomial
-  near bollard at low pitch (a turned CPP blade keeps its root at a higher pitch than a blade
-  built to that pitch);
+Its checks, measured (``offline.propeller_checks``, written by ``model-report``):
+- the sets: the table at P/D 0.5, 0.8, 1.0, 1.2 and 1.4 within 0.7 % of each curve's range
+  over the circle (its 1 deg steps); the P/D 0.6 set, not in the table, within 1.0 % (CT*) and
+  2.4 % (CQ*);
+- each set of the table left out, at bollard (the table without it: between its neighbours,
+  or extended from the nearest at the ends): CT* within 2.2 % for all five; CQ* within 4.8 %
+  for P/D 0.5, 1.0 and 1.2, but +11 % for P/D 0.8 (interpolated across 0.5-1.0, twice the
+  table's spacing there) and -6 % for P/D 1.4 (extended upward from 1.2, which the table never
+  does on a hub that stops at 1.4);
+- first quadrant against the B-series polynomials (J from 0 to 0.85 P/D, error over the
+  polynomial's bollard value): KT within 3.1 % at P/D 1.0, 3.0 % at 0.8, 5.1 % at 0.6, 6.0 %
+  at 0.5; KQ within 1.3, 1.7, 6.4 and 1.9 %;
 - full astern (P/D -1.0) bollard thrust 0.80 of full ahead (P/D 1.4) at equal power;
 - the zero-thrust pitch at bollard, -0.051, has a thrust falling with beta through beta = 0
   (a stable rest: sternway gives ahead thrust).
 
-The bollard CQ* over pitch has a kink at P/D 1.0, where the extension's slope meets the
-interpolation between the sets (continuous in value, not in slope).
+The bollard coefficients over pitch are piecewise linear between the sets and meet the
+extension at P/D 0.5 (continuous in value, not in slope).
 """
 
 from __future__ import annotations
@@ -65,10 +76,12 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from client_plant._propeller_data import B4_70_PD10, B4_70_PD14, FourQuadrantSet
+from client_plant._propeller_data import B4_70_PD05, B4_70_PD08, B4_70_PD10, B4_70_PD12, B4_70_PD14, FourQuadrantSet
 
 __all__ = [
     "BETA_NODES",
+    "SECTION_SET",
+    "TABLE_SETS",
     "SetExtension",
     "blade_element_coefficients",
     "coefficient_table",
@@ -97,7 +110,11 @@ _DX = 0.8 / _STRIPS
 _FADE = (math.radians(70.0), math.radians(90.0))  # |beta| over which the induced velocity fades out
 _BISECTION_STEPS = 20  # of the strips' inflow angles: 90 deg / 2**20 (1.5e-6 rad), far below the table's steps
 _PHI_LIMIT = math.pi / 2 - 1e-3  # the bracket of a strip's inflow angle (rad)
-_LOWER_SET = B4_70_PD10  # the set the table carries down to astern pitch (``SetExtension``)
+TABLE_SETS = (B4_70_PD05, B4_70_PD08, B4_70_PD10, B4_70_PD12, B4_70_PD14)
+"""The measured sets the table holds, by pitch: the B4-70's but P/D 0.6 (``client_plant._propeller_data``)."""
+
+SECTION_SET = B4_70_PD10
+"""The set whose equivalent section the strips use below the lowest set (module doc)."""
 _CALIBRATION_STEPS = 12  # Newton steps on the section's two scales: 4-5 reach 1e-10
 
 
@@ -315,11 +332,11 @@ class SetExtension:
     """The nearest set at its own pitch, carried to theta by the blade-element model (module doc).
 
     ``C = C_be(theta) + (C_set - C_be(theta_set)) w(theta)``: the strips' own coefficients plus
-    the set's departure from them, kept in full at the set's pitch. Below the P/D 1.0 set that
+    the set's departure from them, kept in full at the set's pitch. Below the set that
     departure fades out linearly to zero pitch (w = theta / theta_set, 0 below): it belongs to
     that blade's loading (its bollard hump and fourth-quadrant dip), which a blade turned to zero
     thrust no longer has, and carried further it would give the zero-thrust pitch a thrust that
-    rises with sternway. Above the P/D 1.4 set it is kept whole (w = 1).
+    rises with sternway. Above the set it is kept whole (w = 1).
 
     With the shaft stopped or turning astern (|beta| >= 90 deg: a tripped engine's shaft, held
     by the flow or driven backwards) the coefficients are those of the set's blade as a single
@@ -330,10 +347,11 @@ class SetExtension:
     blended, as the induced velocity fades out.
     """
 
-    def __init__(self, data: FourQuadrantSet, beta: FloatArray, design_pitch_ratio: float) -> None:
-        """Everything that does not depend on the pitch asked for: the set, its section and the strips at its pitch."""
+    def __init__(self, data: FourQuadrantSet, beta: FloatArray, design_pitch_ratio: float,
+                 section_data: FourQuadrantSet | None = None) -> None:
+        """Everything that does not depend on the pitch asked for: the set, the section (of ``section_data``, else the set's) and the strips at its pitch."""
         self.data, self.beta, self.design = data, beta, design_pitch_ratio
-        self.section = _scaled_section(data, design_pitch_ratio)
+        self.section = _scaled_section(section_data or data, design_pitch_ratio)
         self.theta_set = pitch_angle_of(data.pitch_ratio)
         self.share = _astern_share(beta)[:, None]
         self.ahead = self.share[:, 0] < 1.0  # where the strips count at all (the strips are the cost)
@@ -344,10 +362,9 @@ class SetExtension:
         self.departure = np.stack(fourier_open_water(beta, data), axis=-1) - strips_here
 
     def _kept(self, theta: FloatArray) -> FloatArray:
-        """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1)."""
-        if self.data is not _LOWER_SET:  # the set the table carries up: kept whole
-            return np.ones((len(theta), 1, 1))
-        return np.clip(theta / self.theta_set, 0.0, 1.0)[:, None, None]
+        """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1): whole above the set, fading below."""
+        below = np.clip(theta / self.theta_set, 0.0, 1.0) if self.theta_set > 0.0 else np.ones_like(theta)
+        return np.where(theta >= self.theta_set, 1.0, below)[:, None, None]
 
     def at(self, theta: FloatArray) -> FloatArray:
         """(CT*, CQ*) at every beta at each pitch angle of theta (rad, (n,)), shape (n, len(beta), 2)."""
@@ -362,14 +379,14 @@ class SetExtension:
 
 def _rows(beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float) -> FloatArray:
     """(CT*, CQ*) at every beta and pitch angle, shape (len(thetas), len(beta), 2)."""
-    low, high = _LOWER_SET, B4_70_PD14
-    th_low, th_high = pitch_angle_of(low.pitch_ratio), pitch_angle_of(high.pitch_ratio)
-    a, b = np.stack(fourier_open_water(beta, low), axis=-1), np.stack(fourier_open_water(beta, high), axis=-1)
-    w = np.clip((thetas - th_low) / (th_high - th_low), 0.0, 1.0)[:, None, None]
-    out = (1.0 - w) * a + w * b  # the sets, interpolated between their pitches
-    for data, where in ((low, thetas < th_low), (high, thetas > th_high)):
+    nodes = np.array([pitch_angle_of(s.pitch_ratio) for s in TABLE_SETS])
+    sets = np.stack([np.stack(fourier_open_water(beta, s), axis=-1) for s in TABLE_SETS])
+    j = np.clip(np.searchsorted(nodes, thetas) - 1, 0, len(nodes) - 2)
+    w = np.clip((thetas - nodes[j]) / (nodes[j + 1] - nodes[j]), 0.0, 1.0)[:, None, None]
+    out = (1.0 - w) * sets[j] + w * sets[j + 1]  # the sets, interpolated between neighbouring pitches
+    for data, where, section in ((TABLE_SETS[0], thetas < nodes[0], SECTION_SET), (TABLE_SETS[-1], thetas > nodes[-1], None)):
         if np.any(where):
-            out[where] = SetExtension(data, beta, design_pitch_ratio).at(thetas[where])
+            out[where] = SetExtension(data, beta, design_pitch_ratio, section).at(thetas[where])
     return out
 
 

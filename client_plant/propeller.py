@@ -12,17 +12,18 @@ pitch enters as the 0.7R section's pitch angle ``theta = atan(P/D / (0.7 pi))``.
 
 The coefficients are a table over beta (1 deg, the whole circle) and theta (the hub's range,
 at most 1 deg apart), looked up bilinearly; ``client_plant._propeller_build`` makes it once per
-blade from both measured four-quadrant sets of the B4-70 (P/D 1.0 and 1.4): exact at those
-pitches, interpolated between them, and carried to reduced and astern pitch by a blade-element
-momentum model of the blade as built turned about its spindle (the P/D 1.0 set's departure from
-that model fading out by zero pitch). Its checks and their errors are in that module's doc, and
+blade from the measured four-quadrant sets of the B4-70 (P/D 0.5, 0.8, 1.0, 1.2 and 1.4):
+exact at those pitches, interpolated between them, and carried below P/D 0.5 to astern pitch by
+a blade-element momentum model of the blade as built turned about its spindle (the P/D 0.5
+set's departure from that model fading out by zero pitch). Its checks and their errors are in that module's doc, and
 ``hil-bench model-report`` writes them (``propeller_checks.csv`` and ``.png``).
 
 Assumptions (readings of ours, not the paper's; the paper only says "open water diagrams"):
 
-- The FPP blades of the two sets stand for the CPP's blade at their pitches: a blade built at
+- The FPP blades of the sets stand for the CPP's blade at their pitches. A blade built at
   P/D 1.4 and turned to P/D 1.0 differs from one built at 1.0 by under 2 deg of pitch angle at
-  any radius.
+  any radius; turned to P/D 0.5 by up to 8.5 deg at the root, which the blade-element model
+  puts at +1.8 % bollard thrust and +8 % bollard torque (``client_plant._propeller_build``).
 - Quasi-steady open water: no wake, no thrust deduction, no unsteady or ventilation effects
   here (the wake enters through the caller's advance speed Va).
 - Pitch beyond the hub's range (which the pitch mechanism's stops prevent) reads the nearest

@@ -111,13 +111,13 @@ def propeller_checks_figure(
     deg = np.degrees(beta)
     ax = axes[0, 0]
     for name, (measured, model) in sets.items():
-        ax.plot(deg, measured, lw=2.5, alpha=0.4, label=f"{name} set")
-        ax.plot(deg, model, lw=1.0, ls="--", label=f"{name} model")
+        line = ax.plot(deg, measured, lw=2.5, alpha=0.4, label=f"{name} set")[0]
+        ax.plot(deg, model, lw=1.0, ls="--", color=line.get_color(), label=f"{name} model")
     ax.set(title="At the measured pitches: model and set", xlabel="beta (deg)", ylabel="CT* (-)")
     ax = axes[0, 1]
     for name, (measured, predicted) in leave_one_out.items():
-        ax.plot(deg, measured, lw=2.5, alpha=0.4, label=f"{name} set")
-        ax.plot(deg, predicted, lw=1.0, ls="--", label=f"{name} from the other set alone")
+        line = ax.plot(deg, measured, lw=2.5, alpha=0.4, label=f"{name} set")[0]
+        ax.plot(deg, predicted, lw=1.0, ls="--", color=line.get_color(), label=f"{name} without its set")
     ax.set(title="Leave one out", xlabel="beta (deg)", ylabel="CT* (-)", xlim=(-40, 70))
     ax = axes[1, 0]
     for p, (j, kt, kt_b, kq, kq_b) in b_series.items():

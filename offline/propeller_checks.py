@@ -2,23 +2,23 @@
 
 Four checks of the table ``client_plant.propeller`` looks up (``client_plant._propeller_build``):
 
-- **sets**: at P/D 1.0 and 1.4 the model is the measured four-quadrant set, within 2 % of each
-  curve's range over the whole circle (the table's 1 deg steps);
-- **leave one out**: each set predicted at bollard by the extension from the other alone,
-  within 5 %. Downward (P/D 1.0 from the 1.4 set) is how the table extends below 1.0; upward
-  (1.4 from 1.0) it never extends on a hub that stops at 1.4, and is shown for what it says of
-  the extension;
+- **sets**: at the pitches of the measured sets the table holds (P/D 0.5, 0.8, 1.0, 1.2, 1.4)
+  the model is the set, within 2 % of each curve's range over the circle (the table's 1 deg
+  steps); the P/D 0.6 set, left out of the table as an outlier (``client_plant._propeller_data``),
+  within 5 %;
+- **leave one out**: each set of the table predicted at bollard by the table without it,
+  within 5 %: between its neighbours, or at either end extended from the nearest set (downward
+  as the table extends below P/D 0.5, upward as it never does on a hub that stops at 1.4);
 - **B-series**: the first quadrant at P/D 0.5 ... 1.0 against the Wageningen polynomials,
-  within 10 % of the polynomial's bollard value (J from 0 to 0.85 P/D). The polynomials are of
-  fixed-pitch propellers built to each pitch, while the model is the design blade turned about
-  its spindle, whose root then works at a higher pitch than a blade built to the lower one: a
-  CPP's characteristics "differ substantially from those of FPPs" at reduced pitch, which is
-  why MARIN measured the C-series (Dang, Brouwer, Bosman & Pouw, "Quasi-steady two-quadrant
-  open water tests for the Wageningen propeller C- and D-series", 29th Symposium on Naval
-  Hydrodynamics, 2012). The series came out of a joint-industry project, and its open papers
-  show only the C4-40, as an example (Dang, van den Boom & Ligtelijn, FAST 2013), with no table
-  in this project's data; the B-series is the nearest public check, and the model's KQ near
-  bollard at P/D 0.5 lies above it for that reason;
+  within 10 % of the polynomial's bollard value (J from 0 to 0.85 P/D). The polynomials and the
+  sets are of fixed-pitch propellers built to each pitch, while the model is the design blade
+  turned about its spindle: a CPP's characteristics differ from those of FPPs at reduced pitch,
+  which is why MARIN measured the C-series (Dang, Brouwer, Bosman & Pouw, "Quasi-steady
+  two-quadrant open water tests for the Wageningen propeller C- and D-series", 29th Symposium
+  on Naval Hydrodynamics, 2012). The series came out of a joint-industry project, and its open
+  papers show only the C4-40, as an example (Dang, van den Boom & Ligtelijn, FAST 2013), with
+  no table in this project's data; the blade-element model's estimate of the difference is in
+  ``client_plant._propeller_build``;
 - **astern**: full astern bollard thrust below full ahead's at equal power (``CT* / CQ*^(2/3)``).
 
 A check that fails is reported as failing, with the number: the model is not tuned to pass.
@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from client_plant._propeller_build import SetExtension, fourier_open_water, pitch_angle_of
-from client_plant._propeller_data import B4_70_PD10, B4_70_PD14
+from client_plant._propeller_build import SECTION_SET, TABLE_SETS, SetExtension, fourier_open_water, pitch_angle_of
+from client_plant._propeller_data import B4_70_PD06, FourQuadrantSet
 from client_plant.propeller import PropellerParams, b_series_kt_kq, kt_kq, open_water_curves
 
 __all__ = ["CHECK_HEADER", "PropellerCheck", "b_series_curves", "leave_one_out_curves", "propeller_checks", "set_curves"]
@@ -71,24 +71,48 @@ def _relative(model: float, reference: float, bound: float, check: str, quantity
 def _sets(prop: PropellerParams) -> list[PropellerCheck]:
     beta = np.linspace(-np.pi, np.pi, 1441)
     checks = []
-    for data in (B4_70_PD10, B4_70_PD14):
+    for data in (*TABLE_SETS, B4_70_PD06):
         model = open_water_curves(beta, data.pitch_ratio, prop)
+        kept = "" if data in TABLE_SETS else " (not in the table)"
         for name, m, ref in zip(("CT*", "CQ*"), model, fourier_open_water(beta, data)):
             worst = float(np.max(np.abs(m - ref)))
             checks.append(PropellerCheck(
-                "sets", f"P/D {data.pitch_ratio:g}: largest |model - set| of {name} over the circle, % of its range",
-                worst, float(np.ptp(ref)), 100.0 * worst / float(np.ptp(ref)), 2.0,
+                "sets", f"P/D {data.pitch_ratio:g}{kept}: largest |model - set| of {name} over the circle, % of its range",
+                worst, float(np.ptp(ref)), 100.0 * worst / float(np.ptp(ref)), 2.0 if kept == "" else 5.0,
             ))
     return checks
 
 
+def left_out(k: int, beta: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """(CT*, CQ*) at beta (rad), shape (len(beta), 2), of set ``TABLE_SETS[k]`` as the table would give it without that set.
+
+    Between two sets, their interpolation at its pitch; beyond the end, the extension from the
+    nearest (downward with the strips' section of the table's own extension); for the blade
+    built to the set's pitch.
+    """
+    target = TABLE_SETS[k]
+    theta = pitch_angle_of(target.pitch_ratio)
+    if 0 < k < len(TABLE_SETS) - 1:
+        low, high = TABLE_SETS[k - 1], TABLE_SETS[k + 1]
+        w = (theta - pitch_angle_of(low.pitch_ratio)) / (pitch_angle_of(high.pitch_ratio) - pitch_angle_of(low.pitch_ratio))
+        return (1.0 - w) * np.stack(fourier_open_water(beta, low), axis=-1) + w * np.stack(fourier_open_water(beta, high), axis=-1)
+    source = TABLE_SETS[1] if k == 0 else TABLE_SETS[-2]
+    section: FourQuadrantSet | None = SECTION_SET if k == 0 else None
+    return SetExtension(source, beta, target.pitch_ratio, section).at(np.array([theta]))[0]
+
+
+def _how(k: int) -> str:
+    if 0 < k < len(TABLE_SETS) - 1:
+        return f"between P/D {TABLE_SETS[k - 1].pitch_ratio:g} and {TABLE_SETS[k + 1].pitch_ratio:g}"
+    return f"extended from P/D {(TABLE_SETS[1] if k == 0 else TABLE_SETS[-2]).pitch_ratio:g}"
+
+
 def _leave_one_out() -> list[PropellerCheck]:
     checks = []
-    for target, source, direction in ((B4_70_PD10, B4_70_PD14, "downward"), (B4_70_PD14, B4_70_PD10, "upward")):
-        theta = np.array([pitch_angle_of(target.pitch_ratio)])
-        ct, cq = SetExtension(source, _BOLLARD, target.pitch_ratio).at(theta)[0, 0]
+    for k, target in enumerate(TABLE_SETS):
+        ct, cq = left_out(k, _BOLLARD)[0]
         ref_ct, ref_cq = (float(v[0]) for v in fourier_open_water(_BOLLARD, target))
-        label = f"P/D {target.pitch_ratio:g} from the P/D {source.pitch_ratio:g} set ({direction}), bollard"
+        label = f"P/D {target.pitch_ratio:g} without its set ({_how(k)}), bollard"
         checks.append(_relative(float(ct), ref_ct, 5.0, "leave one out", f"{label} CT*"))
         checks.append(_relative(float(cq), ref_cq, 5.0, "leave one out", f"{label} CQ*"))
     return checks
@@ -127,17 +151,13 @@ def set_curves(beta: npt.NDArray[np.float64], prop: PropellerParams) -> dict[str
     """CT* over beta (rad) of each measured set and of the model at its pitch, for the figure."""
     return {
         f"P/D {d.pitch_ratio:g}": (fourier_open_water(beta, d)[0], open_water_curves(beta, d.pitch_ratio, prop)[0])
-        for d in (B4_70_PD10, B4_70_PD14)
+        for d in (*TABLE_SETS, B4_70_PD06)
     }
 
 
 def leave_one_out_curves(beta: npt.NDArray[np.float64]) -> dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
-    """CT* over beta (rad) of each set and of its prediction from the other set alone, for the figure."""
-    out = {}
-    for target, source in ((B4_70_PD10, B4_70_PD14), (B4_70_PD14, B4_70_PD10)):
-        predicted = SetExtension(source, beta, target.pitch_ratio).at(np.array([pitch_angle_of(target.pitch_ratio)]))[0]
-        out[f"P/D {target.pitch_ratio:g}"] = (fourier_open_water(beta, target)[0], predicted[:, 0])
-    return out
+    """CT* over beta (rad) of each set of the table and of the table without it (``left_out``), for the figure."""
+    return {f"P/D {d.pitch_ratio:g}": (fourier_open_water(beta, d)[0], left_out(k, beta)[:, 0]) for k, d in enumerate(TABLE_SETS)}
 
 
 def b_series_curves(prop: PropellerParams, blades: int, area_ratio: float) -> dict[float, tuple[npt.NDArray[np.float64], ...]]:

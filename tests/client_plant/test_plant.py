@@ -164,18 +164,19 @@ def crash_stop() -> P.PlantOutputs:
     return P.PlantOutputs(*(np.stack([getattr(r, f) for r in rows]) for f in P.PlantOutputs._fields))
 
 
-def test_crash_stop_with_commands_held_overspeeds_the_diesel_within_its_governor_and_trips_the_idling_gas_turbine(crash_stop):
+def test_crash_stop_with_commands_held_overspeeds_the_diesel_past_its_cut_off_and_trips_the_idling_gas_turbine(crash_stop):
     out = crash_stop
     assert out.nu[0, :, 0].min() > 13.0  # full ahead at the start
     assert np.all(out.thrust[-1] < 0.0)  # astern thrust at the end
     # Full astern pitch at once and no automation: the windmilling propeller overspeeds both
-    # engines through zero pitch. The diesel, fuelled at its rated setpoint, runs up to about
-    # 107 % and its governor holds it there, below its 110 % cut-off; the idling gas turbine's
-    # power turbine passes its cut-off and its 110 % trip, and the astern pitch then windmills
-    # its shafts into reverse.
+    # engines through reduced pitch. The diesel, fuelled at its rated setpoint, runs past its
+    # 110 % cut-off (to about 115 % on the measured sets' windmilling torque), which cuts its
+    # fuel short of the 115 % trip; the idling gas turbine's power turbine passes its cut-off and
+    # its 110 % trip, and the astern pitch then windmills its shafts into reverse.
     diesel = plant_config("diesel").prime_mover.diesel
     peak = out.engine_speed[:, 0].max() / diesel.rated_speed
-    assert 1.03 < peak < diesel.overspeed_cutoff_speed and not out.overspeed_cutoff[:, 0].any()
+    assert diesel.overspeed_cutoff_speed < peak < diesel.overspeed_trip_speed
+    assert np.all(out.overspeed_cutoff[:, 0].any(axis=0))
     assert np.all(out.overspeed_cutoff[:, 1].any(axis=0))
     assert not out.tripped[-1][0].any() and out.shaft_speed[:, 0].min() > 0.0
     assert np.all(out.tripped[-1][1]) and np.all(out.shaft_speed[:, 1].min(axis=0) < 0.0)

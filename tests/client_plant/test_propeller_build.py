@@ -12,6 +12,7 @@ from numpy.testing import assert_allclose
 
 from client_plant._propeller_build import (
     BETA_NODES,
+    TABLE_SETS,
     SetExtension,
     coefficient_table,
     fourier_open_water,
@@ -19,7 +20,7 @@ from client_plant._propeller_build import (
     pitch_angle_of,
     theta_nodes,
 )
-from client_plant._propeller_data import B4_70_PD10, B4_70_PD14
+from client_plant._propeller_data import B4_70_PD06, B4_70_PD10, B4_70_PD14
 from client_plant.propeller import _kt_factor, b_series_kt_kq
 
 BETA = -math.pi + np.arange(BETA_NODES + 1) * (2.0 * math.pi / BETA_NODES)
@@ -77,12 +78,19 @@ def test_table_is_the_measured_set_at_its_pitch_and_periodic_in_beta(table):
     assert np.all(np.isfinite(table))
 
 
-def test_between_the_sets_the_table_interpolates_them_in_pitch_angle():
-    nodes = theta_nodes(1.0, 1.4)
-    table = coefficient_table(1.4, 1.0, 1.4)
-    w = (nodes - nodes[0]) / (nodes[-1] - nodes[0])
-    expected = (1.0 - w)[:, None, None] * _set(B4_70_PD10) + w[:, None, None] * _set(B4_70_PD14)
-    assert_allclose(table, expected, atol=1e-12)
+def test_between_the_sets_the_table_interpolates_its_neighbouring_sets_in_pitch_angle():
+    nodes = theta_nodes(0.5, 1.4)
+    table = coefficient_table(1.4, 0.5, 1.4)
+    at_sets = [pitch_angle_of(s.pitch_ratio) for s in TABLE_SETS]
+    for row, theta in zip(table, nodes):
+        k = min(max(sum(theta > a for a in at_sets) - 1, 0), len(at_sets) - 2)
+        w = (theta - at_sets[k]) / (at_sets[k + 1] - at_sets[k])
+        assert_allclose(row, (1.0 - w) * _set(TABLE_SETS[k]) + w * _set(TABLE_SETS[k + 1]), atol=1e-12)
+
+
+def test_the_table_holds_every_measured_b4_70_set_but_the_outlying_pd_0_6():
+    assert [s.pitch_ratio for s in TABLE_SETS] == [0.5, 0.8, 1.0, 1.2, 1.4]
+    assert B4_70_PD06 not in TABLE_SETS
 
 
 def test_bollard_thrust_rises_with_pitch_over_the_hub(table):
