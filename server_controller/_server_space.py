@@ -105,10 +105,6 @@ class AddressSpace:
         """The tag's last value, None if it never had one."""
         return self._entries[path].value
 
-    def has_value(self, path: str) -> bool:
-        """True if the tag has held a value since the start."""
-        return self._entries[path].value is not None
-
     def set(self, path: str, value: Scalar, source_ts: float, server_ts: float) -> None:
         """Give the tag a new value (an accepted write, or the controller's own result)."""
         entry = self._entries[path]
