@@ -222,7 +222,6 @@ class _Buffers:
     pc: Any  # controller parameters, one ShaftlineParams per ship
     meas: np.ndarray  # sampled measurements (B, MEAS_SIZE)
     ctrl_out: np.ndarray  # controller outputs of the cycle (B, OUT_SIZE)
-    plant_out: np.ndarray  # plant outputs at the start of each plant step (m, B, P.OUT_SIZE)
 
     @classmethod
     def of(cls, system: CoupledSystem) -> _Buffers:
@@ -237,7 +236,6 @@ class _Buffers:
             pc=params,
             meas=np.zeros((batch, P.MEAS_SIZE)),
             ctrl_out=np.zeros((batch, OUT_SIZE)),
-            plant_out=np.zeros((system.substeps, batch, P.OUT_SIZE)),
         )
 
 
@@ -264,7 +262,7 @@ class _Sampled:
             raise AttributeError(name) from None
 
 
-def _write_back(system: CoupledSystem, buf: _Buffers, plant_steps: int) -> None:
+def _write_back(system: CoupledSystem, plant_steps: int) -> None:
     """Leave the system where the compiled run stopped (the plant and the controller stepped their own states in place)."""
     system._steps += plant_steps
 
@@ -380,7 +378,7 @@ def _run_by_ships(
                     progress(float(cycle_steps[k] * tm.dt))
     if end is not None:
         end.reason = es.reason.copy()
-    _write_back(system, buf, (int(last_cycle.max()) + 1) * tm.m)
+    _write_back(system, (int(last_cycle.max()) + 1) * tm.m)
     stopped = decided if stop is not None else es.reason != 0
     return _ship_series(program, tm, base, cycle_steps, cols, rec_plant, rec_ctrl, last_cycle, stopped)
 
