@@ -520,7 +520,7 @@ class TagServer:
             self._stepped = True
         quality = self._quality(stepped)
         ctrl = self._publish_frame(quality)  # the plant's commands go before anything else is done
-        self._space.set_many(self._diagnostics(index, mono, fresh), now)
+        self._space.set_many(self._diagnostics(index, fresh), now)
         stale_before = mono - self._config.field_timeout_s
         self._snapshot = self._publish_snapshot(quality, publish=True, stale_before=stale_before, ctrl=ctrl)
         for query in acks:
@@ -661,7 +661,7 @@ class TagServer:
         self._plant_change = self._plant_watchdog.step(mono, self._plant_present, self._last_field_mono)
         return self._plant_watchdog.status is StatusCode.Good
 
-    def _diagnostics(self, index: int, mono: float, fresh: bool) -> list[tuple[str, bool | int | float]]:
+    def _diagnostics(self, index: int, fresh: bool) -> list[tuple[str, bool | int | float]]:
         """The diag/ctrl/* values of this cycle (times in wall-clock ms)."""
         pacer = self._pacer
         if index % _STATS_EVERY == 0:
