@@ -91,8 +91,6 @@ def _declare_initial_unknowns(fmu: Path) -> None:
 
 def _staged(staging: Path, data: dict[str, object]) -> list[Path]:
     """The packages' sources and the ship file copied under ``staging``; the paths to bundle."""
-    import tomllib  # noqa: F401  (the file is re-read by the slave with tomllib)
-
     files: list[Path] = []
     for name in PACKAGES:
         spec = find_spec(name)
