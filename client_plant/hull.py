@@ -210,7 +210,6 @@ class HoltropForm(NamedTuple):
 
     volume: float  # displacement volume V (m3)
     prismatic: float  # C_P (-)
-    run_length: float  # L_R (m)
     wetted_surface: float  # S (m2)
     form_factor: float  # 1 + k1 (-)
     entrance_half_angle: float  # i_E (deg)
@@ -237,7 +236,7 @@ class PropulsionFactors(NamedTuple):
 
 
 def holtrop_form(config: HullConfig) -> HoltropForm:
-    """Holtrop's hull-form quantities: volume, C_P, L_R, S, 1 + k1, i_E and C_A.
+    """Holtrop's hull-form quantities: volume, C_P, S, 1 + k1, i_E and C_A (L_R only on the way to 1 + k1 and i_E).
 
     ``L_R = L (1 - C_P + 0.06 C_P lcb / (4 C_P - 1))``;
     ``1 + k1 = 0.93 + 0.487118 c14 (B/L)^1.06806 (T/L)^0.46106 (L/L_R)^0.121563
@@ -268,7 +267,7 @@ def holtrop_form(config: HullConfig) -> HoltropForm:
     )
     c4 = min(T / L, 0.04)
     correlation = 0.006 * (L + 100.0) ** -0.16 - 0.00205 + 0.003 * math.sqrt(L / 7.5) * cb**4 * (0.04 - c4)
-    return HoltropForm(volume, cp, run, surface, form, entrance, correlation)
+    return HoltropForm(volume, cp, surface, form, entrance, correlation)
 
 
 def _wave_resistance(froude: np.ndarray, config: HullConfig, form: HoltropForm) -> np.ndarray:
