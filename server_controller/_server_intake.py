@@ -54,7 +54,7 @@ from protocol.keys import frame_key, writes_key
 from protocol.status import StatusCode, is_bad
 from server_controller._server_writes import WriteVerdict
 
-__all__ = ["FieldIntake", "TakenBatch"]
+__all__ = ["FieldIntake", "TakenBatch", "source_time"]
 
 _log = logging.getLogger(__name__)
 
@@ -176,7 +176,7 @@ class FieldIntake:
 
     def _intake(self, sample: zenoh.Sample) -> None:
         """Judge one batch, publish its plant values as a frame, then hand the verdicts over."""
-        source_ts = _source_time(sample, self._clock())
+        source_ts = source_time(sample, self._clock())
         verdicts = self._judge(sample)
         held = self._clock()
         entries = self._entries(verdicts, source_ts, held)
@@ -214,7 +214,7 @@ def _refilled(credit: float, since: float, budget: float, cap: float) -> tuple[f
     return min(credit + (now - since) * budget, cap), now
 
 
-def _source_time(sample: zenoh.Sample, now: float) -> float:
+def source_time(sample: zenoh.Sample, now: float) -> float:
     """The writer's zenoh timestamp of a sample (unix s), ``now`` if it carries none."""
     stamp = sample.timestamp
     return stamp.get_time_as_ntp64().as_secs_f64() if stamp is not None else now

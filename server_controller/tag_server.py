@@ -129,7 +129,7 @@ from protocol.session import endpoints_of, open_session
 from runtime.kernel_cache import compiled_with_notice
 from runtime.process import ProcessConfig
 from protocol.status import StatusCode
-from server_controller._server_intake import FieldIntake
+from server_controller._server_intake import FieldIntake, source_time
 from server_controller._server_control import (
     MEASUREMENT_PATHS,
     RETAINED_OP,
@@ -596,7 +596,7 @@ class TagServer:
     def _take_put(self, sample: zenoh.Sample, now: float) -> None:
         """Judge one cyclic put and apply it or count it."""
         verdict = self._judge(str(sample.key_expr), sample.payload, sample.attachment)
-        self._take(verdict, _source_time(sample, now), now)
+        self._take(verdict, source_time(sample, now), now)
 
     def _carry_puts(self) -> None:
         """Drain the puts the budget left, keeping the newest per tag for the next cycle; the rest are dropped (counted).
@@ -721,12 +721,6 @@ class TagServer:
                 publisher.put(payload)
             snapshot[key] = payload
         return snapshot
-
-
-def _source_time(sample: zenoh.Sample, now: float) -> float:
-    """The writer's zenoh timestamp of a sample (unix s), ``now`` if it carries none."""
-    stamp = sample.timestamp
-    return stamp.get_time_as_ntp64().as_secs_f64() if stamp is not None else now
 
 
 def _bytes_of(payload: zenoh.ZBytes | None) -> bytes | None:
