@@ -8,10 +8,13 @@ evaluated once per distinct blade (about 1 s); nothing here runs in a step.
 The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0.7 pi))``):
 
 - ``theta(0.5) <= theta <= theta(1.4)``: the measured sets at P/D 0.5, 0.8, 1.0, 1.2 and 1.4
-  (``TABLE_SETS``), linearly interpolated in theta between neighbours at each beta, exact at
-  each. The P/D 0.6 set is left out: its bollard torque lies 17 % above the polynomial where
-  the other five lie within 3 %, and 11 % above the interpolation of its neighbours; it is a
-  check (``offline.propeller_checks``).
+  (``TABLE_SETS``), interpolated in theta at each beta by a monotone cubic through them
+  (``monotone_cubic``), exact at each. Left out and predicted from the others, an inner set's
+  bollard CT* and CQ* come within 2.4 % by the cubic, where straight lines between neighbours
+  miss P/D 0.8's CQ* by 11 % (the bollard torque grows faster than linearly with pitch); the
+  cubic has no slope kinks at the sets either. The P/D 0.6 set is left out: its bollard torque
+  lies 17 % above the polynomial where the other five lie within 3 %, and 11 % above the
+  interpolation of its neighbours; it is a check (``offline.propeller_checks``).
   The sets are FPP blades built to their pitch, the CPP is the design blade turned about its
   spindle, whose root then works at a higher pitch and its tip at a lower one. The
   blade-element model below puts that difference at P/D 0.5-1.2 within 0.006 of CT* and 0.0008
@@ -50,23 +53,24 @@ The blade-element model (ours, a textbook blade-element momentum model):
   CT* and CQ*.
 
 Its checks, measured (``offline.propeller_checks``, written by ``model-report``):
-- the sets: the table at P/D 0.5, 0.8, 1.0, 1.2 and 1.4 within 0.7 % of each curve's range
-  over the circle (its 1 deg steps); the P/D 0.6 set, not in the table, within 1.0 % (CT*) and
-  2.4 % (CQ*);
-- each set of the table left out, at bollard (the table without it: between its neighbours,
-  or extended from the nearest at the ends): CT* within 2.2 % for all five; CQ* within 4.8 %
-  for P/D 0.5, 1.0 and 1.2, but +11 % for P/D 0.8 (interpolated across 0.5-1.0, twice the
-  table's spacing there) and -6 % for P/D 1.4 (extended upward from 1.2, which the table never
-  does on a hub that stops at 1.4);
+- the sets: the table at P/D 0.5, 0.8, 1.0, 1.2 and 1.4 within 0.9 % of each curve's range
+  over the circle (its 1 deg steps); the P/D 0.6 set, not in the table, within 0.9 % (CT*) and
+  2.7 % (CQ*);
+- each set of the table left out, at bollard (the table without it: the cubic through the
+  others, or extended from the nearest at the ends): CT* within 2.4 % for all five; CQ*
+  within 1.9 % for P/D 0.8-1.2, +4.8 % for P/D 0.5 (extended downward from 0.8, as the table
+  extends below 0.5), but -6.0 % for P/D 1.4 (extended upward from 1.2, which the table never
+  does on a hub that stops at 1.4: above the highest set's bollard attack angle the section is
+  the straight line to the stalled section, a lower bound);
 - first quadrant against the B-series polynomials (J from 0 to 0.85 P/D, error over the
-  polynomial's bollard value): KT within 3.1 % at P/D 1.0, 3.0 % at 0.8, 5.1 % at 0.6, 6.0 %
-  at 0.5; KQ within 1.3, 1.7, 6.4 and 1.9 %;
+  polynomial's bollard value): KT within 3.1 % at P/D 1.0, 3.2 % at 0.8, 5.9 % at 0.6, 6.1 %
+  at 0.5; KQ within 1.4, 2.8, 3.5 and 3.3 %;
 - full astern (P/D -1.0) bollard thrust 0.80 of full ahead (P/D 1.4) at equal power;
 - the zero-thrust pitch at bollard, -0.051, has a thrust falling with beta through beta = 0
   (a stable rest: sternway gives ahead thrust).
 
-The bollard coefficients over pitch are piecewise linear between the sets and meet the
-extension at P/D 0.5 (continuous in value, not in slope).
+The bollard coefficients over pitch meet the extension at P/D 0.5 continuous in value, not in
+slope.
 """
 
 from __future__ import annotations
@@ -87,7 +91,9 @@ __all__ = [
     "coefficient_table",
     "fourier_open_water",
     "induced_velocity",
+    "monotone_cubic",
     "pitch_angle_of",
+    "set_pitch_angles",
     "theta_nodes",
 ]
 
@@ -377,13 +383,45 @@ class SetExtension:
         return (1.0 - self.share) * by_strips + self.share * by_section
 
 
+def _end_slope(h0: float, h1: float, d0: FloatArray, d1: FloatArray) -> FloatArray:
+    """The end slope of a monotone cubic: the three-point estimate, kept to the data's shape (Fritsch & Carlson 1980)."""
+    e = ((2.0 * h0 + h1) * d0 - h0 * d1) / (h0 + h1)
+    e = np.where(np.sign(e) != np.sign(d0), 0.0, e)
+    return np.where((np.sign(d0) != np.sign(d1)) & (np.abs(e) > 3.0 * np.abs(d0)), 3.0 * d0, e)
+
+
+def monotone_cubic(x: FloatArray, y: FloatArray, xi: FloatArray) -> FloatArray:
+    """y (n, ...) given at x (n, rising) interpolated at xi (m,) in [x0, x_n-1]: shape (m, ...), C1 and shape-preserving.
+
+    The piecewise cubic Hermite interpolant of Fritsch & Carlson (1980), "Monotone piecewise
+    cubic interpolation", SIAM J. Numer. Anal. 17: at each inner node the weighted harmonic mean
+    of the two secant slopes (zero where they differ in sign), so it neither overshoots the data
+    nor has the slope kinks of straight lines between them.
+    """
+    h = np.diff(x)
+    shape = (-1,) + (1,) * (y.ndim - 1)
+    d = np.diff(y, axis=0) / h.reshape(shape)
+    m = np.zeros_like(y)
+    w1, w2 = (2.0 * h[1:] + h[:-1]).reshape(shape), (h[1:] + 2.0 * h[:-1]).reshape(shape)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m[1:-1] = np.where(d[:-1] * d[1:] > 0.0, (w1 + w2) / (w1 / d[:-1] + w2 / d[1:]), 0.0)
+    m[0], m[-1] = _end_slope(h[0], h[1], d[0], d[1]), _end_slope(h[-1], h[-2], d[-1], d[-2])
+    k = np.clip(np.searchsorted(x, xi) - 1, 0, len(x) - 2)
+    s, hk = ((xi - x[k]) / h[k]).reshape(shape), h[k].reshape(shape)
+    return ((2.0 * s - 3.0) * s * s + 1.0) * y[k] + ((s - 2.0) * s + 1.0) * s * hk * m[k] \
+        + (3.0 - 2.0 * s) * s * s * y[k + 1] + (s - 1.0) * s * s * hk * m[k + 1]
+
+
+def set_pitch_angles(sets: tuple[FourQuadrantSet, ...] = TABLE_SETS) -> FloatArray:
+    """The 0.7R pitch angles (rad) of ``sets``, rising."""
+    return np.array([pitch_angle_of(s.pitch_ratio) for s in sets])
+
+
 def _rows(beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float) -> FloatArray:
     """(CT*, CQ*) at every beta and pitch angle, shape (len(thetas), len(beta), 2)."""
-    nodes = np.array([pitch_angle_of(s.pitch_ratio) for s in TABLE_SETS])
+    nodes = set_pitch_angles()
     sets = np.stack([np.stack(fourier_open_water(beta, s), axis=-1) for s in TABLE_SETS])
-    j = np.clip(np.searchsorted(nodes, thetas) - 1, 0, len(nodes) - 2)
-    w = np.clip((thetas - nodes[j]) / (nodes[j + 1] - nodes[j]), 0.0, 1.0)[:, None, None]
-    out = (1.0 - w) * sets[j] + w * sets[j + 1]  # the sets, interpolated between neighbouring pitches
+    out = monotone_cubic(nodes, sets, np.clip(thetas, nodes[0], nodes[-1]))  # the sets, interpolated in pitch
     for data, where, section in ((TABLE_SETS[0], thetas < nodes[0], SECTION_SET), (TABLE_SETS[-1], thetas > nodes[-1], None)):
         if np.any(where):
             out[where] = SetExtension(data, beta, design_pitch_ratio, section).at(thetas[where])

@@ -7,8 +7,9 @@ Four checks of the table ``client_plant.propeller`` looks up (``client_plant._pr
   steps); the P/D 0.6 set, left out of the table as an outlier (``client_plant._propeller_data``),
   within 5 %;
 - **leave one out**: each set of the table predicted at bollard by the table without it,
-  within 5 %: between its neighbours, or at either end extended from the nearest set (downward
-  as the table extends below P/D 0.5, upward as it never does on a hub that stops at 1.4);
+  within 5 %: the cubic through the others, or at either end extended from the nearest set
+  (downward as the table extends below P/D 0.5, upward as it never does on a hub that stops at
+  1.4);
 - **B-series**: the first quadrant at P/D 0.5 ... 1.0 against the Wageningen polynomials,
   within 10 % of the polynomial's bollard value (J from 0 to 0.85 P/D). The polynomials and the
   sets are of fixed-pitch propellers built to each pitch, while the model is the design blade
@@ -31,7 +32,15 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from client_plant._propeller_build import SECTION_SET, TABLE_SETS, SetExtension, fourier_open_water, pitch_angle_of
+from client_plant._propeller_build import (
+    SECTION_SET,
+    TABLE_SETS,
+    SetExtension,
+    fourier_open_water,
+    monotone_cubic,
+    pitch_angle_of,
+    set_pitch_angles,
+)
 from client_plant._propeller_data import B4_70_PD06, FourQuadrantSet
 from client_plant.propeller import PropellerParams, b_series_kt_kq, kt_kq, open_water_curves
 
@@ -86,16 +95,16 @@ def _sets(prop: PropellerParams) -> list[PropellerCheck]:
 def left_out(k: int, beta: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """(CT*, CQ*) at beta (rad), shape (len(beta), 2), of set ``TABLE_SETS[k]`` as the table would give it without that set.
 
-    Between two sets, their interpolation at its pitch; beyond the end, the extension from the
-    nearest (downward with the strips' section of the table's own extension); for the blade
-    built to the set's pitch.
+    Between the other sets, their interpolation at its pitch (``monotone_cubic``); beyond the
+    end, the extension from the nearest (downward with the strips' section of the table's own
+    extension); for the blade built to the set's pitch.
     """
     target = TABLE_SETS[k]
     theta = pitch_angle_of(target.pitch_ratio)
+    others = TABLE_SETS[:k] + TABLE_SETS[k + 1:]
     if 0 < k < len(TABLE_SETS) - 1:
-        low, high = TABLE_SETS[k - 1], TABLE_SETS[k + 1]
-        w = (theta - pitch_angle_of(low.pitch_ratio)) / (pitch_angle_of(high.pitch_ratio) - pitch_angle_of(low.pitch_ratio))
-        return (1.0 - w) * np.stack(fourier_open_water(beta, low), axis=-1) + w * np.stack(fourier_open_water(beta, high), axis=-1)
+        values = np.stack([np.stack(fourier_open_water(beta, s), axis=-1) for s in others])
+        return monotone_cubic(set_pitch_angles(others), values, np.array([theta]))[0]
     source = TABLE_SETS[1] if k == 0 else TABLE_SETS[-2]
     section: FourQuadrantSet | None = SECTION_SET if k == 0 else None
     return SetExtension(source, beta, target.pitch_ratio, section).at(np.array([theta]))[0]
@@ -103,7 +112,7 @@ def left_out(k: int, beta: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
 
 def _how(k: int) -> str:
     if 0 < k < len(TABLE_SETS) - 1:
-        return f"between P/D {TABLE_SETS[k - 1].pitch_ratio:g} and {TABLE_SETS[k + 1].pitch_ratio:g}"
+        return "interpolated between the others"
     return f"extended from P/D {(TABLE_SETS[1] if k == 0 else TABLE_SETS[-2]).pitch_ratio:g}"
 
 

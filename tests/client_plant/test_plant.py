@@ -155,8 +155,8 @@ def crash_stop() -> P.PlantOutputs:
               P.plant_params(plant_config("diesel", "pd1.0"))]  # fmt: skip
     states = [P.initial_state(p, p.prime_mover.rated_speed / p.shaftline.gear_ratio, 1.4, NAN) for p in params]
     plant = P.Plant(params, states)
-    # Full astern pitch at once; the diesel keeps its rated setpoint (the propeller unloads through
-    # zero pitch and the governor catches the overspeed), the GT drops to idle, the third ship goes
+    # Full astern pitch at once; the diesel keeps its rated setpoint (the propeller passes through
+    # reduced pitch, windmills and overspeeds it), the GT drops to idle, the third ship goes
     # to 60 % with the helm over: every state moves, both latches' thresholds are neared.
     commands = np.array([[1.0, 1.0, -1.0, -1.0, 0.0], [0.0, 0.0, -1.0, -1.0, 0.0], [0.6, 0.6, -1.0, -0.8, 0.35]])
     inputs = P.PlantInputs(commands[:, :2], commands[:, 2:4], commands[:, 4])
@@ -164,20 +164,23 @@ def crash_stop() -> P.PlantOutputs:
     return P.PlantOutputs(*(np.stack([getattr(r, f) for r in rows]) for f in P.PlantOutputs._fields))
 
 
-def test_crash_stop_with_commands_held_overspeeds_the_diesel_past_its_cut_off_and_trips_the_idling_gas_turbine(crash_stop):
+def test_crash_stop_with_commands_held_overspeeds_and_trips_both_engines_where_a_slower_ship_only_cuts_off(crash_stop):
     out = crash_stop
     assert out.nu[0, :, 0].min() > 13.0  # full ahead at the start
     assert np.all(out.thrust[-1] < 0.0)  # astern thrust at the end
-    # Full astern pitch at once and no automation: the windmilling propeller overspeeds both
-    # engines through reduced pitch. The diesel, fuelled at its rated setpoint, runs past its
-    # 110 % cut-off (to about 115 % on the measured sets' windmilling torque), which cuts its
-    # fuel short of the 115 % trip; the idling gas turbine's power turbine passes its cut-off and
-    # its 110 % trip, and the astern pitch then windmills its shafts into reverse.
+    # Full astern pitch at once and no automation: the windmilling propeller overspeeds the
+    # engines through reduced pitch (the paper's argument for a crash-stop logic). The diesel,
+    # fuelled at its rated setpoint, passes its 110 % cut-off and its 115 % trip (about 117 % on
+    # the measured sets' windmilling torque); the idling gas turbine's power turbine its cut-off
+    # and its 110 % trip; the astern pitch then windmills both ships' shafts into reverse. The
+    # third ship (engine signal 60 %, pitch to -1.0 and -0.8, a P/D 1.0 blade) runs past its
+    # cut-off on one shaft and stops short of its trip.
     diesel = plant_config("diesel").prime_mover.diesel
     peak = out.engine_speed[:, 0].max() / diesel.rated_speed
-    assert diesel.overspeed_cutoff_speed < peak < diesel.overspeed_trip_speed
-    assert np.all(out.overspeed_cutoff[:, 0].any(axis=0))
+    assert peak > diesel.overspeed_trip_speed and np.all(out.overspeed_cutoff[:, 0].any(axis=0))
     assert np.all(out.overspeed_cutoff[:, 1].any(axis=0))
-    assert not out.tripped[-1][0].any() and out.shaft_speed[:, 0].min() > 0.0
-    assert np.all(out.tripped[-1][1]) and np.all(out.shaft_speed[:, 1].min(axis=0) < 0.0)
+    for ship in (0, 1):
+        assert np.all(out.tripped[-1][ship]) and np.all(out.shaft_speed[:, ship].min(axis=0) < 0.0)
+    third = out.engine_speed[:, 2].max() / diesel.rated_speed
+    assert diesel.overspeed_cutoff_speed < third < diesel.overspeed_trip_speed and not out.tripped[-1][2].any()
     assert out.nu[-1, 2, 2] > 0.0 and np.all(out.nu[-1, :2, 2] == 0.0)  # only the third ship turns

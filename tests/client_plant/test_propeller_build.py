@@ -13,6 +13,8 @@ from numpy.testing import assert_allclose
 from client_plant._propeller_build import (
     BETA_NODES,
     TABLE_SETS,
+    monotone_cubic,
+    set_pitch_angles,
     SetExtension,
     coefficient_table,
     fourier_open_water,
@@ -78,14 +80,44 @@ def test_table_is_the_measured_set_at_its_pitch_and_periodic_in_beta(table):
     assert np.all(np.isfinite(table))
 
 
-def test_between_the_sets_the_table_interpolates_its_neighbouring_sets_in_pitch_angle():
-    nodes = theta_nodes(0.5, 1.4)
+def test_the_table_passes_through_every_set_of_it_and_turns_smoothly_between_them():
+    at_sets = set_pitch_angles()
     table = coefficient_table(1.4, 0.5, 1.4)
-    at_sets = [pitch_angle_of(s.pitch_ratio) for s in TABLE_SETS]
-    for row, theta in zip(table, nodes):
-        k = min(max(sum(theta > a for a in at_sets) - 1, 0), len(at_sets) - 2)
-        w = (theta - at_sets[k]) / (at_sets[k + 1] - at_sets[k])
-        assert_allclose(row, (1.0 - w) * _set(TABLE_SETS[k]) + w * _set(TABLE_SETS[k + 1]), atol=1e-12)
+    nodes = theta_nodes(0.5, 1.4)
+    from client_plant._propeller_build import _rows  # the table's rows at any pitch angle, here the sets' own
+
+    beta = -math.pi + np.arange(BETA_NODES + 1) * (2.0 * math.pi / BETA_NODES)
+    for s, row in zip(TABLE_SETS, _rows(beta, at_sets, 1.4)):
+        assert_allclose(row, _set(s), atol=1e-12)
+    # C1 through the sets: the bollard coefficients' slopes over pitch are the same on either side
+    # of an inner set (straight lines between the sets would jump by up to a third there).
+    bollard = np.zeros(1)
+    for theta in at_sets[1:-1]:
+        left, mid, right = _rows(bollard, np.array([theta - 1e-6, theta, theta + 1e-6]), 1.4)[:, 0]
+        assert_allclose((right - mid) / 1e-6, (mid - left) / 1e-6, rtol=1e-3)
+    assert np.all(np.isfinite(table)) and table.shape[0] == len(nodes)
+
+
+_RISING = st.lists(st.floats(0.01, 1.0), min_size=2, max_size=7).map(lambda h: np.cumsum([0.0, *h]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=_RISING, data=st.data())
+def test_the_monotone_cubic_meets_its_data_and_never_leaves_an_interval_s_bounds(x, data):
+    y = np.array(data.draw(st.lists(st.floats(-10.0, 10.0), min_size=len(x), max_size=len(x))))
+    assert_allclose(monotone_cubic(x, y, x), y, atol=1e-9)
+    xi = np.linspace(x[0], x[-1], 97)
+    yi = monotone_cubic(x, y, xi)
+    k = np.clip(np.searchsorted(x, xi) - 1, 0, len(x) - 2)
+    lo, hi = np.minimum(y[k], y[k + 1]), np.maximum(y[k], y[k + 1])
+    assert np.all(yi >= lo - 1e-9) and np.all(yi <= hi + 1e-9)
+
+
+def test_the_monotone_cubic_is_exact_on_a_straight_line_and_keeps_trailing_shapes():
+    x = np.array([0.0, 0.3, 1.0, 1.2])
+    y = np.stack([2.0 * x - 1.0, -x], axis=-1)[:, None, :]  # shape (4, 1, 2)
+    xi = np.linspace(0.0, 1.2, 13)
+    assert_allclose(monotone_cubic(x, y, xi), np.stack([2.0 * xi - 1.0, -xi], axis=-1)[:, None, :], atol=1e-12)
 
 
 def test_the_table_holds_every_measured_b4_70_set_but_the_outlying_pd_0_6():

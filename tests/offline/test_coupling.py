@@ -187,7 +187,9 @@ def test_plant_and_controller_start_in_steady_state_at_the_starting_lever(ship):
     # Nothing jumps: one second after the start, nothing has moved measurably.
     one_s = 20
     assert_allclose(p.nu[one_s, :, 0], p.nu[0, :, 0], atol=1e-4)
-    assert_allclose(p.shaft_speed[one_s], p.shaft_speed[0], atol=1e-4)
+    # The shaft to 2e-4 rev/s (0.012 rpm): at full pitch the hub creeps by 2e-4 P/D in that
+    # second (below), and the unloaded shaft gains 1.1e-4 rev/s before its governor takes it back.
+    assert_allclose(p.shaft_speed[one_s], p.shaft_speed[0], atol=2e-4)
     assert_allclose(c.engine_signal[one_s], c.engine_signal[0], atol=1e-4)
     # Later only the hub creeps (spindle torque and leakage), held within the servo's 0.01 P/D dead band.
     assert_allclose(p.pitch_ratio, np.broadcast_to(phi0, p.pitch_ratio.shape), atol=0.0105)
