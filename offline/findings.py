@@ -242,6 +242,25 @@ def _signal_unrest(r: ManoeuvreResult) -> tuple[float, float, float]:
     return float(np.std(c.engine_signal[phase1, 0, 0])), float(switches / minutes), after
 
 
+def _after_phi0(run: StudyRun, idx: list[int], unrest: list[tuple[float, float, float]]) -> str:
+    """How S after phi_0 compares with S before it, threshold by threshold, and its trend in n_th, as a clause."""
+    rpm = [f"{run.variants[i].param_value:g}" for i in idx]
+    steadier = [u[2] < u[0] for u in unrest]
+    if all(steadier):
+        clause = "S is steadier than before phi_0 for every threshold"
+    elif not any(steadier):
+        clause = "S is no steadier than before phi_0 at any threshold"
+    else:
+        clause = (f"S is steadier than before phi_0 at {', '.join(r for r, s in zip(rpm, steadier) if s)} rpm, not at "
+                  f"{', '.join(r for r, s in zip(rpm, steadier) if not s)} rpm (where the switch toggles least before it)")
+    after = [u[2] for u in unrest]
+    if len(after) > 1 and all(a < b for a, b in zip(after, after[1:])):
+        return clause + ", rising with n_th"
+    if len(after) > 1 and all(a > b for a, b in zip(after, after[1:])):
+        return clause + ", falling with n_th"
+    return clause + ", with no trend in n_th"
+
+
 def _crash_findings(run: StudyRun) -> list[Finding]:
     idx = _adaptive(run)
     rows = [run.rows[i] for i in idx]
@@ -336,7 +355,7 @@ def _crash_findings(run: StudyRun) -> list[Finding]:
                 ", with no hysteresis; a higher threshold gives larger swings but fewer switches."
             )
             + " After phi_0 no switch acts: as the engine accelerates astern (the paper's \"during the engine "
-            "acceleration\") S is steadier than before phi_0 for every threshold, with no trend in n_th. The bench's "
+            f"acceleration\") {_after_phi0(run, idx, unrest)}. The bench's "
             "governor follows its setpoint without the hunting that the paper's sea trial shows at the end of the "
             "manoeuvre, which the paper puts down to the controller's interplay with the real governor and its own "
             "simulation did not reproduce either.",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import csv
 import io
 import math
@@ -42,6 +43,7 @@ from offline.study import (
 )
 from offline.study_plots import STUDY_FIGURES
 from server_controller.config import parameter_count
+from server_controller.config import set_by_dotted_name
 
 LIMITS = Limits(engine_torque=1000.0, thrust_bearing=500.0, length=100.0)
 PREFIX = ["variant", "logic", "param_name", "param_value"]
@@ -154,14 +156,20 @@ def test_on_the_reference_ship_the_slam_start_compromise_keeps_pace_with_half_th
     assert any("freezes" in claim for claim in held)
 
 
-def test_on_the_reference_ship_the_engine_signal_is_steadier_after_phi_0_than_before_it_for_every_threshold(ship):
-    # what the crash-stop report's unrest finding rests on: the idle switch acts before phi_0 only
+def test_on_the_reference_ship_the_idle_switch_toggles_a_few_times_a_minute_at_most_for_every_threshold(ship):
+    # The bound on the idle switch (no event flood): at most 5 toggles a minute before
+    # phi_0 at every threshold of the study, and it did act; the hysteresis is what holds it
+    # (with none the switch toggles 6-72 times a minute over the same thresholds, with 10 rpm up
+    # to 13).
     run = study_run(ship, CRASH_STOP_STUDY)
     unrest = [_signal_unrest(run.results[i]) for i in _adaptive(run)]
     assert len(unrest) >= 3
     for before, switches, after in unrest:
-        assert math.isfinite(after) and after < before, unrest
-        assert switches > 0.0  # the switch did act before phi_0
+        assert 0.0 < switches <= 5.0, unrest
+        assert math.isfinite(before) and math.isfinite(after)
+    bare = study_run(dataclasses.replace(ship, automation=set_by_dotted_name(ship.automation, "crash_stop.idle_band_rpm", 0.0)),
+                     CRASH_STOP_STUDY)
+    assert max(_signal_unrest(bare.results[i])[1] for i in _adaptive(bare)) > 5.0
 
 
 def _row(value, objective, feasible, logic="adaptive"):

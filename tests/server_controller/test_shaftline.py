@@ -142,7 +142,11 @@ def test_crash_stop_idles_the_engine_and_holds_the_pitch_while_the_shaft_is_abov
     outs = [ctl(DT, -100.0, 0, field(n=N_TH + 0.3, pitch=1.4)) for _ in range(40)]
     assert all(o.logic == LOGIC_CRASH_STOP and o.idle_forced and o.engine_signal == 0.0 for o in outs)
     assert all(o.pitch_reference == table_phi(100.0) for o in outs)
-    below = ctl(DT, -100.0, 0, field(n=N_TH - 0.3, pitch=1.4))
+    # Released only below n_th minus the idle switch's hysteresis band (the ship file's).
+    band = CONFIG.crash_stop.idle_band_rpm / 60.0
+    within = ctl(DT, -100.0, 0, field(n=N_TH - 0.5 * band, pitch=1.4))
+    assert within.idle_forced and within.pitch_reference < table_phi(100.0)  # the pitch falls below n_th
+    below = ctl(DT, -100.0, 0, field(n=N_TH - band - 0.05, pitch=1.4))
     assert not below.idle_forced and below.pitch_reference < table_phi(100.0)
 
 

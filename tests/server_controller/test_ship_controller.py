@@ -257,8 +257,9 @@ def test_live_tuning_takes_effect_on_the_next_cycle_without_a_restart():
     n_th = CONFIG.crash_stop.threshold_rpm / 60.0
     fast = measurements([[1.1 * n_th] * 2], [[1.4, 1.4]], [[0.3 * QE_LIM] * 2], [[0.3 * QS_LIM] * 2])
     assert np.all(ctrl.step(DT, [-100.0], [0], fast).idle_forced)  # n > n_th: the engine idles
-    ctrl.set_tuning(threshold_rpm=1.2 * CONFIG.crash_stop.threshold_rpm)
-    assert not np.any(ctrl.step(DT, [-100.0], [0], fast).idle_forced)  # now n < n_th
+    # n_th raised past the shaft by more than the idle switch's hysteresis band: released at once
+    ctrl.set_tuning(threshold_rpm=1.1 * CONFIG.crash_stop.threshold_rpm + CONFIG.crash_stop.idle_band_rpm + 5.0)
+    assert not np.any(ctrl.step(DT, [-100.0], [0], fast).idle_forced)  # now n < n_th - band
 
 
 def test_make_controller_refuses_an_unknown_model_and_one_the_process_was_not_started_for():
