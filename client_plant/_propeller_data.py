@@ -25,7 +25,10 @@ Sources (numbers copied exactly from the project's data files, no rounding, no r
   thrust 1-2 deg above the 0.7R pitch angle, as the P/D 1.0 and 1.4 sets do. Bollard KQ agrees
   with the polynomial within 3 % for every set but P/D 0.6, which lies 17 % above it (and 11 %
   above the interpolation of its neighbours at 0.5 and 0.8): that set is kept as a check and
-  left out of the run-time table (``client_plant._propeller_build``).
+  left out of the run-time table (``client_plant._propeller_build``). The report tabulates a
+  P/D 1.0 set too; it differs from Smogeli's by up to 1.5 % of the range in CT* and 2.7 % in
+  CQ* over the circle (another fit of the same tests), and the project keeps the one of its
+  data files.
 
 Four-quadrant definitions (both sets): ``beta = atan2(Va, 0.7 pi n D)``,
 ``CT*(beta) = ct_scale * sum_k (A_T,k cos(k beta) + B_T,k sin(k beta))``,
