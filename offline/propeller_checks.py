@@ -44,7 +44,7 @@ from client_plant._propeller_build import (
 from client_plant._propeller_data import B4_70_PD06, FourQuadrantSet
 from client_plant.propeller import PropellerParams, b_series_kt_kq, kt_kq, open_water_curves
 
-__all__ = ["CHECK_HEADER", "PropellerCheck", "b_series_curves", "leave_one_out_curves", "propeller_checks", "set_curves"]
+__all__ = ["CHECK_HEADER", "PropellerCheck", "b_series_curves", "leave_one_out_curves", "left_out", "propeller_checks", "set_curves"]
 
 CHECK_HEADER = ["check", "quantity", "model", "reference", "error_pct", "bound_pct", "holds"]
 
