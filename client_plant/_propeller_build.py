@@ -57,16 +57,16 @@ Its checks, measured (``offline.propeller_checks``, written by ``model-report``)
   over the circle (its 1 deg steps); the P/D 0.6 set, not in the table, within 0.9 % (CT*) and
   2.7 % (CQ*);
 - each set of the table left out, at bollard (the table without it: the cubic through the
-  others, or extended from the nearest at the ends): CT* within 2.4 % for all five; CQ*
-  within 1.9 % for P/D 0.8-1.2, +4.8 % for P/D 0.5 (extended downward from 0.8, as the table
-  extends below 0.5), but -6.0 % for P/D 1.4 (extended upward from 1.2, which the table never
-  does on a hub that stops at 1.4: above the highest set's bollard attack angle the section is
-  the straight line to the stalled section, a lower bound);
+  others, or extended from the nearest at the ends): CT* within 2.4 % for P/D 0.5-1.2 and
+  -4.7 % for 1.4; CQ* within 1.9 % for P/D 0.8-1.2, +4.9 % for P/D 0.5 (extended downward
+  from 0.8, as the table extends below 0.5), but -5.0 % for P/D 1.4 (extended upward from 1.2,
+  which the table never does on a hub that stops at 1.4: above the highest set's bollard
+  attack angle the section is the straight line to the stalled section, a lower bound);
 - first quadrant against the B-series polynomials (J from 0 to 0.85 P/D, error over the
   polynomial's bollard value): KT within 3.1 % at P/D 1.0, 3.2 % at 0.8, 5.9 % at 0.6, 6.1 %
   at 0.5; KQ within 1.4, 2.8, 3.5 and 3.3 %;
-- full astern (P/D -1.0) bollard thrust 0.80 of full ahead (P/D 1.4) at equal power;
-- the zero-thrust pitch at bollard, -0.051, has a thrust falling with beta through beta = 0
+- full astern (P/D -1.0) bollard thrust 0.85 of full ahead (P/D 1.4) at equal power;
+- the zero-thrust pitch at bollard, -0.0502, has a thrust falling with beta through beta = 0
   (a stable rest: sternway gives ahead thrust).
 
 The bollard coefficients over pitch meet the extension at P/D 0.5 continuous in value, not in
@@ -217,7 +217,7 @@ class _Section:
         # alpha rising: the astern states (theta - 270 ... theta - 90 deg), the ahead states
         # (theta - 90 deg ... the bollard alpha_e), then the straight line to theta + 90 deg,
         # which is theta - 270 deg a period on.
-        alpha = np.concatenate([theta - astern[::-1], (theta - beta_e)[::-1], [theta - astern[0] + 2.0 * math.pi]])
+        alpha = np.concatenate([theta - astern[::-1], (theta - beta_e)[::-1], [theta - astern[-1] + 2.0 * math.pi]])
         coef = np.concatenate([coef_astern[::-1], coef_ahead[::-1], [coef_astern[-1]]])
         if not np.all(np.diff(alpha) > 0.0):
             raise ValueError(f"set {data.name}: the effective attack angle is not monotonic in beta")
@@ -403,8 +403,9 @@ def monotone_cubic(x: FloatArray, y: FloatArray, xi: FloatArray) -> FloatArray:
     d = np.diff(y, axis=0) / h.reshape(shape)
     m = np.zeros_like(y)
     w1, w2 = (2.0 * h[1:] + h[:-1]).reshape(shape), (h[1:] + 2.0 * h[:-1]).reshape(shape)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        m[1:-1] = np.where(d[:-1] * d[1:] > 0.0, (w1 + w2) / (w1 / d[:-1] + w2 / d[1:]), 0.0)
+    d0, d1 = d[:-1], d[1:]
+    with np.errstate(all="ignore"):  # the masked-out entries only (slopes of opposite signs, or underflowing)
+        m[1:-1] = np.where(d0 * d1 > 0.0, (w1 + w2) * d0 * d1 / (w1 * d1 + w2 * d0), 0.0)
     m[0], m[-1] = _end_slope(h[0], h[1], d[0], d[1]), _end_slope(h[-1], h[-2], d[-1], d[-2])
     k = np.clip(np.searchsorted(x, xi) - 1, 0, len(x) - 2)
     s, hk = ((xi - x[k]) / h[k]).reshape(shape), h[k].reshape(shape)

@@ -65,6 +65,20 @@ def test_induced_velocity_against_the_flow_has_the_light_loading_and_the_bollard
     assert float(induced_velocity(-0.3, 0.0)) == pytest.approx(-np.sqrt(0.3 / 4.0))
 
 
+# ------------------------------------------------------------------- the section
+
+
+@pytest.mark.parametrize("data", TABLE_SETS, ids=lambda d: d.name)
+def test_a_set_s_equivalent_section_is_continuous_over_the_whole_circle_of_attack_angles(data):
+    # Past the bollard state the section runs straight to the fourth quadrant's state at
+    # theta + 90 deg, where the period closes: ending it anywhere else leaves a jump there (it
+    # once ended at theta + 270 deg, and CL jumped by 0.33 at theta + 90).
+    from client_plant._propeller_build import _Section  # the blade-element model's section
+
+    cl, cd = _Section(data, data.pitch_ratio).lift_drag(np.radians(np.arange(-360.0, 360.0, 0.05)))
+    assert np.max(np.abs(np.diff(cl))) < 0.005 * np.ptp(cl) and np.max(np.abs(np.diff(cd))) < 0.005 * np.ptp(cd)
+
+
 # ------------------------------------------------------------------- the table
 
 
