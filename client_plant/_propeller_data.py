@@ -21,8 +21,8 @@ Sources (numbers copied exactly from the project's data files, no rounding, no r
   P/D 1.4 set. Transcribed from the report's tables by the ShipSIM Modelica library (Puente &
   Fernandez, BSD-3, ``ShipSIM/Functions.mo``, ``WageningenB_4Q_Matrix``) and checked here: its
   P/D 1.4 set is this project's within 0.07 % of each curve's range (3 against 5 significant
-  figures), and each set's bollard KT lies 1-6 % below the polynomial at its pitch, its zero
-  thrust 1-2 deg above the 0.7R pitch angle, as the P/D 1.0 and 1.4 sets do. Bollard KQ agrees
+  figures), and each of the six sets' bollard KT lies 1-6 % below the polynomial at its pitch,
+  its zero thrust 0.6-1.5 deg above the 0.7R pitch angle. Bollard KQ agrees
   with the polynomial within 3 % for every set but P/D 0.6, which lies 17 % above it (and 11 %
   above the interpolation of its neighbours at 0.5 and 0.8): that set is kept as a check and
   left out of the run-time table (``client_plant._propeller_build``). The report tabulates a
@@ -30,7 +30,7 @@ Sources (numbers copied exactly from the project's data files, no rounding, no r
   CQ* over the circle (another fit of the same tests), and the project keeps the one of its
   data files.
 
-Four-quadrant definitions (both sets): ``beta = atan2(Va, 0.7 pi n D)``,
+Four-quadrant definitions (every set): ``beta = atan2(Va, 0.7 pi n D)``,
 ``CT*(beta) = ct_scale * sum_k (A_T,k cos(k beta) + B_T,k sin(k beta))``,
 ``CQ*(beta) = cq_scale * sum_k (A_Q,k cos(k beta) + B_Q,k sin(k beta))``,
 ``CT* = T / (0.5 rho Vr^2 A0)``, ``CQ* = Q / (0.5 rho Vr^2 A0 D)``,
