@@ -94,6 +94,7 @@ __all__ = [
     "monotone_cubic",
     "pitch_angle_of",
     "set_pitch_angles",
+    "table_rows",
     "theta_nodes",
 ]
 
@@ -369,8 +370,7 @@ class SetExtension:
 
     def _kept(self, theta: FloatArray) -> FloatArray:
         """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1): whole above the set, fading below."""
-        below = np.clip(theta / self.theta_set, 0.0, 1.0) if self.theta_set > 0.0 else np.ones_like(theta)
-        return np.where(theta >= self.theta_set, 1.0, below)[:, None, None]
+        return np.clip(theta / self.theta_set, 0.0, 1.0)[:, None, None]
 
     def at(self, theta: FloatArray) -> FloatArray:
         """(CT*, CQ*) at every beta at each pitch angle of theta (rad, (n,)), shape (n, len(beta), 2)."""
@@ -418,12 +418,14 @@ def set_pitch_angles(sets: tuple[FourQuadrantSet, ...] = TABLE_SETS) -> FloatArr
     return np.array([pitch_angle_of(s.pitch_ratio) for s in sets])
 
 
-def _rows(beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float) -> FloatArray:
-    """(CT*, CQ*) at every beta and pitch angle, shape (len(thetas), len(beta), 2)."""
-    nodes = set_pitch_angles()
-    sets = np.stack([np.stack(fourier_open_water(beta, s), axis=-1) for s in TABLE_SETS])
-    out = monotone_cubic(nodes, sets, np.clip(thetas, nodes[0], nodes[-1]))  # the sets, interpolated in pitch
-    for data, where, section in ((TABLE_SETS[0], thetas < nodes[0], SECTION_SET), (TABLE_SETS[-1], thetas > nodes[-1], None)):
+def table_rows(
+    beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float, sets: tuple[FourQuadrantSet, ...] = TABLE_SETS
+) -> FloatArray:
+    """(CT*, CQ*) at every beta and pitch angle, shape (len(thetas), len(beta), 2), from ``sets`` (the table's own, or fewer)."""
+    nodes = set_pitch_angles(sets)
+    values = np.stack([np.stack(fourier_open_water(beta, s), axis=-1) for s in sets])
+    out = monotone_cubic(nodes, values, np.clip(thetas, nodes[0], nodes[-1]))  # the sets, interpolated in pitch
+    for data, where, section in ((sets[0], thetas < nodes[0], SECTION_SET), (sets[-1], thetas > nodes[-1], None)):
         if np.any(where):
             out[where] = SetExtension(data, beta, design_pitch_ratio, section).at(thetas[where])
     return out
@@ -432,6 +434,6 @@ def _rows(beta: FloatArray, thetas: FloatArray, design_pitch_ratio: float) -> Fl
 def coefficient_table(design_pitch_ratio: float, pitch_ratio_min: float, pitch_ratio_max: float) -> FloatArray:
     """CT*, CQ* (-) at every node: shape (n_theta, BETA_NODES + 1, 2), beta_j = -pi + j 2 pi / BETA_NODES (node N repeats node 0)."""
     beta = -math.pi + np.arange(BETA_NODES + 1) * (2.0 * math.pi / BETA_NODES)
-    table = _rows(beta, theta_nodes(pitch_ratio_min, pitch_ratio_max), design_pitch_ratio)
+    table = table_rows(beta, theta_nodes(pitch_ratio_min, pitch_ratio_max), design_pitch_ratio)
     table[:, -1] = table[:, 0]  # exact periodicity
     return table

@@ -22,7 +22,7 @@ import time
 from rich.console import Console
 
 from client_plant import plant as P
-from client_plant.stepper import compile_steps
+from client_plant.stepper import compile_lists, compile_steps
 from offline.compiled import KERNEL_MODULES
 from offline.manoeuvres import steady_point
 from offline.shipfile import ShipFile, load_ship
@@ -39,7 +39,7 @@ _log = logging.getLogger(__name__)
 def compile_plant(ship: ShipFile) -> None:
     """The plant's kernels that the offline driver calls, compiled (or loaded) in this process: its step and ship lists."""
     p = P.plant_params(ship.plant)
-    P.Plant([p], [compile_steps(p)])  # the ship lists' code
+    compile_lists(p, compile_steps(p))
 
 
 def compile_rest(ship: ShipFile) -> None:

@@ -32,16 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from client_plant._propeller_build import (
-    SECTION_SET,
-    TABLE_SETS,
-    SetExtension,
-    fourier_open_water,
-    monotone_cubic,
-    pitch_angle_of,
-    set_pitch_angles,
-)
-from client_plant._propeller_data import B4_70_PD06, FourQuadrantSet
+from client_plant._propeller_build import TABLE_SETS, fourier_open_water, pitch_angle_of, table_rows
+from client_plant._propeller_data import B4_70_PD06
 from client_plant.propeller import PropellerParams, b_series_kt_kq, kt_kq, open_water_curves
 
 __all__ = ["CHECK_HEADER", "PropellerCheck", "b_series_curves", "leave_one_out_curves", "left_out", "propeller_checks", "set_curves"]
@@ -95,19 +87,12 @@ def _sets(prop: PropellerParams) -> list[PropellerCheck]:
 def left_out(k: int, beta: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """(CT*, CQ*) at beta (rad), shape (len(beta), 2), of set ``TABLE_SETS[k]`` as the table would give it without that set.
 
-    Between the other sets, their interpolation at its pitch (``monotone_cubic``); beyond the
-    end, the extension from the nearest (downward with the strips' section of the table's own
-    extension); for the blade built to the set's pitch.
+    The table's own rule (``table_rows``) on the other sets: between them their cubic, beyond
+    them the extension from the nearest; for the blade built to the set's pitch.
     """
     target = TABLE_SETS[k]
-    theta = pitch_angle_of(target.pitch_ratio)
     others = TABLE_SETS[:k] + TABLE_SETS[k + 1:]
-    if 0 < k < len(TABLE_SETS) - 1:
-        values = np.stack([np.stack(fourier_open_water(beta, s), axis=-1) for s in others])
-        return monotone_cubic(set_pitch_angles(others), values, np.array([theta]))[0]
-    source = TABLE_SETS[1] if k == 0 else TABLE_SETS[-2]
-    section: FourQuadrantSet | None = SECTION_SET if k == 0 else None
-    return SetExtension(source, beta, target.pitch_ratio, section).at(np.array([theta]))[0]
+    return table_rows(beta, np.array([pitch_angle_of(target.pitch_ratio)]), target.pitch_ratio, others)[0]
 
 
 def _how(k: int) -> str:

@@ -4,8 +4,8 @@ The plant writes a batch every step (``hil/<bench>/writes``, protocol.frame: 100
 default 10 ms step, 1 kHz at 1 ms) while the control cycle runs at 20 Hz. A thread of its own
 blocks on the batches' RingChannel and, for each batch, as soon as it has arrived:
 
-1. judges it (``judge``: ``server_controller._server_writes.judge_batch``, the same verdicts
-   the cycle applied before);
+1. judges it (``judge``: the server's ``server_controller._server_writes.BatchJudge``, the
+   verdicts of ``judge_batch``, which the cycle applied before);
 2. stamps the accepted plant values with the server's time (``server_ts``: the server holds
    them from that instant) and the batch's own zenoh timestamp as their source time, and
    publishes them on ``hil/<bench>/frame/plant`` as one plant frame (protocol.frame): every
@@ -22,8 +22,9 @@ immutable tuples through a bounded deque (``deque.append`` and ``popleft`` are a
 Where the milliseconds went (benchmarks/field_exchange.py): judged by the cycle, a batch
 waited up to a whole cycle (50 ms) before the server took it; judged here, on arrival, the
 server holds it some 0.2 ms after the transport delivers it (the judging of its ~31 entries,
-``BatchJudge``: their checks worked out once for the plant's set of tags). The GIL is not in the way: the cycle's pure-Python stretches are short (the
-control step is compiled and every put releases the GIL), and a switch interval of 0.2 ms
+their checks worked out once for the plant's set of tags). The GIL is not in the way: the
+cycle's pure-Python stretches are short (the control step is compiled and every put releases
+the GIL), and a switch interval of 0.2 ms
 instead of CPython's 5 ms changed nothing measurable. The tail beyond that is the
 scheduler's: on a busy 2-core host each of the wake-ups in the chain (the plant's zenoh
 thread, the server's, this thread) may wait for a core for milliseconds, which SCHED_FIFO

@@ -15,6 +15,7 @@ from client_plant._propeller_build import (
     TABLE_SETS,
     monotone_cubic,
     set_pitch_angles,
+    table_rows,
     SetExtension,
     coefficient_table,
     fourier_open_water,
@@ -98,16 +99,14 @@ def test_the_table_passes_through_every_set_of_it_and_turns_smoothly_between_the
     at_sets = set_pitch_angles()
     table = coefficient_table(1.4, 0.5, 1.4)
     nodes = theta_nodes(0.5, 1.4)
-    from client_plant._propeller_build import _rows  # the table's rows at any pitch angle, here the sets' own
-
     beta = -math.pi + np.arange(BETA_NODES + 1) * (2.0 * math.pi / BETA_NODES)
-    for s, row in zip(TABLE_SETS, _rows(beta, at_sets, 1.4)):
+    for s, row in zip(TABLE_SETS, table_rows(beta, at_sets, 1.4)):
         assert_allclose(row, _set(s), atol=1e-12)
     # C1 through the sets: the bollard coefficients' slopes over pitch are the same on either side
     # of an inner set (straight lines between the sets would jump by up to a third there).
     bollard = np.zeros(1)
     for theta in at_sets[1:-1]:
-        left, mid, right = _rows(bollard, np.array([theta - 1e-6, theta, theta + 1e-6]), 1.4)[:, 0]
+        left, mid, right = table_rows(bollard, np.array([theta - 1e-6, theta, theta + 1e-6]), 1.4)[:, 0]
         assert_allclose((right - mid) / 1e-6, (mid - left) / 1e-6, rtol=1e-3)
     assert np.all(np.isfinite(table)) and table.shape[0] == len(nodes)
 
