@@ -1,9 +1,10 @@
 """The coupled run of ``offline.coupling`` through the compiled plant and controller kernels.
 
-``run_compiled`` takes the same ``CoupledSystem`` and gives the same ``TimeSeries`` as
-``offline.coupling.run``, cycle for cycle: the controller samples the plant at its cycle
-start (``measure_row``), steps once (``ship_step_row``), then the plant steps m = T / dt
-times with the commands held (``plant_steps``), each ship on its own through a chunk of
+``run_compiled`` takes the same ``CoupledSystem`` and gives the same samples as
+``offline.coupling.run``, cycle for cycle, recorded ship by ship (``ShipRecords``): the
+controller samples the plant at its cycle start (``measure_row``), steps once
+(``ship_step_row``), then the plant steps m = T / dt times with the commands held
+(``plant_steps``), each ship on its own through a chunk of
 cycles (``prange`` over the ships once the batch is large enough to pay for the threads).
 The plant's and the controller's own step functions do the work (``client_plant.plant``,
 ``server_controller.ship_controller``), the same the real-time plant and the tag server call;
@@ -33,7 +34,7 @@ from server_controller import ship_controller as ctrl
 from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.ship_controller import OUT_SIZE, ShipController, output_field, outputs_of, ship_step_row
 
-__all__ = ["CHUNK_CYCLES", "KERNEL_MODULES", "PARALLEL_FROM_BATCH", "KernelEnd", "end_step", "run_compiled"]
+__all__ = ["CHUNK_CYCLES", "KERNEL_MODULES", "PARALLEL_FROM_BATCH", "KernelEnd", "ShipRecords", "end_step", "run_compiled"]
 
 PARALLEL_FROM_BATCH = 8
 """Smallest batch stepped on several threads: below it, starting the threads costs more than they save."""
@@ -276,8 +277,8 @@ def run_compiled(
     progress: Callable[[float], None] | None = None,
     progress_every_s: float = 5.0,
     end: KernelEnd | None = None,
-) -> TimeSeries:
-    """``offline.coupling.run`` through the kernels: same arguments, same samples, same end.
+) -> ShipRecords:
+    """``offline.coupling.run`` through the kernels: same arguments, same samples (``batch()`` is ``run``'s series), same end.
 
     Args:
         system, program, duration_s, sample_interval_s, progress, progress_every_s: as ``run``.
@@ -335,7 +336,7 @@ class _EndState:
 def _run_by_ships(
     system: CoupledSystem, program: BridgeProgram, tm: RunTiming, end: KernelEnd | None, stop: StopCriterion | None,
     progress: Callable[[float], None] | None,
-) -> TimeSeries:  # fmt: skip
+) -> ShipRecords:  # fmt: skip
     """Each ship on its own through the cycles, the end criterion in the kernel, or ``stop`` in Python after every cycle."""
     batch = program.lever_pct.shape[0]
     buf = _Buffers.of(system)
@@ -380,32 +381,74 @@ def _run_by_ships(
         end.reason = es.reason.copy()
     _write_back(system, (int(last_cycle.max()) + 1) * tm.m)
     stopped = decided if stop is not None else es.reason != 0
-    return _ship_series(program, tm, base, cycle_steps, cols, rec_plant, rec_ctrl, last_cycle, stopped)
+    return _ship_records(program, tm, base, cycle_steps, cols, rec_plant, rec_ctrl, last_cycle, stopped)
 
 
-def _ship_series(
+@dataclass(frozen=True)
+class ShipRecords:
+    """The compiled run's samples ship by ship: each variant's record one block of its own (B, N, ...).
+
+    ``variant`` cuts a variant out as a copy of its two blocks, fields as views of them (one copy
+    a side instead of one a field); ``batch`` gives the whole run as ``run``'s ``TimeSeries``.
+    """
+
+    time_s: np.ndarray  # (N,) s
+    lever_pct: np.ndarray  # (N, B) %
+    mode: np.ndarray  # (B,)
+    plant: np.ndarray  # plant output rows (B, N, P.OUT_SIZE)
+    controller: np.ndarray  # controller output rows (B, N, OUT_SIZE)
+    end_index: np.ndarray  # each variant's last sample (B,)
+    stopped: np.ndarray  # (B,)
+
+    def variant(self, b: int, copy: bool = True) -> TimeSeries:
+        """Variant ``b`` alone (B = 1), cut at its end, as ``TimeSeries.variant`` gives it: arrays of its own, or views."""
+        upto = int(self.end_index[b]) + 1
+        plant, ctrl_rows = self.plant[b : b + 1, :upto], self.controller[b : b + 1, :upto]
+        if copy:
+            plant, ctrl_rows = plant.copy(), ctrl_rows.copy()
+        return TimeSeries(
+            time_s=self.time_s[:upto].copy(),
+            lever_pct=self.lever_pct[:upto, b : b + 1].copy(),
+            mode=np.full((upto, 1), self.mode[b]),
+            plant=P.outputs_of(plant.transpose(1, 0, 2), copy=False),
+            controller=outputs_of(ctrl_rows.transpose(1, 0, 2), copy=False),
+            end_index=np.array([upto - 1]),
+            stopped=self.stopped[b : b + 1].copy(),
+        )
+
+    def batch(self) -> TimeSeries:
+        """The whole run as ``run`` records it (N, B, ...): a variant that ended earlier holds its last sample after its end."""
+        n = self.time_s.shape[0]
+        for b in np.flatnonzero(self.end_index < n - 1):
+            last = self.end_index[b]
+            self.plant[b, last + 1 :] = self.plant[b, last]
+            self.controller[b, last + 1 :] = self.controller[b, last]
+        return TimeSeries(
+            time_s=self.time_s,
+            lever_pct=self.lever_pct,
+            mode=np.broadcast_to(self.mode, (n, self.mode.shape[0])).copy(),
+            plant=P.outputs_of(self.plant.transpose(1, 0, 2), copy=False),  # views of the record, made for them
+            controller=outputs_of(self.controller.transpose(1, 0, 2), copy=False),
+            end_index=self.end_index,
+            stopped=self.stopped,
+        )
+
+
+def _ship_records(
     program: BridgeProgram, tm: RunTiming, base: int, cycle_steps: np.ndarray, cols: np.ndarray,
     rec_plant: np.ndarray, rec_ctrl: np.ndarray, last_cycle: np.ndarray, stopped: np.ndarray,
-) -> TimeSeries:
-    """The record of the ships' run, as ``run`` gives it, cut where the last ship ended.
-
-    A ship that ended earlier was not stepped on: its rows after its end (which a reader cuts
-    at ``end_index``) hold its last sample.
-    """
+) -> ShipRecords:
+    """The record of the ships' run, cut where the last ship ended."""
     own_last = (cycle_steps[last_cycle] - base) // tm.every  # each ship's last sample
     n = int(own_last.max()) + 1
-    for b in np.flatnonzero(own_last < n - 1):
-        rec_plant[b, own_last[b] + 1 : n] = rec_plant[b, own_last[b]]
-        rec_ctrl[b, own_last[b] + 1 : n] = rec_ctrl[b, own_last[b]]
-    plant, ctrl = rec_plant[:, :n].transpose(1, 0, 2), rec_ctrl[:, :n].transpose(1, 0, 2)  # (N, B, ...) views
     steps = base + np.arange(n) * tm.every
     at = cols[(steps - tm.start) // tm.m]
-    return TimeSeries(
+    return ShipRecords(
         time_s=steps * tm.dt,
         lever_pct=program.lever_pct[:, at].T.copy(),
-        mode=np.broadcast_to(program.mode, (n, program.mode.shape[0])).copy(),
-        plant=P.outputs_of(plant, copy=False),  # views of the record, made for them
-        controller=outputs_of(ctrl, copy=False),
+        mode=program.mode,
+        plant=rec_plant[:, :n],
+        controller=rec_ctrl[:, :n],
         end_index=np.where(stopped, own_last, n - 1),
         stopped=stopped,
     )

@@ -46,7 +46,7 @@ from offline.coupling import BridgeProgram, CoupledSystem, StopCriterion, TimeSe
 from offline.kpi import EngineTrip, Limits, crash_stop_kpis, engine_trips, slam_start_kpis
 from server_controller.blocks import combinator_lookup
 from server_controller.config import AutomationConfig
-from server_controller.shaftline import ShaftlineOutputs, ShaftlineParams
+from server_controller.shaftline import ShaftlineOutputs, ShaftlineParams, shaftline_params
 from server_controller.ship_controller import ShipController
 
 __all__ = [
@@ -300,13 +300,13 @@ def prepare(
         raise ValueError("one plant, one automation and one manoeuvre per variant are needed")
     built = {id(c): P.plant_params(c) for c in {id(c): c for c in plants}.values()}  # a config the variants share, once
     params = [built[id(c)] for c in plants]
-    controller = ShipController.from_configs(automations)
+    shaftlines = [shaftline_params(a) for a in automations]
     start = np.array([m.from_lever_pct for m in manoeuvres])
     mode = np.array([m.mode for m in manoeuvres])
-    n0, phi0 = steady_point(controller.params, start, mode)
+    n0, phi0 = steady_point(shaftlines, start, mode)
     states = [P.initial_state(p, float(n[0]), float(phi[0]), math.nan) for p, n, phi in zip(params, n0, phi0)]
     signal = np.array([[signal_for_speed(p.shaftline.gear_ratio * s.n[0], p.prime_mover.governor)] * 2 for p, s in zip(params, states)])
-    controller.reset(start, mode, signal)
+    controller = ShipController(shaftlines, start, mode, signal)
     system = CoupledSystem(controller, P.Plant(params, states))
     program = BridgeProgram.lever_step([m.to_lever_pct for m in manoeuvres], mode)
     end = ManoeuvreEnd(manoeuvres, controller.cycle_time, criteria)

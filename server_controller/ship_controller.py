@@ -182,8 +182,14 @@ def _meas_row(meas: ShaftMeasurements, out: np.ndarray) -> np.ndarray:
 class ShipController:
     """Both shaftlines of B ship variants; inputs per ship (B,), measurements and outputs per side (B, 2)."""
 
-    def __init__(self, params: Sequence[ShaftlineParams]) -> None:
-        """The controller of one ship per parameter set, reset to zero thrust in cruising mode.
+    def __init__(
+        self,
+        params: Sequence[ShaftlineParams],
+        lever_pct: npt.ArrayLike = 0.0,
+        mode: npt.ArrayLike = 0,
+        engine_signal: npt.ArrayLike | None = None,
+    ) -> None:
+        """The controller of one ship per parameter set, reset steady (``reset``; default zero thrust in cruising mode).
 
         Raises:
             ValueError: no ship, or ships of different cycle times.
@@ -199,7 +205,7 @@ class ShipController:
         self._states: Any = None
         self._meas = np.zeros((self.batch, MEAS_SIZE))
         self._out = np.zeros((self.batch, OUT_SIZE))
-        self.reset()
+        self.reset(lever_pct, mode, engine_signal)
 
     @classmethod
     def from_configs(cls, configs: Sequence[AutomationConfig]) -> ShipController:

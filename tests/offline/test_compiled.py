@@ -9,7 +9,7 @@ import pytest
 
 from client_plant import plant as P
 from offline.compiled import PARALLEL_FROM_BATCH, run_compiled
-from offline.coupling import run
+from offline.coupling import TimeSeries, run
 from offline.manoeuvres import ManoeuvreResult, crash_stop, prepare, run_manoeuvres, slam_start
 from offline.shipfile import load_ship
 from runtime.jit import list_get
@@ -98,6 +98,31 @@ def test_a_callers_stop_criterion_ends_the_compiled_run_where_it_ends_the_refere
     assert fast.ended_by == "decided"
     assert fast.series.time_s[-1] == pytest.approx(4.0)
     _same_series(fast, slow, rtol=1e-9)
+
+
+def _same_samples(a: TimeSeries, b: TimeSeries, rtol: float) -> None:
+    """Two series with the same times, ends and dtypes, floats to ``rtol``."""
+    np.testing.assert_array_equal(a.time_s, b.time_s)
+    np.testing.assert_array_equal(a.end_index, b.end_index)
+    for x, y in zip((a.lever_pct, a.mode, *a.plant, *a.controller), (b.lever_pct, b.mode, *b.plant, *b.controller), strict=True):
+        assert x.dtype == y.dtype and x.shape == y.shape
+        np.testing.assert_allclose(x, y, rtol=rtol, atol=rtol * max(float(np.max(np.abs(y), initial=0.0)), 1e-300))
+
+
+def test_the_records_cut_each_variant_as_the_reference_series_does_and_hold_the_last_sample_after_its_end() -> None:
+    ship = load_ship()
+    ms = [crash_stop(max_duration_s=d) for d in (3.0, 6.0, 1.5)]
+    fast_system, program, end, _ = prepare([ship.plant] * 3, [ship.automation] * 3, ms)
+    slow_system, _, slow_end, _ = prepare([ship.plant] * 3, [ship.automation] * 3, ms)
+    records = run_compiled(fast_system, program, 6.0, end=end)
+    reference = run(slow_system, program, 6.0, slow_end)
+    whole = records.batch()
+    assert list(whole.end_index) == [60, 120, 30]
+    for b in range(3):
+        _same_samples(records.variant(b), reference.variant(b), rtol=1e-9)
+        _same_samples(records.variant(b, copy=False), whole.variant(b), rtol=0.0)
+        last = int(whole.end_index[b])
+        np.testing.assert_array_equal(whole.plant.thrust[last:, b], np.broadcast_to(whole.plant.thrust[last, b], whole.plant.thrust[last:, b].shape))
 
 
 def test_the_system_is_left_where_the_compiled_run_stopped() -> None:
@@ -227,5 +252,6 @@ def test_a_batch_larger_than_the_record_budget_runs_in_parts_and_gives_what_it_g
     for a, b in zip(whole[::2], kept_whole, strict=True):
         _same_series(a, b, rtol=0.0)
     speeds = [r.series.plant.shaft_speed for r in kept_whole]
-    assert all(s.base is None or s.base.size == s.size for s in speeds)  # arrays of their own, not views of a record
+    # arrays of their own, or views of the variant's own rows (a row a sample), not of the batch's record
+    assert all(s.base is None or s.base.size == s.shape[0] * P.OUT_SIZE for s in speeds)
     assert not any(np.shares_memory(a, b) for i, a in enumerate(speeds) for b in speeds[i + 1 :])

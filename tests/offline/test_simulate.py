@@ -97,7 +97,7 @@ def test_crash_stop_brings_the_ship_to_rest_within_15_ship_lengths(runs, ship):
 def test_crash_stop_loads_peak_before_rest_and_fall_in_the_sternway_after_it(ship):
     # The KPIs' window ends at rest: it must hold the peaks, not cut loads still rising there.
     system, program, _, refs = prepare([ship.plant], [ship.automation], [crash_stop(max_duration_s=150.0)])
-    s = run_compiled(system, program, 150.0, None, None, None, 1.0, end=None)  # on past rest
+    s = run_compiled(system, program, 150.0, None, None, None, 1.0, end=None).batch()  # on past rest
     t, u, thrust = s.time_s, s.plant.nu[:, 0, 0], s.plant.thrust[:, 0]
     window = crash_stop_load_window(t, u, s.plant.engine_torque[:, 0], thrust, s.plant.propeller_torque[:, 0])
     assert window["peak_thrust_at_s"] < window["load_window_s"] - 1.0
