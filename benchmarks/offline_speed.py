@@ -31,7 +31,7 @@ from offline.manoeuvres import ManoeuvreResult, crash_stop, run_manoeuvres
 from offline.shipfile import ShipFile, load_ship
 from server_controller.config import AutomationConfig, set_by_dotted_name
 
-_SHORT_S, _LONG_S = 10.0, 90.0  # the two single runs of the marginal cost (s); the frigate stops in about 100 s
+_SHORT_S, _LONG_S = 10.0, 70.0  # the two single runs of the marginal cost (s), both short of rest (the frigate stops in about 77 s)
 _CHECKED = 5  # batch variants also run alone
 
 

@@ -57,16 +57,17 @@ Its checks, measured (``offline.propeller_checks``, written by ``model-report``)
   over the circle (its 1 deg steps); the P/D 0.6 set, not in the table, within 0.9 % (CT*) and
   2.7 % (CQ*);
 - each set of the table left out, at bollard (the table without it: the cubic through the
-  others, or extended from the nearest at the ends): CT* within 2.4 % for P/D 0.5-1.2 and
-  -4.7 % for 1.4; CQ* within 1.9 % for P/D 0.8-1.2, +4.9 % for P/D 0.5 (extended downward
-  from 0.8, as the table extends below 0.5), but -5.0 % for P/D 1.4 (extended upward from 1.2,
-  which the table never does on a hub that stops at 1.4: above the highest set's bollard
-  attack angle the section is the straight line to the stalled section, a lower bound);
+  others, or extended from the nearest at the ends): CT* within 2.4 % for every set; CQ*
+  within 2.1 % for P/D 0.8-1.4 (1.4 extended upward from 1.2, which the table never does on a
+  hub that stops at 1.4), but +5.0 % for P/D 0.5, extended downward from 0.8 as the table
+  extends below 0.5: just outside the 5 % bound (4.9 % with the straight line past stall,
+  which missed P/D 1.4 by -5.0 %);
 - first quadrant against the B-series polynomials (J from 0 to 0.85 P/D, error over the
-  polynomial's bollard value): KT within 3.1 % at P/D 1.0, 3.2 % at 0.8, 5.9 % at 0.6, 6.1 %
+  polynomial's bollard value): KT within 3.1 % at P/D 1.0, 3.2 % at 0.8, 5.9 % at 0.6, 6.2 %
   at 0.5; KQ within 1.4, 2.8, 3.5 and 3.3 %;
-- full astern (P/D -1.0) bollard thrust 0.85 of full ahead (P/D 1.4) at equal power;
-- the zero-thrust pitch at bollard, -0.0502, has a thrust falling with beta through beta = 0
+- full astern (P/D -1.0) bollard thrust 0.79 of full ahead (P/D 1.4) at equal power (0.85
+  with the straight line past stall, whose stalled root pushed less);
+- the zero-thrust pitch at bollard, -0.0516, has a thrust falling with beta through beta = 0
   (a stable rest: sternway gives ahead thrust).
 
 The bollard coefficients over pitch meet the extension at P/D 0.5 continuous in value, not in
@@ -93,6 +94,7 @@ __all__ = [
     "induced_velocity",
     "monotone_cubic",
     "pitch_angle_of",
+    "post_stall",
     "set_pitch_angles",
     "table_rows",
     "theta_nodes",
@@ -176,6 +178,30 @@ def _fade(beta: FloatArray) -> FloatArray:
     return 0.5 * (1.0 + np.cos(np.pi * x))
 
 
+def post_stall(alpha: FloatArray, alpha_s: float, coef_s: complex, alpha_e: float, coef_e: complex) -> npt.NDArray[np.complex128]:
+    """CL + i CD past stall (Viterna & Corrigan 1982) at alpha (rad) between two states (alpha_s, coef_s), (alpha_e, coef_e).
+
+    ``CL = CD_max/2 sin 2a + A2 cos^2 a / sin a``, ``CD = CD_max sin^2 a + B2 cos a``, with A2
+    and B2 such that both meet ``coef_s`` at alpha_s, the last state before stall. CD_max (the
+    drag normal to the flow) is not the wind-turbine correlation 1.11 + 0.018 AR but the one
+    for which CD meets ``coef_e`` at alpha_e, a measured stalled state (ours: the equivalent
+    section's coefficients are scaled, not a real section's); the lift's miss there, which
+    nothing fits, is spread linearly over the range, so that both ends are met.
+    """
+    s, c = math.sin(alpha_s), math.cos(alpha_s)
+    k = math.cos(alpha_e) / c
+    cd_max = (coef_e.imag - coef_s.imag * k) / (math.sin(alpha_e) ** 2 - s * s * k)
+    a2 = (coef_s.real - cd_max * s * c) * s / (c * c)
+    b2 = (coef_s.imag - cd_max * s * s) / c
+
+    def lift(a: FloatArray) -> FloatArray:
+        return 0.5 * cd_max * np.sin(2.0 * a) + a2 * np.cos(a) ** 2 / np.sin(a)
+
+    miss = coef_e.real - float(lift(np.array(alpha_e)))
+    cl = lift(alpha) + miss * (alpha - alpha_s) / (alpha_e - alpha_s)
+    return cl + 1j * (cd_max * np.sin(alpha) ** 2 + b2 * np.cos(alpha))
+
+
 def _section_of(ct: FloatArray, cq: FloatArray, beta_e: FloatArray, speed2: FloatArray | float = 1.0) -> npt.NDArray[np.complex128]:
     """``CL + i CD = (CT* + i CQ*/0.35) exp(-i beta_e) / (Ve/Vr)^2``: the 0.7R section's force coefficients in its own flow.
 
@@ -197,7 +223,12 @@ class _Section:
       no induced velocity is taken (module doc);
     - between the bollard state's alpha_e and theta + 90 deg (flow from astern on a shaft
       turning ahead, whose momentum balance has no solution of one sign: the fourth quadrant's
-      states), a straight line in CL and CD between the two ends: past the section's stall.
+      states), the stalled section of ``post_stall`` from the bollard state, its drag normal to
+      the flow such that it meets the locked-shaft state at theta + 90 deg. Its lift there,
+      which nothing fits, comes within 0.05 of the set's (P/D 1.0: -0.32 against -0.28; 1.2:
+      -0.35 against -0.33); that miss is spread over the stalled range. A straight line between the two ends, taken before, left the
+      stalled blade almost no lift (CL 0.07 at 45 deg, where a stalled section keeps about
+      CD_max / 2, here 0.44) and predicted P/D 1.4 from 1.2 with 5 % too little bollard torque.
     """
 
     def __init__(self, data: FourQuadrantSet, pitch_ratio: float) -> None:
@@ -216,10 +247,15 @@ class _Section:
         ct, cq = fourier_open_water(astern, data)
         coef_astern = _section_of(ct, cq, astern)
         # alpha rising: the astern states (theta - 270 ... theta - 90 deg), the ahead states
-        # (theta - 90 deg ... the bollard alpha_e), then the straight line to theta + 90 deg,
+        # (theta - 90 deg ... the bollard alpha_e), then the stalled section to theta + 90 deg,
         # which is theta - 270 deg a period on.
-        alpha = np.concatenate([theta - astern[::-1], (theta - beta_e)[::-1], [theta - astern[-1] + 2.0 * math.pi]])
-        coef = np.concatenate([coef_astern[::-1], coef_ahead[::-1], [coef_astern[-1]]])
+        alpha_s, alpha_e = float(theta - beta_e[0]), theta + 0.5 * math.pi
+        stalled = np.linspace(alpha_s, alpha_e, 1001)[1:-1]
+        alpha = np.concatenate([theta - astern[::-1], (theta - beta_e)[::-1], stalled, [alpha_e]])
+        coef = np.concatenate([
+            coef_astern[::-1], coef_ahead[::-1],
+            post_stall(stalled, alpha_s, complex(coef_ahead[0]), alpha_e, complex(coef_astern[-1])), [coef_astern[-1]],
+        ])  # fmt: skip
         if not np.all(np.diff(alpha) > 0.0):
             raise ValueError(f"set {data.name}: the effective attack angle is not monotonic in beta")
         self._start = float(alpha[0])

@@ -4,9 +4,9 @@ A manoeuvre starts in steady straight running at the lever ``from_lever_pct``, p
 controller alike, and moves the lever to ``to_lever_pct`` at t = 0:
 
     slam start   default from lever 0: shafts at the zero-thrust combinator point
-                 (n_c(0), phi_c(0)), the ship at its thrust-resistance balance there (-0.005 kn
+                 (n_c(0), phi_c(0)), the ship at its thrust-resistance balance there (+0.014 kn
                  for the reference ship: the table's phi_0 = -0.051 against the propeller
-                 model's -0.0502, so "at rest" to within that); lever +100 % at t = 0.
+                 model's -0.0516, so "at rest" to within that); lever +100 % at t = 0.
     crash stop   default from lever +100 %: steady full ahead; lever -100 % at t = 0.
 
 Steady state at a lever L (ours, the combinator is the steady-state law): shaft speed n_c(L)

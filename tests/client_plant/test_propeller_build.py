@@ -69,11 +69,25 @@ def test_induced_velocity_against_the_flow_has_the_light_loading_and_the_bollard
 # ------------------------------------------------------------------- the section
 
 
+def test_the_stalled_section_meets_the_state_before_stall_and_the_measured_stalled_state_with_its_drag_largest_normal_to_the_flow():
+    from client_plant._propeller_build import post_stall
+
+    a_s, a_e = math.radians(11.0), math.radians(115.0)
+    before, stalled = 0.24 + 0.04j, -0.28 + 0.71j
+    ends = post_stall(np.array([a_s, a_e]), a_s, before, a_e, stalled)
+    assert ends[0] == pytest.approx(before, abs=1e-12) and ends[1] == pytest.approx(stalled, abs=1e-12)
+    alpha = np.radians(np.arange(12.0, 115.0, 0.5))
+    c = post_stall(alpha, a_s, before, a_e, stalled)
+    assert abs(math.degrees(alpha[np.argmax(c.imag)]) - 90.0) < 5.0
+    assert c.real[np.argmin(np.abs(alpha - math.pi / 4))] > 0.4 * c.imag.max()  # a stalled plate's lift, about CD_max / 2 at 45 deg
+
+
 @pytest.mark.parametrize("data", TABLE_SETS, ids=lambda d: d.name)
 def test_a_set_s_equivalent_section_is_continuous_over_the_whole_circle_of_attack_angles(data):
-    # Past the bollard state the section runs straight to the fourth quadrant's state at
+    # Past the bollard state the stalled section runs to the fourth quadrant's state at
     # theta + 90 deg, where the period closes: ending it anywhere else leaves a jump there (it
-    # once ended at theta + 270 deg, and CL jumped by 0.33 at theta + 90).
+    # once ended at theta + 270 deg, and CL jumped by 0.33 at theta + 90; Viterna's lift alone
+    # misses the set's there by up to 0.05).
     from client_plant._propeller_build import _Section  # the blade-element model's section
 
     cl, cd = _Section(data, data.pitch_ratio).lift_drag(np.radians(np.arange(-360.0, 360.0, 0.05)))
