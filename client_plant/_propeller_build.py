@@ -226,9 +226,10 @@ class _Section:
       states), the stalled section of ``post_stall`` from the bollard state, its drag normal to
       the flow such that it meets the locked-shaft state at theta + 90 deg. Its lift there,
       which nothing fits, comes within 0.05 of the set's (P/D 1.0: -0.32 against -0.28; 1.2:
-      -0.35 against -0.33); that miss is spread over the stalled range. A straight line between the two ends, taken before, left the
-      stalled blade almost no lift (CL 0.07 at 45 deg, where a stalled section keeps about
-      CD_max / 2, here 0.44) and predicted P/D 1.4 from 1.2 with 5 % too little bollard torque.
+      -0.35 against -0.33); that miss is spread over the stalled range. A straight line
+      between the two ends, taken before, left the stalled blade almost no lift (CL 0.07 at
+      45 deg, where a stalled section keeps about CD_max / 2, here 0.44) and predicted P/D 1.4
+      from 1.2 with 5 % too little bollard torque.
     """
 
     def __init__(self, data: FourQuadrantSet, pitch_ratio: float) -> None:
