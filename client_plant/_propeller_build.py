@@ -186,7 +186,9 @@ def post_stall(alpha: FloatArray, alpha_s: float, coef_s: complex, alpha_e: floa
     drag normal to the flow) is not the wind-turbine correlation 1.11 + 0.018 AR but the one
     for which CD meets ``coef_e`` at alpha_e, a measured stalled state (ours: the equivalent
     section's coefficients are scaled, not a real section's); the lift's miss there, which
-    nothing fits, is spread linearly over the range, so that both ends are met.
+    nothing fits, is spread linearly over the range, so that both ends are met. Viterna &
+    Corrigan, "Fixed pitch rotor performance of large horizontal axis wind turbines",
+    DOE/NASA workshop on large horizontal axis wind turbines, NASA CP-2230 (1982).
     """
     s, c = math.sin(alpha_s), math.cos(alpha_s)
     k = math.cos(alpha_e) / c

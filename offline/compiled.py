@@ -4,8 +4,8 @@
 ``offline.coupling.run``, cycle for cycle, recorded ship by ship (``ShipRecords``): the
 controller samples the plant at its cycle start (``measure_row``), steps once
 (``ship_step_row``), then the plant steps m = T / dt times with the commands held
-(``plant_steps``), each ship on its own through a chunk of
-cycles (``prange`` over the ships once the batch is large enough to pay for the threads).
+(``plant_steps``), each ship on its own through a chunk of cycles (``prange`` over the ships
+once the batch is large enough to pay for the threads).
 The plant's and the controller's own step functions do the work (``client_plant.plant``,
 ``server_controller.ship_controller``), the same the real-time plant and the tag server call;
 this driver adds the loop over cycles and ships, the recording and the end criterion. Compiled
@@ -417,7 +417,11 @@ class ShipRecords:
         )
 
     def batch(self) -> TimeSeries:
-        """The whole run as ``run`` records it (N, B, ...): a variant that ended earlier holds its last sample after its end."""
+        """The whole run as ``run`` records it (N, B, ...), views of the record.
+
+        A variant that ended earlier holds its last sample after its end: written into the
+        record's rows past ``end_index``, which no ``variant`` reads.
+        """
         n = self.time_s.shape[0]
         for b in np.flatnonzero(self.end_index < n - 1):
             last = self.end_index[b]
