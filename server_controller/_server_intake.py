@@ -24,9 +24,8 @@ waited up to a whole cycle (50 ms) before the server took it; judged here, on ar
 server holds it some 0.2 ms after the transport delivers it (the judging of its ~31 entries,
 their checks worked out once for the plant's set of tags). The GIL is not in the way: the
 cycle's pure-Python stretches are short (the control step is compiled and every put releases
-the GIL), and a switch interval of 0.2 ms
-instead of CPython's 5 ms changed nothing measurable. The tail beyond that is the
-scheduler's: on a busy 2-core host each of the wake-ups in the chain (the plant's zenoh
+the GIL), and a switch interval of 0.2 ms instead of CPython's 5 ms changed nothing
+measurable. The tail beyond that is the scheduler's: on a busy 2-core host each of the wake-ups in the chain (the plant's zenoh
 thread, the server's, this thread) may wait for a core for milliseconds, which SCHED_FIFO
 (``--rt-priority``) removes. A share of the wall clock bounds the intake's work
 (``budget``, counted in the thread's CPU time): a flood of batches beyond it waits in the

@@ -13,14 +13,16 @@ from numpy.testing import assert_allclose
 from client_plant._propeller_build import (
     BETA_NODES,
     TABLE_SETS,
-    monotone_cubic,
-    set_pitch_angles,
-    table_rows,
     SetExtension,
+    _Section,
     coefficient_table,
     fourier_open_water,
     induced_velocity,
+    monotone_cubic,
     pitch_angle_of,
+    post_stall,
+    set_pitch_angles,
+    table_rows,
     theta_nodes,
 )
 from client_plant._propeller_data import B4_70_PD06, B4_70_PD10, B4_70_PD14
@@ -70,8 +72,6 @@ def test_induced_velocity_against_the_flow_has_the_light_loading_and_the_bollard
 
 
 def test_the_stalled_section_meets_the_state_before_stall_and_the_measured_stalled_state_with_its_drag_largest_normal_to_the_flow():
-    from client_plant._propeller_build import post_stall
-
     a_s, a_e = math.radians(11.0), math.radians(115.0)
     before, stalled = 0.24 + 0.04j, -0.28 + 0.71j
     ends = post_stall(np.array([a_s, a_e]), a_s, before, a_e, stalled)
@@ -88,8 +88,6 @@ def test_a_set_s_equivalent_section_is_continuous_over_the_whole_circle_of_attac
     # theta + 90 deg, where the period closes: ending it anywhere else leaves a jump there (it
     # once ended at theta + 270 deg, and CL jumped by 0.33 at theta + 90; Viterna's lift alone
     # misses the set's there by up to 0.05).
-    from client_plant._propeller_build import _Section  # the blade-element model's section
-
     cl, cd = _Section(data, data.pitch_ratio).lift_drag(np.radians(np.arange(-360.0, 360.0, 0.05)))
     assert np.max(np.abs(np.diff(cl))) < 0.005 * np.ptp(cl) and np.max(np.abs(np.diff(cd))) < 0.005 * np.ptp(cd)
 

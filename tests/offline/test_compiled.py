@@ -19,6 +19,16 @@ from server_controller.shaftline import ShaftMeasurements
 SHIPS = Path(__file__).resolve().parents[2] / "ships"
 
 
+def _close(x: np.ndarray, y: np.ndarray, rtol: float, what: str) -> None:
+    """One signal of two series: the same dtype; floats to ``rtol`` of ``y``'s scale, the rest equal."""
+    assert x.dtype == y.dtype, what
+    if x.dtype.kind == "f":
+        scale = max(float(np.max(np.abs(y), initial=0.0)), 1e-300)
+        np.testing.assert_allclose(x, y, rtol=rtol, atol=rtol * scale, err_msg=what)
+    else:
+        np.testing.assert_array_equal(x, y, err_msg=what)
+
+
 def _same_series(a: ManoeuvreResult, b: ManoeuvreResult, rtol: float) -> None:
     """Two results with the same samples, end and KPIs, floats to ``rtol``."""
     assert a.ended_by == b.ended_by
@@ -27,13 +37,7 @@ def _same_series(a: ManoeuvreResult, b: ManoeuvreResult, rtol: float) -> None:
     for group in ("plant", "controller"):
         ga, gb = getattr(sa, group), getattr(sb, group)
         for name in ga._fields:
-            x, y = getattr(ga, name), getattr(gb, name)
-            assert x.dtype == y.dtype, f"{group}.{name}"
-            if x.dtype.kind == "f":
-                scale = max(float(np.max(np.abs(y))), 1e-300)
-                np.testing.assert_allclose(x, y, rtol=rtol, atol=rtol * scale, err_msg=f"{group}.{name}")
-            else:
-                np.testing.assert_array_equal(x, y, err_msg=f"{group}.{name}")
+            _close(getattr(ga, name), getattr(gb, name), rtol, f"{group}.{name}")
     assert a.kpis.keys() == b.kpis.keys()
     for k in a.kpis:
         np.testing.assert_allclose(a.kpis[k], b.kpis[k], rtol=max(rtol, 1e-9), err_msg=k)
@@ -104,9 +108,10 @@ def _same_samples(a: TimeSeries, b: TimeSeries, rtol: float) -> None:
     """Two series with the same times, ends and dtypes, floats to ``rtol``."""
     np.testing.assert_array_equal(a.time_s, b.time_s)
     np.testing.assert_array_equal(a.end_index, b.end_index)
-    for x, y in zip((a.lever_pct, a.mode, *a.plant, *a.controller), (b.lever_pct, b.mode, *b.plant, *b.controller), strict=True):
-        assert x.dtype == y.dtype and x.shape == y.shape
-        np.testing.assert_allclose(x, y, rtol=rtol, atol=rtol * max(float(np.max(np.abs(y), initial=0.0)), 1e-300))
+    names = ("lever_pct", "mode", *(f"plant.{f}" for f in a.plant._fields), *(f"controller.{f}" for f in a.controller._fields))
+    for what, x, y in zip(names, (a.lever_pct, a.mode, *a.plant, *a.controller), (b.lever_pct, b.mode, *b.plant, *b.controller), strict=True):
+        assert x.shape == y.shape, what
+        _close(x, y, rtol, what)
 
 
 def test_the_records_cut_each_variant_as_the_reference_series_does_and_hold_the_last_sample_after_its_end() -> None:

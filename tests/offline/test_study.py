@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import csv
+import dataclasses
 import io
 import math
 import re
@@ -42,8 +42,7 @@ from offline.study import (
     violation,
 )
 from offline.study_plots import STUDY_FIGURES
-from server_controller.config import parameter_count
-from server_controller.config import set_by_dotted_name
+from server_controller.config import parameter_count, set_by_dotted_name
 
 LIMITS = Limits(engine_torque=1000.0, thrust_bearing=500.0, length=100.0)
 PREFIX = ["variant", "logic", "param_name", "param_value"]
