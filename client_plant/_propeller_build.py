@@ -27,8 +27,8 @@ The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0
 
       C(beta, theta) = C_be(beta, theta) + (C_set(beta) - C_be(beta, theta_set)) w(theta)
 
-  so the measured set is kept exactly at its own pitch; below P/D 0.5 the departure fades out
-  by zero pitch (``SetExtension``), and the strips' section is the P/D 1.0 set's (the P/D 0.5
+  so the measured set is kept exactly at its own pitch; below P/D 0.5 the departure goes with
+  the blade's bollard thrust, gone at zero thrust (``SetExtension``), and the strips' section is the P/D 1.0 set's (the P/D 0.5
   set's own holds attack angles up to its bollard state's only, a few degrees).
 
 The blade-element model (ours, a textbook blade-element momentum model):
@@ -59,12 +59,14 @@ Its checks, measured (``offline.propeller_checks``, written by ``model-report``)
 - each set of the table left out, at bollard (the table without it: the cubic through the
   others, or extended from the nearest at the ends): CT* within 2.4 % for every set; CQ*
   within 2.1 % for P/D 0.8-1.4 (1.4 extended upward from 1.2, which the table never does on a
-  hub that stops at 1.4), but +5.0 % for P/D 0.5, extended downward from 0.8 as the table
-  extends below 0.5: just outside the 5 % bound (4.9 % with the straight line past stall,
-  which missed P/D 1.4 by -5.0 %);
+  hub that stops at 1.4), and +4.2 % for P/D 0.5, extended downward from 0.8 as the table
+  extends below 0.5 (+5.02 %, outside the 5 % bound, with the departure kept by the pitch
+  angle rather than the loading; 4.9 % with the straight line past stall, which missed P/D
+  1.4 by -5.0 %). The torque's error there is the departure itself: the strips alone give
+  P/D 0.5's bollard torque within 0.2 %, its thrust 3.9 % low;
 - first quadrant against the B-series polynomials (J from 0 to 0.85 P/D, error over the
-  polynomial's bollard value): KT within 3.1 % at P/D 1.0, 3.2 % at 0.8, 5.9 % at 0.6, 6.2 %
-  at 0.5; KQ within 1.4, 2.8, 3.5 and 3.3 %;
+  polynomial's bollard value): KT within 3.1 % at P/D 1.0, 3.2 % at 0.8, 5.9 % at 0.6, 6.1 %
+  at 0.5; KQ within 1.4, 2.8, 3.5 and 3.2 %;
 - full astern (P/D -1.0) bollard thrust 0.79 of full ahead (P/D 1.4) at equal power (0.85
   with the straight line past stall, whose stalled root pushed less);
 - the zero-thrust pitch at bollard, -0.0516, has a thrust falling with beta through beta = 0
@@ -379,10 +381,14 @@ class SetExtension:
 
     ``C = C_be(theta) + (C_set - C_be(theta_set)) w(theta)``: the strips' own coefficients plus
     the set's departure from them, kept in full at the set's pitch. Below the set that
-    departure fades out linearly to zero pitch (w = theta / theta_set, 0 below): it belongs to
-    that blade's loading (its bollard hump and fourth-quadrant dip), which a blade turned to zero
-    thrust no longer has, and carried further it would give the zero-thrust pitch a thrust that
-    rises with sternway. Above the set it is kept whole (w = 1).
+    departure goes with the blade's loading, ``w = CT*_be(0, theta) / CT*_be(0, theta_set)``
+    (the strips' bollard thrust, 0 where it is gone): it belongs to that blade's loading (its
+    bollard hump and fourth-quadrant dip), which a blade turned to zero thrust no longer has,
+    and carried further it would give the zero-thrust pitch a thrust that rises with sternway.
+    Above the set it is kept whole (w = 1). The pitch angle itself as the measure
+    (``w = theta / theta_set``) kept more of it at part pitch, since the bollard thrust falls
+    faster than the pitch angle: P/D 0.5 predicted from 0.8 then came +5.02 % in torque, +4.22 %
+    by the loading (``offline.propeller_checks``).
 
     With the shaft stopped or turning astern (|beta| >= 90 deg: a tripped engine's shaft, held
     by the flow or driven backwards) the coefficients are those of the set's blade as a single
@@ -406,10 +412,18 @@ class SetExtension:
             blade_element_coefficients(beta[self.ahead], self.theta_set, design_pitch_ratio, self.section), axis=-1
         )
         self.departure = np.stack(fourier_open_water(beta, data), axis=-1) - strips_here
+        self.bollard_thrust = float(self._bollard_thrust(np.array([self.theta_set]))[0])
+        if self.bollard_thrust <= 0.0:
+            raise ValueError(f"P/D {data.pitch_ratio:g} set: the strips give no bollard thrust at its pitch to scale its departure by")
+
+    def _bollard_thrust(self, theta: FloatArray) -> FloatArray:
+        """CT*_be at beta = 0 (-) at each pitch angle of theta (rad, (n,)): the blade's loading."""
+        return blade_element_coefficients(np.zeros(1), theta, self.design, self.section)[0]
 
     def _kept(self, theta: FloatArray) -> FloatArray:
-        """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1): whole above the set, fading below."""
-        return np.clip(theta / self.theta_set, 0.0, 1.0)[:, None, None]
+        """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1): whole above the set, with the loading below."""
+        loading = np.clip(self._bollard_thrust(theta) / self.bollard_thrust, 0.0, 1.0)
+        return np.where(theta < self.theta_set, loading, 1.0)[:, None, None]
 
     def at(self, theta: FloatArray) -> FloatArray:
         """(CT*, CQ*) at every beta at each pitch angle of theta (rad, (n,)), shape (n, len(beta), 2)."""

@@ -12,9 +12,11 @@ from numpy.testing import assert_allclose
 
 from client_plant._propeller_build import (
     BETA_NODES,
+    SECTION_SET,
     TABLE_SETS,
     SetExtension,
     _Section,
+    blade_element_coefficients,
     coefficient_table,
     fourier_open_water,
     induced_velocity,
@@ -25,7 +27,7 @@ from client_plant._propeller_build import (
     table_rows,
     theta_nodes,
 )
-from client_plant._propeller_data import B4_70_PD06, B4_70_PD10, B4_70_PD14
+from client_plant._propeller_data import B4_70_PD05, B4_70_PD06, B4_70_PD10, B4_70_PD14
 from client_plant.propeller import _kt_factor, b_series_kt_kq
 
 BETA = -math.pi + np.arange(BETA_NODES + 1) * (2.0 * math.pi / BETA_NODES)
@@ -153,6 +155,33 @@ def test_the_table_holds_every_measured_b4_70_set_but_the_outlying_pd_0_6():
 def test_bollard_thrust_rises_with_pitch_over_the_hub(table):
     bollard = table[:, BETA_NODES // 2, 0]  # beta = 0
     assert np.all(np.diff(bollard) > 0.0)
+
+
+def test_below_its_pitch_a_set_s_departure_from_the_strips_goes_with_the_blade_s_bollard_thrust():
+    beta = np.radians([-30.0, 0.0, 20.0, 50.0])  # ahead of the single turned section's share
+    ext = SetExtension(B4_70_PD05, beta, 1.4, SECTION_SET)  # as the table extends below P/D 0.5
+    thetas = np.linspace(0.02, 0.9 * ext.theta_set, 5)
+    strips = np.stack(blade_element_coefficients(beta[None, :], thetas[:, None], 1.4, ext.section), axis=-1)
+    loading = blade_element_coefficients(np.zeros(1), thetas, 1.4, ext.section)[0] / ext.bollard_thrust
+    assert np.all((loading > 0.0) & (loading < 1.0)) and np.all(np.diff(loading) > 0.0)
+    assert np.max(np.abs(ext.departure)) > 1e-3
+    assert_allclose(ext.at(thetas) - strips, ext.departure[None] * loading[:, None, None], atol=1e-12)
+
+
+def test_at_and_below_the_strips_zero_bollard_thrust_pitch_the_extension_is_the_strips_alone():
+    ext = SetExtension(B4_70_PD05, BOLLARD, 0.5, SECTION_SET)  # the blade built at P/D 0.5
+    assert abs(ext.departure[0, 0]) > 1e-3  # the set departs from the strips at its own pitch
+
+    def strips(theta: float) -> float:
+        return float(blade_element_coefficients(BOLLARD, theta, 0.5, ext.section)[0][0])
+
+    lo, hi = -0.2, ext.theta_set
+    for _ in range(50):  # the strips' zero-thrust pitch angle, by bisection
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if strips(mid) < 0.0 else (lo, mid)
+    assert ext.at(np.array([hi]))[0, 0, 0] == pytest.approx(0.0, abs=1e-9)
+    below = hi - 0.05
+    assert ext.at(np.array([below]))[0, 0, 0] == pytest.approx(strips(below), abs=1e-12) and strips(below) < 0.0
 
 
 # --------------------------------------------------------------- the checks
