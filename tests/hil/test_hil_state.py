@@ -12,11 +12,19 @@ from protocol.status import StatusCode
 from ships import default_ship_path
 
 # Inertias some 1/2000 of the frigate's: stable at idle, beyond what the 50 ms step can
-# integrate once the engines are loaded (the explicit step diverges to infinity, then NaN).
+# integrate once the pitch is up (the explicit step diverges to infinity, then NaN; at zero
+# pitch it holds at any engine signal: measured with the plant's stepper alone). With the
+# adaptive logic the plant once ran on for 480 s in a suite run, not reproduced since: that
+# logic answers the shaft speed, which here alternates every step and is read at one phase or
+# the other. The standard scheme takes the pitch up its combinator whatever the shaft does
+# (its pitch reduction takes 0.14 P/D off at most), past where the step diverges.
 UNSTABLE = """
 [ship]
 name = "too light to integrate"
 base = "{base}"
+
+[automation]
+adaptive = false
 
 [plant]
 step = 0.05
