@@ -28,8 +28,9 @@ The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0
       C(beta, theta) = C_be(beta, theta) + (C_set(beta) - C_be(beta, theta_set)) w(theta)
 
   so the measured set is kept exactly at its own pitch; below P/D 0.5 the departure goes with
-  the blade's bollard thrust, gone at zero thrust (``SetExtension``), and the strips' section is the P/D 1.0 set's (the P/D 0.5
-  set's own holds attack angles up to its bollard state's only, a few degrees).
+  the blade's bollard thrust, gone at zero thrust (``SetExtension``), and the strips' section
+  is the P/D 1.0 set's (the P/D 0.5 set's own holds attack angles up to its bollard state's
+  only, a few degrees).
 
 The blade-element model (ours, a textbook blade-element momentum model):
 
@@ -414,7 +415,9 @@ class SetExtension:
         self.departure = np.stack(fourier_open_water(beta, data), axis=-1) - strips_here
         self.bollard_thrust = float(self._bollard_thrust(np.array([self.theta_set]))[0])
         if self.bollard_thrust <= 0.0:
-            raise ValueError(f"P/D {data.pitch_ratio:g} set: the strips give no bollard thrust at its pitch to scale its departure by")
+            raise ValueError(
+                f"P/D {data.pitch_ratio:g} set: the strips give no bollard thrust at its pitch to scale its departure by"
+            )
 
     def _bollard_thrust(self, theta: FloatArray) -> FloatArray:
         """CT*_be at beta = 0 (-) at each pitch angle of theta (rad, (n,)): the blade's loading."""
