@@ -425,8 +425,11 @@ class SetExtension:
 
     def _kept(self, theta: FloatArray) -> FloatArray:
         """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1): whole above the set, with the loading below."""
-        loading = np.clip(self._bollard_thrust(theta) / self.bollard_thrust, 0.0, 1.0)
-        return np.where(theta < self.theta_set, loading, 1.0)[:, None, None]
+        kept = np.ones(len(theta))
+        below = theta < self.theta_set  # the strips' bollard thrust only where it counts
+        if np.any(below):
+            kept[below] = np.clip(self._bollard_thrust(theta[below]) / self.bollard_thrust, 0.0, 1.0)
+        return kept[:, None, None]
 
     def at(self, theta: FloatArray) -> FloatArray:
         """(CT*, CQ*) at every beta at each pitch angle of theta (rad, (n,)), shape (n, len(beta), 2)."""

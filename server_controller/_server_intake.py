@@ -19,17 +19,17 @@ blocks on the batches' RingChannel and, for each batch, as soon as it has arrive
 Nothing the cycle owns is touched here: the intake keeps its own counters and hands over
 immutable tuples through a bounded deque (``deque.append`` and ``popleft`` are atomic).
 
-Where the milliseconds went (benchmarks/field_exchange.py): judged by the cycle, a batch
-waited up to a whole cycle (50 ms) before the server took it; judged here, on arrival, the
-server holds it some 0.2 ms after the transport delivers it (the judging of its ~31 entries,
-their checks worked out once for the plant's set of tags). The GIL is not in the way: the
-cycle's pure-Python stretches are short (the control step is compiled and every put releases
-the GIL), and a switch interval of 0.2 ms instead of CPython's 5 ms changed nothing
-measurable. The tail beyond that is the scheduler's: on a busy 2-core host each of the wake-ups in the chain (the plant's zenoh
-thread, the server's, this thread) may wait for a core for milliseconds, which SCHED_FIFO
-(``--rt-priority``) removes. A share of the wall clock bounds the intake's work
-(``budget``, counted in the thread's CPU time): a flood of batches beyond it waits in the
-ring, whose oldest zenoh drops, so the cycle keeps its time whatever arrives.
+Where the milliseconds went (benchmarks/field_exchange.py): judged by the cycle, a batch waited
+up to a whole cycle (50 ms) before the server took it; judged here, on arrival, the server
+holds it some 0.2 ms after the transport delivers it (the judging of its ~31 entries, their
+checks worked out once for the plant's set of tags). The GIL is not in the way: the cycle's
+pure-Python stretches are short (the control step is compiled and every put releases the GIL),
+and a switch interval of 0.2 ms instead of CPython's 5 ms changed nothing measurable. The tail
+beyond that is the scheduler's: on a busy 2-core host each of the wake-ups in the chain (the
+plant's zenoh thread, the server's, this thread) may wait for a core for milliseconds, which
+SCHED_FIFO (``--rt-priority``) removes. A share of the wall clock bounds the intake's work
+(``budget``, counted in the thread's CPU time): a flood of batches beyond it waits in the ring,
+whose oldest zenoh drops, so the cycle keeps its time whatever arrives.
 
 Stopping: a blocked ``recv`` holds the channel, which cannot be undeclared meanwhile, so
 :meth:`FieldIntake.close` wakes the thread with a put on the batch key delivered inside the
