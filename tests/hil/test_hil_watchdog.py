@@ -140,6 +140,9 @@ def test_killing_and_restarting_either_process_during_a_crash_stop_leaves_the_ot
                 logic_before = logics.get()
             controller = spawn("controller", "--listen", endpoint, *fast, *retain)
             assert hil.wait_for_server(session, bench)
+            # Its browse queryable seen is not yet a route to its tags for every query: in a suite
+            # run one read right after it went unanswered for 10 s. Read once a read is answered.
+            assert hil.wait_until(lambda: hil.read_if_answered(session, bench, "op/lever") is not None, timeout=30.0)
             assert hil.read(session, bench, "op/lever").value == -100.0  # kept across the restart
             assert hil.wait_until(lambda: hil.read(session, bench, "diag/ctrl/plant_alive").value is True)
             first = signals.get(timeout=15.0)
