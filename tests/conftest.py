@@ -20,6 +20,22 @@ settings.register_profile("bench", deadline=None)
 settings.load_profile("bench")
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files marked ``long`` first, longest first; the rest after them in their own order.
+
+    pytest-xdist's workers take a file at a time in collection order (``--no-loadscope-reorder``;
+    its default order puts the files of most tests first, which left a file of a few tests of a
+    minute each to one worker at the end while the other stood idle). Longest first, each file
+    to the worker free next, the two workers end within about the longest unmarked file.
+    """
+
+    def seconds(item: pytest.Item) -> float:
+        mark = item.get_closest_marker("long")
+        return float(mark.args[0]) if mark is not None else 0.0
+
+    items.sort(key=lambda item: -seconds(item))  # stable: a file's tests stay together and in order
+
+
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Load (or compile) the plant's step, the controller's cycle and the offline driver for the reference ship.
 

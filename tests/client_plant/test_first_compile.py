@@ -8,6 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.long(28)  # s, its tests together: scheduled first (tests/conftest.py)
+
 # Prepares the plant as `hil-bench plant` does, notes what this process compiled, then 50 steps.
 _STEPS = """
 import json

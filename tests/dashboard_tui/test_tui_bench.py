@@ -8,6 +8,7 @@ import time
 from collections.abc import Awaitable, Callable
 from pathlib import Path
 
+import pytest
 import zenoh
 from textual.pilot import Pilot
 from textual.widgets import Input, Static
@@ -24,6 +25,8 @@ from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, decode, decode_write_reply, encode_write_request
 from protocol.keys import tag_key, write_key
 from protocol.status import StatusCode, is_bad
+
+pytestmark = pytest.mark.long(37)  # s, its tests together: scheduled first (tests/conftest.py)
 
 SIZE = (170, 50)
 

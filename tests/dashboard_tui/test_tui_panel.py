@@ -19,6 +19,8 @@ from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, Scalar
 from protocol.status import StatusCode
 
+pytestmark = pytest.mark.long(32)  # s, its tests together: scheduled first (tests/conftest.py)
+
 SIZE = (170, 50)
 
 

@@ -37,6 +37,8 @@ from protocol.status import StatusCode
 from server_controller.ship_controller import ShipController
 from server_controller.tag_server import load_automation
 
+pytestmark = pytest.mark.long(44)  # s, its tests together: scheduled first (tests/conftest.py)
+
 KNOT = 1852.0 / 3600.0  # m/s per knot
 SCALE, PLANT_STEP, CYCLE = 10.0, 0.05, 0.1
 SETTLE_S = 10.0  # simulated s at lever 0 before the slam start: the shafts reach the lever-0 point

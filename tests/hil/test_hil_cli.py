@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.long(29)  # s, its tests together: scheduled first (tests/conftest.py)
+
 
 @pytest.fixture(scope="module")
 def absent(hil) -> dict[str, subprocess.CompletedProcess[str]]:

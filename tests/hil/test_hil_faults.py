@@ -14,6 +14,8 @@ from offline.shipfile import load_ship
 from protocol.keys import event_key
 from protocol.status import StatusCode
 
+pytestmark = pytest.mark.long(22)  # s, its tests together: scheduled first (tests/conftest.py)
+
 
 @pytest.fixture(scope="module")
 def bench(hil, tmp_path_factory) -> Iterator:

@@ -24,6 +24,8 @@ from client_plant.fmu_export import export_fmu
 from offline.compare_command import read_tag_table
 from protocol.status import StatusCode
 
+pytestmark = pytest.mark.long(30)  # s, its tests together: scheduled first (tests/conftest.py)
+
 SCALE = "1"
 SETTLE_S, AFTER_S = 2.0, 24.0  # simulated s before the order, and after it
 CYCLE_S = 0.05  # the controller's cycle: where in it the order fell is the scheduler's

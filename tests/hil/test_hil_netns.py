@@ -29,7 +29,10 @@ _TAG = f"{os.getpid() % 10000}"  # names of this run's namespaces and interfaces
 
 
 _UNAVAILABLE = netns_unavailable(f"hb{_TAG}")
-pytestmark = pytest.mark.skipif(_UNAVAILABLE is not None, reason=f"no network namespaces: {_UNAVAILABLE}")
+pytestmark = [
+    pytest.mark.skipif(_UNAVAILABLE is not None, reason=f"no network namespaces: {_UNAVAILABLE}"),
+    pytest.mark.long(41),  # s, its tests together: scheduled first (tests/conftest.py)
+]
 
 
 class Hosts:

@@ -23,6 +23,8 @@ from opcua_gateway._values import ua_time
 from protocol.status import StatusCode
 from protocol.tag_table import default_catalogue
 
+pytestmark = pytest.mark.long(32)  # s, its tests together: scheduled first (tests/conftest.py)
+
 _START_S = 60.0  # the gateway's start (asyncua's import, the browse, the address space): seconds on a loaded machine
 
 CATALOGUE = default_catalogue()

@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import pytest
 import numpy as np
 import zenoh
 from asyncua import Client, ua
@@ -38,6 +39,8 @@ from opcua_gateway.plc import DEMO_MAP, NAMESPACE_URI
 from protocol.datavalue import decode
 from protocol.keys import event_key, tag_key
 from protocol.status import StatusCode
+
+pytestmark = pytest.mark.long(104)  # s, its tests together: scheduled first (tests/conftest.py)
 
 # The ship's own 50 ms cycle and scan at time scale 2, wall periods of 25 ms: the PLC's answer
 # (10-20 ms through asyncua both ways on a loaded machine) is in for the next cycle or the one

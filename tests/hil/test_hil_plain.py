@@ -15,6 +15,8 @@ from protocol.keys import event_key, tag_key, write_key
 from protocol.session import make_config, open_session
 from protocol.status import StatusCode
 
+pytestmark = pytest.mark.long(32)  # s, its tests together: scheduled first (tests/conftest.py)
+
 
 @pytest.fixture(scope="module")
 def bench(hil, tmp_path_factory) -> Iterator:

@@ -6,6 +6,10 @@ import os
 import subprocess
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.long(28)  # s, its tests together: scheduled first (tests/conftest.py)
+
 
 def _tool(hil, *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([*hil.CLI, *args], capture_output=True, text=True, timeout=60)

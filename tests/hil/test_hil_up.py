@@ -36,6 +36,8 @@ from support import processes_of_bench
 from dashboard_tui.log_format import LOG_COLUMNS, meta_path
 from runtime.signals import PARENT_ENV
 
+pytestmark = pytest.mark.long(70)  # s, its tests together: scheduled first (tests/conftest.py)
+
 # Make the inherited terminal the controlling one (the child is a session leader), then exec.
 _TRAMPOLINE = "import fcntl, os, sys, termios; fcntl.ioctl(0, termios.TIOCSCTTY, 0); os.execv(sys.argv[1], sys.argv[1:])"
 _ROWS, _COLS = 50, 170

@@ -11,12 +11,15 @@ import queue
 import signal
 import time
 
+import pytest
 import zenoh
 
 from protocol.keys import event_key
 from protocol.status import StatusCode
 from server_controller._server_retain import save_retained
 from ships import ship_identity
+
+pytestmark = pytest.mark.long(50)  # s, its tests together: scheduled first (tests/conftest.py)
 
 SCALE = "2"
 

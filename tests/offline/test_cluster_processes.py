@@ -28,6 +28,8 @@ from hil_bench.cli import main as cli_main
 from offline.shipfile import load_ship
 from offline.study import StudyRun, study_run
 
+pytestmark = pytest.mark.long(22)  # s, its tests together: scheduled first (tests/conftest.py)
+
 DASK = Path(sys.executable).with_name("dask")
 CLIENT = Path(__file__).with_name("cluster_client.py")
 DEADLINE_S = 120.0  # processes that import numba and the project on a shared 2-core machine

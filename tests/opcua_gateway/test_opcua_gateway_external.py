@@ -25,6 +25,8 @@ from protocol.tag_table import default_catalogue
 from runtime.errors import UnreachableError, UserError
 from server_controller._server_external import ExternalCycle
 
+pytestmark = pytest.mark.long(33)  # s, its tests together: scheduled first (tests/conftest.py)
+
 URI = "urn:test:plc"
 _VARIABLES = {
     "Lever": (ua.VariantType.Int16, 0),

@@ -32,9 +32,16 @@ class Shaftline(Stepped):
         super().__init__(shaftline_step, None, shaftline_params(config))
         self.reset()
 
+    # Levers and modes as floats, as the ship's controller passes them from its rows: an integer
+    # mode would compile the step anew for its type (13 s on an empty cache) and test that one.
+
+    def __call__(self, dt: float, lever: float, mode: float, meas: ShaftMeasurements) -> ShaftlineOutputs:
+        """One cycle: the step's outputs."""
+        return super().__call__(dt, float(lever), float(mode), meas)
+
     def reset(self, lever: float = 0.0, mode: float = 0.0, engine_signal: float = math.nan) -> None:
         """A steady start (``shaftline_reset``), no logic to resume."""
-        self.state = shaftline_reset(lever, mode, engine_signal, math.nan, math.nan, self.params)
+        self.state = shaftline_reset(float(lever), float(mode), engine_signal, math.nan, math.nan, self.params)
 
 
 def controller(config: AutomationConfig = CONFIG) -> Shaftline:
@@ -43,6 +50,7 @@ def controller(config: AutomationConfig = CONFIG) -> Shaftline:
 
 def field(n: float, pitch: float, qe: float = 0.5 * QE_LIM, qs: float = 0.5 * QS_LIM) -> ShaftMeasurements:
     gear = CONFIG.speed_regulation.gear_ratio
+    n, pitch, qe, qs = float(n), float(pitch), float(qe), float(qs)  # the product's types (see Shaftline)
     return ShaftMeasurements(shaft_speed=n, pitch=pitch, engine_torque=qe, shaft_torque=qs, engine_speed=n * gear)
 
 
