@@ -27,6 +27,7 @@ SOURCES = {
 @pytest.fixture()
 def tree(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """Three importable packages of kernel modules, with fake numba cache files beside them."""
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)  # beside them, whatever the developer's numba is told
     for module, text in SOURCES.items():
         rel = Path(*module.split(".")).with_suffix(".py")
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
