@@ -1,7 +1,7 @@
 """The exported ship FMU as the bench's plant: a slam start on the bench agrees with the built-in plant's within 1 % of each signal's peak.
 
-Two benches at once, each with controller, plant and logger as processes: the built-in plant,
-and the FMU of ``export-fmu`` through its map. Each run's samples are put on
+Two benches one after the other, each with controller, plant and logger as processes: the
+built-in plant, then the FMU of ``export-fmu`` through its map. Each run's samples are put on
 the plant's simulated time (a step's field values and its sim time share the step's source
 timestamp) and aligned on the first step the shaft answers the order, so that where the order
 fell between two plant steps does not count. Within 1 % when both plants kept real time
@@ -12,9 +12,6 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
-from contextlib import ExitStack
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +21,7 @@ from client_plant.fmu_export import export_fmu
 from offline.compare_command import read_tag_table
 from protocol.status import StatusCode
 
-pytestmark = pytest.mark.long(30)  # s, its tests together: scheduled first (tests/conftest.py)
+pytestmark = pytest.mark.long(56)  # s, its tests together: scheduled first (tests/conftest.py)
 
 SCALE = "1"
 SETTLE_S, AFTER_S = 2.0, 24.0  # simulated s before the order, and after it
@@ -32,57 +29,28 @@ CYCLE_S = 0.05  # the controller's cycle: where in it the order fell is the sche
 COMPARED = ("field/port/shaft_speed", "field/stbd/shaft_speed", "field/port/pitch", "field/ship/speed")
 
 
-@dataclass
-class _Bench:
-    """One bench of the comparison: its name, endpoint and bench key, its plant and logger, where it logs."""
-
-    name: str
-    endpoint: str
-    bench: str
-    plant: subprocess.Popen[bytes]
-    logger: subprocess.Popen[bytes]
-    log: Path
-    plant_index: int  # the plant's place among the test's processes (its stderr file's number)
-
-
-def _start(hil, spawn, logs: Path, name: str, model: tuple[str, ...]) -> _Bench:
-    """Controller, plant and logger of one bench, started."""
+def _slam_start(hil, spawn, logs: Path, name: str, model: tuple[str, ...], kept: dict[str, float], plant_index: int) -> dict[str, np.ndarray]:
+    """One bench run of a slam start from rest; each compared tag against simulated time, and the sim times."""
     endpoint, bench = hil.free_endpoint(), f"{name}{os.getpid()}"
     log = logs / f"{name}.csv"
     spawn("controller", "--listen", endpoint, "--bench", bench, "--time-scale", SCALE)
     plant = spawn("plant", "--connect", endpoint, "--bench", bench, "--time-scale", SCALE, *model)
-    index = spawn.count
     logger = spawn("log", "--out", str(log), "--bench", bench, "--connect", endpoint)
-    return _Bench(name, endpoint, bench, plant, logger, log, index)
+    with hil.operator_session(endpoint) as session:
+        assert hil.wait_for_server(session, bench)
 
-
-def _slam_starts(hil, benches: list[_Bench]) -> None:
-    """A slam start from rest on every bench at once: each ordered once its plant has run SETTLE_S, then run AFTER_S on."""
-    with ExitStack() as stack:
-        sessions = [stack.enter_context(hil.operator_session(b.endpoint)) for b in benches]
-
-        def sim_time(i: int) -> float:
-            dv = hil.read(sessions[i], benches[i].bench, "diag/plant/sim_time_s")
+        def sim_time() -> float:
+            dv = hil.read(session, bench, "diag/plant/sim_time_s")
             return float(dv.value) if dv.value is not None else 0.0
 
-        for i, b in enumerate(benches):
-            assert hil.wait_for_server(sessions[i], b.bench)
-        ordered = []
-        for i, b in enumerate(benches):
-            assert hil.wait_until(lambda i=i: sim_time(i) >= SETTLE_S, timeout=120.0), f"the {b.name} plant did not run"
-            assert hil.write(sessions[i], b.bench, "op/lever", 100.0).status is StatusCode.Good
-            ordered.append(sim_time(i))
-        for i, b in enumerate(benches):
-            assert hil.wait_until(lambda i=i: sim_time(i) >= ordered[i] + AFTER_S, timeout=120.0), f"the {b.name} plant stalled"
-    for b in benches:
-        hil.stop_process(b.plant)
-        hil.stop_process(b.logger)
-
-
-def _series(logs: Path, b: _Bench, kept: dict[str, float]) -> dict[str, np.ndarray]:
-    """Each compared tag of one bench's log against simulated time; the plant's overrun share into ``kept``."""
-    kept[b.name] = _overrun_share((logs / f"plant-{b.plant_index}.log").read_text())
-    table = read_tag_table(b.log, frozenset({*COMPARED, "diag/plant/sim_time_s"}))
+        assert hil.wait_until(lambda: sim_time() >= SETTLE_S, timeout=120.0), "the plant did not run"
+        assert hil.write(session, bench, "op/lever", 100.0).status is StatusCode.Good
+        ordered = sim_time()
+        assert hil.wait_until(lambda: sim_time() >= ordered + AFTER_S, timeout=120.0)
+    hil.stop_process(plant)
+    hil.stop_process(logger)
+    kept[name] = _overrun_share(next(logs.glob(f"plant-{plant_index}.log")).read_text())
+    table = read_tag_table(log, frozenset({*COMPARED, "diag/plant/sim_time_s"}))
     at = {s.source_ts: s.value for s in table["diag/plant/sim_time_s"].values()}
     series = {}
     for path in COMPARED:
@@ -107,13 +75,9 @@ def _overrun_share(log: str) -> float:
 @pytest.mark.timeout(400)
 def test_a_slam_start_on_the_exported_ship_fmu_agrees_with_the_built_in_plant_within_1_pct(hil, spawn, tmp_path) -> None:
     fmu = export_fmu(None, tmp_path / "ship.fmu")
-    benches = [
-        _start(hil, spawn, tmp_path, "builtin", ()),
-        _start(hil, spawn, tmp_path, "fmu", ("--fmu", str(fmu), "--map", str(fmu.with_suffix(".map.toml")))),
-    ]
-    _slam_starts(hil, benches)
     kept: dict[str, float] = {}
-    built_in, exported = (_series(tmp_path, b, kept) for b in benches)
+    built_in = _slam_start(hil, spawn, tmp_path, "builtin", (), kept, 2)
+    exported = _slam_start(hil, spawn, tmp_path, "fmu", ("--fmu", str(fmu), "--map", str(fmu.with_suffix(".map.toml"))), kept, 5)
     # A plant that kept real time takes each command at the step it was meant for; on a host so
     # loaded that a plant overran in more than 0.5 % of its steps, commands land on other steps
     # and the two runs part by more than the plants do (the plants agree exactly: test_fmu_plant).

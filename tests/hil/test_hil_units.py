@@ -12,10 +12,11 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from client_plant._runner_io import FieldMap, apply_command, idle_inputs
-from client_plant.plant import OUT_SIZE, PlantInputs, PlantParams, outputs_of, plant_params, plant_step, write_outputs
+from client_plant.plant import OUT_SIZE, PlantInputs, PlantParams, commands_of, outputs_of, plant_params, plants_step
 from client_plant.runner import load_plant_config, rest_state
 from hil_bench.tools import format_table, parse_value
 from runtime.errors import UserError
+from runtime.jit import ship_list
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import DataValue, decode, encode_write_request
 from protocol.frame import encode_write_batch
@@ -236,14 +237,13 @@ def test_tags_fall_in_their_group(path: str, group: str) -> None:
 
 
 def plant_outputs(params: PlantParams, n_rpm: float = 150.0, pitch: float = 1.2, u: float = 8.0):
-    """One step's outputs from a state under way, as an output row and as arrays (B = 1)."""
+    """One step's outputs from a state under way, as an output row and as arrays (B = 1), by the plant's own compiled step."""
     state = rest_state(params)._replace(
         nu=(u, 0.3, 0.01), eta=(120.0, -40.0, -0.2), n=(n_rpm / 60.0, n_rpm / 60.0), pitch_ratio=(pitch, pitch - 0.1)
     )
-    _, out = plant_step(params.step, state, IDLE, params)
-    row = np.empty(OUT_SIZE)
-    write_outputs(out, row)
-    return row, outputs_of(row[None, :])
+    rows = np.zeros((1, OUT_SIZE))
+    plants_step(params.step, ship_list([state]), commands_of(IDLE, 1), ship_list([params]), rows)
+    return rows[0], outputs_of(rows)
 
 
 IDLE = PlantInputs((0.0, 0.0), (0.0, 0.0), 0.0)  # one ship's idle commands, as floats
@@ -341,12 +341,14 @@ def test_the_ctrl_tags_of_a_cycle_are_in_engineering_units_and_in_range() -> Non
 
 
 def test_the_plant_starts_at_rest_at_idle_and_stays_there_without_commands(params: PlantParams) -> None:
-    state = rest_state(params)
+    states, ships = ship_list([rest_state(params)]), ship_list([params])
+    rows, idle = np.zeros((1, OUT_SIZE)), commands_of(IDLE, 1)
     idle_rpm = params.prime_mover.governor.idle_speed / params.shaftline.gear_ratio * 60.0
     for _ in range(500):  # 5 s
-        state, out = plant_step(params.step, state, IDLE, params)
+        plants_step(params.step, states, idle, ships, rows)
+    out = outputs_of(rows)
     assert_allclose(np.array(out.shaft_speed) * 60.0, idle_rpm, rtol=1e-3)
-    assert abs(out.nu[0]) < 1e-3  # m/s: zero thrust, the ship does not move
+    assert abs(out.nu[0, 0]) < 1e-3  # m/s: zero thrust, the ship does not move
     assert_allclose(out.thrust, 0.0, atol=50.0)  # N, against ~500 kN at full power
 
 
