@@ -237,7 +237,7 @@ def test_tags_fall_in_their_group(path: str, group: str) -> None:
 
 
 def plant_outputs(params: PlantParams, n_rpm: float = 150.0, pitch: float = 1.2, u: float = 8.0):
-    """One step's outputs from a state under way, as an output row and as arrays (B = 1), by the plant's own compiled step."""
+    """One compiled step (the plant's own) from a state under way: its output row, and as arrays (B = 1)."""
     state = rest_state(params)._replace(
         nu=(u, 0.3, 0.01), eta=(120.0, -40.0, -0.2), n=(n_rpm / 60.0, n_rpm / 60.0), pitch_ratio=(pitch, pitch - 0.1)
     )
