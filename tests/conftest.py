@@ -1,5 +1,7 @@
 """Test-session set-up shared by every package's tests."""
 
+from pathlib import Path
+
 import pytest
 from hypothesis import settings
 
@@ -29,11 +31,11 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     to the worker free next, the two workers end within about the longest unmarked file.
     """
 
-    def seconds(item: pytest.Item) -> float:
+    seconds: dict[Path, float] = {}  # a file's longest mark, so that a mark on one test moves its whole file
+    for item in items:
         mark = item.get_closest_marker("long")
-        return float(mark.args[0]) if mark is not None else 0.0
-
-    items.sort(key=lambda item: -seconds(item))  # stable: a file's tests stay together and in order
+        seconds[item.path] = max(seconds.get(item.path, 0.0), float(mark.args[0]) if mark is not None else 0.0)
+    items.sort(key=lambda item: -seconds[item.path])  # stable: a file's tests stay together and in order
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
