@@ -3,10 +3,10 @@
 numba compiles one function at a time under one lock, so a cold cache costs the sum of every
 kernel's compilation. The offline driver calls the plant's step and the controller's cycle as
 kernels of their own (``client_plant.plant.plant_steps``, ``server_controller.shaftline.shaftline_step``),
-each cached on disk by its own module: compiled at once in two processes (the plant's step and
-its ship lists here; the controller's cycle, its set-up and the plant's steady state in a child:
-about 20 s of CPU each, measured), they are then loaded from that cache when the driver is
-compiled on them, here, after both.
+each cached on disk by its own module: compiled at once in two processes (the plant's step, its
+ship lists and its steady state here; the controller's cycle and its set-up in a child: 11-14 s
+each on an empty cache, measured one after the other), they are then loaded from that cache
+when the driver is compiled on them, here, after both.
 
 The work is shared only where numba keeps a cache both processes read; without one the child's
 compilation is lost and this process compiles what it needs, as it would have alone. A child
@@ -37,16 +37,16 @@ _log = logging.getLogger(__name__)
 
 
 def compile_plant(ship: ShipFile) -> None:
-    """The plant's kernels that the offline driver calls, compiled (or loaded) in this process: its step and ship lists."""
+    """The plant's kernels, compiled (or loaded) in this process: its step, ship lists and steady state."""
     p = P.plant_params(ship.plant)
     compile_lists(p, compile_steps(p))
+    P.initial_state(p, 1.0, 1.0, math.nan)  # the steady state's solver
 
 
 def compile_rest(ship: ShipFile) -> None:
-    """The rest, compiled (or loaded) in a child: the controller's cycle and set-up, the plant's steady state."""
+    """The rest, compiled (or loaded) in a child: the controller's cycle and set-up."""
     controller = make_controller("compiled", ship.automation)  # one scratch cycle: the cycle's kernels
     steady_point(controller.params, 0.0, 0)
-    P.initial_state(P.plant_params(ship.plant), 1.0, 1.0, math.nan)  # the steady state's solver
 
 
 def compile_sides(ship: ShipFile | None = None) -> float:

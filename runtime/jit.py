@@ -33,6 +33,9 @@ if COMPILED:
     import numba
     from numba.typed import List as _List
 
+    from runtime.numba_inline import skip_site_copies
+
+    skip_site_copies()  # before anything compiles: the inliner's redundant copies were half a cold compile
     _njit = numba.njit(cache=True, error_model="numpy")
     _njit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
     _njit_inline = numba.njit(cache=True, error_model="numpy", inline="always")
