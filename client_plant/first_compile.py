@@ -5,8 +5,9 @@ kernel's compilation. The bulk of the plant's is its steps (``client_plant.plant
 the whole ship's step written into it); they compile in a child (``python -m
 client_plant.first_compile [SHIP] STEP``) while this process makes the start state and the ship
 lists, and the stepper's own call then loads them from numba's cache. Measured beside the
-controller's compile, as ``hil-bench up`` runs the two, in turns: the plant ready in 20.8-24.0
-s, against 23.8-25.8 s in one process; alone, in 16.3 s (benchmarks/README.md, section 7). A
+controller's compile, as ``hil-bench up`` runs the two: the plant ready in 22-27 s; alone, one
+piece after the other in one process, its steps took 5 s, the start state 3.5 s, the ship
+lists 1.5 s and the stepper's own call 2.5 s (benchmarks/README.md, section 7). A
 child that fails changes nothing: this process compiles what it finds missing, as it would
 have alone.
 """

@@ -99,7 +99,7 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 # The plant's code on a cold cache, its steps in a child meanwhile (client_plant.first_compile), measured on the
-# project's 2-core machine: 16 s alone, 21-24 s beside the controller's compile as `up` runs them (2026-12-24).
+# project's 2-core machine beside the controller's compile as `up` runs them: 22-27 s (2026-12-25).
 _COMPILE_S: Final = 25
 
 # Ours: the statistics every 10 steps (10 Hz at the default step) keep the write rate close

@@ -174,7 +174,7 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-_COMPILE_S: Final = 20  # the controller's code on a cold cache, measured on the project's 2-core machine (13-19 s, benchmarks/model_step.py)
+_COMPILE_S: Final = 20  # the controller's code on a cold cache, measured on the project's 2-core machine beside the plant's as `up` runs them (15-20 s)
 
 ALARM_EVENT: Final = "alarm"  # runtime.watchdog's alarm events
 # Every op/* tag of the catalogue is applied live (op/adaptive and op/tuning/* through
