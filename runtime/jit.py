@@ -35,7 +35,8 @@ if COMPILED:
 
     from runtime.numba_inline import skip_site_copies
 
-    skip_site_copies()  # before anything compiles: the inliner's redundant copies were half a cold compile
+    skip_site_copies()  # before anything compiles: the inliner's redundant copies were half the plant's cold compile
+
     _njit = numba.njit(cache=True, error_model="numpy")
     _njit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
     _njit_inline = numba.njit(cache=True, error_model="numpy", inline="always")

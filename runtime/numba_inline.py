@@ -1,4 +1,4 @@
-"""numba's inliner without its two copies of a callee's IR made for one call site: the first compile about twice as fast.
+"""numba's inliner without its two copies of a callee's IR made for one call site: the inlined models compile up to twice as fast.
 
 numba writes an ``inline="always"`` function into its caller (the ``InlineInlinables`` pass,
 ``InlineWorker.inline_function``) by running its untyped pipeline on the callee afresh for that
@@ -78,7 +78,7 @@ def skip_site_copies() -> bool:
 
     def inline_function(self: Any, caller_ir: Any, block: Any, i: int, function: Any, arg_typs: Any = None) -> Any:
         callee_ir = self.run_untyped_passes(function)  # made for this call site alone
-        site_copy.own = True
+        site_copy.own = True  # numba compiles under one lock: no other inline_ir runs meanwhile
         try:
             return self.inline_ir(caller_ir, block, i, callee_ir, function.__code__.co_freevars, arg_typs=arg_typs)
         finally:
