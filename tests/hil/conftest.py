@@ -86,6 +86,11 @@ class Spawner:
         log = self._logs / f"{args[0]}-{self._count}.log"
         return self._stack.enter_context(bench_process(list(args), log))
 
+    @property
+    def count(self) -> int:
+        """How many processes were started so far: the last one's number in its stderr file's name."""
+        return self._count
+
     def log_of(self, index: int, role: str) -> str:
         """The stderr of the ``index``-th process started (1-based), whose command was ``role``."""
         return (self._logs / f"{role}-{index}.log").read_text()

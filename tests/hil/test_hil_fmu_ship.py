@@ -29,12 +29,13 @@ CYCLE_S = 0.05  # the controller's cycle: where in it the order fell is the sche
 COMPARED = ("field/port/shaft_speed", "field/stbd/shaft_speed", "field/port/pitch", "field/ship/speed")
 
 
-def _slam_start(hil, spawn, logs: Path, name: str, model: tuple[str, ...], kept: dict[str, float], plant_index: int) -> dict[str, np.ndarray]:
+def _slam_start(hil, spawn, logs: Path, name: str, model: tuple[str, ...], kept: dict[str, float]) -> dict[str, np.ndarray]:
     """One bench run of a slam start from rest; each compared tag against simulated time, and the sim times."""
     endpoint, bench = hil.free_endpoint(), f"{name}{os.getpid()}"
     log = logs / f"{name}.csv"
     spawn("controller", "--listen", endpoint, "--bench", bench, "--time-scale", SCALE)
     plant = spawn("plant", "--connect", endpoint, "--bench", bench, "--time-scale", SCALE, *model)
+    plant_index = spawn.count
     logger = spawn("log", "--out", str(log), "--bench", bench, "--connect", endpoint)
     with hil.operator_session(endpoint) as session:
         assert hil.wait_for_server(session, bench)
@@ -49,7 +50,7 @@ def _slam_start(hil, spawn, logs: Path, name: str, model: tuple[str, ...], kept:
         assert hil.wait_until(lambda: sim_time() >= ordered + AFTER_S, timeout=120.0)
     hil.stop_process(plant)
     hil.stop_process(logger)
-    kept[name] = _overrun_share(next(logs.glob(f"plant-{plant_index}.log")).read_text())
+    kept[name] = _overrun_share(spawn.log_of(plant_index, "plant"))
     table = read_tag_table(log, frozenset({*COMPARED, "diag/plant/sim_time_s"}))
     at = {s.source_ts: s.value for s in table["diag/plant/sim_time_s"].values()}
     series = {}
@@ -76,8 +77,8 @@ def _overrun_share(log: str) -> float:
 def test_a_slam_start_on_the_exported_ship_fmu_agrees_with_the_built_in_plant_within_1_pct(hil, spawn, tmp_path) -> None:
     fmu = export_fmu(None, tmp_path / "ship.fmu")
     kept: dict[str, float] = {}
-    built_in = _slam_start(hil, spawn, tmp_path, "builtin", (), kept, 2)
-    exported = _slam_start(hil, spawn, tmp_path, "fmu", ("--fmu", str(fmu), "--map", str(fmu.with_suffix(".map.toml"))), kept, 5)
+    built_in = _slam_start(hil, spawn, tmp_path, "builtin", (), kept)
+    exported = _slam_start(hil, spawn, tmp_path, "fmu", ("--fmu", str(fmu), "--map", str(fmu.with_suffix(".map.toml"))), kept)
     # A plant that kept real time takes each command at the step it was meant for; on a host so
     # loaded that a plant overran in more than 0.5 % of its steps, commands land on other steps
     # and the two runs part by more than the plants do (the plants agree exactly: test_fmu_plant).

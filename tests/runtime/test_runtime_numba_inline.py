@@ -1,5 +1,7 @@
 """numba's inliner without its copies of a call site's own IR: the same code, and numba left alone where it is not the checked one."""
 
+import copy
+
 import numba
 import pytest
 from hypothesis import given
@@ -39,7 +41,7 @@ def test_the_models_import_skips_the_copies_of_the_checked_inliner_and_leaves_an
         assert not isinstance(inline_closurecall.copy, _SiteCopy)
 
 
-def test_an_inliner_of_other_source_is_left_as_it_is() -> None:
+def test_an_inliner_of_other_source_is_not_taken_for_the_checked_one() -> None:
     class OtherWorker:
         def inline_ir(self) -> None:
             """Not numba's."""
@@ -57,7 +59,7 @@ def test_the_site_copy_is_a_deep_copy_except_while_the_ir_is_the_sites_own() -> 
     assert copied == value and copied is not value and copied["block"] is not value["block"]
     site.own = True
     assert site.deepcopy(value) is value
-    assert site.copy is __import__("copy").copy  # the rest of the module as it is
+    assert site.copy is copy.copy  # the rest of the module as it is
 
 
 @pytest.mark.skipif(not COMPILED, reason="inlining is numba's")
