@@ -1,5 +1,7 @@
 """Test-session set-up shared by every package's tests."""
 
+import compileall
+import sys
 from pathlib import Path
 
 import pytest
@@ -49,6 +51,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     """
     if hasattr(session.config, "workerinput"):
         return
+    _write_bytecode()
     from client_plant.plant import plant_params
     from client_plant.runner import rest_state
     from client_plant.stepper import make_stepper
@@ -69,3 +72,15 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     make_stepper(model, params, rest_state(params))
     if COMPILED:
         run_manoeuvres([ship.plant], [ship.automation], [crash_stop(max_duration_s=0.5)])
+
+
+def _write_bytecode() -> None:
+    """Write the project's bytecode once, where a host sets PYTHONDONTWRITEBYTECODE (as the project's machine does).
+
+    Python still reads bytecode it may not write: without this, each of the suite's 330-odd bench
+    and tool processes compiled the project's modules from source again, about 0.1 s of CPU
+    each (an editable install writes none). 0.5 s here, once.
+    """
+    if sys.dont_write_bytecode:
+        for package in Path(__file__).resolve().parent.parent.glob("*/__init__.py"):
+            compileall.compile_dir(package.parent, quiet=1)
