@@ -384,7 +384,7 @@ class TagServer:
         self._frame_pub = s.declare_publisher(frame_key("ctrl", bench=bench), express=True, **cyclic)
         self._event_pub = s.declare_publisher(event_key(REJECTION_EVENT, bench=bench), **cyclic)
         self._alarm_pub = s.declare_publisher(event_key(ALARM_EVENT, bench=bench), **cyclic)
-        self._declared += [*self._publishers, self._frame_pub, self._event_pub]
+        self._declared += [*self._publishers, self._frame_pub, self._event_pub, self._alarm_pub]
         self._declared.append(s.declare_queryable(tag_pattern("**", bench=bench), self._on_read, complete=True))
         self._declared.append(s.declare_queryable(browse_key(bench=bench), self._on_browse, complete=True))
         writes = write_pattern("**", bench=bench)
@@ -460,7 +460,7 @@ class TagServer:
             if matched:
                 return
             if "*" in key:
-                query.reply_err(encode_write_reply(StatusCode.BadNodeIdUnknown, f"no tag matches {key}"))
+                query.reply_err(encode_write_reply(StatusCode.BadNodeIdUnknown, f"no tag matches {key}"), encoding=JSON_ENCODING)
             else:
                 now = time.time()
                 unknown = DataValue(

@@ -60,11 +60,12 @@ def test_a_wildcard_read_gives_one_reply_per_matching_tag(server, session) -> No
     assert len(everything) == len(default_catalogue())
 
 
-def test_reading_an_unknown_tag_is_bad_node_id_unknown(hil, server, session) -> None:
+def test_reading_an_unknown_tag_is_bad_node_id_unknown_in_json(hil, server, session) -> None:
     assert hil.read(session, server.bench, "op/no_such_tag").status is StatusCode.BadNodeIdUnknown
     replies = list(session.get(tag_pattern("op/nothing/*", bench=server.bench), timeout=5.0))
     assert len(replies) == 1 and replies[0].err is not None
     assert decode_write_reply(replies[0].err.payload).status is StatusCode.BadNodeIdUnknown
+    assert str(replies[0].err.encoding) == "application/json"  # as every other reply of the server
 
 
 def test_an_acknowledged_write_is_good_and_read_back_at_once(hil, server, session) -> None:
