@@ -76,12 +76,9 @@ measurements would wind the PIDs up against a plant that is not there). The chan
 the ``plant_lost`` alarm on ``hil/<bench>/event/alarm`` at once, within a second of the
 plant's last data; fresh data clear it and the control resumes from the held state.
 
-External controller (``controller --external URL --map FILE``): step 3 is another's, a PLC's
-program over OPC UA (``server_controller._server_external``, ``opcua_gateway.external``). The
-cycle takes the ctrl/* values it last gave, under the same condition as its own step (fresh,
-valid field data), and at its end offers it the cycle's tag values; while the PLC is lost the cycle frame is
-not sent (the plant holds its last commands and raises ``controller_lost``) and ``plc_lost``
-is raised on ``hil/<bench>/event/alarm``. Everything else here stays as it is.
+External controller (``controller --external URL --map FILE``): step 3 is a PLC's program over
+OPC UA; what the cycle takes from it and offers it, and what a lost PLC changes (no cycle frame,
+``plc_lost``), are in ``server_controller._server_external``. Everything else here stays as it is.
 
 Time scale K: the wall period is the cycle time divided by K; the controller still steps by
 the cycle time, so the bench runs K times faster than the wall clock. The diag/ctrl times
@@ -95,6 +92,7 @@ the 50 ms cycle; at time scale 10 the 5 ms wall period is not enough (see tests/
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import math
@@ -111,7 +109,7 @@ from pydantic import Field, ValidationError
 from runtime.errors import UserError, describe_validation_error
 from protocol.catalogue import SIDES, Catalogue, encode_browse
 from protocol.tag_table import default_catalogue
-from protocol.datavalue import JSON_ENCODING, DataValue, encode, encode_write_reply
+from protocol.datavalue import JSON_ENCODING, encode_fields, encode_write_reply
 from protocol.errors import ProtocolError
 from protocol.frame import encode_frame
 from protocol.keys import (
@@ -141,8 +139,7 @@ from server_controller._server_control import (
     retained_values,
     tuning_values,
 )
-from server_controller._server_plausibility import WINDOW_S as FREEZE_WINDOW_S
-from server_controller._server_plausibility import FreezeCheck
+from server_controller._server_plausibility import WINDOW_S as FREEZE_WINDOW_S, FreezeCheck
 from server_controller._server_rejects import REJECTION_EVENT, RejectionSummary
 from server_controller._server_external import EXTERNAL_ALARM, ExternalControl
 from server_controller._server_retain import RetainWriter, load_retained
@@ -291,19 +288,18 @@ class TagServer:
         session: zenoh.Session,
         config: TagServerConfig,
         automation: AutomationConfig,
-        control: ControlTask | ExternalControl | None = None,
+        control: ControlTask | ExternalControl,
     ) -> None:
         """Declare every publisher, queryable, subscriber and the liveliness token on ``session``.
 
         ``control``: the control task, made before the session opened (a compiled one loads its
-        kernel when made), or an external controller (its PLC reached); None makes a task of
-        ``config.model`` here.
+        kernel when made), or an external controller (its PLC reached).
         """
         self._session = session
         self._config = config
         self._bench = config.bench
         self._catalogue: Catalogue = default_catalogue()
-        self._control = control if control is not None else ControlTask(automation, config.model)
+        self._control = control
         self._automation = automation
         self._side_ctrl = {side: [p for p in self._catalogue if p.startswith(f"ctrl/{side}/")] for side in SIDES}
         ranges = {p: self._catalogue[p].eu_range or (-math.inf, math.inf) for p in MEASUREMENT_PATHS}
@@ -350,8 +346,8 @@ class TagServer:
         self._carried: dict[str, zenoh.Sample] = {}  # write key -> the newest put the last cycle left
         self._dropped = 0  # puts dropped unjudged (_carry_puts)
         self._rejections = RejectionSummary()
-        self._tag_keys = tuple((path, tag_key(path, bench=self._bench)) for path in self._space.paths)
-        self._tag_exprs = tuple((key, zenoh.KeyExpr(key)) for _, key in self._tag_keys)
+        self._tag_keys = tuple(tag_key(path, bench=self._bench) for path in self._space.paths)
+        self._tag_exprs = tuple((key, zenoh.KeyExpr(key)) for key in self._tag_keys)
         self._write_keys = {write_key(path, bench=self._bench): path for path in self._catalogue}
         self._snapshot: dict[str, bytes] = {}
         self._browse = encode_browse(self._catalogue)
@@ -366,7 +362,8 @@ class TagServer:
         self._jitter_p99 = 0.0  # s, refreshed every _STATS_EVERY cycles
         self._declared: list[object] = []
         self._declare()
-        self._snapshot = self._publish_snapshot(self._quality(stepped=False), publish=False)
+        quality = self._quality(stepped=False)
+        self._snapshot = self._publish_snapshot(quality, publish=False, ctrl=self._space.publish(quality, framed=True))
 
     # ----------------------------------------------------------------- declarations
 
@@ -379,7 +376,7 @@ class TagServer:
             "congestion_control": zenoh.CongestionControl.DROP,
             "priority": zenoh.Priority.REAL_TIME,
         }
-        self._publishers = [s.declare_publisher(key, **cyclic) for _, key in self._tag_keys]
+        self._publishers = [s.declare_publisher(key, **cyclic) for key in self._tag_keys]
         # express: the frame leaves at once instead of waiting in a batch with the tags after it
         self._frame_pub = s.declare_publisher(frame_key("ctrl", bench=bench), express=True, **cyclic)
         self._event_pub = s.declare_publisher(event_key(REJECTION_EVENT, bench=bench), **cyclic)
@@ -408,10 +405,8 @@ class TagServer:
             _reply_status(query, StatusCode.BadShutdown, "the tag server is stopping", ok=False)
         self._intake.close()
         for item in reversed(self._declared):
-            try:
+            with contextlib.suppress(zenoh.ZError):  # already gone with its session
                 item.undeclare()  # type: ignore[attr-defined]
-            except zenoh.ZError:
-                pass  # already gone with its session
         self._declared.clear()
         self._token.undeclare()
         if self._retainer is not None:
@@ -463,10 +458,7 @@ class TagServer:
                 query.reply_err(encode_write_reply(StatusCode.BadNodeIdUnknown, f"no tag matches {key}"), encoding=JSON_ENCODING)
             else:
                 now = time.time()
-                unknown = DataValue(
-                    value=None, status=StatusCode.BadNodeIdUnknown, source_ts=now, server_ts=now, seq=0
-                )
-                query.reply(key, encode(unknown), encoding=JSON_ENCODING)
+                query.reply(key, encode_fields(None, StatusCode.BadNodeIdUnknown, now, now, 0), encoding=JSON_ENCODING)
 
     def _on_browse(self, query: zenoh.Query) -> None:
         """Browse: the catalogue's node descriptors."""
@@ -482,8 +474,7 @@ class TagServer:
         self._intake.start()
         pacer.start()
         cycles = 0
-        sleep = functools.partial(_sleep_unless, stop)
-        while pacer.wait(sleep):
+        while pacer.wait(lambda s: not stop.wait(s)):
             self._cycle(cycles)
             cycles += 1
             pacer.done()
@@ -540,11 +531,10 @@ class TagServer:
             self._external.offer_inputs(self._space.value)
 
     def _external_step(self, external: ExternalControl, take: bool, now: float) -> bool:
-        """The external controller's part of the cycle (module docstring); True if its commands were taken."""
+        """The external controller's part of the cycle (``server_controller._server_external``); True if its commands were taken."""
         cycle = external.take_commands(take)
         stamp = time.time()  # stamped when taken: the exchange with the plant starts here
-        for path, value in cycle.values:
-            self._space.set(path, value, stamp, stamp)
+        self._space.set_many(cycle.values, stamp)
         for path, status in cycle.reported:
             self._space.report(path, status, stamp, stamp)
         self._stepped |= bool(cycle.values)
@@ -557,18 +547,13 @@ class TagServer:
     def _apply_writes(self, now: float) -> list[zenoh.Query]:
         """Judge and apply the writes of the three channels; the queries to acknowledge.
 
-        Two budgets of half the write budget each, so that neither kind of writer can starve
-        the other: the operators' (acknowledged writes first, then the puts carried over from
-        the last cycle, then the new puts, each in arrival order) and the plant's (the write
-        batches of its steps). The clock is read every 16 puts, every acknowledged write and
-        every batch, and a batch names each tag at most once (judge_batch refuses a larger one
-        whole, before validating any entry), so no cycle judges more than some 90 entries
-        beyond its budget however large the writes. Puts left when the operators' budget runs
-        out are coalesced (_carry_puts).
+        The two half budgets of the module docstring: the operators' (acknowledged writes,
+        then the puts carried over (_carry_puts), then the new puts, each in arrival order)
+        and the plant's batches. The clock is read every 16 puts and every acknowledged write
+        and batch, so no cycle judges more than some 90 entries beyond its budget.
         """
         acks: list[zenoh.Query] = []
-        start = time.monotonic()
-        deadline = start + self._operator_budget_s
+        deadline = time.monotonic() + self._operator_budget_s
         while time.monotonic() <= deadline and (query := self._write_queries.try_recv()) is not None:
             verdict = self._judge(str(query.key_expr), query.payload, query.attachment)
             if self._take(verdict, now, now):
@@ -708,15 +693,13 @@ class TagServer:
         quality: dict[Group, StatusCode],
         *,
         publish: bool,
+        ctrl: list[tuple[str, bytes]],
         stale_before: float | None = None,
-        ctrl: list[tuple[str, bytes]] | None = None,
     ) -> dict[str, bytes]:
-        """Encode every tag (ctrl/* unless given, already encoded), publish it if asked; the new snapshot (key -> DataValue JSON)."""
-        if ctrl is None:
-            ctrl = self._space.publish(quality, stale_before, framed=True)
+        """Encode every tag (ctrl/* given, already encoded), publish it if asked; the new snapshot (key -> DataValue JSON)."""
         encoded = ctrl + self._space.publish(quality, stale_before, framed=False)
         snapshot: dict[str, bytes] = {}
-        for (_, payload), (_, key), publisher in zip(encoded, self._tag_keys, self._publishers, strict=True):
+        for (_, payload), key, publisher in zip(encoded, self._tag_keys, self._publishers, strict=True):
             if publish:
                 publisher.put(payload)
             snapshot[key] = payload
@@ -754,11 +737,6 @@ def _plant_message(change: WatchdogChange) -> str:
     if change.active:
         return "plant lost: field data stale, integrators frozen, ctrl/* held at their last values"
     return "plant back: field data fresh, control resumed from the held state"
-
-
-def _sleep_unless(stop: threading.Event, seconds: float) -> bool:
-    """Sleep ``seconds`` unless ``stop`` is set first; False if it was."""
-    return not stop.wait(seconds)
 
 
 def _reply_status(query: zenoh.Query, status: StatusCode, message: str, *, ok: bool) -> None:
@@ -804,23 +782,13 @@ def prepare_controller(
     return PreparedController(automation, compiled_with_notice(_log, "controller", _COMPILE_S, make))
 
 
-def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: PreparedController | None = None) -> ServerStats:
-    """Open the controller's zenoh session, serve and control until ``stop`` is set (``prepared`` None: prepared here).
+def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: PreparedController) -> ServerStats:
+    """Open the controller's zenoh session, serve and control until ``stop`` is set.
 
     Raises:
         UserError: a bad ship file, or a session zenoh refuses to open (e.g. the port is in use).
     """
-    prepared = prepared or prepare_controller(config)
     automation, control = prepared.automation, prepared.control
-    try:
-        return _serve(config, automation, control, stop)
-    finally:
-        if isinstance(control, ExternalControl):
-            control.close()
-
-
-def _serve(config: TagServerConfig, automation: AutomationConfig, control: ControlTask | ExternalControl, stop: threading.Event) -> ServerStats:
-    """run_tag_server's session and server, until ``stop``."""
     try:
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
             locked = enter_real_time(config.rt_priority)
@@ -841,6 +809,9 @@ def _serve(config: TagServerConfig, automation: AutomationConfig, control: Contr
             return server.run(stop)
     except ProtocolError as error:
         raise UserError(str(error)) from None
+    finally:
+        if isinstance(control, ExternalControl):
+            control.close()
 
 
 def describe_stats(stats: ServerStats) -> str:
