@@ -38,6 +38,7 @@ server's own session only (``Locality.SESSION_LOCAL``), then joins it and undecl
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -118,8 +119,6 @@ class FieldIntake:
         self._last: dict[str, Scalar] = {}  # each plant tag's last value, shown with an Uncertain report
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
-        self.taken = 0  # batches judged since the start
-        self.dropped = 0  # batches the cycle did not take before the hand-off overflowed
 
     def start(self) -> None:
         """Start the intake thread (once)."""
@@ -129,26 +128,19 @@ class FieldIntake:
 
     def take(self) -> TakenBatch | None:
         """The oldest batch the cycle has not applied yet, None if there is none (the cycle's side)."""
-        try:
-            return self._handoff.popleft()
-        except IndexError:
-            return None
+        return self._handoff.popleft() if self._handoff else None
 
     def close(self) -> None:
         """Stop the thread (woken by a put inside this session only), then undeclare the subscriber and publisher."""
         self._stopping.set()
         thread, self._thread = self._thread, None
         if thread is not None:
-            try:
+            with contextlib.suppress(zenoh.ZError):  # the session is already closed: so is the channel, and recv returns
                 self._session.put(self._key, _WAKE, allowed_destination=zenoh.Locality.SESSION_LOCAL)
-            except zenoh.ZError:
-                pass  # the session is already closed: so is the channel, and recv returns
             thread.join(timeout=5.0)
         for item in (self._batches, self._frame_pub):
-            try:
+            with contextlib.suppress(zenoh.ZError, RuntimeError):  # already gone with its session
                 item.undeclare()
-            except (zenoh.ZError, RuntimeError):
-                pass  # already gone with its session
 
     # ------------------------------------------------------------------ the thread
 
@@ -182,10 +174,7 @@ class FieldIntake:
         entries = self._entries(verdicts, source_ts, held)
         if entries and self._frame_pub.matching_status.matching:  # nobody listening: nothing encoded twice
             self._frame_pub.put(encode_frame(entries))  # the values leave first; the cycle takes them when it runs
-        if len(self._handoff) == self._handoff.maxlen:
-            self.dropped += 1
         self._handoff.append(TakenBatch(verdicts, source_ts, held))
-        self.taken += 1
 
     def _entries(self, verdicts: list[WriteVerdict], source_ts: float, held: float) -> list[tuple[str, bytes]]:
         """The accepted plant values of a batch as encoded DataValues, each tag's seq advanced."""
@@ -193,7 +182,7 @@ class FieldIntake:
         seq, last = self._seq, self._last
         for verdict in verdicts:
             path = verdict.path
-            if verdict.status is not StatusCode.Good or path is None or not is_plant_path(path):
+            if not verdict.accepted or path is None or not is_plant_path(path):
                 continue
             n = seq[path] = seq.get(path, 0) + 1
             status, value = StatusCode.Good, verdict.value
