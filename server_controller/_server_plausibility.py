@@ -4,8 +4,8 @@ Pure and stepped (no zenoh, no clock: a cycle is one ``step``). A stuck transmit
 its last value; a true measurement answers its shaftline's commands, as the same measurement
 of the other shaftline does. So a measurement is declared frozen when, for ``window_cycles``
 cycles or more, its value has not changed at all while, over the same cycles, its own
-shaftline's engine signal or pitch command moved by ``command_pct`` or more and the same
-measurement of the other shaftline moved by ``other_share`` of its EU span or more. A value
+shaftline's engine signal or pitch command moved by ``COMMAND_PCT`` or more and the same
+measurement of the other shaftline moved by ``OTHER_SHARE`` of its EU span or more. A value
 at an end of its EU range is a saturated transmitter, not a frozen one, and is not judged.
 A frozen measurement is valid again as soon as its value changes.
 
@@ -60,15 +60,11 @@ class FreezeCheck:
         paths: tuple[str, ...],
         ranges: Mapping[str, tuple[float, float]],
         window_cycles: int,
-        command_pct: float = COMMAND_PCT,
-        other_share: float = OTHER_SHARE,
     ) -> None:
         """Watch ``paths`` (field/<side>/<name>, EU ``ranges``) over ``window_cycles`` cycles."""
         self._paths = paths
         self._ranges = ranges
         self._window = window_cycles
-        self._command_pct = command_pct
-        self._other_share = other_share
         self._tracks = {path: _Track() for path in paths}
 
     def step(self, value: Callable[[str], Scalar | None]) -> tuple[str, ...]:
@@ -88,8 +84,8 @@ class FreezeCheck:
             if (
                 track.cycles >= self._window
                 and low < now < high
-                and commanded >= self._command_pct
-                and moved >= self._other_share * (high - low)
+                and commanded >= COMMAND_PCT
+                and moved >= OTHER_SHARE * (high - low)
             ):
                 frozen.append(path)
         return tuple(frozen)

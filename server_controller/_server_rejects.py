@@ -26,9 +26,8 @@ _OTHERS: Final = ("", "")
 class RejectionSummary:
     """The rejected writes of one cycle, by writer; the events that sum them up."""
 
-    def __init__(self, max_writers: int = MAX_WRITERS) -> None:
-        """No rejection yet; at most ``max_writers`` writers get an event of their own."""
-        self._max_writers = max_writers
+    def __init__(self) -> None:
+        """No rejection yet; at most ``MAX_WRITERS`` writers get an event of their own."""
         self._first: dict[tuple[str, str], WriteVerdict] = {}
         self._counts: dict[tuple[str, str], int] = {}
 
@@ -36,11 +35,10 @@ class RejectionSummary:
         """Count one rejected write."""
         writer = verdict.writer
         key = (writer.role, writer.client or "") if writer is not None else ("", "?")
-        if key not in self._counts and len(self._counts) >= self._max_writers:
+        if key not in self._counts and len(self._counts) >= MAX_WRITERS:
             key = _OTHERS
-        if key not in self._counts:
-            self._first[key], self._counts[key] = verdict, 0
-        self._counts[key] += 1
+        self._first.setdefault(key, verdict)
+        self._counts[key] = self._counts.get(key, 0) + 1
 
     def events(self, judged: float) -> list[bytes]:
         """One event per writer (schema in the module docstring), then none until rejections are added again."""
