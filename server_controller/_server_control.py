@@ -38,13 +38,13 @@ from server_controller.ship_controller import Resume, ShipController, make_contr
 
 __all__ = [
     "MEASUREMENT_PATHS",
+    "RETAINED",
     "RETAINED_LOGIC",
     "RETAINED_OP",
     "RETAINED_SIGNALS",
     "ControlTask",
     "crash_stop_pitch",
     "held_mismatch",
-    "ctrl_values",
     "measurements_from_tags",
     "resume_of",
     "retained_values",
@@ -89,7 +89,7 @@ def measurements_from_tags(value: Callable[[str], Scalar | None]) -> ShaftMeasur
     return ShaftMeasurements(*columns)
 
 
-def ctrl_values(out: ShaftlineOutputs) -> list[tuple[str, Scalar]]:
+def _ctrl_values(out: ShaftlineOutputs) -> list[tuple[str, Scalar]]:
     """The ctrl/* tags of one cycle's outputs (batch row 0), in engineering units, as Python scalars."""
     per_side = (
         ("logic", out.logic[0].tolist()),
@@ -123,6 +123,7 @@ RETAINED_LOGIC: Final = tuple(
     f"ctrl/{side}/{name}" for side in SIDES for name in ("logic", "pitch_setpoint", "shaft_speed_setpoint")
 )
 """Each side's logic in force and setpoints: an adaptive logic under way is taken up again from them."""
+RETAINED: Final = (*RETAINED_OP, *RETAINED_SIGNALS, *RETAINED_LOGIC)  # every tag a controller keeps across a restart
 
 
 # Ours: 20 % of the signal's range. The governor holds the engine at its setpoint in a few
@@ -166,7 +167,7 @@ def held_mismatch(
 def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
     """What a controller keeps across a restart (a PLC's retentive memory): the operator's
     settings, the governor signals it last sent and each side's logic, by tag path in engineering units."""
-    kept = {path: value(path) for path in (*RETAINED_OP, *RETAINED_SIGNALS, *RETAINED_LOGIC)}
+    kept = {path: value(path) for path in RETAINED}
     return {path: v for path, v in kept.items() if v is not None}
 
 
@@ -239,4 +240,4 @@ class ControlTask:
         """
         out = self._controller.step(self.cycle_time_s, np.asarray([lever_pct]), np.asarray([mode]), meas, held)
         kept = tuple(f"ctrl/{side}/" for side, h in zip(SIDES, held, strict=True) if h)
-        return [(path, value) for path, value in ctrl_values(out) if not path.startswith(kept or ("\0",))]
+        return [(path, value) for path, value in _ctrl_values(out) if not path.startswith(kept)]

@@ -33,12 +33,11 @@ from pathlib import Path
 from protocol.catalogue import Catalogue, check_value
 from protocol.datavalue import Scalar
 from protocol.status import StatusCode
-from server_controller._server_control import RETAINED_LOGIC, RETAINED_OP, RETAINED_SIGNALS
+from server_controller._server_control import RETAINED
 
 __all__ = ["MAX_FILE_BYTES", "RetainWriter", "load_retained", "save_retained"]
 
-MAX_FILE_BYTES = 64 * 1024
-"""Largest retain file read (bytes): what is written is about 1 kB."""
+MAX_FILE_BYTES = 64 * 1024  # bytes, the largest retain file read; about 1 kB is written
 
 _log = logging.getLogger(__name__)
 
@@ -74,7 +73,7 @@ def load_retained(path: Path, catalogue: Catalogue, now: float, max_age_s: float
         _log.warning("retain file %s not used: %.0f s old (at most %.0f s)", path, age, max_age_s)
         return {}
     kept = {}
-    for tag in (*RETAINED_OP, *RETAINED_SIGNALS, *RETAINED_LOGIC):
+    for tag in RETAINED:
         value = values.get(tag)
         descriptor = catalogue.get(tag)
         if value is not None and descriptor is not None and check_value(descriptor, value) is StatusCode.Good:
