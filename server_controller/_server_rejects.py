@@ -41,7 +41,7 @@ class RejectionSummary:
         self._counts[key] = self._counts.get(key, 0) + 1
 
     def events(self, judged: float) -> list[bytes]:
-        """One event per writer (schema in the module docstring), then none until rejections are added again."""
+        """One event per writer (schema in the ``server_controller.tag_server`` docstring), then none until rejections are added again."""
         events = [_event(self._first[key], count, judged, key == _OTHERS) for key, count in self._counts.items()]
         self._first.clear()
         self._counts.clear()

@@ -7,8 +7,10 @@ time the tag's DataValue is encoded for publication, so subscribers can detect l
 Quality is decided per group of tags at publication, not stored:
 
 - ``op/*``: Good (the server's initial values, then the operators' writes);
-- ``field/*`` and ``diag/plant/*``: Good while the plant is present and fresh; when it is
-  not, UncertainLastUsableValue if a value was ever received, else BadWaitingForInitialData;
+- ``field/*`` and ``diag/plant/*``: the plant watchdog's status (runtime.watchdog): Good while
+  the plant is present and fresh; when it is not, UncertainLastUsableValue, and
+  BadNoCommunication once the newest field write is older than ``field_lost_s``;
+  BadWaitingForInitialData while none was ever received;
 - ``ctrl/*``: BadWaitingForInitialData until the first control step, Good on a cycle that
   stepped the controller, UncertainLastUsableValue on a cycle that held it (field data not
   fresh);

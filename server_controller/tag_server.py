@@ -63,8 +63,8 @@ budget runs out are coalesced, the newest per tag judged first in the next cycle
 others dropped and counted (``diag/ctrl/writes_dropped``); the acknowledged writes and
 batches left wait in their rings (benchmarks/flood.py, tests/hil).
 
-Read and Browse answer from callbacks, which only read the snapshot: an immutable mapping
-the cycle replaces whole, never a dict it changes.
+Read and Browse answer from callbacks, which only read the snapshot: a plain dict the cycle
+swaps in whole and never changes after.
 
 Plant presence: the server watches ``hil/<bench>/alive/plant`` and the age of the newest
 field write (runtime.watchdog). While the token is present and that write is younger than
@@ -667,7 +667,7 @@ class TagServer:
         return values
 
     def _quality(self, stepped: bool) -> dict[Group, StatusCode]:
-        """The quality of each group of tags this cycle (see the module docstring)."""
+        """The quality of each group of tags this cycle (the rules in ``server_controller._server_space``)."""
         plant = self._plant_watchdog.status
         return {
             "op": StatusCode.Good,
