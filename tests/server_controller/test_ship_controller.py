@@ -251,6 +251,26 @@ def test_live_tuning_changes_the_adaptive_parameters_and_keeps_the_state():
     assert stepped.slam_start.delta_speed == ctrl.params[0].slam_start.delta_speed
 
 
+def _bits(params) -> list[bytes]:
+    """Every leaf of a parameter NamedTuple as its bytes, in field order."""
+    if isinstance(params, tuple):
+        return [b for field in params for b in _bits(field)]
+    return [np.asarray(params).tobytes()]
+
+
+@pytest.mark.parametrize(("delta_rpm", "threshold_rpm"), [(23.0, 111.0), (31.0, 124.0), (46.0, 139.0)])
+def test_live_tuning_to_the_configured_values_gives_the_built_parameters_bit_for_bit(delta_rpm, threshold_rpm):
+    # rpm values whose x / 60 and x * (1 / 60) round apart: the live path must convert as the builder does
+    assert delta_rpm / 60.0 != delta_rpm * (1.0 / 60.0) and threshold_rpm / 60.0 != threshold_rpm * (1.0 / 60.0)
+    tuned = set_by_dotted_name(CONFIG, "slam_start.delta_rpm", delta_rpm)
+    tuned = set_by_dotted_name(tuned, "crash_stop.threshold_rpm", threshold_rpm)
+    ctrl = ShipController.from_configs([CONFIG])
+    ctrl.set_tuning(
+        delta_rpm=delta_rpm, threshold_rpm=threshold_rpm, delta_phi=tuned.pitch_reduction.delta_phi, adaptive=tuned.adaptive
+    )
+    assert _bits(ctrl.params[0]) == _bits(server_controller.shaftline.shaftline_params(tuned))
+
+
 def test_live_tuning_takes_effect_on_the_next_cycle_without_a_restart():
     ctrl = ShipController.from_configs([CONFIG])
     ctrl.reset(100.0, engine_signal=1.0)
