@@ -11,9 +11,7 @@ Signal flow per cycle (each arrow a block of ``server_controller.blocks`` or ``.
                                           v                             |  min-select (crash stop: idle)
                      phi_sp = phi_ref - phi_r --> pitch servo --> u_pitch   S --> governor
 
-What the automation CPU reads, per shaftline (``ShaftMeasurements``): shaft speed n (rev/s at
-the propeller), pitch (P/D at 0.7R), engine torque QE (N m at the engine), shaft torque QS
-(N m, torsionmeter on the propeller shaft) and engine speed (rev/s). It does not read the
+What the automation CPU reads, per shaftline, is ``ShaftMeasurements``; it does not read the
 ship's speed or the propeller thrust: no control law here uses them. Engine speed is read
 (monitoring) but no law of the paper uses it; the speed loop closes on the shaft speed. What
 it writes: the governor setpoint S in [0, 1] (0 idle, 1 rated speed) and the pitch valve
@@ -87,7 +85,6 @@ __all__ = [
     "shaftline_params",
     "shaftline_reset",
     "shaftline_step",
-    "speed_feedforward",
 ]
 
 _RPM = 1.0 / 60.0  # rev/s per rpm
@@ -178,12 +175,9 @@ class ShaftlineState(NamedTuple):
 
 def shaftline_params(c: AutomationConfig) -> ShaftlineParams:
     """The parameters of one shaftline from an automation config (rpm to rev/s)."""
-    comb = c.combinator
-    sr = c.speed_regulation
+    comb, sr, red, ss, cs = c.combinator, c.speed_regulation, c.pitch_reduction, c.slam_start, c.crash_stop
     # With the feedforward the speed PID trims around S_ff, so its own range is [-1, 1].
     speed_pid = _pid(sr, -1.0 if sr.feedforward else 0.0)
-    red = c.pitch_reduction
-    ss, cs = c.slam_start, c.crash_stop
     return ShaftlineParams(
         ramp_speed=rpm_channel(c.ramps.rpm_acceleration_pct_per_s, c.ramps.rpm_deceleration_pct_per_s),
         ramp_pitch=pitch_channel(c.ramps.pitch_pct_per_s),
@@ -191,64 +185,60 @@ def shaftline_params(c: AutomationConfig) -> ShaftlineParams:
             shaft_speed=np.array([comb.cruising.shaft_speed_rpm, comb.manoeuvring.shaft_speed_rpm]) * _RPM,
             pitch=np.array([comb.cruising.pitch_ratio, comb.manoeuvring.pitch_ratio], dtype=np.float64),
             transfer_rate_speed=comb.transfer_rate_rpm_per_s * _RPM,
-            transfer_rate_pitch=float(comb.transfer_rate_pitch_per_s),
+            transfer_rate_pitch=comb.transfer_rate_pitch_per_s,
         ),
         governor=MinSelectParams(
             speed_pid, _pid(c.engine_torque_protection, 0.0), _pid(c.shaft_torque_protection, 0.0), 0.0, 1.0
         ),
-        pitch_reduction=PitchReductionParams(
-            float(red.kp), float(red.ki), float(red.kd), float(red.derivative_filter_s), _tracking_gain(red),
-            float(red.delta_phi), float(c.limits.shaft_torque_limit_nm),
-        ),
-        pitch_servo=PitchServoParams(float(c.pitch_servo.gain_per_pitch_ratio), float(c.pitch_servo.dead_band_pitch_ratio)),
+        pitch_reduction=PitchReductionParams(*_gains(red), red.delta_phi, c.limits.shaft_torque_limit_nm),
+        pitch_servo=PitchServoParams(c.pitch_servo.gain_per_pitch_ratio, c.pitch_servo.dead_band_pitch_ratio),
         slam_start=SlamStartParams(
-            trigger=LeverTriggerParams(1.0, float(ss.trigger_below_pct), float(ss.trigger_window_s)),
-            zero_thrust_pitch=float(c.zero_thrust_pitch_ratio),
+            trigger=LeverTriggerParams(1.0, ss.trigger_below_pct, ss.trigger_window_s),
+            zero_thrust_pitch=c.zero_thrust_pitch_ratio,
             delta_speed=ss.delta_rpm * _RPM,
             ramp_rate=ss.rpm_ramp_rpm_per_s * _RPM,
-            pid=IncrementalPIDParams(float(ss.kp), float(ss.ki), float(ss.kd), 1.0),
+            pid=IncrementalPIDParams(ss.kp, ss.ki, ss.kd, 1.0),
         ),
         crash_stop=CrashStopParams(
-            trigger=LeverTriggerParams(-1.0, float(cs.trigger_above_pct), float(cs.trigger_window_s)),
-            zero_thrust_pitch=float(c.zero_thrust_pitch_ratio),
+            trigger=LeverTriggerParams(-1.0, cs.trigger_above_pct, cs.trigger_window_s),
+            zero_thrust_pitch=c.zero_thrust_pitch_ratio,
             threshold_speed=cs.threshold_rpm * _RPM,
-            pid=IncrementalPIDParams(float(cs.kp), float(cs.ki), float(cs.kd), -1.0),
+            pid=IncrementalPIDParams(cs.kp, cs.ki, cs.kd, -1.0),
             idle_band=cs.idle_band_rpm * _RPM,
         ),
-        engine_torque_limit=float(c.limits.engine_torque_limit_nm),
-        shaft_torque_limit=float(c.limits.shaft_torque_limit_nm),
-        feedforward=bool(sr.feedforward),
-        gear_ratio=float(sr.gear_ratio),
+        engine_torque_limit=c.limits.engine_torque_limit_nm,
+        shaft_torque_limit=c.limits.shaft_torque_limit_nm,
+        feedforward=sr.feedforward,
+        gear_ratio=sr.gear_ratio,
         engine_idle_speed=sr.engine_idle_rpm * _RPM,
         engine_rated_speed=sr.engine_rated_rpm * _RPM,
-        adaptive=bool(c.adaptive),
-        cycle_time=float(c.cycle_time_s),
+        adaptive=c.adaptive,
+        cycle_time=c.cycle_time_s,
     )
 
 
 def _pid(section: Any, u_min: float) -> PIDParams:
     """PIDParams of one governor PID section, output in [u_min, 1]."""
-    return PIDParams(
-        float(section.kp), float(section.ki), float(section.kd), float(section.derivative_filter_s),
-        _tracking_gain(section), u_min, 1.0,
-    )
+    return PIDParams(*_gains(section), u_min, 1.0)
 
 
-def _tracking_gain(section: Any) -> float:
-    """kaw of a PID section: as configured, else Ki/Kp (tracking time constant Ti, see config)."""
+def _gains(section: Any) -> tuple[float, float, float, float, float]:
+    """(Kp, Ki, Kd, filter time (s), kaw) of a PID section; kaw as configured, else Ki/Kp (tracking time constant Ti, see config)."""
     if section.tracking_gain_per_s is not None:
-        return float(section.tracking_gain_per_s)
-    if section.ki == 0.0:
-        return 0.0
-    # kp = 0 (pure I): track within one cycle (the PID caps kaw dt at 1).
-    return float(section.ki / section.kp) if section.kp > 0.0 else math.inf
+        kaw = section.tracking_gain_per_s
+    elif section.ki == 0.0:
+        kaw = 0.0
+    else:
+        # kp = 0 (pure I): track within one cycle (the PID caps kaw dt at 1).
+        kaw = section.ki / section.kp if section.kp > 0.0 else math.inf
+    return section.kp, section.ki, section.kd, section.derivative_filter_s, kaw
 
 
 # ----------------------------------------------------------------------- the cycle
 
 
 @inline_kernel
-def speed_feedforward(n_setpoint: float, params: ShaftlineParams) -> float:
+def _speed_feedforward(n_setpoint: float, params: ShaftlineParams) -> float:
     """S_ff = (n_sp i_gear - n_idle) / (n_rated - n_idle) for n_sp (rev/s), where switched on (ours), else 0."""
     if not params.feedforward:
         return 0.0
@@ -276,7 +266,7 @@ def shaftline_reset(
     """
     lever = clip(lever_pct, -100.0, 100.0)
     n_sp, phi_ref = combinator_lookup(lever, lever, mode, params.combinator)
-    ff = speed_feedforward(n_sp, params)
+    ff = _speed_feedforward(n_sp, params)
     s0 = clip(ff, 0.0, 1.0) if math.isnan(engine_signal) else engine_signal
     slam, crash = slam_start_reset(lever), crash_stop_reset(lever)
     if math.isfinite(crash_stop_pitch):
@@ -353,7 +343,7 @@ def shaftline_step(
         dt, state.governor,
         (n_sp, p.engine_torque_limit, p.shaft_torque_limit),
         (n, meas.engine_torque, meas.shaft_torque),
-        (speed_feedforward(n_sp, p), 0.0, 0.0),
+        (_speed_feedforward(n_sp, p), 0.0, 0.0),
         cs.idle != 0.0, 0.0, p.governor,
     )  # fmt: skip
     u_pitch = pitch_servo_law(phi_sp, phi, p.pitch_servo)
