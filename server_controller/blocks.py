@@ -57,14 +57,12 @@ __all__ = [
     "min_select_reset",
     "min_select_step",
     "mode_code",
-    "move_toward",
     "nondecreasing_table_inverse",
     "pid_commit",
     "pid_evaluate",
     "pid_reset",
     "pid_step",
     "pitch_channel",
-    "pitch_reduction_pid",
     "pitch_reduction_step",
     "pitch_servo_law",
     "ramp_params",
@@ -82,7 +80,7 @@ _LEVER_STEP_PCT = 10.0  # spacing of the telegraph steps (%)
 
 
 @inline_kernel
-def move_toward(value: float, target: float, max_step: float) -> float:
+def _move_toward(value: float, target: float, max_step: float) -> float:
     """Move ``value`` toward ``target`` by at most ``max_step`` (>= 0), landing on it exactly."""
     if abs(target - value) <= max_step:
         return target
@@ -317,8 +315,8 @@ def combinator_step(
         n_old, phi_old = combinator_lookup(lever_n, lever_phi, state.mode, params)
         o_n = o_n + n_old - n_new
         o_phi = o_phi + phi_old - phi_new
-    o_n = move_toward(o_n, 0.0, params.transfer_rate_speed * dt)
-    o_phi = move_toward(o_phi, 0.0, params.transfer_rate_pitch * dt)
+    o_n = _move_toward(o_n, 0.0, params.transfer_rate_speed * dt)
+    o_phi = _move_toward(o_phi, 0.0, params.transfer_rate_pitch * dt)
     return CombinatorState(float(mode_code(mode)), o_n, o_phi), (n_new + o_n, phi_new + o_phi)
 
 
@@ -528,10 +526,9 @@ def min_select_step(
 
     The PIDs that lose the selection must not wind up: each is committed with the output
     actually applied, ``applied_i = S - ff_i``, so its integral tracks the selected output
-    (external reset feedback, the classic override scheme). A losing PID settles at
-    ``S + Ki e / kaw``, i.e. ``S + Kp e`` with ``kaw = Ki / Kp``, and takes over bumplessly
-    when its error reaches zero. Where ``force`` holds, S = ``forced_value`` whatever the PIDs
-    say (the crash stop's idle), and they track it.
+    (external reset feedback, the classic override scheme; how it settles and takes over:
+    ``pid_commit``). Where ``force`` holds, S = ``forced_value`` whatever the PIDs say (the
+    crash stop's idle), and they track it.
     """
     r1, r2, r3 = setpoints
     y1, y2, y3 = measurements
@@ -573,12 +570,6 @@ class PitchReductionParams(NamedTuple):
 
 
 @inline_kernel
-def pitch_reduction_pid(params: PitchReductionParams) -> PIDParams:
-    """The PID of eq. 6 with the saturation of eq. 7, [0, delta_phi]."""
-    return PIDParams(params.kp, params.ki, params.kd, params.t_filter, params.kaw, 0.0, params.delta_phi)
-
-
-@inline_kernel
 def pitch_reduction_step(
     dt: float, state: PIDState, shaft_torque: float, params: PitchReductionParams
 ) -> tuple[PIDState, PIDOutputs]:
@@ -594,7 +585,9 @@ def pitch_reduction_step(
     zero while QS rises toward QS_lim (a faster kaw would cut pitch early, see ``pid_commit``).
     The state is the PID's; ``pid_reset(0.0)`` is phi_r = 0.
     """
-    return pid_step(dt, state, -params.shaft_torque_limit, -shaft_torque, pitch_reduction_pid(params))
+    # the PID of eq. 6 with the saturation of eq. 7, [0, delta_phi]
+    pid = PIDParams(params.kp, params.ki, params.kd, params.t_filter, params.kaw, 0.0, params.delta_phi)
+    return pid_step(dt, state, -params.shaft_torque_limit, -shaft_torque, pid)
 
 
 # ------------------------------------------------------------------------------ PitchServo
