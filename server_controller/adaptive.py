@@ -4,7 +4,7 @@ Both compute the pitch setpoint from the measured shaft speed instead of the com
 each with one tuning parameter (delta_rpm, n_th). They are blocks like those of
 ``server_controller.blocks``: one step function over one shaftline, explicit state. Each has
 an ``active`` output; the logic in force per shaftline is coded ``LOGIC_STANDARD`` (0),
-``LOGIC_SLAM_START`` (1), ``LOGIC_CRASH_STOP`` (2), named by ``logic_name``.
+``LOGIC_SLAM_START`` (1), ``LOGIC_CRASH_STOP`` (2), named by ``LOGIC_NAMES``.
 
 Phases (output ``phase``; 0 when inactive):
     slam start  1: pitch and rpm follow the combinator up to zero thrust (measured phi < phi_0);
@@ -30,7 +30,6 @@ from runtime.scalar import maximum, minimum
 from server_controller.blocks import IncrementalPIDParams, IncrementalPIDState, incremental_pid_step
 
 __all__ = [
-    "LEVER_END_TOLERANCE_PCT",
     "LOGIC_CRASH_STOP",
     "LOGIC_NAMES",
     "LOGIC_SLAM_START",
@@ -46,10 +45,8 @@ __all__ = [
     "crash_stop_reset",
     "crash_stop_resume",
     "crash_stop_step",
-    "lever_at_stop",
     "lever_trigger_reset",
     "lever_trigger_step",
-    "logic_name",
     "logic_names",
     "slam_start_reset",
     "slam_start_resume",
@@ -62,7 +59,7 @@ LOGIC_CRASH_STOP = 2
 LOGIC_NAMES: tuple[str, str, str] = ("standard", "slam_start", "crash_stop")
 """Names of the logic codes, in code order."""
 
-LEVER_END_TOLERANCE_PCT = 1e-6
+_LEVER_END_TOLERANCE_PCT = 1e-6
 """A lever within this of +-100 % is at its end stop: absorbs only float round-trips (%)."""
 
 # Slack on the trigger window (s): the elapsed time is a sum of cycle times, whose rounding
@@ -70,11 +67,6 @@ LEVER_END_TOLERANCE_PCT = 1e-6
 _WINDOW_SLACK_S = 1e-6
 
 _IDLE = IncrementalPIDState(0.0, 0.0, 0.0)  # an incremental PID at its reset
-
-
-def logic_name(code: int) -> str:
-    """Name of a logic code: 0 "standard", 1 "slam_start", 2 "crash_stop"."""
-    return LOGIC_NAMES[int(code)]
 
 
 def logic_names(codes: npt.ArrayLike) -> npt.NDArray[np.str_]:
@@ -112,9 +104,9 @@ def lever_trigger_reset(lever_pct: float) -> LeverTriggerState:
 
 
 @inline_kernel
-def lever_at_stop(lever_pct: float, params: LeverTriggerParams) -> bool:
+def _lever_at_stop(lever_pct: float, params: LeverTriggerParams) -> bool:
     """Whether the lever (%) is at the trigger's end stop."""
-    return params.direction * lever_pct >= 100.0 - LEVER_END_TOLERANCE_PCT
+    return params.direction * lever_pct >= 100.0 - _LEVER_END_TOLERANCE_PCT
 
 
 @inline_kernel
@@ -129,7 +121,7 @@ def lever_trigger_step(
     """
     d = params.direction
     since = dt if d * state.prev < d * params.threshold_pct else state.since + dt
-    arrived = lever_at_stop(lever_pct, params) and not lever_at_stop(state.prev, params)
+    arrived = _lever_at_stop(lever_pct, params) and not _lever_at_stop(state.prev, params)
     fired = arrived and since <= maximum(params.window_s, dt) + _WINDOW_SLACK_S
     return LeverTriggerState(lever_pct, since), fired
 
@@ -231,7 +223,7 @@ def slam_start_step(
     fired = fired and enabled
     was = state.active
     complete = was and state.phase == 2.0 and state.n_bar >= n_max and state.inc.u >= pitch_design - state.base
-    exit_ = was and (complete or not lever_at_stop(lever_pct, params.trigger) or not enabled)
+    exit_ = was and (complete or not _lever_at_stop(lever_pct, params.trigger) or not enabled)
     active = (was and not exit_) or fired
     phase = 1.0 if fired else (state.phase if active else 0.0)
     n_bar, base, inc = state.n_bar, state.base, state.inc
@@ -357,7 +349,7 @@ def crash_stop_step(
     trigger, fired = lever_trigger_step(dt, state.trigger, lever_pct, params.trigger)
     fired = fired and enabled
     was = state.active
-    exit_ = was and ((state.phase == 2.0 and settled) or not lever_at_stop(lever_pct, params.trigger) or not enabled)
+    exit_ = was and ((state.phase == 2.0 and settled) or not _lever_at_stop(lever_pct, params.trigger) or not enabled)
     active = (was and not exit_) or fired
     phase = 1.0 if fired else (state.phase if active else 0.0)
     base, dec = state.base, state.dec

@@ -21,7 +21,6 @@ from server_controller.adaptive import (
     crash_stop_step,
     lever_trigger_reset,
     lever_trigger_step,
-    logic_name,
     logic_names,
     slam_start_reset,
     slam_start_resume,
@@ -120,7 +119,7 @@ def test_trigger_window_defines_suddenly():
 
 
 def test_logic_codes_have_names():
-    assert [logic_name(c) for c in (LOGIC_STANDARD, LOGIC_SLAM_START, LOGIC_CRASH_STOP)] == [
+    assert [LOGIC_NAMES[c] for c in (LOGIC_STANDARD, LOGIC_SLAM_START, LOGIC_CRASH_STOP)] == [
         "standard",
         "slam_start",
         "crash_stop",
