@@ -3,14 +3,12 @@
 One bridge lever and one mode selector per ship drive both shaftlines; each side (0 port,
 1 starboard) has its own ramps, combinator state, governor PIDs with min-select, pitch
 reduction (the paper: in tight turns the two shaftlines load differently) and adaptive logic,
-all stepped by ``shaftline_step`` with the ship's one ``ShaftlineParams``. The measurements
-it reads per side are those a real automation CPU reads (``ShaftMeasurements``); never the
-ship's speed or the thrust.
+all stepped by ``shaftline_step`` with the ship's one ``ShaftlineParams``.
 
 ``ship_step`` is the cycle of one ship; ``ShipController`` is the thin class the tag server
 and the offline runs hold: B ships' states and parameters in ``runtime.jit.ship_list``s that
-one compiled call per cycle steps in place (``ships_step``), ``reset`` and live tuning
-between cycles. Its inputs per ship are (B,), measurements and outputs per side (B, 2).
+one compiled call per cycle steps in place (``_ships_step``), ``reset`` and live tuning
+between cycles.
 
 Rows, for the offline driver and the recording: measurements ``MEAS_SIZE`` floats, each
 ``ShaftMeasurements`` field in order with 2 slots [port, starboard]; outputs ``OUT_SIZE``
@@ -45,7 +43,6 @@ __all__ = [
     "KERNEL_MODULES",
     "MEAS_SIZE",
     "MODELS",
-    "N_SIDES",
     "OUTPUT_FIELDS",
     "OUT_SIZE",
     "Resume",
@@ -57,10 +54,9 @@ __all__ = [
     "outputs_of",
     "ship_step",
     "ship_step_row",
-    "ships_step",
 ]
 
-N_SIDES = 2  # port, starboard
+_N_SIDES = 2  # port, starboard
 
 KERNEL_MODULES = (
     "runtime.scalar",
@@ -77,8 +73,8 @@ MODELS = ("compiled", "numpy")
 """The controller's code by name: compiled (the default), or the same source run by Python and numpy (``HIL_BENCH_PURE=1``)."""
 
 OUTPUT_FIELDS: tuple[str, ...] = ShaftlineOutputs._fields
-MEAS_SIZE = N_SIDES * len(ShaftMeasurements._fields)
-OUT_SIZE = N_SIDES * len(OUTPUT_FIELDS)
+MEAS_SIZE = _N_SIDES * len(ShaftMeasurements._fields)
+OUT_SIZE = _N_SIDES * len(OUTPUT_FIELDS)
 _INT_OUTPUTS = ("selected", "logic", "logic_phase")
 _BOOL_OUTPUTS = ("idle_forced",)
 _OUTPUT_INDEX = {name: j for j, name in enumerate(OUTPUT_FIELDS)}
@@ -133,7 +129,7 @@ def ship_step_row(
 
 
 @kernel
-def ships_step(dt: float, states: Any, lever_pct: np.ndarray, mode: np.ndarray, meas: np.ndarray, params: Any,
+def _ships_step(dt: float, states: Any, lever_pct: np.ndarray, mode: np.ndarray, meas: np.ndarray, params: Any,
                out: np.ndarray) -> None:  # fmt: skip
     """One cycle of every ship of a batch: ``states[b]`` advanced in place, its outputs in ``out[b]``."""
     for b in range(len(states)):
@@ -149,8 +145,6 @@ def output_field(rows: np.ndarray, name: str, copy: bool = True) -> np.ndarray:
     Raises:
         KeyError: not a ``ShaftlineOutputs`` field.
     """
-    if name not in _OUTPUT_INDEX:
-        raise KeyError(name)
     j = 2 * _OUTPUT_INDEX[name]
     return _typed(name, rows[..., j : j + 2], copy)
 
@@ -166,7 +160,7 @@ def _typed(name: str, a: np.ndarray, copy: bool) -> np.ndarray:
 
 def outputs_of(rows: np.ndarray, copy: bool = True) -> ShaftlineOutputs:
     """Output rows (..., OUT_SIZE) as ``ShaftlineOutputs`` of arrays (..., 2): copies, or views of ``rows``."""
-    fields = (rows.copy() if copy else rows).reshape(rows.shape[:-1] + (len(OUTPUT_FIELDS), N_SIDES))
+    fields = (rows.copy() if copy else rows).reshape(rows.shape[:-1] + (len(OUTPUT_FIELDS), _N_SIDES))
     return ShaftlineOutputs(*(_typed(name, fields[..., j, :], False) for j, name in enumerate(OUTPUT_FIELDS)))
 
 
@@ -239,7 +233,7 @@ class ShipController:
 
         ``resume`` (its fields (B, 2)): the adaptive logics under way to take up again (``shaftline_reset``).
         """
-        b_, s_ = self.batch, N_SIDES
+        b_, s_ = self.batch, _N_SIDES
         lever = np.broadcast_to(np.asarray(lever_pct, dtype=np.float64).reshape(-1), (b_,))
         mode_ = np.broadcast_to(np.asarray(mode, dtype=np.float64).reshape(-1), (b_,))
         signal = np.broadcast_to(np.nan if engine_signal is None else np.asarray(engine_signal, dtype=np.float64), (b_, s_))
@@ -311,7 +305,7 @@ class ShipController:
         mode_ = np.broadcast_to(np.asarray(mode, dtype=np.float64).reshape(-1), (self.batch,))
         rows = _meas_row(meas, self._meas)
         before = [list_get(self._states, b) for b in range(self.batch)] if any(held) else []
-        ships_step(float(dt), self._states, np.ascontiguousarray(lever), np.ascontiguousarray(mode_), rows,
+        _ships_step(float(dt), self._states, np.ascontiguousarray(lever), np.ascontiguousarray(mode_), rows,
                    self._params, self._out)  # fmt: skip
         for b, old in enumerate(before):  # the held sides' states put back: frozen integrators and ramps
             new = list_get(self._states, b)
