@@ -24,7 +24,7 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from protocol.errors import plain_reason
 from runtime.section import Section
@@ -70,11 +70,7 @@ _TRACKING = (
 )
 
 
-class _Section(Section):
-    """Base of every section: unknown keys rejected, immutable, finite numbers of physical size (runtime.section)."""
-
-
-class CombinatorTableConfig(_Section):
+class CombinatorTableConfig(Section):
     """One combinator law: shaft speed and pitch at the 21 lever steps -100, -90, ..., +100 %."""
 
     shaft_speed_rpm: tuple[float, ...] = Field(
@@ -118,7 +114,7 @@ class CombinatorTableConfig(_Section):
         return v
 
 
-class CombinatorConfig(_Section):
+class CombinatorConfig(Section):
     """Combinator laws of both propulsion modes and the bumpless mode-change rates."""
 
     cruising: CombinatorTableConfig = Field(description="combinator law of the cruising mode (rpm, P/D)")
@@ -133,16 +129,7 @@ class CombinatorConfig(_Section):
     )
 
 
-def _positive_slopes(v: tuple[float, ...], n: int) -> tuple[float, ...]:
-    """Check a slope list has ``n`` values, all positive."""
-    if len(v) != n:
-        raise ValueError(f"needs exactly {n} slopes, got {len(v)}")
-    if min(v) <= 0.0:
-        raise ValueError("slopes must be positive")
-    return v
-
-
-class RampsConfig(_Section):
+class RampsConfig(Section):
     """The lever ramps ahead of the combinator (paper Fig. 1), slopes in lever % per second."""
 
     rpm_acceleration_pct_per_s: tuple[float, ...] = Field(
@@ -158,20 +145,19 @@ class RampsConfig(_Section):
         json_schema_extra=_tag("standard"),
     )
 
-    @field_validator("rpm_acceleration_pct_per_s", "rpm_deceleration_pct_per_s")
+    @field_validator("rpm_acceleration_pct_per_s", "rpm_deceleration_pct_per_s", "pitch_pct_per_s")
     @classmethod
-    def _rpm(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        """Ten positive slopes."""
-        return _positive_slopes(v, N_RPM_SLOPES)
+    def _slopes(cls, v: tuple[float, ...], info: ValidationInfo) -> tuple[float, ...]:
+        """Ten positive slopes per rpm channel, twenty for the pitch channel."""
+        n = N_PITCH_SLOPES if info.field_name == "pitch_pct_per_s" else N_RPM_SLOPES
+        if len(v) != n:
+            raise ValueError(f"needs exactly {n} slopes, got {len(v)}")
+        if min(v) <= 0.0:
+            raise ValueError("slopes must be positive")
+        return v
 
-    @field_validator("pitch_pct_per_s")
-    @classmethod
-    def _pitch(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        """Twenty positive slopes."""
-        return _positive_slopes(v, N_PITCH_SLOPES)
 
-
-class SpeedRegulationConfig(_Section):
+class SpeedRegulationConfig(Section):
     """S1, shaft speed regulation (eq. 2, e1 = n_c - n), and its optional feedforward (ours)."""
 
     kp: float = Field(
@@ -205,7 +191,7 @@ class SpeedRegulationConfig(_Section):
         return self
 
 
-class TorqueProtectionConfig(_Section):
+class TorqueProtectionConfig(Section):
     """A governor torque protection PID (S2: e2 = QE_lim - QE, eq. 3; S3: e3 = QS_lim - QS, eq. 4)."""
 
     kp: float = Field(
@@ -221,7 +207,7 @@ class TorqueProtectionConfig(_Section):
     tracking_gain_per_s: float | None = Field(default=None, ge=0.0, description=_TRACKING)
 
 
-class PitchReductionConfig(_Section):
+class PitchReductionConfig(Section):
     """Pitch reduction for shaft over-torque (eqs. 5-7): PID on QS - QS_lim, output in [0, delta_phi]."""
 
     kp: float = Field(
@@ -242,7 +228,7 @@ class PitchReductionConfig(_Section):
     delta_phi: float = Field(gt=0.0, description="largest pitch reduction delta_phi (P/D, dimensionless)")
 
 
-class LimitsConfig(_Section):
+class LimitsConfig(Section):
     """Machinery limits the controller protects (and the thrust limit the KPIs refer to)."""
 
     engine_torque_limit_nm: float = Field(
@@ -256,7 +242,7 @@ class LimitsConfig(_Section):
     )
 
 
-class PitchServoConfig(_Section):
+class PitchServoConfig(Section):
     """Pitch servo loop: proportional valve command with a dead band."""
 
     gain_per_pitch_ratio: float = Field(
@@ -267,7 +253,7 @@ class PitchServoConfig(_Section):
     )
 
 
-class SlamStartConfig(_Section):
+class SlamStartConfig(Section):
     """Slam start adaptive logic (paper 3.1, Figs. 3-4, eq. 8)."""
 
     trigger_below_pct: float = Field(
@@ -307,7 +293,7 @@ class SlamStartConfig(_Section):
     )
 
 
-class CrashStopConfig(_Section):
+class CrashStopConfig(Section):
     """Crash stop adaptive logic (paper 3.2, Figs. 7-8)."""
 
     trigger_above_pct: float = Field(
@@ -348,7 +334,7 @@ class CrashStopConfig(_Section):
     )
 
 
-class AutomationConfig(_Section):
+class AutomationConfig(Section):
     """The ``[automation]`` section: the propulsion controller of one ship (both shaftlines)."""
 
     cycle_time_s: float = Field(default=0.05, gt=0.0, le=1.0, description="controller cycle time dt (s)")
@@ -462,16 +448,6 @@ def tuning_parameter_names(config: AutomationConfig) -> list[str]:
     return _leaves(config.model_dump(), "")
 
 
-def _containers(config: AutomationConfig) -> set[str]:
-    """Dotted names of the lists (settable as a whole)."""
-    names: set[str] = set()
-    for leaf in tuning_parameter_names(config):
-        head, _, tail = leaf.rpartition(".")
-        if tail.isdigit():
-            names.add(head)
-    return names
-
-
 def set_by_dotted_name(config: AutomationConfig, key: str, value: Any) -> AutomationConfig:
     """A new config with ``key`` (dotted name, list items by index) set to ``value``, re-validated.
 
@@ -482,11 +458,13 @@ def set_by_dotted_name(config: AutomationConfig, key: str, value: Any) -> Automa
         ParameterNameError: ``key`` is not a parameter (the message suggests close names).
         ParameterValueError: ``value`` is rejected; the message names ``key`` and the reason.
     """
-    if key not in set(tuning_parameter_names(config)) | _containers(config):
-        close = difflib.get_close_matches(key, tuning_parameter_names(config), n=3)
+    names = tuning_parameter_names(config)
+    lists = {head for head, _, tail in (name.rpartition(".") for name in names) if tail.isdigit()}  # settable whole
+    if key not in {*names, *lists}:
+        close = difflib.get_close_matches(key, names, n=3)
         hint = f"; did you mean {', '.join(close)}?" if close else ""
         raise ParameterNameError(key, f"unknown automation parameter '{key}'{hint}")
-    data = _thaw(config.model_dump())
+    data = config.model_dump(mode="json")  # a fresh copy, tuples as lists: items can be assigned
     *path, last = key.split(".")
     node: Any = data
     for part in path:
@@ -506,15 +484,6 @@ def _reason(detail: Any, key: str) -> str:
     """Why a --set value was refused, naming the field only where it is not the parameter set."""
     where = ".".join(str(part) for part in detail["loc"])
     return plain_reason(detail) if where in ("", key) else f"{where}: {plain_reason(detail)}"
-
-
-def _thaw(data: Any) -> Any:
-    """Deep copy with tuples turned into lists, so items can be assigned."""
-    if isinstance(data, Mapping):
-        return {k: _thaw(v) for k, v in data.items()}
-    if isinstance(data, (list, tuple)):
-        return [_thaw(v) for v in data]
-    return data
 
 
 # ------------------------------------------------------------------ parameter count
