@@ -12,9 +12,8 @@ The table, at the pitch angle theta of the 0.7R section (``theta = atan(P/D / (0
   (``monotone_cubic``), exact at each. Left out and predicted from the others, an inner set's
   bollard CT* and CQ* come within 2.4 % by the cubic, where straight lines between neighbours
   miss P/D 0.8's CQ* by 11 % (the bollard torque grows faster than linearly with pitch); the
-  cubic has no slope kinks at the sets either. The P/D 0.6 set is left out: its bollard torque
-  lies 17 % above the polynomial where the other five lie within 3 %, and 11 % above the
-  interpolation of its neighbours; it is a check (``offline.propeller_checks``).
+  cubic has no slope kinks at the sets either. The P/D 0.6 set, the outlier in bollard torque
+  (``client_plant._propeller_data``), is left out; it is a check (``offline.propeller_checks``).
   The sets are FPP blades built to their pitch, the CPP is the design blade turned about its
   spindle, whose root then works at a higher pitch and its tip at a lower one. The
   blade-element model below puts that difference at P/D 0.5-1.2 within 0.006 of CT* and 0.0008
@@ -106,7 +105,9 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 
 _LEVER = 0.35  # 0.7R over D: the lever of the tangential force in CQ* (-)
-_PITCH_SCALE = 0.7 * math.pi  # P/D = 0.7 pi tan(theta) (-)
+# Circumferential speed of the 0.7R section per unit n D: Vt = 0.7 pi n D (-); also
+# P/D = 0.7 pi tan(theta).
+_PITCH_SCALE = 0.7 * math.pi
 
 BETA_NODES = 360
 """Grid intervals of the table over one period of beta (1 deg)."""

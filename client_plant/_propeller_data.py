@@ -40,6 +40,7 @@ positive in normal ahead running (as KQ).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
@@ -246,16 +247,19 @@ B4_70_PD14 = FourQuadrantSet(
     ),
 )
 
-_RODDY = "B4-70, Roddy, Hess & Faller (2006), appendix B"
-
-B4_70_PD05 = FourQuadrantSet(
-    name="b4-70_pd0.5",
-    source=_RODDY,
+# The appendix B sets of P/D 0.5 to 1.2: the same blade, scaled as the P/D 1.4 set (module doc).
+_roddy_set = functools.partial(
+    FourQuadrantSet,
+    source="B4-70, Roddy, Hess & Faller (2006), appendix B",
     blades=4,
     area_ratio=0.70,
-    pitch_ratio=0.5,
     ct_scale=0.01,
     cq_scale=-0.001,
+)
+
+B4_70_PD05 = _roddy_set(
+    name="b4-70_pd0.5",
+    pitch_ratio=0.5,
     cos_thrust=(
         5.0001, 5.876, -2.2733, 2.1575, -0.56527, -3.9577, 0.45509, 3.2426, -0.4235, -2.0298, -0.0023261,
         1.6667, 0.096252, -0.3764, -0.1371, 0.62941, 0.069047, 0.15705, 0.13879, 0.23373, 0.053738,
@@ -281,14 +285,9 @@ B4_70_PD05 = FourQuadrantSet(
     ),
 )
 
-B4_70_PD06 = FourQuadrantSet(
+B4_70_PD06 = _roddy_set(
     name="b4-70_pd0.6",
-    source=_RODDY,
-    blades=4,
-    area_ratio=0.70,
     pitch_ratio=0.6,
-    ct_scale=0.01,
-    cq_scale=-0.001,
     cos_thrust=(
         3.8804, 8.3653, -0.85859, 2.3607, -1.0596, -4.1596, 0.46247, 3.333, -0.37098, -1.9768, -0.11972,
         1.757, 0.027679, -0.43212, 0.028939, 0.78009, -0.0080617, 0.19424, 0.12056, 0.35168, -0.067099,
@@ -313,14 +312,9 @@ B4_70_PD06 = FourQuadrantSet(
     ),
 )
 
-B4_70_PD08 = FourQuadrantSet(
+B4_70_PD08 = _roddy_set(
     name="b4-70_pd0.8",
-    source=_RODDY,
-    blades=4,
-    area_ratio=0.70,
     pitch_ratio=0.8,
-    ct_scale=0.01,
-    cq_scale=-0.001,
     cos_thrust=(
         2.8757, 13.007, 0.62869, 2.8104, -1.6832, -4.4894, 0.37703, 3.1647, -0.13492, -1.9905, 0.17576,
         1.975, -0.11063, -0.069828, 0.25665, 0.80681, -0.18781, 0.29821, 0.48643, 0.33893, -0.26851,
@@ -345,14 +339,9 @@ B4_70_PD08 = FourQuadrantSet(
     ),
 )
 
-B4_70_PD12 = FourQuadrantSet(
+B4_70_PD12 = _roddy_set(
     name="b4-70_pd1.2",
-    source=_RODDY,
-    blades=4,
-    area_ratio=0.70,
     pitch_ratio=1.2,
-    ct_scale=0.01,
-    cq_scale=-0.001,
     cos_thrust=(
         2.4003, 22.762, 1.7143, 2.1316, -1.4846, -5.912, 0.025876, 4.2514, -0.28765, -1.8761, 0.50888,
         2.3192, -0.40999, 0.63295, 0.6453, 0.55885, -0.30962, 0.47413, 0.40053, 0.099838, -0.18166,

@@ -30,9 +30,8 @@ Assumptions (readings of ours, not the paper's; the paper only says "open water 
   end of the table.
 
 Code (one ship): the run-time equations are scalar functions decorated with
-``runtime.jit.inline_kernel`` (compiled by numba, or run as written with ``HIL_BENCH_PURE=1``)
-over floats and the ship's ``PropellerParams``: ``open_water``, ``thrust_torque``,
-``thrust_torque_at``, ``zero_thrust_pitch_ratio``. The analysis helpers over arrays
+``runtime.jit.inline_kernel``, over floats and the ship's ``PropellerParams``: ``open_water``,
+``thrust_torque``, ``thrust_torque_at``, ``zero_thrust_pitch_ratio``. The analysis helpers over arrays
 (``open_water_curves``, ``kt_kq``) only loop over the scalar functions; the B-series polynomials
 (``b_series_kt_kq``) and the Fourier sets (``fourier_open_water``) are evaluated directly.
 """
@@ -41,14 +40,13 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Callable, NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from numpy.typing import ArrayLike
 from pydantic import Field, model_validator
 
-from client_plant._propeller_build import BETA_NODES, coefficient_table, fourier_open_water, theta_nodes
+from client_plant._propeller_build import _PITCH_SCALE, BETA_NODES, coefficient_table, fourier_open_water, theta_nodes
 from client_plant._propeller_data import KQ_POLYNOMIAL, KT_POLYNOMIAL
 from runtime.section import Section
 from runtime.jit import inline_kernel
@@ -73,13 +71,6 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 
-# 0.7R radius over the diameter: the lever of the tangential force in CQ* (-).
-_LEVER = 0.35
-
-# Circumferential speed of the 0.7R section per unit n D: Vt = 0.7 pi n D (-); also
-# P/D = 0.7 pi tan(theta).
-_PITCH_SCALE = 0.7 * math.pi
-
 _BETA_STEP = 2.0 * math.pi / BETA_NODES  # the table's step in beta (rad)
 
 # Grid positions beta / beta_step beyond which the lookup gives NaN (-): 2**52, where a
@@ -91,13 +82,8 @@ _GRID_LIMIT = 2.0**52
 _BISECTION_STEPS = 48
 
 
-def _polynomial_arrays(terms: Sequence[tuple[float, int, int, int, int]]) -> np.ndarray:
-    """Coefficients and exponents (C, s, t, u, v) as an array of shape (5, n_terms)."""
-    return np.array(terms, dtype=float).T.copy()
-
-
-_KT_TERMS = _polynomial_arrays(KT_POLYNOMIAL)
-_KQ_TERMS = _polynomial_arrays(KQ_POLYNOMIAL)
+_KT_TERMS = np.array(KT_POLYNOMIAL, dtype=float).T.copy()  # coefficients and exponents (C, s, t, u, v), (5, n_terms)
+_KQ_TERMS = np.array(KQ_POLYNOMIAL, dtype=float).T.copy()
 
 
 class PropellerConfig(Section):
@@ -155,46 +141,31 @@ class PropellerParams(NamedTuple):
 
 def propeller_params(config: PropellerConfig) -> PropellerParams:
     """The parameters of one propeller; its table built once per distinct blade and hub."""
-    diameter = float(config.diameter)
     nodes = theta_nodes(config.pitch_ratio_min, config.pitch_ratio_max)
     return PropellerParams(
-        blades=float(config.blades),
-        area_ratio=float(config.area_ratio),
-        diameter=diameter,
-        disc_area=math.pi * diameter**2 / 4.0,
-        design_pitch_ratio=float(config.design_pitch_ratio),
-        pitch_ratio_min=float(config.pitch_ratio_min),
-        pitch_ratio_max=float(config.pitch_ratio_max),
-        coefficients=_shared_table(config),
+        **{k: float(getattr(config, k)) for k in PropellerConfig.model_fields},
+        disc_area=math.pi * config.diameter**2 / 4.0,
+        # what the table depends on: the design pitch and the hub's range
+        coefficients=_table((config.design_pitch_ratio, config.pitch_ratio_min, config.pitch_ratio_max)),
         theta_min=float(nodes[0]),
         theta_step=float(nodes[1] - nodes[0]),
         beta_step=_BETA_STEP,
     )
 
 
-def _blade_key(config: PropellerConfig) -> tuple[float, float, float]:
-    """What the table depends on: the design pitch and the hub's range."""
-    return (config.design_pitch_ratio, config.pitch_ratio_min, config.pitch_ratio_max)
-
-
-def _shared_table(config: PropellerConfig) -> FloatArray:
-    """The table of the config's blade and hub, built (or loaded) on first use, read-only."""
-    return _table(_blade_key(config))
-
-
 @functools.lru_cache(maxsize=None)
 def _table(key: tuple[float, float, float]) -> FloatArray:
-    """The table of one blade and hub, once per process: building it takes about a second, so ships alike share one read-only array."""
-    table = np.ascontiguousarray(_stored_table(key), dtype=np.float64)
-    table.flags.writeable = False
-    return table
+    """The table of one blade and hub, ``coefficient_table(*key)``, once per process, read-only.
 
-
-def _stored_table(key: tuple[float, float, float]) -> FloatArray:
-    """``coefficient_table(*key)``, kept on disk beside numba's cache by the digest of its code and data."""
+    Building it takes about a second: it is kept on disk beside numba's cache by the digest of
+    its code and data, and ships alike share one array.
+    """
     name = "table-" + "_".join(map(repr, key)) + ".npy"
     shape = (len(theta_nodes(key[1], key[2])), BETA_NODES + 1, 2)
-    return stored_array("client_plant._propeller_build", name, lambda: coefficient_table(*key), shape)
+    stored = stored_array("client_plant._propeller_build", name, lambda: coefficient_table(*key), shape)
+    table = np.ascontiguousarray(stored, dtype=np.float64)
+    table.flags.writeable = False
+    return table
 
 
 # ----------------------------------------------------------------------------------------------
@@ -315,26 +286,18 @@ def zero_thrust_pitch_ratio(beta: float, prop: PropellerParams) -> float:
 # ----------------------------------------------------------------------------------------------
 
 
-def _elementwise(
-    fn: Callable[..., tuple[float, float]], prop: PropellerParams, *args: ArrayLike
-) -> tuple[FloatArray, FloatArray]:
-    """``fn(*scalars, prop)`` -> (a, b) at every element of the broadcast ``args``, as two arrays."""
-    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in args))
-    first = np.empty(arrays[0].shape)
-    second = np.empty(arrays[0].shape)
-    for index in np.ndindex(first.shape):
-        first[index], second[index] = fn(*(float(a[index]) for a in arrays), prop)
-    return first, second
-
-
 def open_water_curves(
-    beta: ArrayLike, pitch_ratio: ArrayLike, prop: PropellerParams
+    beta: npt.ArrayLike, pitch_ratio: npt.ArrayLike, prop: PropellerParams
 ) -> tuple[FloatArray, FloatArray]:
     """:func:`open_water` over arrays of beta (rad) and P/D (-), broadcast together: (CT*, CQ*) (-)."""
-    return _elementwise(open_water, prop, beta, pitch_ratio)
+    b, p = np.broadcast_arrays(np.asarray(beta, dtype=np.float64), np.asarray(pitch_ratio, dtype=np.float64))
+    ct, cq = np.empty(b.shape), np.empty(b.shape)
+    for index in np.ndindex(b.shape):
+        ct[index], cq[index] = open_water(float(b[index]), float(p[index]), prop)
+    return ct, cq
 
 
-def kt_kq(J: ArrayLike, pitch_ratio: ArrayLike, prop: PropellerParams) -> tuple[FloatArray, FloatArray]:
+def kt_kq(J: npt.ArrayLike, pitch_ratio: npt.ArrayLike, prop: PropellerParams) -> tuple[FloatArray, FloatArray]:
     """First-quadrant KT, KQ (-) of the model (n > 0) from CT*, CQ* at ``beta = atan(J / 0.7 pi)``.
 
     Args:
@@ -357,7 +320,7 @@ def kt_kq(J: ArrayLike, pitch_ratio: ArrayLike, prop: PropellerParams) -> tuple[
 
 
 def b_series_kt_kq(
-    J: ArrayLike, pitch_ratio: ArrayLike, area_ratio: ArrayLike, blades: ArrayLike
+    J: npt.ArrayLike, pitch_ratio: npt.ArrayLike, area_ratio: npt.ArrayLike, blades: npt.ArrayLike
 ) -> tuple[np.ndarray, np.ndarray]:
     """Wageningen B-series polynomials, ``K = sum C J^s (P/D)^t (AE/A0)^u Z^v``.
 
@@ -388,6 +351,6 @@ def _polynomial(
     return (c * x).sum(axis=-1)
 
 
-def _kt_factor(J: ArrayLike) -> np.ndarray:
+def _kt_factor(J: npt.ArrayLike) -> np.ndarray:
     """``KT / CT* = pi (J^2 + 0.49 pi^2) / 8`` (-), the same for KQ / CQ*."""
     return np.pi * (np.asarray(J, dtype=float) ** 2 + 0.49 * np.pi**2) / 8.0
