@@ -92,8 +92,8 @@ equations (-m22 v r - m23 r^2 on the right-hand side), not from extra X derivati
 
 The run-time functions (:func:`resistance`, :func:`propeller_wake_fraction`,
 :func:`hull_forces`) take one ship's ``HullParams`` (from :func:`hull_params`) and floats,
-compiled by ``runtime.jit.kernel`` (or run as written with ``HIL_BENCH_PURE=1``); the Holtrop,
-Soding and Clarke functions are the construction-time side, over numpy arrays.
+compiled or run as written (``runtime.jit``); the Holtrop, Soding and Clarke functions are the
+construction-time side, over numpy arrays.
 """
 
 from __future__ import annotations
@@ -103,7 +103,6 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from numpy.typing import ArrayLike
 from pydantic import Field, model_validator
 
 from runtime.section import Section
@@ -298,22 +297,18 @@ def _wave_resistance(froude: np.ndarray, config: HullConfig, form: HoltropForm) 
     m3 = -7.2035 * b_l**0.326869 * (T / B) ** 0.605375
     weight = c5 * vol * config.water_density * config.gravity  # c2 = 1: no bulb
 
-    def low(fn: np.ndarray) -> np.ndarray:
+    def branch(c: float, m: float, fn: np.ndarray) -> np.ndarray:  # (c1, m1) up to Fn 0.40, (c17, m3) from 0.55
         m4 = 0.4 * c15 * np.exp(-0.034 * fn**-3.29)
-        return c1 * weight * np.exp(m1 * fn**-0.9 + m4 * np.cos(lam * fn**-2.0))
-
-    def high(fn: np.ndarray) -> np.ndarray:
-        m4 = 0.4 * c15 * np.exp(-0.034 * fn**-3.29)
-        return c17 * weight * np.exp(m3 * fn**-0.9 + m4 * np.cos(lam * fn**-2.0))
+        return c * weight * np.exp(m * fn**-0.9 + m4 * np.cos(lam * fn**-2.0))
 
     fn = np.maximum(froude, 1e-3)  # R_W at Fn 1e-3 is below 1e-300 N: the floor only avoids 0**-x
-    at_040, at_055 = low(np.array(0.40)), high(np.array(0.55))
+    at_040, at_055 = branch(c1, m1, np.array(0.40)), branch(c17, m3, np.array(0.55))
     middle = at_040 + (10.0 * fn - 4.0) * (at_055 - at_040) / 1.5
-    above = np.where(fn >= 0.55, high(np.maximum(fn, 0.55)), middle)
-    return np.where(fn <= 0.40, low(np.minimum(fn, 0.40)), above)
+    above = np.where(fn >= 0.55, branch(c17, m3, np.maximum(fn, 0.55)), middle)
+    return np.where(fn <= 0.40, branch(c1, m1, np.minimum(fn, 0.40)), above)
 
 
-def holtrop_resistance(speed: ArrayLike, config: HullConfig) -> HoltropResistance:
+def holtrop_resistance(speed: npt.ArrayLike, config: HullConfig) -> HoltropResistance:
     """Full Holtrop-Mennen evaluation of the ahead resistance at speeds >= 0 (m/s).
 
     ``R_F = 0.5 rho V^2 S C_F``, ``C_F = 0.075 / (log10 Rn - 2)^2``;
@@ -347,10 +342,7 @@ def holtrop_resistance(speed: ArrayLike, config: HullConfig) -> HoltropResistanc
 
 
 def holtrop_range_violations(config: HullConfig, max_speed: float) -> tuple[str, ...]:
-    """What lies outside Holtrop & Mennen's (1982) range for destroyer types, as readable strings.
-
-    Range: Fn <= 0.45, 0.55 <= C_P <= 0.67, 6.0 <= L/B <= 9.5, 3.0 <= B/T <= 4.0.
-    """
+    """What lies outside Holtrop & Mennen's (1982) range for destroyer types, as readable strings."""
     form = holtrop_form(config)
     checks = {
         "Fn": (max_speed / math.sqrt(config.gravity * config.length_pp), 0.0, 0.45),
@@ -366,11 +358,7 @@ def holtrop_range_violations(config: HullConfig, max_speed: float) -> tuple[str,
 
 
 def twin_screw_propulsion_factors(config: HullConfig) -> PropulsionFactors:
-    """Holtrop's (1984) twin-screw w and t, w at ``wake_reference_speed``.
-
-    ``w = 0.3095 C_B + 10 C_V C_B - 0.23 D / sqrt(B T)``, ``C_V = (1 + k1) C_F + C_A``;
-    ``t = 0.325 C_B - 0.1885 D / sqrt(B T)``.
-    """
+    """Holtrop's (1984) twin-screw w and t (formulas in the module docstring), w at ``wake_reference_speed``."""
     form = holtrop_form(config)
     cb = config.block_coefficient
     d_ratio = config.propeller_diameter / math.sqrt(config.beam * config.draught)
@@ -436,7 +424,7 @@ class HullParams(NamedTuple):
     water_density: float  # rho (kg/m3)
 
 
-def _frozen(values: ArrayLike) -> FloatArray:
+def _frozen(values: npt.ArrayLike) -> FloatArray:
     """A read-only C-contiguous float64 copy: the tables are shared by every step."""
     table = np.array(values, dtype=np.float64, order="C")
     table.flags.writeable = False
@@ -459,8 +447,7 @@ def hull_params(config: HullConfig) -> HullParams:
     width = L / _CROSSFLOW_STRIPS
     factors = twin_screw_propulsion_factors(config)
     return HullParams(
-        length_pp=float(L),
-        draught=float(T),
+        **{k: float(getattr(config, k)) for k in HullParams._fields if k in HullConfig.model_fields},
         mass=float(mass),
         x_g=float(x_g),
         inertia_z=float(mass * (config.yaw_radius_of_gyration**2 + x_g**2)),
@@ -477,13 +464,8 @@ def hull_params(config: HullConfig) -> HullParams:
         strip_width=float(width),
         resistance_k=_frozen(k),
         resistance_step=float(nodes[1] - nodes[0]),
-        astern_resistance_factor=float(config.astern_resistance_factor),
         wake_fraction=float(factors.wake_fraction),
         thrust_deduction=float(factors.thrust_deduction),
-        propeller_x=float(config.propeller_x),
-        propeller_y=float(config.propeller_y),
-        propeller_diameter=float(config.propeller_diameter),
-        water_density=float(rho),
     )
 
 
@@ -491,9 +473,8 @@ def hull_params(config: HullConfig) -> HullParams:
 def resistance(u: float, hull: HullParams) -> float:
     """Hull resistance R (N) at surge speed u (m/s), positive opposing ahead motion: ``R = c k(|u|) u |u|``.
 
-    c = 1 ahead, ``astern_resistance_factor`` astern; k = R/u^2 interpolated linearly in the
-    table, held beyond its last node. The surge force on the hull is -R. NaN at a NaN speed
-    (which has no table node: nothing is read).
+    c and the table of k as the module docstring's "Run time" gives them; the surge force on the
+    hull is -R. NaN at a NaN speed (which has no table node: nothing is read).
     """
     if math.isnan(u):
         return u
@@ -549,10 +530,8 @@ def _crossflow_sums(v: float, r: float, hull: HullParams) -> tuple[float, float]
 def hull_forces(u: float, v: float, r: float, hull: HullParams) -> tuple[float, float, float]:
     """Hull forces tau_H = (X_H, Y_H, N_H) (N, N, N m) at nu = (u, v, r), C_A's share excluded.
 
-    ``X_H = -R(u)``; ``Y_H = Y_v v + (Y_r - X_udot u) r + Y_cf``;
-    ``N_H = (N_v - (Y_vdot - X_udot) u) v + (N_r - Y_rdot u) r + N_cf``,
-    Clarke's derivatives taken at U = sqrt(u^2 + v^2), the cross-flow drag by strips (see the
-    module docstring).
+    ``X_H = -R(u)``, Clarke's linear damping at U = sqrt(u^2 + v^2) and the cross-flow drag by
+    strips (formulas in the module docstring).
     """
     speed = math.hypot(u, v)
     p = hull
