@@ -45,7 +45,7 @@ starboard::
 
 One side per call: side 0 port (y_i = -y_R), 1 starboard (y_i = +y_R); the parameters are
 one ship's (both rudders alike), from :func:`rudder_params`. The run-time functions take
-floats, compiled by ``runtime.jit.kernel`` (or run as written with ``HIL_BENCH_PURE=1``).
+floats, compiled or run as written (``runtime.jit``).
 """
 
 from __future__ import annotations

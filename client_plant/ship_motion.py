@@ -34,7 +34,7 @@ tau_R the sum of both rudders (client_plant.rudder). Kinematics::
 
 One ship per call, over floats: nu = (u, v, r) and psi as arguments, per-side quantities
 (thrust, rudder angle, advance speed) as a port and a starboard argument (side 0 port, 1
-starboard); compiled by ``runtime.jit.kernel`` (or run as written with ``HIL_BENCH_PURE=1``).
+starboard); compiled or run as written (``runtime.jit``).
 
 One evaluation, with the propeller model of client_plant.propeller::
 
@@ -152,17 +152,8 @@ def rudders_force(
 ) -> Vector3:
     """tau_R (N, N, N m), the sum of both rudders, each fed by the race of the propeller ahead of it.
 
-    Args:
-        v: sway velocity (m/s).
-        r: yaw rate (rad/s).
-        va_port: advance speed of the port propeller (m/s).
-        va_stbd: advance speed of the starboard propeller (m/s).
-        t_port: thrust of the port propeller (N), positive ahead.
-        t_stbd: thrust of the starboard propeller (N).
-        delta_port: port rudder angle (rad), positive to starboard.
-        delta_stbd: starboard rudder angle (rad).
-        hull: the hull (its water density and propeller diameter serve the rudders).
-        rudder: the rudders.
+    Args as :func:`rhs`; va_port, va_stbd are :func:`advance_speeds` of the same nu (m/s);
+    ``hull`` gives the rudders the water density and propeller diameter.
     """
     rho = hull.water_density
     d = hull.propeller_diameter
