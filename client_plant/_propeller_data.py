@@ -157,7 +157,7 @@ KQ_POLYNOMIAL: tuple[tuple[float, int, int, int, int], ...] = (
 class FourQuadrantSet:
     """One four-quadrant Fourier set: CT*(beta), CQ*(beta) of one B-series blade."""
 
-    name: str  # key in FOUR_QUADRANT_SETS and in the ship file
+    name: str  # key in FOUR_QUADRANT_SETS
     source: str  # where the numbers come from
     blades: int  # Z (-)
     area_ratio: float  # AE/A0 (-)

@@ -180,7 +180,7 @@ def ship_forces(
 ) -> Vector3:
     """tau = tau_H + tau_P + tau_R (N, N, N m) at nu = (u, v, r), with the advance speeds given.
 
-    Args as :func:`rhs_at`; va_port, va_stbd are :func:`advance_speeds` of the same nu.
+    Args as :func:`rhs`; va_port, va_stbd are :func:`advance_speeds` of the same nu (m/s).
     """
     x_h, y_h, n_h = hull_forces(u, v, r, hull)
     x_p, y_p, n_p = propeller_forces(t_port, t_stbd, hull)
