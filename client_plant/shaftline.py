@@ -7,9 +7,10 @@ prime-mover installation, so it is given with the prime mover's section) with ef
 (stern tube, plummer and thrust bearings) opposes rotation. The shaft is taken as rigid: its
 first torsional mode (several Hz) lies far above the manoeuvring dynamics.
 
-The thrust-bearing and shaft torque limits are design limits that the automation protects
-(the paper's QS_lim and the thrust-bearing limit that its thrust figures are scaled to); the
-model does not break the shaft when they are exceeded, it reports the utilisation.
+The thrust-bearing and shaft torque limits are the shafting's design limits, given with the
+ship (the paper's QS_lim and the thrust-bearing limit that its thrust figures are scaled to) for
+the automation's own limits to be set against; the model does not read them, nor break the
+shaft when they are exceeded.
 """
 
 from __future__ import annotations
@@ -66,8 +67,6 @@ class ShaftlineParams(NamedTuple):
     engine_side_inertia: float  # (kg m2) at engine speed
     friction_static: float  # (N m)
     friction_viscous: float  # (N m s/rev)
-    thrust_bearing_limit: float  # (N)
-    shaft_torque_limit: float  # (N m)
 
 
 class ShaftTorques(NamedTuple):
@@ -80,8 +79,9 @@ class ShaftTorques(NamedTuple):
 
 
 def shaftline_params(config: ShaftlineConfig, gear_ratio: float) -> ShaftlineParams:
-    """The parameters of one shaftline; the gear ratio comes with the prime mover."""
-    return ShaftlineParams(gear_ratio=float(gear_ratio), **{k: float(getattr(config, k)) for k in ShaftlineConfig.model_fields})
+    """The parameters of one shaftline; the gear ratio comes with the prime mover, the design limits stay in the config."""
+    fields = {k: float(getattr(config, k)) for k in ShaftlineParams._fields if k in ShaftlineConfig.model_fields}
+    return ShaftlineParams(gear_ratio=float(gear_ratio), **fields)
 
 
 @inline_kernel
