@@ -112,8 +112,6 @@ class PitchMechanismParams(NamedTuple):
     chamber_volume: float  # V_c (m3)
     blades: float  # Z (-)
     diameter: float  # D (m)
-    pitch_ratio_min: float  # full astern stop (P/D)
-    pitch_ratio_max: float  # full ahead stop (P/D)
     pitch_angle_min: float  # theta at the astern stop (rad)
     pitch_angle_max: float  # theta at the ahead stop (rad)
 
@@ -134,8 +132,6 @@ def pitch_mechanism_params(
         **{k: float(getattr(config, k)) for k in PitchMechanismConfig.model_fields},
         blades=float(blades),
         diameter=float(diameter),
-        pitch_ratio_min=float(pitch_ratio_min),
-        pitch_ratio_max=float(pitch_ratio_max),
         pitch_angle_min=pitch_angle(float(pitch_ratio_min)),
         pitch_angle_max=pitch_angle(float(pitch_ratio_max)),
     )

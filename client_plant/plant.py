@@ -391,7 +391,7 @@ def output_name(slot: int) -> str:
         if first <= slot < first + size:
             if size == 1:
                 return name
-            return f"{name} ({('port', 'stbd')[slot - first]})" if size == 2 else f"{name}[{slot - first}]"
+            return f"{name} ({SIDES[slot - first]})" if size == 2 else f"{name}[{slot - first}]"
     raise IndexError(f"an output row has {OUT_SIZE} slots, not {slot + 1}")
 
 
