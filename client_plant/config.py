@@ -24,14 +24,12 @@ __all__ = ["PlantConfig", "SteeringGearConfig", "load_plant_config"]
 class SteeringGearConfig(Section):
     """Steering gear: the rudder follows the helm order at a limited rate."""
 
-
     max_angle: float = Field(gt=0, lt=math.radians(46), description="rudder angle stop (rad)")
     rate: float = Field(gt=0, description="rudder turning rate (rad/s)")
 
 
 class PlantConfig(Section):
     """Everything the plant needs: hull, rudders, and per shaftline propeller, shaft, hub, prime mover."""
-
 
     step: float = Field(default=0.01, gt=0, le=0.05, description="fixed plant step (s)")
     hull: HullConfig

@@ -71,7 +71,6 @@ _REV = 2.0 * math.pi  # rad per revolution
 class DieselConfig(Section):
     """High-speed naval diesel with its electronic governor (defaults: MTU 20V 8000 M91L class)."""
 
-
     rated_power: float = Field(10.0e6, gt=0, description="MCR power P_MCR (W); MTU 20V 8000 M91L: 10 000 kW")
     rated_speed: float = Field(
         1150.0 / 60.0, gt=0, description="rated engine speed at MCR (rev/s); 1150 rpm"
@@ -186,7 +185,6 @@ class DieselConfig(Section):
         if self.smoke_fuel_at_full_boost < 1.0:
             raise ValueError("smoke limit at full boost below MCR fuel: the engine could never reach MCR")
         return self
-
 
 
 class DieselParams(NamedTuple):

@@ -63,7 +63,6 @@ _REV = 2.0 * math.pi  # rad per revolution
 class GasTurbineConfig(Section):
     """Aero-derivative two-shaft gas turbine with free power turbine (defaults: LM1600 class)."""
 
-
     rated_power: float = Field(
         14.0e6, gt=0, description="max continuous power at the PT shaft (W); LM1600 14.9 MW ISO, less installation losses"
     )
@@ -171,7 +170,6 @@ class GasTurbineConfig(Section):
             raise ValueError("need ngg_self_sustaining < ngg_idle")
         check_protection_speeds(self)
         return self
-
 
 
 class GasTurbineParams(NamedTuple):

@@ -137,7 +137,6 @@ _SPEED_FLOOR = 1e-3  # m/s: keeps r' = r L / U finite at rest (w_P then tends to
 class HullConfig(Section):
     """Hull of one ship: principal particulars, form coefficients, appendages, propeller positions."""
 
-
     length_pp: float = Field(gt=0, description="length between perpendiculars L_pp (m), also Holtrop's L")
     beam: float = Field(gt=0, description="moulded beam B (m)")
     draught: float = Field(gt=0, description="design draught T (m), level trim")

@@ -67,9 +67,9 @@ __all__ = [
 # handled by the servo loop; this only keeps the model continuous through u = 0).
 _U_SMOOTH = 0.02
 
+
 class PitchMechanismConfig(Section):
     """Hub servo, oil system and blade loads of the pitch change mechanism."""
-
 
     yoke_area: float = Field(gt=0, description="servo piston (yoke) effective area A (m2)")
     crank_radius: float = Field(gt=0, description="crank pin radius r_c from spindle axis (m)")

@@ -124,7 +124,6 @@ _REV = 2.0 * math.pi  # rad per revolution
 class PrimeMoverConfig(Section):
     """Prime mover of one shaftline: its kind and both kinds' data (only the selected one is used)."""
 
-
     kind: Literal["diesel", "gas_turbine"] = Field("diesel", description="which prime mover drives the shaft (-)")
     diesel: DieselConfig = Field(default_factory=DieselConfig, description="diesel engine data (SI)")
     gas_turbine: GasTurbineConfig = Field(default_factory=GasTurbineConfig, description="gas turbine data (SI)")

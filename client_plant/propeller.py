@@ -89,7 +89,6 @@ _KQ_TERMS = np.array(KQ_POLYNOMIAL, dtype=float).T.copy()
 class PropellerConfig(Section):
     """One controllable pitch propeller: a Wageningen B4-70 blade, its diameter, design pitch and the hub's range."""
 
-
     # The four-quadrant sets the model is made from are of the B4-70 alone.
     blades: int = Field(ge=4, le=4, description="number of blades Z (-): 4, the blade of the four-quadrant sets")
     area_ratio: float = Field(

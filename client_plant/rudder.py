@@ -87,7 +87,6 @@ _SPEED_FLOOR = 1e-9  # m/s: the attack angle of a rudder at rest is taken as 0
 class RudderConfig(Section):
     """One spade rudder (both sides alike) and its MMG interaction coefficients."""
 
-
     area: float = Field(gt=0, description="lateral area of one rudder A_R (m2)")
     span: float = Field(gt=0, description="span (height) of one rudder H_R (m)")
     x: float = Field(

@@ -41,7 +41,6 @@ _FRICTION_SMOOTHING_REV_S = 0.01
 class ShaftlineConfig(Section):
     """Shaftline of one side: inertias, gearbox, friction and design limits."""
 
-
     gear_efficiency: float = Field(gt=0.5, le=1.0, description="gearbox mechanical efficiency (-)")
     propeller_inertia: float = Field(
         gt=0, description="polar inertia of propeller, hub and entrained water (kg m2)"
