@@ -41,7 +41,6 @@ command keys, the plant is driven only within what the catalogue says may be com
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -55,7 +54,7 @@ from protocol.status import is_bad
 from protocol.tag_table import PLANT_COMMANDS, default_catalogue
 
 __all__ = [
-    "COMMAND_PATHS", "FIELD_FLAGS", "FIELD_NUMERIC", "FIELD_SIZE", "KNOT", "RPM", "FieldMap", "apply_command",
+    "COMMAND_TAGS", "FIELD_NUMERIC", "FIELD_SIZE", "KNOT", "RPM", "FieldMap", "apply_command",
     "field_values", "idle_inputs",
 ]
 
@@ -79,9 +78,7 @@ _SHIP: Final = ("speed", "heading", "yaw_rate", "x", "y", "distance")
 
 FIELD_NUMERIC: Final = 2 * len(_NUMERIC_SIDE) + len(_SHIP)
 """The numeric field tags, first in ``FieldMap.paths``."""
-FIELD_FLAGS: Final = 2 * len(_FLAG_SIDE)
-"""The boolean field tags, after the numeric ones."""
-FIELD_SIZE: Final = FIELD_NUMERIC + FIELD_FLAGS
+FIELD_SIZE: Final = FIELD_NUMERIC + 2 * len(_FLAG_SIDE)
 """Slots of a field-value row: the numeric tags, then the flags as 0.0 / 1.0, in ``FieldMap.paths`` order."""
 
 # Each numeric per-side tag: the output row's slot of its port value and its scale to EU.
@@ -96,10 +93,10 @@ _SIDE_SCALES: Final = tuple(
 _NU, _ETA, _TIME = output_offset("nu"), output_offset("eta"), output_offset("time")
 _GOVERNOR_LIMIT, _TRIPPED = output_offset("governor_limit"), output_offset("tripped")
 
-COMMAND_PATHS: Final = PLANT_COMMANDS
+COMMAND_TAGS: Final = (*PLANT_COMMANDS, "op/rudder")
+"""The tags that command the plant: the controller's commands and the helm order."""
 _COMMAND_RANGES: Final = {
-    d.path: d.eu_range or (-math.inf, math.inf)
-    for d in default_catalogue().values() if d.path in (*COMMAND_PATHS, "op/rudder")
+    d.path: d.eu_range or (-math.inf, math.inf) for d in default_catalogue().values() if d.path in COMMAND_TAGS
 }
 
 
@@ -190,17 +187,7 @@ def apply_command(inputs: PlantInputs, path: str, dv: DataValue) -> PlantInputs:
     value = min(max(float(dv.value), low), high)
     if path == "op/rudder":
         return inputs._replace(rudder_order=np.full(1, math.radians(value)))
-    head, side, name = _split(path)
-    if head != "ctrl" or side not in SIDES or name not in ("engine_signal", "pitch_command"):
-        return inputs
-    column = SIDES.index(side)
-    current = inputs.engine_signal if name == "engine_signal" else inputs.pitch_command
-    updated = current.copy()
-    updated[0, column] = value / 100.0
+    _, side, name = path.split("/")  # one of PLANT_COMMANDS: ctrl/{side}/engine_signal or pitch_command
+    updated = getattr(inputs, name).copy()
+    updated[0, SIDES.index(side)] = value / 100.0
     return inputs._replace(**{name: updated})
-
-
-def _split(path: str) -> Sequence[str]:
-    """``ctrl/port/engine_signal`` as its three chunks; other shapes give three empty strings."""
-    parts = path.split("/")
-    return parts if len(parts) == 3 else ("", "", "")

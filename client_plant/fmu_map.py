@@ -39,14 +39,11 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from client_plant._runner_io import COMMAND_PATHS, FIELD_NUMERIC, FieldMap
+from client_plant._runner_io import COMMAND_TAGS, FIELD_NUMERIC, FieldMap
 from protocol.tag_table import default_catalogue
 from runtime.errors import UserError, describe_validation_error
 
 __all__ = ["COMMAND_TAGS", "FmuMap", "MapInput", "MapOutput", "check_map", "load_map"]
-
-COMMAND_TAGS = (*COMMAND_PATHS, "op/rudder")
-"""The tags an FMU input may take: the controller's commands and the helm order."""
 
 _REAL_TYPES = frozenset({"Real", "Float64"})  # FMI 2 Real, FMI 3 Float64 (no Float32: read as Float64 it would not be)
 

@@ -59,7 +59,7 @@ from typing import Final, Literal
 import zenoh
 from pydantic import Field
 
-from client_plant._runner_io import COMMAND_PATHS, FieldMap, apply_command, idle_inputs
+from client_plant._runner_io import COMMAND_TAGS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
 from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
@@ -124,7 +124,6 @@ _STAT_PATHS: Final = (
     "diag/plant/step_time_ms",
     "diag/plant/time_scale",
 )  # in the order of _statistics
-HELM_PATH: Final = "op/rudder"  # the helm order, in the controller's cycle frame
 _COMMAND_RING: Final = 16  # one frame a controller cycle: room for many cycles between two steps
 
 
@@ -205,28 +204,24 @@ class PlantRunner:
     def _declare(self) -> None:
         """The write-batch publisher, two ring subscribers, the token and the controller watch."""
         s, bench = self._session, self._config.bench
-        cyclic = {
-            "encoding": JSON_ENCODING,
+        self._batch_pub = s.declare_publisher(
+            writes_key(bench=bench),
+            encoding=JSON_ENCODING,
             # DROP: a congested link loses a step's values, the next step brings new ones.
-            "congestion_control": zenoh.CongestionControl.DROP,
-            "priority": zenoh.Priority.REAL_TIME,
-        }
-
-        self._batch_pub = s.declare_publisher(writes_key(bench=bench), **cyclic)
+            congestion_control=zenoh.CongestionControl.DROP,
+            priority=zenoh.Priority.REAL_TIME,
+        )
         self._commands = s.declare_subscriber(frame_key("ctrl", bench=bench), zenoh.handlers.RingChannel(_COMMAND_RING))
         self._controller_events = s.liveliness().declare_subscriber(
             alive_key("controller", bench=bench), zenoh.handlers.RingChannel(16), history=True
         )
-        self._declared += [
-            self._batch_pub,
-            self._commands,
-            self._controller_events,
-        ]
         self._alarm_pub = s.declare_publisher(event_key(PLANT_ALARM_EVENT, bench=bench), encoding=JSON_ENCODING)
         self._fault_pub = s.declare_publisher(event_key(FAULT_EVENT, bench=bench), encoding=JSON_ENCODING)
         # answered in the step loop, like the server's writes: no callback touches the model's state
         self._fault_queries = s.declare_queryable(fault_key(bench=bench), zenoh.handlers.RingChannel(64))
-        self._declared += [self._alarm_pub, self._fault_pub, self._fault_queries]
+        self._declared += [
+            self._batch_pub, self._commands, self._controller_events, self._alarm_pub, self._fault_pub, self._fault_queries
+        ]
         self._token = s.liveliness().declare_token(alive_key("plant", bench=bench))
 
     def close(self) -> None:
@@ -263,8 +258,8 @@ class PlantRunner:
             try:
                 while pacer.wait(sleep):
                     steps, sim_time, inputs = self._step(steps, model, inputs, pacer, explain, collector)
-            except PlantStepError as error:
-                self._stopped(error)
+            except PlantStepError as error:  # the values written so far stay
+                self._alarm_stop("plant_stopped", f"plant stopped: {error}")
                 raise
         p50, p99, peak = pacer.jitter.stats()
         return RunnerStats(steps, sim_time, pacer.overruns, pacer.resyncs, p50 * 1e3, p99 * 1e3, peak * 1e3)
@@ -307,12 +302,10 @@ class PlantRunner:
             _explain_overrun(explain, pacer, steps + 1, (t1 - t0, t2 - t1, t3 - t2), collector.spent_s - gc_before)
         return steps + 1, sim_time, inputs
 
-    def _stopped(self, error: PlantStepError) -> None:
-        """Raise the ``plant_stopped`` alarm naming the step that failed; the values written so far stay."""
-        message = f"plant stopped: {error}"
+    def _alarm_stop(self, alarm: str, message: str) -> None:
+        """Log ``message`` and raise the ``alarm`` of a plant that stops (``plant_stopped``, ``STATE_ALARM``)."""
         _log.error("%s", message)
-        change = WatchdogChange(True, StatusCode.BadInternalError)
-        self._alarm_pub.put(alarm_event("plant_stopped", change, message, time.time()))
+        self._alarm_pub.put(alarm_event(alarm, WatchdogChange(True, StatusCode.BadInternalError), message, time.time()))
 
     def _drain_commands(self, inputs: PlantInputs) -> PlantInputs:
         """Apply every command received since the last step, oldest first; note the controller's presence."""
@@ -343,9 +336,7 @@ class PlantRunner:
             f"plant stopped: its state is not finite ({signal} is NaN or infinite at {sim_time:.2f} s simulated): "
             "the ship file's physics cannot be integrated at this step"
         )
-        _log.error("%s", message)
-        change = WatchdogChange(True, StatusCode.BadInternalError)
-        self._alarm_pub.put(alarm_event(STATE_ALARM, change, message, time.time()))
+        self._alarm_stop(STATE_ALARM, message)
         raise PlantStateError(message)
 
     def _applied(self, inputs: PlantInputs, path: str, dv: DataValue) -> PlantInputs:
@@ -461,7 +452,7 @@ def _frame_commands(payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
     except DecodeError as error:
         _log.warning("ignored a command frame: %s", error)
         return []
-    return [(path, frame[path]) for path in (*COMMAND_PATHS, HELM_PATH) if path in frame]
+    return [(path, frame[path]) for path in COMMAND_TAGS if path in frame]
 
 
 def _described(faults: tuple[Fault, ...]) -> str:
