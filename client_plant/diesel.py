@@ -65,8 +65,6 @@ _FRICTION_SMOOTHING = 0.01
 # (fuel for a torque) finite far outside it with an extreme curvature.
 _ETA_FLOOR = 1e-3
 
-_REV = 2.0 * math.pi  # rad per revolution
-
 
 class DieselConfig(Section):
     """High-speed naval diesel with its electronic governor (defaults: MTU 20V 8000 M91L class)."""
@@ -211,23 +209,10 @@ class DieselParams(NamedTuple):
 
 
 def diesel_params(c: DieselConfig) -> DieselParams:
-    """The diesel's parameters from its config section."""
+    """The diesel's parameters from its config section: its fields of the same name as floats, then the derived ones."""
     return DieselParams(
-        rated_torque=c.rated_power / (_REV * c.rated_speed),
-        rated_speed=float(c.rated_speed),
-        idle_speed=float(c.idle_speed),
-        min_firing_speed=float(c.min_firing_speed),
-        cylinders=float(c.cylinders),
-        torque_limit_at_idle=float(c.torque_limit_at_idle),
-        torque_limit_knee_speed=float(c.torque_limit_knee_speed),
-        friction_at_zero_speed=float(c.friction_at_zero_speed),
-        friction_at_rated_speed=float(c.friction_at_rated_speed),
-        efficiency_peak_speed=float(c.efficiency_peak_speed),
-        efficiency_curvature=float(c.efficiency_curvature),
-        rack_time_constant=float(c.rack_time_constant),
-        boost_time_constant=float(c.boost_time_constant),
-        smoke_fuel_at_zero_boost=float(c.smoke_fuel_at_zero_boost),
-        smoke_fuel_at_full_boost=float(c.smoke_fuel_at_full_boost),
+        **{name: float(getattr(c, name)) for name in DieselParams._fields if name in DieselConfig.model_fields},
+        rated_torque=c.rated_power / (math.tau * c.rated_speed),
         fuel_flow_rated=float(c.bsfc * c.rated_power),
         idle_fraction=float(c.idle_speed / c.rated_speed),
         efficiency_norm=1.0 / (1.0 - c.efficiency_curvature * (1.0 - c.efficiency_peak_speed) ** 2),

@@ -57,8 +57,6 @@ __all__ = [
     "willans_fuel",
 ]
 
-_REV = 2.0 * math.pi  # rad per revolution
-
 
 class GasTurbineConfig(Section):
     """Aero-derivative two-shaft gas turbine with free power turbine (defaults: LM1600 class)."""
@@ -198,25 +196,10 @@ class GasTurbineParams(NamedTuple):
 
 
 def gas_turbine_params(c: GasTurbineConfig) -> GasTurbineParams:
-    """The gas turbine's parameters from its config section, with g(N_gg,max) and the idle fuel derived."""
+    """The gas turbine's parameters from its config section (its fields of the same name as floats), with g(N_gg,max) and the idle fuel derived."""
     base = GasTurbineParams(
-        rated_torque=c.rated_power / (_REV * c.rated_speed),
-        rated_speed=float(c.rated_speed),
-        max_torque=float(c.max_torque),
-        stall_torque_ratio=float(c.stall_torque_ratio),
-        ngg_idle=float(c.ngg_idle),
-        ngg_max=float(c.ngg_max),
-        ngg_self_sustaining=float(c.ngg_self_sustaining),
-        gas_power_at_idle=float(c.gas_power_at_idle),
-        gas_power_exponent=float(c.gas_power_exponent),
-        fuel_at_zero_power=float(c.fuel_at_zero_power),
-        fuel_valve_time_constant=float(c.fuel_valve_time_constant),
-        gg_time_constant=float(c.gg_time_constant),
-        gg_rundown_time_constant=float(c.gg_rundown_time_constant),
-        accel_fuel_margin=float(c.accel_fuel_margin),
-        decel_fuel_margin=float(c.decel_fuel_margin),
-        fuel_control_gain=float(c.fuel_control_gain),
-        flameout_fuel=float(c.flameout_fuel),
+        **{name: float(getattr(c, name)) for name in GasTurbineParams._fields if name in GasTurbineConfig.model_fields},
+        rated_torque=c.rated_power / (math.tau * c.rated_speed),
         fuel_flow_rated=float(c.sfc * c.rated_power),
         gas_power_at_max=0.0,
         idle_fuel=0.0,

@@ -118,8 +118,6 @@ __all__ = [
     "zero_fuel_torque",
 ]
 
-_REV = 2.0 * math.pi  # rad per revolution
-
 
 class PrimeMoverConfig(Section):
     """Prime mover of one shaftline: its kind and both kinds' data (only the selected one is used)."""
@@ -250,11 +248,10 @@ def max_torque_curve(n_engine: float, params: PrimeMoverParams) -> float:
     Diesel: linear from the torque at idle to QE_lim = Q_MCR at the knee speed, flat above.
     Gas turbine: min(QE_lim, PT line at max N_gg).
     """
+    nu = n_engine / params.rated_speed
     if params.is_gas_turbine > 0.5:
-        g = params.gas_turbine
-        return g.rated_torque * gt_max_torque(n_engine / g.rated_speed, g)
-    d = params.diesel
-    return d.rated_torque * diesel_max_torque(n_engine / d.rated_speed, d)
+        return params.rated_torque * gt_max_torque(nu, params.gas_turbine)
+    return params.rated_torque * diesel_max_torque(nu, params.diesel)
 
 
 @inline_kernel
@@ -270,11 +267,10 @@ def envelope(n_engine: float, params: PrimeMoverParams) -> float:
     QE_max(n) = min(max torque curve, P_max / (2 pi n)), not below zero: the envelope the
     kind's torque limiter takes.
     """
+    nu = n_engine / params.rated_speed
     if params.is_gas_turbine > 0.5:
-        g = params.gas_turbine
-        return g.rated_torque * gt_envelope(n_engine / g.rated_speed, g)
-    d = params.diesel
-    return d.rated_torque * maximum(diesel_envelope(n_engine / d.rated_speed, d), 0.0)
+        return params.rated_torque * gt_envelope(nu, params.gas_turbine)
+    return params.rated_torque * maximum(diesel_envelope(nu, params.diesel), 0.0)
 
 
 @inline_kernel
@@ -291,8 +287,7 @@ def zero_fuel_torque(n_engine: float, params: PrimeMoverParams) -> float:
     """Brake torque at n_engine (rev/s) with no fuel and, for a GT, the gas generator stopped (N m): the least QE."""
     if params.is_gas_turbine > 0.5:
         return 0.0
-    d = params.diesel
-    return -d.rated_torque * diesel_friction(n_engine / d.rated_speed, d)
+    return -params.rated_torque * diesel_friction(n_engine / params.rated_speed, params.diesel)
 
 
 def speed_curve(
@@ -361,7 +356,7 @@ def prime_mover_step(
     new = PrimeMoverState(governed.integrator, fuel, boost, x, governed.cutoff, governed.tripped)
     out = PrimeMoverOutputs(
         torque=share.torque,
-        power=share.torque * _REV * n_engine,
+        power=share.torque * math.tau * n_engine,  # 2 pi n_engine (rad/s)
         fuel=share.burnt,
         fuel_flow=share.flow,
         fuel_demand=gov.fuel_demand,
