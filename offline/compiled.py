@@ -8,9 +8,8 @@ controller samples the plant at its cycle start (``measure_row``), steps once
 once the batch is large enough to pay for the threads).
 The plant's and the controller's own step functions do the work (``client_plant.plant``,
 ``server_controller.ship_controller``), the same the real-time plant and the tag server call;
-this driver adds the loop over cycles and ships, the recording and the end criterion. Compiled
-with numba's ``error_model="numpy"`` (``runtime.jit``): a division by zero gives inf or NaN as
-numpy does, and the divisions lose their checks.
+this driver adds the loop over cycles and ships, the recording and the end criterion, compiled
+as ``runtime.jit`` compiles every kernel.
 
 What stays in Python is what a caller may change: the bridge program, the stop criteria
 (evaluated every cycle on the sampled outputs, as ``run`` does), the recording and the
@@ -213,33 +212,6 @@ class KernelEnd(Protocol):
         ...
 
 
-@dataclass
-class _Buffers:
-    """Everything one cycle reads and writes, allocated once."""
-
-    xp: Any  # plant states, one PlantState per ship, stepped in place (the plant's own list)
-    xc: Any  # controller states, one ShipState per ship, stepped in place (the controller's own list)
-    pp: Any  # plant parameters, one PlantParams per ship
-    pc: Any  # controller parameters, one ShaftlineParams per ship
-    meas: np.ndarray  # sampled measurements (B, MEAS_SIZE)
-    ctrl_out: np.ndarray  # controller outputs of the cycle (B, OUT_SIZE)
-
-    @classmethod
-    def of(cls, system: CoupledSystem) -> _Buffers:
-        """Pack the system's parameters and current states."""
-        states, params = _ship_controller(system).kernel_data
-        plant_states, plant_params = system.plant.kernel_data
-        batch = system.plant.batch
-        return cls(
-            xp=plant_states,
-            xc=states,
-            pp=plant_params,
-            pc=params,
-            meas=np.zeros((batch, P.MEAS_SIZE)),
-            ctrl_out=np.zeros((batch, OUT_SIZE)),
-        )
-
-
 def _ship_controller(system: CoupledSystem) -> ShipController:
     if not isinstance(system.controller, ShipController):
         raise TypeError(f"the compiled run needs a ShipController, got {type(system.controller).__name__}")
@@ -261,11 +233,6 @@ class _Sampled:
             return self._field(self._rows, name)
         except KeyError:
             raise AttributeError(name) from None
-
-
-def _write_back(system: CoupledSystem, plant_steps: int) -> None:
-    """Leave the system where the compiled run stopped (the plant and the controller stepped their own states in place)."""
-    system._steps += plant_steps
 
 
 def run_compiled(
@@ -339,7 +306,10 @@ def _run_by_ships(
 ) -> ShipRecords:  # fmt: skip
     """Each ship on its own through the cycles, the end criterion in the kernel, or ``stop`` in Python after every cycle."""
     batch = program.lever_pct.shape[0]
-    buf = _Buffers.of(system)
+    # Each side's own lists of states (stepped in place) and parameters, one entry per ship.
+    xc, pc = _ship_controller(system).kernel_data
+    xp, pp = system.plant.kernel_data
+    meas, ctrl_out = np.zeros((system.plant.batch, P.MEAS_SIZE)), np.zeros((system.plant.batch, OUT_SIZE))
     cycle_steps = tm.start + np.arange(tm.cycles + 1) * tm.m
     cols = np.maximum(np.searchsorted(program.times_s, cycle_steps * tm.dt + 1e-12, side="right") - 1, 0)
     base = -(-tm.start // tm.every) * tm.every  # the first sampled plant step
@@ -352,14 +322,14 @@ def _run_by_ships(
     es = _EndState.of(end, batch)
     last_cycle = np.full(batch, -1, dtype=np.int64)
     decided = np.zeros(batch, dtype=bool)
-    plant_sample, ctrl_sample = _Sampled(sample, P.output_field), _Sampled(buf.ctrl_out, output_field)
+    plant_sample, ctrl_sample = _Sampled(sample, P.output_field), _Sampled(ctrl_out, output_field)
     chunk = 1 if stop is not None else min(CHUNK_CYCLES, tm.report_every) if progress is not None else CHUNK_CYCLES
     for k0 in range(0, tm.cycles + 1, chunk):
         k1 = min(k0 + chunk, tm.cycles + 1)
         # Only the ships still running, so that the threads share what is left evenly.
         order = np.flatnonzero(last_cycle < 0)
         args = (k0, k1, tm.start, base, tm.m, tm.every, tm.cycles, tm.dt_c, tm.dt, cols, program.lever_pct,
-                program.mode, program.rudder_rad, buf.xp, buf.xc, buf.pp, buf.pc, buf.meas, buf.ctrl_out)
+                program.mode, program.rudder_rad, xp, xc, pp, pc, meas, ctrl_out)
         ends = (es.use, es.params, es.settled, es.history, es.window, es.tolerance, es.reason, last_cycle, sample)
         if batch >= PARALLEL_FROM_BATCH:
             with dynamic_schedule():  # ships end at different times: a thread takes the next as it is free
@@ -379,7 +349,7 @@ def _run_by_ships(
                     progress(float(cycle_steps[k] * tm.dt))
     if end is not None:
         end.reason = es.reason.copy()
-    _write_back(system, (int(last_cycle.max()) + 1) * tm.m)
+    system._steps += (int(last_cycle.max()) + 1) * tm.m  # the plant and the controller stepped their own states in place
     stopped = decided if stop is not None else es.reason != 0
     return _ship_records(program, tm, base, cycle_steps, cols, rec_plant, rec_ctrl, last_cycle, stopped)
 
