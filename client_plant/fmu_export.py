@@ -99,16 +99,11 @@ def _staged(staging: Path, data: dict[str, object]) -> list[Path]:
         shutil.copytree(Path(spec.origin).parent, target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         files.append(target)
     ship = staging / "pkg" / "ship.toml"
-    ship.write_text(_toml(data), encoding="utf-8")
+    lines: list[str] = []  # the resolved tables, a base file merged in; only [plant] is read
+    _write_table(lines, ("plant",), data["plant"])  # type: ignore[arg-type]
+    ship.write_text("\n".join(lines) + "\n", encoding="utf-8")
     files.append(ship)
     return files
-
-
-def _toml(data: dict[str, object]) -> str:
-    """The ship's resolved tables (a base file merged in) as TOML: only its [plant] section is read."""
-    lines: list[str] = []
-    _write_table(lines, ("plant",), data["plant"])  # type: ignore[arg-type]
-    return "\n".join(lines) + "\n"
 
 
 def _write_table(lines: list[str], name: tuple[str, ...], table: dict[str, object]) -> None:

@@ -149,17 +149,13 @@ class HilBenchShip(Fmi2Slave):
     def _inputs(self) -> Any:
         """The plant's inputs from the FMU's (tag units to the model's), made once per change of a command."""
         if self._held is None:
-            self._held = self._plant_inputs()
+            c = self._commands
+            self._held = P.PlantInputs(
+                engine_signal=np.array([[c["port_engine_signal"], c["stbd_engine_signal"]]]) / 100.0,
+                pitch_command=np.array([[c["port_pitch_command"], c["stbd_pitch_command"]]]) / 100.0,
+                rudder_order=np.array([math.radians(c["rudder_order"])]),
+            )
         return self._held
-
-    def _plant_inputs(self) -> Any:
-        """The plant's inputs of the commands set."""
-        c = self._commands
-        return P.PlantInputs(
-            engine_signal=np.array([[c["port_engine_signal"], c["stbd_engine_signal"]]]) / 100.0,
-            pitch_command=np.array([[c["port_pitch_command"], c["stbd_pitch_command"]]]) / 100.0,
-            rudder_order=np.array([math.radians(c["rudder_order"])]),
-        )
 
 
 class _Stepped:

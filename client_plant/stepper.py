@@ -8,9 +8,7 @@ imported uncompiled (``--model numpy``, ``HIL_BENCH_PURE=1``), the same function
 
 The code is loaded (from numba's cache, or compiled once) when the stepper is made, by one
 step of a scratch copy: before the plant opens its session, so that no step waits for it. On
-a first run the plant's steps (``compile_steps``, the bulk) compile in a process of their own
-while this one makes the start state and the ship lists (``compile_lists``), and the stepper
-then loads the steps from the cache (client_plant.first_compile).
+a first run the steps (``compile_steps``) compile in a child meanwhile (client_plant.first_compile).
 """
 
 from __future__ import annotations
