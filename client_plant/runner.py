@@ -249,14 +249,13 @@ class PlantRunner:
             model = make_stepper("compiled" if COMPILED else "numpy", self._params, rest_state(self._params))
         inputs = idle_inputs()
         steps, sim_time = 0, float(model.state.time)
-        sleep = functools.partial(_sleep_unless, stop)
         self._await_route(stop)
         settle_garbage_collector()
         pacer.start()
         explain = OverrunLog()
         with CollectorClock() as collector:
             try:
-                while pacer.wait(sleep):
+                while pacer.wait(lambda s: not stop.wait(s)):
                     steps, sim_time, inputs = self._step(steps, model, inputs, pacer, explain, collector)
             except PlantStepError as error:  # the values written so far stay
                 self._alarm_stop("plant_stopped", f"plant stopped: {error}")
@@ -460,11 +459,6 @@ def _described(faults: tuple[Fault, ...]) -> str:
     return "; ".join(f.describe() for f in faults) or "none"
 
 
-def _sleep_unless(stop: threading.Event, seconds: float) -> bool:
-    """Sleep ``seconds`` unless ``stop`` is set first; False if it was."""
-    return not stop.wait(seconds)
-
-
 @dataclass(frozen=True)
 class PreparedPlant:
     """What a plant needs before it goes on the network: its parameters and its stepper, kernels loaded."""
@@ -480,10 +474,7 @@ def prepare_plant(config: PlantRunnerConfig) -> PreparedPlant:
         UserError: a bad ship file, or a spin the wall period cannot hold.
     """
     plant_config = load_plant_config(config.ship, config.step_s)
-    try:
-        check_spin(config.spin_s, plant_config.step / config.time_scale)
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
+    check_spin(config.spin_s, plant_config.step / config.time_scale)
     if config.fmu is None and config.fmu_map is not None:
         raise UserError("--map is the map of an FMU plant: give --fmu MODEL.fmu with it")
     if config.fmu is not None:  # an FMU in place of the built-in model: the ship file still names the bench's ship
@@ -510,10 +501,7 @@ def _prepared_fmu(config: PlantRunnerConfig, params: PlantParams) -> PreparedPla
     except ImportError as error:  # fmpy is the [fmi] extra
         raise UserError(f"--fmu needs fmpy ({error}); pip install 'ship-propulsion-hil-bench[fmi]'") from None
     model = open_fmu(config.fmu, config.fmu_map, config.step_s, params.step)
-    try:
-        check_spin(config.spin_s, model.step_size / config.time_scale)
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
+    check_spin(config.spin_s, model.step_size / config.time_scale)
     return PreparedPlant(params._replace(step=model.step_size), model)  # type: ignore[arg-type]
 
 

@@ -30,6 +30,7 @@ from collections.abc import Callable
 from typing import Final
 
 from protocol.errors import ProtocolError
+from runtime.errors import UserError
 
 import numpy as np
 
@@ -167,10 +168,10 @@ def check_spin(spin_s: float, period_s: float) -> None:
     """Refuse a spin before each deadline that would take half the wall period or more of a core.
 
     Raises:
-        ProtocolError: ``spin_s`` (s) is negative, or at least half of ``period_s`` (s).
+        UserError: ``spin_s`` (s) is negative, or at least half of ``period_s`` (s).
     """
     if not 0.0 <= spin_s < 0.5 * period_s:
-        raise ProtocolError(
+        raise UserError(
             f"a spin of {spin_s * 1e3:.4g} ms before each deadline needs a wall period over twice as long, "
             f"and this one is {period_s * 1e3:.4g} ms: give a shorter --spin-ms, a longer step or a smaller time scale"
         )

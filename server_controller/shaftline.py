@@ -78,6 +78,7 @@ from server_controller.blocks import (
 from server_controller.config import AutomationConfig
 
 __all__ = [
+    "REV_S_PER_RPM",
     "ShaftMeasurements",
     "ShaftlineOutputs",
     "ShaftlineParams",
@@ -87,7 +88,7 @@ __all__ = [
     "shaftline_step",
 ]
 
-_RPM = 1.0 / 60.0  # rev/s per rpm
+REV_S_PER_RPM = 1.0 / 60.0  # rev/s per rpm
 
 
 class ShaftMeasurements(NamedTuple):
@@ -182,9 +183,9 @@ def shaftline_params(c: AutomationConfig) -> ShaftlineParams:
         ramp_speed=rpm_channel(c.ramps.rpm_acceleration_pct_per_s, c.ramps.rpm_deceleration_pct_per_s),
         ramp_pitch=pitch_channel(c.ramps.pitch_pct_per_s),
         combinator=CombinatorParams(
-            shaft_speed=np.array([comb.cruising.shaft_speed_rpm, comb.manoeuvring.shaft_speed_rpm]) * _RPM,
+            shaft_speed=np.array([comb.cruising.shaft_speed_rpm, comb.manoeuvring.shaft_speed_rpm]) * REV_S_PER_RPM,
             pitch=np.array([comb.cruising.pitch_ratio, comb.manoeuvring.pitch_ratio], dtype=np.float64),
-            transfer_rate_speed=comb.transfer_rate_rpm_per_s * _RPM,
+            transfer_rate_speed=comb.transfer_rate_rpm_per_s * REV_S_PER_RPM,
             transfer_rate_pitch=comb.transfer_rate_pitch_per_s,
         ),
         governor=MinSelectParams(
@@ -195,23 +196,23 @@ def shaftline_params(c: AutomationConfig) -> ShaftlineParams:
         slam_start=SlamStartParams(
             trigger=LeverTriggerParams(1.0, ss.trigger_below_pct, ss.trigger_window_s),
             zero_thrust_pitch=c.zero_thrust_pitch_ratio,
-            delta_speed=ss.delta_rpm * _RPM,
-            ramp_rate=ss.rpm_ramp_rpm_per_s * _RPM,
+            delta_speed=ss.delta_rpm * REV_S_PER_RPM,
+            ramp_rate=ss.rpm_ramp_rpm_per_s * REV_S_PER_RPM,
             pid=IncrementalPIDParams(ss.kp, ss.ki, ss.kd, 1.0),
         ),
         crash_stop=CrashStopParams(
             trigger=LeverTriggerParams(-1.0, cs.trigger_above_pct, cs.trigger_window_s),
             zero_thrust_pitch=c.zero_thrust_pitch_ratio,
-            threshold_speed=cs.threshold_rpm * _RPM,
+            threshold_speed=cs.threshold_rpm * REV_S_PER_RPM,
             pid=IncrementalPIDParams(cs.kp, cs.ki, cs.kd, -1.0),
-            idle_band=cs.idle_band_rpm * _RPM,
+            idle_band=cs.idle_band_rpm * REV_S_PER_RPM,
         ),
         engine_torque_limit=c.limits.engine_torque_limit_nm,
         shaft_torque_limit=c.limits.shaft_torque_limit_nm,
         feedforward=sr.feedforward,
         gear_ratio=sr.gear_ratio,
-        engine_idle_speed=sr.engine_idle_rpm * _RPM,
-        engine_rated_speed=sr.engine_rated_rpm * _RPM,
+        engine_idle_speed=sr.engine_idle_rpm * REV_S_PER_RPM,
+        engine_rated_speed=sr.engine_rated_rpm * REV_S_PER_RPM,
         adaptive=c.adaptive,
         cycle_time=c.cycle_time_s,
     )

@@ -29,7 +29,7 @@ from runtime.jit import COMPILED, PURE_ENV, inline_kernel, kernel, list_get, lis
 from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import (
-    _RPM,
+    REV_S_PER_RPM,
     ShaftlineOutputs,
     ShaftlineParams,
     ShaftlineState,
@@ -270,9 +270,9 @@ class ShipController:
         for b, p in enumerate(self._in_force):
             slam, crash, red = p.slam_start, p.crash_stop, p.pitch_reduction
             if delta_rpm is not None:
-                slam = slam._replace(delta_speed=float(delta_rpm) * _RPM)
+                slam = slam._replace(delta_speed=float(delta_rpm) * REV_S_PER_RPM)
             if threshold_rpm is not None:
-                crash = crash._replace(threshold_speed=float(threshold_rpm) * _RPM)
+                crash = crash._replace(threshold_speed=float(threshold_rpm) * REV_S_PER_RPM)
             if delta_phi is not None:
                 red = red._replace(delta_phi=float(delta_phi))
             on = p.adaptive if adaptive is None else bool(adaptive)

@@ -770,10 +770,7 @@ def prepare_controller(
         UserError: a bad ship file, or a spin the wall period cannot hold.
     """
     automation = load_automation(config.ship, config.cycle_time_s)
-    try:
-        check_spin(config.spin_s, automation.cycle_time_s / config.time_scale)
-    except ProtocolError as error:
-        raise UserError(str(error)) from None
+    check_spin(config.spin_s, automation.cycle_time_s / config.time_scale)
     if external is not None:
         return PreparedController(automation, external(automation))
     if not compiles_first(config.model):

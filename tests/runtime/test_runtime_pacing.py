@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from runtime import pacing
+from runtime.errors import UserError
 
 PACERS = pytest.mark.parametrize("module", [pacing], ids=["shared"])
 
@@ -269,3 +270,14 @@ def test_the_collector_clock_sums_the_collections_it_sees_and_unhooks_itself() -
         gc.enable()
     assert watch not in gc.callbacks
     assert watch.spent_s == 2.0 and watch.longest_s == 1.0  # each collection: start at t, stop at t + 1
+
+
+@pytest.mark.parametrize("spin_ms", [-0.1, 5.0, 7.0])
+def test_a_spin_of_half_the_wall_period_or_more_is_a_user_error_naming_both(spin_ms: float) -> None:
+    with pytest.raises(UserError, match=rf"spin of {spin_ms:.4g} ms .* this one is 10 ms"):
+        pacing.check_spin(spin_ms * 1e-3, 0.010)
+
+
+def test_a_spin_under_half_the_wall_period_is_taken() -> None:
+    pacing.check_spin(0.0, 0.010)
+    pacing.check_spin(0.0049, 0.010)
