@@ -63,6 +63,11 @@ def _tag(kind: Tuning) -> dict[str, Any]:
     return {"tuning": kind}
 
 
+def _gain(description: str, kind: Tuning) -> Any:
+    """A PID gain field: non-negative, tagged with the scheme whose tuning effort it is (``_tag``)."""
+    return Field(ge=0.0, description=description, json_schema_extra=_tag(kind))
+
+
 _TRACKING = (
     "back-calculation gain kaw tracking the output actually applied (1/s); omitted: Ki/Kp, i.e. a "
     "tracking time constant equal to Ti, for which back-calculation is the external reset feedback "
@@ -160,17 +165,9 @@ class RampsConfig(Section):
 class SpeedRegulationConfig(Section):
     """S1, shaft speed regulation (eq. 2, e1 = n_c - n), and its optional feedforward (ours)."""
 
-    kp: float = Field(
-        ge=0.0,
-        description="proportional gain Kp (governor signal per rev/s of shaft speed error, 1/(rev/s))",
-        json_schema_extra=_tag("standard"),
-    )
-    ki: float = Field(ge=0.0, description="integral gain Ki (1/(rev/s s))", json_schema_extra=_tag("standard"))
-    kd: float = Field(
-        ge=0.0,
-        description="derivative gain Kd, on the measured shaft speed (s/(rev/s))",
-        json_schema_extra=_tag("standard"),
-    )
+    kp: float = _gain("proportional gain Kp (governor signal per rev/s of shaft speed error, 1/(rev/s))", "standard")
+    ki: float = _gain("integral gain Ki (1/(rev/s s))", "standard")
+    kd: float = _gain("derivative gain Kd, on the measured shaft speed (s/(rev/s))", "standard")
     derivative_filter_s: float = Field(ge=0.0, description="time constant of the derivative filter (s)")
     tracking_gain_per_s: float | None = Field(default=None, ge=0.0, description=_TRACKING)
     feedforward: bool = Field(
@@ -194,15 +191,9 @@ class SpeedRegulationConfig(Section):
 class TorqueProtectionConfig(Section):
     """A governor torque protection PID (S2: e2 = QE_lim - QE, eq. 3; S3: e3 = QS_lim - QS, eq. 4)."""
 
-    kp: float = Field(
-        ge=0.0,
-        description="proportional gain Kp (governor signal per N m of torque error, 1/(N m))",
-        json_schema_extra=_tag("standard"),
-    )
-    ki: float = Field(ge=0.0, description="integral gain Ki (1/(N m s))", json_schema_extra=_tag("standard"))
-    kd: float = Field(
-        ge=0.0, description="derivative gain Kd, on the measured torque (s/(N m))", json_schema_extra=_tag("standard")
-    )
+    kp: float = _gain("proportional gain Kp (governor signal per N m of torque error, 1/(N m))", "standard")
+    ki: float = _gain("integral gain Ki (1/(N m s))", "standard")
+    kd: float = _gain("derivative gain Kd, on the measured torque (s/(N m))", "standard")
     derivative_filter_s: float = Field(ge=0.0, description="time constant of the derivative filter (s)")
     tracking_gain_per_s: float | None = Field(default=None, ge=0.0, description=_TRACKING)
 
@@ -210,19 +201,9 @@ class TorqueProtectionConfig(Section):
 class PitchReductionConfig(Section):
     """Pitch reduction for shaft over-torque (eqs. 5-7): PID on QS - QS_lim, output in [0, delta_phi]."""
 
-    kp: float = Field(
-        ge=0.0,
-        description="proportional gain Kp (P/D per N m of shaft over-torque, 1/(N m))",
-        json_schema_extra=_tag("standard"),
-    )
-    ki: float = Field(
-        ge=0.0, description="integral gain Ki (P/D per N m s, 1/(N m s))", json_schema_extra=_tag("standard")
-    )
-    kd: float = Field(
-        ge=0.0,
-        description="derivative gain Kd, on the measured shaft torque (P/D s per N m, s/(N m))",
-        json_schema_extra=_tag("standard"),
-    )
+    kp: float = _gain("proportional gain Kp (P/D per N m of shaft over-torque, 1/(N m))", "standard")
+    ki: float = _gain("integral gain Ki (P/D per N m s, 1/(N m s))", "standard")
+    kd: float = _gain("derivative gain Kd, on the measured shaft torque (P/D s per N m, s/(N m))", "standard")
     derivative_filter_s: float = Field(ge=0.0, description="time constant of the derivative filter (s)")
     tracking_gain_per_s: float | None = Field(default=None, ge=0.0, description=_TRACKING)
     delta_phi: float = Field(gt=0.0, description="largest pitch reduction delta_phi (P/D, dimensionless)")
@@ -276,21 +257,9 @@ class SlamStartConfig(Section):
         description="slope of the rpm setpoint ramp n_bar(t) to its maximum (rpm/s)",
         json_schema_extra=_tag("adaptive"),
     )
-    kp: float = Field(
-        ge=0.0,
-        description="proportional gain of the pitch-increment PID (P/D per rev/s, s/rev)",
-        json_schema_extra=_tag("adaptive"),
-    )
-    ki: float = Field(
-        ge=0.0,
-        description="integral gain of the pitch-increment PID (P/D per rev/s per s, 1/rev)",
-        json_schema_extra=_tag("adaptive"),
-    )
-    kd: float = Field(
-        ge=0.0,
-        description="derivative gain of the pitch-increment PID (P/D s per rev/s, s^2/rev)",
-        json_schema_extra=_tag("adaptive"),
-    )
+    kp: float = _gain("proportional gain of the pitch-increment PID (P/D per rev/s, s/rev)", "adaptive")
+    ki: float = _gain("integral gain of the pitch-increment PID (P/D per rev/s per s, 1/rev)", "adaptive")
+    kd: float = _gain("derivative gain of the pitch-increment PID (P/D s per rev/s, s^2/rev)", "adaptive")
 
 
 class CrashStopConfig(Section):
@@ -317,21 +286,9 @@ class CrashStopConfig(Section):
         description="hysteresis of the idle switch: once idling above n_th, the engine idles until the shaft "
         "falls below n_th minus this (rpm at the propeller; 0: the paper's bare switch)",
     )
-    kp: float = Field(
-        ge=0.0,
-        description="proportional gain of the pitch PID on n - n_th (P/D per rev/s, s/rev)",
-        json_schema_extra=_tag("adaptive"),
-    )
-    ki: float = Field(
-        ge=0.0,
-        description="integral gain of the pitch PID on n - n_th (P/D per rev/s per s, 1/rev)",
-        json_schema_extra=_tag("adaptive"),
-    )
-    kd: float = Field(
-        ge=0.0,
-        description="derivative gain of the pitch PID on n - n_th (P/D s per rev/s, s^2/rev)",
-        json_schema_extra=_tag("adaptive"),
-    )
+    kp: float = _gain("proportional gain of the pitch PID on n - n_th (P/D per rev/s, s/rev)", "adaptive")
+    ki: float = _gain("integral gain of the pitch PID on n - n_th (P/D per rev/s per s, 1/rev)", "adaptive")
+    kd: float = _gain("derivative gain of the pitch PID on n - n_th (P/D s per rev/s, s^2/rev)", "adaptive")
 
 
 class AutomationConfig(Section):
