@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
+from operator import attrgetter
 from typing import Final
 
 import numpy as np
@@ -55,12 +56,13 @@ __all__ = [
 _RPM: Final = 60.0  # rpm per rev/s
 _KILO: Final = 1000.0  # N m per kN m
 _PCT: Final = 100.0  # % per unit
-# the operator's tuning tags and the ShipController.set_tuning argument each sets
-_TUNING_ARGUMENTS: Final = {
-    "op/tuning/delta_rpm": "delta_rpm",
-    "op/tuning/n_th": "threshold_rpm",
-    "op/tuning/delta_phi": "delta_phi",
-    "op/adaptive": "adaptive",
+# the operator's tuning tags: the automation field each starts from (tuning_values) and the
+# ShipController.set_tuning argument each sets (ControlTask.apply_tuning)
+_TUNING: Final = {
+    "op/adaptive": ("adaptive", "adaptive"),
+    "op/tuning/delta_rpm": ("slam_start.delta_rpm", "delta_rpm"),
+    "op/tuning/n_th": ("crash_stop.threshold_rpm", "threshold_rpm"),
+    "op/tuning/delta_phi": ("pitch_reduction.delta_phi", "delta_phi"),
 }
 
 # (tag name, SI per EU): the order of ShaftMeasurements' fields.
@@ -109,12 +111,7 @@ def _ctrl_values(out: ShaftlineOutputs) -> list[tuple[str, Scalar]]:
 
 def tuning_values(config: AutomationConfig) -> dict[str, Scalar]:
     """The op/* tags that mirror the ship file's automation settings (EU as in the catalogue)."""
-    return {
-        "op/adaptive": bool(config.adaptive),
-        "op/tuning/delta_rpm": float(config.slam_start.delta_rpm),
-        "op/tuning/n_th": float(config.crash_stop.threshold_rpm),
-        "op/tuning/delta_phi": float(config.pitch_reduction.delta_phi),
-    }
+    return {path: attrgetter(field)(config) for path, (field, _) in _TUNING.items()}
 
 
 RETAINED_OP: Final = OPERATOR_TAGS
@@ -209,9 +206,8 @@ class ControlTask:
 
     def apply_tuning(self, path: str, value: Scalar) -> None:
         """An accepted operator write of op/adaptive or op/tuning/*, in force from the next cycle."""
-        name = _TUNING_ARGUMENTS.get(path)
-        if name is not None:
-            self._controller.set_tuning(**{name: value})  # type: ignore[arg-type]
+        if path in _TUNING:
+            self._controller.set_tuning(**{_TUNING[path][1]: value})  # type: ignore[arg-type]
 
     def restart(
         self,
