@@ -134,25 +134,18 @@ def nondecreasing_table_inverse(value: float, table: FloatArray, hint_pct: float
     result is ``clip(hint, L_lo, L_hi)``, so the lever closest to the hint is chosen. Values
     below (above) the table give -100 % (+100 %).
     """
-    j, ge_any = 20, False  # first node with y >= v
-    for i in range(_N_LEVER):
-        if table[i] >= value:
-            j, ge_any = i, True
-            break
-    k, le_any = 0, False  # last node with y <= v
-    for i in range(_N_LEVER - 1, -1, -1):
-        if table[i] <= value:
-            k, le_any = i, True
-            break
-    lo = -100.0 if j == 0 else _segment_lever(table, max(j - 1, 0), value)
-    if k == 20:
-        hi = 100.0
-    elif le_any:
-        hi = _segment_lever(table, min(k, 19), value)
-    else:
-        hi = -100.0
-    if not ge_any:
-        lo = 100.0
+    j = 0  # first node with y >= v (none: v above the table, or NaN)
+    while j < _N_LEVER and not table[j] >= value:
+        j += 1
+    k = _N_LEVER - 1  # last node with y <= v (none: v below the table)
+    while k >= 0 and not table[k] <= value:
+        k -= 1
+    if j == _N_LEVER:
+        return clip(hint_pct, 100.0, 100.0)
+    if k < 0:
+        return clip(hint_pct, -100.0, -100.0)
+    lo = -100.0 if j == 0 else _segment_lever(table, j - 1, value)
+    hi = 100.0 if k == _N_LEVER - 1 else _segment_lever(table, k, value)
     return clip(hint_pct, lo, maximum(lo, hi))
 
 
