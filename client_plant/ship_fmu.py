@@ -33,9 +33,9 @@ import numpy as np  # noqa: E402
 from client_plant import plant as P  # noqa: E402
 from client_plant._runner_io import FIELD_NUMERIC, FieldMap  # noqa: E402
 from client_plant.config import PlantConfig  # noqa: E402
-from client_plant.stepper import rest_state, step_fields_kernel  # noqa: E402
+from client_plant.stepper import PlantStepper, rest_state  # noqa: E402
 from protocol.tag_table import default_catalogue  # noqa: E402
-from runtime.jit import list_get, ship_list  # noqa: E402
+from runtime.jit import ship_list  # noqa: E402
 
 __all__ = ["COMMANDS", "PARAMETERS", "HilBenchShip", "output_name"]
 
@@ -158,28 +158,14 @@ class HilBenchShip(Fmi2Slave):
         return self._held
 
 
-class _Stepped:
+class _Stepped(PlantStepper):
     """The plant of one ship, its outputs at the start of the next step computed once and kept."""
 
-    def __init__(self, params: Any, state: Any, fields: Any) -> None:
-        """Start from ``state``."""
-        self._params = ship_list([params])
-        self._states = ship_list([state])
-        self._h = params.step
-        self._rows = np.zeros((1, P.OUT_SIZE))
-        self._values = np.zeros(len(fields.paths))
-        self._commands = np.zeros((1, 5))
-        self._field_args = (np.ascontiguousarray(fields.low), np.ascontiguousarray(fields.high), 1.0, 0.0)
+    def __init__(self, params: Any, state: Any, fields: FieldMap) -> None:
+        """Start from ``state``; the code is loaded (or compiled) now, so that no doStep waits for it."""
+        super().__init__(params, state)
+        self._map = fields
         self._ahead: tuple[Any, list[float | bool]] | None = None  # (state before, values) of a step already made
-
-        # the code loaded (or compiled) now, by a step of a scratch copy, so that no doStep waits for it
-        scratch, inputs = ship_list([state]), np.zeros((1, 5))
-        step_fields_kernel(self._h, scratch, inputs, self._params, np.zeros((1, P.OUT_SIZE)), *self._field_args, np.zeros(len(fields.paths)))
-
-    @property
-    def state(self) -> Any:
-        """The plant's state now."""
-        return list_get(self._states, 0)
 
     def invalidate(self) -> None:
         """Undo the step made ahead: its inputs changed."""
@@ -191,32 +177,25 @@ class _Stepped:
         """The field values at the start of the next step with ``inputs``: that step made now, kept for ``advance``."""
         if self._ahead is None:
             before = self.state
-            self._step(self._h, inputs)
-            listed = self._values.tolist()
-            self._ahead = (before, [*listed[:FIELD_NUMERIC], *(v > 0.5 for v in listed[FIELD_NUMERIC:])])
+            self._ahead = (before, self.step_fields(inputs, self._map)[1])
         return self._ahead[1]
 
     def advance(self, inputs: Any, step_size: float) -> None:
         """``step_size`` (s) of plant steps with ``inputs``; a first step made ahead by ``values`` counts."""
-        steps = max(1, math.ceil(step_size / self._h - 1e-9))
-        dt = self._h
-        if abs(steps * self._h - step_size) > 1e-9 * max(step_size, 1.0):
+        steps = max(1, math.ceil(step_size / self._dt - 1e-9))
+        dt = self._dt
+        if abs(steps * self._dt - step_size) > 1e-9 * max(step_size, 1.0):
             self.invalidate()  # sub-steps shorter than the plant's: the step made ahead does not count
             dt = step_size / steps
         elif self._ahead is not None:
             steps -= 1
         self._ahead = None
         for _ in range(steps):
-            self._step(dt, inputs)
+            self.step_fields(inputs, self._map, dt)
 
     def finite(self) -> bool:
         """Whether every number of the last step's outputs (the state's measurements) is finite."""
-        return bool(np.isfinite(self._rows).all())
-
-    def _step(self, dt: float, inputs: Any) -> None:
-        """One plant step of ``dt`` (s), its field values in ``self._values``."""
-        commands = P.commands_of(inputs, 1, self._commands)
-        step_fields_kernel(dt, self._states, commands, self._params, self._rows, *self._field_args, self._values)
+        return self.non_finite() is None
 
 
 def _plant_section(resources: str | None) -> dict[str, Any]:

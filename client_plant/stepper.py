@@ -28,7 +28,7 @@ from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
 
 __all__ = [
     "KERNEL_MODULES", "MODELS", "PlantStepError", "PlantStepper", "compile_lists", "compile_steps", "compiles_first",
-    "make_stepper", "rest_state", "step_fields_kernel",
+    "make_stepper", "rest_state",
 ]
 
 MODELS = ("compiled", "numpy")
@@ -93,14 +93,14 @@ class PlantStepper:
             return None
         return P.output_name(int(np.flatnonzero(~np.isfinite(row))[0]))
 
-    def step_fields(self, inputs: P.PlantInputs, fields: FieldMap) -> tuple[float, list[Scalar]]:
-        """Advance one step with ``inputs``; the time (s) of the outputs at its start and the field tag values of them."""
+    def step_fields(self, inputs: P.PlantInputs, fields: FieldMap, dt: float | None = None) -> tuple[float, list[Scalar]]:
+        """Advance one step of ``dt`` (s; None: the plant's) with ``inputs``; the time (s) of the outputs at its start and the field tag values of them."""
         if fields is not self._fields:
             self._fields = fields
             low, high = np.ascontiguousarray(fields.low), np.ascontiguousarray(fields.high)  # one compiled layout
             self._field_args = (low, high, math.cos(fields.initial_heading), math.sin(fields.initial_heading))
         time = _step_fields(
-            self._dt, self._states, P.commands_of(inputs, 1, self._commands), self._params, self._rows,
+            self._dt if dt is None else dt, self._states, P.commands_of(inputs, 1, self._commands), self._params, self._rows,
             *self._field_args, self._values,
         )
         listed = self._values.tolist()
@@ -149,6 +149,3 @@ def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, sta
         )
     return PlantStepper(params, state)
 
-
-step_fields_kernel = _step_fields
-"""One step of one ship in a ship list and its field values (the stepper's kernel, for the exported FMU)."""
