@@ -31,8 +31,8 @@ T = TypeVar("T")
 class FieldWrite(NamedTuple):
     """One field tag's write after the faults: its index in the plant's paths, value and status.
 
-    A NamedTuple, not a frozen dataclass: the plant makes 28 of them every step. With the no-fault
-    fast path of ``outputs`` a step costs 10 us here instead of 28 (measured).
+    A NamedTuple, not a frozen dataclass: under a fault the plant makes 28 of them every step
+    (without one it writes its values directly, ``FaultInjector.passes_through``).
     """
 
     index: int
@@ -49,7 +49,7 @@ class _DelayLine(Generic[T]):
 
     def pass_through(self, now: float, item: T) -> list[T]:
         """Put ``item`` in at ``now`` and take out everything due."""
-        if self.delay_s <= 0.0 and not self._queue:
+        if self.idle:
             return [item]
         self._queue.append((now + self.delay_s, item))
         return self.take(now)
@@ -106,8 +106,6 @@ class FaultInjector:
 
     def outputs(self, now: float, values: Sequence[Scalar]) -> list[list[FieldWrite]]:
         """The step's field writes after the faults; the batches due at ``now`` (s, monotonic)."""
-        if self.passes_through:  # the common case
-            return [[FieldWrite(index, value, None) for index, value in enumerate(values)]]
         cut = {f.target for f in self._faults.values() if f.kind == "cut"}
         writes = []
         for index, (path, value) in enumerate(zip(self.paths, values, strict=True)):
