@@ -1,10 +1,12 @@
-"""A study on a running cluster with one worker killed mid-study: ``python cluster_client.py ADDRESS VICTIM PID OUT``.
+"""A study on a running cluster with one worker killed mid-study: ``python cluster_client.py ADDRESS VICTIM OUT``.
 
-Runs the cluster tests' study (``cluster_support``) through ``offline.cluster.connect(ADDRESS)``
-in a thread; once the worker named VICTIM is processing one of the study's chunks, kills its
-process PID (SIGKILL), then waits for the study and pickles its ``StudyRun`` to OUT. Run where
-the scheduler can be reached (inside a test's network namespace when it lives there).
-Prints one line ``killed NAME while it processed KEY`` on stdout.
+Runs the cluster tests' study (``cluster_support``) through ``offline.cluster.connect(ADDRESS)``.
+The worker named VICTIM kills its own process (SIGKILL) the moment it starts one of the
+study's chunks: a worker plugin does it there, so that the kill falls inside a chunk however
+fast the chunks run (a client polling the scheduler could miss a chunk of a few milliseconds).
+Then waits for the study and pickles its ``StudyRun`` to OUT. Run where the scheduler can be
+reached (inside a test's network namespace when it lives there). Prints one line ``killed NAME
+while it processed KEY`` on stdout.
 """
 
 from __future__ import annotations
@@ -14,16 +16,14 @@ import os
 import pickle
 import signal
 import sys
-import threading
-import time
 from pathlib import Path
 from typing import Any
+
+from distributed.diagnostics.plugin import WorkerPlugin
 
 from offline.cluster import connect
 from offline.shipfile import load_ship
 from offline.study import study_run
-
-DEADLINE_S = 300.0
 
 
 def _support() -> Any:
@@ -35,46 +35,34 @@ def _support() -> Any:
     return module
 
 
-def _victim_chunk(client: Any, name: str) -> str | None:
-    """The key of a study chunk the worker ``name`` is processing now, if any."""
-    workers = client.scheduler_info(n_workers=-1)["workers"]
-    address = next((a for a, w in workers.items() if w.get("name") == name), None)
-    if address is None:
-        return None
-    keys = client.processing(workers=[address]).get(address, ())
-    return next((str(k) for k in keys if "run_chunk" in str(k)), None)
+class _KillInChunk(WorkerPlugin):
+    """On the worker named ``victim``: write the key of the study chunk it starts to ``note``, then SIGKILL its own process."""
+
+    def __init__(self, victim: str, note: str) -> None:
+        self.victim, self.note = victim, note
+
+    def setup(self, worker: Any) -> None:
+        self.name = worker.name
+
+    def transition(self, key: Any, start: str, finish: str, **kwargs: Any) -> None:
+        if self.name == self.victim and finish == "executing" and "run_chunk" in str(key):
+            Path(self.note).write_text(str(key))
+            os.kill(os.getpid(), signal.SIGKILL)
 
 
-def main(address: str, victim: str, pid: int, out: Path) -> None:
-    """Run, kill, wait, write."""
+def main(address: str, victim: str, out: Path) -> None:
+    """Arm the victim, run the study, write it."""
     ship = load_ship()
     s = _support()
+    note = out.with_suffix(".killed")
     with connect(address, chunk_variants=1) as runner:
-        done: dict[str, Any] = {}
-
-        def study() -> None:
-            try:
-                done["run"] = study_run(ship, s.SPEC, s.VALUES, monte_carlo=s.SHIPS, max_duration_s=s.DURATION_S,
-                                        runner=runner)  # fmt: skip
-            except BaseException as err:  # reported by the main thread
-                done["error"] = err
-
-        worker = threading.Thread(target=study)
-        worker.start()
-        deadline = time.monotonic() + DEADLINE_S
-        key = None
-        while key is None and worker.is_alive() and time.monotonic() < deadline:
-            key = _victim_chunk(runner.client, victim)
-            time.sleep(0.005)  # polling the scheduler, not waiting for an outcome
-        if key is None:
-            sys.exit(f"worker {victim} was never seen processing a chunk")
-        os.kill(pid, signal.SIGKILL)
-        print(f"killed {victim} while it processed {key}", flush=True)
-        worker.join(DEADLINE_S)
-        if "error" in done:
-            raise done["error"]
-        out.write_bytes(pickle.dumps(done["run"]))
+        runner.client.register_plugin(_KillInChunk(victim, str(note)), name="kill-in-chunk")
+        run = study_run(ship, s.SPEC, s.VALUES, monte_carlo=s.SHIPS, max_duration_s=s.DURATION_S, runner=runner)
+    if not note.exists():
+        sys.exit(f"worker {victim} was given no chunk of the study")
+    print(f"killed {victim} while it processed {note.read_text()}", flush=True)
+    out.write_bytes(pickle.dumps(run))
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], int(sys.argv[3]), Path(sys.argv[4]))
+    main(sys.argv[1], sys.argv[2], Path(sys.argv[3]))

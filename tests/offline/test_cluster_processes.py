@@ -4,8 +4,8 @@ Two set-ups run the same scenario: on loopback, and, where root allows, on two h
 own, Linux network namespaces joined by a veth pair with private addresses (10.200.0.0/16)
 that exist only inside them, made and deleted by the test (as ``tests/hil/test_hil_netns.py``).
 The scheduler and the first worker live on host A, the second worker on host B, the client
-on host A (the study through ``hil-bench study --cluster``, then ``cluster_client.py``, which
-kills the second worker by its PID while it processes a chunk). Every process is stopped by
+on host A (the study through ``hil-bench study --cluster``, then ``cluster_client.py``, whose
+second worker kills itself as it starts a chunk). Every process is stopped by
 its PID.
 """
 
@@ -119,7 +119,7 @@ def _scenario(hosts: Hosts, port: int, tmp_path: Path, in_process: StudyRun) -> 
     here, there = _study_cli(tmp_path, hosts, scheduler)
     assert there == here
     out = tmp_path / "run.pickle"
-    client = hosts.command("a", sys.executable, CLIENT, scheduler, "w2", str(w2.pid), out)
+    client = hosts.command("a", sys.executable, CLIENT, scheduler, "w2", out)
     result = subprocess.run(client, capture_output=True, text=True, env=_env(), timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "killed w2 while it processed" in result.stdout
