@@ -46,7 +46,14 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import Field, model_validator
 
-from client_plant._propeller_build import _PITCH_SCALE, BETA_NODES, coefficient_table, fourier_open_water, theta_nodes
+from client_plant._propeller_build import (
+    _PITCH_SCALE,
+    BETA_NODES,
+    coefficient_table,
+    fourier_open_water,
+    pitch_angle_of,
+    theta_nodes,
+)
 from client_plant._propeller_data import KQ_POLYNOMIAL, KT_POLYNOMIAL
 from runtime.section import Section
 from runtime.jit import inline_kernel
@@ -172,10 +179,8 @@ def _table(key: tuple[float, float, float]) -> FloatArray:
 # ----------------------------------------------------------------------------------------------
 
 
-@inline_kernel
-def pitch_angle(pitch_ratio: float) -> float:
-    """Pitch angle of the 0.7R section, ``theta = atan(P/D / (0.7 pi))`` (rad), P/D (-) at 0.7R."""
-    return math.atan(pitch_ratio / _PITCH_SCALE)
+pitch_angle = inline_kernel(pitch_angle_of)
+"""Pitch angle of the 0.7R section (rad) of P/D (-) at 0.7R: the table builder's ``pitch_angle_of``, compiled."""
 
 
 @inline_kernel

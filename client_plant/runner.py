@@ -61,7 +61,7 @@ from pydantic import Field
 
 from client_plant._runner_io import COMMAND_TAGS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
-from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector
+from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector, sleep_unless
 from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
 from runtime.browse import wait_for
@@ -251,11 +251,12 @@ class PlantRunner:
         steps, sim_time = 0, float(model.state.time)
         self._await_route(stop)
         settle_garbage_collector()
+        sleep = sleep_unless(stop)  # made once: the loop is the real-time path
         pacer.start()
         explain = OverrunLog()
         with CollectorClock() as collector:
             try:
-                while pacer.wait(lambda s: not stop.wait(s)):
+                while pacer.wait(sleep):
                     steps, sim_time, inputs = self._step(steps, model, inputs, pacer, explain, collector)
             except PlantStepError as error:  # the values written so far stay
                 self._alarm_stop("plant_stopped", f"plant stopped: {error}")

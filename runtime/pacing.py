@@ -25,6 +25,7 @@ from __future__ import annotations
 import ctypes
 import gc
 import os
+import threading
 import time
 from collections.abc import Callable
 from typing import Final
@@ -42,11 +43,17 @@ __all__ = [
     "Sleep",
     "check_spin",
     "enter_real_time",
+    "sleep_unless",
     "settle_garbage_collector",
 ]
 
-# sleep(seconds) -> False when the loop must stop (e.g. ``lambda s: not stop.wait(s)``).
+# sleep(seconds) -> False when the loop must stop (e.g. ``sleep_unless(stop)``).
 Sleep = Callable[[float], bool]
+
+
+def sleep_unless(stop: threading.Event) -> Sleep:
+    """A ``Sleep`` that waits on ``stop``: False, at once, when it is set."""
+    return lambda seconds: not stop.wait(seconds)
 
 DEFAULT_WINDOW: Final = 1000  # ours: 50 s of 20 Hz cycles, enough samples for a stable p99
 # Ours: 2 s of wall clock. The controller and the plant are coupled only through the wall

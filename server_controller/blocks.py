@@ -140,7 +140,7 @@ def nondecreasing_table_inverse(value: float, table: FloatArray, hint_pct: float
     k = _N_LEVER - 1  # last node with y <= v (none: v below the table)
     while k >= 0 and not table[k] <= value:
         k -= 1
-    if j == _N_LEVER:
+    if j == _N_LEVER:  # clip, not the bound alone: a NaN hint stays NaN, as on the table
         return clip(hint_pct, 100.0, 100.0)
     if k < 0:
         return clip(hint_pct, -100.0, -100.0)

@@ -144,7 +144,7 @@ from server_controller._server_rejects import REJECTION_EVENT, RejectionSummary
 from server_controller._server_external import EXTERNAL_ALARM, ExternalControl
 from server_controller._server_retain import RetainWriter, load_retained
 from server_controller.ship_controller import Resume, compiles_first
-from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector
+from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector, sleep_unless
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import AddressSpace, Group, source_quality
 from server_controller._server_writes import BatchJudge, WriteVerdict, judge_write
@@ -472,9 +472,10 @@ class TagServer:
         pacer = self._pacer
         settle_garbage_collector()
         self._intake.start()
+        sleep = sleep_unless(stop)  # made once: the loop is the real-time path
         pacer.start()
         cycles = 0
-        while pacer.wait(lambda s: not stop.wait(s)):
+        while pacer.wait(sleep):
             self._cycle(cycles)
             cycles += 1
             pacer.done()

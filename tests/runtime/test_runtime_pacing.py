@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -281,3 +283,11 @@ def test_a_spin_of_half_the_wall_period_or_more_is_a_user_error_naming_both(spin
 def test_a_spin_under_half_the_wall_period_is_taken() -> None:
     pacing.check_spin(0.0, 0.010)
     pacing.check_spin(0.0049, 0.010)
+
+
+def test_sleep_unless_sleeps_while_its_event_is_clear_and_says_stop_once_it_is_set() -> None:
+    stop = threading.Event()
+    sleep = pacing.sleep_unless(stop)
+    assert sleep(0.0) is True
+    stop.set()
+    assert sleep(60.0) is False  # at once: the event is set
