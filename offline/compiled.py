@@ -120,9 +120,12 @@ def _ship_run(
     plant, ctrl, plant_params, ctrl_params = xp[b], xc[b], pp[b], pc[b]
     # This ship's rows of the shared arrays, taken once: a view made every cycle would count
     # references on the whole array's, which the threads stepping the other ships count on too.
-    meas_b, ctrl_b, history_b, rec_plant_b, rec_ctrl_b = meas[b], ctrl_out[b], history[b], rec_plant[b], rec_ctrl[b]
+    history_b, rec_plant_b, rec_ctrl_b = history[b], rec_plant[b], rec_ctrl[b]
     lever_b, rudder_b, mode_b = lever[b], rudder[b], mode[b]
-    plant_out = plant_out.copy()  # the scratch rows of this ship alone, for the same reason
+    # The rows passed to the cycle's call are copies of this ship's alone, for the same reason:
+    # that call counts a reference on each array it is passed, at its start and its end. The
+    # controller's row is put back at the end, for a criterion in Python.
+    plant_out, meas_b, ctrl_b = plant_out.copy(), meas[b].copy(), ctrl_out[b].copy()
     crash, longest = end[b, 0] > 0.5, end[b, 1]
     for k in range(k0, k1):
         first = start + k * m
@@ -145,6 +148,8 @@ def _ship_run(
             if (first + j) % every == 0:
                 _record_sample((first + j - base) // every, plant_out, j, ctrl_b, rec_plant_b, rec_ctrl_b)
     xp[b], xc[b] = plant, ctrl
+    for q in range(ctrl_b.shape[0]):
+        ctrl_out[b, q] = ctrl_b[q]
     for q in range(plant_out.shape[1]):  # the last cycle's first plant row: what a criterion in Python reads
         sample[b, q] = plant_out[0, q]
 

@@ -104,6 +104,24 @@ def test_a_callers_stop_criterion_ends_the_compiled_run_where_it_ends_the_refere
     _same_series(fast, slow, rtol=1e-9)
 
 
+class _StopWhenRamped:
+    """A caller's criterion on the controller's sample: decided once the port speed lever has ramped through zero."""
+
+    def update(self, time_s: float, lever_pct: np.ndarray, plant: object, controller: object) -> np.ndarray:
+        """True where the ramped speed lever (%) of port is at or below zero."""
+        return np.asarray(controller.lever_speed_ramped)[:, 0] <= 0.0  # type: ignore[attr-defined]
+
+
+def test_a_callers_criterion_reads_the_controllers_sample_of_the_cycle_in_the_compiled_run_as_in_the_reference() -> None:
+    ship = load_ship()
+    m = crash_stop(max_duration_s=30.0)
+    (fast,) = run_manoeuvres([ship.plant], [ship.automation], [m], stop=lambda refs: _StopWhenRamped())
+    (slow,) = run_manoeuvres([ship.plant], [ship.automation], [m], stop=lambda refs: _StopWhenRamped(), compiled=False)
+    assert fast.ended_by == slow.ended_by == "decided"
+    assert fast.series.time_s[-1] == slow.series.time_s[-1] > 1.0  # the lever ramps down from full ahead over seconds
+    _same_series(fast, slow, rtol=1e-9)
+
+
 def _same_samples(a: TimeSeries, b: TimeSeries, rtol: float) -> None:
     """Two series with the same times, ends and dtypes, floats to ``rtol``."""
     np.testing.assert_array_equal(a.time_s, b.time_s)
