@@ -10,6 +10,8 @@ Three figures, all through ``offline.manoeuvres.run_manoeuvres``:
   range, standard and adaptive logic alternating), its simulated seconds (each variant's own
   record, to where it ended) per wall second, the whole call included (set-up, run, KPIs);
   the median and the range of ``--repeat`` calls, as the machine's load varies between them;
+  and each call's system CPU: paging in the call's new records, which a process's first calls
+  on this VM pay most of (the range's slow end);
 - agreement: variants of the batch run alone must give the batch's KPIs exactly, and the
   compiled driver the Python loop's KPIs to within rounding.
 
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 
 import numpy as np
@@ -94,10 +97,12 @@ def main() -> None:
         _timed(ship, [ship.automation] * warm_up, 1.0, True)
     single = {"compiled": _marginal(ship, True, args.repeat), "numpy": _marginal(ship, False, 1)}
     variants = _sweep(ship, args.batch)
-    walls = []
+    walls, system = [], []
     for _ in range(args.repeat):
+        before = os.times()
         wall, results = _timed(ship, variants, args.duration, True)
         walls.append(wall)
+        system.append(os.times().system - before.system)  # the kernel's time paging in fresh memory, mostly
     simulated = _simulated(results)
     rates = sorted(simulated / w for w in walls)
     picks = np.linspace(0, args.batch - 1, _CHECKED).round().astype(int)
@@ -108,7 +113,7 @@ def main() -> None:
     figures = {
         "single": single,
         "batch": {"batch": args.batch, "simulated_s": simulated, "walls_s": walls,
-                  "sim_s_per_wall_s": float(np.median(rates)), "range_sim_s_per_wall_s": [rates[0], rates[-1]]},
+                  "sim_s_per_wall_s": float(np.median(rates)), "range_sim_s_per_wall_s": [rates[0], rates[-1]], "system_cpu_s": system},
         "agreement": {"batch_vs_alone_kpi_rel": batch_vs_alone, "compiled_vs_numpy_kpi_rel": compiled_vs_numpy},
     }
     for name, f in single.items():
@@ -117,6 +122,7 @@ def main() -> None:
               f" ({f['whole_run_sim_s_per_wall_s']:.0f}x for the whole {_LONG_S:.0f} s call)")
     print(f"batch of {args.batch}: {simulated:9.0f} simulated s in {min(walls):.2f}-{max(walls):.2f} s wall:"
           f" {np.median(rates):8.0f} simulated s per wall s (median of {args.repeat}; {rates[0]:.0f}-{rates[-1]:.0f})")
+    print(f"  system CPU a call, in order (the first touch of each call's new records): {', '.join(f'{x:.2f}' for x in system)} s")
     print(f"KPIs: batch against alone, largest relative difference {batch_vs_alone:.2e};"
           f" the compiled driver against the Python loop {compiled_vs_numpy:.2e}")
     command = f"python benchmarks/offline_speed.py --batch {args.batch} --duration {args.duration:g} --repeat {args.repeat}"
