@@ -410,7 +410,7 @@ class HullParams(NamedTuple):
     n_v: float  # N_v / U = 0.5 rho L^3 N'_v (kg)
     n_r: float  # N_r / U = 0.5 rho L^4 N'_r (kg m)
     crossflow_gain: float  # 0.5 rho T C_D,2D (kg/m2)
-    strip_x: FloatArray  # strip midpoints (m), shape (20,)
+    strip_start: float  # the aft end of the strips, -L/2 (m)
     strip_width: float  # strip width L/20 (m)
     resistance_k: FloatArray  # k = R/u^2 at the table nodes (kg/m), shape (401,)
     resistance_step: float  # table spacing (m/s)
@@ -459,7 +459,7 @@ def hull_params(config: HullConfig) -> HullParams:
         n_v=float(scale * d["Nv"]),
         n_r=float(scale * L * d["Nr"]),
         crossflow_gain=float(0.5 * rho * T * config.crossflow_drag_coefficient),
-        strip_x=_frozen(-0.5 * L + width * (np.arange(_CROSSFLOW_STRIPS) + 0.5)),
+        strip_start=float(-0.5 * L),
         strip_width=float(width),
         resistance_k=_frozen(k),
         resistance_step=float(nodes[1] - nodes[0]),
@@ -504,23 +504,30 @@ def propeller_wake_fraction(u: float, v: float, r: float, hull: HullParams) -> f
 
 
 @inline_kernel
+def _strip(hull: HullParams, j: int) -> float:
+    """The midpoint x (m) of strip ``j``: ``-L/2 + (L/20) (j + 1/2)``."""
+    return hull.strip_start + hull.strip_width * (j + 0.5)
+
+
+@inline_kernel
 def _crossflow_sums(v: float, r: float, hull: HullParams) -> tuple[float, float]:
     """Midpoint-rule sums over the strips of ``|v + x r| (v + x r) dx`` and of x times it (m3/s2, m4/s2)."""
-    xs = hull.strip_x
     # Four partial sums of each, not one: without reassociation (no fastmath) every addition of a
     # single sum waits for the one before; four run side by side (2.5x faster for 20 strips).
     d0 = d1 = d2 = d3 = m0 = m1 = m2 = m3 = 0.0
-    n = xs.shape[0]
+    n = _CROSSFLOW_STRIPS
     end = n - n % 4
     for j in range(0, end, 4):
-        l0, l1, l2, l3 = v + xs[j] * r, v + xs[j + 1] * r, v + xs[j + 2] * r, v + xs[j + 3] * r
+        x0, x1, x2, x3 = _strip(hull, j), _strip(hull, j + 1), _strip(hull, j + 2), _strip(hull, j + 3)
+        l0, l1, l2, l3 = v + x0 * r, v + x1 * r, v + x2 * r, v + x3 * r
         f0, f1, f2, f3 = l0 * abs(l0), l1 * abs(l1), l2 * abs(l2), l3 * abs(l3)
         d0, d1, d2, d3 = d0 + f0, d1 + f1, d2 + f2, d3 + f3
-        m0, m1, m2, m3 = m0 + xs[j] * f0, m1 + xs[j + 1] * f1, m2 + xs[j + 2] * f2, m3 + xs[j + 3] * f3
+        m0, m1, m2, m3 = m0 + x0 * f0, m1 + x1 * f1, m2 + x2 * f2, m3 + x3 * f3
     for j in range(end, n):
-        local = v + xs[j] * r
+        x = _strip(hull, j)
+        local = v + x * r
         d0 += local * abs(local)
-        m0 += xs[j] * local * abs(local)
+        m0 += x * local * abs(local)
     w = hull.strip_width
     return w * ((d0 + d1) + (d2 + d3)), w * ((m0 + m1) + (m2 + m3))
 

@@ -284,12 +284,11 @@ def test_hull_forces_never_add_energy(u: float, v: float, r: float) -> None:
 
 def test_each_hull_keeps_its_own_resistance_and_tables() -> None:
     small = hull_params(config(length_pp=110.0, beam=14.0, draught=4.2))
-    assert small.strip_x.shape == (20,) and small.resistance_k.shape == (401,)
-    assert small.strip_x.dtype == np.float64 and small.strip_x.flags.c_contiguous
-    assert_allclose(small.strip_x[[0, -1]], [-55.0 + 2.75, 55.0 - 2.75], rtol=1e-12)
+    assert small.resistance_k.shape == (401,) and small.resistance_k.dtype == np.float64
+    assert (small.strip_start, small.strip_width) == (-55.0, 5.5)  # 20 strips of L/20 from the stern, L = 110 m
     assert resistance(9.0, small) < resistance(9.0, params())
     assert small.mass < params().mass
-    assert all(isinstance(getattr(small, name), float) for name in HullParams._fields if name not in ("strip_x", "resistance_k"))
+    assert all(isinstance(getattr(small, name), float) for name in HullParams._fields if name != "resistance_k")
 
 
 def test_config_rejects_unknown_fields_and_an_impossible_form() -> None:
@@ -303,11 +302,10 @@ def test_config_rejects_unknown_fields_and_an_impossible_form() -> None:
 
 def test_hull_functions_do_not_change_the_parameters() -> None:
     p = hull_params(config())
-    tables = [p.strip_x.copy(), p.resistance_k.copy()]
-    assert not p.strip_x.flags.writeable and not p.resistance_k.flags.writeable
+    table = p.resistance_k.copy()
+    assert not p.resistance_k.flags.writeable
     hull_forces(9.0, -0.5, 0.01, p)
     resistance(9.0, p)
     propeller_wake_fraction(9.0, -0.5, 0.01, p)
-    assert_array_equal(p.strip_x, tables[0])
-    assert_array_equal(p.resistance_k, tables[1])
+    assert_array_equal(p.resistance_k, table)
     assert all(np.array_equal(a, b) for a, b in zip(p, hull_params(config())))

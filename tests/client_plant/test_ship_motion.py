@@ -279,9 +279,8 @@ def test_rhs_of_a_nan_speed_is_nan_and_reads_nothing_outside_the_tables() -> Non
 
 def test_rhs_does_not_change_the_parameters() -> None:
     hull, rudder = ship()
-    tables = [hull.strip_x.copy(), hull.resistance_k.copy()]
+    table = hull.resistance_k.copy()
     rudder_before = tuple(rudder)
     rhs(9.0, -0.4, 0.01, 0.3, 4e5, 3e5, 0.2, 0.2, hull, rudder)
-    assert_array_equal(hull.strip_x, tables[0])
-    assert_array_equal(hull.resistance_k, tables[1])
+    assert_array_equal(hull.resistance_k, table)
     assert tuple(rudder) == rudder_before
