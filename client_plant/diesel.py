@@ -211,7 +211,7 @@ class DieselParams(NamedTuple):
 def diesel_params(c: DieselConfig) -> DieselParams:
     """The diesel's parameters from its config section: its fields of the same name as floats, then the derived ones."""
     return DieselParams(
-        **{name: float(getattr(c, name)) for name in DieselParams._fields if name in DieselConfig.model_fields},
+        **c.floats_for(DieselParams),
         rated_torque=c.rated_power / (math.tau * c.rated_speed),
         fuel_flow_rated=float(c.bsfc * c.rated_power),
         idle_fraction=float(c.idle_speed / c.rated_speed),

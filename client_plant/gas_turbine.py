@@ -198,7 +198,7 @@ class GasTurbineParams(NamedTuple):
 def gas_turbine_params(c: GasTurbineConfig) -> GasTurbineParams:
     """The gas turbine's parameters from its config section (its fields of the same name as floats), with g(N_gg,max) and the idle fuel derived."""
     base = GasTurbineParams(
-        **{name: float(getattr(c, name)) for name in GasTurbineParams._fields if name in GasTurbineConfig.model_fields},
+        **c.floats_for(GasTurbineParams),
         rated_torque=c.rated_power / (math.tau * c.rated_speed),
         fuel_flow_rated=float(c.sfc * c.rated_power),
         gas_power_at_max=0.0,

@@ -446,7 +446,7 @@ def hull_params(config: HullConfig) -> HullParams:
     width = L / _CROSSFLOW_STRIPS
     factors = twin_screw_propulsion_factors(config)
     return HullParams(
-        **{k: float(getattr(config, k)) for k in HullParams._fields if k in HullConfig.model_fields},
+        **config.floats_for(HullParams),
         mass=float(mass),
         x_g=float(x_g),
         inertia_z=float(mass * (config.yaw_radius_of_gyration**2 + x_g**2)),

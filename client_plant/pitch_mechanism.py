@@ -129,7 +129,7 @@ def pitch_mechanism_params(
 ) -> PitchMechanismParams:
     """The parameters of one hub, with the propeller data the loads need."""
     return PitchMechanismParams(
-        **{k: float(getattr(config, k)) for k in PitchMechanismConfig.model_fields},
+        **config.floats_for(PitchMechanismParams),
         blades=float(blades),
         diameter=float(diameter),
         pitch_angle_min=pitch_angle(float(pitch_ratio_min)),

@@ -149,7 +149,7 @@ def propeller_params(config: PropellerConfig) -> PropellerParams:
     """The parameters of one propeller; its table built once per distinct blade and hub."""
     nodes = theta_nodes(config.pitch_ratio_min, config.pitch_ratio_max)
     return PropellerParams(
-        **{k: float(getattr(config, k)) for k in PropellerConfig.model_fields},
+        **config.floats_for(PropellerParams),
         disc_area=math.pi * config.diameter**2 / 4.0,
         # what the table depends on: the design pitch and the hub's range
         coefficients=_table((config.design_pitch_ratio, config.pitch_ratio_min, config.pitch_ratio_max)),

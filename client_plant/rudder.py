@@ -166,9 +166,8 @@ def fujii_lift_slope(aspect_ratio: ArrayLike) -> np.ndarray:
 
 def rudder_params(config: RudderConfig) -> RudderParams:
     """The rudder parameters of one ship; Fujii's slope from the aspect ratio H_R^2 / A_R."""
-    fields = {name: float(getattr(config, name)) for name in RudderParams._fields if name != "lift_slope"}
     slope = float(fujii_lift_slope(config.span**2 / config.area))
-    return RudderParams(lift_slope=slope, **fields)
+    return RudderParams(lift_slope=slope, **config.floats_for(RudderParams))
 
 
 @inline_kernel

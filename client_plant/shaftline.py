@@ -79,8 +79,7 @@ class ShaftTorques(NamedTuple):
 
 def shaftline_params(config: ShaftlineConfig, gear_ratio: float) -> ShaftlineParams:
     """The parameters of one shaftline; the gear ratio comes with the prime mover, the design limits stay in the config."""
-    fields = {k: float(getattr(config, k)) for k in ShaftlineParams._fields if k in ShaftlineConfig.model_fields}
-    return ShaftlineParams(gear_ratio=float(gear_ratio), **fields)
+    return ShaftlineParams(gear_ratio=float(gear_ratio), **config.floats_for(ShaftlineParams))
 
 
 @inline_kernel

@@ -41,3 +41,7 @@ class Section(BaseModel):
                 if abs(x) > MAX_MAGNITUDE:
                     raise ValueError(f"{name} = {x:g} lies beyond any physical value of a ship (|x| <= {MAX_MAGNITUDE:g})")
         return self
+
+    def floats_for(self, params: Any) -> dict[str, float]:
+        """This section's fields that the NamedTuple type ``params`` has too, as floats: what a builder copies as it is."""
+        return {name: float(getattr(self, name)) for name in params._fields if name in type(self).model_fields}
