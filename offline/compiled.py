@@ -53,6 +53,7 @@ _ENGINE_SIGNAL, _PITCH_COMMAND, _LEVER_SPEED_RAMPED, _LEVER_PITCH_RAMPED, _LOGIC
 )
 _LOGIC_STANDARD = float(LOGIC_STANDARD)  # as the output row holds it
 _U = P.output_offset("nu")  # surge speed u (m/s) in a plant output row
+_PLANT_OUT, _MEAS = P.OUT_SIZE, P.MEAS_SIZE  # floats of a plant output row and of a measurement row
 _END_REACHED, _END_TIMED_OUT = 1, 2  # the end reasons: ended, timed out (0: running)
 
 
@@ -103,14 +104,14 @@ def _ship_run(
     b: int, k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: Any, xc: Any, pp: Any, pc: Any,
-    meas: np.ndarray, ctrl_out: np.ndarray, plant_out: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
+    ctrl_out: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
     reason: np.ndarray, last_cycle: np.ndarray, sample: np.ndarray,
 ) -> None:
     """Cycles k0 ... k1 - 1 of ship ``b``, as ``offline.coupling.run`` takes them, up to the ship's end.
 
     Plant step s (counted from the system's start) is sample (s - base) / every where every divides
-    it; ``plant_out`` is this ship's own (m, OUT_SIZE) scratch; ``last_cycle[b]`` is set to the
+    it; ``ctrl_out[b]`` holds the ship's controller row of the last cycle; ``last_cycle[b]`` is set to the
     cycle in which the ship's run ended (its criterion held, or the last cycle), -1 while it runs;
     ``sample[b]`` is left holding the plant's output row at the start of the chunk's last cycle.
     """
@@ -122,10 +123,11 @@ def _ship_run(
     # references on the whole array's, which the threads stepping the other ships count on too.
     history_b, rec_plant_b, rec_ctrl_b = history[b], rec_plant[b], rec_ctrl[b]
     lever_b, rudder_b, mode_b = lever[b], rudder[b], mode[b]
-    # The rows passed to the cycle's call are copies of this ship's alone, for the same reason:
-    # that call counts a reference on each array it is passed, at its start and its end. The
-    # controller's row is put back at the end, for a criterion in Python.
-    plant_out, meas_b, ctrl_b = plant_out.copy(), meas[b].copy(), ctrl_out[b].copy()
+    # The rows passed to the cycle's call are this ship's alone, for the same reason: that call
+    # counts a reference on each array it is passed, at its start and its end. The scratch of the
+    # measurement and of the cycle's m plant rows are made here; the controller's row is a copy,
+    # put back at the end for a criterion in Python.
+    plant_out, meas_b, ctrl_b = np.zeros((m, _PLANT_OUT)), np.zeros(_MEAS), ctrl_out[b].copy()
     crash, longest = end[b, 0] > 0.5, end[b, 1]
     for k in range(k0, k1):
         first = start + k * m
@@ -175,15 +177,15 @@ def _run_ships(
     k0: int, k1: int, start: int, base: int, m: int, every: int, cycles: int, dt_c: float, dt: float,
     cols: np.ndarray, lever: np.ndarray, mode: np.ndarray, rudder: np.ndarray,
     xp: Any, xc: Any, pp: Any, pc: Any,
-    meas: np.ndarray, ctrl_out: np.ndarray, scratch: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
+    ctrl_out: np.ndarray, rec_plant: np.ndarray, rec_ctrl: np.ndarray,
     use_end: bool, end: np.ndarray, settled: np.ndarray, history: np.ndarray, window: int, tolerance: float,
     reason: np.ndarray, last_cycle: np.ndarray, sample: np.ndarray, order: np.ndarray,
 ) -> None:
     """Cycles k0 ... k1 - 1 of the ships ``order`` lists, each on its own through them (``_ship_run``), shared among threads."""
     for j in prange(order.shape[0]):
         b = order[j]
-        _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc, meas,
-                  ctrl_out, scratch[b], rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
+        _ship_run(b, k0, k1, start, base, m, every, cycles, dt_c, dt, cols, lever, mode, rudder, xp, xc, pp, pc,
+                  ctrl_out, rec_plant, rec_ctrl, use_end, end, settled, history, window, tolerance,
                   reason, last_cycle, sample)
 
 
@@ -314,7 +316,7 @@ def _run_by_ships(
     # Each side's own lists of states (stepped in place) and parameters, one entry per ship.
     xc, pc = _ship_controller(system).kernel_data
     xp, pp = system.plant.kernel_data
-    meas, ctrl_out = np.zeros((system.plant.batch, P.MEAS_SIZE)), np.zeros((system.plant.batch, OUT_SIZE))
+    ctrl_out = np.zeros((batch, OUT_SIZE))
     cycle_steps = tm.start + np.arange(tm.cycles + 1) * tm.m
     cols = np.maximum(np.searchsorted(program.times_s, cycle_steps * tm.dt + 1e-12, side="right") - 1, 0)
     base = -(-tm.start // tm.every) * tm.every  # the first sampled plant step
@@ -322,7 +324,6 @@ def _run_by_ships(
     # Ship by ship: each ship writes, and its KPIs later read, a contiguous block of its own.
     rec_plant = np.empty((batch, samples, P.OUT_SIZE))
     rec_ctrl = np.empty((batch, samples, OUT_SIZE))
-    scratch = np.zeros((batch, tm.m, P.OUT_SIZE))
     sample = np.zeros((batch, P.OUT_SIZE))
     es = _EndState.of(end, batch)
     last_cycle = np.full(batch, -1, dtype=np.int64)
@@ -334,14 +335,14 @@ def _run_by_ships(
         # Only the ships still running, so that the threads share what is left evenly.
         order = np.flatnonzero(last_cycle < 0)
         args = (k0, k1, tm.start, base, tm.m, tm.every, tm.cycles, tm.dt_c, tm.dt, cols, program.lever_pct,
-                program.mode, program.rudder_rad, xp, xc, pp, pc, meas, ctrl_out)
+                program.mode, program.rudder_rad, xp, xc, pp, pc, ctrl_out)
         ends = (es.use, es.params, es.settled, es.history, es.window, es.tolerance, es.reason, last_cycle, sample)
         if batch >= PARALLEL_FROM_BATCH:
             with dynamic_schedule():  # ships end at different times: a thread takes the next as it is free
-                _run_ships(*args, scratch, rec_plant, rec_ctrl, *ends, order)
+                _run_ships(*args, rec_plant, rec_ctrl, *ends, order)
         else:  # too few ships to pay for the threads
             for b in order:
-                _ship_run(b, *args, scratch[b], rec_plant, rec_ctrl, *ends)
+                _ship_run(b, *args, rec_plant, rec_ctrl, *ends)
         if stop is not None:  # cycle k0 stepped: its criterion on the cycle's sample, as ``run`` takes it
             lever = program.lever_pct[:, cols[k0]]
             newly = stop.update(float(cycle_steps[k0] * tm.dt), lever, plant_sample, ctrl_sample) & ~decided
