@@ -32,6 +32,11 @@ from runtime.jit import inline_kernel
 from runtime.scalar import clip, maximum, minimum, sign
 
 __all__ = [
+    "COMB_PITCH",
+    "COMB_SPEED",
+    "RAMP_DOWN",
+    "RAMP_EDGES",
+    "RAMP_UP",
     "LEVER_POINTS_PCT",
     "CombinatorParams",
     "CombinatorState",
@@ -51,6 +56,7 @@ __all__ = [
     "combinator_end",
     "combinator_lever_for_pitch",
     "combinator_lookup",
+    "combinator_params",
     "combinator_step",
     "incremental_pid_step",
     "lookup_table",
@@ -153,11 +159,19 @@ def nondecreasing_table_inverse(value: float, table: FloatArray, hint_pct: float
 
 
 class RampParams(NamedTuple):
-    """Ramp slopes per range: ``up[k]`` / ``down[k]`` (signal units/s) on [edges[k], edges[k+1]]; made by ``ramp_params``."""
+    """Ramp slopes per range, one (3, K+1) array made by ``ramp_params``.
 
-    edges: FloatArray  # (K+1,) strictly increasing
-    up: FloatArray  # (K,) > 0
-    down: FloatArray  # (K,) > 0
+    Row ``RAMP_EDGES`` holds the K+1 strictly increasing edges; rows ``RAMP_UP`` and
+    ``RAMP_DOWN`` the slopes (signal units/s, > 0) on [edges[k], edges[k+1]] in column k, and 0
+    in column K, which no step reads. One array, not three: a compiled call counts a reference
+    on each array its arguments hold, at its start and at its end.
+    """
+
+    table: FloatArray
+
+
+RAMP_EDGES, RAMP_UP, RAMP_DOWN = 0, 1, 2
+"""The rows of ``RampParams.table``."""
 
 
 class RampState(NamedTuple):
@@ -179,7 +193,7 @@ def ramp_params(edges: npt.ArrayLike, up: npt.ArrayLike, down: npt.ArrayLike) ->
     for name, slopes in (("up", u), ("down", d)):
         if slopes.shape != (k,) or np.any(~(slopes > 0.0)):
             raise ValueError(f"ramp {name} slopes must be {k} positive values")
-    return RampParams(e, u, d)
+    return RampParams(np.stack([e, np.append(u, 0.0), np.append(d, 0.0)]))
 
 
 def rpm_channel(acceleration: npt.ArrayLike, deceleration: npt.ArrayLike) -> RampParams:
@@ -205,15 +219,16 @@ def pitch_channel(slopes: npt.ArrayLike) -> RampParams:
 
 
 @inline_kernel
-def _search(edges: FloatArray, y: float, right: bool) -> int:
-    """``np.searchsorted(edges, y, side)``: the edges below y (``right``: at or below); NaN sorts last."""
-    n = edges.shape[0]
+def _search(table: FloatArray, y: float, right: bool) -> int:
+    """``np.searchsorted(table[RAMP_EDGES], y, side)``: the edges below y (``right``: at or below); NaN sorts last."""
+    n = table.shape[1]
     if math.isnan(y):
         return n
     lo, hi = 0, n
     while lo < hi:
         mid = (lo + hi) // 2
-        if edges[mid] < y or (right and edges[mid] == y):
+        edge = table[RAMP_EDGES, mid]
+        if edge < y or (right and edge == y):
             lo = mid + 1
         else:
             hi = mid
@@ -229,17 +244,18 @@ def ramp_step(dt: float, state: RampState, target: float, params: RampParams) ->
     crosses an edge continues with the next range's slope for the rest of ``dt`` (s), so the
     result does not depend on the cycle time; the output lands exactly on the target.
     """
-    edges, k_last = params.edges, params.edges.shape[0] - 2
+    t = params.table
+    k_last = t.shape[1] - 2
     x, y, remaining = target, state.y, dt
     for _ in range(k_last + 2):  # at most one pass per range crossed
         if x > y:
-            j = min(max(_search(edges, y, True) - 1, 0), k_last)
-            rate = params.up[j]
-            stop = minimum(math.inf if j == k_last else edges[j + 1], x)
+            j = min(max(_search(t, y, True) - 1, 0), k_last)
+            rate = t[RAMP_UP, j]
+            stop = minimum(math.inf if j == k_last else t[RAMP_EDGES, j + 1], x)
         else:
-            j = min(max(_search(edges, y, False) - 1, 0), k_last)
-            rate = params.down[j]
-            stop = maximum(-math.inf if j == 0 else edges[j], x)
+            j = min(max(_search(t, y, False) - 1, 0), k_last)
+            rate = t[RAMP_DOWN, j]
+            stop = maximum(-math.inf if j == 0 else t[RAMP_EDGES, j], x)
         need = abs(stop - y) / rate
         used = minimum(need, remaining)
         y = stop if used >= need else y + sign(x - y) * rate * used
@@ -255,16 +271,35 @@ def ramp_step(dt: float, state: RampState, target: float, params: RampParams) ->
 class CombinatorParams(NamedTuple):
     """Combinator laws: tables of n_c (rev/s) and phi_c (P/D) at the 21 lever steps, per mode.
 
-    ``shaft_speed`` and ``pitch`` are (2, 21): row 0 cruising, row 1 manoeuvring, then the
-    lever steps of ``LEVER_POINTS_PCT``. ``transfer_rate_speed`` (rev/s per s) and
+    ``table`` is (2, 2, 21), made by ``combinator_params``: [COMB_SPEED] n_c, [COMB_PITCH]
+    phi_c; then row 0 cruising, row 1 manoeuvring; then the lever steps of
+    ``LEVER_POINTS_PCT`` (one array, not two, for the count of references a compiled call
+    makes; see ``RampParams``). ``transfer_rate_speed`` (rev/s per s) and
     ``transfer_rate_pitch`` (P/D per s) are the rates at which the outputs move from one
     mode's table to the other's.
     """
 
-    shaft_speed: FloatArray
-    pitch: FloatArray
+    table: FloatArray
     transfer_rate_speed: float
     transfer_rate_pitch: float
+
+
+COMB_SPEED, COMB_PITCH = 0, 1
+"""The quantities of ``CombinatorParams.table``."""
+
+
+def combinator_params(
+    shaft_speed: npt.ArrayLike, pitch: npt.ArrayLike, transfer_rate_speed: float, transfer_rate_pitch: float
+) -> CombinatorParams:
+    """``CombinatorParams`` from the (2, 21) tables of n_c (rev/s) and phi_c (P/D), cruising then manoeuvring.
+
+    Raises:
+        ValueError: a table is not (2, 21).
+    """
+    table = np.stack([np.array(shaft_speed, dtype=np.float64), np.array(pitch, dtype=np.float64)])
+    if table.shape != (2, 2, _N_LEVER):
+        raise ValueError(f"combinator tables must be (2, {_N_LEVER}): a row per mode, a value per lever step")
+    return CombinatorParams(table, float(transfer_rate_speed), float(transfer_rate_pitch))
 
 
 class CombinatorState(NamedTuple):
@@ -276,16 +311,16 @@ class CombinatorState(NamedTuple):
 
 
 @inline_kernel
-def combinator_end(table: FloatArray, mode: float, lever_pct: float) -> float:
-    """A (2, 21) combinator table's value in ``mode`` at the end stop of ``lever_pct``'s sign."""
-    return table[mode_code(mode), 0 if lever_pct < 0.0 else 20]
+def combinator_end(params: CombinatorParams, quantity: int, mode: float, lever_pct: float) -> float:
+    """A combinator table's value (``COMB_SPEED`` or ``COMB_PITCH``) in ``mode`` at the end stop of ``lever_pct``'s sign."""
+    return params.table[quantity, mode_code(mode), 0 if lever_pct < 0.0 else 20]
 
 
 @inline_kernel
 def combinator_lookup(lever_n: float, lever_phi: float, mode: float, params: CombinatorParams) -> tuple[float, float]:
     """Pure table values (n_c rev/s, phi_c P/D) at the given levers (%) and mode, no offsets."""
     m = mode_code(mode)
-    return lookup_table(lever_n, params.shaft_speed[m]), lookup_table(lever_phi, params.pitch[m])
+    return lookup_table(lever_n, params.table[COMB_SPEED, m]), lookup_table(lever_phi, params.table[COMB_PITCH, m])
 
 
 @inline_kernel
@@ -351,7 +386,7 @@ def combinator_align(
 @inline_kernel
 def combinator_lever_for_pitch(phi: float, mode: float, hint_pct: float, params: CombinatorParams) -> float:
     """Lever (%) whose table pitch is ``phi`` (P/D), nearest ``hint_pct`` where the table is flat."""
-    return nondecreasing_table_inverse(phi, params.pitch[mode_code(mode)], hint_pct)
+    return nondecreasing_table_inverse(phi, params.table[COMB_PITCH, mode_code(mode)], hint_pct)
 
 
 # ------------------------------------------------------------------------------------- PID

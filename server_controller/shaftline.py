@@ -49,6 +49,8 @@ from server_controller.adaptive import (
     slam_start_step,
 )
 from server_controller.blocks import (
+    COMB_PITCH,
+    COMB_SPEED,
     CombinatorParams,
     CombinatorState,
     IncrementalPIDParams,
@@ -64,6 +66,7 @@ from server_controller.blocks import (
     combinator_end,
     combinator_lever_for_pitch,
     combinator_lookup,
+    combinator_params,
     combinator_step,
     min_select_reset,
     min_select_step,
@@ -182,7 +185,7 @@ def shaftline_params(c: AutomationConfig) -> ShaftlineParams:
     return ShaftlineParams(
         ramp_speed=rpm_channel(c.ramps.rpm_acceleration_pct_per_s, c.ramps.rpm_deceleration_pct_per_s),
         ramp_pitch=pitch_channel(c.ramps.pitch_pct_per_s),
-        combinator=CombinatorParams(
+        combinator=combinator_params(
             shaft_speed=np.array([comb.cruising.shaft_speed_rpm, comb.manoeuvring.shaft_speed_rpm]) * REV_S_PER_RPM,
             pitch=np.array([comb.cruising.pitch_ratio, comb.manoeuvring.pitch_ratio], dtype=np.float64),
             transfer_rate_speed=comb.transfer_rate_rpm_per_s * REV_S_PER_RPM,
@@ -315,9 +318,9 @@ def shaftline_step(
     p = params
     lever = clip(lever_pct, -100.0, 100.0)
     n, phi = meas.shaft_speed, meas.pitch
-    n_max = combinator_end(p.combinator.shaft_speed, mode, 100.0)
-    phi_design = combinator_end(p.combinator.pitch, mode, 100.0)
-    phi_astern = combinator_end(p.combinator.pitch, mode, -100.0)
+    n_max = combinator_end(p.combinator, COMB_SPEED, mode, 100.0)
+    phi_design = combinator_end(p.combinator, COMB_PITCH, mode, 100.0)
+    phi_astern = combinator_end(p.combinator, COMB_PITCH, mode, -100.0)
 
     slam, ss = slam_start_step(
         dt, state.slam, lever, n, phi, state.n_sp, n_max, phi_design, p.adaptive, p.slam_start

@@ -12,7 +12,6 @@ from numpy.testing import assert_allclose
 
 from server_controller.blocks import (
     LEVER_POINTS_PCT,
-    CombinatorParams,
     CombinatorState,
     IncrementalPIDParams,
     IncrementalPIDState,
@@ -22,6 +21,7 @@ from server_controller.blocks import (
     PitchServoParams,
     RampState,
     combinator_align,
+    combinator_params,
     combinator_step,
     incremental_pid_step,
     lookup_table,
@@ -146,13 +146,23 @@ MANOEUVRE_PHI = np.clip(np.linspace(-1.8, 2.8, 21), -0.9, 1.4)
 
 def combinator(rate_n: float = 0.1, rate_phi: float = 0.05, mode: float = 0.0) -> Stepped:
     """A combinator in ``mode``, offsets zero."""
-    prm = CombinatorParams(np.stack([CRUISE_N, MANOEUVRE_N]), np.stack([CRUISE_PHI, MANOEUVRE_PHI]), rate_n, rate_phi)
+    prm = combinator_params(np.stack([CRUISE_N, MANOEUVRE_N]), np.stack([CRUISE_PHI, MANOEUVRE_PHI]), rate_n, rate_phi)
     return Stepped(combinator_step, CombinatorState(mode, 0.0, 0.0), prm)
 
 
 def test_combinator_gives_the_table_values_exactly_at_the_lever_steps():
     for lever, n_c, phi_c in zip(LEVER_POINTS_PCT, CRUISE_N, CRUISE_PHI, strict=True):
         assert combinator()(DT, lever, lever, 0.0) == (n_c, phi_c)
+
+
+@pytest.mark.parametrize("shape", [(21,), (2, 20), (3, 21)])
+def test_combinator_params_reject_tables_not_one_row_per_mode_and_a_value_per_lever_step(shape):
+    with pytest.raises(ValueError, match=r"combinator tables must be \(2, 21\)"):
+        combinator_params(np.zeros(shape), np.zeros(shape), 0.1, 0.05)
+
+
+def test_ramp_params_hold_the_edges_and_each_ranges_slopes_in_one_table():
+    assert_allclose(TWO_RANGES.table, [[0.0, 10.0, 20.0], [1.0, 2.0, 0.0], [3.0, 4.0, 0.0]])
 
 
 @given(st.floats(-100, 100))
