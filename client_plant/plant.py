@@ -44,7 +44,7 @@ from client_plant.pitch_mechanism import PitchMechanismParams, pitch_mechanism_p
 from client_plant.propeller import PropellerParams, pitch_angle, propeller_params, thrust_torque, thrust_torque_at
 from client_plant.rudder import RudderParams, rudder_params
 from client_plant.shaftline import ShaftlineParams, friction_torque, shaft_torques, shaftline_params
-from runtime.jit import inline_kernel, kernel, list_get, ship_list
+from runtime.jit import borrowing_kernel, inline_kernel, kernel, list_get, ship_list
 from runtime.scalar import clip
 
 __all__ = [
@@ -356,7 +356,7 @@ def _inputs(commands: np.ndarray) -> PlantInputs:
     return PlantInputs((commands[0], commands[1]), (commands[2], commands[3]), commands[4])
 
 
-@kernel
+@borrowing_kernel
 def plant_steps(dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams, loads: Loads, rows: np.ndarray) -> PlantState:
     """``rows.shape[0]`` steps of one ship with ``inputs`` held, the first from the ``loads`` of ``state``; step j's outputs in ``rows[j]``.
 

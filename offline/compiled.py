@@ -27,7 +27,7 @@ import numpy as np
 
 from client_plant import plant as P
 from offline.coupling import BridgeProgram, CoupledSystem, RunTiming, StopCriterion, TimeSeries
-from runtime.jit import dynamic_schedule, inline_kernel, kernel, parallel_kernel, prange
+from runtime.jit import borrowing_kernel, dynamic_schedule, inline_kernel, kernel, parallel_kernel, prange
 from runtime.kernel_cache import refresh_kernel_caches
 from server_controller import ship_controller as ctrl
 from server_controller.adaptive import LOGIC_STANDARD
@@ -156,7 +156,7 @@ def _ship_run(
         sample[b, q] = plant_out[0, q]
 
 
-@kernel
+@borrowing_kernel
 def _ship_cycle_rows(
     dt_c: float, dt: float, lever: float, mode: float, rudder: float, plant: P.PlantState, ctrl: Any,
     plant_params: P.PlantParams, ctrl_params: Any, meas: np.ndarray, ctrl_row: np.ndarray, plant_out: np.ndarray,

@@ -22,7 +22,7 @@ from typing import Any, ContextManager, TypeVar
 
 from runtime.switch import PURE_ENV
 
-__all__ = ["COMPILED", "PURE_ENV", "dynamic_schedule", "inline_kernel", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
+__all__ = ["COMPILED", "PURE_ENV", "borrowing_kernel", "dynamic_schedule", "inline_kernel", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
 
 COMPILED: bool = os.environ.get(PURE_ENV, "") not in ("1", "true", "yes")
 """Whether ``kernel`` compiles (read once, at import)."""
@@ -40,6 +40,8 @@ if COMPILED:
     _njit = numba.njit(cache=True, error_model="numpy")
     _njit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
     _njit_inline = numba.njit(cache=True, error_model="numpy", inline="always")
+    # numba's own option: no reference counting in the function's body (see ``borrowing_kernel``).
+    _njit_borrowing = numba.njit(cache=True, error_model="numpy", _nrt=False)
     prange = numba.prange
 else:
     _List = list  # type: ignore[assignment,misc]
@@ -54,6 +56,18 @@ def kernel(fn: _F) -> _F:
 def inline_kernel(fn: _F) -> _F:
     """As ``kernel``, written by numba into each compiled caller instead of called (a block inside a cycle)."""
     return _njit_inline(fn) if COMPILED else fn  # type: ignore[no-any-return]
+
+
+def borrowing_kernel(fn: _F) -> _F:
+    """As ``kernel``, without reference counting: for a step that only reads and writes arrays its caller holds.
+
+    A compiled call otherwise counts a reference on every array its arguments hold, at its
+    start and again at its end, and on every view and copy of a NamedTuple holding arrays that
+    an inlined block makes: atomic adds that were a third of a batch's time. The caller holds
+    every array for the whole call, so the counts change nothing. numba refuses to compile such
+    a function if it makes an array or returns one.
+    """
+    return _njit_borrowing(fn) if COMPILED else fn  # type: ignore[no-any-return]
 
 
 def dynamic_schedule() -> ContextManager[Any]:

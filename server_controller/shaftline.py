@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from runtime.jit import inline_kernel, kernel
+from runtime.jit import borrowing_kernel, inline_kernel, kernel
 from runtime.scalar import clip
 from server_controller.adaptive import (
     LOGIC_CRASH_STOP,
@@ -298,7 +298,7 @@ def _hand_back(state: ShaftlineState, mode: float, lever: float, speed: bool, pa
     )  # fmt: skip
 
 
-@kernel
+@borrowing_kernel
 def shaftline_step(
     dt: float, state: ShaftlineState, lever_pct: float, mode: float, meas: ShaftMeasurements, params: ShaftlineParams
 ) -> tuple[ShaftlineState, ShaftlineOutputs]:

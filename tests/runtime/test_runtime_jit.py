@@ -6,11 +6,12 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
-from runtime.jit import COMPILED, ship_list
+from runtime.jit import COMPILED, borrowing_kernel, kernel, ship_list
 from runtime.switch import PURE_ENV, import_models_as
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -92,6 +93,61 @@ def test_choosing_the_models_sets_or_clears_the_switch(monkeypatch):
 def test_a_ship_list_needs_a_ship():
     with pytest.raises(ValueError, match="at least one ship"):
         ship_list([])
+
+
+class _Line(NamedTuple):
+    """A straight line's coefficients per point: what a borrowing step reads."""
+
+    slope: np.ndarray
+    offset: np.ndarray
+
+
+@borrowing_kernel
+def _line_into(p: _Line, x: float, rows: np.ndarray) -> float:
+    """``rows[j, k] = slope[k] x + offset[k] + j``; the sum of row 0."""
+    total = 0.0
+    for j in range(rows.shape[0]):
+        row = rows[j]
+        for k in range(row.shape[0]):
+            row[k] = p.slope[k] * x + p.offset[k] + j
+    for k in range(rows.shape[1]):
+        total += rows[0, k]
+    return total
+
+
+@kernel
+def _lines_summed(p: _Line, rows: np.ndarray, calls: int) -> float:
+    """``_line_into`` called ``calls`` times from a compiled caller, at x = 0, 1, ...; the sum of the results."""
+    s = 0.0
+    for i in range(calls):
+        s += _line_into(p, float(i), rows)
+    return s
+
+
+def test_a_borrowing_kernel_writes_its_callers_arrays_and_leaves_their_reference_counts_as_they_were():
+    p, rows = _Line(np.array([1.0, 2.0, 3.0]), np.array([0.5, 0.0, -0.5])), np.zeros((4, 3))
+    before = [sys.getrefcount(a) for a in (p.slope, p.offset, rows)]
+    for _ in range(1000):
+        assert _line_into(p, 2.0, rows) == 12.0
+    assert _lines_summed(p, rows, 3) == 0.0 + 6.0 + 12.0
+    np.testing.assert_array_equal(rows, [[2.5, 4.0, 5.5], [3.5, 5.0, 6.5], [4.5, 6.0, 7.5], [5.5, 7.0, 8.5]])
+    assert [sys.getrefcount(a) for a in (p.slope, p.offset, rows)] == before
+
+
+@pytest.mark.skipif(not COMPILED, reason="what numba refuses to compile")
+def test_a_borrowing_kernel_may_neither_make_an_array_nor_return_one():
+    from numba.core.errors import TypingError
+
+    def makes(n: int) -> np.ndarray:
+        return np.zeros(n)
+
+    def returns_a_view(a: np.ndarray) -> np.ndarray:
+        return a[1:]
+
+    with pytest.raises(TypingError):
+        borrowing_kernel(makes)(3)
+    with pytest.raises(TypingError, match="Only accept returning of array passed into the function as argument"):
+        borrowing_kernel(returns_a_view)(np.arange(4.0))
 
 
 @pytest.mark.skipif(not COMPILED, reason="compares the compiled models with a process running them uncompiled")
