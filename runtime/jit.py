@@ -63,7 +63,7 @@ def borrowing_kernel(fn: _F) -> _F:
 
     A compiled call otherwise counts a reference on every array its arguments hold, at its
     start and again at its end, and on every view and copy of a NamedTuple holding arrays that
-    an inlined block makes: atomic adds that were a third of a batch's time. The caller holds
+    an inlined block makes: atomic adds that took a third of the compiled code's time in a batch. The caller holds
     every array for the whole call, so the counts change nothing. numba refuses to compile such
     a function if it makes an array or returns one.
     """

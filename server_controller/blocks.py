@@ -34,10 +34,10 @@ from runtime.scalar import clip, maximum, minimum, sign
 __all__ = [
     "COMB_PITCH",
     "COMB_SPEED",
+    "LEVER_POINTS_PCT",
     "RAMP_DOWN",
     "RAMP_EDGES",
     "RAMP_UP",
-    "LEVER_POINTS_PCT",
     "CombinatorParams",
     "CombinatorState",
     "IncrementalPIDParams",
