@@ -15,7 +15,8 @@ Three figures, all through ``offline.manoeuvres.run_manoeuvres``:
 - agreement: variants of the batch run alone must give the batch's KPIs exactly, and the
   compiled driver the Python loop's KPIs to within rounding.
 
-The kernels are compiled (or loaded from numba's cache) by a warm-up run first. Prints its
+The kernels are compiled (or loaded from numba's cache) by warm-up runs first, the compiled
+driver's and the Python loop's. Prints its
 figures and merges them into benchmarks/results.json. Not a test: the numbers depend on the
 machine and its load. Run: python benchmarks/offline_speed.py [--batch 200] [--duration 120]
 """
@@ -95,6 +96,9 @@ def main() -> None:
     ship = load_ship()
     for warm_up in (1, PARALLEL_FROM_BATCH):  # compile or load the kernels, serial and threaded
         _timed(ship, [ship.automation] * warm_up, 1.0, True)
+    # And the Python loop's, which it calls one by one: its one timed pair would otherwise hold
+    # their compilation on a cold cache (-32x at 09:14 on 2026-12-25, where a warm one gave 313x).
+    _timed(ship, [ship.automation], 1.0, False)
     single = {"compiled": _marginal(ship, True, args.repeat), "numpy": _marginal(ship, False, 1)}
     variants = _sweep(ship, args.batch)
     walls, system = [], []
