@@ -5,7 +5,9 @@ One ``hil-bench router`` on loopback; every controller and plant is a zenoh clie
 their site's routers. Each bench sails half ahead (lever 50) from 10 s on. After a warm-up the
 benchmark measures for ``--duration`` seconds: each process's CPU time (utime + stime from
 /proc) and resident memory, and at the end each bench's overruns and jitter as the bench
-itself publishes them (diag/ctrl/*, diag/plant/*), read through the router.
+itself publishes them (diag/ctrl/*, diag/plant/*), read through the router. The window opens
+once every bench's counters answer; a count that could not be read is reported as null, and
+the totals with it, never as zero.
 
 Prints the figures and merges them into benchmarks/results.json under ``scale_<N>``. Not a
 test. Run: python benchmarks/scale.py --benches 10 --duration 120
@@ -17,6 +19,7 @@ import argparse
 import json
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +31,7 @@ from protocol.keys import write_key
 from protocol.session import make_config, open_session
 
 WARM_UP_S = 15.0
+_START_WAIT_S = 60.0  # s past the warm-up for every bench to answer its first reading
 _COUNTERS = (
     "diag/ctrl/overruns",
     "diag/ctrl/jitter_p99_ms",
@@ -73,8 +77,8 @@ def main() -> None:
             for bench in benches:
                 session.put(write_key("op/lever", bench=bench), encode_write_request(50.0))
             time.sleep(WARM_UP_S - 10.0)
+            counters_before = _counters_once_read(session, benches)
             before = {name: cpu_seconds(p.pid) for name, p in procs.items()}
-            counters_before = {b: {c: read_value(session, b, c) for c in _COUNTERS} for b in benches}
             start, stolen = time.monotonic(), steal_s()
             time.sleep(args.duration)
             wall, stolen = time.monotonic() - start, steal_s() - stolen
@@ -111,8 +115,9 @@ def main() -> None:
         "cpu_pct_per_bench_mean": round(sum(v["cpu_pct_controller"] + v["cpu_pct_plant"] for v in per_bench.values()) / len(benches), 1),
         "cpu_pct_all": round(100 * sum(cpu.values()) / wall, 1),
         "steal_s": round(stolen, 2),  # what the hypervisor took from the machine's CPUs meanwhile
-        "ctrl_overruns_total": sum(v["ctrl_overruns"] or 0 for v in per_bench.values()),
-        "plant_overruns_total": sum(v["plant_overruns"] or 0 for v in per_bench.values()),
+        "ctrl_overruns_total": _total(v["ctrl_overruns"] for v in per_bench.values()),
+        "plant_overruns_total": _total(v["plant_overruns"] for v in per_bench.values()),
+        "benches_unread": sum(1 for v in per_bench.values() if v["ctrl_overruns"] is None or v["plant_overruns"] is None),
         "benches_without_overrun": sum(1 for v in per_bench.values() if v["ctrl_overruns"] == 0 and v["plant_overruns"] == 0),
         "per_bench": per_bench,
     }
@@ -122,6 +127,30 @@ def main() -> None:
     name = f"scale_{args.benches}" + ("_rt" if args.rt_priority else "") + ("_compiled" if model else "")
     command = f"python benchmarks/scale.py --benches {args.benches} --duration {args.duration:g}{rt}{model}"
     record(name, {**stamp(command), **figures})
+
+
+def _counters_once_read(session: Any, benches: list[str]) -> dict[str, dict[str, Any]]:
+    """Every bench's counters, read again until each answers (at most ``_START_WAIT_S`` more).
+
+    Twenty processes loading their compiled code on two cores start at different times: a plant
+    not yet stepping has no diag/plant/* to read, and a window measured from a missing reading
+    would count nothing of that bench.
+    """
+    deadline = time.monotonic() + _START_WAIT_S
+    while True:
+        counters = {b: {c: read_value(session, b, c) for c in _COUNTERS} for b in benches}
+        unread = [f"{b} {c}" for b, v in counters.items() for c, x in v.items() if x is None]
+        if not unread or time.monotonic() > deadline:
+            if unread:
+                print(f"unread after {_START_WAIT_S:.0f} s more: {', '.join(unread)}", file=sys.stderr)
+            return counters
+        time.sleep(1.0)
+
+
+def _total(counts: Any) -> int | None:
+    """The sum of the benches' overruns, None if any bench's were not read (unknown, not zero)."""
+    values = list(counts)
+    return None if any(v is None for v in values) else sum(values)
 
 
 def _delta(after: Any, before: Any) -> int | None:
