@@ -123,11 +123,9 @@ def _ship_run(
     # references on the whole array's, which the threads stepping the other ships count on too.
     history_b, rec_plant_b, rec_ctrl_b = history[b], rec_plant[b], rec_ctrl[b]
     lever_b, rudder_b, mode_b = lever[b], rudder[b], mode[b]
-    # The rows passed to the cycle's call are this ship's alone, for the same reason: that call
-    # counts a reference on each array it is passed, at its start and its end. The scratch of the
-    # measurement and of the cycle's m plant rows are made here; the controller's row is a copy,
-    # put back at the end for a criterion in Python.
-    plant_out, meas_b, ctrl_b = np.zeros((m, _PLANT_OUT)), np.zeros(_MEAS), ctrl_out[b].copy()
+    # The scratch of the measurement and of the cycle's m plant rows; the cycle's call borrows its
+    # arrays (no reference counting), so it writes the controller's row in place.
+    plant_out, meas_b, ctrl_b = np.zeros((m, _PLANT_OUT)), np.zeros(_MEAS), ctrl_out[b]
     crash, longest = end[b, 0] > 0.5, end[b, 1]
     for k in range(k0, k1):
         first = start + k * m
@@ -150,8 +148,6 @@ def _ship_run(
             if (first + j) % every == 0:
                 _record_sample((first + j - base) // every, plant_out, j, ctrl_b, rec_plant_b, rec_ctrl_b)
     xp[b], xc[b] = plant, ctrl
-    for q in range(ctrl_b.shape[0]):
-        ctrl_out[b, q] = ctrl_b[q]
     for q in range(plant_out.shape[1]):  # the last cycle's first plant row: what a criterion in Python reads
         sample[b, q] = plant_out[0, q]
 
