@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Final, NamedTuple
 
-from protocol.catalogue import Catalogue, PlainBounds, TagDescriptor, checked_write, plain_bounds, write_access
+from protocol.catalogue import Catalogue, PlainBounds, checked_write, plain_bounds, write_access
 from protocol.datavalue import Payload, Scalar, decode_write_request
 from protocol.frame import decode_write_values
 from protocol.errors import DecodeError, KeyLayoutError
@@ -93,8 +93,7 @@ def judge_write(
             path = write_path_from_key(key, bench=bench)
         except KeyLayoutError as error:
             return WriteVerdict(key, None, StatusCode.BadNodeIdInvalid, str(error), None, writer)
-    descriptor = catalogue.get(path)
-    if descriptor is None:
+    if catalogue.get(path) is None:
         return _rejected(key, path, StatusCode.BadNodeIdUnknown, f"no tag {path!r} in the catalogue", writer)
     if writer is None:
         return _rejected(key, path, StatusCode.BadIdentityTokenInvalid, bad_identity, None)
@@ -104,7 +103,7 @@ def judge_write(
         request = decode_write_request(payload)
     except DecodeError as error:
         return _rejected(key, path, error.status, str(error), writer)
-    return _judge_request(key, path, descriptor, request.value, request.status, writer, read_only)
+    return _judge_entry(catalogue, key, path, request.value, request.status, writer, read_only)
 
 
 def judge_batch(
@@ -212,43 +211,25 @@ def _judge_entry(
     writer: WriterIdentity,
     read_only: frozenset[str],
 ) -> WriteVerdict:
-    """The verdict on one entry of a batch (steps 2, 5 and 6 of the module docstring)."""
+    """The verdict on one decoded write, a batch's entry or a single one (steps 2, 5 and 6 of the module docstring)."""
     descriptor = catalogue.get(path)
     if descriptor is None:
         return _rejected(key, path[:200], StatusCode.BadNodeIdUnknown, f"no tag {path[:200]!r} in the catalogue", writer)
-    return _judge_request(key, path, descriptor, value, reported, writer, read_only)
-
-
-def _judge_request(
-    key: str,
-    path: str,
-    descriptor: TagDescriptor,
-    value: Scalar | None,
-    reported: StatusCode | None,
-    writer: WriterIdentity,
-    read_only: frozenset[str],
-) -> WriteVerdict:
-    """Steps 5 and 6 of the module docstring for a decoded request (its value and reported status) on a catalogue tag."""
     if path in read_only:
         return _rejected(key, path, StatusCode.BadNotWritable, f"{path} cannot be changed while running", writer)
     if reported is not None and reported is not StatusCode.Good:
-        return _reported(key, path, descriptor.access, value, reported, writer)
+        # a reported quality (a failed sensor): the plant's, on its own tags, with a null value
+        if writer.role != "plant" or descriptor.access != "plant":
+            message = f"only the plant reports a status, and only on its own tags; {writer.role!r} wrote {path}"
+            return _rejected(key, path, StatusCode.BadUserAccessDenied, message, writer)
+        if value is not None:  # an Uncertain value with its quality: the value still has to fit the tag
+            return _rejected(key, path, StatusCode.BadTypeMismatch, f"{path}: a reported status takes a null value", writer)
+        return WriteVerdict(key, path, StatusCode.Good, "", None, writer, reported)
     status, canonical = checked_write(descriptor, value, writer.role)
     if status is not StatusCode.Good:
-        return _rejected(key, path, status, _why(status, path, value, writer.role), writer)
+        why = _REASONS.get(status, "{path}: " + status.description)  # a one-line reason for check_write's rejection
+        return _rejected(key, path, status, why.format(path=path, value=value, role=writer.role), writer)
     return WriteVerdict(key, path, StatusCode.Good, "", canonical, writer)
-
-
-def _reported(
-    key: str, path: str, access: str, value: Scalar | None, reported: StatusCode, writer: WriterIdentity
-) -> WriteVerdict:
-    """A write that reports a quality (a failed sensor): the plant's, on its own tags, with a null value if Bad."""
-    if writer.role != "plant" or access != "plant":
-        message = f"only the plant reports a status, and only on its own tags; {writer.role!r} wrote {path}"
-        return _rejected(key, path, StatusCode.BadUserAccessDenied, message, writer)
-    if value is not None:  # an Uncertain value with its quality: the value still has to fit the tag
-        return _rejected(key, path, StatusCode.BadTypeMismatch, f"{path}: a reported status takes a null value", writer)
-    return WriteVerdict(key, path, StatusCode.Good, "", None, writer, reported)
 
 
 def _rejected(
@@ -264,9 +245,3 @@ _REASONS: Final = {
     StatusCode.BadTypeMismatch: "{value!r} is not of the data type of {path}",
     StatusCode.BadOutOfRange: "{value!r} is outside the range of {path}",
 }
-
-
-def _why(status: StatusCode, path: str, value: object, role: str) -> str:
-    """A one-line reason for a check_write rejection."""
-    template = _REASONS.get(status, "{path}: " + status.description)
-    return template.format(path=path, value=value, role=role)
