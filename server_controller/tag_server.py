@@ -190,6 +190,11 @@ _BATCH_RING: Final = 256
 # The operator's orders the plant takes from the cycle frame, with ctrl/*: the helm goes to the
 # steering gear directly, and a put on tag/op/rudder by anyone is not the server's value.
 FRAMED_OP: Final = ("op/rudder",)
+# What the plant_lost alarm means, raised (True) and cleared, and what the controller does.
+_PLANT_MESSAGE: Final = {
+    True: "plant lost: field data stale, integrators frozen, ctrl/* held at their last values",
+    False: "plant back: field data fresh, control resumed from the held state",
+}
 
 
 class TagServerConfig(ProcessConfig):
@@ -402,7 +407,7 @@ class TagServer:
     def close(self) -> None:
         """Refuse the writes still waiting, then undeclare everything (a callback left declared hangs the exit)."""
         while (query := self._write_queries.try_recv()) is not None:
-            _reply_status(query, StatusCode.BadShutdown, "the tag server is stopping", ok=False)
+            _reply_status(query, StatusCode.BadShutdown, "the tag server is stopping")
         self._intake.close()
         for item in reversed(self._declared):
             with contextlib.suppress(zenoh.ZError):  # already gone with its session
@@ -448,13 +453,10 @@ class TagServer:
             payload = snapshot.get(key)
             if payload is not None:
                 query.reply(key, payload, encoding=JSON_ENCODING)
-                return
-            matched = [k for k, expr in self._tag_exprs if selector.intersects(expr)]
-            for k in matched:
-                query.reply(k, snapshot[k], encoding=JSON_ENCODING)
-            if matched:
-                return
-            if "*" in key:
+            elif matched := [k for k, expr in self._tag_exprs if selector.intersects(expr)]:
+                for k in matched:
+                    query.reply(k, snapshot[k], encoding=JSON_ENCODING)
+            elif "*" in key:
                 query.reply_err(encode_write_reply(StatusCode.BadNodeIdUnknown, f"no tag matches {key}"), encoding=JSON_ENCODING)
             else:
                 now = time.time()
@@ -516,11 +518,11 @@ class TagServer:
         stale_before = mono - self._config.field_timeout_s
         self._snapshot = self._publish_snapshot(quality, publish=True, stale_before=stale_before, ctrl=ctrl)
         for query in acks:
-            _reply_status(query, StatusCode.Good, "", ok=True)
+            _reply_status(query, StatusCode.Good, "")
         for event in self._rejections.events(now):  # one per writer, not one per rejected write
             self._event_pub.put(event)
-        if self._plant_change is not None:
-            self._alarm_pub.put(alarm_event("plant_lost", self._plant_change, _plant_message(self._plant_change), now))
+        if (change := self._plant_change) is not None:
+            self._alarm_pub.put(alarm_event("plant_lost", change, _PLANT_MESSAGE[change.active], now))
         # every cycle, the file a write behind at most: a restart takes over the last commands and setpoints
         if self._retainer is not None and (self._retain_now or self._stepped):
             self._retain_now = False
@@ -560,7 +562,7 @@ class TagServer:
             if self._take(verdict, now, now):
                 acks.append(query)
             else:
-                _reply_status(query, verdict.status, verdict.message, ok=False)
+                _reply_status(query, verdict.status, verdict.message)
         carried, self._carried = self._carried, {}
         for sample in carried.values():
             self._take_put(sample, now)
@@ -733,18 +735,11 @@ def _measurement_alarm(invalid: tuple[str, ...], now: float) -> bytes:
     return alarm_event("measurement_invalid", change, message, now)
 
 
-def _plant_message(change: WatchdogChange) -> str:
-    """What the plant's alarm means, and what the controller does."""
-    if change.active:
-        return "plant lost: field data stale, integrators frozen, ctrl/* held at their last values"
-    return "plant back: field data fresh, control resumed from the held state"
-
-
-def _reply_status(query: zenoh.Query, status: StatusCode, message: str, *, ok: bool) -> None:
-    """Finish an acknowledged write with ``{"status", "message"}``: an ok reply, or an error reply."""
+def _reply_status(query: zenoh.Query, status: StatusCode, message: str) -> None:
+    """Finish an acknowledged write with ``{"status", "message"}``: an ok reply if Good, else an error reply."""
     with query:
         payload = encode_write_reply(status, message[:1024])
-        if ok:
+        if status is StatusCode.Good:
             query.reply(query.key_expr, payload, encoding=JSON_ENCODING)
         else:
             query.reply_err(payload, encoding=JSON_ENCODING)
@@ -774,10 +769,9 @@ def prepare_controller(
     check_spin(config.spin_s, automation.cycle_time_s / config.time_scale)
     if external is not None:
         return PreparedController(automation, external(automation))
-    if not compiles_first(config.model):
-        return PreparedController(automation, ControlTask(automation, config.model))
     make = functools.partial(ControlTask, automation, config.model)
-    return PreparedController(automation, compiled_with_notice(_log, "controller", _COMPILE_S, make))
+    control = compiled_with_notice(_log, "controller", _COMPILE_S, make) if compiles_first(config.model) else make()
+    return PreparedController(automation, control)
 
 
 def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: PreparedController) -> ServerStats:
