@@ -28,23 +28,21 @@ class RejectionSummary:
 
     def __init__(self) -> None:
         """No rejection yet; at most ``MAX_WRITERS`` writers get an event of their own."""
-        self._first: dict[tuple[str, str], WriteVerdict] = {}
-        self._counts: dict[tuple[str, str], int] = {}
+        self._writers: dict[tuple[str, str], tuple[WriteVerdict, int]] = {}  # writer -> its first rejection, its count
 
     def add(self, verdict: WriteVerdict) -> None:
         """Count one rejected write."""
         writer = verdict.writer
         key = (writer.role, writer.client or "") if writer is not None else ("", "?")
-        if key not in self._counts and len(self._counts) >= MAX_WRITERS:
+        if key not in self._writers and len(self._writers) >= MAX_WRITERS:
             key = _OTHERS
-        self._first.setdefault(key, verdict)
-        self._counts[key] = self._counts.get(key, 0) + 1
+        first, count = self._writers.get(key, (verdict, 0))
+        self._writers[key] = (first, count + 1)
 
     def events(self, judged: float) -> list[bytes]:
         """One event per writer (schema in the ``server_controller.tag_server`` docstring), then none until rejections are added again."""
-        events = [_event(self._first[key], count, judged, key == _OTHERS) for key, count in self._counts.items()]
-        self._first.clear()
-        self._counts.clear()
+        events = [_event(first, count, judged, key == _OTHERS) for key, (first, count) in self._writers.items()]
+        self._writers.clear()
         return events
 
 
