@@ -62,7 +62,6 @@ class FreezeCheck:
         window_cycles: int,
     ) -> None:
         """Watch ``paths`` (field/<side>/<name>, EU ``ranges``) over ``window_cycles`` cycles."""
-        self._paths = paths
         self._ranges = ranges
         self._window = window_cycles
         self._tracks = {path: _Track() for path in paths}
@@ -70,8 +69,8 @@ class FreezeCheck:
     def step(self, value: Callable[[str], Scalar | None]) -> tuple[str, ...]:
         """One cycle: the paths judged frozen now, given the current value of every tag path."""
         frozen = []
-        for path in self._paths:
-            track, now = self._tracks[path], value(path)
+        for path, track in self._tracks.items():
+            now = value(path)
             if not isinstance(now, float) or now != track.value:
                 track.restart(now)
                 continue
