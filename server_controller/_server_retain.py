@@ -85,20 +85,18 @@ def load_retained(path: Path, catalogue: Catalogue, now: float, max_age_s: float
 def save_retained(path: Path, values: Mapping[str, Scalar], now: float, owner: str = "") -> None:
     """Write the retained values atomically through a new temporary file; an error is logged, not raised (the cycle goes on)."""
     text = json.dumps({"time": now, "owner": owner, "values": dict(values)})
+    temporary = None
     try:
         # mkstemp creates the file (O_EXCL): a link planted at a fixed .tmp name is never followed.
         handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    except OSError as error:
-        _log.warning("retain file %s not written: %s", path, error.strerror)
-        return
-    try:
         with os.fdopen(handle, "w", encoding="utf-8") as file:
             file.write(text)
         os.replace(temporary, path)
     except OSError as error:
         _log.warning("retain file %s not written: %s", path, error.strerror)
-        with contextlib.suppress(OSError):
-            os.unlink(temporary)
+        if temporary is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(temporary)
 
 
 class RetainWriter:
