@@ -164,8 +164,7 @@ def held_mismatch(
 def retained_values(value: Callable[[str], Scalar | None]) -> dict[str, Scalar]:
     """What a controller keeps across a restart (a PLC's retentive memory): the operator's
     settings, the governor signals it last sent and each side's logic, by tag path in engineering units."""
-    kept = {path: value(path) for path in RETAINED}
-    return {path: v for path, v in kept.items() if v is not None}
+    return {path: v for path in RETAINED if (v := value(path)) is not None}
 
 
 def resume_of(retained: Mapping[str, Scalar]) -> Resume:
