@@ -72,9 +72,6 @@ class TakenBatch(NamedTuple):
     server_ts: float  # unix s: when the server held its values (judged)
 
 
-Judge = Callable[[zenoh.Sample], list[WriteVerdict]]
-
-
 class FieldIntake:
     """The plant's write batches judged on arrival, republished as the plant frame, queued for the cycle."""
 
@@ -82,7 +79,7 @@ class FieldIntake:
         self,
         session: zenoh.Session,
         bench: str,
-        judge: Judge,
+        judge: Callable[[zenoh.Sample], list[WriteVerdict]],
         *,
         ring: int,
         budget: float,
