@@ -701,12 +701,10 @@ class TagServer:
     ) -> dict[str, bytes]:
         """Encode every tag (ctrl/* given, already encoded), publish it if asked; the new snapshot (key -> DataValue JSON)."""
         encoded = ctrl + self._space.publish(quality, stale_before, framed=False)
-        snapshot: dict[str, bytes] = {}
-        for (_, payload), key, publisher in zip(encoded, self._tag_keys, self._publishers, strict=True):
-            if publish:
+        if publish:
+            for (_, payload), publisher in zip(encoded, self._publishers, strict=True):
                 publisher.put(payload)
-            snapshot[key] = payload
-        return snapshot
+        return {key: payload for key, (_, payload) in zip(self._tag_keys, encoded, strict=True)}
 
 
 def _bytes_of(payload: zenoh.ZBytes | None) -> bytes | None:
