@@ -31,7 +31,7 @@ from protocol.catalogue import Catalogue
 from protocol.datavalue import Scalar, encode_fields
 from protocol.status import StatusCode, is_bad
 
-__all__ = ["GROUPS", "AddressSpace", "Group", "group_of", "source_quality"]
+__all__ = ["GROUPS", "AddressSpace", "Group", "group_of"]
 
 Group = Literal["op", "ctrl", "field", "diag/plant", "diag/ctrl"]
 GROUPS: Final[tuple[Group, ...]] = ("op", "ctrl", "field", "diag/plant", "diag/ctrl")
@@ -49,18 +49,6 @@ def group_of(path: str) -> Group:
     if head not in GROUPS:
         raise ValueError(f"tag {path!r} belongs to none of {', '.join(GROUPS)}")
     return head  # type: ignore[return-value]
-
-
-def source_quality(fresh: bool, ever_received: bool) -> StatusCode:
-    """Quality of values that come from a source (the plant, the controller's step).
-
-    Args:
-        fresh: the source updated them this cycle (or is present and recent).
-        ever_received: at least one value arrived since the start.
-    """
-    if fresh:
-        return StatusCode.Good
-    return StatusCode.UncertainLastUsableValue if ever_received else StatusCode.BadWaitingForInitialData
 
 
 @dataclass

@@ -146,7 +146,7 @@ from server_controller._server_retain import RetainWriter, load_retained
 from server_controller.ship_controller import Resume, compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector, sleep_unless
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
-from server_controller._server_space import AddressSpace, Group, source_quality
+from server_controller._server_space import AddressSpace, Group
 from server_controller._server_writes import BatchJudge, WriteVerdict, judge_write
 from server_controller.config import (
     AutomationConfig,
@@ -672,9 +672,10 @@ class TagServer:
     def _quality(self, stepped: bool) -> dict[Group, StatusCode]:
         """The quality of each group of tags this cycle (the rules in ``server_controller._server_space``)."""
         plant = self._plant_watchdog.status
+        held = StatusCode.UncertainLastUsableValue if self._stepped else StatusCode.BadWaitingForInitialData
         return {
             "op": StatusCode.Good,
-            "ctrl": source_quality(stepped, ever_received=self._stepped),
+            "ctrl": StatusCode.Good if stepped else held,
             "field": plant,
             "diag/plant": plant,
             "diag/ctrl": StatusCode.Good,
