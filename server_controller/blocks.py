@@ -324,6 +324,18 @@ def combinator_lookup(lever_n: float, lever_phi: float, mode: float, params: Com
 
 
 @inline_kernel
+def _mode_jump(
+    state: CombinatorState, lever_n: float, lever_phi: float, mode: float, params: CombinatorParams
+) -> tuple[float, float, float, float]:
+    """The table values in ``mode`` at the levers (%) and the offsets, which take in the jump of a change of mode."""
+    n_new, phi_new = combinator_lookup(lever_n, lever_phi, mode, params)
+    if mode_code(mode) == mode_code(state.mode):
+        return n_new, phi_new, state.o_n, state.o_phi
+    n_old, phi_old = combinator_lookup(lever_n, lever_phi, state.mode, params)
+    return n_new, phi_new, state.o_n + n_old - n_new, state.o_phi + phi_old - phi_new
+
+
+@inline_kernel
 def combinator_step(
     dt: float, state: CombinatorState, lever_n: float, lever_phi: float, mode: float, params: CombinatorParams
 ) -> tuple[CombinatorState, tuple[float, float]]:
@@ -337,12 +349,7 @@ def combinator_step(
     ramp rather than by a jump. The same offsets make the hand-back from an adaptive logic
     bumpless (``combinator_align``).
     """
-    n_new, phi_new = combinator_lookup(lever_n, lever_phi, mode, params)
-    o_n, o_phi = state.o_n, state.o_phi
-    if mode_code(mode) != mode_code(state.mode):
-        n_old, phi_old = combinator_lookup(lever_n, lever_phi, state.mode, params)
-        o_n = o_n + n_old - n_new
-        o_phi = o_phi + phi_old - phi_new
+    n_new, phi_new, o_n, o_phi = _mode_jump(state, lever_n, lever_phi, mode, params)
     o_n = _move_toward(o_n, 0.0, params.transfer_rate_speed * dt)
     o_phi = _move_toward(o_phi, 0.0, params.transfer_rate_pitch * dt)
     return CombinatorState(float(mode_code(mode)), o_n, o_phi), (n_new + o_n, phi_new + o_phi)
@@ -370,16 +377,9 @@ def combinator_align(
     """
     if not (where_n or where_phi):
         return state
-    n_tab, phi_tab = combinator_lookup(lever_n, lever_phi, mode, params)
-    o_n, o_phi = state.o_n, state.o_phi
-    if mode_code(mode) != mode_code(state.mode):
-        n_old, phi_old = combinator_lookup(lever_n, lever_phi, state.mode, params)
-        o_n = o_n + n_old - n_tab
-        o_phi = o_phi + phi_old - phi_tab
-    if where_n:
-        o_n = n_target - n_tab
-    if where_phi:
-        o_phi = phi_target - phi_tab
+    n_tab, phi_tab, o_n, o_phi = _mode_jump(state, lever_n, lever_phi, mode, params)
+    o_n = n_target - n_tab if where_n else o_n
+    o_phi = phi_target - phi_tab if where_phi else o_phi
     return CombinatorState(float(mode_code(mode)), o_n, o_phi)
 
 
