@@ -18,6 +18,7 @@ Errors: ``ParameterNameError`` (a ``KeyError``) for an unknown name, ``Parameter
 from __future__ import annotations
 
 import difflib
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 from itertools import pairwise
@@ -328,9 +329,8 @@ class AutomationConfig(Section):
             table: CombinatorTableConfig = getattr(self.combinator, name)
             # The governor cannot hold less than idle nor more than rated speed: such a table
             # point would only saturate S1.
-            if min(table.shaft_speed_rpm) < idle_shaft_rpm * (1.0 - 1e-9) or max(
-                table.shaft_speed_rpm
-            ) > rated_shaft_rpm * (1.0 + 1e-9):
+            speeds = table.shaft_speed_rpm
+            if min(speeds) < idle_shaft_rpm * (1.0 - 1e-9) or max(speeds) > rated_shaft_rpm * (1.0 + 1e-9):
                 raise ValueError(
                     f"combinator.{name}.shaft_speed_rpm must lie within the governor range "
                     f"{idle_shaft_rpm:.1f}-{rated_shaft_rpm:.1f} rpm (engine idle/rated over the gear ratio)"
@@ -466,44 +466,36 @@ class ParameterCount:
     reduction: float
 
 
-def _count_tagged(model: type[BaseModel], values: BaseModel) -> dict[str, int]:
+def _count_tagged(values: BaseModel) -> Counter[str]:
     """Count the tagged numbers per tuning kind, and the standard ones per group."""
-    counts: dict[str, int] = {}
-    for name, info in model.model_fields.items():
+    counts: Counter[str] = Counter()
+    for name, info in type(values).model_fields.items():
         value = getattr(values, name)
         if isinstance(value, BaseModel):
-            for k, n in _count_tagged(type(value), value).items():
-                counts[k] = counts.get(k, 0) + n
+            counts.update(_count_tagged(value))
             continue
         extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
         kind = extra.get("tuning")
         if kind is None:
             continue
         n = len(value) if isinstance(value, tuple) else 1
-        counts[str(kind)] = counts.get(str(kind), 0) + n
-        group = (
-            "combinator"
-            if name in ("shaft_speed_rpm", "pitch_ratio")
-            else "ramps"
-            if name.endswith("pct_per_s")
-            else "gains"
-        )
+        counts[str(kind)] += n
         if kind == "standard":
-            counts[f"standard:{group}"] = counts.get(f"standard:{group}", 0) + n
+            group = {CombinatorTableConfig: "combinator", RampsConfig: "ramps"}.get(type(values), "gains")
+            counts[f"standard:{group}"] += n
     return counts
 
 
 def parameter_count(config: AutomationConfig) -> ParameterCount:
     """Count the standard scheme's and the adaptive logic's tuning parameters from ``config``'s fields."""
-    c = _count_tagged(AutomationConfig, config)
-    standard = c.get("standard", 0)
-    adaptive = c.get("adaptive", 0) + c.get("adaptive_primary", 0)
+    c = _count_tagged(config)
+    standard, adaptive = c["standard"], c["adaptive"] + c["adaptive_primary"]
     return ParameterCount(
-        combinator_points=c.get("standard:combinator", 0),
-        ramp_slopes=c.get("standard:ramps", 0),
-        pid_gains=c.get("standard:gains", 0),
+        combinator_points=c["standard:combinator"],
+        ramp_slopes=c["standard:ramps"],
+        pid_gains=c["standard:gains"],
         standard=standard,
         adaptive=adaptive,
-        adaptive_primary=c.get("adaptive_primary", 0),
+        adaptive_primary=c["adaptive_primary"],
         reduction=1.0 - adaptive / standard if standard else 0.0,
     )
