@@ -164,13 +164,6 @@ def outputs_of(rows: np.ndarray, copy: bool = True) -> ShaftlineOutputs:
     return ShaftlineOutputs(*(_typed(name, fields[..., j, :], False) for j, name in enumerate(OUTPUT_FIELDS)))
 
 
-def _meas_row(meas: ShaftMeasurements, out: np.ndarray) -> np.ndarray:
-    """``meas`` (each (B, 2), (2,) or a scalar) written as measurement rows (B, MEAS_SIZE)."""
-    for j, value in enumerate(meas):
-        out[:, 2 * j : 2 * j + 2] = value
-    return out
-
-
 # ------------------------------------------------------------------------ the class
 
 
@@ -240,15 +233,14 @@ class ShipController:
         r = resume or Resume()
         crash = np.broadcast_to(np.asarray(r.crash_stop_pitch, dtype=np.float64), (b_, s_))
         slam = np.broadcast_to(np.asarray(r.slam_start_speed, dtype=np.float64), (b_, s_))
-        states = [
+        self._states = ship_list([
             ShipState(*(
                 shaftline_reset(float(lever[b]), float(mode_[b]), float(signal[b, i]), float(crash[b, i]),
                                 float(slam[b, i]), p)
                 for i in range(s_)
             ))
             for b, p in enumerate(self.params)
-        ]  # fmt: skip
-        self._states = ship_list(states)
+        ])  # fmt: skip
 
     def set_tuning(
         self,
@@ -303,9 +295,10 @@ class ShipController:
         """
         lever = np.broadcast_to(np.asarray(lever_pct, dtype=np.float64).reshape(-1), (self.batch,))
         mode_ = np.broadcast_to(np.asarray(mode, dtype=np.float64).reshape(-1), (self.batch,))
-        rows = _meas_row(meas, self._meas)
+        for j, value in enumerate(meas):  # each (B, 2), (2,) or a scalar, into the measurement rows
+            self._meas[:, 2 * j : 2 * j + 2] = value
         before = [list_get(self._states, b) for b in range(self.batch)] if any(held) else []
-        _ships_step(float(dt), self._states, np.ascontiguousarray(lever), np.ascontiguousarray(mode_), rows,
+        _ships_step(float(dt), self._states, np.ascontiguousarray(lever), np.ascontiguousarray(mode_), self._meas,
                    self._params, self._out)  # fmt: skip
         for b, old in enumerate(before):  # the held sides' states put back: frozen integrators and ramps
             new = list_get(self._states, b)
