@@ -242,11 +242,10 @@ def _gains(section: Any) -> tuple[float, float, float, float, float]:
 
 
 @inline_kernel
-def _speed_feedforward(n_setpoint: float, params: ShaftlineParams) -> float:
+def _speed_feedforward(n_setpoint: float, p: ShaftlineParams) -> float:
     """S_ff = (n_sp i_gear - n_idle) / (n_rated - n_idle) for n_sp (rev/s), where switched on (ours), else 0."""
-    if not params.feedforward:
+    if not p.feedforward:
         return 0.0
-    p = params
     return (n_setpoint * p.gear_ratio - p.engine_idle_speed) / (p.engine_rated_speed - p.engine_idle_speed)
 
 
@@ -284,20 +283,6 @@ def shaftline_reset(
     )  # fmt: skip
 
 
-@inline_kernel
-def _hand_back(state: ShaftlineState, mode: float, lever: float, speed: bool, params: ShaftlineParams) -> ShaftlineState:
-    """Give the pitch setpoint (and with ``speed`` the shaft speed's) back to the ramps and combinator without a jump (see the module doc)."""
-    seed = combinator_lever_for_pitch(state.phi_ref, mode, lever, params.combinator)
-    ramp_n = RampState(seed) if speed else state.ramp_n
-    comb = combinator_align(
-        state.comb, mode, ramp_n.y, seed, state.n_sp, state.phi_ref, speed, True, params.combinator
-    )
-    return ShaftlineState(
-        ramp_n, RampState(seed), comb, state.governor, state.reduction, state.slam, state.crash, state.n_sp,
-        state.phi_ref,
-    )  # fmt: skip
-
-
 @borrowing_kernel
 def shaftline_step(
     dt: float, state: ShaftlineState, lever_pct: float, mode: float, meas: ShaftMeasurements, params: ShaftlineParams
@@ -322,20 +307,22 @@ def shaftline_step(
     phi_design = combinator_end(p.combinator, COMB_PITCH, mode, 100.0)
     phi_astern = combinator_end(p.combinator, COMB_PITCH, mode, -100.0)
 
-    slam, ss = slam_start_step(
-        dt, state.slam, lever, n, phi, state.n_sp, n_max, phi_design, p.adaptive, p.slam_start
-    )
+    slam, ss = slam_start_step(dt, state.slam, lever, n, phi, state.n_sp, n_max, phi_design, p.adaptive, p.slam_start)
     settled = state.ramp_n.y == lever and state.ramp_phi.y == lever and state.comb.o_n == 0.0 and state.comb.o_phi == 0.0
     crash, cs = crash_stop_step(
         dt, state.crash, lever, n, phi, state.phi_ref, phi_astern, settled, p.adaptive, p.crash_stop
     )
+    ramp_n, ramp_phi, comb = state.ramp_n, state.ramp_phi, state.comb
     ss_back = ss.released != 0.0
-    if ss_back or cs.released != 0.0:
-        state = _hand_back(state, mode, lever, ss_back, p)
+    if ss_back or cs.released != 0.0:  # hand-back to the standard chain, bumpless (module doc)
+        seed = combinator_lever_for_pitch(state.phi_ref, mode, lever, p.combinator)
+        ramp_n = RampState(seed) if ss_back else ramp_n
+        ramp_phi = RampState(seed)
+        comb = combinator_align(comb, mode, ramp_n.y, seed, state.n_sp, state.phi_ref, ss_back, True, p.combinator)
 
-    ramp_n, lever_n = ramp_step(dt, state.ramp_n, lever, p.ramp_speed)
-    ramp_phi, lever_phi = ramp_step(dt, state.ramp_phi, lever, p.ramp_pitch)
-    comb, (n_c, phi_c) = combinator_step(dt, state.comb, lever_n, lever_phi, mode, p.combinator)
+    ramp_n, lever_n = ramp_step(dt, ramp_n, lever, p.ramp_speed)
+    ramp_phi, lever_phi = ramp_step(dt, ramp_phi, lever, p.ramp_pitch)
+    comb, (n_c, phi_c) = combinator_step(dt, comb, lever_n, lever_phi, mode, p.combinator)
     ss_on = ss.active != 0.0 and ss.phase == 2.0
     cs_on = cs.active != 0.0 and cs.phase == 1.0
     n_sp = ss.n_bar if ss_on else n_c
