@@ -356,8 +356,7 @@ def crash_stop_step(
     if fired:  # phi_c(t0): the pitch setpoint in force before the trigger
         base, dec = pitch_setpoint, _IDLE
     leave = active and phase == 1.0 and pitch < params.zero_thrust_pitch
-    if leave:
-        phase = 2.0
+    phase = 2.0 if leave else phase
     run = active and phase == 1.0
     error = minimum(n - params.threshold_speed, 0.0) if run else 0.0
     room = minimum(pitch_astern - base, 0.0)

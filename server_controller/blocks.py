@@ -54,7 +54,6 @@ __all__ = [
     "RampState",
     "combinator_align",
     "combinator_end",
-    "combinator_lever_for_pitch",
     "combinator_lookup",
     "combinator_params",
     "combinator_step",
@@ -381,12 +380,6 @@ def combinator_align(
     o_n = n_target - n_tab if where_n else o_n
     o_phi = phi_target - phi_tab if where_phi else o_phi
     return CombinatorState(float(mode_code(mode)), o_n, o_phi)
-
-
-@inline_kernel
-def combinator_lever_for_pitch(phi: float, mode: float, hint_pct: float, params: CombinatorParams) -> float:
-    """Lever (%) whose table pitch is ``phi`` (P/D), nearest ``hint_pct`` where the table is flat."""
-    return nondecreasing_table_inverse(phi, params.table[COMB_PITCH, mode_code(mode)], hint_pct)
 
 
 # ------------------------------------------------------------------------------------- PID

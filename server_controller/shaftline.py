@@ -64,13 +64,13 @@ from server_controller.blocks import (
     RampState,
     combinator_align,
     combinator_end,
-    combinator_lever_for_pitch,
     combinator_lookup,
     combinator_params,
     combinator_step,
     min_select_reset,
     min_select_step,
     mode_code,
+    nondecreasing_table_inverse,
     pid_reset,
     pitch_channel,
     pitch_reduction_step,
@@ -187,7 +187,7 @@ def shaftline_params(c: AutomationConfig) -> ShaftlineParams:
         ramp_pitch=pitch_channel(c.ramps.pitch_pct_per_s),
         combinator=combinator_params(
             shaft_speed=np.array([comb.cruising.shaft_speed_rpm, comb.manoeuvring.shaft_speed_rpm]) * REV_S_PER_RPM,
-            pitch=np.array([comb.cruising.pitch_ratio, comb.manoeuvring.pitch_ratio], dtype=np.float64),
+            pitch=[comb.cruising.pitch_ratio, comb.manoeuvring.pitch_ratio],
             transfer_rate_speed=comb.transfer_rate_rpm_per_s * REV_S_PER_RPM,
             transfer_rate_pitch=comb.transfer_rate_pitch_per_s,
         ),
@@ -315,7 +315,7 @@ def shaftline_step(
     ramp_n, ramp_phi, comb = state.ramp_n, state.ramp_phi, state.comb
     ss_back = ss.released != 0.0
     if ss_back or cs.released != 0.0:  # hand-back to the standard chain, bumpless (module doc)
-        seed = combinator_lever_for_pitch(state.phi_ref, mode, lever, p.combinator)
+        seed = nondecreasing_table_inverse(state.phi_ref, p.combinator.table[COMB_PITCH, mode_code(mode)], lever)
         ramp_n = RampState(seed) if ss_back else ramp_n
         ramp_phi = RampState(seed)
         comb = combinator_align(comb, mode, ramp_n.y, seed, state.n_sp, state.phi_ref, ss_back, True, p.combinator)

@@ -17,7 +17,6 @@ floats, each ``ShaftlineOutputs`` field in order with 2 slots.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
@@ -331,6 +330,6 @@ def make_controller(model: Literal["compiled", "numpy"], config: AutomationConfi
             f"{'compiled' if COMPILED else 'uncompiled'} ({PURE_ENV}={'' if COMPILED else '1'})"
         )
     controller = ShipController([shaftline_params(config)])
-    controller.step(controller.cycle_time, 0.0, 0, ShaftMeasurements(0.0, 0.0, 0.0, 0.0, math.nan))
+    controller.step(controller.cycle_time, 0.0, 0, ShaftMeasurements(0.0, 0.0, 0.0, 0.0))
     controller.reset(0.0, 0)
     return controller
