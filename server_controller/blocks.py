@@ -218,23 +218,6 @@ def pitch_channel(slopes: npt.ArrayLike) -> RampParams:
 
 
 @inline_kernel
-def _search(table: FloatArray, y: float, right: bool) -> int:
-    """``np.searchsorted(table[RAMP_EDGES], y, side)``: the edges below y (``right``: at or below); NaN sorts last."""
-    n = table.shape[1]
-    if math.isnan(y):
-        return n
-    lo, hi = 0, n
-    while lo < hi:
-        mid = (lo + hi) // 2
-        edge = table[RAMP_EDGES, mid]
-        if edge < y or (right and edge == y):
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@inline_kernel
 def ramp_step(dt: float, state: RampState, target: float, params: RampParams) -> tuple[RampState, float]:
     """Rate limiter whose slope is chosen by the current output's range and direction of change.
 
@@ -248,11 +231,11 @@ def ramp_step(dt: float, state: RampState, target: float, params: RampParams) ->
     x, y, remaining = target, state.y, dt
     for _ in range(k_last + 2):  # at most one pass per range crossed
         if x > y:
-            j = min(max(_search(t, y, True) - 1, 0), k_last)
+            j = min(max(np.searchsorted(t[RAMP_EDGES], y, side="right") - 1, 0), k_last)
             rate = t[RAMP_UP, j]
             stop = minimum(math.inf if j == k_last else t[RAMP_EDGES, j + 1], x)
         else:
-            j = min(max(_search(t, y, False) - 1, 0), k_last)
+            j = min(max(np.searchsorted(t[RAMP_EDGES], y, side="left") - 1, 0), k_last)
             rate = t[RAMP_DOWN, j]
             stop = maximum(-math.inf if j == 0 else t[RAMP_EDGES, j], x)
         need = abs(stop - y) / rate
