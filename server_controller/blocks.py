@@ -139,12 +139,8 @@ def nondecreasing_table_inverse(value: float, table: FloatArray, hint_pct: float
     result is ``clip(hint, L_lo, L_hi)``, so the lever closest to the hint is chosen. Values
     below (above) the table give -100 % (+100 %).
     """
-    j = 0  # first node with y >= v (none: v above the table, or NaN)
-    while j < _N_LEVER and not table[j] >= value:
-        j += 1
-    k = _N_LEVER - 1  # last node with y <= v (none: v below the table)
-    while k >= 0 and not table[k] <= value:
-        k -= 1
+    j = np.searchsorted(table, value, side="left")  # first node with y >= v (none: v above the table, or NaN)
+    k = np.searchsorted(table, value, side="right") - 1  # last node with y <= v (none: v below the table)
     if j == _N_LEVER:  # clip, not the bound alone: a NaN hint stays NaN, as on the table
         return clip(hint_pct, 100.0, 100.0)
     if k < 0:
