@@ -102,12 +102,6 @@ def mode_code(mode: float) -> int:
 
 
 @inline_kernel
-def _lever_point(j: int) -> float:
-    """``LEVER_POINTS_PCT[j]`` (%): the telegraph steps are integers, so this is exact."""
-    return -100.0 + _LEVER_STEP_PCT * j
-
-
-@inline_kernel
 def lookup_table(lever_pct: float, table: FloatArray) -> float:
     """Linear interpolation of a 21-point lever table at ``lever_pct`` (%, clipped to [-100, 100]).
 
@@ -118,7 +112,7 @@ def lookup_table(lever_pct: float, table: FloatArray) -> float:
         return math.nan
     lever = clip(lever_pct, -100.0, 100.0)
     j = int(clip(math.floor((lever + 100.0) / _LEVER_STEP_PCT), 0.0, 20.0))
-    frac = (lever - _lever_point(j)) / _LEVER_STEP_PCT
+    frac = (lever - LEVER_POINTS_PCT[j]) / _LEVER_STEP_PCT
     y0 = table[j]
     return y0 + frac * (table[min(j + 1, 20)] - y0)
 
@@ -128,7 +122,7 @@ def _segment_lever(y: FloatArray, seg: int, v: float) -> float:
     """Lever (%) where segment ``seg`` of table ``y`` reaches ``v`` (clipped to the segment)."""
     rise = y[seg + 1] - y[seg]
     frac = (v - y[seg]) / rise if rise > 0.0 else 0.0
-    return _lever_point(seg) + _LEVER_STEP_PCT * clip(frac, 0.0, 1.0)
+    return LEVER_POINTS_PCT[seg] + _LEVER_STEP_PCT * clip(frac, 0.0, 1.0)
 
 
 @inline_kernel
