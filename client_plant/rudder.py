@@ -189,12 +189,6 @@ def normal_force_coefficient(alpha: float, rudder: RudderParams) -> float:
 
 
 @inline_kernel
-def _signed_square(x: float) -> float:
-    """x |x|: a square that keeps the direction of the flow."""
-    return x * abs(x)
-
-
-@inline_kernel
 def rudder_inflow(
     va: float, thrust: float, v: float, r: float, rudder: RudderParams, rho: float, diameter: float
 ) -> RudderInflow:
@@ -216,7 +210,7 @@ def rudder_inflow(
     loading = 8.0 * ahead_thrust / (rho * math.pi * (diameter * diameter))
     race = va + rudder.race_factor * (math.sqrt(va * va + loading) - abs(va))
     eta = minimum(diameter / rudder.span, 1.0)
-    mean_square = eta * _signed_square(race) + (1.0 - eta) * _signed_square(va)
+    mean_square = eta * (race * abs(race)) + (1.0 - eta) * (va * abs(va))  # signed squares, x |x|
     u_r = rudder.wake_ratio * sign(mean_square) * math.sqrt(abs(mean_square))
     v_r = rudder.flow_straightening * (v + rudder.straightening_x * r)
     return RudderInflow(u_r, v_r)
