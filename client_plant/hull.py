@@ -130,7 +130,7 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 
 _TABLE_POINTS = 401  # nodes of the resistance table: 0.04 m/s steps up to 16 m/s
-_CROSSFLOW_STRIPS = 20  # as Fossen's crossFlowDrag; the midpoint rule is then within 0.5 %
+_CROSSFLOW_STRIPS = 20  # as Fossen's crossFlowDrag; the midpoint rule is then within 0.5 % (a multiple of 4: the sums)
 _SPEED_FLOOR = 1e-3  # m/s: keeps r' = r L / U finite at rest (w_P then tends to 0)
 
 
@@ -443,7 +443,6 @@ def hull_params(config: HullConfig) -> HullParams:
     k = np.empty_like(nodes)
     k[1:] = total[1:] / nodes[1:] ** 2
     k[0] = k[1]  # R/u^2 at rest is a limit; R(0) = 0 whatever value is held here
-    width = L / _CROSSFLOW_STRIPS
     factors = twin_screw_propulsion_factors(config)
     return HullParams(
         **config.floats_for(HullParams),
@@ -460,7 +459,7 @@ def hull_params(config: HullConfig) -> HullParams:
         n_r=float(scale * L * d["Nr"]),
         crossflow_gain=float(0.5 * rho * T * config.crossflow_drag_coefficient),
         strip_start=float(-0.5 * L),
-        strip_width=float(width),
+        strip_width=float(L / _CROSSFLOW_STRIPS),
         resistance_k=_frozen(k),
         resistance_step=float(nodes[1] - nodes[0]),
         wake_fraction=float(factors.wake_fraction),
@@ -515,19 +514,12 @@ def _crossflow_sums(v: float, r: float, hull: HullParams) -> tuple[float, float]
     # Four partial sums of each, not one: without reassociation (no fastmath) every addition of a
     # single sum waits for the one before; four run side by side (2.5x faster for 20 strips).
     d0 = d1 = d2 = d3 = m0 = m1 = m2 = m3 = 0.0
-    n = _CROSSFLOW_STRIPS
-    end = n - n % 4
-    for j in range(0, end, 4):
+    for j in range(0, _CROSSFLOW_STRIPS, 4):
         x0, x1, x2, x3 = _strip(hull, j), _strip(hull, j + 1), _strip(hull, j + 2), _strip(hull, j + 3)
         l0, l1, l2, l3 = v + x0 * r, v + x1 * r, v + x2 * r, v + x3 * r
         f0, f1, f2, f3 = l0 * abs(l0), l1 * abs(l1), l2 * abs(l2), l3 * abs(l3)
         d0, d1, d2, d3 = d0 + f0, d1 + f1, d2 + f2, d3 + f3
         m0, m1, m2, m3 = m0 + x0 * f0, m1 + x1 * f1, m2 + x2 * f2, m3 + x3 * f3
-    for j in range(end, n):
-        x = _strip(hull, j)
-        local = v + x * r
-        d0 += local * abs(local)
-        m0 += x * local * abs(local)
     w = hull.strip_width
     return w * ((d0 + d1) + (d2 + d3)), w * ((m0 + m1) + (m2 + m3))
 
@@ -540,8 +532,7 @@ def hull_forces(u: float, v: float, r: float, hull: HullParams) -> tuple[float, 
     strips (formulas in the module docstring).
     """
     speed = math.hypot(u, v)
-    p = hull
-    y_lin = p.y_v * speed * v + (p.y_r * speed - p.x_udot * u) * r
-    n_lin = (p.n_v * speed - (p.y_vdot - p.x_udot) * u) * v + (p.n_r * speed - p.y_rdot * u) * r
-    drag, moment = _crossflow_sums(v, r, p)
-    return -resistance(u, p), y_lin - p.crossflow_gain * drag, n_lin - p.crossflow_gain * moment
+    y_lin = hull.y_v * speed * v + (hull.y_r * speed - hull.x_udot * u) * r
+    n_lin = (hull.n_v * speed - (hull.y_vdot - hull.x_udot) * u) * v + (hull.n_r * speed - hull.y_rdot * u) * r
+    drag, moment = _crossflow_sums(v, r, hull)
+    return -resistance(u, hull), y_lin - hull.crossflow_gain * drag, n_lin - hull.crossflow_gain * moment
