@@ -204,15 +204,21 @@ B4_70_PD10 = FourQuadrantSet(
     ),
 )
 
-B4_70_PD14 = FourQuadrantSet(
-    name="b4-70_pd1.4",
-    source="B4-70 P/D 1.4, Roddy, Hess & Faller (2006), appendix B",
+# The sets of Roddy, Hess & Faller's appendix B: the same blade, all scaled alike (module doc).
+_roddy_set = functools.partial(
+    FourQuadrantSet,
+    source="B4-70, Roddy, Hess & Faller (2006), appendix B",
     blades=4,
     area_ratio=0.70,
-    # Identified by matching the polynomials (zero thrust near beta = 33.7 deg), see above.
-    pitch_ratio=1.4,
     ct_scale=0.01,
     cq_scale=-0.001,
+)
+
+B4_70_PD14 = _roddy_set(
+    name="b4-70_pd1.4",
+    source="B4-70 P/D 1.4, Roddy, Hess & Faller (2006), appendix B",
+    # Identified by matching the polynomials (zero thrust near beta = 33.7 deg), see above.
+    pitch_ratio=1.4,
     cos_thrust=(
         1.89E+00, 2.80E+01, 1.89E+00, 6.00E-01, -1.09E+00, -6.44E+00,
         -1.56E-01, 5.03E+00, -6.39E-02, -2.03E+00, 6.09E-01, 1.89E+00,
@@ -245,16 +251,6 @@ B4_70_PD14 = FourQuadrantSet(
         1.11E+00, -7.67E-01, -7.11E-01, 7.81E-02, 7.05E-01, -6.64E-01,
         -6.18E-01,
     ),
-)
-
-# The appendix B sets of P/D 0.5 to 1.2: the same blade, scaled as the P/D 1.4 set (module doc).
-_roddy_set = functools.partial(
-    FourQuadrantSet,
-    source="B4-70, Roddy, Hess & Faller (2006), appendix B",
-    blades=4,
-    area_ratio=0.70,
-    ct_scale=0.01,
-    cq_scale=-0.001,
 )
 
 B4_70_PD05 = _roddy_set(
