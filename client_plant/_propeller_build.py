@@ -280,13 +280,6 @@ class _Section:
         return self.lift_scale * c.real, self.drag_scale * c.imag
 
 
-def _strip_geometry(design_pitch_ratio: float, theta: npt.ArrayLike) -> FloatArray:
-    """Pitch angle (rad) of every strip (last axis) of the blade built at ``design_pitch_ratio``, turned so that 0.7R sits at theta."""
-    local = design_pitch_ratio * np.interp(_X, [0.2, 0.5, 1.0], [0.8, 1.0, 1.0])
-    turn = np.asarray(theta, dtype=float)[..., None] - pitch_angle_of(design_pitch_ratio)
-    return np.arctan(local / (math.pi * _X)) + turn
-
-
 def blade_element_coefficients(
     beta: npt.ArrayLike, theta: npt.ArrayLike, design_pitch_ratio: float, section: _Section
 ) -> tuple[FloatArray, FloatArray]:
@@ -296,7 +289,9 @@ def blade_element_coefficients(
     va = np.sin(b) * np.ones_like(_X)  # per Vr at 0.7R
     vt = np.cos(b) * _X / 0.7
     chord = np.interp(_X, _CHORD_X, _CHORD_K) * 0.70 / 4.0  # c / D of the B4-70
-    geometry = _strip_geometry(design_pitch_ratio, theta)
+    # each strip's pitch angle (rad): the blade as built (pitch reduced toward the hub), turned to put 0.7R at theta
+    local = design_pitch_ratio * np.interp(_X, [0.2, 0.5, 1.0], [0.8, 1.0, 1.0])
+    geometry = np.arctan(local / (math.pi * _X)) + (theta[..., None] - pitch_angle_of(design_pitch_ratio))
     solidity = chord * 4.0 / (math.pi * _X)  # c Z / (2 pi r), r = x D / 2
     tip = 4.0 * (1.0 - _X) / (2.0 * _X)  # Prandtl's Z (R - r) / (2 r), over sin(phi)
 
@@ -373,11 +368,6 @@ def _rotated_set(data: FourQuadrantSet, beta: FloatArray, theta: FloatArray) -> 
     return np.stack([coef.real, _LEVER * coef.imag], axis=-1)
 
 
-def _astern_share(beta: FloatArray) -> FloatArray:
-    """0 for |beta| <= 70 deg, a raised cosine to 1 at 90 deg and beyond: the share of the single turned section."""
-    return 1.0 - _fade(np.angle(np.exp(1j * beta)))
-
-
 class SetExtension:
     """The nearest set at its own pitch, carried to theta by the blade-element model (module doc).
 
@@ -407,7 +397,8 @@ class SetExtension:
         self.data, self.beta, self.design = data, beta, design_pitch_ratio
         self.section = _scaled_section(section_data or data, design_pitch_ratio)
         self.theta_set = pitch_angle_of(data.pitch_ratio)
-        self.share = _astern_share(beta)[:, None]
+        # the single turned section's share: 0 for |beta| <= 70 deg, a raised cosine to 1 at 90 deg and beyond
+        self.share = (1.0 - _fade(np.angle(np.exp(1j * beta))))[:, None]
         self.ahead = self.share[:, 0] < 1.0  # where the strips count at all (the strips are the cost)
         strips_here = np.zeros((len(beta), 2))
         strips_here[self.ahead] = np.stack(
