@@ -223,30 +223,23 @@ class _Side(NamedTuple):
     n_dot: float  # (rev/s2)
     pitch_ratio: float  # P/D at the end of the step
     engine_speed: float  # (rev/s)
-    engine_torque: float  # QE (N m)
+    engine_out: pm.PrimeMoverOutputs  # QE (N m), power (W) and the governor's flags
     shaft_torque: float  # QS (N m)
-    engine_power: float  # (W)
     fuel_rack: float  # at the start of the step (-)
-    governor_limit: float
-    overspeed_cutoff: float
-    tripped: float
 
 
 @inline_kernel
 def _side_step(
-    dt: float, engine: pm.PrimeMoverState, n: float, signal: float, pitch_command: float, theta: float,
-    thrust: float, q_prop: float, prime_mover: pm.PrimeMoverParams, shaftline: ShaftlineParams, inertia: float,
-    pitch_params: PitchMechanismParams,
+    dt: float, i: int, state: PlantState, inputs: PlantInputs, loads: Loads, prime_mover: pm.PrimeMoverParams,
+    shaftline: ShaftlineParams, inertia: float, pitch_params: PitchMechanismParams,
 ) -> _Side:  # fmt: skip
-    """Prime mover, shaft and pitch of one side over the step (the parameters each takes, not the whole ship's)."""
+    """Prime mover, shaft and pitch of side ``i`` over the step (the parameters each takes, not the whole ship's)."""
+    n = state.n[i]
     n_engine = shaftline.gear_ratio * n
-    new_engine, eo = pm.prime_mover_step(dt, engine, signal, n_engine, prime_mover)
-    shaft = shaft_torques(eo.torque, q_prop, n, inertia, shaftline)
-    pitch = step_pitch_at(dt, theta, pitch_command, n, thrust, pitch_params)
-    return _Side(
-        new_engine, shaft.n_dot, pitch, n_engine, eo.torque, shaft.shaft, eo.power, engine.fuel,
-        eo.at_torque_limit, eo.overspeed_cutoff, eo.tripped,
-    )  # fmt: skip
+    new_engine, eo = pm.prime_mover_step(dt, state.engine[i], inputs.engine_signal[i], n_engine, prime_mover)
+    shaft = shaft_torques(eo.torque, loads.torque[i], n, inertia, shaftline)
+    pitch = step_pitch_at(dt, loads.theta[i], inputs.pitch_command[i], n, loads.thrust[i], pitch_params)
+    return _Side(new_engine, shaft.n_dot, pitch, n_engine, eo, shaft.shaft, state.engine[i].fuel)
 
 
 @inline_kernel
@@ -261,11 +254,8 @@ def plant_step_loaded(
     dt: float, state: PlantState, inputs: PlantInputs, p: PlantParams, loads: Loads
 ) -> tuple[PlantState, PlantOutputs]:
     """``plant_step`` with the propeller loads of ``state`` given (``propeller_loads`` of the same state)."""
-    pm_, sh, ip, pi = p.prime_mover, p.shaftline, p.inertia, p.pitch
-    port = _side_step(dt, state.engine[0], state.n[0], inputs.engine_signal[0], inputs.pitch_command[0],
-                      loads.theta[0], loads.thrust[0], loads.torque[0], pm_, sh, ip, pi)  # fmt: skip
-    stbd = _side_step(dt, state.engine[1], state.n[1], inputs.engine_signal[1], inputs.pitch_command[1],
-                      loads.theta[1], loads.thrust[1], loads.torque[1], pm_, sh, ip, pi)  # fmt: skip
+    port = _side_step(dt, 0, state, inputs, loads, p.prime_mover, p.shaftline, p.inertia, p.pitch)
+    stbd = _side_step(dt, 1, state, inputs, loads, p.prime_mover, p.shaftline, p.inertia, p.pitch)
     u, v, r = state.nu
     x, y, psi = state.eta
     du, dv, dr, dx, dy, dpsi = ship_motion.rhs_at(
@@ -282,12 +272,13 @@ def plant_step_loaded(
         (port.engine, stbd.engine),
         state.time + dt,
     )
+    pe, se = port.engine_out, stbd.engine_out
     out = PlantOutputs(
-        state.n, state.pitch_ratio, (port.engine_speed, stbd.engine_speed),
-        (port.engine_torque, stbd.engine_torque), (port.shaft_torque, stbd.shaft_torque), loads.torque,
-        loads.thrust, loads.va, (port.engine_power, stbd.engine_power), (port.fuel_rack, stbd.fuel_rack),
-        (port.governor_limit, stbd.governor_limit), (port.overspeed_cutoff, stbd.overspeed_cutoff),
-        (port.tripped, stbd.tripped), state.rudder, state.nu, state.eta, state.time,
+        state.n, state.pitch_ratio, (port.engine_speed, stbd.engine_speed), (pe.torque, se.torque),
+        (port.shaft_torque, stbd.shaft_torque), loads.torque, loads.thrust, loads.va, (pe.power, se.power),
+        (port.fuel_rack, stbd.fuel_rack), (pe.at_torque_limit, se.at_torque_limit),
+        (pe.overspeed_cutoff, se.overspeed_cutoff), (pe.tripped, se.tripped), state.rudder, state.nu, state.eta,
+        state.time,
     )  # fmt: skip
     return new, out
 
