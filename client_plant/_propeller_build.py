@@ -415,21 +415,17 @@ class SetExtension:
         """CT*_be at beta = 0 (-) at each pitch angle of theta (rad, (n,)): the blade's loading."""
         return blade_element_coefficients(np.zeros(1), theta, self.design, self.section)[0]
 
-    def _kept(self, theta: FloatArray) -> FloatArray:
-        """w(theta): the share of the set's departure kept at each pitch angle, shape (n, 1, 1): whole above the set, with the loading below."""
-        kept = np.ones(len(theta))
-        below = theta < self.theta_set  # the strips' bollard thrust only where it counts
-        if np.any(below):
-            kept[below] = np.clip(self._bollard_thrust(theta[below]) / self.bollard_thrust, 0.0, 1.0)
-        return kept[:, None, None]
-
     def at(self, theta: FloatArray) -> FloatArray:
         """(CT*, CQ*) at every beta at each pitch angle of theta (rad, (n,)), shape (n, len(beta), 2)."""
         strips = np.zeros((len(theta), len(self.beta), 2))
         strips[:, self.ahead] = np.stack(
             blade_element_coefficients(self.beta[None, self.ahead], theta[:, None], self.design, self.section), axis=-1
         )
-        by_strips = strips + self.departure * self._kept(theta)
+        kept = np.ones(len(theta))  # w(theta), the share of the departure kept: whole above the set, with the loading below
+        below = theta < self.theta_set  # the strips' bollard thrust only where it counts
+        if np.any(below):
+            kept[below] = np.clip(self._bollard_thrust(theta[below]) / self.bollard_thrust, 0.0, 1.0)
+        by_strips = strips + self.departure * kept[:, None, None]
         by_section = _rotated_set(self.data, self.beta[None, :], theta[:, None])
         return (1.0 - self.share) * by_strips + self.share * by_section
 
