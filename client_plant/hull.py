@@ -423,13 +423,6 @@ class HullParams(NamedTuple):
     water_density: float  # rho (kg/m3)
 
 
-def _frozen(values: npt.ArrayLike) -> FloatArray:
-    """A read-only C-contiguous float64 copy: the tables are shared by every step."""
-    table = np.array(values, dtype=np.float64, order="C")
-    table.flags.writeable = False
-    return table
-
-
 def hull_params(config: HullConfig) -> HullParams:
     """The hull parameters of one ship; the Holtrop resistance is tabulated here, once."""
     L, T, rho = config.length_pp, config.draught, config.water_density
@@ -443,6 +436,7 @@ def hull_params(config: HullConfig) -> HullParams:
     k = np.empty_like(nodes)
     k[1:] = total[1:] / nodes[1:] ** 2
     k[0] = k[1]  # R/u^2 at rest is a limit; R(0) = 0 whatever value is held here
+    k.flags.writeable = False  # the table is shared by every step
     factors = twin_screw_propulsion_factors(config)
     return HullParams(
         **config.floats_for(HullParams),
@@ -460,7 +454,7 @@ def hull_params(config: HullConfig) -> HullParams:
         crossflow_gain=float(0.5 * rho * T * config.crossflow_drag_coefficient),
         strip_start=float(-0.5 * L),
         strip_width=float(L / _CROSSFLOW_STRIPS),
-        resistance_k=_frozen(k),
+        resistance_k=k,
         resistance_step=float(nodes[1] - nodes[0]),
         wake_fraction=float(factors.wake_fraction),
         thrust_deduction=float(factors.thrust_deduction),
