@@ -332,9 +332,7 @@ def _put(row: np.ndarray, k: int, values: Any) -> int:
 def write_outputs(out: PlantOutputs, row: np.ndarray) -> None:
     """A step's outputs into an output row (OUT_SIZE), in ``PlantOutputs`` field order."""
     k = 0
-    for pair in (out.shaft_speed, out.pitch_ratio, out.engine_speed, out.engine_torque, out.shaft_torque,
-                 out.propeller_torque, out.thrust, out.advance_speed, out.engine_power, out.fuel_rack,
-                 out.governor_limit, out.overspeed_cutoff, out.tripped, out.rudder_angle):  # fmt: skip
+    for pair in out[:-3]:  # the per-side fields, all but nu, eta and time
         k = _put(row, k, pair)
     k = _put(row, k, out.nu)
     k = _put(row, k, out.eta)
