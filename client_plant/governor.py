@@ -193,14 +193,6 @@ def signal_for_speed(n_engine: float, params: GovernorParams) -> float:
 
 
 @inline_kernel
-def _latches(state: GovernorState, nu: float, params: GovernorParams) -> tuple[bool, bool]:
-    """Overspeed cut-off with hysteresis and the latched trip at speed fraction nu (-)."""
-    cut = nu > params.cutoff_speed or (state.cutoff > 0.5 and nu > params.release_speed)
-    trip = state.tripped > 0.5 or nu > params.trip_speed
-    return cut, trip
-
-
-@inline_kernel
 def governor_step(
     dt: float,
     state: GovernorState,
@@ -226,7 +218,9 @@ def governor_step(
     n_set = speed_setpoint(signal, p)
     error = (n_set - n_engine) / p.rated_speed
     demand = p.kp * error + state.integrator
-    cut, trip = _latches(state, n_engine / p.rated_speed, p)
+    nu = n_engine / p.rated_speed
+    cut = nu > p.cutoff_speed or (state.cutoff > 0.5 and nu > p.release_speed)  # with hysteresis
+    trip = state.tripped > 0.5 or nu > p.trip_speed  # latched
     governed = maximum(minimum(demand, path.u_hi), path.u_lo)
     # GT fuel control: an N_gg loop in fuel terms (phi_ss(N_gg) is the fuel that holds the GG
     # where it is); it speeds the GG up by 1 + K_f, and the schedules bind on large steps.
