@@ -9,28 +9,11 @@ the kind of the ship on its flag ``is_gas_turbine``, takes that kind's share (it
 bounds on the fuel path: ``client_plant.diesel``, ``client_plant.gas_turbine``), runs the
 governor (``client_plant.governor``) and the lags.
 
-Signal path, per shaftline (normalised: nu = n / n_rated, q = Q / Q_rated, fuel as a fraction of
-the fuel at the rating point)::
-
-    S in [0, 1] -> speed setpoint  n_set = n_idle + S (n_rated - n_idle)
-      -> PI speed governor         u = Kp e + I,  e = (n_set - n) / n_rated,
-                                   I' = Ki e + (Ki / Kp) (u_applied - u)   (back-calculation)
-      -> governor limiters         u <= u_Q(n)       torque limiter: the fuel that gives the
-                                                     envelope torque QE_max(n) at speed n
-                                   u <= u_b(boost)   diesel: charge-air (smoke) limiter
-                                   u >= phi_idle     gas turbine: never below GG idle
-      -> GT fuel control           phi = u + K_f (u - phi_ss(N_gg)), clipped to the
-                                   deceleration / acceleration schedules [u_dec, u_acc](N_gg)
-      -> overspeed protections     cut-off: fuel to its lower bound above nu_co, with hysteresis
-                                   (diesel 0, GT the deceleration floor); trip: fuel 0 above
-                                   nu_trip, latched until ``reset_trip``
-      -> fuel actuator             saturation, then a first-order lag
-      -> diesel: QE = Q_MCR (f (1 + f_f1) eta(nu) - Q_f(nu))   (fuel per cycle f, friction Q_f)
-         gas turbine: N_gg' = (N_ss(phi) - N_gg) / tau_gg,
-                      QE = Q_rated g(N_gg) (k - (k - 1) nu)   (free power turbine, stall ratio k)
-
-The governor can never stop the engine by itself: its setpoint is at least idle speed and
-its least fuel holds idle; only the trip shuts the fuel off.
+Signal path, per shaftline: the speed setpoint, the PI governor, its limiters, the GT's fuel
+control and the overspeed protections as drawn in ``client_plant.governor`` (which says too why
+the governor can never stop the engine by itself), then the fuel actuator (a saturation, then a
+first-order lag) and the engine's torque (``client_plant.diesel``, ``client_plant.gas_turbine``).
+Normalised: nu = n / n_rated, q = Q / Q_rated, fuel as a fraction of the fuel at the rating point.
 
 The engine's load diagram: QE_max(n) = min(max torque curve, P_max / (2 pi n)), not below zero;
 the governor's torque limiter is the fuel that gives it (``envelope``, from the same kernels).
