@@ -62,17 +62,14 @@ KNOT: Final = 1852.0 / 3600.0
 """m/s per knot."""
 RPM: Final = 60.0
 """rpm per rev/s."""
-_NUMERIC_SIDE: Final = (
-    "shaft_speed",
-    "pitch",
-    "engine_speed",
-    "engine_torque",
-    "shaft_torque",
-    "thrust",
-    "engine_power",
-    "fuel_rack",
-    "rudder_angle",
-)
+# Each numeric per-side tag, in the order written: its name, the PlantOutputs field of its value, its scale to EU.
+_SIDE_TAGS: Final = (
+    ("shaft_speed", "shaft_speed", RPM), ("pitch", "pitch_ratio", 1.0), ("engine_speed", "engine_speed", RPM),
+    ("engine_torque", "engine_torque", 1e-3), ("shaft_torque", "shaft_torque", 1e-3), ("thrust", "thrust", 1e-3),
+    ("engine_power", "engine_power", 1e-3), ("fuel_rack", "fuel_rack", 100.0),
+    ("rudder_angle", "rudder_angle", 180.0 / math.pi),
+)  # fmt: skip
+_NUMERIC_SIDE: Final = tuple(tag for tag, _, _ in _SIDE_TAGS)
 _FLAG_SIDE: Final = ("governor_limit", "overspeed_trip")
 _SHIP: Final = ("speed", "heading", "yaw_rate", "x", "y", "distance")
 
@@ -81,15 +78,7 @@ FIELD_NUMERIC: Final = 2 * len(_NUMERIC_SIDE) + len(_SHIP)
 FIELD_SIZE: Final = FIELD_NUMERIC + 2 * len(_FLAG_SIDE)
 """Slots of a field-value row: the numeric tags, then the flags as 0.0 / 1.0, in ``FieldMap.paths`` order."""
 
-# Each numeric per-side tag: the output row's slot of its port value and its scale to EU.
-_SIDE_SCALES: Final = tuple(
-    (output_offset(name), scale)
-    for name, scale in (
-        ("shaft_speed", RPM), ("pitch_ratio", 1.0), ("engine_speed", RPM), ("engine_torque", 1e-3),
-        ("shaft_torque", 1e-3), ("thrust", 1e-3), ("engine_power", 1e-3), ("fuel_rack", 100.0),
-        ("rudder_angle", 180.0 / math.pi),
-    )
-)  # fmt: skip
+_SIDE_SCALES: Final = tuple((output_offset(name), scale) for _, name, scale in _SIDE_TAGS)  # the port value's slot
 _NU, _ETA, _TIME = output_offset("nu"), output_offset("eta"), output_offset("time")
 _GOVERNOR_LIMIT, _TRIPPED = output_offset("governor_limit"), output_offset("tripped")
 
