@@ -215,12 +215,6 @@ class KernelEnd(Protocol):
         ...
 
 
-def _ship_controller(system: CoupledSystem) -> ShipController:
-    if not isinstance(system.controller, ShipController):
-        raise TypeError(f"the compiled run needs a ShipController, got {type(system.controller).__name__}")
-    return system.controller
-
-
 class _Sampled:
     """A sample's outputs read field by field off the kernel's rows, as a stop criterion asks for them.
 
@@ -265,52 +259,14 @@ def run_compiled(
         TypeError: the system's controller is not a ``ShipController``.
         ValueError: both ``stop`` and ``end`` are given.
     """
-    _ship_controller(system)  # a controller the kernel mirrors, or a TypeError before anything runs
-    timing = RunTiming.of(system, duration_s, sample_interval_s, progress_every_s)
+    if not isinstance(system.controller, ShipController):  # one the kernel mirrors, refused before anything runs
+        raise TypeError(f"the compiled run needs a ShipController, got {type(system.controller).__name__}")
+    tm = RunTiming.of(system, duration_s, sample_interval_s, progress_every_s)
     if stop is not None and end is not None:
         raise ValueError("give either stop (evaluated in Python) or end (evaluated in the kernel), not both")
-    return _run_by_ships(system, program, timing, end, stop, progress)
-
-
-@dataclass
-class _EndState:
-    """The kernel's copy of the manoeuvres' end criterion: parameters, state and outcome per ship."""
-
-    use: bool
-    params: np.ndarray  # (B, 2): crash stop 1.0 / slam start 0.0, longest run (s)
-    window: int  # cycles
-    tolerance: float  # (m/s)
-    settled: np.ndarray  # cycles the controller has been settled, (B,)
-    history: np.ndarray  # surge speeds of the last window + 1 cycles, (B, window + 1)
-    reason: np.ndarray  # 0 running, 1 reached, 2 timed out, (B,)
-
-    @classmethod
-    def of(cls, end: KernelEnd | None, batch: int) -> _EndState:
-        """From ``end``, or a criterion that never holds."""
-        window = end.window if end is not None else 1
-        params = np.zeros((batch, 2))
-        if end is not None:
-            params[:, 0] = np.asarray(end.crash, dtype=np.float64)
-            params[:, 1] = end.max_duration_s
-        return cls(
-            use=end is not None,
-            params=params,
-            window=window,
-            tolerance=end.speed_tolerance_m_s if end is not None else 0.0,
-            settled=np.zeros(batch, dtype=np.int64),
-            history=np.zeros((batch, window + 1)),
-            reason=np.zeros(batch, dtype=np.int64),
-        )
-
-
-def _run_by_ships(
-    system: CoupledSystem, program: BridgeProgram, tm: RunTiming, end: KernelEnd | None, stop: StopCriterion | None,
-    progress: Callable[[float], None] | None,
-) -> ShipRecords:  # fmt: skip
-    """Each ship on its own through the cycles, the end criterion in the kernel, or ``stop`` in Python after every cycle."""
     batch = program.lever_pct.shape[0]
     # Each side's own lists of states (stepped in place) and parameters, one entry per ship.
-    xc, pc = _ship_controller(system).kernel_data
+    xc, pc = system.controller.kernel_data
     xp, pp = system.plant.kernel_data
     ctrl_out = np.zeros((batch, OUT_SIZE))
     cycle_steps = tm.start + np.arange(tm.cycles + 1) * tm.m
@@ -354,6 +310,37 @@ def _run_by_ships(
     system._steps += (int(last_cycle.max()) + 1) * tm.m  # the plant and the controller stepped their own states in place
     stopped = decided if stop is not None else es.reason != 0
     return _ship_records(program, tm, base, cycle_steps, cols, rec_plant, rec_ctrl, last_cycle, stopped)
+
+
+@dataclass
+class _EndState:
+    """The kernel's copy of the manoeuvres' end criterion: parameters, state and outcome per ship."""
+
+    use: bool
+    params: np.ndarray  # (B, 2): crash stop 1.0 / slam start 0.0, longest run (s)
+    window: int  # cycles
+    tolerance: float  # (m/s)
+    settled: np.ndarray  # cycles the controller has been settled, (B,)
+    history: np.ndarray  # surge speeds of the last window + 1 cycles, (B, window + 1)
+    reason: np.ndarray  # 0 running, 1 reached, 2 timed out, (B,)
+
+    @classmethod
+    def of(cls, end: KernelEnd | None, batch: int) -> _EndState:
+        """From ``end``, or a criterion that never holds."""
+        window = end.window if end is not None else 1
+        params = np.zeros((batch, 2))
+        if end is not None:
+            params[:, 0] = np.asarray(end.crash, dtype=np.float64)
+            params[:, 1] = end.max_duration_s
+        return cls(
+            use=end is not None,
+            params=params,
+            window=window,
+            tolerance=end.speed_tolerance_m_s if end is not None else 0.0,
+            settled=np.zeros(batch, dtype=np.int64),
+            history=np.zeros((batch, window + 1)),
+            reason=np.zeros(batch, dtype=np.int64),
+        )
 
 
 @dataclass(frozen=True)
