@@ -121,7 +121,7 @@ class HilBenchShip(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         """Advance ``step_size`` (s) with the inputs held; False (fmi2Error) if the plant's outputs went non-finite."""
         self._plant.advance(self._inputs(), step_size)
-        return self._plant.finite()
+        return self._plant.non_finite() is None
 
     def get_real(self, vrs: list[int]) -> list[float]:
         """Real values by reference; the outputs, which importers read together every step, in one look-up."""
@@ -192,10 +192,6 @@ class _Stepped(PlantStepper):
         self._ahead = None
         for _ in range(steps):
             self.step_fields(inputs, self._map, dt)
-
-    def finite(self) -> bool:
-        """Whether every number of the last step's outputs (the state's measurements) is finite."""
-        return self.non_finite() is None
 
 
 def _plant_section(resources: str | None) -> dict[str, Any]:
