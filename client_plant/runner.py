@@ -62,7 +62,7 @@ from pydantic import Field
 from client_plant._runner_io import COMMAND_TAGS, FieldMap, apply_command, idle_inputs
 from client_plant.faults import FaultInjector
 from runtime.pacing import CollectorClock, OverrunLog, Pacer, check_spin, enter_real_time, settle_garbage_collector, sleep_unless
-from protocol.faults import FAULT_EVENT, Fault, FaultReply, decode_fault_request
+from protocol.faults import FAULT_EVENT, FaultReply, decode_fault_request
 from protocol.status import StatusCode, is_bad
 from runtime.browse import wait_for
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
@@ -363,7 +363,8 @@ class PlantRunner:
                         reply = self._faults.request(request, self._values)
                 query.reply(fault_key(bench=self._config.bench), reply.model_dump_json(), encoding=JSON_ENCODING)
             if request is not None and request.action != "list" and reply.status is StatusCode.Good:
-                _log.warning("fault injection: %s; active: %s", reply.message, _described(reply.active))
+                active = "; ".join(f.describe() for f in reply.active) or "none"
+                _log.warning("fault injection: %s; active: %s", reply.message, active)
                 self._fault_pub.put(reply.model_dump_json())
 
     def _watch_controller(self, inputs: PlantInputs) -> None:
@@ -453,11 +454,6 @@ def _frame_commands(payload: zenoh.ZBytes) -> list[tuple[str, DataValue]]:
         _log.warning("ignored a command frame: %s", error)
         return []
     return [(path, frame[path]) for path in COMMAND_TAGS if path in frame]
-
-
-def _described(faults: tuple[Fault, ...]) -> str:
-    """The active faults, one phrase each."""
-    return "; ".join(f.describe() for f in faults) or "none"
 
 
 @dataclass(frozen=True)
