@@ -163,12 +163,9 @@ def prime_mover_params(config: PrimeMoverConfig) -> PrimeMoverParams:
     diesel, gas_turbine = diesel_params(config.diesel), gas_turbine_params(config.gas_turbine)
     is_gt = config.kind == "gas_turbine"
     return PrimeMoverParams(
+        **sel.floats_for(PrimeMoverParams),  # rated power and speed, the inertias
         is_gas_turbine=1.0 if is_gt else 0.0,
-        rated_power=float(sel.rated_power),
-        rated_speed=float(sel.rated_speed),
         rated_torque=gas_turbine.rated_torque if is_gt else diesel.rated_torque,
-        inertia=float(sel.inertia),
-        coupling_inertia=float(sel.coupling_inertia),
         governor=governor_params(sel),
         diesel=diesel,
         gas_turbine=gas_turbine,
