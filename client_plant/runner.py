@@ -71,7 +71,6 @@ from client_plant.first_compile import first_stepper
 from client_plant.plant import PlantInputs, PlantParams, plant_params
 from client_plant.stepper import MODELS, PlantStepError, PlantStepper, compiles_first, make_stepper, rest_state
 from runtime.errors import UserError
-from runtime.jit import COMPILED
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, Scalar
 from protocol.errors import DecodeError, ProtocolError
@@ -242,11 +241,9 @@ class PlantRunner:
         """Close on every way out."""
         self.close()
 
-    def run(self, stop: threading.Event, model: PlantStepper | None = None) -> RunnerStats:
-        """Step ``model`` (default one made from ``rest_state``) until ``stop`` is set; returns the run's statistics."""
+    def run(self, stop: threading.Event, model: PlantStepper) -> RunnerStats:
+        """Step ``model`` until ``stop`` is set; returns the run's statistics."""
         pacer = self._pacer
-        if model is None:
-            model = make_stepper("compiled" if COMPILED else "numpy", self._params, rest_state(self._params))
         inputs = idle_inputs()
         steps, sim_time = 0, float(model.state.time)
         self._await_route(stop)
