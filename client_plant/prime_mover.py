@@ -223,11 +223,7 @@ def rotating_inertia(params: PrimeMoverParams) -> float:
 
 @inline_kernel
 def max_torque_curve(n_engine: float, params: PrimeMoverParams) -> float:
-    """Max torque curve of the load diagram at n_engine (rev/s), without the power line (N m).
-
-    Diesel: linear from the torque at idle to QE_lim = Q_MCR at the knee speed, flat above.
-    Gas turbine: min(QE_lim, PT line at max N_gg).
-    """
+    """Max torque curve of the load diagram at n_engine (rev/s), without the power line (N m): the selected kind's."""
     nu = n_engine / params.rated_speed
     if params.is_gas_turbine > 0.5:
         return params.rated_torque * gt_max_torque(nu, params.gas_turbine)
