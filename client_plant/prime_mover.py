@@ -18,18 +18,10 @@ Normalised: nu = n / n_rated, q = Q / Q_rated, fuel as a fraction of the fuel at
 The engine's load diagram: QE_max(n) = min(max torque curve, P_max / (2 pi n)), not below zero;
 the governor's torque limiter is the fuel that gives it (``envelope``, from the same kernels).
 
-Readings that the paper does not make (ours, change them in the module named):
-- The torque limiter is a fuel limit from the steady torque map, not a torque feedback loop
-  (``client_plant.governor``); for the diesel it is also enforced at injection, so QE never
-  exceeds the envelope, even while the speed moves along the max power line
-  (``client_plant.diesel``, with the boost lag and the folded combustion delay).
-- The gas turbine's torque is not clipped at the envelope, and its power is quasi-steady in
-  N_gg, with a flame-out when a trip shuts the fuel off (``client_plant.gas_turbine``).
-- No starting system: a tripped engine coasts; after ``reset_trip`` a diesel fires again if it
-  still turns above its minimum firing speed, a gas turbine relights at once. A plant at rest
-  therefore starts from ``stopped_state``.
-- The lags are stepped exactly, exp(-dt / tau) taken at each step (the diesel's fuel lag moves
-  with the speed).
+Readings that the paper does not make (ours): each where it is made, in ``client_plant.governor``,
+``client_plant.diesel`` and ``client_plant.gas_turbine``; and here, the lags stepped exactly,
+exp(-dt / tau) taken at each step (the diesel's fuel lag moves with the speed). Neither kind has
+a starting system, so a plant at rest starts from ``stopped_state``.
 """
 
 from __future__ import annotations
