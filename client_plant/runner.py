@@ -312,13 +312,11 @@ class PlantRunner:
                 _log.info("controller %s", "present" if present else "lost: holding the last commands")
             self._controller_present = present
         now = time.monotonic()
-        received: list[tuple[str, DataValue]] = []
         while (sample := self._commands.try_recv()) is not None:
             self._last_command = now
-            received += _frame_commands(sample.payload)
-        for path, dv in received:
-            for due_path, due in self._faults.commands(now, path, dv):
-                inputs = self._applied(inputs, due_path, due)
+            for path, dv in _frame_commands(sample.payload):
+                for due_path, due in self._faults.commands(now, path, dv):
+                    inputs = self._applied(inputs, due_path, due)
         for due_path, due in self._faults.due_commands(now):  # delayed ones now due
             inputs = self._applied(inputs, due_path, due)  # type: ignore[arg-type]
         return inputs
