@@ -268,7 +268,7 @@ def gt_max_torque(nu: float, g: GasTurbineParams) -> float:
 @inline_kernel
 def gt_envelope(nu: float, g: GasTurbineParams) -> float:
     """Envelope QE_max / Q_rated (-): min(QE_lim, max power line, PT line at max N_gg), not below zero."""
-    return maximum(minimum(gt_max_torque(nu, g), power_line(nu)), 0.0)
+    return minimum(gt_max_torque(nu, g), power_line(nu))
 
 
 @inline_kernel

@@ -69,7 +69,6 @@ from client_plant.governor import (
 )
 from runtime.section import Section
 from runtime.jit import inline_kernel
-from runtime.scalar import maximum
 
 __all__ = [
     "DieselConfig",
@@ -238,7 +237,7 @@ def envelope(n_engine: float, params: PrimeMoverParams) -> float:
     nu = n_engine / params.rated_speed
     if params.is_gas_turbine > 0.5:
         return params.rated_torque * gt_envelope(nu, params.gas_turbine)
-    return params.rated_torque * maximum(diesel_envelope(nu, params.diesel), 0.0)
+    return params.rated_torque * diesel_envelope(nu, params.diesel)
 
 
 @inline_kernel
