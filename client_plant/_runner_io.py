@@ -78,7 +78,8 @@ FIELD_NUMERIC: Final = 2 * len(_NUMERIC_SIDE) + len(_SHIP)
 FIELD_SIZE: Final = FIELD_NUMERIC + 2 * len(_FLAG_SIDE)
 """Slots of a field-value row: the numeric tags, then the flags as 0.0 / 1.0, in ``FieldMap.paths`` order."""
 
-_SIDE_SCALES: Final = tuple((output_offset(name), scale) for _, name, scale in _SIDE_TAGS)  # the port value's slot
+# Each numeric per-side tag: the output row's slot of its port value and its scale to EU.
+_SIDE_SCALES: Final = tuple((output_offset(name), scale) for _, name, scale in _SIDE_TAGS)
 _NU, _ETA, _TIME = output_offset("nu"), output_offset("eta"), output_offset("time")
 _GOVERNOR_LIMIT, _TRIPPED = output_offset("governor_limit"), output_offset("tripped")
 
