@@ -75,9 +75,9 @@ ch. 6), so the damping here is Clarke's minus the added-mass Coriolis force line
     N_H = (N_v - (Y_vdot - X_udot) u) v + (N_r - Y_rdot u) r
 
 and the sum with -C_A(nu) nu gives back exactly Clarke's linear model ahead. Astern (*ours*)
-the derivatives keep their ahead values with U = |u|: Clarke's regressions are for ahead
-motion; this keeps sway and yaw damped astern (a real ship is usually directionally unstable
-astern; the bench does not study astern steering).
+the derivatives keep their ahead values, with U = sqrt(u^2 + v^2) as ahead: Clarke's regressions
+are for ahead motion; this keeps sway and yaw damped astern (a real ship is usually directionally
+unstable astern; the bench does not study astern steering).
 
 Cross-flow drag (strip theory, Fossen 2011 sec. 6.4, 2D coefficient after Hoerner 1965)::
 
