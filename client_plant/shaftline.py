@@ -69,10 +69,8 @@ class ShaftlineParams(NamedTuple):
 
 
 class ShaftTorques(NamedTuple):
-    """Torques on one shaftline, all at the propeller shaft (N m), and its acceleration."""
+    """The measured torque on one shaftline, at the propeller shaft (N m), and its acceleration."""
 
-    gear: float  # engine torque delivered through the gearbox
-    friction: float  # Qf, opposing rotation
     shaft: float  # QS, what a torsionmeter between gearbox and propeller reads
     n_dot: float  # shaft acceleration (rev/s2)
 
@@ -114,7 +112,5 @@ def shaft_torques(qe: float, q_prop: float, n: float, inertia_total: float, p: S
     The torsionmeter sits between gearbox and propeller, so it reads the propeller torque plus
     the torque that accelerates what lies aft of it: QS = Q + 2 pi I_prop dn/dt.
     """
-    gear = gear_torque(qe, n, p)
-    friction = friction_torque(n, p)
-    n_dot = (gear - q_prop + friction) / (2.0 * math.pi * inertia_total)
-    return ShaftTorques(gear, friction, q_prop + 2.0 * math.pi * p.propeller_inertia * n_dot, n_dot)
+    n_dot = (gear_torque(qe, n, p) - q_prop + friction_torque(n, p)) / (2.0 * math.pi * inertia_total)
+    return ShaftTorques(q_prop + 2.0 * math.pi * p.propeller_inertia * n_dot, n_dot)
