@@ -485,11 +485,6 @@ class Plant:
         self._meas = np.zeros((self.batch, MEAS_SIZE))
 
     @property
-    def params(self) -> tuple[PlantParams, ...]:
-        """Each ship's parameters."""
-        return tuple(list_get(self._params, b) for b in range(self.batch))
-
-    @property
     def states(self) -> tuple[PlantState, ...]:
         """Each ship's state now."""
         return tuple(list_get(self._states, b) for b in range(self.batch))
