@@ -225,7 +225,6 @@ class _Side(NamedTuple):
     engine_speed: float  # (rev/s)
     engine_out: pm.PrimeMoverOutputs  # QE (N m), power (W) and the governor's flags
     shaft_torque: float  # QS (N m)
-    fuel_rack: float  # at the start of the step (-)
 
 
 @inline_kernel
@@ -239,7 +238,7 @@ def _side_step(
     new_engine, eo = pm.prime_mover_step(dt, state.engine[i], inputs.engine_signal[i], n_engine, prime_mover)
     shaft = shaft_torques(eo.torque, loads.torque[i], n, inertia, shaftline)
     pitch = step_pitch_at(dt, loads.theta[i], inputs.pitch_command[i], n, loads.thrust[i], pitch_params)
-    return _Side(new_engine, shaft.n_dot, pitch, n_engine, eo, shaft.shaft, state.engine[i].fuel)
+    return _Side(new_engine, shaft.n_dot, pitch, n_engine, eo, shaft.shaft)
 
 
 @inline_kernel
@@ -276,7 +275,7 @@ def plant_step_loaded(
     out = PlantOutputs(
         state.n, state.pitch_ratio, (port.engine_speed, stbd.engine_speed), (pe.torque, se.torque),
         (port.shaft_torque, stbd.shaft_torque), loads.torque, loads.thrust, loads.va, (pe.power, se.power),
-        (port.fuel_rack, stbd.fuel_rack), (pe.at_torque_limit, se.at_torque_limit),
+        (state.engine[0].fuel, state.engine[1].fuel), (pe.at_torque_limit, se.at_torque_limit),
         (pe.overspeed_cutoff, se.overspeed_cutoff), (pe.tripped, se.tripped), state.rudder, state.nu, state.eta,
         state.time,
     )  # fmt: skip
