@@ -35,14 +35,6 @@ tau_R the sum of both rudders (client_plant.rudder). Kinematics::
 One ship per call, over floats: nu = (u, v, r) and psi as arguments, per-side quantities
 (thrust, rudder angle, advance speed) as a port and a starboard argument (side 0 port, 1
 starboard); compiled or run as written (``runtime.jit``).
-
-One evaluation, with the propeller model of client_plant.propeller::
-
-    va_port, va_stbd = advance_speeds(u, v, r, hull)
-    t_port, q_port = thrust_torque(n_port, va_port, pitch_ratio_port, propeller, hull.water_density)
-    t_stbd, q_stbd = thrust_torque(n_stbd, va_stbd, pitch_ratio_stbd, propeller, hull.water_density)
-    u_dot, v_dot, r_dot, x_dot, y_dot, psi_dot = rhs_at(
-        u, v, r, psi, va_port, va_stbd, t_port, t_stbd, delta_port, delta_stbd, hull, rudder)
 """
 
 from __future__ import annotations
