@@ -343,16 +343,11 @@ def b_series_kt_kq(
     args = np.broadcast_arrays(
         *(np.asarray(a, dtype=float) for a in (J, pitch_ratio, area_ratio, blades))
     )
-    return _polynomial(_KT_TERMS, *args), _polynomial(_KQ_TERMS, *args)
-
-
-def _polynomial(
-    terms: np.ndarray, J: np.ndarray, pd: np.ndarray, ae: np.ndarray, z: np.ndarray
-) -> np.ndarray:
-    """Sum of ``C J^s (P/D)^t (AE/A0)^u Z^v`` over the terms, elementwise."""
-    c, s, t, u, v = terms  # each of shape (n_terms,), broadcast along a trailing axis
-    x = (J[..., None] ** s) * (pd[..., None] ** t) * (ae[..., None] ** u) * (z[..., None] ** v)
-    return (c * x).sum(axis=-1)
+    j, pd, ae, z = (a[..., None] for a in args)  # along a trailing axis, that of the terms
+    kt, kq = (  # C, s, t, u, v: each of shape (n_terms,)
+        (c * ((j**s) * (pd**t) * (ae**u) * (z**v))).sum(axis=-1) for c, s, t, u, v in (_KT_TERMS, _KQ_TERMS)
+    )
+    return kt, kq
 
 
 def _kt_factor(J: npt.ArrayLike) -> np.ndarray:
