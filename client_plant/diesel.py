@@ -247,10 +247,7 @@ def diesel_friction(nu: float, d: DieselParams) -> float:
 
 @inline_kernel
 def diesel_torque_gain(nu: float, d: DieselParams) -> float:
-    """Torque per unit fuel (-): (Q_i / Q_MCR) eta(nu), Q_i = Q_MCR (1 + f1) so that f = 1 gives MCR.
-
-    eta(nu) = (1 - c (nu - nu*)^2) / (1 - c (1 - nu*)^2), the indicated-efficiency factor, 1 at rated.
-    """
+    """Torque per unit fuel (-): (Q_i / Q_MCR) eta(nu) (module doc), Q_i = Q_MCR (1 + f1) so that f = 1 gives MCR."""
     off = nu - d.efficiency_peak_speed
     eta = (1.0 - d.efficiency_curvature * (off * off)) * d.efficiency_norm
     return (1.0 + d.friction_at_rated_speed) * maximum(eta, _ETA_FLOOR)
