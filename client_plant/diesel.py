@@ -229,7 +229,7 @@ def diesel_max_torque(nu: float, d: DieselParams) -> float:
     """Max torque curve (-): linear from the torque at idle to the knee speed, flat at QE_lim = Q_MCR above."""
     rise = (nu - d.idle_fraction) / (d.torque_limit_knee_speed - d.idle_fraction)
     q = d.torque_limit_at_idle + (1.0 - d.torque_limit_at_idle) * rise
-    return minimum(maximum(q, d.torque_limit_at_idle), 1.0)
+    return clip(q, d.torque_limit_at_idle, 1.0)
 
 
 @inline_kernel
@@ -275,7 +275,7 @@ def diesel_map(nu: float, d: DieselParams) -> DieselMap:
 def diesel_burnt(fuel: float, m: DieselMap) -> float:
     """Fuel burnt (-): the rack under the injection quantity limit u_Q; none below the firing speed."""
     if m.firing:
-        return minimum(maximum(fuel, 0.0), m.fuel_limit)
+        return clip(fuel, 0.0, m.fuel_limit)
     return 0.0
 
 
@@ -321,8 +321,7 @@ def diesel_brake_torque(fuel: float, n_engine: float, d: DieselParams) -> float:
 def diesel_steady_fuel(load_torque: float, n_engine: float, d: DieselParams) -> float:
     """Rack (-) that gives brake torque load_torque (N m) at n_engine (rev/s), clipped to [0, u_Q]."""
     m = diesel_map(n_engine / d.rated_speed, d)
-    f = (load_torque / d.rated_torque + m.friction) / m.gain
-    return minimum(maximum(f, 0.0), m.fuel_limit)
+    return clip((load_torque / d.rated_torque + m.friction) / m.gain, 0.0, m.fuel_limit)
 
 
 @inline_kernel

@@ -35,7 +35,7 @@ from pydantic import Field, model_validator
 from client_plant.governor import FuelPath, KindShare, check_protection_speeds, lag_step, power_line
 from runtime.section import Section
 from runtime.jit import inline_kernel, kernel
-from runtime.scalar import maximum, minimum
+from runtime.scalar import clip, maximum, minimum
 
 __all__ = [
     "GasTurbineConfig",
@@ -310,7 +310,7 @@ def gt_steady_ngg(load_torque: float, n_engine: float, g: GasTurbineParams) -> f
     """N_gg (-) giving brake torque load_torque (N m) at PT speed n_engine (rev/s), within [GG idle, the envelope's]."""
     nu = n_engine / g.rated_speed
     x = ngg_for_power(power_for_torque(load_torque / g.rated_torque, nu, g), g)
-    return minimum(maximum(x, g.ngg_idle), limit_ngg(nu, g))
+    return clip(x, g.ngg_idle, limit_ngg(nu, g))
 
 
 @kernel
