@@ -33,14 +33,17 @@ Also here, for both kinds: the exact first-order lag step (``lag_step``) and the
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+from typing import TYPE_CHECKING, NamedTuple
 
 from runtime.jit import inline_kernel
 from runtime.scalar import clip, maximum, minimum
 
+if TYPE_CHECKING:  # the two kinds' sections, whose modules import this one
+    from client_plant.diesel import DieselConfig
+    from client_plant.gas_turbine import GasTurbineConfig
+
 __all__ = [
     "FuelPath",
-    "GovernedConfig",
     "GovernorOutputs",
     "GovernorParams",
     "GovernorState",
@@ -55,27 +58,6 @@ __all__ = [
 ]
 
 _STANDSTILL = 1e-9  # speed fraction (-) below which the max power line is taken as infinite
-
-
-class GovernedConfig(Protocol):
-    """The governor's data in a prime mover's config section (``DieselConfig``, ``GasTurbineConfig``)."""
-
-    @property
-    def rated_speed(self) -> float: ...  # n_rated (rev/s at the engine)
-    @property
-    def idle_speed(self) -> float: ...  # n_idle (rev/s)
-    @property
-    def governor_kp(self) -> float: ...  # Kp (-)
-    @property
-    def governor_ki(self) -> float: ...  # Ki (1/s)
-    @property
-    def overspeed_cutoff_speed(self) -> float: ...  # (-) of rated
-    @property
-    def overspeed_release_speed(self) -> float: ...  # (-) of rated
-    @property
-    def overspeed_trip_speed(self) -> float: ...  # (-) of rated
-    @property
-    def fuel_max(self) -> float: ...  # (-) of rated fuel
 
 
 class GovernorParams(NamedTuple):
@@ -131,7 +113,7 @@ class GovernorOutputs(NamedTuple):
     tripped: float  # the trip latched
 
 
-def check_protection_speeds(c: GovernedConfig) -> None:
+def check_protection_speeds(c: DieselConfig | GasTurbineConfig) -> None:
     """Check 1 < release < cut-off < trip speed (config validators).
 
     Raises:
@@ -141,7 +123,7 @@ def check_protection_speeds(c: GovernedConfig) -> None:
         raise ValueError("need 1 < overspeed_release_speed < overspeed_cutoff_speed < overspeed_trip_speed")
 
 
-def governor_params(c: GovernedConfig) -> GovernorParams:
+def governor_params(c: DieselConfig | GasTurbineConfig) -> GovernorParams:
     """The governor of a prime mover's selected config section (``PrimeMoverConfig.selected``)."""
     return GovernorParams(
         rated_speed=float(c.rated_speed),
