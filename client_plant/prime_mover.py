@@ -14,9 +14,7 @@ control and the overspeed protections as drawn in ``client_plant.governor`` (whi
 the governor can never stop the engine by itself), then the fuel actuator (a saturation, then a
 first-order lag) and the engine's torque (``client_plant.diesel``, ``client_plant.gas_turbine``).
 Normalised: nu = n / n_rated, q = Q / Q_rated, fuel as a fraction of the fuel at the rating point.
-
-The engine's load diagram: QE_max(n) = min(max torque curve, P_max / (2 pi n)), not below zero;
-the governor's torque limiter is the fuel that gives it (``envelope``, from the same kernels).
+The engine's load diagram is ``envelope``'s.
 
 Readings that the paper does not make (ours): each where it is made, in ``client_plant.governor``,
 ``client_plant.diesel`` and ``client_plant.gas_turbine``; and here, the lags stepped exactly,
