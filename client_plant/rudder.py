@@ -43,9 +43,8 @@ starboard::
     Y_R = -(1 + a_H) F_N cos(delta)
     N_R = -(x_R + a_H x_H) F_N cos(delta) - y_i X_R
 
-One side per call: side 0 port (y_i = -y_R), 1 starboard (y_i = +y_R); the parameters are
-one ship's (both rudders alike), from :func:`rudder_params`. The run-time functions take
-floats, compiled or run as written (``runtime.jit``).
+One side per call (``PORT``, ``STARBOARD``), one ship's parameters (both rudders alike, from
+:func:`rudder_params`) and floats; compiled or run as written (``runtime.jit``).
 """
 
 from __future__ import annotations
