@@ -89,7 +89,12 @@ def save_retained(path: Path, values: Mapping[str, Scalar], now: float, owner: s
     try:
         # mkstemp creates the file (O_EXCL): a link planted at a fixed .tmp name is never followed.
         handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-        with os.fdopen(handle, "w", encoding="utf-8") as file:
+        try:
+            file = os.fdopen(handle, "w", encoding="utf-8")
+        except BaseException:
+            os.close(handle)  # no file object took the descriptor: it is still ours to close
+            raise
+        with file:
             file.write(text)
         os.replace(temporary, path)
     except OSError as error:

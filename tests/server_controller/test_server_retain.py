@@ -108,3 +108,29 @@ def test_a_file_of_another_bench_or_ship_is_not_taken_however_fresh(tmp_path: Pa
     assert load_retained(path, CATALOGUE, now=1001.0, max_age_s=60.0, owner="bench sha256:aaaa") == VALUES
     assert load_retained(path, CATALOGUE, now=1001.0, max_age_s=60.0, owner="other sha256:aaaa") == {}
     assert load_retained(path, CATALOGUE, now=1001.0, max_age_s=60.0, owner="bench sha256:bbbb") == {}
+
+
+def test_a_temporary_file_that_cannot_be_opened_leaves_no_descriptor_and_no_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    import errno
+    import os
+
+    path = tmp_path / "r.json"
+    save_retained(path, VALUES, now=1000.0)
+    refused: list[int] = []
+
+    def refuse(handle: int, *args: object, **kwargs: object) -> object:
+        refused.append(handle)
+        raise OSError(errno.ENOMEM, "Cannot allocate memory")
+
+    monkeypatch.setattr(os, "fdopen", refuse)
+    save_retained(path, {**VALUES, "op/lever": 0.0}, now=1001.0)
+    monkeypatch.undo()
+    assert len(refused) == 1
+    with pytest.raises(OSError) as closed:
+        os.fstat(refused[0])
+    assert closed.value.errno == errno.EBADF  # the descriptor mkstemp opened is closed
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # no temporary left
+    assert load_retained(path, CATALOGUE, now=1001.0, max_age_s=60.0) == VALUES  # the old file stands
+    assert "not written: Cannot allocate memory" in caplog.text
