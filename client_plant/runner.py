@@ -507,8 +507,7 @@ def run_plant(config: PlantRunnerConfig, stop: threading.Event, prepared: Prepar
     params, model = prepared.params, prepared.model
     try:
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
-            locked = enter_real_time(config.rt_priority)
-            _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
+            enter_real_time(config.rt_priority, _log)
         zenoh_config = config.network.config("plant", listen=config.listen, connect=config.connect, bench=config.bench)
         with open_session(zenoh_config) as session, PlantRunner(session, config, params) as runner:
             kind = f"FMU {config.fmu.name}" if config.fmu is not None else f"{config.model} model"

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import logging
 import os
 import threading
 import time
@@ -254,13 +255,17 @@ class OverrunLog:
 _MCL_CURRENT_AND_FUTURE: Final = 1 | 2  # mlockall(2): the pages mapped now and every page mapped later
 
 
-def enter_real_time(priority: int) -> bool:
+def enter_real_time(priority: int, log: logging.Logger | None = None) -> bool:
     """Run the calling thread, and every thread it starts from now on, under SCHED_FIFO at ``priority``; lock the memory.
 
     What a real-time Linux bench does for its cyclic tasks (as cyclictest -p does): the
     cycle then pre-empts every ordinary process, and no page fault stalls it. Call it before
     the zenoh session opens, so that zenoh's threads inherit the policy. The kernel's RT
     throttling (by default 95 % of each second) keeps a runaway loop from locking the machine.
+
+    Args:
+        priority: the SCHED_FIFO priority, 1 to 99.
+        log: a role's log, told the priority taken and whether the memory is locked (info).
 
     Returns:
         True if the memory could be locked too (it needs a large enough RLIMIT_MEMLOCK).
@@ -281,7 +286,9 @@ def enter_real_time(priority: int) -> bool:
     except (AttributeError, OSError) as error:
         raise ProtocolError(f"real-time priority {priority} refused: {error}") from None
     try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.mlockall(_MCL_CURRENT_AND_FUTURE) == 0
+        locked = ctypes.CDLL(None, use_errno=True).mlockall(_MCL_CURRENT_AND_FUTURE) == 0
     except (OSError, AttributeError):
-        return False
+        locked = False
+    if log is not None:
+        log.info("real time: SCHED_FIFO priority %d, memory %s", priority, "locked" if locked else "not locked")
+    return locked

@@ -782,8 +782,7 @@ def run_tag_server(config: TagServerConfig, stop: threading.Event, prepared: Pre
     automation, control = prepared.automation, prepared.control
     try:
         if config.rt_priority is not None:  # before the session: zenoh's threads inherit the policy
-            locked = enter_real_time(config.rt_priority)
-            _log.info("real time: SCHED_FIFO priority %d, memory %s", config.rt_priority, "locked" if locked else "not locked")
+            enter_real_time(config.rt_priority, _log)
         zenoh_config = config.network.config("controller", listen=config.listen, connect=config.connect, bench=config.bench)
         with open_session(zenoh_config) as session, TagServer(session, config, automation, control) as server:
             period_ms = automation.cycle_time_s * 1e3

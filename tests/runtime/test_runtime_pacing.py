@@ -228,6 +228,31 @@ def test_entering_real_time_sets_sched_fifo_or_says_what_it_needs() -> None:
         assert out.startswith("refused") and "CAP_SYS_NICE" in out
 
 
+def test_entering_real_time_tells_the_role_s_log_the_priority_and_the_memory_lock() -> None:
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import logging, sys\n"
+        "from protocol.errors import ProtocolError\n"
+        "from runtime.pacing import enter_real_time\n"
+        "logging.basicConfig(level=logging.INFO, format='%(name)s %(message)s', stream=sys.stdout)\n"
+        "try:\n"
+        "    locked = enter_real_time(10, logging.getLogger('role'))\n"
+        "except ProtocolError:\n"
+        "    print('refused')\n"
+        "else:\n"
+        "    print('locked', locked)\n"
+    )  # in a process of its own: the test runner's scheduling stays as it is
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30, check=True).stdout
+    if os.geteuid() == 0:
+        locked = out.splitlines()[-1] == "locked True"
+        assert out.splitlines()[0] == f"role real time: SCHED_FIFO priority 10, memory {'locked' if locked else 'not locked'}"
+    else:
+        assert out.strip() == "refused"  # nothing said of a policy not taken
+
+
 @pytest.mark.parametrize("priority", [0, 100, -5])
 def test_a_real_time_priority_outside_1_to_99_is_refused(priority: int) -> None:
     from protocol.errors import ProtocolError
