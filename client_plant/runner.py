@@ -80,6 +80,7 @@ from protocol.roles import encode_identity
 from protocol.session import endpoints_of, open_session
 from runtime.kernel_cache import compiled_with_notice
 from runtime.process import ProcessConfig
+from runtime.undeclare import undeclare_all
 
 __all__ = [
     "DIAG_EVERY",
@@ -225,11 +226,7 @@ class PlantRunner:
 
     def close(self) -> None:
         """Undeclare everything."""
-        for item in reversed(self._declared):
-            try:
-                item.undeclare()  # type: ignore[attr-defined]
-            except zenoh.ZError:
-                pass  # already gone with its session
+        undeclare_all(reversed(self._declared))
         self._declared.clear()
         self._token.undeclare()
 

@@ -67,6 +67,7 @@ from protocol.keys import (
 from protocol.roles import encode_identity
 from protocol.session import zenoh_reason
 from protocol.status import StatusCode
+from runtime.undeclare import undeclare_all
 
 __all__ = ["DEFAULT_RING", "BenchLink"]
 
@@ -358,11 +359,7 @@ class BenchLink:
         self._cancel.cancel()  # type: ignore[no-untyped-call]  # zenoh's stub leaves cancel() unannotated
         self._writer.shutdown(wait=True, cancel_futures=True)
         self._browser.join()
-        for item in (*self._queriers.values(), self._tags, self._frames, self._events, self._alive, self._token):
-            try:
-                item.undeclare()
-            except zenoh.ZError:
-                pass  # its session is already closed
+        undeclare_all((*self._queriers.values(), self._tags, self._frames, self._events, self._alive, self._token))
         self._queriers.clear()
 
     def __enter__(self) -> BenchLink:

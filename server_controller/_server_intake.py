@@ -53,6 +53,7 @@ from protocol.errors import EncodeError
 from protocol.frame import PLANT_FRAME, encode_frame, is_plant_path
 from protocol.keys import frame_key, writes_key
 from protocol.status import StatusCode, is_bad
+from runtime.undeclare import undeclare_all
 from server_controller._server_writes import WriteVerdict
 
 __all__ = ["FieldIntake", "TakenBatch", "source_time"]
@@ -135,9 +136,7 @@ class FieldIntake:
             with contextlib.suppress(zenoh.ZError):  # the session is already closed: so is the channel, and recv returns
                 self._session.put(self._key, _WAKE, allowed_destination=zenoh.Locality.SESSION_LOCAL)
             thread.join(timeout=5.0)
-        for item in (self._batches, self._frame_pub):
-            with contextlib.suppress(zenoh.ZError, RuntimeError):  # already gone with its session
-                item.undeclare()
+        undeclare_all((self._batches, self._frame_pub))
 
     # ------------------------------------------------------------------ the thread
 

@@ -92,7 +92,6 @@ the 50 ms cycle; at time scale 10 the 5 ms wall period is not enough (see tests/
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import logging
 import math
@@ -145,6 +144,7 @@ from server_controller._server_external import EXTERNAL_ALARM, ExternalControl
 from server_controller._server_retain import RetainWriter, load_retained
 from server_controller.ship_controller import Resume, compiles_first
 from runtime.pacing import Pacer, check_spin, enter_real_time, settle_garbage_collector, sleep_unless
+from runtime.undeclare import undeclare_all
 from runtime.watchdog import Watchdog, WatchdogChange, alarm_event
 from server_controller._server_space import AddressSpace, Group
 from server_controller._server_writes import BatchJudge, WriteVerdict, judge_write
@@ -409,9 +409,7 @@ class TagServer:
         while (query := self._write_queries.try_recv()) is not None:
             _reply_status(query, StatusCode.BadShutdown, "the tag server is stopping")
         self._intake.close()
-        for item in reversed(self._declared):
-            with contextlib.suppress(zenoh.ZError):  # already gone with its session
-                item.undeclare()  # type: ignore[attr-defined]
+        undeclare_all(reversed(self._declared))
         self._declared.clear()
         self._token.undeclare()
         if self._retainer is not None:
