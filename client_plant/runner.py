@@ -71,6 +71,7 @@ from client_plant.first_compile import first_stepper
 from client_plant.plant import PlantInputs, PlantParams, plant_params
 from client_plant.stepper import MODELS, PlantStepError, PlantStepper, compiles_first, make_stepper, rest_state
 from runtime.errors import UserError
+from protocol.catalogue import UINT32_MAX
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, DataValue, Scalar
 from protocol.errors import DecodeError, ProtocolError
@@ -105,7 +106,6 @@ _COMPILE_S: Final = 25
 # Ours: the statistics every 10 steps (10 Hz at the default step) keep the write rate close
 # to the field tags' own; sim time and step count go every step, with the field values.
 DIAG_EVERY: Final = 10
-_UINT32_MAX: Final = 2**32 - 1
 PLANT_ALARM_EVENT: Final = "plant/alarm"  # hil/<bench>/event/plant/alarm, the plant's alarms
 STATE_ALARM: Final = "plant_state_invalid"  # a NaN or infinity in the plant's state: the plant stops
 
@@ -390,7 +390,7 @@ class PlantRunner:
                 [(paths[w.index], w.value, w.status) for w in batch if _json_number(w.value)]
                 for batch in self._faults.outputs(time.monotonic(), values)
             ]
-        timing = (min(sim_time, 1.0e7), min(index + 1, _UINT32_MAX), min(self._command_seq, _UINT32_MAX))
+        timing = (min(sim_time, 1.0e7), min(index + 1, UINT32_MAX), min(self._command_seq, UINT32_MAX))
         own: list[_Write] = [(p, v, None) for p, v in zip(_TIME_PATHS, timing)]
         if index % DIAG_EVERY == 0:
             own += [(p, v, None) for p, v in zip(_STAT_PATHS, self._statistics())]
@@ -406,7 +406,7 @@ class PlantRunner:
         """diag/plant/* statistics in their catalogue order and units (ms of wall clock)."""
         p50, p99, peak = (min(v * 1e3, 60_000.0) for v in self._pacer.jitter.stats())
         return (
-            min(self._pacer.overruns, _UINT32_MAX),
+            min(self._pacer.overruns, UINT32_MAX),
             p50,
             p99,
             peak,

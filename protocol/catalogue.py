@@ -59,6 +59,7 @@ __all__ = [
     "DISPLAY_DECIMALS",
     "MAX_BROWSE_BYTES",
     "SIDES",
+    "UINT32_MAX",
     "Access",
     "Catalogue",
     "DataType",
@@ -128,8 +129,10 @@ ACCESS_WRITERS: Final[Mapping[Access, frozenset[Role]]] = MappingProxyType(
     }
 )
 
+UINT32_MAX: Final = 2**32 - 1
+"""The largest UInt32: the bench's counter tags (cycles, steps, overruns, rejections) stop there rather than wrap."""
 # The value range of each integer built-in type (OPC UA Part 6, 5.1.2).
-_INT_LIMITS: Final = MappingProxyType({"Int32": (-(2**31), 2**31 - 1), "UInt32": (0, 2**32 - 1)})
+_INT_LIMITS: Final = MappingProxyType({"Int32": (-(2**31), 2**31 - 1), "UInt32": (0, UINT32_MAX)})
 
 MAX_BROWSE_BYTES: Final = 1_048_576  # ours: ~90 descriptors take ~25 KiB; room for growth
 

@@ -106,7 +106,7 @@ import zenoh
 from pydantic import Field, ValidationError
 
 from runtime.errors import UserError, describe_validation_error
-from protocol.catalogue import SIDES, Catalogue, encode_browse
+from protocol.catalogue import SIDES, UINT32_MAX, Catalogue, encode_browse
 from protocol.tag_table import default_catalogue
 from protocol.datavalue import JSON_ENCODING, encode_fields, encode_write_reply
 from protocol.errors import ProtocolError
@@ -178,7 +178,6 @@ ALARM_EVENT: Final = "alarm"  # runtime.watchdog's alarm events
 # ShipController.set_tuning), so none is refused as not writable.
 LIVE_READ_ONLY: Final = frozenset[str]()
 
-_UINT32_MAX: Final = 2**32 - 1
 # Ours: the percentile of a 1000-sample window costs ~50 us; every 10th cycle is enough for a
 # statistic over 50 s of cycles.
 _STATS_EVERY: Final = 10
@@ -653,14 +652,14 @@ class TagServer:
         if index % _STATS_EVERY == 0:
             self._jitter_p99 = pacer.jitter.stats()[1]
         values: list[tuple[str, bool | int | float]] = [
-            ("diag/ctrl/cycle_count", min(index, _UINT32_MAX)),
-            ("diag/ctrl/overruns", min(pacer.overruns, _UINT32_MAX)),
+            ("diag/ctrl/cycle_count", min(index, UINT32_MAX)),
+            ("diag/ctrl/overruns", min(pacer.overruns, UINT32_MAX)),
             ("diag/ctrl/cycle_time_ms", self._control.cycle_time_s * 1e3),
             ("diag/ctrl/exec_time_ms", pacer.last_exec_s * 1e3),
             ("diag/ctrl/jitter_p99_ms", self._jitter_p99 * 1e3),
             ("diag/ctrl/plant_alive", fresh),
-            ("diag/ctrl/write_rejects", min(self._write_rejects, _UINT32_MAX)),
-            ("diag/ctrl/writes_dropped", min(self._dropped, _UINT32_MAX)),
+            ("diag/ctrl/write_rejects", min(self._write_rejects, UINT32_MAX)),
+            ("diag/ctrl/writes_dropped", min(self._dropped, UINT32_MAX)),
         ]
         if self._last_field_source is not None:
             age_ms = (time.time() - self._last_field_source) * 1e3  # unix clocks of writer and server
