@@ -301,7 +301,6 @@ class TagServer:
         """
         self._session = session
         self._config = config
-        self._bench = config.bench
         self._catalogue: Catalogue = default_catalogue()
         self._control = control
         self._automation = automation
@@ -334,9 +333,7 @@ class TagServer:
         self._retainer = RetainWriter(config.retain, owner) if config.retain is not None else None
         # the governor signals to take over at the first step, when the plant holds them
         self._warm: tuple[tuple[float, float], Resume] | None = (
-            ((float(signals[0]), float(signals[1])), resume_of(retained))  # type: ignore[arg-type]
-            if None not in signals
-            else None
+            (tuple(map(float, signals)), resume_of(retained)) if None not in signals else None  # type: ignore[arg-type]
         )
         self._identity = functools.lru_cache(maxsize=64)(decode_identity)
         self._batch_judge = BatchJudge(self._catalogue, identity=self._identity, read_only=LIVE_READ_ONLY)
@@ -350,9 +347,9 @@ class TagServer:
         self._carried: dict[str, zenoh.Sample] = {}  # write key -> the newest put the last cycle left
         self._dropped = 0  # puts dropped unjudged (_carry_puts)
         self._rejections = RejectionSummary()
-        self._tag_keys = tuple(tag_key(path, bench=self._bench) for path in self._space.paths)
+        self._tag_keys = tuple(tag_key(path, bench=config.bench) for path in self._space.paths)
         self._tag_exprs = tuple((key, zenoh.KeyExpr(key)) for key in self._tag_keys)
-        self._write_keys = {write_key(path, bench=self._bench): path for path in self._catalogue}
+        self._write_keys = {write_key(path, bench=config.bench): path for path in self._catalogue}
         self._snapshot: dict[str, bytes] = {}
         self._browse = encode_browse(self._catalogue)
         self._plant_present = False
@@ -364,7 +361,6 @@ class TagServer:
         self._stepped = False
         self._write_rejects = 0
         self._jitter_p99 = 0.0  # s, refreshed every _STATS_EVERY cycles
-        self._declared: list[object] = []
         self._declare()
         quality = self._quality(stepped=False)
         self._snapshot = self._publish_snapshot(quality, publish=False, ctrl=self._space.publish(quality, framed=True))
@@ -373,7 +369,7 @@ class TagServer:
 
     def _declare(self) -> None:
         """Publishers per tag, the event publisher, the three services, the liveliness parts."""
-        s, bench = self._session, self._bench
+        s, bench = self._session, self._config.bench
         cyclic = {
             "encoding": JSON_ENCODING,
             # DROP: a slow subscriber (a panel) must never stall the control cycle.
@@ -385,7 +381,7 @@ class TagServer:
         self._frame_pub = s.declare_publisher(frame_key("ctrl", bench=bench), express=True, **cyclic)
         self._event_pub = s.declare_publisher(event_key(REJECTION_EVENT, bench=bench), **cyclic)
         self._alarm_pub = s.declare_publisher(event_key(ALARM_EVENT, bench=bench), **cyclic)
-        self._declared += [*self._publishers, self._frame_pub, self._event_pub, self._alarm_pub]
+        self._declared: list[object] = [*self._publishers, self._frame_pub, self._event_pub, self._alarm_pub]
         self._declared.append(s.declare_queryable(tag_pattern("**", bench=bench), self._on_read, complete=True))
         self._declared.append(s.declare_queryable(browse_key(bench=bench), self._on_browse, complete=True))
         writes = write_pattern("**", bench=bench)
@@ -428,7 +424,7 @@ class TagServer:
         """The verdict on one write."""
         return judge_write(
             self._catalogue,
-            self._bench,
+            self._config.bench,
             key,
             payload,
             _bytes_of(attachment),
@@ -462,7 +458,7 @@ class TagServer:
     def _on_browse(self, query: zenoh.Query) -> None:
         """Browse: the catalogue's node descriptors."""
         with query:
-            query.reply(browse_key(bench=self._bench), self._browse, encoding=JSON_ENCODING)
+            query.reply(browse_key(bench=self._config.bench), self._browse, encoding=JSON_ENCODING)
 
     # ------------------------------------------------------------------------ cycle
 
