@@ -5,14 +5,9 @@ frozen). Engineering units are used where the paper and the ship file use them (
 in rpm, lever in %, lever ramps in %/s, delta_rpm and n_th in rpm) and are converted to SI
 once, when the controller's parameters are built (``server_controller.shaftline``).
 
-Tuning helpers for the offline ``--set KEY=VALUE`` option:
-    ``tuning_parameter_names(config)``  every settable dotted name (list items as ``name.i``)
-    ``set_by_dotted_name(config, key, value)``  a new, re-validated config
-    ``parameter_count(config)``  how many numbers the standard scheme and the adaptive logic
-        need tuned (paper section 3 and 5), counted from the fields tagged in this module.
-
-Errors: ``ParameterNameError`` (a ``KeyError``) for an unknown name, ``ParameterValueError``
-(a ``ValueError``) for a value the config rejects; both name the key.
+The offline ``--set KEY=VALUE`` option names a parameter as ``tuning_parameter_names`` does and
+sets it with ``set_by_dotted_name`` (``ParameterNameError``, ``ParameterValueError``);
+``parameter_count`` counts the numbers each scheme needs tuned (paper sections 3 and 5).
 """
 
 from __future__ import annotations

@@ -42,9 +42,8 @@ ship file's values; an accepted write changes the controller from the next cycle
 new parameter between two task cycles.
 
 Rejection event, published on ``hil/<bench>/event/write_rejected`` (UTF-8 JSON, encoding
-application/json): one per writer and cycle, not one per rejected write, summing that
-writer's rejections of the cycle, cyclic or acknowledged (server_controller._server_rejects;
-at most 8 writers, the others' in one more event with ``"others": true``)::
+application/json): one per writer and cycle summing its rejected writes, cyclic or acknowledged
+(how, and the ``"others"`` event beyond 8 writers, in server_controller._server_rejects)::
 
     {"kind": "write_rejected", "path": "<the first rejected tag path, or the key if it names no tag>",
      "status": "<its StatusCode name>", "message": "<why>", "writer": "<role or null>",
