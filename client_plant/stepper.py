@@ -23,16 +23,14 @@ from client_plant import prime_mover as pm
 from client_plant.propeller import zero_thrust_pitch_ratio
 from client_plant._runner_io import FIELD_NUMERIC, FIELD_SIZE, FieldMap, field_values
 from protocol.datavalue import Scalar
-from runtime.jit import COMPILED, PURE_ENV, kernel, list_get, ship_list
-from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
+from runtime import jit
+from runtime.jit import MODELS, kernel, list_get, ship_list
+from runtime.kernel_cache import refresh_kernel_caches
 
 __all__ = [
     "KERNEL_MODULES", "MODELS", "PlantStepError", "PlantStepper", "compile_lists", "compile_steps", "compiles_first",
     "make_stepper", "rest_state",
 ]
-
-MODELS = ("compiled", "numpy")
-"""The plant's code by name: compiled (the default), or the same source run uncompiled (``HIL_BENCH_PURE=1``)."""
 
 KERNEL_MODULES = (*P.KERNEL_MODULES, "client_plant._runner_io", "client_plant.stepper")
 """The real-time plant's numba-cached code."""
@@ -131,7 +129,7 @@ def compile_lists(params: P.PlantParams, state: P.PlantState) -> None:
 
 def compiles_first(model: str = "compiled") -> bool:
     """Whether making the stepper compiles its code first (seconds, once: not in numba's cache)."""
-    return model == "compiled" and COMPILED and not kernels_cached(KERNEL_MODULES, __name__)
+    return jit.compiles_first(model, KERNEL_MODULES, __name__)
 
 
 def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, state: P.PlantState) -> PlantStepper:
@@ -140,12 +138,6 @@ def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, sta
     Raises:
         ValueError: an unknown model name, or one this process's models were not imported as.
     """
-    if model not in MODELS:
-        raise ValueError(f"unknown plant model {model!r}; expected one of {', '.join(MODELS)}")
-    if (model == "compiled") != COMPILED:
-        raise ValueError(
-            f"plant model {model!r} asked for, but this process imported the models "
-            f"{'compiled' if COMPILED else 'uncompiled'} ({PURE_ENV}={'' if COMPILED else '1'})"
-        )
+    jit.check_model(model, "plant")
     return PlantStepper(params, state)
 

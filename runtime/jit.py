@@ -17,15 +17,21 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, ContextManager, TypeVar
 
 from runtime.switch import PURE_ENV
 
-__all__ = ["COMPILED", "PURE_ENV", "borrowing_kernel", "dynamic_schedule", "inline_kernel", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list"]
+__all__ = [
+    "COMPILED", "MODELS", "PURE_ENV", "borrowing_kernel", "check_model", "compiles_first", "dynamic_schedule",
+    "inline_kernel", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list",
+]
 
 COMPILED: bool = os.environ.get(PURE_ENV, "") not in ("1", "true", "yes")
 """Whether ``kernel`` compiles (read once, at import)."""
+
+MODELS = ("compiled", "numpy")
+"""The models' code by name: compiled (the default), or the same source run by Python and numpy (``HIL_BENCH_PURE=1``)."""
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -82,6 +88,29 @@ def dynamic_schedule() -> ContextManager[Any]:
 def parallel_kernel(fn: _F) -> _F:
     """As ``kernel``, its ``prange`` loops shared among threads when compiled."""
     return _njit_parallel(fn) if COMPILED else fn  # type: ignore[no-any-return]
+
+
+def check_model(model: str, role: str) -> None:
+    """Refuse a ``model`` other than the one this process imported the models as (``role``, "plant" or "controller", in the message).
+
+    Raises:
+        ValueError: an unknown model name, or one this process's models were not imported as.
+    """
+    if model not in MODELS:
+        raise ValueError(f"unknown {role} model {model!r}; expected one of {', '.join(MODELS)}")
+    if (model == "compiled") != COMPILED:
+        raise ValueError(
+            f"{role} model {model!r} asked for, but this process imported the models "
+            f"{'compiled' if COMPILED else 'uncompiled'} ({PURE_ENV}={'' if COMPILED else '1'})"
+        )
+
+
+def compiles_first(model: str, modules: Sequence[str], entry: str) -> bool:
+    """Whether ``model``'s code of ``entry``, one of the kernel modules ``modules``, compiles first (seconds, once: not in numba's cache)."""
+    # Imported here: a module-level import would put runtime.kernel_cache in every kernel module's source stamp.
+    from runtime.kernel_cache import kernels_cached
+
+    return model == "compiled" and COMPILED and not kernels_cached(modules, entry)
 
 
 # A typed list's methods called from Python compile for its item type in every process (about

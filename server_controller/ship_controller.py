@@ -24,8 +24,9 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from runtime.jit import COMPILED, PURE_ENV, inline_kernel, kernel, list_get, list_set, ship_list
-from runtime.kernel_cache import kernels_cached, refresh_kernel_caches
+from runtime import jit
+from runtime.jit import MODELS, inline_kernel, kernel, list_get, list_set, ship_list
+from runtime.kernel_cache import refresh_kernel_caches
 from server_controller.config import AutomationConfig
 from server_controller.shaftline import (
     REV_S_PER_RPM,
@@ -67,9 +68,6 @@ KERNEL_MODULES = (
 """The modules of the controller's numba-cached code."""
 
 refresh_kernel_caches(KERNEL_MODULES)  # before any kernel is loaded from numba's cache: the first call loads it
-
-MODELS = ("compiled", "numpy")
-"""The controller's code by name: compiled (the default), or the same source run by Python and numpy (``HIL_BENCH_PURE=1``)."""
 
 OUTPUT_FIELDS: tuple[str, ...] = ShaftlineOutputs._fields
 MEAS_SIZE = _N_SIDES * len(ShaftMeasurements._fields)
@@ -310,7 +308,7 @@ class ShipController:
 
 def compiles_first(model: str = "compiled") -> bool:
     """Whether making the controller compiles its code first (seconds, once: not in numba's cache)."""
-    return model == "compiled" and COMPILED and not kernels_cached(KERNEL_MODULES, __name__)
+    return jit.compiles_first(model, KERNEL_MODULES, __name__)
 
 
 def make_controller(model: Literal["compiled", "numpy"], config: AutomationConfig) -> ShipController:
@@ -322,13 +320,7 @@ def make_controller(model: Literal["compiled", "numpy"], config: AutomationConfi
     Raises:
         ValueError: an unknown model name, or one this process's models were not imported as.
     """
-    if model not in MODELS:
-        raise ValueError(f"unknown controller model {model!r}; expected one of {', '.join(MODELS)}")
-    if (model == "compiled") != COMPILED:
-        raise ValueError(
-            f"controller model {model!r} asked for, but this process imported the models "
-            f"{'compiled' if COMPILED else 'uncompiled'} ({PURE_ENV}={'' if COMPILED else '1'})"
-        )
+    jit.check_model(model, "controller")
     controller = ShipController([shaftline_params(config)])
     controller.step(controller.cycle_time, 0.0, 0, ShaftMeasurements(0.0, 0.0, 0.0, 0.0))
     controller.reset(0.0, 0)
