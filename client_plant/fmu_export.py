@@ -22,6 +22,10 @@ __all__ = ["PACKAGES", "bench_map", "export_fmu"]
 PACKAGES = ("client_plant", "runtime", "protocol", "ships")
 """The bench's packages the exported plant imports, bundled in the FMU's resources."""
 
+# TOML 1.0 basic strings: the quote, the backslash and every control character but tab must be
+# escaped; a short escape where TOML has one, else \uXXXX.
+_ESCAPES = {c: f"\\u{c:04X}" for c in (*range(0x20), 0x7F)} | {ord(c): "\\" + e for c, e in zip('"\\\b\t\n\f\r', '"\\btnfr')}
+
 
 def export_fmu(ship: Path | None, out: Path) -> Path:
     """Write the FMU of ``ship``'s plant (None: the packaged frigate) to ``out``, its bench map beside it; the FMU's path.
@@ -124,7 +128,7 @@ def _value(value: object) -> str:
     if isinstance(value, (int, float)):
         return repr(value)
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return '"' + value.translate(_ESCAPES) + '"'
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_value(v) for v in value) + "]"
     raise TypeError(f"not a TOML value: {value!r}")

@@ -6,6 +6,7 @@ import math
 import shutil
 import subprocess
 import sys
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from fmpy.validation import validate_fmu
 from numpy.testing import assert_allclose
 
 from client_plant._runner_io import FieldMap, idle_inputs
-from client_plant.fmu_export import export_fmu
+from client_plant.fmu_export import _write_table, export_fmu
 from client_plant.fmu_plant import open_fmu
 from client_plant.plant import plant_params
 from client_plant.runner import load_plant_config
@@ -197,6 +198,19 @@ def test_export_refuses_a_bad_destination(tmp_path: Path) -> None:
         export_fmu(None, tmp_path / "ship.zip")
     with pytest.raises(UserError, match="no directory"):
         export_fmu(None, tmp_path / "none" / "ship.fmu")
+
+
+def test_the_ship_file_written_into_the_fmu_reads_back_as_its_plant_section_whatever_its_strings_hold() -> None:
+    table = {
+        "kind": "diesel",
+        "note": 'a "quoted" C:\\path\nline two\r\n\ttabbed\b\f\x00\x1b\x1f\x7f é \u2028',
+        "names": ["one\ntwo", "three"],
+        "sub": {"key": "\x01", "x": 1.5, "on": True, "n": [1, 2]},
+    }
+    lines: list[str] = []
+    _write_table(lines, ("plant",), table)
+    assert tomllib.loads("\n".join(lines) + "\n") == {"plant": table}
+    assert not any(ord(c) < 0x20 or ord(c) == 0x7F for c in "".join(lines))  # escaped: no control character left raw
 
 
 def test_a_crash_stop_through_fmpy_with_the_controllers_recorded_commands_agrees_with_the_offline_run(ship_fmu: Path) -> None:
