@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Final
 
 import numpy as np
@@ -55,7 +56,7 @@ from protocol.tag_table import PLANT_COMMANDS, default_catalogue
 
 __all__ = [
     "COMMAND_TAGS", "FIELD_NUMERIC", "FIELD_SIZE", "KNOT", "RPM", "FieldMap", "apply_command",
-    "field_values", "idle_inputs",
+    "field_scalars", "field_values", "idle_inputs",
 ]
 
 KNOT: Final = 1852.0 / 3600.0
@@ -112,15 +113,24 @@ class FieldMap:
         ranges = np.asarray([catalogue[path].eu_range or (-math.inf, math.inf) for path in numeric])
         return cls(tuple(numeric + flags), ranges[:, 0], ranges[:, 1], initial_heading)
 
+    @cached_property
+    def kernel_args(self) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """``field_values``' arguments of this map: low and high (C arrays: one compiled layout), the cosine and sine of the initial heading."""
+        low, high = np.ascontiguousarray(self.low), np.ascontiguousarray(self.high)
+        return low, high, math.cos(self.initial_heading), math.sin(self.initial_heading)
+
     def values(self, row: np.ndarray) -> tuple[float, list[Scalar]]:
         """The time (s) of an output row (OUT_SIZE) and its field tag values (EU, clipped to range), in ``paths`` order."""
         if row.shape != (OUT_SIZE,):
             raise ValueError(f"an output row has {OUT_SIZE} slots, got shape {row.shape}")
         values = np.empty(FIELD_SIZE)
-        low, high = np.ascontiguousarray(self.low), np.ascontiguousarray(self.high)
-        time = field_values(row, low, high, math.cos(self.initial_heading), math.sin(self.initial_heading), values)
-        listed = values.tolist()
-        return time, [*listed[:FIELD_NUMERIC], *(v > 0.5 for v in listed[FIELD_NUMERIC:])]
+        return field_values(row, *self.kernel_args, values), field_scalars(values)
+
+
+def field_scalars(values: np.ndarray) -> list[Scalar]:
+    """A field-value row (``field_values``) as the tags' values, in ``FieldMap.paths`` order: the numbers, then the flags as bools."""
+    listed = values.tolist()
+    return [*listed[:FIELD_NUMERIC], *(v > 0.5 for v in listed[FIELD_NUMERIC:])]
 
 
 @kernel

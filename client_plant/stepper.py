@@ -13,7 +13,6 @@ a first run the steps (``compile_steps``) compile in a child meanwhile (client_p
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 import numpy as np
@@ -21,7 +20,7 @@ import numpy as np
 from client_plant import plant as P
 from client_plant import prime_mover as pm
 from client_plant.propeller import zero_thrust_pitch_ratio
-from client_plant._runner_io import FIELD_NUMERIC, FIELD_SIZE, FieldMap, field_values
+from client_plant._runner_io import FIELD_NUMERIC, FIELD_SIZE, FieldMap, field_scalars, field_values
 from protocol.datavalue import Scalar
 from runtime import jit
 from runtime.jit import MODELS, kernel, list_get, ship_list
@@ -64,8 +63,6 @@ class PlantStepper:
         self._commands = np.zeros((1, 5))
         self._rows = np.zeros((1, P.OUT_SIZE))
         self._values = np.zeros(FIELD_SIZE)
-        self._fields: FieldMap | None = None  # the map the field arguments below are of
-        self._field_args: tuple[np.ndarray, np.ndarray, float, float] = (np.zeros(0), np.zeros(0), 1.0, 0.0)
         scratch = ship_list([state])
         wide = np.full(FIELD_NUMERIC, np.inf)
         _step_fields(self._dt, scratch, self._commands, self._params, self._rows, -wide, wide, 1.0, 0.0, self._values)
@@ -93,16 +90,11 @@ class PlantStepper:
 
     def step_fields(self, inputs: P.PlantInputs, fields: FieldMap, dt: float | None = None) -> tuple[float, list[Scalar]]:
         """Advance one step of ``dt`` (s; None: the plant's) with ``inputs``; the time (s) of the outputs at its start and the field tag values of them."""
-        if fields is not self._fields:
-            self._fields = fields
-            low, high = np.ascontiguousarray(fields.low), np.ascontiguousarray(fields.high)  # one compiled layout
-            self._field_args = (low, high, math.cos(fields.initial_heading), math.sin(fields.initial_heading))
         time = _step_fields(
             self._dt if dt is None else dt, self._states, P.commands_of(inputs, 1, self._commands), self._params, self._rows,
-            *self._field_args, self._values,
+            *fields.kernel_args, self._values,
         )
-        listed = self._values.tolist()
-        return time, [*listed[:FIELD_NUMERIC], *(v > 0.5 for v in listed[FIELD_NUMERIC:])]
+        return time, field_scalars(self._values)
 
 
 def rest_state(params: P.PlantParams) -> P.PlantState:
