@@ -54,7 +54,7 @@ def read_fmu(path: Path) -> ModelDescription:
         description = fmpy.read_model_description(str(path))
         platforms = fmpy.supported_platforms(str(path))
     except Exception as error:  # noqa: BLE001  fmpy raises bare Exception (a bad XML) beside BadZipFile, OSError, KeyError
-        raise UserError(f"{name}: not an FMU ({str(error).splitlines()[0] if str(error) else type(error).__name__})") from None
+        raise UserError(f"{name}: not an FMU ({_first_line(error)})") from None
     if description.fmiVersion not in ("2.0", "3.0"):
         raise UserError(f"{name}: FMI {description.fmiVersion}; the bench runs FMI 2.0 and 3.0 co-simulation FMUs")
     if description.coSimulation is None:
@@ -71,7 +71,7 @@ class FmuStepper:
 
     def __init__(self, path: Path, description: ModelDescription, fmu_map: FmuMap, step: float) -> None:
         """Extract, instantiate and initialise the FMU at time 0 with the map's parameters."""
-        self._step = step
+        self.step_size = step  # the communication step (s)
         self._name = path.name
         self._v3 = description.fmiVersion == "3.0"
         variables = {v.name: v for v in description.modelVariables}
@@ -114,11 +114,6 @@ class FmuStepper:
         """The state now: the FMU's time."""
         return FmuState(self._time)
 
-    @property
-    def step_size(self) -> float:
-        """The communication step (s)."""
-        return self._step
-
     def step_fields(self, inputs: PlantInputs, fields: FieldMap) -> tuple[float, list[Scalar]]:
         """Set the inputs, read the outputs, advance one step; the time (s) of the outputs and the field values.
 
@@ -132,8 +127,8 @@ class FmuStepper:
             self._call("set inputs", self._set_inputs)
         out = self.outputs(fields)
         time = self._time
-        self._call("doStep", lambda: self._fmu.doStep(currentCommunicationPoint=time, communicationStepSize=self._step))
-        self._time = time + self._step
+        self._call("doStep", lambda: self._fmu.doStep(currentCommunicationPoint=time, communicationStepSize=self.step_size))
+        self._time = time + self.step_size
         return time, out
 
     def outputs(self, fields: FieldMap) -> list[Scalar]:
@@ -263,4 +258,9 @@ def open_fmu(fmu: Path, map_path: Path, step: float | None, ship_step: float) ->
     except PlantStepError as error:
         raise UserError(f"cannot start: {error}") from None
     except Exception as error:  # noqa: BLE001  fmpy's own (a library that does not load, an instance refused)
-        raise UserError(f"cannot start: FMU {fmu.name}: {str(error).splitlines()[0] if str(error) else type(error).__name__}") from None
+        raise UserError(f"cannot start: FMU {fmu.name}: {_first_line(error)}") from None
+
+
+def _first_line(error: Exception) -> str:
+    """The first line of an fmpy error's message, else the error's type (fmpy raises some with none)."""
+    return str(error).splitlines()[0] if str(error) else type(error).__name__
