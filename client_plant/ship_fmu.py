@@ -82,7 +82,7 @@ class HilBenchShip(Fmi2Slave):
         self._section = _plant_section(self.resources)
         self._commands = {name: 0.0 for name, _ in COMMANDS}
         self._values = [0.0] * len(self._fields.paths)
-        self._parameters = {path: float(_get(self._section, path)) for path in PARAMETERS if _has(self._section, path)}
+        self._parameters = {path: value for path in PARAMETERS if (value := _number(self._section, path)) is not None}
         for name, tag in COMMANDS:
             self.register_variable(
                 Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous, start=0.0,
@@ -99,10 +99,10 @@ class HilBenchShip(Fmi2Slave):
                      getter=lambda k=k: self._output(k)),
                 nested=False,
             )  # fmt: skip
-        for path in self._parameters:
+        for path, start in self._parameters.items():
             self.register_variable(
                 Real(path, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                     start=self._parameters[path], description=f"[plant] {path} of the ship file",
+                     start=start, description=f"[plant] {path} of the ship file",
                      getter=lambda p=path: self._parameters[p], setter=lambda v, p=path: self._parameters.__setitem__(p, v)),
                 nested=False,
             )  # fmt: skip
@@ -176,8 +176,7 @@ class _Stepped(PlantStepper):
     def values(self, inputs: Any) -> list[float | bool]:
         """The field values at the start of the next step with ``inputs``: that step made now, kept for ``advance``."""
         if self._ahead is None:
-            before = self.state
-            self._ahead = (before, self.step_fields(inputs, self._map)[1])
+            self._ahead = (self.state, self.step_fields(inputs, self._map)[1])
         return self._ahead[1]
 
     def advance(self, inputs: Any, step_size: float) -> None:
@@ -200,20 +199,15 @@ def _plant_section(resources: str | None) -> dict[str, Any]:
         return tomllib.load(file)["plant"]
 
 
-def _has(section: dict[str, Any], path: str) -> bool:
-    """Whether the dotted ``path`` names a number of ``section``."""
-    try:
-        return isinstance(_get(section, path), (int, float))
-    except KeyError:
-        return False
-
-
-def _get(section: dict[str, Any], path: str) -> Any:
-    """The value at the dotted ``path``."""
+def _number(section: dict[str, Any], path: str) -> float | None:
+    """The number at the dotted ``path`` of ``section``, as a float; None where there is none."""
     node: Any = section
-    for key in path.split("."):
-        node = node[key]
-    return node
+    try:
+        for key in path.split("."):
+            node = node[key]
+    except KeyError:
+        return None
+    return float(node) if isinstance(node, (int, float)) else None
 
 
 def _set(section: dict[str, Any], path: str, value: float) -> dict[str, Any]:
