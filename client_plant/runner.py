@@ -405,14 +405,8 @@ class PlantRunner:
     def _statistics(self) -> tuple[int, float, float, float, float, float]:
         """diag/plant/* statistics in their catalogue order and units (ms of wall clock)."""
         p50, p99, peak = (min(v * 1e3, 60_000.0) for v in self._pacer.jitter.stats())
-        return (
-            min(self._pacer.overruns, UINT32_MAX),
-            p50,
-            p99,
-            peak,
-            self._params.step * 1e3,
-            self._config.time_scale,
-        )
+        overruns = min(self._pacer.overruns, UINT32_MAX)
+        return overruns, p50, p99, peak, self._params.step * 1e3, self._config.time_scale
 
 
 _Write = tuple[str, Scalar | None, StatusCode | None]  # a tag's write in a batch: path, value, reported status
