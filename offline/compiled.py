@@ -327,16 +327,15 @@ class _EndState:
     @classmethod
     def of(cls, end: KernelEnd | None, batch: int) -> _EndState:
         """From ``end``, or a criterion that never holds."""
-        window = end.window if end is not None else 1
+        window, tolerance = (end.window, end.speed_tolerance_m_s) if end is not None else (1, 0.0)
         params = np.zeros((batch, 2))
         if end is not None:
-            params[:, 0] = np.asarray(end.crash, dtype=np.float64)
-            params[:, 1] = end.max_duration_s
+            params[:, 0], params[:, 1] = np.asarray(end.crash, dtype=np.float64), end.max_duration_s
         return cls(
             use=end is not None,
             params=params,
             window=window,
-            tolerance=end.speed_tolerance_m_s if end is not None else 0.0,
+            tolerance=tolerance,
             settled=np.zeros(batch, dtype=np.int64),
             history=np.zeros((batch, window + 1)),
             reason=np.zeros(batch, dtype=np.int64),
