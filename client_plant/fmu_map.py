@@ -113,7 +113,7 @@ def check_map(fmu_map: FmuMap, variables: dict[str, Any], where: str) -> None:
         name = f"map {where}: input {i} ({entry.tag} -> {entry.variable})"
         if entry.tag not in COMMAND_TAGS:
             raise UserError(f"{name}: {entry.tag!r} is not a command tag; one of {', '.join(COMMAND_TAGS)}")
-        _check_variable(name, entry.variable, variables, ("input",), _REAL_TYPES)
+        _check_variable(name, entry.variable, variables, "input", _REAL_TYPES)
         _check_unit(name, entry, catalogue[entry.tag].unit)
     seen: set[str] = set()
     for i, entry in enumerate(fmu_map.outputs, 1):
@@ -124,22 +124,22 @@ def check_map(fmu_map: FmuMap, variables: dict[str, Any], where: str) -> None:
             raise UserError(f"{name}: {entry.tag!r} is fed twice")
         seen.add(entry.tag)
         flag = fields.paths.index(entry.tag) >= FIELD_NUMERIC
-        _check_variable(name, entry.variable, variables, ("output",), {"Boolean"} if flag else _REAL_TYPES)
+        _check_variable(name, entry.variable, variables, "output", {"Boolean"} if flag else _REAL_TYPES)
         _check_unit(name, entry, catalogue[entry.tag].unit)
     for variable, value in fmu_map.parameters.items():
         name = f"map {where}: parameter {variable!r}"
-        _check_variable(name, variable, variables, ("parameter",), _REAL_TYPES | {"Integer", "Int32", "Boolean"})
+        _check_variable(name, variable, variables, "parameter", _REAL_TYPES | {"Integer", "Int32", "Boolean"})
         if isinstance(value, float) and not math.isfinite(value):
             raise UserError(f"{name}: {value} is not a finite number")
 
 
-def _check_variable(name: str, variable: str, variables: dict[str, Any], causalities: tuple[str, ...], types: frozenset[str] | set[str]) -> None:
+def _check_variable(name: str, variable: str, variables: dict[str, Any], causality: str, types: frozenset[str] | set[str]) -> None:
     """One variable's existence, causality and type; a UserError naming the mismatch."""
     found = variables.get(variable)
     if found is None:
         raise UserError(f"{name}: the FMU has no variable {variable!r}")
-    if found.causality not in causalities:
-        raise UserError(f"{name}: {variable!r} has causality {found.causality!r}, expected {' or '.join(causalities)}")
+    if found.causality != causality:
+        raise UserError(f"{name}: {variable!r} has causality {found.causality!r}, expected {causality}")
     if found.type not in types:
         raise UserError(f"{name}: {variable!r} is of type {found.type}, expected {' or '.join(sorted(types))}")
 
