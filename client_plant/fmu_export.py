@@ -79,17 +79,14 @@ def _declare_initial_unknowns(fmu: Path) -> None:
     """List the outputs as InitialUnknowns, as FMI 2.0 asks of calculated outputs (pythonfmu writes only Outputs)."""
     with zipfile.ZipFile(fmu) as archive:
         entries = [(info, archive.read(info)) for info in archive.infolist()]
-    rewritten = []
-    for info, content in entries:
+    for k, (info, content) in enumerate(entries):
         if info.filename == "modelDescription.xml":
             text = content.decode("utf-8")
-            start, end = text.index("<Outputs>"), text.index("</Outputs>")
-            unknowns = text[start + len("<Outputs>") : end]
-            text = text[: end + len("</Outputs>")] + f"<InitialUnknowns>{unknowns}</InitialUnknowns>" + text[end + len("</Outputs>") :]
-            content = text.encode("utf-8")
-        rewritten.append((info, content))
+            unknowns = text[text.index("<Outputs>") + len("<Outputs>") : text.index("</Outputs>")]
+            text = text.replace("</Outputs>", f"</Outputs><InitialUnknowns>{unknowns}</InitialUnknowns>", 1)
+            entries[k] = (info, text.encode("utf-8"))
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
-        for info, content in rewritten:
+        for info, content in entries:
             archive.writestr(info, content)
 
 
