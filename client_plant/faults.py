@@ -1,15 +1,10 @@
 """Fault injection at the plant's field I/O: a pure block, stepped with the wall clock it is given.
 
-:class:`FaultInjector` holds the faults set (protocol.faults) and applies them to each step's
-field values on their way out and to the commands on their way in:
-
-- freeze: the tag keeps the value it had when the fault was set;
-- bias: the amount is added to the tag's value (numeric tags only);
-- bad: the tag goes out with no value and the status BadSensorFailure;
-- cut: that shaftline's field tags are not written and its ctrl/<side>/* commands are dropped,
-  so the plant holds that side's last commands;
-- delay: field values and commands are released ``amount`` ms after they were produced or
-  received (a slow link), in order.
+:class:`FaultInjector` holds the faults set and applies them, each as ``protocol.faults`` tells
+it, to each step's field values on their way out and to the commands on their way in. What its
+table leaves to the plant: a freeze keeps the value the tag had when the fault was set, a bias
+takes numeric tags only, a cut drops the side's ctrl/<side>/* commands, and a delay releases
+values and commands in the order they were produced or received.
 """
 
 from __future__ import annotations
