@@ -79,6 +79,7 @@ FloatArray = npt.NDArray[np.float64]
 
 LEVER_POINTS_PCT: FloatArray = np.arange(-100.0, 101.0, 10.0)
 """The 21 telegraph steps (%): 10 astern, zero thrust, 10 ahead (paper section 3); the ramps' range edges too."""
+LEVER_POINTS_PCT.flags.writeable = False  # compiled lookups bake these values in: a write would reach the source alone
 
 _N_LEVER = 21  # telegraph steps of a combinator table
 _LEVER_STEP_PCT = 10.0  # spacing of the telegraph steps (%)

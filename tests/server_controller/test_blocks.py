@@ -174,6 +174,14 @@ def test_lookup_table_is_nan_at_a_nan_lever():
     assert math.isnan(lookup_table(math.nan, CRUISE_N))
 
 
+def test_lever_points_are_the_telegraph_steps_and_cannot_be_written():
+    # compiled lookup_table holds them as constants: a write would change only the uncompiled results
+    assert LEVER_POINTS_PCT.tolist() == [-100.0 + 10.0 * j for j in range(21)]
+    assert not LEVER_POINTS_PCT.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        LEVER_POINTS_PCT[10] = 1.0
+
+
 def test_combinator_mode_change_is_bumpless_and_ramps_to_the_new_table():
     rate_n, rate_phi = 0.1, 0.05
     comb = combinator(rate_n, rate_phi)
