@@ -126,6 +126,18 @@ def lever_trigger_step(
     return LeverTriggerState(lever_pct, since), fired
 
 
+@inline_kernel
+def _in_force(
+    dt: float, state: SlamStartState | CrashStopState, lever_pct: float, done: bool, enabled: bool, params: LeverTriggerParams
+) -> tuple[LeverTriggerState, bool, bool, bool, float]:
+    """A logic's trigger state, whether it fires, hands back, is in force, and its phase (``done``: its phase 2 is over)."""
+    trigger, fired = lever_trigger_step(dt, state.trigger, lever_pct, params)
+    fired = fired and enabled
+    exit_ = state.active and ((state.phase == 2.0 and done) or not _lever_at_stop(lever_pct, params) or not enabled)
+    active = (state.active and not exit_) or fired
+    return trigger, fired, exit_, active, 1.0 if fired else (state.phase if active else 0.0)
+
+
 # ---------------------------------------------------------------------- slam start
 
 
@@ -219,13 +231,8 @@ def slam_start_step(
     n_max and the pitch setpoint is at the design pitch, or at once when the lever leaves
     +100 % or ``enabled`` (the adaptive logics' switch) goes off.
     """
-    trigger, fired = lever_trigger_step(dt, state.trigger, lever_pct, params.trigger)
-    fired = fired and enabled
-    was = state.active
-    complete = was and state.phase == 2.0 and state.n_bar >= n_max and state.inc.u >= pitch_design - state.base
-    exit_ = was and (complete or not _lever_at_stop(lever_pct, params.trigger) or not enabled)
-    active = (was and not exit_) or fired
-    phase = 1.0 if fired else (state.phase if active else 0.0)
+    complete = state.n_bar >= n_max and state.inc.u >= pitch_design - state.base
+    trigger, fired, exit_, active, phase = _in_force(dt, state, lever_pct, complete, enabled, params.trigger)
     n_bar, base, inc = state.n_bar, state.base, state.inc
     if active and phase == 1.0 and pitch >= params.zero_thrust_pitch:  # phase 2 from t0
         n_bar, base, inc, phase = n_setpoint, pitch, _IDLE, 2.0
@@ -346,12 +353,7 @@ def crash_stop_step(
     lever leaves -100 %, ``enabled`` goes off or, in phase 2, once the standard chain has
     settled at full astern (``settled``).
     """
-    trigger, fired = lever_trigger_step(dt, state.trigger, lever_pct, params.trigger)
-    fired = fired and enabled
-    was = state.active
-    exit_ = was and ((state.phase == 2.0 and settled) or not _lever_at_stop(lever_pct, params.trigger) or not enabled)
-    active = (was and not exit_) or fired
-    phase = 1.0 if fired else (state.phase if active else 0.0)
+    trigger, fired, exit_, active, phase = _in_force(dt, state, lever_pct, settled, enabled, params.trigger)
     base, dec = state.base, state.dec
     if fired:  # phi_c(t0): the pitch setpoint in force before the trigger
         base, dec = pitch_setpoint, _IDLE
