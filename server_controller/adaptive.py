@@ -354,9 +354,7 @@ def crash_stop_step(
     settled at full astern (``settled``).
     """
     trigger, fired, exit_, active, phase = _in_force(dt, state, lever_pct, settled, enabled, params.trigger)
-    base, dec = state.base, state.dec
-    if fired:  # phi_c(t0): the pitch setpoint in force before the trigger
-        base, dec = pitch_setpoint, _IDLE
+    base, dec = (pitch_setpoint, _IDLE) if fired else (state.base, state.dec)  # phi_c(t0): the setpoint before the trigger
     leave = active and phase == 1.0 and pitch < params.zero_thrust_pitch
     phase = 2.0 if leave else phase
     run = active and phase == 1.0
