@@ -3,16 +3,9 @@
 Both compute the pitch setpoint from the measured shaft speed instead of the combinator,
 each with one tuning parameter (delta_rpm, n_th). They are blocks like those of
 ``server_controller.blocks``: one step function over one shaftline, explicit state. Each has
-an ``active`` output; the logic in force per shaftline is coded ``LOGIC_STANDARD`` (0),
-``LOGIC_SLAM_START`` (1), ``LOGIC_CRASH_STOP`` (2), named by ``LOGIC_NAMES``.
-
-Phases (output ``phase``; 0 when inactive):
-    slam start  1: pitch and rpm follow the combinator up to zero thrust (measured phi < phi_0);
-                2: n_bar(t) ramps to its maximum, the pitch grows by an incremental PID on the
-                   speed tolerance (eq. 8) and freezes while n_bar - n - delta_rpm >= 0.
-    crash stop  1: pitch = combinator pitch at the start + an incremental PID on n - n_th,
-                   frozen while n > n_th; the engine idles while n > n_th;
-                2: measured phi < phi_0: pitch and rpm from the combinator again (astern).
+an ``active`` output and a ``phase`` output, 0 when inactive, else 1 or 2 as ``slam_start_step``
+and ``crash_stop_step`` define them; the logic in force per shaftline is coded
+``LOGIC_STANDARD`` (0), ``LOGIC_SLAM_START`` (1), ``LOGIC_CRASH_STOP`` (2), named by ``LOGIC_NAMES``.
 
 Readings marked *ours* are decisions where the paper is silent (PAPER_NOTES 3-4).
 """
