@@ -323,8 +323,7 @@ def shaftline_step(
     ramp_n, lever_n = ramp_step(dt, ramp_n, lever, p.ramp_speed)
     ramp_phi, lever_phi = ramp_step(dt, ramp_phi, lever, p.ramp_pitch)
     comb, (n_c, phi_c) = combinator_step(dt, comb, lever_n, lever_phi, mode, p.combinator)
-    ss_on = ss.active != 0.0 and ss.phase == 2.0
-    cs_on = cs.active != 0.0 and cs.phase == 1.0
+    ss_on, cs_on = ss.phase == 2.0, cs.phase == 1.0  # the phases in which a logic holds the setpoints
     n_sp = ss.n_bar if ss_on else n_c
     phi_ref = ss.pitch_setpoint if ss_on else (cs.pitch_setpoint if cs_on else phi_c)
 
@@ -339,14 +338,10 @@ def shaftline_step(
     )  # fmt: skip
     u_pitch = pitch_servo_law(phi_sp, phi, p.pitch_servo)
 
-    if cs.active != 0.0:
-        logic, logic_phase = float(LOGIC_CRASH_STOP), cs.phase
-    elif ss.active != 0.0:
-        logic, logic_phase = float(LOGIC_SLAM_START), ss.phase
-    else:
-        logic, logic_phase = float(LOGIC_STANDARD), 0.0
+    logic = LOGIC_CRASH_STOP if cs.active != 0.0 else (LOGIC_SLAM_START if ss.active != 0.0 else LOGIC_STANDARD)
+    logic_phase = cs.phase if cs.active != 0.0 else ss.phase  # a logic's phase is 0 while it is inactive
     out = ShaftlineOutputs(
         gov.output, u_pitch, n_sp, phi_sp, phi_ref, n_c, phi_c, red.output, lever_n, lever_phi,
-        gov.s1, gov.s2, gov.s3, gov.selected, gov.forced, logic, logic_phase, ss.error, cs.error,
+        gov.s1, gov.s2, gov.s3, gov.selected, gov.forced, float(logic), logic_phase, ss.error, cs.error,
     )  # fmt: skip
     return ShaftlineState(ramp_n, ramp_phi, comb, governor, reduction, slam, crash, n_sp, phi_ref), out
