@@ -88,6 +88,7 @@ from protocol.keys import (
     validate_bench_id,
     validate_pattern,
 )
+from runtime.undeclare import undeclare_all
 
 __all__ = ["SETTLE_MOST_S", "SETTLE_QUIET_S", "LoggerConfig", "LoggerStats", "TagLogger", "browse_once"]
 
@@ -272,11 +273,10 @@ class TagLogger:
         """
         if self._started and not self._closed:
             self._closed = True
-            for item in reversed(self._declared):  # callback subscribers first: they would hang the exit
-                _undeclare(item)
+            undeclare_all(reversed(self._declared))  # callback subscribers first: they would hang the exit
             self._declared.clear()
             if self._token is not None:
-                _undeclare(self._token)
+                undeclare_all([self._token])
                 self._token = None
             self._stop.set()
             self._cancel.cancel()  # type: ignore[no-untyped-call]  # zenoh's stub leaves cancel() unannotated
@@ -447,9 +447,3 @@ def _may_match_plant(pattern: str) -> bool:
     return any(expr.intersects(zenoh.KeyExpr(group + "**")) for group in PLANT_GROUPS)
 
 
-def _undeclare(item: Any) -> None:
-    """Undeclare a subscriber or token, ignoring one whose session is already gone."""
-    try:
-        item.undeclare()
-    except zenoh.ZError:
-        pass

@@ -51,6 +51,7 @@ MODULES = [
     "runtime.role_log",
     "runtime.browse",
     "runtime.section",
+    "runtime.undeclare",
     "opcua_gateway",
     "opcua_gateway.server",
     "opcua_gateway._address_space",
