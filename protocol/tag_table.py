@@ -249,7 +249,7 @@ _FIELD_SHIP_ROWS: Final = (
 )
 
 # Times in ms: up to 60 s, far beyond any cycle (the bench runs 10-50 ms); counters are
-# UInt32 with no EU range (about 500 days at 100 Hz before they wrap).
+# UInt32 with no EU range, stopping at UINT32_MAX (about 500 days at 100 Hz).
 _PLANT_DIAG_ROWS: Final = (
     _Row("diag/plant/sim_time_s", "Double", "s", (0.0, 1.0e7), "Simulated time since the start of the run."),
     _Row("diag/plant/step_count", "UInt32", "1", None, "Physics steps taken since the start."),
