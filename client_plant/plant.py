@@ -108,7 +108,6 @@ class PlantParams(NamedTuple):
     pitch: PitchMechanismParams
     prime_mover: pm.PrimeMoverParams
     inertia: float  # Ip: all rotating masses referred to the propeller shaft (kg m2)
-    rho: float  # water density at the propellers (kg/m3)
     rudder_max: float  # rudder stop (rad)
     rudder_rate: float  # steering gear rate (rad/s)
     step: float  # fixed plant step (s)
@@ -186,7 +185,6 @@ def plant_params(c: PlantConfig) -> PlantParams:
         pitch=pitch_mechanism_params(c.pitch_mechanism, prop.blades, prop.diameter, prop.pitch_ratio_min, prop.pitch_ratio_max),
         prime_mover=prime,
         inertia=float(inertia),
-        rho=float(c.hull.water_density),
         rudder_max=float(c.steering_gear.max_angle),
         rudder_rate=float(c.steering_gear.rate),
         step=float(c.step),
@@ -211,8 +209,8 @@ def propeller_loads(state: PlantState, p: PlantParams) -> Loads:
     u, v, r = state.nu
     va_port, va_stbd = ship_motion.advance_speeds(u, v, r, p.hull)
     theta_port, theta_stbd = pitch_angle(state.pitch_ratio[0]), pitch_angle(state.pitch_ratio[1])
-    t_port, q_port = thrust_torque_at(state.n[0], va_port, theta_port, p.propeller, p.rho)
-    t_stbd, q_stbd = thrust_torque_at(state.n[1], va_stbd, theta_stbd, p.propeller, p.rho)
+    t_port, q_port = thrust_torque_at(state.n[0], va_port, theta_port, p.propeller, p.hull.water_density)
+    t_stbd, q_stbd = thrust_torque_at(state.n[1], va_stbd, theta_stbd, p.propeller, p.hull.water_density)
     return Loads((va_port, va_stbd), (theta_port, theta_stbd), (t_port, t_stbd), (q_port, q_stbd))
 
 
@@ -418,8 +416,8 @@ def commands_of(inputs: PlantInputs, batch: int, out: np.ndarray | None = None) 
 def _surplus(u: float, n: Pair, pitch_ratio: Pair, p: PlantParams) -> float:
     """Net surge force (N) in straight running at speed u (m/s), shaft speeds n (rev/s) and pitch P/D."""
     va_port, va_stbd = ship_motion.advance_speeds(u, 0.0, 0.0, p.hull)
-    t_port, _ = thrust_torque(n[0], va_port, pitch_ratio[0], p.propeller, p.rho)
-    t_stbd, _ = thrust_torque(n[1], va_stbd, pitch_ratio[1], p.propeller, p.rho)
+    t_port, _ = thrust_torque(n[0], va_port, pitch_ratio[0], p.propeller, p.hull.water_density)
+    t_stbd, _ = thrust_torque(n[1], va_stbd, pitch_ratio[1], p.propeller, p.hull.water_density)
     return ship_motion.propeller_forces(t_port, t_stbd, p.hull)[0] - resistance(u, p.hull)
 
 

@@ -55,8 +55,8 @@ def _run(plant: P.Plant, inputs: P.PlantInputs, seconds: float) -> P.PlantOutput
 def test_balance_speed_is_where_net_thrust_equals_resistance(params):
     u = P.straight_running_balance((2.5, 2.5), (1.4, 1.4), params)
     va_port, va_stbd = ship_motion.advance_speeds(u, 0.0, 0.0, params.hull)
-    t_port, _ = thrust_torque(2.5, va_port, 1.4, params.propeller, params.rho)
-    t_stbd, _ = thrust_torque(2.5, va_stbd, 1.4, params.propeller, params.rho)
+    t_port, _ = thrust_torque(2.5, va_port, 1.4, params.propeller, params.hull.water_density)
+    t_stbd, _ = thrust_torque(2.5, va_stbd, 1.4, params.propeller, params.hull.water_density)
     assert_allclose((1 - params.hull.thrust_deduction) * (t_port + t_stbd), resistance(u, params.hull), rtol=1e-6)
 
 
