@@ -188,31 +188,24 @@ def _run_ships(
 class KernelEnd(Protocol):
     """The manoeuvres' end criterion as the kernel evaluates it (``offline.manoeuvres.ManoeuvreEnd``).
 
-    After the run, ``reason`` holds per variant 0 (ran to the end of the duration), 1 (its
-    criterion held) or 2 (its own longest duration passed).
+    Its properties are ``ManoeuvreEnd``'s, which documents them. After the run, ``reason`` holds
+    per variant 0 (ran to the end of the duration), 1 (its criterion held) or 2 (its own longest
+    duration passed).
     """
 
     reason: np.ndarray
 
     @property
-    def crash(self) -> np.ndarray:
-        """True (B,) where the variant is a crash stop (ends at rest), false for a slam start (ends steady)."""
-        ...
+    def crash(self) -> np.ndarray: ...
 
     @property
-    def max_duration_s(self) -> np.ndarray:
-        """Each variant's longest run (s), (B,)."""
-        ...
+    def max_duration_s(self) -> np.ndarray: ...
 
     @property
-    def window(self) -> int:
-        """Controller cycles over which a slam start's speed must hold still."""
-        ...
+    def window(self) -> int: ...
 
     @property
-    def speed_tolerance_m_s(self) -> float:
-        """Largest speed change over the window of a steady ship (m/s)."""
-        ...
+    def speed_tolerance_m_s(self) -> float: ...
 
 
 class _Sampled:
