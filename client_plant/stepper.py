@@ -22,7 +22,7 @@ from client_plant import prime_mover as pm
 from client_plant.propeller import zero_thrust_pitch_ratio
 from client_plant._runner_io import FIELD_NUMERIC, FIELD_SIZE, FieldMap, field_scalars, field_values
 from protocol.datavalue import Scalar
-from runtime import jit
+from runtime import jit, kernel_cache
 from runtime.jit import MODELS, kernel, list_get, ship_list
 from runtime.kernel_cache import refresh_kernel_caches
 
@@ -121,7 +121,7 @@ def compile_lists(params: P.PlantParams, state: P.PlantState) -> None:
 
 def compiles_first(model: str = "compiled") -> bool:
     """Whether making the stepper compiles its code first (seconds, once: not in numba's cache)."""
-    return jit.compiles_first(model, KERNEL_MODULES, __name__)
+    return kernel_cache.compiles_first(model, KERNEL_MODULES, __name__)
 
 
 def make_stepper(model: Literal["compiled", "numpy"], params: P.PlantParams, state: P.PlantState) -> PlantStepper:

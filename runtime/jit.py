@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable
 from typing import Any, ContextManager, TypeVar
 
 from runtime.switch import PURE_ENV
 
 __all__ = [
-    "COMPILED", "MODELS", "PURE_ENV", "borrowing_kernel", "check_model", "compiles_first", "dynamic_schedule",
+    "COMPILED", "MODELS", "PURE_ENV", "borrowing_kernel", "check_model", "dynamic_schedule",
     "inline_kernel", "kernel", "list_get", "list_set", "parallel_kernel", "prange", "ship_list",
 ]
 
@@ -103,14 +103,6 @@ def check_model(model: str, role: str) -> None:
             f"{role} model {model!r} asked for, but this process imported the models "
             f"{'compiled' if COMPILED else 'uncompiled'} ({PURE_ENV}={'' if COMPILED else '1'})"
         )
-
-
-def compiles_first(model: str, modules: Sequence[str], entry: str) -> bool:
-    """Whether ``model``'s code of ``entry``, one of the kernel modules ``modules``, compiles first (seconds, once: not in numba's cache)."""
-    # Imported here: a module-level import would put runtime.kernel_cache in every kernel module's source stamp.
-    from runtime.kernel_cache import kernels_cached
-
-    return model == "compiled" and COMPILED and not kernels_cached(modules, entry)
 
 
 # A typed list's methods called from Python compile for its item type in every process (about

@@ -39,10 +39,12 @@ from pathlib import Path
 
 import numpy as np
 
+from runtime import jit
 from runtime.role_log import COMPILED, COMPILING, COMPILING_PROGRESS
 
 __all__ = [
     "compiled_with_notice",
+    "compiles_first",
     "kernel_sources",
     "kernels_cached",
     "refresh_kernel_caches",
@@ -240,6 +242,11 @@ def kernels_cached(modules: Sequence[str], entry: str | None = None) -> bool:
     refresh_kernel_caches(modules)
     sources = [_source(m) for m in (modules if entry is None else (entry,))]
     return all(any(_cache_dir(s).glob(f"{s.stem}.*.nbi")) for s in sources)
+
+
+def compiles_first(model: str, modules: Sequence[str], entry: str) -> bool:
+    """Whether ``model``'s code of ``entry``, one of the kernel modules ``modules``, compiles first (seconds, once: not in numba's cache)."""
+    return model == "compiled" and jit.COMPILED and not kernels_cached(modules, entry)
 
 
 def compiled_with_notice(

@@ -24,7 +24,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from runtime import jit
+from runtime import jit, kernel_cache
 from runtime.jit import MODELS, inline_kernel, kernel, list_get, list_set, ship_list
 from runtime.kernel_cache import refresh_kernel_caches
 from server_controller.config import AutomationConfig
@@ -308,7 +308,7 @@ class ShipController:
 
 def compiles_first(model: str = "compiled") -> bool:
     """Whether making the controller compiles its code first (seconds, once: not in numba's cache)."""
-    return jit.compiles_first(model, KERNEL_MODULES, __name__)
+    return kernel_cache.compiles_first(model, KERNEL_MODULES, __name__)
 
 
 def make_controller(model: Literal["compiled", "numpy"], config: AutomationConfig) -> ShipController:
