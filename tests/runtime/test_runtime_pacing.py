@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -205,11 +208,12 @@ def test_settling_the_collector_freezes_what_lives_so_later_collections_skip_it(
         gc.unfreeze()
 
 
-def test_entering_real_time_sets_sched_fifo_or_says_what_it_needs() -> None:
-    import os
-    import subprocess
-    import sys
+def _alone(script: str) -> str:
+    """What ``script`` prints, run in a process of its own: the test runner's scheduling stays as it is."""
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30, check=True).stdout
 
+
+def test_entering_real_time_sets_sched_fifo_or_says_what_it_needs() -> None:
     script = (
         "import os\n"
         "from protocol.errors import ProtocolError\n"
@@ -220,8 +224,8 @@ def test_entering_real_time_sets_sched_fifo_or_says_what_it_needs() -> None:
         "    print('refused', error)\n"
         "else:\n"
         "    print('policy', os.sched_getscheduler(0) == os.SCHED_FIFO, os.sched_getparam(0).sched_priority)\n"
-    )  # in a process of its own: the test runner's scheduling stays as it is
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30, check=True).stdout
+    )
+    out = _alone(script)
     if os.geteuid() == 0:
         assert out.split() == ["policy", "True", "10"]
     else:
@@ -229,10 +233,6 @@ def test_entering_real_time_sets_sched_fifo_or_says_what_it_needs() -> None:
 
 
 def test_entering_real_time_tells_the_role_s_log_the_priority_and_the_memory_lock() -> None:
-    import os
-    import subprocess
-    import sys
-
     script = (
         "import logging, sys\n"
         "from protocol.errors import ProtocolError\n"
@@ -244,8 +244,8 @@ def test_entering_real_time_tells_the_role_s_log_the_priority_and_the_memory_loc
         "    print('refused')\n"
         "else:\n"
         "    print('locked', locked)\n"
-    )  # in a process of its own: the test runner's scheduling stays as it is
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30, check=True).stdout
+    )
+    out = _alone(script)
     if os.geteuid() == 0:
         locked = out.splitlines()[-1] == "locked True"
         assert out.splitlines()[0] == f"role real time: SCHED_FIFO priority 10, memory {'locked' if locked else 'not locked'}"
