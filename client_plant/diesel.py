@@ -179,7 +179,9 @@ class DieselConfig(Section):
             raise ValueError("need min_firing_speed < idle_speed < rated_speed")
         if self.torque_limit_knee_speed <= self.idle_speed / self.rated_speed:
             raise ValueError("torque_limit_knee_speed must lie above idle speed")
-        check_protection_speeds(self)
+        check_protection_speeds(
+            self.overspeed_release_speed, self.overspeed_cutoff_speed, self.overspeed_trip_speed
+        )
         if self.smoke_fuel_at_full_boost < 1.0:
             raise ValueError("smoke limit at full boost below MCR fuel: the engine could never reach MCR")
         return self

@@ -166,7 +166,9 @@ class GasTurbineConfig(Section):
             raise ValueError("need idle_speed < rated_speed")
         if not self.ngg_self_sustaining < self.ngg_idle:
             raise ValueError("need ngg_self_sustaining < ngg_idle")
-        check_protection_speeds(self)
+        check_protection_speeds(
+            self.overspeed_release_speed, self.overspeed_cutoff_speed, self.overspeed_trip_speed
+        )
         return self
 
 

@@ -33,14 +33,10 @@ Also here, for both kinds: the exact first-order lag step (``lag_step``) and the
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 from runtime.jit import inline_kernel
 from runtime.scalar import clip, maximum, minimum
-
-if TYPE_CHECKING:  # the two kinds' sections, whose modules import this one
-    from client_plant.diesel import DieselConfig
-    from client_plant.gas_turbine import GasTurbineConfig
 
 __all__ = [
     "FuelPath",
@@ -49,7 +45,6 @@ __all__ = [
     "GovernorState",
     "KindShare",
     "check_protection_speeds",
-    "governor_params",
     "governor_step",
     "lag_step",
     "power_line",
@@ -61,7 +56,7 @@ _STANDSTILL = 1e-9  # speed fraction (-) below which the max power line is taken
 
 
 class GovernorParams(NamedTuple):
-    """Governor data of one shaftline's prime mover, of its selected kind (``governor_params``)."""
+    """Governor data of one shaftline's prime mover, of its selected kind (``client_plant.prime_mover.governor_params``)."""
 
     rated_speed: float  # n_rated (rev/s at the engine)
     idle_speed: float  # n_idle, the setpoint at S = 0 (rev/s)
@@ -113,28 +108,14 @@ class GovernorOutputs(NamedTuple):
     tripped: float  # the trip latched
 
 
-def check_protection_speeds(c: DieselConfig | GasTurbineConfig) -> None:
-    """Check 1 < release < cut-off < trip speed (config validators).
+def check_protection_speeds(release: float, cutoff: float, trip: float) -> None:
+    """Check 1 < release < cut-off < trip speed, each (-) of rated (the two kinds' config validators).
 
     Raises:
         ValueError: the speeds are out of order.
     """
-    if not 1.0 < c.overspeed_release_speed < c.overspeed_cutoff_speed < c.overspeed_trip_speed:
+    if not 1.0 < release < cutoff < trip:
         raise ValueError("need 1 < overspeed_release_speed < overspeed_cutoff_speed < overspeed_trip_speed")
-
-
-def governor_params(c: DieselConfig | GasTurbineConfig) -> GovernorParams:
-    """The governor of a prime mover's selected config section (``PrimeMoverConfig.selected``)."""
-    return GovernorParams(
-        rated_speed=float(c.rated_speed),
-        idle_speed=float(c.idle_speed),
-        kp=float(c.governor_kp),
-        ki=float(c.governor_ki),
-        cutoff_speed=float(c.overspeed_cutoff_speed),
-        release_speed=float(c.overspeed_release_speed),
-        trip_speed=float(c.overspeed_trip_speed),
-        fuel_max=float(c.fuel_max),
-    )
 
 
 # ----------------------------------------------------------------------------------------------

@@ -60,7 +60,6 @@ from client_plant.gas_turbine import (
 from client_plant.governor import (
     GovernorParams,
     GovernorState,
-    governor_params,
     governor_step,
     lag_step,
     power_line,
@@ -78,6 +77,7 @@ __all__ = [
     "brake_torque",
     "envelope",
     "envelope_fraction",
+    "governor_params",
     "initial_state",
     "max_power_line",
     "max_torque_curve",
@@ -144,6 +144,20 @@ class PrimeMoverOutputs(NamedTuple):
     at_torque_limit: float  # governor saturation: torque, smoke or acceleration limit clips the fuel
     overspeed_cutoff: float  # overspeed cut-off in force
     tripped: float  # overspeed trip latched
+
+
+def governor_params(c: DieselConfig | GasTurbineConfig) -> GovernorParams:
+    """The governor of a prime mover's selected config section (``PrimeMoverConfig.selected``)."""
+    return GovernorParams(
+        rated_speed=float(c.rated_speed),
+        idle_speed=float(c.idle_speed),
+        kp=float(c.governor_kp),
+        ki=float(c.governor_ki),
+        cutoff_speed=float(c.overspeed_cutoff_speed),
+        release_speed=float(c.overspeed_release_speed),
+        trip_speed=float(c.overspeed_trip_speed),
+        fuel_max=float(c.fuel_max),
+    )
 
 
 def prime_mover_params(config: PrimeMoverConfig) -> PrimeMoverParams:

@@ -18,13 +18,13 @@ from client_plant.governor import (
     GovernorParams,
     GovernorState,
     check_protection_speeds,
-    governor_params,
     governor_step,
     lag_step,
     power_line,
     signal_for_speed,
     speed_setpoint,
 )
+from client_plant.prime_mover import governor_params
 from support import Stepped
 
 DT = 0.01  # (s)
@@ -63,7 +63,8 @@ def test_protection_speeds_out_of_order_are_rejected(section, update):
     with pytest.raises(ValidationError):
         section(**data)
     with pytest.raises(ValueError):
-        check_protection_speeds(section.model_construct(**data))
+        c = section.model_construct(**data)
+        check_protection_speeds(c.overspeed_release_speed, c.overspeed_cutoff_speed, c.overspeed_trip_speed)
 
 
 def test_signal_maps_linearly_from_idle_to_rated_speed():
