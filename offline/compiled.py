@@ -29,6 +29,7 @@ from client_plant import plant as P
 from offline.coupling import BridgeProgram, CoupledSystem, RunTiming, StopCriterion, TimeSeries
 from runtime.jit import borrowing_kernel, dynamic_schedule, inline_kernel, kernel, parallel_kernel, prange
 from runtime.kernel_cache import refresh_kernel_caches
+from runtime.pages import fresh_rows
 from server_controller import ship_controller as ctrl
 from server_controller.adaptive import LOGIC_STANDARD
 from server_controller.ship_controller import OUT_SIZE, ShipController, output_field, outputs_of, ship_step_row
@@ -267,8 +268,8 @@ def run_compiled(
     base = -(-tm.start // tm.every) * tm.every  # the first sampled plant step
     samples = max((int(cycle_steps[-1]) - base) // tm.every + 1, 0)
     # Ship by ship: each ship writes, and its KPIs later read, a contiguous block of its own.
-    rec_plant = np.empty((batch, samples, P.OUT_SIZE))
-    rec_ctrl = np.empty((batch, samples, OUT_SIZE))
+    rec_plant = fresh_rows((batch, samples, P.OUT_SIZE))  # ordinary pages: fresh huge ones cost the first batches most
+    rec_ctrl = fresh_rows((batch, samples, OUT_SIZE))
     sample = np.zeros((batch, P.OUT_SIZE))
     es = _EndState.of(end, batch)
     last_cycle = np.full(batch, -1, dtype=np.int64)
