@@ -271,6 +271,7 @@ class _Mirror:
         self._nodes = {path: node for node, path in self.paths.items()}
         self._seen: set[str] = set()  # tags a published value has reached; the initial read is older
         self._last: dict[str, ua.DataValue] = {}  # each tag's value as last written, for a lost server
+        self.server_lost = False  # the bench's tag server seen gone, and not back
         self.applied = 0
         self.skipped = 0  # plant frames left out while the gateway was behind
         self._namespace = namespace
@@ -310,18 +311,21 @@ class _Mirror:
                 await asyncio.sleep(0)  # a get from a queue that is never empty never yields: let the server's tasks run
 
     async def watch_server(self, presence: asyncio.Queue[bool], read_all: Callable[[], Awaitable[list[Sample]]]) -> None:
-        """Mark every value lost when the bench's tag server goes, and read them all again when it is back."""
-        lost = False
+        """Follow the bench's tag server going and coming back (``server_presence``), until cancelled."""
         while True:
-            present = await presence.get()
-            if not present and not lost:
-                _log.warning("the bench's tag server is gone: values are the last usable ones, Uncertain")
-                await self._mark_lost()
-            elif present and lost:
-                _log.info("the bench's tag server is back")
-                for key, payload in await read_all():
-                    await self._apply(key, payload, initial=False)
-            lost = not present
+            await self.server_presence(await presence.get(), read_all)
+
+    async def server_presence(self, present: bool, read_all: Callable[[], Awaitable[list[Sample]]]) -> None:
+        """Mark every value lost when the bench's tag server goes, and read them all again when it is back."""
+        if not present and not self.server_lost:
+            _log.warning("the bench's tag server is gone: values are the last usable ones, Uncertain")
+            self.server_lost = True
+            await self._mark_lost()
+        elif present and self.server_lost:
+            _log.info("the bench's tag server is back")
+            self.server_lost = False
+            for key, payload in await read_all():
+                await self._apply(key, payload, initial=False)
 
     async def _mark_lost(self) -> None:
         """Every tag's last value as communication_lost says."""
@@ -347,7 +351,8 @@ class _Mirror:
             return
         if not initial and is_plant_path(path) and self._repeats.is_repeat(path, dv):
             return  # the cycle's republication of a value a plant frame brought
-        await self._put(path, dv, initial=initial)
+        # A sample the tag server sent before it went, taken after it was seen gone: its last usable value too.
+        await self._put(path, dv, initial=initial, lost=self.server_lost)
 
     async def _apply_frame(self, payload: bytes) -> None:
         """Write the plant tags' values of a plant frame into their Variables."""
@@ -359,16 +364,17 @@ class _Mirror:
         for path, dv in frame.items():
             if is_plant_path(path):
                 self._repeats.framed(path, dv)
-                await self._put(path, dv, initial=False)
+                await self._put(path, dv, initial=False, lost=False)  # the plant's own: live while it runs
 
-    async def _put(self, path: str, dv: DataValue, *, initial: bool) -> None:
-        """Write ``dv`` into the Variable of ``path``, unless the initial read is older than a published value."""
+    async def _put(self, path: str, dv: DataValue, *, initial: bool, lost: bool) -> None:
+        """Write ``dv`` into the Variable of ``path`` (as ``communication_lost`` says where ``lost``), unless the initial read is older than a published value."""
         descriptor = self._catalogue.get(path)
         if descriptor is None or (initial and path in self._seen):
             return
         if not initial:
             self._seen.add(path)
-        await self._write(path, ua_datavalue(dv, descriptor.data_type))
+        value = ua_datavalue(dv, descriptor.data_type)
+        await self._write(path, communication_lost(value, ua_time(time.time())) if lost else value)
         self.applied += 1
         await self.events.tag(path, dv)
 
