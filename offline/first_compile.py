@@ -65,7 +65,7 @@ def compile_first_run(ship: ShipFile | None = None) -> None:
     if kernels_cached(KERNEL_MODULES, "offline.compiled"):
         return
     console = Console(stderr=True)
-    console.print("compiling the models: first run only, about 30 s on two cores; cached after")
+    console.print("compiling the models: first run only, about 20 s on two cores; cached after")  # 16-22 s, 2026-12-25
     wall = compile_sides(ship)
     console.print(f"compiled the plant and the controller in {wall:.0f} s; the run's own driver next")
 
