@@ -367,7 +367,7 @@ class _Mirror:
                 await self._put(path, dv, initial=False, lost=False)  # the plant's own: live while it runs
 
     async def _put(self, path: str, dv: DataValue, *, initial: bool, lost: bool) -> None:
-        """Write ``dv`` into the Variable of ``path`` (as ``communication_lost`` says where ``lost``), unless the initial read is older than a published value."""
+        """Write ``dv`` into the Variable of ``path``, a last usable value where ``lost``; not an initial read older than a published one."""
         descriptor = self._catalogue.get(path)
         if descriptor is None or (initial and path in self._seen):
             return
