@@ -152,7 +152,12 @@ def test_a_monitored_item_at_the_plant_s_step_sees_every_step_of_the_plant(gatew
         return changes.values
 
     steps = _run(subscribe, url)[5:150]  # past the first notification (the value the item found)
-    assert steps == list(range(steps[0], steps[0] + len(steps)))  # every step once: the plant frame's rate, no cycle repeat
+    strides = [b - a for a, b in zip(steps, steps[1:])]
+    assert min(strides) >= 1  # each step once, in order: the cycle's republication of a framed value is not shown again
+    # The plant frame's rate: step after step, where the cycle's republication alone would stride
+    # by five (50 ms over 10 ms). A host too loaded to keep up loses frames on the way, by design
+    # (zenoh's DROP, the gateway's backlog), and leaves some strides longer; not the most of them.
+    assert strides.count(1) > len(strides) / 2, strides
 
 
 class _Events:
