@@ -74,6 +74,7 @@ from protocol.roles import encode_identity
 from protocol.session import Network, endpoints_of, open_session
 from protocol.status import StatusCode
 from runtime.errors import UnreachableError, UserError
+from runtime.undeclare import undeclare_all
 
 __all__ = ["DEFAULT_ENDPOINT", "DEFAULT_TIMEOUT_S", "GatewayOptions", "gateway_main", "start_listening"]
 
@@ -190,8 +191,7 @@ async def _serve(session: zenoh.Session, catalogue: Catalogue, options: GatewayO
         finally:
             await server.stop()
     finally:
-        for declared in (subscriber, frames, events, joined, controller, token):
-            declared.undeclare()
+        undeclare_all((subscriber, frames, events, joined, controller, token))
         applier.cancel()
         watcher.cancel()
         announcer.cancel()
