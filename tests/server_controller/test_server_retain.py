@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -113,9 +115,6 @@ def test_a_file_of_another_bench_or_ship_is_not_taken_however_fresh(tmp_path: Pa
 def test_a_temporary_file_that_cannot_be_opened_leaves_no_descriptor_and_no_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
-    import errno
-    import os
-
     path = tmp_path / "r.json"
     save_retained(path, VALUES, now=1000.0)
     refused: list[int] = []
